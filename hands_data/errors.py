@@ -1,0 +1,181 @@
+"""Errors raised by hands-data.
+
+Every error descends from :class:`HandsDataError` and carries its data as attributes, so a
+caller can react to the place (file, line, frame, joint) without parsing the message. The
+message itself always names the file and the place, and says what was expected.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+__all__ = [
+    "HandsDataError",
+    "InputError",
+    "BvhParseError",
+    "FbxParseError",
+    "UnitError",
+    "IndexFileError",
+    "MissingSourceError",
+    "SkeletonError",
+    "AudioError",
+    "AnnotationError",
+    "TranscriptError",
+    "SyncError",
+    "DatasetError",
+    "OutputExistsError",
+    "ExportError",
+    "SplitLeakageError",
+    "SchemaVersionError",
+]
+
+
+def _where(path: str | Path | None, **place: object) -> str:
+    parts = [str(path) if path is not None else "<input>"]
+    parts += [f"{k} {v}" for k, v in place.items() if v is not None]
+    return ", ".join(parts)
+
+
+class HandsDataError(Exception):
+    """Root of every error hands-data raises on purpose."""
+
+    def __init__(self, message: str, *, path: str | Path | None = None) -> None:
+        super().__init__(message)
+        self.path = Path(path) if path is not None else None
+
+
+class InputError(HandsDataError):
+    """An input file is unreadable or malformed (the generic case)."""
+
+
+class BvhParseError(InputError):
+    """A BVH file does not follow the grammar, or its numbers are unusable."""
+
+    def __init__(
+        self,
+        path: str | Path | None,
+        line: int | None,
+        expected: str,
+        found: str,
+        *,
+        column: int | None = None,
+        frame: int | None = None,
+        joint: str | None = None,
+    ) -> None:
+        self.line = line
+        self.column = column
+        self.frame = frame
+        self.joint = joint
+        self.expected = expected
+        self.found = found
+        where = _where(path, line=line, column=column, frame=frame, joint=joint)
+        super().__init__(f"{where}: expected {expected}, found {found}", path=path)
+
+
+class FbxParseError(InputError):
+    """An FBX file is truncated, corrupt, or uses something the reader does not support."""
+
+    def __init__(
+        self,
+        path: str | Path | None,
+        problem: str,
+        *,
+        offset: int | None = None,
+        line: int | None = None,
+        node_path: str | None = None,
+    ) -> None:
+        self.offset = offset
+        self.line = line
+        self.node_path = node_path
+        self.problem = problem
+        where = _where(path, **{"byte offset": offset, "line": line, "node": node_path})
+        super().__init__(f"{where}: {problem}", path=path)
+
+
+class UnitError(InputError):
+    """The length unit of a file could not be determined or was given wrongly."""
+
+
+class IndexFileError(InputError):
+    """An export folder's index file is malformed or points outside the folder."""
+
+    def __init__(self, path: str | Path | None, entry: str | int | None, problem: str) -> None:
+        self.entry = entry
+        self.problem = problem
+        super().__init__(f"{_where(path, entry=entry)}: {problem}", path=path)
+
+
+class MissingSourceError(InputError):
+    """A source file named by the layout or an index file does not exist."""
+
+
+class SkeletonError(InputError):
+    """A skeleton is inconsistent (cyclic parents, unknown joint, mismatching actors)."""
+
+
+class AudioError(InputError):
+    """An audio file is unreadable, empty, or holds unusable samples."""
+
+
+class AnnotationError(InputError):
+    """A handover annotation file is malformed or inconsistent with the take."""
+
+    def __init__(
+        self, path: str | Path | None, problem: str, *, row: int | None = None,
+        time: float | None = None,
+    ) -> None:
+        self.row = row
+        self.time = time
+        self.problem = problem
+        super().__init__(f"{_where(path, row=row, time=time)}: {problem}", path=path)
+
+
+class TranscriptError(InputError):
+    """A transcript (SRT, WebVTT, CSV) is malformed."""
+
+    def __init__(
+        self, path: str | Path | None, problem: str, *, line: int | None = None,
+        cue: int | None = None,
+    ) -> None:
+        self.line = line
+        self.cue = cue
+        self.problem = problem
+        super().__init__(f"{_where(path, line=line, cue=cue)}: {problem}", path=path)
+
+
+class SyncError(HandsDataError):
+    """Audio and motion could not be synchronised consistently."""
+
+    def __init__(self, take: str | None, reason: str, residual: float | None = None) -> None:
+        self.take = take
+        self.reason = reason
+        self.residual = residual
+        res = f" (residual {residual * 1e3:.1f} ms)" if residual is not None else ""
+        super().__init__(f"take {take or '<unknown>'}: {reason}{res}")
+
+
+class DatasetError(HandsDataError):
+    """A converted dataset folder is missing pieces or is inconsistent."""
+
+
+class SchemaVersionError(DatasetError):
+    """A converted dataset was written with an incompatible schema version."""
+
+
+class OutputExistsError(HandsDataError):
+    """An output exists and overwriting it was not asked for."""
+
+
+class ExportError(HandsDataError):
+    """An export (MCAP, GLB) cannot be written from the given data."""
+
+
+class SplitLeakageError(HandsDataError):
+    """A participant would appear on more than one side of a split."""
+
+    def __init__(self, participants: Sequence[str]) -> None:
+        self.participants = tuple(participants)
+        super().__init__(
+            "participants on more than one side of the split: " + ", ".join(self.participants)
+        )

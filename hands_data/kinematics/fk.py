@@ -1,0 +1,121 @@
+"""Forward kinematics: local joint transforms to world positions and rotations.
+
+A joint's world transform is its parent's world transform composed with its local one:
+``R_w[j] = R_w[p] @ R_l[j]`` and ``x_w[j] = R_w[p] @ t_l[j] + x_w[p]`` (column vectors).
+Roots (parent ``-1``) take their local transform as the world one.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from hands_data.errors import SkeletonError
+
+__all__ = ["fk", "fk_naive", "topological_order"]
+
+
+def topological_order(parents: ArrayLike) -> NDArray[np.intp]:
+    """Joint indices ordered so that every parent comes before its children.
+
+    ``parents``: ``(J,)`` ints, ``-1`` for roots. Raises ``SkeletonError`` on a cycle or an
+    out-of-range parent.
+    """
+    p = np.asarray(parents, dtype=np.intp)
+    n = p.shape[0]
+    if np.any((p < -1) | (p >= n)):
+        bad = int(np.flatnonzero((p < -1) | (p >= n))[0])
+        raise SkeletonError(f"joint {bad}: parent index {int(p[bad])} out of range 0..{n - 1}")
+    if np.all(p < np.arange(n)):
+        return np.arange(n, dtype=np.intp)
+    depth = np.full(n, -1, dtype=np.intp)
+    for j in range(n):
+        chain = []
+        k = j
+        while k != -1 and depth[k] < 0:
+            chain.append(k)
+            if len(chain) > n:
+                raise SkeletonError(f"joint {j}: cyclic parent chain")
+            k = int(p[k])
+        d = depth[k] if k != -1 else -1
+        for c in reversed(chain):
+            d += 1
+            depth[c] = d
+    return np.argsort(depth, kind="stable").astype(np.intp)
+
+
+def fk(
+    parents: ArrayLike,
+    local_rotations: ArrayLike,
+    local_translations: ArrayLike,
+) -> tuple[NDArray[np.floating], NDArray[np.floating]]:
+    """Vectorised forward kinematics over frames.
+
+    ``parents``: ``(J,)``; ``local_rotations``: ``(F, J, 3, 3)`` rotation matrices;
+    ``local_translations``: ``(F, J, 3)`` or ``(J, 3)`` (the same for every frame), in the
+    parent's frame. Returns ``(world_rotations (F, J, 3, 3), world_positions (F, J, 3))``.
+    One pass over joints in topological order, each step batched over all frames.
+    """
+    rot = np.asarray(local_rotations)
+    dtype = np.result_type(rot.dtype, np.float32)
+    rot = rot.astype(dtype, copy=False)
+    if rot.ndim != 4 or rot.shape[-2:] != (3, 3):
+        raise ValueError(f"local_rotations must be (F, J, 3, 3), got {rot.shape}")
+    n_frames, n_joints = rot.shape[:2]
+    trans = np.asarray(local_translations, dtype=dtype)
+    if trans.shape == (n_joints, 3):
+        trans = np.broadcast_to(trans, (n_frames, n_joints, 3))
+    if trans.shape != (n_frames, n_joints, 3):
+        raise ValueError(f"local_translations must be (F, J, 3) or (J, 3), got {trans.shape}")
+    p = np.asarray(parents, dtype=np.intp)
+    if p.shape != (n_joints,):
+        raise ValueError(f"parents must be ({n_joints},), got {p.shape}")
+    order = topological_order(p)
+    w_rot = np.empty((n_frames, n_joints, 3, 3), dtype=dtype)
+    w_pos = np.empty((n_frames, n_joints, 3), dtype=dtype)
+    for j in order:
+        pj = p[j]
+        if pj < 0:
+            w_rot[:, j] = rot[:, j]
+            w_pos[:, j] = trans[:, j]
+        else:
+            pr = w_rot[:, pj]
+            np.matmul(pr, rot[:, j], out=w_rot[:, j])
+            w_pos[:, j] = np.einsum("fab,fb->fa", pr, trans[:, j]) + w_pos[:, pj]
+    return w_rot, w_pos
+
+
+def fk_naive(
+    parents: ArrayLike,
+    local_rotations: ArrayLike,
+    local_translations: ArrayLike,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Per-frame, per-joint forward kinematics in plain Python: the oracle for :func:`fk`.
+
+    Same arguments and results as :func:`fk`; always float64; parents need not precede children.
+    """
+    rot = np.asarray(local_rotations, dtype=np.float64)
+    n_frames, n_joints = rot.shape[:2]
+    trans = np.asarray(local_translations, dtype=np.float64)
+    if trans.ndim == 2:
+        trans = np.broadcast_to(trans, (n_frames, n_joints, 3))
+    parents = [int(x) for x in np.asarray(parents)]
+    w_rot = np.zeros((n_frames, n_joints, 3, 3))
+    w_pos = np.zeros((n_frames, n_joints, 3))
+    for f in range(n_frames):
+        done: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+        def world(j: int, f: int = f, done: dict = done) -> tuple[np.ndarray, np.ndarray]:
+            if j in done:
+                return done[j]
+            if parents[j] < 0:
+                res = (rot[f, j], trans[f, j])
+            else:
+                pr, pp = world(parents[j])
+                res = (pr @ rot[f, j], pr @ trans[f, j] + pp)
+            done[j] = res
+            return res
+
+        for j in range(n_joints):
+            w_rot[f, j], w_pos[f, j] = world(j)
+    return w_rot, w_pos
