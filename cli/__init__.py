@@ -1,0 +1,1 @@
+"""The `hands-data` command line (Typer): argument handling and progress display only."""

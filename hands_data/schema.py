@@ -41,6 +41,7 @@ __all__ = [
     "SourceFile",
     "OutputFile",
     "TakeEntry",
+    "FailedTake",
     "DatasetManifest",
     "write_json_schemas",
 ]
@@ -301,7 +302,7 @@ class SyncInfo(Record):
     """Result of aligning a take's audio with its motion (audio_time = offset + (1+drift) t)."""
 
     offset_ns: int = Field(description="audio clock time of motion frame 0")
-    drift_ppm: float | None = Field(description="relative clock rate difference, ppm; None without an end triplet")
+    drift_ppm: float | None = Field(default=None, description="relative clock rate difference, ppm; None without an end triplet")
     residuals_ms: list[float] = Field(default_factory=list)
     max_residual_ms: float | None = None
     n_claps: int = 0
@@ -332,7 +333,10 @@ class Take(Record):
     @classmethod
     def _known_activity(cls, v: str | None) -> str | None:
         if v is not None:
-            activity_by_id(v)
+            try:
+                activity_by_id(v)
+            except KeyError as e:
+                raise ValueError(e.args[0]) from None
         return v
 
 
@@ -381,6 +385,7 @@ class DatasetManifest(Record):
     failed: list[FailedTake] = Field(default_factory=list)
     skeletons: list[OutputFile] = Field(default_factory=list)
     tables: list[OutputFile] = Field(default_factory=list)
+    shard: str | None = Field(default=None, description="'i/n' for a shard of a sharded run")
 
 
 _MODELS: tuple[type[BaseModel], ...] = (

@@ -5,6 +5,7 @@ Representations (see ``docs/conventions.md``):
 * ``euler``: angles ``(..., 3)`` about the axes of ``order`` (e.g. ``"ZXY"``), in degrees unless
   ``degrees=False``. ``extrinsic`` has no default: intrinsic ``"ZXY"`` means
   ``R = Rz(a0) @ Rx(a1) @ Ry(a2)``, extrinsic ``"ZXY"`` means ``R = Ry(a2) @ Rx(a1) @ Rz(a0)``.
+  ``order`` is case-insensitive: only ``extrinsic`` says intrinsic or extrinsic (unlike scipy).
 * ``rotmat``: ``(..., 3, 3)``, proper orthogonal, acting on column vectors.
 * ``unitquat``: ``(..., 4)``, unit, **xyzw**.
 * ``rot6d``: ``(..., 6)``, the first two **columns** of the rotation matrix
@@ -17,7 +18,6 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial.transform import Rotation
 
 __all__ = [
     "EULER_ORDERS",
@@ -40,6 +40,9 @@ EULER_ORDERS = (
     "XYX", "XZX", "YXY", "YZY", "ZXZ", "ZYZ",
 )
 _AXIS = {"X": 0, "Y": 1, "Z": 2}
+#: Rotations per block in the elementwise kernels: temporaries of a block stay in cache, where
+#: whole-array temporaries of a (7500, 69) batch would each be fresh, page-faulted memory.
+_BLOCK = 4096
 
 
 def _float(a: ArrayLike) -> NDArray[np.floating]:
@@ -50,7 +53,7 @@ def _float(a: ArrayLike) -> NDArray[np.floating]:
 
 
 def _check_order(order: str) -> str:
-    up = order.upper()
+    up = order.upper() if isinstance(order, str) else None
     if up not in EULER_ORDERS:
         raise ValueError(f"Euler order must be one of {EULER_ORDERS}, got {order!r}")
     return up
@@ -58,6 +61,8 @@ def _check_order(order: str) -> str:
 
 def axis_angle_rotmat(axis: str, angle: ArrayLike) -> NDArray[np.floating]:
     """Rotation matrices ``(..., 3, 3)`` about a principal axis ``"X"|"Y"|"Z"`` by ``angle`` (radians)."""
+    if not isinstance(axis, str) or axis.upper() not in _AXIS:
+        raise ValueError(f"axis must be one of 'X', 'Y', 'Z', got {axis!r}")
     a = _float(angle)
     c, s = np.cos(a), np.sin(a)
     out = np.zeros((*a.shape, 3, 3), dtype=a.dtype)
@@ -71,6 +76,47 @@ def axis_angle_rotmat(axis: str, angle: ArrayLike) -> NDArray[np.floating]:
     return out
 
 
+def _cos_sin_half_tan(a: NDArray[np.floating], scale: float) -> tuple[NDArray, NDArray]:
+    """``cos`` and ``sin`` of ``a * 2 * scale`` from one ``tan``: numpy's float64 sin and cos are
+    scalar loops, its tan is vectorised, and ``tan(x/2)`` gives both to a few ulp."""
+    t = np.tan(a * a.dtype.type(scale))
+    t2 = t * t
+    inv = 1 / (1 + t2)
+    return (1 - t2) * inv, 2 * t * inv
+
+
+def _fill_tait_bryan(out: NDArray, c: NDArray, s: NDArray, x: int, y: int, z: int) -> None:
+    # R = Rx(a0) Ry(a1) Rz(a2) written out, with (x, y, z) the axes of the order.
+    c0, c1, c2 = c[:, 0], c[:, 1], c[:, 2]
+    s0, s1, s2 = s[:, 0], s[:, 1], s[:, 2]
+    s0s1, c0s1 = s0 * s1, c0 * s1
+    out[:, x, x] = c1 * c2
+    out[:, x, y] = -c1 * s2
+    out[:, x, z] = s1
+    out[:, y, x] = s0s1 * c2 + c0 * s2
+    out[:, y, y] = c0 * c2 - s0s1 * s2
+    out[:, y, z] = -s0 * c1
+    out[:, z, x] = s0 * s2 - c0s1 * c2
+    out[:, z, y] = c0s1 * s2 + s0 * c2
+    out[:, z, z] = c0 * c1
+
+
+def _fill_proper(out: NDArray, c: NDArray, s: NDArray, x: int, y: int, z: int) -> None:
+    # R = Rx(a0) Ry(a1) Rx(a2) written out, with (x, y, x) the axes of the order, z the third.
+    c0, c1, c2 = c[:, 0], c[:, 1], c[:, 2]
+    s0, s1, s2 = s[:, 0], s[:, 1], s[:, 2]
+    s0c1, c0c1 = s0 * c1, c0 * c1
+    out[:, x, x] = c1
+    out[:, x, y] = s1 * s2
+    out[:, x, z] = s1 * c2
+    out[:, y, x] = s0 * s1
+    out[:, y, y] = c0 * c2 - s0c1 * s2
+    out[:, y, z] = -c0 * s2 - s0c1 * c2
+    out[:, z, x] = -c0 * s1
+    out[:, z, y] = s0 * c2 + c0c1 * s2
+    out[:, z, z] = c0c1 * c2 - s0 * s2
+
+
 def euler_to_rotmat(
     angles: ArrayLike, order: str, *, extrinsic: bool, degrees: bool = True
 ) -> NDArray[np.floating]:
@@ -82,14 +128,71 @@ def euler_to_rotmat(
     a = _float(angles)
     if a.shape[-1:] != (3,):
         raise ValueError(f"angles must have shape (..., 3), got {a.shape}")
-    if degrees:
-        a = np.deg2rad(a)
-    m0 = axis_angle_rotmat(order[0], a[..., 0])
-    m1 = axis_angle_rotmat(order[1], a[..., 1])
-    m2 = axis_angle_rotmat(order[2], a[..., 2])
-    if extrinsic:
-        return m2 @ m1 @ m0
-    return m0 @ m1 @ m2
+    if extrinsic:  # extrinsic (a0, a1, a2) about "ijk" is intrinsic (a2, a1, a0) about "kji"
+        order, a = order[::-1], a[..., ::-1]
+    i, j = _AXIS[order[0]], _AXIS[order[1]]
+    k = 3 - i - j
+    # Relabelling the axes (i, j, k) -> (x, y, z) is a reflection for an odd permutation, and a
+    # reflection turns every rotation angle round: the XYZ (XYX) formula with negated angles.
+    sign = -1.0 if (j - i) % 3 == 2 else 1.0
+    half = sign * (np.pi / 360 if degrees else 0.5)
+    fill = _fill_proper if order[2] == order[0] else _fill_tait_bryan
+    flat = a.reshape(-1, 3)
+    out = np.empty((flat.shape[0], 3, 3), dtype=a.dtype)
+    for b in range(0, flat.shape[0], _BLOCK):
+        c, s = _cos_sin_half_tan(flat[b : b + _BLOCK], half)
+        fill(out[b : b + _BLOCK], c, s, i, j, k)
+    return out.reshape(*a.shape[:-1], 3, 3)
+
+
+def _rotmat_to_euler_block(
+    r: NDArray, out: NDArray, idx: tuple[int, int, int], sigma: float, proper: bool,
+    zero_first: bool, lock_tol: float,
+) -> None:
+    # Relabel the axes (i, j, k) -> (x, y, z) by a proper rotation (k -> sigma z), so that the
+    # order reads XYZ (third angle times sigma) or XYX (angles unchanged).
+    sg = (1.0, 1.0, sigma)
+
+    def e(a: int, b: int) -> NDArray:
+        v = r[:, idx[a], idx[b]]
+        return v if sg[a] * sg[b] > 0 else -v
+
+    m00, m01, m02 = e(0, 0), e(0, 1), e(0, 2)
+    m10, m11, m12 = e(1, 0), e(1, 1), e(1, 2)
+    m20, m21, m22 = e(2, 0), e(2, 1), e(2, 2)
+    if proper:  # Rx(a0) Ry(a1) Rx(a2)
+        n = np.hypot(m01, m02)
+        a1 = np.arctan2(n, m00)
+        cn, sn = -m20, m10
+    else:  # Rx(a0) Ry(a1) Rz(a2)
+        n = np.hypot(m00, m01)
+        a1 = np.arctan2(m02, n)
+        cn, sn = m22, -m12
+    lock = n <= lock_tol
+    a0 = np.arctan2(sn, cn)
+    h = np.hypot(sn, cn)
+    h[h == 0] = 1
+    c0, s0 = cn / h, sn / h
+    if np.any(lock):  # one angle is free: scipy's choice, the last angle of the order is 0
+        if zero_first:
+            a0[lock], c0[lock], s0[lock] = 0.0, 1.0, 0.0
+        else:
+            a0[lock] = np.arctan2(m21[lock], m11[lock])
+            c0[lock], s0[lock] = np.cos(a0[lock]), np.sin(a0[lock])
+    # The third angle from row 1 of Rx(a0)^T R, which holds it alone: whatever rounding a0 has,
+    # the three angles rebuild R to rounding, also a hair from gimbal lock.
+    y1 = c0 * m11 + s0 * m21
+    if proper:
+        a2 = np.arctan2(-(c0 * m12 + s0 * m22), y1)
+    else:
+        a2 = np.arctan2(c0 * m10 + s0 * m20, y1)
+        if sigma < 0:
+            a2 = -a2
+            a2[a2 == -np.pi] = np.pi
+    if not zero_first:
+        a2[lock] = 0.0
+    out[:, 0], out[:, 1], out[:, 2] = a0, a1, a2
+    out += 0.0  # -0.0 -> 0.0
 
 
 def rotmat_to_euler(
@@ -99,33 +202,45 @@ def rotmat_to_euler(
 
     Angles follow scipy's ranges (first and third in (-180, 180], the middle one in
     [-90, 90] for Tait-Bryan and [0, 180] for proper orders); at gimbal lock the third is 0.
+    The angles rebuild the matrix to rounding, also near gimbal lock. Computed in float64,
+    returned in the input's dtype.
     """
     order = _check_order(order)
     m = _float(rotmat)
     if m.shape[-2:] != (3, 3):
         raise ValueError(f"rotmat must have shape (..., 3, 3), got {m.shape}")
-    lead = m.shape[:-2]
-    flat = m.reshape(-1, 3, 3).astype(np.float64, copy=False)
-    if flat.shape[0] == 0:
-        return np.zeros((*lead, 3), dtype=m.dtype)
-    seq = order if not extrinsic else order.lower()
-    import warnings
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)  # gimbal lock: scipy sets the third angle to 0
-        e = Rotation.from_matrix(flat).as_euler(seq, degrees=degrees)
-    return e.reshape(*lead, 3).astype(m.dtype, copy=False)
+    flat = m.reshape(-1, 3, 3)
+    # Extrinsic (a0, a1, a2) about "ijk" is intrinsic (a2, a1, a0) about "kji".
+    seq = order[::-1] if extrinsic else order
+    i, j = _AXIS[seq[0]], _AXIS[seq[1]]
+    sigma = -1.0 if (j - i) % 3 == 2 else 1.0
+    lock_tol = 8 * float(np.finfo(m.dtype).eps)
+    out = np.empty((flat.shape[0], 3), dtype=np.float64)
+    for b in range(0, flat.shape[0], _BLOCK):
+        _rotmat_to_euler_block(
+            flat[b : b + _BLOCK].astype(np.float64, copy=False), out[b : b + _BLOCK],
+            (i, j, 3 - i - j), sigma, seq[0] == seq[2], extrinsic, lock_tol,
+        )
+    if extrinsic:
+        out = out[:, ::-1]
+    if degrees:
+        out = np.rad2deg(out)
+    return out.reshape(*m.shape[:-2], 3).astype(m.dtype, copy=False)
 
 
 def unitquat_to_rotmat(quat: ArrayLike) -> NDArray[np.floating]:
     """Unit quaternions ``(..., 4)`` xyzw to rotation matrices ``(..., 3, 3)``.
 
-    The input is normalised first, so a slightly non-unit quaternion still gives a rotation.
+    The input is normalised first, so a slightly non-unit quaternion still gives a rotation;
+    raises ``ValueError`` for a zero quaternion, which is no rotation.
     """
     q = _float(quat)
     if q.shape[-1:] != (4,):
         raise ValueError(f"quaternions must have shape (..., 4), got {q.shape}")
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    n = np.linalg.norm(q, axis=-1, keepdims=True)
+    if np.any(n == 0):
+        raise ValueError("quaternions must be non-zero to be normalised")
+    q = q / n
     x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     out = np.empty((*q.shape[:-1], 3, 3), dtype=q.dtype)
     out[..., 0, 0] = 1 - 2 * (y * y + z * z)
@@ -140,6 +255,34 @@ def unitquat_to_rotmat(quat: ArrayLike) -> NDArray[np.floating]:
     return out
 
 
+def _rotmat_to_unitquat_block(m: NDArray, q: NDArray) -> None:
+    r00, r01, r02 = m[:, 0, 0], m[:, 0, 1], m[:, 0, 2]
+    r10, r11, r12 = m[:, 1, 0], m[:, 1, 1], m[:, 1, 2]
+    r20, r21, r22 = m[:, 2, 0], m[:, 2, 1], m[:, 2, 2]
+    # 4 q q^T: diagonal 4x^2, 4y^2, 4z^2, 4w^2; off-diagonal sums and differences of r.
+    d = r00 - r11
+    tx = 1 + d - r22
+    ty = 1 - d - r22
+    d = r00 + r11
+    tz = 1 - d + r22
+    tw = 1 + d + r22
+    xy, xz, yz = r10 + r01, r02 + r20, r21 + r12
+    wx, wy, wz = r21 - r12, r02 - r20, r10 - r01
+    # The row of 4 q q^T with the largest diagonal is q scaled by 4 q_k, |q_k| >= 1/2.
+    big = np.maximum(np.maximum(tx, ty), np.maximum(tz, tw))
+    cw, cx, cy = tw >= big, tx >= big, ty >= big
+    qx = np.where(cw, wx, np.where(cx, tx, np.where(cy, xy, xz)))
+    qy = np.where(cw, wy, np.where(cx, xy, np.where(cy, ty, yz)))
+    qz = np.where(cw, wz, np.where(cx, xz, np.where(cy, yz, tz)))
+    qw = np.where(cw, tw, np.where(cx, wx, np.where(cy, wy, wz)))
+    inv = 1 / np.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+    np.negative(inv, out=inv, where=qw < 0)
+    q[:, 0] = qx * inv
+    q[:, 1] = qy * inv
+    q[:, 2] = qz * inv
+    q[:, 3] = qw * inv
+
+
 def rotmat_to_unitquat(rotmat: ArrayLike) -> NDArray[np.floating]:
     """Rotation matrices ``(..., 3, 3)`` to unit quaternions ``(..., 4)`` xyzw with ``w >= 0``.
 
@@ -148,47 +291,30 @@ def rotmat_to_unitquat(rotmat: ArrayLike) -> NDArray[np.floating]:
     m = _float(rotmat)
     if m.shape[-2:] != (3, 3):
         raise ValueError(f"rotmat must have shape (..., 3, 3), got {m.shape}")
-    lead = m.shape[:-2]
-    r = m.reshape(-1, 3, 3)
-    n = r.shape[0]
-    tr = r[:, 0, 0] + r[:, 1, 1] + r[:, 2, 2]
-    diag = np.stack([r[:, 0, 0], r[:, 1, 1], r[:, 2, 2], tr], axis=-1)
-    choice = np.argmax(diag, axis=-1)
-    q = np.empty((n, 4), dtype=m.dtype)
-
-    sel = choice == 3
-    if np.any(sel):
-        rr = r[sel]
-        s = np.sqrt(np.maximum(tr[sel] + 1, 0)) * 2
-        q[sel, 3] = s / 4
-        q[sel, 0] = (rr[:, 2, 1] - rr[:, 1, 2]) / s
-        q[sel, 1] = (rr[:, 0, 2] - rr[:, 2, 0]) / s
-        q[sel, 2] = (rr[:, 1, 0] - rr[:, 0, 1]) / s
-    for i in range(3):
-        sel = choice == i
-        if not np.any(sel):
-            continue
-        j, k = (i + 1) % 3, (i + 2) % 3
-        rr = r[sel]
-        s = np.sqrt(np.maximum(1 + rr[:, i, i] - rr[:, j, j] - rr[:, k, k], 0)) * 2
-        q[sel, i] = s / 4
-        q[sel, j] = (rr[:, j, i] + rr[:, i, j]) / s
-        q[sel, k] = (rr[:, k, i] + rr[:, i, k]) / s
-        q[sel, 3] = (rr[:, k, j] - rr[:, j, k]) / s
-    q /= np.linalg.norm(q, axis=-1, keepdims=True)
-    q = unitquat_canonical(q)
-    return q.reshape(*lead, 4)
+    flat = m.reshape(-1, 3, 3)
+    q = np.empty((flat.shape[0], 4), dtype=m.dtype)
+    for b in range(0, flat.shape[0], _BLOCK):
+        _rotmat_to_unitquat_block(flat[b : b + _BLOCK], q[b : b + _BLOCK])
+    return q.reshape(*m.shape[:-2], 4)
 
 
 def unitquat_canonical(quat: ArrayLike) -> NDArray[np.floating]:
     """Flip quaternions ``(..., 4)`` xyzw so that ``w >= 0`` (q and -q are the same rotation)."""
     q = _float(quat)
+    if q.shape[-1:] != (4,):
+        raise ValueError(f"quaternions must have shape (..., 4), got {q.shape}")
     return np.where(q[..., 3:4] < 0, -q, q)
 
 
 def unitquat_multiply(a: ArrayLike, b: ArrayLike) -> NDArray[np.floating]:
-    """Hamilton product ``a * b`` of quaternions ``(..., 4)`` xyzw (rotation ``a`` after ``b``)."""
-    p, q = np.broadcast_arrays(_float(a), _float(b))
+    """Hamilton product ``a * b`` of quaternions ``(..., 4)`` xyzw (rotation ``a`` after ``b``).
+
+    Leading dimensions broadcast; the product of unit quaternions is unit (not re-canonicalised).
+    """
+    fa, fb = _float(a), _float(b)
+    if fa.shape[-1:] != (4,) or fb.shape[-1:] != (4,):
+        raise ValueError(f"quaternions must have shape (..., 4), got {fa.shape} and {fb.shape}")
+    p, q = np.broadcast_arrays(fa, fb)
     ax, ay, az, aw = (p[..., i] for i in range(4))
     bx, by, bz, bw = (q[..., i] for i in range(4))
     return np.stack(
@@ -213,8 +339,10 @@ def rotmat_to_rot6d(rotmat: ArrayLike) -> NDArray[np.floating]:
 def rot6d_to_rotmat(rot6d: ArrayLike, *, eps: float = 1e-12) -> NDArray[np.floating]:
     """6D ``(..., 6)`` (two columns) to rotation matrices ``(..., 3, 3)`` by Gram-Schmidt.
 
-    ``b1 = a1/|a1|``; ``b2 = (a2 - (b1.a2) b1)/|...|``; ``b3 = b1 x b2``. Raises ``ValueError``
-    when the two columns are (nearly) parallel or zero, where no rotation is defined.
+    ``b1 = a1/|a1|``; ``b2 = (a2 - (b1.a2) b1)/|...|``; ``b3 = b1 x b2`` (the projection is
+    applied twice, so ``b2`` is orthogonal to ``b1`` to rounding even for nearly parallel
+    columns). Raises ``ValueError`` where no rotation is defined: ``|a1| <= eps``, or the part
+    of ``a2`` orthogonal to ``a1`` is at most ``max(eps, 64 ulp) * |a2|`` (parallel or zero).
     """
     d = _float(rot6d)
     if d.shape[-1:] != (6,):
@@ -226,9 +354,11 @@ def rot6d_to_rotmat(rot6d: ArrayLike, *, eps: float = 1e-12) -> NDArray[np.float
     b1 = a1 / n1
     u2 = a2 - np.sum(b1 * a2, axis=-1, keepdims=True) * b1
     n2 = np.linalg.norm(u2, axis=-1, keepdims=True)
-    if np.any(n2 <= eps):
-        raise ValueError("rot6d: the two columns are parallel")
-    b2 = u2 / n2
+    tol = max(eps, 64 * float(np.finfo(d.dtype).eps))
+    if np.any(n2 <= tol * np.linalg.norm(a2, axis=-1, keepdims=True)):
+        raise ValueError("rot6d: the two columns are parallel (or the second is zero)")
+    u2 = u2 - np.sum(b1 * u2, axis=-1, keepdims=True) * b1
+    b2 = u2 / np.linalg.norm(u2, axis=-1, keepdims=True)
     b3 = np.cross(b1, b2)
     return np.stack([b1, b2, b3], axis=-1)
 

@@ -1,0 +1,35 @@
+"""`hands-data schemas`: write or check the generated schemas."""
+
+from __future__ import annotations
+
+import filecmp
+import tempfile
+from pathlib import Path
+
+import typer
+
+from hands_data.convert import write_schemas
+
+from .app import EXIT_ERROR, app, console, handle_errors
+
+
+@app.command("schemas")
+@handle_errors
+def schemas_command(
+    outdir: Path = typer.Argument(Path("schemas"), help="Folder to write into."),
+    check: bool = typer.Option(False, help="Only check that OUTDIR is up to date."),
+) -> None:
+    """Write JSON Schemas of the data model, the Captury-69 profile and the Parquet layouts."""
+    if not check:
+        for p in write_schemas(outdir):
+            console.print(str(p))
+        return
+    with tempfile.TemporaryDirectory() as tmp:
+        stale = [
+            p.name for p in write_schemas(tmp)
+            if not (outdir / p.name).is_file() or not filecmp.cmp(p, outdir / p.name, shallow=False)
+        ]
+    if stale:
+        console.print(f"[red]stale schemas in {outdir}:[/] {', '.join(stale)}; run `hands-data schemas`")
+        raise typer.Exit(EXIT_ERROR)
+    console.print(f"{outdir}: up to date")

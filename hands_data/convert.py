@@ -1,0 +1,434 @@
+"""`convert`: an export folder to a converted dataset; `merge`: shards into one dataset.
+
+Takes are mapped over any ``concurrent.futures.Executor`` (a process pool by default). Each
+take is written under temporary names and renamed, so a failing take never corrupts others;
+a re-run converts only takes whose sources changed (sha256 in ``dataset.json``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import shutil
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from hands_data import __version__
+from hands_data.conventions import (
+    DEFAULT_ROOT_CONVENTION,
+    HANDEDNESS,
+    OUTPUT_UNIT,
+    QUATERNION_LAYOUT,
+    ROT6D_LAYOUT,
+    SCHEMA_VERSION,
+    UP_AXIS,
+)
+from hands_data.errors import DatasetError, HandsDataError, OutputExistsError, SchemaVersionError
+from hands_data.export.atomic import atomic_write_text, sha256_file
+from hands_data.export.parquet import (
+    frames_path,
+    handovers_table,
+    table_layouts,
+    takes_table,
+    utterances_table,
+    write_frames,
+    write_table,
+)
+from hands_data.schema import DatasetManifest, FailedTake, OutputFile, SourceFile, TakeEntry
+from hands_data.take import TakeSource, assemble_take, discover
+
+__all__ = ["ConvertOptions", "ConvertReport", "convert", "merge", "shard_of", "MANIFEST_NAME"]
+
+log = logging.getLogger(__name__)
+MANIFEST_NAME = "dataset.json"
+TABLES = ("takes.parquet", "handovers.parquet", "utterances.parquet")
+
+Progress = Callable[[str, str], None]  # (event: "start"|"done"|"skipped"|"failed", take_id)
+
+
+@dataclass(frozen=True)
+class ConvertOptions:
+    """Per-take conversion settings (picklable: sent to worker processes)."""
+
+    unit: str = "auto"
+    lenient: bool = False
+    mcap: bool = False
+
+
+@dataclass
+class ConvertReport:
+    """What a run did. ``ok`` is False when any take failed."""
+
+    out: Path
+    converted: list[str] = field(default_factory=list)
+    skipped: list[str] = field(default_factory=list)
+    failed: list[FailedTake] = field(default_factory=list)
+    manifest: DatasetManifest | None = None
+
+    @property
+    def ok(self) -> bool:
+        return not self.failed
+
+
+def shard_of(take_id: str, n: int) -> int:
+    """Deterministic shard of a take: stable under adding or removing other takes."""
+    return int(hashlib.sha256(take_id.encode()).hexdigest()[:12], 16) % n
+
+
+def _conventions() -> dict[str, str]:
+    return {
+        "length_unit": OUTPUT_UNIT, "up_axis": UP_AXIS, "handedness": HANDEDNESS,
+        "time": "integer t_ns = frame * frame_period_ns", "quaternion": QUATERNION_LAYOUT,
+        "rot6d": ROT6D_LAYOUT, "root": DEFAULT_ROOT_CONVENTION,
+        "positions": "world, float32, (J*3) joint-major", "rotations": "local, float32, (J*4)",
+    }
+
+
+def _hash_sources(source: TakeSource) -> list[SourceFile]:
+    return [
+        SourceFile(path=source.rel(p) or p.name, sha256=sha256_file(p), size=p.stat().st_size)
+        for p in source.source_paths()
+    ]
+
+
+def _outputs_intact(out: Path, entry: TakeEntry) -> bool:
+    for o in entry.outputs:
+        p = out / o.path
+        if not p.is_file() or p.stat().st_size != o.size:
+            return False
+    return True
+
+
+def _convert_one(
+    source: TakeSource, out: Path, options: ConvertOptions, previous: str | None
+) -> tuple[str, str]:
+    """Worker: convert one take. Returns ``(status, json)`` with status ok|skipped|failed."""
+    try:
+        sources = _hash_sources(source)
+        if previous is not None:
+            prev = TakeEntry.model_validate_json(previous)
+            if prev.sources == sources and _outputs_intact(out, prev):
+                return "skipped", previous
+        data = assemble_take(source, unit=options.unit, lenient=options.lenient)
+        outputs: list[OutputFile] = []
+        for actor in data.actors:
+            rel = frames_path(data.take.pair, data.take.take_id, actor.actor)
+            write_frames(data, actor, str(out / rel))
+            outputs.append(_output(out, rel))
+            skel_rel = f"skeletons/{actor.skeleton.skeleton_id}.json"
+            if not (out / skel_rel).is_file():
+                atomic_write_text(out / skel_rel, actor.skeleton.model_dump_json(indent=2) + "\n")
+        if options.mcap:
+            from hands_data.export.mcap import write_take_mcap
+
+            rel = f"mcap/{data.take.take_id}.mcap"
+            write_take_mcap(data, out / rel, overwrite=True)
+            outputs.append(_output(out, rel))
+        entry = TakeEntry(
+            take=data.take, sources=sources, outputs=outputs,
+            handovers=data.handovers, utterances=data.utterances,
+        )
+        return "ok", entry.model_dump_json()
+    except HandsDataError as e:
+        failed = FailedTake(
+            take_id=source.take_id, sources=[source.rel(p) or str(p) for p in source.source_paths()],
+            error=str(e), error_type=type(e).__name__,
+        )
+        return "failed", failed.model_dump_json()
+    except (MemoryError, OSError) as e:
+        failed = FailedTake(
+            take_id=source.take_id, sources=[source.rel(p) or str(p) for p in source.source_paths()],
+            error=f"{type(e).__name__}: {e}", error_type=type(e).__name__,
+        )
+        return "failed", failed.model_dump_json()
+
+
+def _output(out: Path, rel: str) -> OutputFile:
+    p = out / rel
+    return OutputFile(path=rel, sha256=sha256_file(p), size=p.stat().st_size)
+
+
+def _load_manifest(out: Path) -> DatasetManifest | None:
+    p = out / MANIFEST_NAME
+    if not p.is_file():
+        return None
+    try:
+        raw = json.loads(p.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise DatasetError(f"{p}: unreadable manifest ({e})", path=p) from None
+    version = str(raw.get("schema_version", "?"))
+    if version.split(".")[0] != SCHEMA_VERSION.split(".")[0]:
+        raise SchemaVersionError(
+            f"{p}: schema version {version}, this hands-data writes {SCHEMA_VERSION}", path=p
+        )
+    try:
+        return DatasetManifest.model_validate(raw)
+    except ValueError as e:
+        raise DatasetError(f"{p}: invalid manifest: {e}", path=p) from None
+
+
+def _prepare_out(out: Path, source_root: str, force: bool) -> DatasetManifest | None:
+    """Check that ``out`` may be written; return its previous manifest for incremental runs."""
+    if out.exists() and not out.is_dir():
+        raise OutputExistsError(f"{out}: exists and is not a folder", path=out)
+    if not out.exists():
+        return None
+    previous = _load_manifest(out)
+    if previous is None:
+        if any(out.iterdir()) and not force:
+            raise OutputExistsError(
+                f"{out}: folder is not empty and holds no {MANIFEST_NAME}; choose an empty "
+                f"folder or pass --force to write into it", path=out,
+            )
+        return None
+    if previous.source_root != source_root and not force:
+        raise OutputExistsError(
+            f"{out}: holds a dataset converted from {previous.source_root}, not {source_root}; "
+            f"pass --force to replace it", path=out,
+        )
+    return previous if previous.source_root == source_root else None
+
+
+def convert(
+    src: str | Path,
+    out: str | Path,
+    *,
+    workers: int | None = None,
+    executor: Executor | None = None,
+    unit: str = "auto",
+    lenient: bool = False,
+    mcap: bool = False,
+    shard: tuple[int, int] | None = None,
+    force: bool = False,
+    progress: Progress | None = None,
+    on_discovered: Callable[[int], None] | None = None,
+) -> ConvertReport:
+    """Convert the takes in ``src`` into the dataset folder ``out``.
+
+    ``workers``: worker processes (default: all cores; 1 converts in this process).
+    ``executor``: any ``concurrent.futures.Executor`` to use instead (e.g. a Dask client's).
+    ``shard=(i, n)``: convert only the takes with ``shard_of(take_id, n) == i``.
+    Raises ``HandsDataError`` for problems with ``src`` or ``out`` as a whole; a failing take
+    is reported in ``ConvertReport.failed`` and the others are still written.
+    """
+    src, out = Path(src), Path(out)
+    sources = discover(src)
+    source_root = str(src.resolve())
+    if shard is not None:
+        i, n = shard
+        if not (n >= 1 and 0 <= i < n):
+            raise HandsDataError(f"shard {i}/{n}: expected 0 <= i < n")
+        sources = [s for s in sources if shard_of(s.take_id, n) == i]
+    previous = _prepare_out(out, source_root, force)
+    out.mkdir(parents=True, exist_ok=True)
+    prev_entries = {e.take.take_id: e for e in previous.takes} if previous else {}
+    if on_discovered:
+        on_discovered(len(sources))
+    options = ConvertOptions(unit=unit, lenient=lenient, mcap=mcap)
+    report = ConvertReport(out=out)
+    entries: dict[str, TakeEntry] = {}
+
+    def handle(status: str, payload: str, take_id: str) -> None:
+        if status == "failed":
+            f = FailedTake.model_validate_json(payload)
+            report.failed.append(f)
+            log.warning("take %s failed: %s", take_id, f.error)
+        else:
+            entries[take_id] = TakeEntry.model_validate_json(payload)
+            (report.skipped if status == "skipped" else report.converted).append(take_id)
+        if progress:
+            progress(status, take_id)
+
+    jobs = [(s, prev_entries[s.take_id].model_dump_json() if s.take_id in prev_entries else None) for s in sources]
+    n_workers = workers if workers is not None else (os.cpu_count() or 1)
+    if executor is None and (n_workers <= 1 or len(jobs) <= 1):
+        for s, prev in jobs:
+            status, payload = _convert_one(s, out, options, prev)
+            handle(status, payload, s.take_id)
+    else:
+        own = executor is None
+        ex = executor or ProcessPoolExecutor(max_workers=min(n_workers, len(jobs)))
+        try:
+            futures: dict[Future[tuple[str, str]], str] = {
+                ex.submit(_convert_one, s, out, options, prev): s.take_id for s, prev in jobs
+            }
+            for fut in as_completed(futures):
+                status, payload = fut.result()
+                handle(status, payload, futures[fut])
+        finally:
+            if own:
+                ex.shutdown(wait=True, cancel_futures=True)
+
+    failed_ids = {f.take_id for f in report.failed}
+    stale = [e for tid, e in prev_entries.items() if tid not in entries]
+    keep_paths = {o.path for e in entries.values() for o in e.outputs}
+    for e in stale:  # removed from the source, or failing now: its old outputs are not valid
+        for o in e.outputs:
+            if o.path not in keep_paths:
+                (out / o.path).unlink(missing_ok=True)
+    report.failed.sort(key=lambda f: f.take_id)
+    report.manifest = _finalize(
+        out, [entries[k] for k in sorted(entries)], report.failed, source_root,
+        shard=f"{shard[0]}/{shard[1]}" if shard else None,
+    )
+    assert not (failed_ids & set(entries))
+    return report
+
+
+def _finalize(
+    out: Path, entries: Sequence[TakeEntry], failed: Sequence[FailedTake], source_root: str,
+    *, shard: str | None,
+) -> DatasetManifest:
+    """Write the dataset tables, the dataset card and the manifest (last), atomically."""
+    takes = [e.take for e in entries]
+    handovers = [h for e in entries for h in e.handovers]
+    utterances = [u for e in entries for u in e.utterances]
+    write_table(takes_table(takes), str(out / "takes.parquet"))
+    write_table(handovers_table(handovers, takes), str(out / "handovers.parquet"))
+    write_table(utterances_table(utterances), str(out / "utterances.parquet"))
+    skeleton_ids = sorted({a.skeleton_id for t in takes for a in t.actors})
+    atomic_write_text(out / "README.md", dataset_card(takes, len(handovers), len(utterances)))
+    manifest = DatasetManifest(
+        tool_version=__version__, conventions=_conventions(), source_root=source_root,
+        counts={
+            "takes": len(takes), "failed": len(failed),
+            "frames": sum(t.n_frames * len(t.actors) for t in takes),
+            "handovers": len(handovers), "utterances": len(utterances),
+            "skeletons": len(skeleton_ids),
+        },
+        takes=list(entries), failed=list(failed),
+        skeletons=[_output(out, f"skeletons/{s}.json") for s in skeleton_ids],
+        tables=[_output(out, t) for t in (*TABLES, "README.md")],
+        shard=shard,
+    )
+    atomic_write_text(out / MANIFEST_NAME, manifest.model_dump_json(indent=2, exclude={"shard"} if shard is None else None) + "\n")
+    return manifest
+
+
+def dataset_card(takes: Sequence, n_handovers: int, n_utterances: int) -> str:
+    """A Hugging Face dataset card: YAML configs for each table so no split is guessed."""
+    frames = sum(t.n_frames * len(t.actors) for t in takes)
+    pairs = sorted({t.pair for t in takes})
+    return f"""---
+license: other
+pretty_name: 3HANDS (converted by hands-data {__version__})
+configs:
+- config_name: frames
+  data_files:
+  - split: all
+    path: "frames/*/*.parquet"
+- config_name: takes
+  data_files:
+  - split: all
+    path: takes.parquet
+- config_name: handovers
+  data_files:
+  - split: all
+    path: handovers.parquet
+- config_name: utterances
+  data_files:
+  - split: all
+    path: utterances.parquet
+---
+
+# 3HANDS, converted
+
+Converted by hands-data {__version__} (schema {SCHEMA_VERSION}): {len(takes)} takes,
+{frames} actor-frames, {n_handovers} handovers, {n_utterances} utterances,
+pairings: {", ".join(pairs) or "none"}.
+
+* `frames/pair=<pair>/part-<take>.<actor>.parquet`: one row per frame; `positions` are
+  J*3 float32 world positions in metres (Y up), `rotations` J*4 float32 local unit quaternions
+  (x, y, z, w); joint names in the file's schema metadata (`hands_data.joint_names`).
+* `takes.parquet`, `handovers.parquet`, `utterances.parquet`: one row per take / handover /
+  utterance.
+* `dataset.json`: the manifest with the sha256 of every source and output.
+
+Every config has one split named `all`: split by participant pair with `hands-data split`,
+never by row.
+"""
+
+
+def merge(shards: Iterable[str | Path], out: str | Path, *, force: bool = False) -> DatasetManifest:
+    """Assemble datasets converted with ``shard=(i, n)`` into one; checks they fit together.
+
+    The result equals a single unsharded run byte for byte.
+    """
+    out = Path(out)
+    dirs = [Path(s) for s in shards]
+    manifests = []
+    for d in dirs:
+        m = _load_manifest(d)
+        if m is None:
+            raise DatasetError(f"{d}: no {MANIFEST_NAME}; not a converted dataset", path=d)
+        manifests.append(m)
+    roots = {m.source_root for m in manifests}
+    if len(roots) != 1:
+        raise DatasetError(f"shards come from different sources: {sorted(roots)}")
+    versions = {m.tool_version for m in manifests}
+    if len(versions) != 1:
+        raise DatasetError(f"shards were written by different hands-data versions: {sorted(versions)}")
+    seen: dict[str, Path] = {}
+    shard_ids = []
+    for d, m in zip(dirs, manifests, strict=True):
+        if m.shard is None:
+            raise DatasetError(f"{d}: not a shard (converted without --shard)", path=d)
+        shard_ids.append(m.shard)
+        for e in m.takes:
+            if e.take.take_id in seen:
+                raise DatasetError(f"take {e.take.take_id} is in both {seen[e.take.take_id]} and {d}")
+            seen[e.take.take_id] = d
+    ns = {s.split("/")[1] for s in shard_ids}
+    if len(ns) != 1:
+        raise DatasetError(f"shards of different splits: {sorted(shard_ids)}")
+    n = int(ns.pop())
+    have = sorted(int(s.split("/")[0]) for s in shard_ids)
+    if have != list(range(n)):
+        missing = sorted(set(range(n)) - set(have))
+        dup = sorted({x for x in have if have.count(x) > 1})
+        raise DatasetError(f"shards do not cover 0..{n - 1} once: missing {missing}, repeated {dup}")
+    root = roots.pop()
+    if out.exists() and any(out.iterdir()):
+        if not force:
+            raise OutputExistsError(f"{out}: not empty; pass --force to merge into it", path=out)
+    out.mkdir(parents=True, exist_ok=True)
+    entries: list[TakeEntry] = []
+    failed: list[FailedTake] = []
+    for d, m in zip(dirs, manifests, strict=True):
+        for e in m.takes:
+            for o in e.outputs:
+                _copy_checked(d / o.path, out / o.path, o)
+            entries.append(e)
+        for s in m.skeletons:
+            _copy_checked(d / s.path, out / s.path, s)
+        failed += m.failed
+    entries.sort(key=lambda e: e.take.take_id)
+    failed.sort(key=lambda f: f.take_id)
+    return _finalize(out, entries, failed, root, shard=None)
+
+
+def _copy_checked(src: Path, dst: Path, record: OutputFile) -> None:
+    if not src.is_file():
+        raise DatasetError(f"{src}: listed in the shard's manifest but missing", path=src)
+    if sha256_file(src) != record.sha256:
+        raise DatasetError(f"{src}: sha256 differs from the shard's manifest", path=src)
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    tmp = dst.with_name(f".{dst.name}.tmp")
+    shutil.copyfile(src, tmp)
+    os.replace(tmp, dst)
+
+
+def write_schemas(outdir: str | Path) -> list[Path]:
+    """Write every generated schema file (JSON Schemas, profile, Parquet layouts)."""
+    from hands_data.schema import write_json_schemas
+
+    d = Path(outdir)
+    written = write_json_schemas(d)
+    for name, text in table_layouts().items():
+        (d / name).write_text(text, encoding="utf-8")
+        written.append(d / name)
+    return written

@@ -1,0 +1,216 @@
+"""Read side of a converted dataset: pandas and numpy views.
+
+>>> ds = open_dataset("out")
+>>> ds.takes()                                   # one row per take
+>>> ds.frames(take="P01-P02_mount-mic", actor="robot", joints=["RightHand"])   # wide
+>>> ds.positions("P01-P02_mount-mic", "robot")   # (F, J, 3) float32, no copy of other columns
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from collections.abc import Sequence
+from functools import cached_property
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+from numpy.typing import NDArray
+
+from hands_data.conventions import SCHEMA_VERSION
+from hands_data.errors import DatasetError, SchemaVersionError
+from hands_data.export.parquet import META_JOINTS
+from hands_data.schema import DatasetManifest, Skeleton, TakeEntry
+
+__all__ = ["Dataset", "open_dataset"]
+
+_META_COLS = ("pair", "take_id", "actor", "frame", "t_ns", "phase", "handover_id", "holder")
+_AXES = ("x", "y", "z")
+
+
+def open_dataset(path: str | Path) -> Dataset:
+    """Open a folder written by ``hands-data convert``; raises ``DatasetError`` if it is not one."""
+    return Dataset(Path(path))
+
+
+class Dataset:
+    """A converted dataset on disk. Cheap to open; reads files only when asked."""
+
+    def __init__(self, root: Path) -> None:
+        self.root = root
+        mpath = root / "dataset.json"
+        if not mpath.is_file():
+            raise DatasetError(f"{root}: no dataset.json; not a converted dataset", path=root)
+        try:
+            raw = json.loads(mpath.read_text(encoding="utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError) as e:
+            raise DatasetError(f"{mpath}: unreadable manifest ({e})", path=mpath) from None
+        version = str(raw.get("schema_version", "?"))
+        if version.split(".")[0] != SCHEMA_VERSION.split(".")[0]:
+            raise SchemaVersionError(
+                f"{mpath}: schema version {version}; this hands-data reads {SCHEMA_VERSION}", path=mpath
+            )
+        known = set(DatasetManifest.model_fields)
+        unknown = sorted(set(raw) - known)
+        if unknown:
+            warnings.warn(f"{mpath}: ignoring unknown keys {unknown}", stacklevel=2)
+        try:
+            self.manifest = DatasetManifest.model_validate(raw)
+        except ValueError as e:
+            raise DatasetError(f"{mpath}: invalid manifest: {e}", path=mpath) from None
+
+    def __repr__(self) -> str:
+        c = self.manifest.counts
+        return f"Dataset({str(self.root)!r}, takes={c.get('takes')}, frames={c.get('frames')})"
+
+    # --- tables ----------------------------------------------------------------------------
+    def _table(self, name: str) -> pd.DataFrame:
+        p = self.root / name
+        if not p.is_file():
+            raise DatasetError(f"{p}: missing", path=p)
+        return pq.read_table(p).to_pandas()
+
+    def takes(self) -> pd.DataFrame:
+        """One row per take (ids, pair, roles, activity and its attributes, sync columns)."""
+        return self._table("takes.parquet")
+
+    def handovers(self) -> pd.DataFrame:
+        """One row per handover (kind, frames, duration, region of transfer)."""
+        return self._table("handovers.parquet")
+
+    def utterances(self) -> pd.DataFrame:
+        """Transcripts on the motion clock."""
+        return self._table("utterances.parquet")
+
+    @cached_property
+    def _entries(self) -> dict[str, TakeEntry]:
+        return {e.take.take_id: e for e in self.manifest.takes}
+
+    @property
+    def take_ids(self) -> list[str]:
+        return list(self._entries)
+
+    def _entry(self, take: str) -> TakeEntry:
+        try:
+            return self._entries[take]
+        except KeyError:
+            raise DatasetError(f"{self.root}: no take {take!r}; takes: {', '.join(list(self._entries)[:8])}…") from None
+
+    def actors(self, take: str) -> list[str]:
+        return [a.name for a in self._entry(take).take.actors]
+
+    def _frames_file(self, take: str, actor: str) -> Path:
+        e = self._entry(take)
+        for o in e.outputs:
+            if o.path.startswith("frames/") and o.path.endswith(f".{actor}.parquet"):
+                return self.root / o.path
+        raise DatasetError(f"{self.root}: take {take!r} has no actor {actor!r}; actors: {self.actors(take)}")
+
+    def skeleton(self, take: str, actor: str) -> Skeleton:
+        """The typed skeleton of one actor of a take."""
+        e = self._entry(take)
+        for a in e.take.actors:
+            if a.name == actor:
+                p = self.root / "skeletons" / f"{a.skeleton_id}.json"
+                return Skeleton.model_validate_json(p.read_text(encoding="utf-8"))
+        raise DatasetError(f"{self.root}: take {take!r} has no actor {actor!r}")
+
+    def joint_names(self, take: str, actor: str) -> list[str]:
+        """Joint names in storage order (from the frames file's schema metadata)."""
+        schema = pq.read_schema(self._frames_file(take, actor))
+        return json.loads(schema.metadata[META_JOINTS])
+
+    # --- arrays ----------------------------------------------------------------------------
+    def _column_array(self, take: str, actor: str, column: str, width: int) -> NDArray[np.float32]:
+        path = self._frames_file(take, actor)
+        table = pq.read_table(path, columns=[column], memory_map=True)
+        col = table.column(column).combine_chunks()
+        flat = col.values.to_numpy(zero_copy_only=True)
+        return flat.reshape(len(col), -1, width)
+
+    def positions(self, take: str, actor: str) -> NDArray[np.float32]:
+        """``(F, J, 3)`` float32 world positions in metres (read-only view of the column)."""
+        return self._column_array(take, actor, "positions", 3)
+
+    def rotations(self, take: str, actor: str) -> NDArray[np.float32]:
+        """``(F, J, 4)`` float32 local unit quaternions xyzw (read-only view of the column)."""
+        return self._column_array(take, actor, "rotations", 4)
+
+    # --- pandas frames ---------------------------------------------------------------------
+    def frames(
+        self,
+        take: str | Sequence[str] | None = None,
+        actor: str | Sequence[str] | None = None,
+        joints: Sequence[str] | None = None,
+        *,
+        layout: Literal["wide", "long"] = "wide",
+        rotations: bool = False,
+    ) -> pd.DataFrame:
+        """Frames of the selected takes and actors as a pandas DataFrame.
+
+        ``layout="wide"``: one row per (take, actor, frame); metadata columns plus one column
+        per (joint, axis), e.g. ``df[("RightHand", "x")]`` (and ``("RightHand", "qw")`` … with
+        ``rotations=True``). ``layout="long"``: one row per (take, actor, frame, joint) with
+        ``x, y, z`` (tidy). ``joints`` selects joints by exact name (default: all).
+        """
+        takes = [take] if isinstance(take, str) else list(take) if take is not None else self.take_ids
+        actors_sel = [actor] if isinstance(actor, str) else list(actor) if actor is not None else None
+        parts = []
+        for t in takes:
+            for a in self.actors(t):
+                if actors_sel is not None and a not in actors_sel:
+                    continue
+                parts.append(self._one_frames(t, a, joints, layout, rotations))
+        if not parts:
+            raise DatasetError(f"{self.root}: no frames match take={take!r} actor={actor!r}")
+        return pd.concat(parts, ignore_index=True)
+
+    def _one_frames(
+        self, take: str, actor: str, joints: Sequence[str] | None, layout: str, with_rot: bool
+    ) -> pd.DataFrame:
+        path = self._frames_file(take, actor)
+        cols = [*_META_COLS, "positions", *(["rotations"] if with_rot else [])]
+        table = pq.read_table(path, columns=cols, memory_map=True)
+        names = json.loads(table.schema.metadata[META_JOINTS])
+        if joints is None:
+            idx = np.arange(len(names))
+        else:
+            missing = [j for j in joints if j not in names]
+            if missing:
+                raise DatasetError(f"{path}: no joints {missing}; joints are {names[:6]}…", path=path)
+            idx = np.array([names.index(j) for j in joints], dtype=np.intp)
+        n = table.num_rows
+        pos = table.column("positions").combine_chunks().values.to_numpy(zero_copy_only=True)
+        pos = pos.reshape(n, len(names), 3)[:, idx]
+        meta = table.select(list(_META_COLS)).to_pandas()
+        sel = [names[i] for i in idx]
+        if layout == "long":
+            long = pd.DataFrame({
+                c: np.repeat(meta[c].to_numpy(), len(sel)) for c in _META_COLS
+            })
+            long["joint"] = np.tile(np.array(sel, dtype=object), n)
+            flat = pos.reshape(-1, 3)
+            for k, ax in enumerate(_AXES):
+                long[ax] = flat[:, k]
+            return long
+        if layout != "wide":
+            raise ValueError(f"layout must be 'wide' or 'long', got {layout!r}")
+        blocks = {(c, ""): meta[c] for c in _META_COLS}
+        data = {(j, ax): pos[:, k, a] for k, j in enumerate(sel) for a, ax in enumerate(_AXES)}
+        if with_rot:
+            rot = table.column("rotations").combine_chunks().values.to_numpy(zero_copy_only=True)
+            rot = rot.reshape(n, len(names), 4)[:, idx]
+            for k, j in enumerate(sel):
+                for a, ax in enumerate(("qx", "qy", "qz", "qw")):
+                    data[(j, ax)] = rot[:, k, a]
+        df = pd.DataFrame({**blocks, **data})
+        df.columns = pd.MultiIndex.from_tuples(df.columns)
+        return df
+
+    def arrow_frames(self, take: str, actor: str) -> pa.Table:
+        """The raw Arrow table of one actor's frames (all columns)."""
+        return pq.read_table(self._frames_file(take, actor), memory_map=True)

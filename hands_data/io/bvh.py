@@ -1,0 +1,921 @@
+"""BVH (Biovision Hierarchy) reader and writer.
+
+``read_bvh`` returns a :class:`~hands_data.motion.Motion` in metres; ``write_bvh`` writes one.
+The HIERARCHY is tokenised in Python (it is small); the MOTION block is parsed in bulk by
+pandas' C parser, in a few threads for large files, and converted with numpy. Problems are
+then located by a slower line scan, so that every :class:`~hands_data.errors.BvhParseError`
+names the file, the line (and frame) and what was expected. ``docs/bvh.md`` describes the
+accepted grammar, unit and up-axis detection, the root convention, lenient mode and errors.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+import re
+import tempfile
+import warnings
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+
+from hands_data.conventions import (
+    NS_PER_S,
+    UNIT_TO_METRES,
+    frame_period_ns_from_seconds,
+)
+from hands_data.errors import BvhParseError, MissingSourceError, SkeletonError, UnitError
+from hands_data.kinematics.fk import fk
+from hands_data.kinematics.rotations import EULER_ORDERS, rotmat_to_euler
+from hands_data.motion import EndSite, Motion
+
+__all__ = [
+    "BVH_CHANNELS",
+    "UNIT_THRESHOLDS",
+    "detect_unit",
+    "detect_up_axis",
+    "read_bvh",
+    "write_bvh",
+]
+
+_POSITION_CHANNELS = ("Xposition", "Yposition", "Zposition")
+_ROTATION_CHANNELS = ("Xrotation", "Yrotation", "Zrotation")
+#: The channel names BVH knows (matched case-insensitively).
+BVH_CHANNELS = _POSITION_CHANNELS + _ROTATION_CHANNELS
+_CHANNEL_KIND = {c.lower(): (c[1:4] == "pos", "XYZ".index(c[0])) for c in BVH_CHANNELS}
+
+#: Unit detection from the largest extent ``E`` of the rest pose (joints and End Sites, in file
+#: units): ``E < 5`` is metres, ``5 <= E < 500`` centimetres, ``E >= 500`` millimetres. A human
+#: is 1-2.5 m tall or wide, so the three ranges do not overlap for a whole body; a hand alone
+#: (~0.2 m) is ambiguous (200 mm reads as centimetres), see ``docs/bvh.md``.
+UNIT_THRESHOLDS: tuple[tuple[float, str], ...] = ((5.0, "m"), (500.0, "cm"), (math.inf, "mm"))
+#: Rest-pose sizes (metres) a whole human body has; outside it the detection is noted as unsure.
+_HUMAN_EXTENT_M = (0.8, 3.0)
+
+_PARSE_CHUNK_BYTES = 2 << 20  # below this the MOTION block is parsed in one call
+_MAX_THREADS = 8
+_TOKEN_RE = re.compile(r"[{}]|[^\s{}]+")
+_MOTION_RE = re.compile(rb"(?m)^[ \t]*MOTION[ \t]*\r?$", re.IGNORECASE)
+_FRAMES_RE = re.compile(r"^frames\s*:\s*(.*?)\s*$", re.IGNORECASE)
+_FRAME_TIME_RE = re.compile(r"^frame\s*time\s*:\s*(.*?)\s*$", re.IGNORECASE)
+_NUMBER_RE = re.compile(rb"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
+_EOF = "end of file"
+
+
+# ---------------------------------------------------------------------------------------------
+# hierarchy
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class _Joint:
+    name: str
+    parent: int
+    line: int
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    channels: tuple[str, ...] = ()
+
+
+@dataclass
+class _Site:
+    parent: int
+    offset: tuple[float, float, float]
+    name: str
+
+
+@dataclass
+class _Hierarchy:
+    joints: list[_Joint] = field(default_factory=list)
+    sites: list[_Site] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+
+
+class _Tokens:
+    """The HIERARCHY as a token stream with line numbers (1-based)."""
+
+    def __init__(self, lines: Sequence[str], path: Path, *, eof: str = "end of file",
+                 eof_line: int | None = None) -> None:
+        self.path = path
+        first_line = 1
+        self.toks: list[str] = []
+        self.lines: list[int] = []
+        for n, text in enumerate(lines, start=first_line):
+            for t in _TOKEN_RE.findall(text):
+                self.toks.append(t)
+                self.lines.append(n)
+        self.i = 0
+        self.eof = eof
+        self.last_line = eof_line if eof_line is not None else max(len(lines), 1)
+
+    def peek(self) -> str | None:
+        return self.toks[self.i] if self.i < len(self.toks) else None
+
+    def line(self) -> int:
+        return self.lines[self.i] if self.i < len(self.toks) else self.last_line
+
+    def next(self, expected: str) -> tuple[str, int]:
+        if self.i >= len(self.toks):
+            raise BvhParseError(self.path, self.last_line, expected, self.eof)
+        t, n = self.toks[self.i], self.lines[self.i]
+        self.i += 1
+        return t, n
+
+    def expect(self, word: str, expected: str | None = None) -> int:
+        t, n = self.next(expected or repr(word))
+        if t.lower() != word.lower():
+            raise BvhParseError(self.path, n, expected or repr(word), repr(t))
+        return n
+
+    def rest_of_line(self, line: int) -> list[str]:
+        """Tokens left on ``line`` up to a ``{``."""
+        out = []
+        while self.i < len(self.toks) and self.lines[self.i] == line and self.toks[self.i] not in "{}":
+            out.append(self.toks[self.i])
+            self.i += 1
+        return out
+
+    def number(self, what: str) -> float:
+        t, n = self.next(what)
+        try:
+            v = float(t)
+        except ValueError:
+            raise BvhParseError(self.path, n, what, repr(t)) from None
+        if not math.isfinite(v) or not _NUMBER_RE.fullmatch(t.encode("utf-8", "replace")):
+            raise BvhParseError(self.path, n, what, repr(t))
+        return v
+
+
+def _parse_hierarchy(tok: _Tokens, *, lenient: bool) -> _Hierarchy:
+    """Parse ``HIERARCHY ROOT name { ... }`` up to (not including) ``MOTION``."""
+    path = tok.path
+    h = _Hierarchy()
+    tok.expect("HIERARCHY", "'HIERARCHY'")
+    t, n = tok.next("'ROOT'")
+    if t.lower() == "joint":
+        if not lenient:
+            raise BvhParseError(path, n, "'ROOT' (the first joint; lenient=True reads JOINT as ROOT)", "'JOINT'")
+        msg = f"line {n}: first joint written as JOINT, read as ROOT"
+        h.notes.append(msg)
+        warnings.warn(f"{path}: {msg}", stacklevel=4)
+    elif t.lower() != "root":
+        raise BvhParseError(path, n, "'ROOT'", repr(t))
+    # each stack entry: (joint index or -1 for an End Site, line it opened on, seen OFFSET,
+    # seen CHANNELS); the loop is bounded by the number of tokens
+    stack: list[list[int | bool]] = []
+
+    def open_joint(kw_line: int, parent: int) -> None:
+        name_toks = tok.rest_of_line(kw_line)
+        if not name_toks:
+            raise BvhParseError(path, kw_line, "a joint name", repr(tok.peek()) if tok.peek() else tok.eof)
+        name = " ".join(name_toks)
+        h.joints.append(_Joint(name=name, parent=parent, line=kw_line))
+        tok.expect("{", f"'{{' opening joint {name!r}")
+        stack.append([len(h.joints) - 1, kw_line, False, False])
+
+    open_joint(n, -1)
+    while stack:
+        top = stack[-1]
+        j, opened = int(top[0]), int(top[1])
+        is_site = j < 0
+        owner = h.joints[int(-j - 1)].name if is_site else h.joints[j].name
+        what = f"End Site of {owner!r}" if is_site else f"joint {owner!r}"
+        t, n = tok.next(f"'}}' closing {what} (opened at line {opened})")
+        word = t.lower()
+        if word == "}":
+            if not top[2]:
+                raise BvhParseError(path, n, f"OFFSET in {what}", "'}'")
+            if not is_site and not top[3]:
+                raise BvhParseError(path, n, f"CHANNELS in {what}", "'}'", joint=owner)
+            stack.pop()
+        elif word == "offset":
+            if top[2]:
+                raise BvhParseError(path, n, f"one OFFSET per {what}", "a second OFFSET")
+            vec = tuple(tok.number(f"a finite number in the OFFSET of {what}") for _ in range(3))
+            if is_site:
+                h.sites[-1].offset = vec  # type: ignore[assignment]
+            else:
+                h.joints[j].offset = vec  # type: ignore[assignment]
+            top[2] = True
+        elif word == "channels" and not is_site:
+            if top[3]:
+                raise BvhParseError(path, n, f"one CHANNELS per {what}", "a second CHANNELS", joint=owner)
+            c, cn = tok.next("a channel count 0..6")
+            if not c.isdigit() or int(c) > 6:
+                raise BvhParseError(path, cn, "a channel count 0..6", repr(c), joint=owner)
+            names: list[str] = []
+            for _ in range(int(c)):
+                name, ln = tok.next(f"{c} channel names")
+                if name.lower() not in _CHANNEL_KIND:
+                    raise BvhParseError(path, ln, f"a channel name ({', '.join(BVH_CHANNELS)})", repr(name), joint=owner)
+                if name.lower() in (x.lower() for x in names):
+                    raise BvhParseError(path, ln, "each channel at most once", f"{name!r} twice", joint=owner)
+                names.append(name)
+            h.joints[j].channels = tuple(names)
+            top[3] = True
+        elif word == "joint" and not is_site:
+            if not top[2]:
+                raise BvhParseError(path, n, f"OFFSET before child joints of {what}", "'JOINT'")
+            open_joint(n, j)
+        elif word == "end" and not is_site:
+            if tok.peek() is not None and tok.peek().lower() == "site" and tok.line() == n:  # type: ignore[union-attr]
+                tok.next("'Site'")
+            site_name = " ".join(tok.rest_of_line(n))
+            h.sites.append(_Site(parent=j, offset=(0.0, 0.0, 0.0), name=site_name))
+            tok.expect("{", f"'{{' opening the End Site of {owner!r}")
+            stack.append([-j - 1, n, False, True])
+        elif word == "root" and not is_site:
+            raise BvhParseError(path, n, f"'JOINT' or '}}' in {what} (ROOT only starts a file)", "'ROOT'")
+        else:
+            allowed = "OFFSET or '}'" if is_site else "OFFSET, CHANNELS, JOINT, End Site or '}'"
+            raise BvhParseError(path, n, f"{allowed} in {what}", repr(t))
+    return h
+
+
+# ---------------------------------------------------------------------------------------------
+# MOTION block
+# ---------------------------------------------------------------------------------------------
+def _find_line_start(raw: bytes, pos: int) -> int:
+    return raw.rfind(b"\n", 0, pos) + 1
+
+
+def _line_number(raw: bytes, pos: int) -> int:
+    return raw.count(b"\n", 0, pos) + 1
+
+
+def _display(b: bytes, limit: int = 40) -> str:
+    s = b[:limit].decode("utf-8", "backslashreplace")
+    return repr(s + ("…" if len(b) > limit else ""))
+
+
+def _parse_chunk(chunk: bytes, n_cols: int) -> NDArray[np.float64] | None:
+    """Bulk-parse whitespace-separated rows of exactly ``n_cols`` numbers; ``None`` on any problem."""
+    if not chunk.strip():
+        return np.empty((0, n_cols))
+    try:
+        df = pd.read_csv(
+            io.BytesIO(chunk), sep=r"\s+", header=None, names=range(n_cols), index_col=False,
+            engine="c", dtype=np.float64, na_filter=False, quoting=csv.QUOTE_NONE,
+            skip_blank_lines=True,
+        )
+    except (ValueError, pd.errors.ParserError, UnicodeDecodeError):
+        return None
+    vals = df.to_numpy(dtype=np.float64, copy=False)
+    if vals.shape[1] != n_cols:
+        return None
+    return vals
+
+
+def _parse_block(block: bytes, n_cols: int, threads: int) -> NDArray[np.float64] | None:
+    """Parse the MOTION data, split at line breaks into ``threads`` chunks parsed in parallel."""
+    n = len(block)
+    k = max(1, min(threads, n // _PARSE_CHUNK_BYTES))
+    if k == 1:
+        return _parse_chunk(block, n_cols)
+    cuts = [0]
+    for q in range(1, k):
+        c = block.find(b"\n", max(n * q // k, cuts[-1]))
+        cuts.append(n if c < 0 else c + 1)
+    cuts.append(n)
+    chunks = [block[a:b] for a, b in zip(cuts, cuts[1:], strict=False) if b > a]
+    with ThreadPoolExecutor(len(chunks)) as ex:  # pandas' C parser releases the GIL
+        parts = list(ex.map(_parse_chunk, chunks, [n_cols] * len(chunks)))
+    if any(p is None for p in parts):
+        return None
+    return np.concatenate(parts, axis=0)  # type: ignore[arg-type]
+
+
+@dataclass
+class _BadLine:
+    line: int
+    frame: int
+    expected: str
+    found: str
+    start: int  # byte offset of the line in the block
+    short: bool  # too few values
+
+
+def _scan_block(block: bytes, n_cols: int, first_line: int) -> _BadLine | None:
+    """The slow path: find the first bad data line (count, syntax, finiteness)."""
+    frame = 0
+    pos = 0
+    n = len(block)
+    line = first_line
+    while pos < n:
+        end = block.find(b"\n", pos)
+        if end < 0:
+            end = n
+        toks = block[pos:end].split()
+        if toks:
+            if len(toks) != n_cols:
+                few = len(toks) < n_cols
+                return _BadLine(line, frame, f"{n_cols} values (one per channel)",
+                                f"{len(toks)} ({'too few' if few else 'too many'})", pos, few)
+            for k, t in enumerate(toks):
+                if not _NUMBER_RE.fullmatch(t):
+                    return _BadLine(line, frame, f"a number (value {k + 1} of {n_cols})",
+                                    _display(t), pos, False)
+                if not math.isfinite(float(t)):
+                    return _BadLine(line, frame, f"a finite number (value {k + 1} of {n_cols})",
+                                    _display(t), pos, False)
+            frame += 1
+        pos = end + 1
+        line += 1
+    return None
+
+
+def _count_data_lines(block: bytes) -> int:
+    return sum(1 for ln in block.split(b"\n") if ln.strip())
+
+
+# ---------------------------------------------------------------------------------------------
+# rotations
+# ---------------------------------------------------------------------------------------------
+_Entry = float | NDArray[np.float64]
+
+
+def _mul(x: _Entry, y: NDArray[np.float64]) -> _Entry:
+    if isinstance(x, float):
+        if x == 0.0:
+            return 0.0
+        return y if x == 1.0 else x * y
+    return x * y
+
+
+def _add(x: _Entry, y: _Entry) -> _Entry:
+    if isinstance(x, float) and x == 0.0:
+        return y
+    if isinstance(y, float) and y == 0.0:
+        return x
+    return x + y
+
+
+def _neg(x: _Entry) -> _Entry:
+    return -x if not isinstance(x, float) else (0.0 if x == 0.0 else -x)
+
+
+def _intrinsic_euler_into(
+    out: NDArray[np.float64], cos: NDArray[np.float64], sin: NDArray[np.float64], order: str
+) -> None:
+    """Write ``R = A0 @ A1 @ A2`` (intrinsic ``order``) into ``out`` ``(..., 3, 3)``.
+
+    ``cos``/``sin``: ``(3, ...)`` of the three angles. The same matrices as
+    ``euler_to_rotmat(..., extrinsic=False)`` (tests pin that), built column by column with
+    the zeros and ones of each axis rotation skipped: right-multiplying by a rotation about
+    axis ``i`` only mixes the two other columns.
+    """
+    m: list[list[_Entry]] = [[1.0 if r == c else 0.0 for c in range(3)] for r in range(3)]
+    for step, axis in enumerate(order):
+        i = "XYZ".index(axis)
+        j, k = (i + 1) % 3, (i + 2) % 3
+        c, s = cos[step], sin[step]
+        for r in range(3):
+            mj, mk = m[r][j], m[r][k]
+            m[r][j] = _add(_mul(mj, c), _mul(mk, s))
+            m[r][k] = _add(_mul(mk, c), _neg(_mul(mj, s)))
+    for r in range(3):
+        for c in range(3):
+            out[..., r, c] = m[r][c]
+
+
+# ---------------------------------------------------------------------------------------------
+# units and axes
+# ---------------------------------------------------------------------------------------------
+def _rest_points(parents: NDArray[np.intp], offsets: NDArray[np.float64],
+                 site_parents: NDArray[np.intp], site_offsets: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``(J + S, 3)`` rest-pose positions (identity rotations) of joints then End Sites."""
+    pos = np.zeros_like(offsets)
+    for j in range(parents.shape[0]):  # file order: parents come first
+        p = parents[j]
+        pos[j] = offsets[j] + (pos[p] if p >= 0 else 0.0)
+    sites = pos[site_parents] + site_offsets if site_parents.size else np.zeros((0, 3))
+    return np.concatenate([pos, sites], axis=0)
+
+
+def detect_unit(extent: float) -> str:
+    """The length unit of a skeleton whose rest pose spans ``extent`` file units (see ``UNIT_THRESHOLDS``).
+
+    Raises ``UnitError`` for a zero or non-finite extent.
+    """
+    if not math.isfinite(extent) or extent <= 0:
+        raise UnitError(f"cannot detect the unit of a skeleton of extent {extent!r}: pass unit=")
+    for limit, unit in UNIT_THRESHOLDS:
+        if extent < limit:
+            return unit
+    return "mm"
+
+
+def detect_up_axis(points: NDArray[np.float64], parents: NDArray[np.intp]) -> str:
+    """The up axis (``"X"|"Y"|"Z"``) of a posed skeleton, from its joint positions ``(J, 3)``.
+
+    The body splits at the first joint with several children (the pelvis): legs point down,
+    the spine up, and the arms, being on both sides, cancel sideways. So the axis along which
+    the mean directions of the branching joint's subtrees are largest is the up axis.
+    """
+    n = parents.shape[0]
+    if n < 2:
+        return "Y"
+    kids: list[list[int]] = [[] for _ in range(n)]
+    for j, p in enumerate(parents.tolist()):
+        if p >= 0:
+            kids[p].append(j)
+    hub = next((j for j in range(n) if len(kids[j]) >= 2), None)
+    score = np.zeros(3)
+    if hub is None:
+        d = points[:n] - points[0]
+        score = np.abs(d).mean(axis=0)
+    else:
+        owner = np.full(n, -1, dtype=np.intp)
+        for k, c in enumerate(kids[hub]):
+            owner[c] = k
+        for j in range(n):  # parents precede children in file order
+            if owner[j] < 0 and parents[j] >= 0 and owner[parents[j]] >= 0:
+                owner[j] = owner[parents[j]]
+        for k in range(len(kids[hub])):
+            members = np.flatnonzero(owner == k)
+            score += np.abs((points[members] - points[hub]).mean(axis=0))
+    if not np.any(score > 0):
+        return "Y"
+    return "XYZ"[int(np.argmax(score))]
+
+
+# ---------------------------------------------------------------------------------------------
+# reader
+# ---------------------------------------------------------------------------------------------
+def _split_actor(names: list[str]) -> tuple[str | None, list[str]]:
+    """Split a namespace prefix common to every joint (``Dan:Hips`` -> ``Dan``, ``Hips``)."""
+    if not names or any(":" not in n for n in names):
+        return None, names
+    prefixes = {n.rpartition(":")[0] for n in names}
+    if len(prefixes) != 1:
+        return None, names
+    actor = prefixes.pop()
+    if not actor:
+        return None, names
+    return actor, [n[len(actor) + 1:] for n in names]
+
+
+def _default_threads() -> int:
+    try:
+        n = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        n = os.cpu_count() or 1
+    return max(1, min(n, _MAX_THREADS))
+
+
+def read_bvh(
+    path: str | os.PathLike[str],
+    *,
+    unit: str = "auto",
+    lenient: bool = False,
+    root_convention: str = "channels",
+    threads: int | None = None,
+) -> Motion:
+    """Read a BVH file into a :class:`Motion` (metres, local rotation matrices).
+
+    ``unit``: ``"auto"`` detects m/cm/mm from the rest pose's size (``UNIT_THRESHOLDS``), or
+    ``"m"|"cm"|"mm"``. ``root_convention``: ``"channels"`` (the root's position channels are
+    its position, its OFFSET is ignored) or ``"channels+offset"`` (they are added).
+    ``lenient``: accept a first joint written as ``JOINT``, a ``Frames:`` count that disagrees
+    with the data, a truncated last frame line and non-UTF-8 (latin-1) names, each with a
+    warning and a line in ``motion.notes``. ``threads``: parser threads for large files
+    (default: the CPUs available, at most 8).
+
+    The result's ``local_rotations`` ``(F, J, 3, 3)`` and ``local_translations`` ``(F, J, 3)``
+    are views of joint-major buffers (what ``fk`` walks fastest).
+
+    Raises ``MissingSourceError`` when the file does not exist, ``BvhParseError`` naming the
+    line (or frame) and what was expected for every malformed input, and ``UnitError`` when
+    ``unit="auto"`` meets a skeleton of zero size.
+    """
+    p = Path(path)
+    if unit != "auto" and unit not in UNIT_TO_METRES:
+        raise ValueError(f"unit must be 'auto' or one of {sorted(UNIT_TO_METRES)}, got {unit!r}")
+    if root_convention not in ("channels", "channels+offset"):
+        raise ValueError(f"root_convention must be 'channels' or 'channels+offset', got {root_convention!r}")
+    try:
+        raw = p.read_bytes()
+    except FileNotFoundError:
+        raise MissingSourceError(f"{p}: BVH file not found", path=p) from None
+    except IsADirectoryError:
+        raise MissingSourceError(f"{p}: is a folder, not a BVH file", path=p) from None
+    notes: list[str] = []
+
+    def lenient_note(msg: str) -> None:
+        notes.append(msg)
+        warnings.warn(f"{p}: {msg}", stacklevel=3)
+
+    # -- split HIERARCHY / MOTION and decode the (small) hierarchy ---------------------------
+    bom = 3 if raw.startswith(b"\xef\xbb\xbf") else 0
+    m = _MOTION_RE.search(raw, bom)
+    head_end = m.start() if m else len(raw)
+    head = raw[bom:head_end]
+    try:
+        head_text = head.decode("utf-8")
+    except UnicodeDecodeError as e:
+        line = _line_number(head, e.start)
+        col = e.start - _find_line_start(head, e.start) + 1
+        if not lenient:
+            raise BvhParseError(
+                p, line, "UTF-8 text (lenient=True reads latin-1 names)",
+                f"byte 0x{head[e.start]:02x}", column=col,
+            ) from None
+        head_text = head.decode("latin-1")
+        lenient_note(f"line {line}: not UTF-8, hierarchy read as latin-1")
+    head_lines = head_text.split("\n")
+    if head_lines and head_lines[-1] == "" and m:
+        head_lines.pop()
+    motion_line = _line_number(raw, m.start()) if m else None
+    tok = _Tokens(head_lines, p, eof="'MOTION'" if m else _EOF, eof_line=motion_line)
+    h = _parse_hierarchy(tok, lenient=lenient)
+    for msg in h.notes:
+        notes.append(msg)
+    if tok.peek() is not None:
+        t, n = tok.next("'MOTION'")
+        if t.lower() == "root":
+            raise BvhParseError(p, n, "'MOTION' after the root joint (a BVH file holds one ROOT)", "a second 'ROOT'")
+        raise BvhParseError(p, n, "'MOTION'", repr(t))
+    if m is None or motion_line is None:
+        raise BvhParseError(p, tok.last_line, "'MOTION'", _EOF)
+
+    # -- MOTION header: Frames, Frame Time --------------------------------------------------
+    pos = raw.find(b"\n", m.end())
+    pos = len(raw) if pos < 0 else pos + 1
+    line_no = motion_line + 1
+    header: list[tuple[str, int]] = []
+    total_lines = raw.count(b"\n") + (0 if raw.endswith(b"\n") else 1)
+    while len(header) < 2:
+        if pos >= len(raw):
+            want = "'Frames: <count>'" if not header else "'Frame Time: <seconds>'"
+            raise BvhParseError(p, min(line_no, total_lines), want, _EOF)
+        end = raw.find(b"\n", pos)
+        end = len(raw) if end < 0 else end
+        text = raw[pos:end].decode("utf-8", "replace").strip()
+        if text:
+            header.append((text, line_no))
+        pos = end + 1
+        line_no += 1
+    (ftext, fline), (ttext, tline) = header
+    fm = _FRAMES_RE.match(ftext)
+    if not fm:
+        raise BvhParseError(p, fline, "'Frames: <count>'", repr(ftext[:40]))
+    if not (fm.group(1).isascii() and fm.group(1).isdigit() and len(fm.group(1)) <= 18):
+        raise BvhParseError(p, fline, "a whole number of frames", repr(fm.group(1)[:40]))
+    frames_declared = int(fm.group(1))
+    tm = _FRAME_TIME_RE.match(ttext)
+    if not tm:
+        raise BvhParseError(p, tline, "'Frame Time: <seconds>'", repr(ttext[:40]))
+    try:
+        frame_time = float(tm.group(1))
+    except ValueError:
+        frame_time = math.nan
+    if not (math.isfinite(frame_time) and frame_time > 0):
+        raise BvhParseError(p, tline, "a positive frame time in seconds", repr(tm.group(1)[:40]))
+    block = raw[pos:] if pos < len(raw) else b""
+    first_data_line = line_no
+
+    # -- channel layout -----------------------------------------------------------------------
+    joints = h.joints
+    n_joints = len(joints)
+    col = 0
+    rot_cols = np.full((n_joints, 3), -1, dtype=np.intp)
+    pos_cols = np.full((n_joints, 3), -1, dtype=np.intp)
+    orders: list[str] = []
+    for j, jt in enumerate(joints):
+        axes = ""
+        for c in jt.channels:
+            is_pos, axis = _CHANNEL_KIND[c.lower()]
+            if is_pos:
+                pos_cols[j, axis] = col
+            else:
+                rot_cols[j, len(axes)] = col
+                axes += "XYZ"[axis]
+            col += 1
+        orders.append(axes + "".join(a for a in "XYZ" if a not in axes))
+    n_cols = col
+
+    # -- MOTION data --------------------------------------------------------------------------
+    if n_cols == 0:
+        extra = _scan_block(block, 0, first_data_line) if block.strip() else None
+        if extra is not None:
+            raise BvhParseError(p, extra.line, "no values (the skeleton has no channels)", extra.found, frame=extra.frame)
+        n_frames = frames_declared
+        bound = block.count(b"\n") + 1
+        if n_frames > bound:
+            if not lenient:
+                raise BvhParseError(p, fline, f"at most {bound} frames (one empty line each: the skeleton has no channels)", f"Frames: {frames_declared}")
+            lenient_note(f"Frames: said {frames_declared}, the file has room for {bound}")
+            n_frames = bound
+        vals = np.empty((n_frames, 0))
+    else:
+        vals = _parse_block(block, n_cols, threads or _default_threads())
+        if vals is not None and not np.isfinite(vals).all():
+            vals = None
+        if vals is None:
+            bad = _scan_block(block, n_cols, first_data_line)
+            if bad is None:  # the bulk parser refused something the scan accepts
+                raise BvhParseError(p, first_data_line, f"{n_cols} numbers per frame line", "unparseable data")
+            rest = block[bad.start:]
+            nl = rest.find(b"\n")
+            is_last = nl < 0 or not rest[nl + 1:].strip()
+            if lenient and bad.short and is_last:
+                lenient_note(f"line {bad.line}: last frame line truncated ({bad.found.split()[0]} of {n_cols} values), dropped")
+                vals = _parse_block(block[:bad.start], n_cols, 1)
+                if vals is None:  # pragma: no cover - the scan found nothing before
+                    raise BvhParseError(p, bad.line, bad.expected, bad.found, frame=bad.frame)
+            else:
+                raise BvhParseError(p, bad.line, bad.expected, bad.found, frame=bad.frame)
+        n_frames = vals.shape[0]
+        if n_frames != frames_declared:
+            if not lenient:
+                raise BvhParseError(
+                    p, fline, f"{frames_declared} frame lines as 'Frames:' says (lenient=True reads the data)",
+                    f"{n_frames}",
+                )
+            lenient_note(f"Frames: said {frames_declared}, data has {n_frames}; read {n_frames}")
+
+    # -- names, actor -------------------------------------------------------------------------
+    actor, names = _split_actor([jt.name for jt in joints])
+    seen: dict[str, int] = {}
+    for jt, nm in zip(joints, names, strict=True):
+        if nm in seen:
+            raise BvhParseError(p, jt.line, f"a unique joint name ({nm!r} is also at line {seen[nm]})", repr(jt.name))
+        seen[nm] = jt.line
+
+    # -- units, rest pose, up axis ------------------------------------------------------------
+    parents = np.array([jt.parent for jt in joints], dtype=np.intp)
+    offsets = np.array([jt.offset for jt in joints], dtype=np.float64).reshape(n_joints, 3)
+    site_par = np.array([s.parent for s in h.sites], dtype=np.intp)
+    site_off = np.array([s.offset for s in h.sites], dtype=np.float64).reshape(-1, 3)
+    rest = _rest_points(parents, offsets, site_par, site_off)
+    extent = float(np.max(np.ptp(rest, axis=0))) if rest.size else 0.0
+    if unit == "auto":
+        if extent == 0.0 and n_frames and np.any(pos_cols[1:] >= 0):
+            # zero offsets with the translations in the channels: size the first frame instead
+            first = offsets.copy()
+            for j in range(1, n_joints):
+                for a in range(3):
+                    if pos_cols[j, a] >= 0:
+                        first[j, a] = vals[0, pos_cols[j, a]]
+            extent = float(np.max(np.ptp(_rest_points(parents, first, site_par, site_off), axis=0)))
+        try:
+            src_unit = detect_unit(extent)
+        except UnitError as e:
+            raise UnitError(f"{p}: {e}", path=p) from None
+        size_m = extent * UNIT_TO_METRES[src_unit]
+        if not _HUMAN_EXTENT_M[0] <= size_m <= _HUMAN_EXTENT_M[1]:
+            notes.append(
+                f"unit detected as {src_unit!r} from a rest pose {extent:g} {src_unit} across "
+                f"({size_m:.3g} m, not a whole human body): ambiguous, pass unit= to be sure"
+            )
+    else:
+        src_unit = unit
+    scale = UNIT_TO_METRES[src_unit]
+
+    # -- arrays (joint-major buffers, returned as (F, J, ...) views) --------------------------
+    vt = vals.T  # (C, F)
+    rot_jm = np.empty((n_joints, n_frames, 3, 3))
+    groups: dict[str, list[int]] = {}
+    for j in range(n_joints):
+        key = orders[j] if rot_cols[j, 0] >= 0 else ""
+        groups.setdefault(key, []).append(j)
+    for order, js_list in groups.items():
+        js = np.asarray(js_list, dtype=np.intp)
+        whole = js.shape[0] == n_joints
+        if order == "":
+            rot_jm[js] = np.eye(3)
+            continue
+        cols = rot_cols[js]  # (Jg, 3)
+        ang = np.zeros((3, js.shape[0], n_frames))
+        for k in range(3):
+            have = cols[:, k] >= 0
+            if have.all():
+                np.multiply(vt[cols[:, k]], np.pi / 180.0, out=ang[k])
+            elif have.any():
+                ang[k, have] = vt[cols[have, k]] * (np.pi / 180.0)
+        target = rot_jm if whole else np.empty((js.shape[0], n_frames, 3, 3))
+        _intrinsic_euler_into(target, np.cos(ang), np.sin(ang), order)
+        if not whole:
+            rot_jm[js] = target
+
+    trans_jm = np.empty((n_joints, n_frames, 3))
+    trans_jm[:] = (offsets * scale)[:, None, :]
+    root_add = root_convention == "channels+offset"
+    for a in range(3):
+        js = np.flatnonzero(pos_cols[:, a] >= 0)
+        if js.size == 0:
+            continue
+        trans_jm[js, :, a] = vt[pos_cols[js, a]] * scale
+        if root_add:
+            roots = js[parents[js] < 0]
+            trans_jm[roots, :, a] += offsets[roots, a][:, None] * scale
+
+    # up axis: from the first frame's pose (the world the motion lives in) when there is one
+    if n_frames:
+        posed = fk(parents, rot_jm[:, :1].transpose(1, 0, 2, 3), trans_jm[:, :1].transpose(1, 0, 2))[1][0]
+    else:
+        posed = rest[:n_joints] * scale
+    up = detect_up_axis(posed, parents)
+
+    end_sites = tuple(
+        EndSite(parent=s.parent, offset=tuple((np.asarray(s.offset) * scale).tolist()), name=s.name)  # type: ignore[arg-type]
+        for s in h.sites
+    )
+    return Motion(
+        joint_names=tuple(names),
+        parents=parents,
+        offsets=offsets * scale,
+        local_rotations=rot_jm.transpose(1, 0, 2, 3),
+        local_translations=trans_jm.transpose(1, 0, 2),
+        frame_period_ns=frame_period_ns_from_seconds(frame_time),
+        channels=tuple(jt.channels for jt in joints),
+        end_sites=end_sites,
+        actor=actor,
+        source=p,
+        source_unit=src_unit,
+        unit_detected=unit == "auto",
+        root_convention=root_convention,
+        up_axis=up,
+        notes=notes,
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# writer
+# ---------------------------------------------------------------------------------------------
+def _children_lists(parents: NDArray[np.intp]) -> list[list[int]]:
+    kids: list[list[int]] = [[] for _ in range(parents.shape[0])]
+    for j, p in enumerate(parents.tolist()):
+        if p >= 0:
+            kids[p].append(j)
+    return kids
+
+
+def _preorder(root: int, kids: list[list[int]]) -> list[int]:
+    out: list[int] = []
+    stack = [root]
+    while stack:
+        j = stack.pop()
+        out.append(j)
+        stack.extend(reversed(kids[j]))
+    return out
+
+
+def _fmt_vec(v: NDArray[np.float64], precision: int) -> str:
+    return " ".join(f"{x:.{precision}f}" for x in v.tolist())
+
+
+def write_bvh(
+    motion: Motion,
+    path: str | os.PathLike[str],
+    *,
+    unit: str = "mm",
+    euler_order: str = "ZXY",
+    precision: int = 6,
+) -> None:
+    """Write ``motion`` as a BVH file, atomically (temporary file + ``os.replace``).
+
+    The root gets 6 channels (``Xposition Yposition Zposition`` + rotations in ``euler_order``),
+    its position channels being ``local_translations[:, root]`` (so that reading the file with
+    the default ``root_convention="channels"`` gives the motion back). Other joints get 3
+    rotation channels, or 6 when their per-frame translations differ from their offset by more
+    than the printed precision. Lengths are converted from metres to ``unit``
+    (``"m"|"cm"|"mm"``); angles are intrinsic Euler degrees printed with ``precision``
+    decimals. Joints are written depth-first (children in index order); ``motion.actor``, when
+    set, is written as a ``actor:`` name prefix. End Sites come from ``motion.end_sites``; a
+    leaf joint without one gets an ``End Site`` with a zero offset.
+
+    Raises ``SkeletonError`` when the motion has no root or more than one (BVH holds one
+    skeleton) and ``ValueError`` for an unknown unit or Euler order.
+    """
+    if unit not in UNIT_TO_METRES:
+        raise ValueError(f"unit must be one of {sorted(UNIT_TO_METRES)}, got {unit!r}")
+    order = euler_order.upper()
+    if order not in EULER_ORDERS:
+        raise ValueError(f"euler_order must be one of {EULER_ORDERS}, got {euler_order!r}")
+    if precision < 0 or precision > 17:
+        raise ValueError(f"precision must be in 0..17, got {precision}")
+    scale = 1.0 / UNIT_TO_METRES[unit]
+    parents = np.asarray(motion.parents, dtype=np.intp)
+    roots = np.flatnonzero(parents < 0)
+    if roots.shape[0] != 1:
+        raise SkeletonError(
+            f"{motion.source}: a BVH file holds one root joint, the motion has {roots.shape[0]} "
+            f"({', '.join(motion.joint_names[int(r)] for r in roots[:5])})"
+        )
+    root = int(roots[0])
+    kids = _children_lists(parents)
+    file_order = _preorder(root, kids)
+    if len(file_order) != motion.n_joints:  # unreachable joints mean a cycle
+        raise SkeletonError(f"{motion.source}: joints not reachable from the root {motion.joint_names[root]!r}")
+
+    n_frames = motion.n_frames
+    offsets = np.asarray(motion.offsets, dtype=np.float64)
+    trans = np.asarray(motion.local_translations, dtype=np.float64)
+    # a joint is written with position channels when its translation moves by more than the
+    # last printed digit (in metres), otherwise its OFFSET alone reproduces it
+    tol = 0.5 * 10.0 ** (-precision) / scale
+    if n_frames:
+        moving = np.max(np.abs(trans - offsets[None]), axis=(0, 2)) > tol
+    else:
+        moving = np.zeros(motion.n_joints, dtype=bool)
+    moving[root] = True
+
+    sites_of: dict[int, list[tuple[float, float, float]]] = {}
+    for site in motion.end_sites:
+        sites_of.setdefault(int(site.parent), []).append(tuple(site.offset))
+    prefix = f"{motion.actor}:" if motion.actor else ""
+    rot_channels = " ".join(f"{axis}rotation" for axis in order)
+
+    lines: list[str] = ["HIERARCHY"]
+    _emit_hierarchy(lines, root, kids, motion, prefix, offsets, scale, precision, moving,
+                    sites_of, rot_channels)
+    lines.append("MOTION")
+    lines.append(f"Frames: {n_frames}")
+    lines.append(f"Frame Time: {motion.frame_period_ns / NS_PER_S:.10g}")
+
+    # MOTION block: one (F, C) array, formatted by numpy
+    cols: list[NDArray[np.float64]] = []
+    if n_frames:
+        idx = np.asarray(file_order, dtype=np.intp)
+        euler = rotmat_to_euler(
+            np.asarray(motion.local_rotations, dtype=np.float64)[:, idx], order, extrinsic=False
+        )  # (F, J, 3) degrees
+        euler[np.abs(euler) < 0.5 * 10.0 ** (-precision)] = 0.0  # no "-0.000000"
+        pos = trans[:, idx] * scale
+        for k, j in enumerate(file_order):
+            if moving[j]:
+                cols.append(pos[:, k])
+            cols.append(euler[:, k])
+        data = np.concatenate(cols, axis=1)
+    else:
+        data = np.zeros((0, 0))
+
+    buf = io.StringIO()
+    buf.write("\n".join(lines))
+    buf.write("\n")
+    if n_frames:
+        np.savetxt(buf, data, fmt=f"%.{precision}f", delimiter=" ", newline="\n")
+    _write_atomic(Path(path), buf.getvalue())
+
+
+def _emit_hierarchy(
+    lines: list[str],
+    root: int,
+    kids: list[list[int]],
+    motion: Motion,
+    prefix: str,
+    offsets: NDArray[np.float64],
+    scale: float,
+    precision: int,
+    moving: NDArray[np.bool_],
+    sites_of: dict[int, list[tuple[float, float, float]]],
+    rot_channels: str,
+) -> None:
+    """Append the ROOT..} lines, depth first, without recursion (depth is unbounded)."""
+    stack: list[tuple[int, int, bool]] = [(root, 0, False)]
+    while stack:
+        j, depth, closing = stack.pop()
+        ind = "\t" * depth
+        if closing:
+            sites = sites_of.get(j, [])
+            if not kids[j] and not sites:
+                sites = [(0.0, 0.0, 0.0)]
+            for off in sites:
+                vec = np.asarray(off, dtype=np.float64) * scale
+                lines += [f"{ind}\tEnd Site", f"{ind}\t{{",
+                          f"{ind}\t\tOFFSET {_fmt_vec(vec, precision)}", f"{ind}\t}}"]
+            lines.append(f"{ind}}}")
+            continue
+        kw = "ROOT" if j == root else "JOINT"
+        lines += [f"{ind}{kw} {prefix}{motion.joint_names[j]}", f"{ind}{{",
+                  f"{ind}\tOFFSET {_fmt_vec(offsets[j] * scale, precision)}"]
+        if moving[j]:
+            lines.append(f"{ind}\tCHANNELS 6 {' '.join(_POSITION_CHANNELS)} {rot_channels}")
+        else:
+            lines.append(f"{ind}\tCHANNELS 3 {rot_channels}")
+        stack.append((j, depth, True))
+        for c in reversed(kids[j]):
+            stack.append((c, depth + 1, False))
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file in the same folder."""
+    folder = path.parent if str(path.parent) else Path(".")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise

@@ -1,0 +1,186 @@
+"""End-to-end conversion: layout, contents, incremental re-runs, failures, shards, CLI."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pandas as pd
+import pyarrow.parquet as pq
+import pytest
+from typer.testing import CliRunner
+
+from hands_data import open_dataset
+from hands_data.cli.app import app
+from hands_data.cli import commands  # noqa: F401
+from hands_data.convert import convert, merge
+from hands_data.errors import IndexFileError, OutputExistsError
+from hands_data.kinematics.fk import fk_naive
+
+from .factories import write_export
+
+TAKES = {"P01-P02": ["mount-mic", "hammer-nail"], "P02-P01": ["neutral"], "P03-P04": ["clean-window"]}
+
+
+@pytest.fixture(scope="module")
+def export(tmp_path_factory):
+    root = tmp_path_factory.mktemp("export")
+    motions = write_export(root, TAKES)
+    return root, motions
+
+
+def _tree_bytes(root):
+    return {p.relative_to(root).as_posix(): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def test_convert_writes_documented_layout(export, tmp_path):
+    src, motions = export
+    out = tmp_path / "out"
+    report = convert(src, out, workers=1)
+    assert report.ok and sorted(report.converted) == sorted(motions)
+    manifest = json.loads((out / "dataset.json").read_text())
+    assert manifest["schema_version"] == "1.0"
+    assert manifest["counts"]["takes"] == 4
+    for entry in manifest["takes"]:
+        for s in entry["sources"]:
+            assert len(s["sha256"]) == 64
+        for o in entry["outputs"]:
+            assert (out / o["path"]).is_file()
+    takes = pq.read_table(out / "takes.parquet").to_pandas()
+    assert sorted(takes.take_id) == sorted(motions)
+    row = takes.set_index("take_id").loc["P01-P02_hammer-nail"]
+    assert row.activity == "Hammer a nail" and row.height == "torso" and row.primary_participant == "P01"
+    frames = pq.read_table(out / "frames/pair=P01-P02/part-P01-P02_mount-mic.robot.parquet")
+    names = json.loads(frames.schema.metadata[b"hands_data.joint_names"])
+    assert len(names) == 69 and names[0] == "Hips"
+    assert frames.column_names[:8] == ["pair", "take_id", "actor", "frame", "t_ns", "phase", "handover_id", "holder"]
+    assert frames.schema.field("positions").type.list_size == 69 * 3
+    assert frames.column("t_ns").to_pylist()[:3] == [0, 40_000_000, 80_000_000]
+    assert (out / "README.md").read_text().startswith("---\n")
+
+
+def test_positions_equal_independent_fk(export, tmp_path):
+    src, motions = export
+    out = tmp_path / "out"
+    convert(src, out, workers=1)
+    ds = open_dataset(out)
+    m = motions["P03-P04_clean-window"]["robot"]
+    frames = [0, 17, 39]
+    _, expected = fk_naive(m.parents, m.local_rotations[frames], m.local_translations[frames])
+    got = ds.positions("P03-P04_clean-window", "robot")
+    assert got.shape == (40, 69, 3) and got.dtype == np.float32
+    np.testing.assert_allclose(got[frames], expected, atol=2e-5)  # float32 + mm text precision
+
+
+def test_parallel_run_equals_serial(export, tmp_path):
+    src, _ = export
+    convert(src, tmp_path / "a", workers=1)
+    convert(src, tmp_path / "b", workers=2)
+    assert _tree_bytes(tmp_path / "a") == _tree_bytes(tmp_path / "b")
+
+
+def test_rerun_converts_only_changed(export, tmp_path):
+    src0, _ = export
+    src = tmp_path / "src"
+    shutil.copytree(src0, src)
+    out = tmp_path / "out"
+    convert(src, out, workers=1)
+    again = convert(src, out, workers=1)
+    assert again.converted == [] and len(again.skipped) == 4
+    bvh = src / "P02-P01/neutral/robot.bvh"
+    bvh.write_text(bvh.read_text().replace("Frame Time: 0.040000", "Frame Time: 0.04"))
+    third = convert(src, out, workers=1)
+    assert third.converted == ["P02-P01_neutral"] and len(third.skipped) == 3
+
+
+def test_bad_take_is_reported_and_others_written(export, tmp_path):
+    src0, _ = export
+    src = tmp_path / "src"
+    shutil.copytree(src0, src)
+    bad = src / "P01-P02/hammer-nail/primary.bvh"
+    lines = bad.read_text().splitlines()
+    lines[-5] = lines[-5] + " 1.0"  # one value too many on a frame line
+    bad.write_text("\n".join(lines) + "\n")
+    out = tmp_path / "out"
+    report = convert(src, out, workers=2)
+    assert [f.take_id for f in report.failed] == ["P01-P02_hammer-nail"]
+    assert "primary.bvh" in report.failed[0].error and "line" in report.failed[0].error
+    assert len(report.converted) == 3
+    assert open_dataset(out).takes().shape[0] == 3
+    assert not list(out.rglob("*.tmp"))
+
+
+def test_refuses_foreign_nonempty_output(export, tmp_path):
+    src, _ = export
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    with pytest.raises(OutputExistsError, match="not empty"):
+        convert(src, out, workers=1)
+    assert (out / "notes.txt").read_text() == "mine"
+
+
+def test_four_shards_merge_equal_one_run(export, tmp_path):
+    src, _ = export
+    convert(src, tmp_path / "one", workers=1)
+    shards = []
+    for i in range(4):
+        d = tmp_path / f"shard{i}"
+        convert(src, d, workers=1, shard=(i, 4))
+        shards.append(d)
+    merge(shards, tmp_path / "merged")
+    assert _tree_bytes(tmp_path / "one") == _tree_bytes(tmp_path / "merged")
+
+
+def test_single_bvh_file(export, tmp_path):
+    src, _ = export
+    report = convert(src / "P01-P02/mount-mic/primary.bvh", tmp_path / "out", workers=1)
+    assert report.ok
+    ds = open_dataset(tmp_path / "out")
+    assert ds.take_ids == ["primary"]
+    assert ds.positions("primary", ds.actors("primary")[0]).shape == (40, 69, 3)
+
+
+def test_index_file_paths_stay_inside(export, tmp_path):
+    src = tmp_path / "src"
+    shutil.copytree(export[0], src)
+    (src / "index.csv").write_text(
+        "take_id,primary_motion,robot_motion\nt1,P01-P02/mount-mic/primary.bvh,../outside.bvh\n"
+    )
+    with pytest.raises(IndexFileError, match=r"row 1: robot_motion '../outside.bvh'"):
+        convert(src, tmp_path / "out", workers=1)
+    (src / "index.csv").write_text(
+        "take_id,primary_motion,robot_motion,activity_id\n"
+        "t1,P01-P02/mount-mic/primary.bvh,P01-P02/mount-mic/robot.bvh,mount-mic\n"
+    )
+    report = convert(src, tmp_path / "out", workers=1)
+    assert report.converted == ["t1"]
+
+
+def test_frames_wide_and_long(export, tmp_path):
+    src, motions = export
+    out = tmp_path / "out"
+    convert(src, out, workers=1)
+    ds = open_dataset(out)
+    wide = ds.frames(take="P01-P02_mount-mic", actor="robot", joints=["RightHand", "Head"])
+    assert isinstance(wide.columns, pd.MultiIndex)
+    assert ("RightHand", "x") in wide.columns and ("Head", "z") in wide.columns
+    assert len(wide) == 40
+    pos = ds.positions("P01-P02_mount-mic", "robot")
+    j = ds.joint_names("P01-P02_mount-mic", "robot").index("RightHand")
+    np.testing.assert_array_equal(wide[("RightHand", "y")].to_numpy(), pos[:, j, 1])
+    long = ds.frames(take="P01-P02_mount-mic", joints=["Hips"], layout="long")
+    assert len(long) == 80 and set(long.actor) == {"primary", "robot"}
+    assert list(long.columns[-4:]) == ["joint", "x", "y", "z"]
+
+
+def test_cli_exit_codes_and_messages(export, tmp_path):
+    runner = CliRunner()
+    src, _ = export
+    ok = runner.invoke(app, ["convert", str(src), "--out", str(tmp_path / "o"), "-j", "1"])
+    assert ok.exit_code == 0, ok.output
+    missing = runner.invoke(app, ["convert", str(tmp_path / "nope"), "--out", str(tmp_path / "o2")])
+    assert missing.exit_code == 2
+    assert "no such file or folder" in missing.output
+    assert "Traceback" not in missing.output

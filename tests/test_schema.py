@@ -1,0 +1,86 @@
+"""Typed schema: generated files are fresh, the catalogue and profile are as specified."""
+
+from __future__ import annotations
+
+import filecmp
+import json
+
+import pytest
+from pydantic import ValidationError
+
+from hands_data.convert import write_schemas
+from hands_data.profile import CAPTURY69, match_profile
+from hands_data.schema import (
+    ACTIVITIES,
+    DatasetManifest,
+    Handover,
+    SkeletonProfile,
+    Take,
+    activity_by_id,
+)
+
+from .conftest import REPO
+
+
+def test_committed_schemas_are_fresh(tmp_path):
+    written = write_schemas(tmp_path)
+    stale = [p.name for p in written if not filecmp.cmp(p, REPO / "schemas" / p.name, shallow=False)]
+    assert not stale, f"run `hands-data schemas` to regenerate: {stale}"
+    committed = {p.name for p in (REPO / "schemas").glob("*.json")}
+    assert committed == {p.name for p in written}
+
+
+def test_activity_catalogue_is_a_unique_grid():
+    assert len(ACTIVITIES) == 13
+    cells = [(a.height, a.distance, a.motion_range) for a in ACTIVITIES if a.activity_id != "neutral"]
+    assert len(cells) == 12 and len(set(cells)) == 12
+    assert {a.object_diameter_m for a in ACTIVITIES} == {0.025, 0.04, 0.06}
+    assert activity_by_id("hammer-nail").name == "Hammer a nail"
+    with pytest.raises(KeyError, match="unknown activity 'juggle'"):
+        activity_by_id("juggle")
+
+
+def test_captury69_profile_counts():
+    body = [j for j in CAPTURY69.joints if "Hand" not in j.name or j.name.endswith("HandEE")]
+    hands = [j for j in CAPTURY69.joints if j not in body]
+    assert len(CAPTURY69.joints) == 69
+    assert len(body) == 27
+    assert len(hands) == 42  # 21 per hand: Hand, 15 phalanges, 5 tips
+    assert CAPTURY69.dof == 107
+    assert CAPTURY69.joints[0].name == "Hips" and CAPTURY69.joints[0].parent is None
+    names = CAPTURY69.joint_names
+    for chain in ("Spine", "Spine1", "Spine2", "Spine3", "Spine4", "Neck", "Head", "HeadEE",
+                  "LeftHandEE", "RightFootEE", "RightHandPinky3", "LeftHandThumbEE"):
+        assert chain in names
+    for role in ("pelvis", "chest_notch", "face", "left_wrist", "right_palm", "left_fingertips"):
+        assert role in CAPTURY69.roles
+
+
+def test_profile_file_round_trips():
+    text = (REPO / "schemas" / "captury69.profile.json").read_text()
+    again = SkeletonProfile.model_validate_json(text)
+    assert again == CAPTURY69
+
+
+def test_profile_match_reports_differences():
+    names = CAPTURY69.joint_names[:-1] + ["Tail"]
+    m = match_profile(names)
+    assert not m.matches
+    assert m.missing == [CAPTURY69.joint_names[-1]] and m.extra == ["Tail"]
+    assert "1 missing" in m.summary() and "Tail" in m.summary()
+
+
+def test_records_reject_inconsistent_values():
+    with pytest.raises(ValidationError, match="end frame before start frame"):
+        Handover(handover_id="h", take_id="t", kind="hand-over", start_frame=10, end_frame=5, duration_ns=0)
+    with pytest.raises(ValidationError, match="unknown activity"):
+        Take(take_id="t", pair="p", activity_id="juggle", frame_period_ns=40_000_000, n_frames=1, actors=[])
+    with pytest.raises(ValidationError):
+        Take(take_id="bad id!", pair="p", frame_period_ns=40_000_000, n_frames=1, actors=[])
+
+
+def test_manifest_ignores_unknown_keys():
+    raw = {"tool_version": "0", "conventions": {}, "source_root": "x", "counts": {}, "takes": [],
+           "future_key": 1}
+    m = DatasetManifest.model_validate(raw)
+    assert "future_key" not in json.loads(m.model_dump_json())
