@@ -6,6 +6,7 @@ import time
 from pathlib import Path
 
 import typer
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from hands_data.convert import convert, merge
@@ -66,7 +67,7 @@ def convert_command(
         f"({m.counts['frames'] if m else 0} actor-frames)"
     )
     for f in report.failed:
-        console.print(f"[red]failed[/] {f.take_id}: {f.error}", highlight=False)
+        console.print(f"[red]failed[/] {f.take_id}: {escape(f.error)}", highlight=False, soft_wrap=True)
     if not report.ok:
         raise typer.Exit(EXIT_PARTIAL)
 

@@ -19,9 +19,9 @@ import hands_data as hd
 
 def main(path: str) -> None:
     ds = hd.open_dataset(path)
-    takes = ds.takes()[["take_id", "pair", "activity", "duration_s", "n_handovers"]]
+    takes = ds.takes()[["take_id", "pair", "activity", "duration_s", "n_handovers", "frame_period_ns"]]
     rows = []
-    for take_id in takes.take_id:
+    for take_id, period_ns in zip(takes.take_id, takes.frame_period_ns, strict=True):
         robot = ds.positions(take_id, "robot")
         primary = ds.positions(take_id, "primary")
         j_robot = ds.joint_names(take_id, "robot").index("RightHand")
@@ -31,8 +31,8 @@ def main(path: str) -> None:
         gap = np.linalg.norm(hand - primary[:, j_prim], axis=1)
         rows.append({"take_id": take_id, "robot_hand_travel_m": travel,
                      "closest_hands_m": float(gap.min()),
-                     "closest_at_s": float(np.argmin(gap) * 0.04)})
-    table = takes.merge(pd.DataFrame(rows), on="take_id")
+                     "closest_at_s": float(np.argmin(gap) * period_ns / 1e9)})
+    table = takes.drop(columns="frame_period_ns").merge(pd.DataFrame(rows), on="take_id")
     with pd.option_context("display.width", 120, "display.max_columns", 20):
         print(table.round(3).to_string(index=False))
 

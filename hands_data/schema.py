@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import re
 import sys
-from enum import Enum
+from enum import StrEnum
 from pathlib import Path
 from typing import Literal
 
@@ -166,17 +166,17 @@ class Participant(Record):
     participant_id: str = Field(pattern=r"^[A-Za-z0-9_.]+$")
 
 
-class Height(str, Enum):
+class Height(StrEnum):
     torso = "torso"
     head = "head"
 
 
-class Distance(str, Enum):
+class Distance(StrEnum):
     on_body = "on-body"
     mid_air = "mid-air"
 
 
-class MotionRange(str, Enum):
+class MotionRange(StrEnum):
     small = "small"
     medium = "medium"
     large = "large"
@@ -246,7 +246,7 @@ class Actor(Record):
     n_frames: int = Field(ge=0)
 
 
-class HandoverKind(str, Enum):
+class HandoverKind(StrEnum):
     hand_over = "hand-over"
     take_back = "take-back"
 

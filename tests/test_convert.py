@@ -9,11 +9,11 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
+from hands_data.cli import commands  # noqa: F401
+from hands_data.cli.app import app
 from typer.testing import CliRunner
 
 from hands_data import open_dataset
-from hands_data.cli.app import app
-from hands_data.cli import commands  # noqa: F401
 from hands_data.convert import convert, merge
 from hands_data.errors import IndexFileError, OutputExistsError
 from hands_data.kinematics.fk import fk_naive
@@ -89,7 +89,7 @@ def test_rerun_converts_only_changed(export, tmp_path):
     again = convert(src, out, workers=1)
     assert again.converted == [] and len(again.skipped) == 4
     bvh = src / "P02-P01/neutral/robot.bvh"
-    bvh.write_text(bvh.read_text().replace("Frame Time: 0.040000", "Frame Time: 0.04"))
+    bvh.write_text(bvh.read_text() + "\n")  # same motion, different bytes
     third = convert(src, out, workers=1)
     assert third.converted == ["P02-P01_neutral"] and len(third.skipped) == 3
 

@@ -111,7 +111,9 @@ def assert_unitquat_equal(actual, desired, *, atol: float) -> None:
 def assert_proper_rotation(m, *, atol: float) -> None:
     m = np.asarray(m, dtype=np.float64)
     eye = np.broadcast_to(np.eye(3), m.shape)
-    np.testing.assert_allclose(np.swapaxes(m, -1, -2) @ m, eye, atol=atol, err_msg="not orthonormal")
+    np.testing.assert_allclose(
+        np.swapaxes(m, -1, -2) @ m, eye, atol=atol, err_msg="not orthonormal"
+    )
     np.testing.assert_allclose(np.linalg.det(m), 1.0, atol=atol, err_msg="det is not +1")
 
 
@@ -250,6 +252,24 @@ def test_euler_to_rotmat_across_block_boundaries_and_views() -> None:
     assert euler_to_rotmat(np.zeros((0, 3)), "XYZ", extrinsic=False).shape == (0, 3, 3)
 
 
+def test_matrix_conversions_across_block_boundaries() -> None:
+    """Batches larger than one internal block agree with scipy everywhere, locked ones too."""
+    rng = np.random.default_rng(23)
+    m = scipy_quat_to_rotmat(rng.normal(size=(9001, 4)))
+    locked = scipy_euler_to_rotmat(
+        np.stack([rng.uniform(-170, 170, 9001), np.full(9001, 90.0), np.zeros(9001)], -1),
+        "ZXY",
+        False,
+        True,
+    )
+    m[1::2] = locked[1::2]
+    assert_unitquat_equal(rotmat_to_unitquat(m), scipy_rotmat_to_quat(m), atol=1e-12)
+    for extrinsic in (False, True):
+        e = rotmat_to_euler(m, "ZXY", extrinsic=extrinsic)
+        np.testing.assert_allclose(scipy_euler_to_rotmat(e, "ZXY", extrinsic, True), m, atol=1e-12)
+    np.testing.assert_array_equal(rotmat_to_euler(m, "ZXY", extrinsic=False)[1::2, 2], 0.0)
+
+
 # --- euler <-> rotmat round trips ----------------------------------------------------------
 def _euler_ranges_ok(e: np.ndarray, order: str, degrees: bool) -> None:
     half = 180.0 if degrees else np.pi
@@ -271,18 +291,16 @@ def test_euler_rotmat_euler_rotmat_round_trip(order, extrinsic, angles, degrees)
     e = rotmat_to_euler(m0, order, extrinsic=extrinsic, degrees=degrees)
     assert e.shape == angles.shape
     _euler_ranges_ok(e, order, degrees)
-    # 1e-9, not 1e-12: within ~1e-7 rad of gimbal lock the decomposition treats the rotation as
-    # locked (third angle 0), which costs up to ~1e-10 of the matrix.
-    np.testing.assert_allclose(scipy_euler_to_rotmat(e, order, extrinsic, degrees), m0, atol=1e-9)
+    np.testing.assert_allclose(scipy_euler_to_rotmat(e, order, extrinsic, degrees), m0, atol=1e-12)
     m1 = euler_to_rotmat(e, order, extrinsic=extrinsic, degrees=degrees)
-    np.testing.assert_allclose(m1, m0, atol=1e-9)
+    np.testing.assert_allclose(m1, m0, atol=1e-12)
 
 
 @pytest.mark.parametrize(("order", "extrinsic"), ORDER_KINDS, ids=ORDER_IDS)
 @FEW
 @given(
     outer=arrays(np.float64, (8, 2), elements=st.floats(-180, 180)),
-    delta=st.sampled_from([0.0, 1e-12, -1e-9, 1e-7, -1e-5, 1e-3]),
+    delta=st.sampled_from([0.0, 1e-15, 1e-12, -1e-9, 1e-7, -2e-7, 1e-5, 1e-3]),
     lock=st.sampled_from([0, 1]),
 )
 def test_round_trip_near_gimbal_lock(order, extrinsic, outer, delta, lock) -> None:
@@ -296,9 +314,32 @@ def test_round_trip_near_gimbal_lock(order, extrinsic, outer, delta, lock) -> No
     m0 = scipy_euler_to_rotmat(angles, order, extrinsic, True)
     e = rotmat_to_euler(m0, order, extrinsic=extrinsic)
     assert np.all(np.isfinite(e))
+    _euler_ranges_ok(e, order, True)
     m1 = euler_to_rotmat(e, order, extrinsic=extrinsic)
-    np.testing.assert_allclose(m1, m0, atol=1e-6)
-    assert_proper_rotation(m1, atol=1e-12)
+    np.testing.assert_allclose(m1, m0, atol=1e-12)
+    np.testing.assert_allclose(scipy_euler_to_rotmat(e, order, extrinsic, True), m0, atol=1e-12)
+
+
+@pytest.mark.parametrize(("order", "extrinsic"), ORDER_KINDS, ids=ORDER_IDS)
+def test_rotmat_to_euler_angles_equal_scipy(order, extrinsic) -> None:
+    """Away from gimbal lock the angles are unique in their ranges: they equal scipy's. At exact
+    lock both put the free angle into the first one and return 0 as the third."""
+    rng = np.random.default_rng(17)
+    m = scipy_quat_to_rotmat(rng.normal(size=(300, 4)))
+    seq = scipy_seq(order, extrinsic)
+    got = rotmat_to_euler(m, order, extrinsic=extrinsic, degrees=False)
+    want = Rotation.from_matrix(m).as_euler(seq)
+    np.testing.assert_allclose(np.angle(np.exp(1j * (got - want))), 0.0, atol=1e-12)
+    middle = 0.0 if order[0] == order[2] else 90.0
+    locked = np.stack(
+        [rng.uniform(-170, 170, 20), np.full(20, middle), rng.uniform(-170, 170, 20)], -1
+    )
+    m = scipy_euler_to_rotmat(locked, order, extrinsic, True)
+    got = rotmat_to_euler(m, order, extrinsic=extrinsic)
+    np.testing.assert_array_equal(got[:, 2], 0.0)
+    with pytest.warns(UserWarning, match="[Gg]imbal"):
+        want = Rotation.from_matrix(m).as_euler(seq, degrees=True)
+    np.testing.assert_allclose(got, want, atol=1e-9)
 
 
 @pytest.mark.parametrize(("order", "extrinsic"), [("ZXY", False), ("zyz", True), ("XZY", True)])
@@ -396,7 +437,8 @@ def test_rot6d_decode_of_perturbed_input_is_gram_schmidt(m, noise, scale) -> Non
 def test_rot6d_decode_of_arbitrary_input_is_proper(d) -> None:
     a1, a2 = d[:, :3], d[:, 3:]
     sin = np.linalg.norm(np.cross(a1, a2), axis=-1)
-    ok = sin > 1e-3 * np.linalg.norm(a1, axis=-1) * np.linalg.norm(a2, axis=-1)
+    n1, n2 = np.linalg.norm(a1, axis=-1), np.linalg.norm(a2, axis=-1)
+    ok = (n1 > 1e-3) & (n2 > 1e-3) & (sin > 1e-3 * n1 * n2)
     d = d[ok]
     got = rot6d_to_rotmat(d)
     assert_proper_rotation(got, atol=1e-12)
@@ -464,7 +506,9 @@ def test_unitquat_canonical_makes_w_non_negative(q) -> None:
 
 
 def test_unitquat_canonical_flips_all_four_components() -> None:
-    np.testing.assert_array_equal(unitquat_canonical([0.1, -0.2, 0.3, -0.9]), [-0.1, 0.2, -0.3, 0.9])
+    np.testing.assert_array_equal(
+        unitquat_canonical([0.1, -0.2, 0.3, -0.9]), [-0.1, 0.2, -0.3, 0.9]
+    )
     np.testing.assert_array_equal(unitquat_canonical([0.1, -0.2, 0.3, 0.9]), [0.1, -0.2, 0.3, 0.9])
 
 
@@ -502,7 +546,9 @@ def test_batch_shapes_and_dtypes(shape, dtype) -> None:
         eq = euler_to_unitquat(angles, order, extrinsic=extrinsic)
         check(eq, (*shape, 4))
         assert_unitquat_equal(
-            eq, scipy_rotmat_to_quat(scipy_euler_to_rotmat(angles, order, extrinsic, True)), atol=atol
+            eq,
+            scipy_rotmat_to_quat(scipy_euler_to_rotmat(angles, order, extrinsic, True)),
+            atol=atol,
         )
         check(unitquat_to_euler(q, order, extrinsic=extrinsic), (*shape, 3))
 
@@ -543,15 +589,27 @@ def test_non_string_order_raises_value_error() -> None:
 @pytest.mark.parametrize(
     ("call", "message"),
     [
-        (lambda: euler_to_rotmat(np.zeros(4), "XYZ", extrinsic=False), r"angles must have shape \(\.\.\., 3\)"),
-        (lambda: euler_to_rotmat(np.zeros((3, 2)), "XYZ", extrinsic=False), r"angles must have shape"),
+        (
+            lambda: euler_to_rotmat(np.zeros(4), "XYZ", extrinsic=False),
+            r"angles must have shape \(\.\.\., 3\)",
+        ),
+        (
+            lambda: euler_to_rotmat(np.zeros((3, 2)), "XYZ", extrinsic=False),
+            r"angles must have shape",
+        ),
         (lambda: euler_to_unitquat(np.zeros(2), "XYZ", extrinsic=False), r"angles must have shape"),
-        (lambda: rotmat_to_euler(np.zeros((3, 4)), "XYZ", extrinsic=False), r"rotmat must have shape \(\.\.\., 3, 3\)"),
+        (
+            lambda: rotmat_to_euler(np.zeros((3, 4)), "XYZ", extrinsic=False),
+            r"rotmat must have shape \(\.\.\., 3, 3\)",
+        ),
         (lambda: rotmat_to_unitquat(np.zeros((4, 3))), r"rotmat must have shape \(\.\.\., 3, 3\)"),
         (lambda: rotmat_to_unitquat(np.zeros(9)), r"rotmat must have shape"),
         (lambda: rotmat_to_rot6d(np.zeros((2, 6))), r"rotmat must have shape"),
         (lambda: unitquat_to_rotmat(np.zeros(3)), r"quaternions must have shape \(\.\.\., 4\)"),
-        (lambda: unitquat_to_euler(np.zeros(5), "XYZ", extrinsic=False), r"quaternions must have shape"),
+        (
+            lambda: unitquat_to_euler(np.zeros(5), "XYZ", extrinsic=False),
+            r"quaternions must have shape",
+        ),
         (lambda: unitquat_canonical(np.zeros(3)), r"quaternions must have shape"),
         (lambda: unitquat_multiply(np.zeros(3), np.zeros(4)), r"quaternions must have shape"),
         (lambda: unitquat_multiply(np.zeros(4), np.zeros(5)), r"quaternions must have shape"),

@@ -409,38 +409,66 @@ def detect_unit(extent: float) -> str:
     return "mm"
 
 
-def detect_up_axis(points: NDArray[np.float64], parents: NDArray[np.intp]) -> str:
-    """The up axis (``"X"|"Y"|"Z"``) of a posed skeleton, from its joint positions ``(J, 3)``.
-
-    The body splits at the first joint with several children (the pelvis): legs point down,
-    the spine up, and the arms, being on both sides, cancel sideways. So the axis along which
-    the mean directions of the branching joint's subtrees are largest is the up axis.
-    """
+def _up_scores(points: NDArray[np.float64], parents: NDArray[np.intp]) -> NDArray[np.float64]:
+    """``(3,)`` per-axis score of being "up" for posed joint positions ``(..., J, 3)``."""
     n = parents.shape[0]
-    if n < 2:
-        return "Y"
+    pts = points.reshape(-1, n, 3)
     kids: list[list[int]] = [[] for _ in range(n)]
     for j, p in enumerate(parents.tolist()):
         if p >= 0:
             kids[p].append(j)
     hub = next((j for j in range(n) if len(kids[j]) >= 2), None)
+    if hub is None:  # a single chain: its mean direction
+        return np.abs((pts - pts[:, :1]).mean(axis=1)).sum(axis=0)
+    owner = np.full(n, -1, dtype=np.intp)
+    for k, c in enumerate(kids[hub]):
+        owner[c] = k
+    for j in range(n):  # parents precede children in file order
+        if owner[j] < 0 and parents[j] >= 0 and owner[parents[j]] >= 0:
+            owner[j] = owner[parents[j]]
     score = np.zeros(3)
-    if hub is None:
-        d = points[:n] - points[0]
-        score = np.abs(d).mean(axis=0)
-    else:
-        owner = np.full(n, -1, dtype=np.intp)
-        for k, c in enumerate(kids[hub]):
-            owner[c] = k
-        for j in range(n):  # parents precede children in file order
-            if owner[j] < 0 and parents[j] >= 0 and owner[parents[j]] >= 0:
-                owner[j] = owner[parents[j]]
-        for k in range(len(kids[hub])):
-            members = np.flatnonzero(owner == k)
-            score += np.abs((points[members] - points[hub]).mean(axis=0))
-    if not np.any(score > 0):
-        return "Y"
+    for k in range(len(kids[hub])):
+        members = np.flatnonzero(owner == k)
+        score += np.abs((pts[:, members] - pts[:, hub : hub + 1]).mean(axis=1)).sum(axis=0)
+    return score
+
+
+def detect_up_axis(points: NDArray[np.float64], parents: NDArray[np.intp]) -> str | None:
+    """The up axis (``"X"|"Y"|"Z"``) of a posed body, or ``None`` when it is not clear.
+
+    ``points``: ``(J, 3)`` or ``(K, J, 3)`` joint positions (K poses), joints in an order where
+    parents come first. The body branches at its first joint with several children (the
+    pelvis): legs point down, the spine up, and the arms, on both sides, cancel sideways; so
+    the axis along which the mean directions of that joint's subtrees are longest is up. It
+    is "clear" when that axis scores at least ``1.5`` times the next one.
+    """
+    score = _up_scores(np.asarray(points, dtype=np.float64), np.asarray(parents, dtype=np.intp))
+    second, best = np.sort(score)[-2:]
+    if not best > 0 or best < 1.5 * second:
+        return None
     return "XYZ"[int(np.argmax(score))]
+
+
+def _rest_frame_up(parents: NDArray[np.intp], offsets: NDArray[np.float64],
+                   pos_cols: NDArray[np.intp], extent: float) -> str | None:
+    """The axis of the root-to-pelvis rest offset when it alone lifts the body (iClone's Z)."""
+    n = parents.shape[0]
+    n_kids = np.bincount(parents[parents >= 0], minlength=n)
+    hubs = np.flatnonzero(n_kids >= 2)
+    if hubs.size == 0 or parents[hubs[0]] < 0 or np.any(offsets[0] != 0):
+        return None
+    lift = np.zeros(3)
+    j = int(hubs[0])
+    while parents[j] >= 0:
+        if np.any(pos_cols[j] >= 0):  # channels replace this offset: it says nothing
+            return None
+        lift += offsets[j]
+        j = int(parents[j])
+    norm = float(np.linalg.norm(lift))
+    a = int(np.argmax(np.abs(lift)))
+    if norm > 0.25 * extent and abs(lift[a]) > 0.9 * norm:
+        return "XYZ"[a]
+    return None
 
 
 # ---------------------------------------------------------------------------------------------
@@ -547,10 +575,10 @@ def read_bvh(
     pos = len(raw) if pos < 0 else pos + 1
     line_no = motion_line + 1
     header: list[tuple[str, int]] = []
-    total_lines = raw.count(b"\n") + (0 if raw.endswith(b"\n") else 1)
     while len(header) < 2:
         if pos >= len(raw):
             want = "'Frames: <count>'" if not header else "'Frame Time: <seconds>'"
+            total_lines = raw.count(b"\n") + (0 if raw.endswith(b"\n") else 1)
             raise BvhParseError(p, min(line_no, total_lines), want, _EOF)
         end = raw.find(b"\n", pos)
         end = len(raw) if end < 0 else end
@@ -714,12 +742,32 @@ def read_bvh(
             roots = js[parents[js] < 0]
             trans_jm[roots, :, a] += offsets[roots, a][:, None] * scale
 
-    # up axis: from the first frame's pose (the world the motion lives in) when there is one
-    if n_frames:
-        posed = fk(parents, rot_jm[:, :1].transpose(1, 0, 2, 3), trans_jm[:, :1].transpose(1, 0, 2))[1][0]
+    # up axis: of the posed body (the world the motion lives in), else of the rest pose
+    n_kids = np.bincount(parents[parents >= 0], minlength=n_joints)
+    hub_kids = next((int(k) for k in n_kids if k >= 2), 0)
+    if not 2 <= hub_kids <= 4:
+        up = "Y"
+        notes.append(
+            f"the skeleton's first branching joint has {hub_kids} children, not a pelvis' 2-4 "
+            "(legs and spine; a hand-only skeleton?): up axis not detected, Y assumed"
+        )
     else:
-        posed = rest[:n_joints] * scale
-    up = detect_up_axis(posed, parents)
+        if n_frames:
+            sample = np.unique(np.array([0, n_frames // 2, n_frames - 1]))
+            posed = fk(parents, rot_jm[:, sample].transpose(1, 0, 2, 3),
+                       trans_jm[:, sample].transpose(1, 0, 2))[1]
+        else:
+            posed = rest[None, :n_joints] * scale
+        found = detect_up_axis(posed, parents)
+        up = found or "Y"
+        if found is None:
+            notes.append("up axis not clear from the pose, Y assumed")
+        rest_up = _rest_frame_up(parents, offsets, pos_cols, extent)
+        if rest_up is not None and rest_up != up and n_frames:
+            notes.append(
+                f"the rest pose is {rest_up}-up (root-to-pelvis offset along {rest_up}) but the "
+                f"root's rotation channels pose the body {up}-up: up_axis records {up!r}"
+            )
 
     end_sites = tuple(
         EndSite(parent=s.parent, offset=tuple((np.asarray(s.offset) * scale).tolist()), name=s.name)  # type: ignore[arg-type]

@@ -54,7 +54,12 @@ def fk(
     ``parents``: ``(J,)``; ``local_rotations``: ``(F, J, 3, 3)`` rotation matrices;
     ``local_translations``: ``(F, J, 3)`` or ``(J, 3)`` (the same for every frame), in the
     parent's frame. Returns ``(world_rotations (F, J, 3, 3), world_positions (F, J, 3))``.
-    One pass over joints in topological order, each step batched over all frames.
+
+    One pass over joints in topological order, each step batched over all frames. The work
+    is done joint-major (each joint's frames contiguous, so every step streams through
+    memory); inputs that are already views of joint-major buffers (as ``read_bvh`` returns)
+    are used without a copy, and the results are ``(F, J, ...)`` views of joint-major
+    buffers (``np.ascontiguousarray`` gives frame-major memory where that matters).
     """
     rot = np.asarray(local_rotations)
     dtype = np.result_type(rot.dtype, np.float32)
@@ -62,27 +67,32 @@ def fk(
     if rot.ndim != 4 or rot.shape[-2:] != (3, 3):
         raise ValueError(f"local_rotations must be (F, J, 3, 3), got {rot.shape}")
     n_frames, n_joints = rot.shape[:2]
-    trans = np.asarray(local_translations, dtype=dtype)
-    if trans.shape == (n_joints, 3):
-        trans = np.broadcast_to(trans, (n_frames, n_joints, 3))
-    if trans.shape != (n_frames, n_joints, 3):
+    trans = np.asarray(local_translations).astype(dtype, copy=False)
+    constant = trans.shape == (n_joints, 3)
+    if not constant and trans.shape != (n_frames, n_joints, 3):
         raise ValueError(f"local_translations must be (F, J, 3) or (J, 3), got {trans.shape}")
     p = np.asarray(parents, dtype=np.intp)
     if p.shape != (n_joints,):
         raise ValueError(f"parents must be ({n_joints},), got {p.shape}")
     order = topological_order(p)
-    w_rot = np.empty((n_frames, n_joints, 3, 3), dtype=dtype)
-    w_pos = np.empty((n_frames, n_joints, 3), dtype=dtype)
-    for j in order:
-        pj = p[j]
+    rot_jm = np.ascontiguousarray(rot.transpose(1, 0, 2, 3))  # no copy when already joint-major
+    trans_jm = trans if constant else np.ascontiguousarray(trans.transpose(1, 0, 2))
+    w_rot = np.empty((n_joints, n_frames, 3, 3), dtype=dtype)
+    w_pos = np.empty((n_joints, n_frames, 3), dtype=dtype)
+    for j in order.tolist():
+        pj = int(p[j])
         if pj < 0:
-            w_rot[:, j] = rot[:, j]
-            w_pos[:, j] = trans[:, j]
+            w_rot[j] = rot_jm[j]
+            w_pos[j] = trans_jm[j]
+            continue
+        pr = w_rot[pj]
+        np.matmul(pr, rot_jm[j], out=w_rot[j])
+        if constant:
+            np.matmul(pr, trans_jm[j], out=w_pos[j])
         else:
-            pr = w_rot[:, pj]
-            np.matmul(pr, rot[:, j], out=w_rot[:, j])
-            w_pos[:, j] = np.einsum("fab,fb->fa", pr, trans[:, j]) + w_pos[:, pj]
-    return w_rot, w_pos
+            np.matmul(pr, trans_jm[j][:, :, None], out=w_pos[j][:, :, None])
+        w_pos[j] += w_pos[pj]
+    return w_rot.transpose(1, 0, 2, 3), w_pos.transpose(1, 0, 2)
 
 
 def fk_naive(

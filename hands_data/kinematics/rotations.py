@@ -36,8 +36,18 @@ __all__ = [
 
 #: The 12 axis orders: 6 Tait-Bryan and 6 proper Euler.
 EULER_ORDERS = (
-    "XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX",
-    "XYX", "XZX", "YXY", "YZY", "ZXZ", "ZYZ",
+    "XYZ",
+    "XZY",
+    "YXZ",
+    "YZX",
+    "ZXY",
+    "ZYX",
+    "XYX",
+    "XZX",
+    "YXY",
+    "YZY",
+    "ZXZ",
+    "ZYZ",
 )
 _AXIS = {"X": 0, "Y": 1, "Z": 2}
 #: Rotations per block in the elementwise kernels: temporaries of a block stay in cache, where
@@ -146,8 +156,13 @@ def euler_to_rotmat(
 
 
 def _rotmat_to_euler_block(
-    r: NDArray, out: NDArray, idx: tuple[int, int, int], sigma: float, proper: bool,
-    zero_first: bool, lock_tol: float,
+    r: NDArray,
+    out: NDArray,
+    idx: tuple[int, int, int],
+    sigma: float,
+    proper: bool,
+    zero_first: bool,
+    lock_tol: float,
 ) -> None:
     # Relabel the axes (i, j, k) -> (x, y, z) by a proper rotation (k -> sigma z), so that the
     # order reads XYZ (third angle times sigma) or XYX (angles unchanged).
@@ -218,8 +233,13 @@ def rotmat_to_euler(
     out = np.empty((flat.shape[0], 3), dtype=np.float64)
     for b in range(0, flat.shape[0], _BLOCK):
         _rotmat_to_euler_block(
-            flat[b : b + _BLOCK].astype(np.float64, copy=False), out[b : b + _BLOCK],
-            (i, j, 3 - i - j), sigma, seq[0] == seq[2], extrinsic, lock_tol,
+            flat[b : b + _BLOCK].astype(np.float64, copy=False),
+            out[b : b + _BLOCK],
+            (i, j, 3 - i - j),
+            sigma,
+            seq[0] == seq[2],
+            extrinsic,
+            lock_tol,
         )
     if extrinsic:
         out = out[:, ::-1]
