@@ -184,3 +184,24 @@ def test_cli_exit_codes_and_messages(export, tmp_path):
     assert missing.exit_code == 2
     assert "no such file or folder" in missing.output
     assert "Traceback" not in missing.output
+
+
+def test_frames_read_by_other_engines(export, tmp_path):
+    """pyarrow datasets, DuckDB and polars read the shards as they are (as docs/dataset.md says)."""
+    import pyarrow.dataset as pads
+
+    src, _ = export
+    out = tmp_path / "out"
+    report = convert(src, out, workers=1)
+    n = report.manifest.counts["frames"]
+    table = pads.dataset(out / "frames", partitioning="hive").to_table()
+    assert table.num_rows == n and set(table.column("pair").to_pylist()) == set(TAKES)
+    duckdb = pytest.importorskip("duckdb", reason="duckdb is in the dev extra")
+    glob = str(out / "frames" / "*" / "*.parquet")
+    rows = duckdb.sql(f"select count(*), count(distinct take_id) from '{glob}'").fetchall()[0]
+    assert rows == (n, 4)
+    width = duckdb.sql(f"select len(positions) from '{glob}' limit 1").fetchall()[0][0]
+    assert width == 69 * 3
+    pl = pytest.importorskip("polars", reason="polars is in the dev extra")
+    df = pl.scan_parquet(glob).select(pl.len()).collect()
+    assert df.item() == n

@@ -60,6 +60,7 @@ UNIT_THRESHOLDS: tuple[tuple[float, str], ...] = ((5.0, "m"), (500.0, "cm"), (ma
 _HUMAN_EXTENT_M = (0.8, 3.0)
 
 _PARSE_CHUNK_BYTES = 2 << 20  # below this the MOTION block is parsed in one call
+_EULER_BLOCK = 1 << 15  # rotations converted per block (buffers of ~0.25 MB each)
 _MAX_THREADS = 8
 _TOKEN_RE = re.compile(r"[{}]|[^\s{}]+")
 _MOTION_RE = re.compile(rb"(?m)^[ \t]*MOTION[ \t]*\r?$", re.IGNORECASE)
@@ -335,51 +336,62 @@ def _count_data_lines(block: bytes) -> int:
 # ---------------------------------------------------------------------------------------------
 # rotations
 # ---------------------------------------------------------------------------------------------
-_Entry = float | NDArray[np.float64]
-
-
-def _mul(x: _Entry, y: NDArray[np.float64]) -> _Entry:
-    if isinstance(x, float):
-        if x == 0.0:
-            return 0.0
-        return y if x == 1.0 else x * y
-    return x * y
-
-
-def _add(x: _Entry, y: _Entry) -> _Entry:
-    if isinstance(x, float) and x == 0.0:
-        return y
-    if isinstance(y, float) and y == 0.0:
-        return x
-    return x + y
-
-
-def _neg(x: _Entry) -> _Entry:
-    return -x if not isinstance(x, float) else (0.0 if x == 0.0 else -x)
-
-
 def _intrinsic_euler_into(
-    out: NDArray[np.float64], cos: NDArray[np.float64], sin: NDArray[np.float64], order: str
+    out: NDArray[np.float64], cos: NDArray[np.float64], sin: NDArray[np.float64], order: str,
+    scratch: NDArray[np.float64],
 ) -> None:
-    """Write ``R = A0 @ A1 @ A2`` (intrinsic ``order``) into ``out`` ``(..., 3, 3)``.
+    """Write ``R = A0 @ A1 @ A2`` (intrinsic ``order``) into ``out`` ``(..., 3, 3)``, in place.
 
-    ``cos``/``sin``: ``(3, ...)`` of the three angles. The same matrices as
-    ``euler_to_rotmat(..., extrinsic=False)`` (tests pin that), built column by column with
-    the zeros and ones of each axis rotation skipped: right-multiplying by a rotation about
-    axis ``i`` only mixes the two other columns.
+    ``cos``/``sin``: ``(3, ...)`` of the three angles; ``scratch``: ``(2, ...)`` work space.
+    The same matrices as ``euler_to_rotmat(..., extrinsic=False)`` (tests pin that), built
+    without temporaries: right-multiplying by a rotation about axis ``i`` only mixes the two
+    other columns, and the zeros and ones of the axis rotations are tracked, not computed.
     """
-    m: list[list[_Entry]] = [[1.0 if r == c else 0.0 for c in range(3)] for r in range(3)]
+    # state of each entry: 0.0 or 1.0 (a constant, not yet written) or None (held in ``out``)
+    state: list[list[float | None]] = [[1.0 if r == c else 0.0 for c in range(3)] for r in range(3)]
+    tmp = scratch[0]
     for step, axis in enumerate(order):
         i = "XYZ".index(axis)
         j, k = (i + 1) % 3, (i + 2) % 3
         c, s = cos[step], sin[step]
         for r in range(3):
-            mj, mk = m[r][j], m[r][k]
-            m[r][j] = _add(_mul(mj, c), _mul(mk, s))
-            m[r][k] = _add(_mul(mk, c), _neg(_mul(mj, s)))
+            sj, sk = state[r][j], state[r][k]
+            mj, mk = out[..., r, j], out[..., r, k]
+            if sj == 0.0 and sk == 0.0:
+                continue
+            if sj == 1.0 and sk == 0.0:  # (1, 0) -> (c, -s)
+                mj[...] = c
+                np.negative(s, out=mk)
+            elif sj == 0.0 and sk == 1.0:  # (0, 1) -> (s, c)
+                mj[...] = s
+                mk[...] = c
+            elif sk == 0.0:  # (a, 0) -> (a c, -a s)
+                if sj == 1.0:
+                    mj[...] = 1.0
+                np.multiply(mj, s, out=mk)
+                np.negative(mk, out=mk)
+                mj *= c
+            elif sj == 0.0:  # (0, b) -> (b s, b c)
+                if sk == 1.0:
+                    mk[...] = 1.0
+                np.multiply(mk, s, out=mj)
+                mk *= c
+            else:  # (a, b) -> (a c + b s, b c - a s)
+                if sj == 1.0:
+                    mj[...] = 1.0
+                if sk == 1.0:
+                    mk[...] = 1.0
+                np.multiply(mj, s, out=tmp)
+                mj *= c
+                mj += np.multiply(mk, s, out=scratch[1])
+                mk *= c
+                mk -= tmp
+            state[r][j] = state[r][k] = None
     for r in range(3):
-        for c in range(3):
-            out[..., r, c] = m[r][c]
+        for col in range(3):
+            const = state[r][col]
+            if const is not None:
+                out[..., r, col] = const
 
 
 # ---------------------------------------------------------------------------------------------
@@ -474,6 +486,45 @@ def _rest_frame_up(parents: NDArray[np.intp], offsets: NDArray[np.float64],
 # ---------------------------------------------------------------------------------------------
 # reader
 # ---------------------------------------------------------------------------------------------
+def _euler_channels_to_rotmat(
+    rot_jm: NDArray[np.float64], js: NDArray[np.intp], vt: NDArray[np.float64],
+    cols: NDArray[np.intp], order: str,
+) -> None:
+    """Fill ``rot_jm[js]`` ``(Jg, F, 3, 3)`` from the degree channels ``vt[cols]`` (``(C, F)``).
+
+    ``cols``: ``(Jg, 3)`` channel of each angle about ``order[k]`` (``-1``: no channel, 0).
+    Works in blocks of frames so that the angle, cosine and sine buffers stay in cache.
+    """
+    n_g, n_frames = js.shape[0], vt.shape[1]
+    whole = n_g == rot_jm.shape[0]  # one order for every joint: write in place
+    step = max(64, _EULER_BLOCK // max(n_g, 1))
+    ang = np.empty((3, n_g, min(step, n_frames)))
+    cos, sin = np.empty_like(ang), np.empty_like(ang)
+    scratch = np.empty((2, n_g, ang.shape[2]))
+    block = None if whole else np.empty((n_g, ang.shape[2], 3, 3))
+    deg = np.pi / 180.0
+    for f0 in range(0, n_frames, step):
+        f1 = min(f0 + step, n_frames)
+        nf = f1 - f0
+        a, c, s, w = ang[:, :, :nf], cos[:, :, :nf], sin[:, :, :nf], scratch[:, :, :nf]
+        for k in range(3):
+            have = cols[:, k] >= 0
+            if have.all():
+                np.take(vt[:, f0:f1], cols[:, k], axis=0, out=a[k])
+            else:
+                a[k] = 0.0
+                a[k, have] = vt[cols[have, k], f0:f1]
+        a *= deg
+        np.cos(a, out=c)
+        np.sin(a, out=s)
+        if whole:
+            _intrinsic_euler_into(rot_jm[:, f0:f1], c, s, order, w)
+        else:
+            assert block is not None
+            _intrinsic_euler_into(block[:, :nf], c, s, order, w)
+            rot_jm[js, f0:f1] = block[:, :nf]
+
+
 def _split_actor(names: list[str]) -> tuple[str | None, list[str]]:
     """Split a namespace prefix common to every joint (``Dan:Hips`` -> ``Dan``, ``Hips``)."""
     if not names or any(":" not in n for n in names):
@@ -709,26 +760,13 @@ def read_bvh(
     rot_jm = np.empty((n_joints, n_frames, 3, 3))
     groups: dict[str, list[int]] = {}
     for j in range(n_joints):
-        key = orders[j] if rot_cols[j, 0] >= 0 else ""
-        groups.setdefault(key, []).append(j)
+        groups.setdefault(orders[j] if rot_cols[j, 0] >= 0 else "", []).append(j)
     for order, js_list in groups.items():
         js = np.asarray(js_list, dtype=np.intp)
-        whole = js.shape[0] == n_joints
         if order == "":
             rot_jm[js] = np.eye(3)
-            continue
-        cols = rot_cols[js]  # (Jg, 3)
-        ang = np.zeros((3, js.shape[0], n_frames))
-        for k in range(3):
-            have = cols[:, k] >= 0
-            if have.all():
-                np.multiply(vt[cols[:, k]], np.pi / 180.0, out=ang[k])
-            elif have.any():
-                ang[k, have] = vt[cols[have, k]] * (np.pi / 180.0)
-        target = rot_jm if whole else np.empty((js.shape[0], n_frames, 3, 3))
-        _intrinsic_euler_into(target, np.cos(ang), np.sin(ang), order)
-        if not whole:
-            rot_jm[js] = target
+        else:
+            _euler_channels_to_rotmat(rot_jm, js, vt, rot_cols[js], order)
 
     trans_jm = np.empty((n_joints, n_frames, 3))
     trans_jm[:] = (offsets * scale)[:, None, :]
