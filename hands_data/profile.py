@@ -102,6 +102,10 @@ def captury69_profile() -> SkeletonProfile:
 
     joints = []
     for name, parent, offset, (axes, limits) in spec:
+        if name.startswith("Left"):
+            # The limits above are written for the right side. The left side is its mirror
+            # image in x (M R M, M = diag(-1, 1, 1)): angles about Y and Z change sign.
+            limits = [(-hi, -lo) if a in ("Y", "Z") else (lo, hi) for a, (lo, hi) in zip(axes, limits, strict=True)]
         joints.append(
             JointProfile(
                 name=name,

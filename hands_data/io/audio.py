@@ -4,16 +4,21 @@
 integer rate in Hz. WAV (PCM 8/16/24/32-bit, 32/64-bit float, any channel count and rate) is
 read with ``scipy.io.wavfile``; other formats go through the optional ``soundfile`` package.
 
-``detect_audio_claps`` finds hand-clap onsets (seconds from the first sample, float64). The
-method and its thresholds are described in ``docs/sync.md``. In short: a mono mix; a short-time
-spectrum (Hann, 5 ms frames, 2.5 ms hops) summed into log-spaced bands from 300 Hz up (below
-lie rumble and the speech fundamental); an onset strength that is the *median over bands* of
-each band's rise above its own recent past, never measured from below the band's median over
-the track (a clap is broadband and rises within a millisecond; a syllable rises in the low
-bands over tens of milliseconds, a fricative only in the high ones; gain cancels out); peak
-picking with a minimum gap; level checks against the track's floor and the neighbouring
-candidates; and a refinement of every onset to the first sample where the high-passed envelope
-crosses a fraction of the clap's local peak.
+``detect_audio_claps`` finds hand-clap onsets (seconds from the first sample, float64).
+``docs/sync.md`` describes the method and every threshold; in short:
+
+1. mono mix; short-time spectrum (Hann, 5 ms frames, 2.5 ms hops) summed into 12 log-spaced
+   bands from 300 Hz up (below lie rumble and the speech fundamental);
+2. onset strength: the mean over bands of each band's rise (dB, half-wave rectified, capped)
+   above its own past 30 ms, never measured from below the band's median over the track, so
+   gain and the colour of the noise cancel out (claps are broadband and rise within a
+   millisecond);
+3. clap tests on every strength peak: a *bump* (the level stands above both the 60 ms before
+   and the 30-100 ms after it: speech goes on after a syllable onset, a clap does not) and a
+   *prominence* above the loud part of the surrounding seconds;
+4. each survivor's onset is refined on the high-passed waveform to the crossing of a fraction
+   of the clap's peak envelope; a quieter neighbour (a click, a plosive) and the clap's own
+   echoes and flams are dropped.
 """
 
 from __future__ import annotations
@@ -46,8 +51,24 @@ WAV_SUFFIXES = (".wav", ".wave")
 _PEAK_WINDOW_S = 0.01
 # Largest rise one band contributes to the onset strength.
 _RISE_CAP_DB = 40.0
-# A clap's energy has decayed by this window after the onset; speech is still going.
-_TAIL_WINDOW_S = (0.03, 0.1)
+# A clap is compared with the 75th percentile of the level in these windows (seconds from
+# its frame) before and after it: its own echoes and ringing lie between them.
+_BEFORE_WINDOW_S = (-0.065, -0.005)
+_AFTER_WINDOW_S = (0.03, 0.1)
+_SIDE_PERCENTILE = 75.0
+# ... and with this percentile of the level over +-prominence_s around it.
+_PROMINENCE_PERCENTILE = 90.0
+# The full-band power of a candidate (for the neighbour test) is taken over this window.
+_EVENT_S = 0.02
+# The onset threshold is at least this many times the median envelope before the candidate.
+_NOISE_FACTOR = 2.0
+# Within a burst of onsets, the earliest one at most this much quieter than the loudest wins.
+_BURST_DB = 6.0
+# ... and at most this long before the loudest.
+_FLAM_S = 0.08
+# The envelope must stay below the onset threshold this long before the onset (shorter dips
+# belong to the clap itself).
+_QUIET_RUN_S = 0.0005
 # The refinement high-passes from this long before its window, so the filter has settled.
 _SETTLE_S = 0.02
 
@@ -174,32 +195,33 @@ def _validate(samples: ArrayLike, rate: float) -> tuple[NDArray[np.float32], flo
         raise AudioError(f"samples must be a non-empty (n,) or (n, channels) array, got shape {x.shape}")
     if x.dtype.kind not in "fiu":
         raise AudioError(f"samples must be numeric, got {x.dtype}")
-    if x.dtype.kind == "f":
+    mono = mix_to_mono(x)
+    # one sum finds any NaN or infinity cheaply; only then look for the first one
+    if x.dtype.kind == "f" and not np.isfinite(mono.sum(dtype=np.float64)):
         _check_finite(x if x.ndim == 2 else x[:, None], max(1, int(rate)), None)
-    return mix_to_mono(x), float(rate)
+    return mono, float(rate)
 
 
-def _band_matrix(
-    rate: float, n_fft: int, low_hz: float, high_hz: float, n_bands: int
-) -> NDArray[np.float32]:
-    """``(n_fft//2 + 1, B)`` 0/1 matrix summing FFT bins into log-spaced bands (none empty)."""
+def _band_edges(rate: float, n_fft: int, low_hz: float, high_hz: float, n_bands: int) -> NDArray[np.intp]:
+    """FFT-bin boundaries ``(B + 1,)`` of log-spaced bands; band ``b`` is ``edges[b]:edges[b+1]``.
+
+    Bands are contiguous bin ranges from ``low_hz`` to ``min(high_hz, 0.45 * rate)``; bands
+    that would hold no bin are merged into the next one.
+    """
     top = min(high_hz, 0.9 * 0.5 * rate)
     if not top > 2.0 * low_hz:
         raise AudioError(
             f"a {rate:g} Hz track has no band from {low_hz:g} Hz to {top:g} Hz to detect claps in; "
             f"lower low_hz"
         )
-    freqs = np.arange(n_fft // 2 + 1) * (rate / n_fft)
-    edges = np.geomspace(low_hz, top, n_bands + 1)
-    band = np.searchsorted(edges, freqs, side="right") - 1
-    inside = (band >= 0) & (band < n_bands)
-    m = np.zeros((freqs.shape[0], n_bands), dtype=np.float32)
-    m[np.flatnonzero(inside), band[inside]] = 1.0
-    return m[:, m.sum(axis=0) > 0]
+    hz_per_bin = rate / n_fft
+    edges = np.ceil(np.geomspace(low_hz, top, n_bands + 1) / hz_per_bin).astype(np.intp)
+    edges = np.clip(edges, 1, n_fft // 2 + 1)
+    return np.unique(edges)
 
 
 def _band_powers(
-    mono: NDArray[np.float32], hop: int, bands: NDArray[np.float32], block: int = 8192
+    mono: NDArray[np.float32], hop: int, edges: NDArray[np.intp], block: int = 8192
 ) -> NDArray[np.float32]:
     """``(F, B)`` Hann-windowed short-time power per band; frame ``k`` starts at ``k * hop``."""
     n_fft = 2 * hop
@@ -207,11 +229,13 @@ def _band_powers(
         mono = np.concatenate([mono, np.zeros(n_fft - mono.shape[0], dtype=np.float32)])
     frames = np.lib.stride_tricks.sliding_window_view(mono, n_fft)[::hop]
     window = signal.windows.hann(n_fft, sym=False).astype(np.float32)
-    out = np.empty((frames.shape[0], bands.shape[1]), dtype=np.float32)
+    out = np.empty((frames.shape[0], edges.shape[0] - 1), dtype=np.float32)
+    first, last = int(edges[0]), int(edges[-1])
+    starts = edges[:-1] - first
     for s in range(0, frames.shape[0], block):  # blocks keep the temporaries in cache
-        spec = sp_fft.rfft(frames[s : s + block] * window, axis=1)
+        spec = sp_fft.rfft(frames[s : s + block] * window, axis=1)[:, first:last]
         power = spec.real * spec.real + spec.imag * spec.imag
-        out[s : s + block] = power @ bands
+        out[s : s + block] = np.add.reduceat(power, starts, axis=1)
     return out
 
 
@@ -241,11 +265,10 @@ def _analyse(
     low_hz: float, high_hz: float, n_bands: int,
 ) -> tuple[int, NDArray[np.float64], NDArray[np.float64]]:
     hop = max(2, round(hop_s * rate))
-    bands = _band_matrix(rate, 2 * hop, low_hz, high_hz, n_bands)
-    powers = _band_powers(mono, hop, bands)
+    powers = _band_powers(mono, hop, _band_edges(rate, 2 * hop, low_hz, high_hz, n_bands))
     rises = _band_rises(powers, max(1, round(background_s * rate / hop)), 2)
     # spectral flux on whitened bands: the mean of the half-wave-rectified rises, each capped
-    # so that one band alone cannot make an onset
+    # so that one band alone cannot make a strong onset
     strength = np.clip(rises, 0.0, _RISE_CAP_DB).mean(axis=1)
     total = powers.sum(axis=1, dtype=np.float64)
     floor = max(float(np.median(total)), max(float(total.max()), 1e-30) * 1e-15)
@@ -263,12 +286,11 @@ def onset_strength(
     high_hz: float = 16000.0,
     n_bands: int = 12,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """The detector's intermediate signals, for inspection and plots.
+    """The detector's frame signals, for inspection and plots (see ``detect_audio_claps``).
 
-    Returns ``(t_s, level_db, strength_db)``, each ``(F,)`` for frames ``hop_s`` apart: frame
-    start times; the frame's power in the analysed bands relative to the track's median frame
-    (dB); and the onset strength, the median over bands of each band's rise (dB) above the mean
-    of the ``background_s`` that end where the frame starts.
+    Returns ``(t_s, level_db, strength_db)``, each ``(F,)`` float64 for frames ``hop_s`` apart:
+    frame start times (s), the frame's level (dB over the track's median frame) and its onset
+    strength (dB).
     """
     mono, rate = _validate(samples, rate)
     hop, level, strength = _analyse(mono, rate, hop_s, background_s, low_hz, high_hz, n_bands)
@@ -284,66 +306,79 @@ def detect_audio_claps(
     low_hz: float = 300.0,
     high_hz: float = 16000.0,
     n_bands: int = 12,
-    rise_db: float = 6.0,
-    prominence_db: float = 10.0,
+    rise_db: float = 3.0,
+    bump_db: float = 6.0,
+    prominence_db: float = 3.0,
     prominence_s: float = 1.0,
-    decay_db: float = 6.0,
     relative_db: float = 30.0,
     neighbour_db: float = 12.0,
     neighbour_s: float = 1.0,
-    min_gap_s: float = 0.1,
-    refine_highpass_hz: float = 1000.0,
-    refine_fraction: float = 0.2,
+    min_gap_s: float = 0.15,
+    refine_highpass_hz: float = 300.0,
+    refine_fraction: float = 0.3,
     refine_window_s: float = 0.01,
 ) -> NDArray[np.float64]:
     """Onset times (seconds from the first sample, float64, ascending) of hand claps.
 
-    ``samples`` is ``(n,)`` or ``(n, channels)`` (channels are averaged), any numeric dtype,
-    ``rate`` in Hz. Frames are ``2 * hop_s`` long (Hann), ``hop_s`` apart; their spectrum is
-    summed into ``n_bands`` log-spaced bands from ``low_hz`` to ``min(high_hz, 0.45 * rate)``.
-    A frame is a clap candidate when:
+    ``samples``: ``(n,)`` or ``(n, channels)`` (channels are averaged), any numeric dtype, any
+    scale (the tests are relative, a quiet track works as a loud one); ``rate`` in Hz.
 
-    * its onset strength, the median over bands of the band's rise above the mean of the
-      ``background_s`` before the frame (never below the band's median over the track), is at
-      least ``rise_db`` and a peak (``find_peaks``; of peaks closer than ``min_gap_s`` only the
-      strongest is kept);
-    * its level (power in the bands, max over the 10 ms from the frame on) is at least
-      ``min_level_db`` above the median frame of the track (claps fill a tiny part of a take);
-    * that level is within ``relative_db`` of the loudest candidate of the track, and within
-      ``neighbour_db`` of the loudest candidate less than ``neighbour_s`` away (a click or a
-      plosive next to a clap is much quieter than the clap).
+    Analysis: frames of ``2 * hop_s`` (Hann) every ``hop_s``, summed into ``n_bands``
+    log-spaced bands from ``low_hz`` to ``min(high_hz, 0.45 * rate)``. A frame's *level* is
+    its power in the bands in dB over the track's median frame; its *onset strength* is the
+    mean over bands of the band's rise (dB, clipped to 0..40) above the mean of the
+    ``background_s`` ending where the frame starts (never below the band's median).
 
-    Each candidate is refined on the signal high-passed at ``refine_highpass_hz`` (4th-order
-    Butterworth, around the candidate only): its envelope (magnitude of the analytic signal) is
-    searched backwards from its local peak for the last sample below
-    ``max(refine_fraction * peak, 3 * median envelope before the candidate)``; the onset is the
-    linearly interpolated crossing. The refinement looks ``refine_window_s`` around the frame.
+    A peak of the onset strength is a clap candidate when
 
-    Raises ``AudioError`` for an empty array, a non-positive rate, non-finite samples or a
-    rate too low for the bands.
+    * the strength is at least ``rise_db``;
+    * its *bump*, the level (max over the 10 ms from the frame) minus the larger of the 75th
+      percentiles of the level 5-65 ms before and 30-100 ms after it, is at least ``bump_db``;
+    * its *prominence*, the level minus the 90th percentile of the level within
+      ``prominence_s`` either side, is at least ``prominence_db``;
+    * its level is within ``relative_db`` of the loudest candidate of the track.
+
+    Each candidate's onset is refined on the waveform high-passed at ``refine_highpass_hz``
+    (4th-order Butterworth, only around the candidate): the envelope (magnitude of the analytic
+    signal) is searched backwards from its peak in the ``refine_window_s`` after the frame for
+    the end of the last 0.5 ms run below ``max(refine_fraction * peak, 2 * median envelope of
+    the ``refine_window_s`` before the frame)``, and the crossing is interpolated linearly.
+
+    Then an onset is dropped when its full-band power over 20 ms is more than ``neighbour_db``
+    below that of an onset less than ``neighbour_s`` away, and onsets closer than
+    ``min_gap_s`` are one clap: the earliest onset at most 80 ms before the loudest of them and
+    within 6 dB of it (echoes and flams follow a clap and may be as loud).
+
+    Raises ``AudioError`` for an empty array, a non-positive rate, non-finite samples, or a
+    rate too low for the bands; ``ValueError`` for a ``refine_fraction`` outside (0, 1).
     """
     mono, rate = _validate(samples, rate)
     if not 0.0 < refine_fraction < 1.0:
         raise ValueError(f"refine_fraction must be in (0, 1), got {refine_fraction}")
     hop, level, strength = _analyse(mono, rate, hop_s, background_s, low_hz, high_hz, n_bands)
     peaks = _candidates(
-        level, strength, hop / rate, rise_db=rise_db, min_gap_s=min_gap_s,
-        prominence_db=prominence_db, prominence_s=prominence_s, decay_db=decay_db,
-        relative_db=relative_db, neighbour_db=neighbour_db, neighbour_s=neighbour_s,
+        level, strength, hop / rate, rise_db=rise_db, bump_db=bump_db,
+        prominence_db=prominence_db, prominence_s=prominence_s, relative_db=relative_db,
     )
     if peaks.size == 0:
         return np.zeros(0)
-
     win = max(8, round(refine_window_s * rate))
     settle = max(16, round(_SETTLE_S * rate))
+    quiet = max(1, round(_QUIET_RUN_S * rate))
     sos = None
     if refine_highpass_hz > 0:
         if refine_highpass_hz >= 0.45 * rate:
-            raise AudioError(f"refine_highpass_hz {refine_highpass_hz} Hz is above 0.45 x the rate {rate:g} Hz")
+            raise AudioError(
+                f"refine_highpass_hz {refine_highpass_hz} Hz is above 0.45 x the rate {rate:g} Hz"
+            )
         sos = signal.butter(4, refine_highpass_hz, btype="highpass", fs=rate, output="sos")
-    onsets = [
-        _refine(mono, int(k) * hop, 2 * hop, win, settle, sos, refine_fraction) for k in peaks
-    ]
+    onsets = np.array(
+        [_refine(mono, int(k) * hop, 2 * hop, win, settle, sos, refine_fraction, quiet)
+         for k in peaks]
+    )
+    power = np.array([_event_power_db(mono, o, rate) for o in onsets])
+    onsets = _select(onsets, power, rate, neighbour_db=neighbour_db, neighbour_s=neighbour_s,
+                     min_gap_s=min_gap_s, burst_db=_BURST_DB)
     return np.sort(np.asarray(onsets, dtype=np.float64) / rate)
 
 
@@ -354,53 +389,81 @@ def _peak_features(
     """Every onset-strength peak above ``rise_db`` and the quantities the clap tests use."""
     n = level.shape[0]
     peaks, _ = signal.find_peaks(strength, height=rise_db)
+    if peaks.size == 0:
+        z = np.zeros(0)
+        return {"frame": peaks, "strength": z, "level": z, "bump": z, "prominence": z}
     n_ahead = max(1, round(_PEAK_WINDOW_S / frame_s))
     peak_level = level[np.minimum(peaks[:, None] + np.arange(n_ahead), n - 1)].max(axis=1)
-    # the median, not the mean: a clap's own echoes and flams are short, speech goes on
-    t0, t1 = (max(1, round(t / frame_s)) for t in _TAIL_WINDOW_S)
-    tail_idx = np.minimum(peaks[:, None] + np.arange(t0, max(t1, t0 + 1)), n - 1)
-    tail = np.median(level[tail_idx], axis=1) if peaks.size else np.zeros(0)
+
+    def side(t0: float, t1: float) -> NDArray[np.float64]:
+        lo, hi = round(t0 / frame_s), max(round(t1 / frame_s), round(t0 / frame_s) + 1)
+        idx = np.clip(peaks[:, None] + np.arange(lo, hi), 0, n - 1)
+        return np.percentile(level[idx], _SIDE_PERCENTILE, axis=1)
+
+    # a clap stands above what comes before it *and* what follows it (speech goes on)
+    bump = peak_level - np.maximum(side(*_BEFORE_WINDOW_S), side(*_AFTER_WINDOW_S))
     half = max(1, round(prominence_s / frame_s))
-    if peaks.size:
-        padded = np.pad(level, half, mode="edge")
-        # every other frame is plenty for the median of a second or two
-        windows = np.lib.stride_tricks.sliding_window_view(padded, 2 * half + 1)[peaks, ::2]
-        local = np.median(windows, axis=1)
-    else:
-        local = np.zeros(0)
+    padded = np.pad(level, half, mode="edge")
+    # every other frame is plenty for a percentile over a second or two
+    windows = np.lib.stride_tricks.sliding_window_view(padded, 2 * half + 1)[peaks, ::2]
+    local = np.percentile(windows, _PROMINENCE_PERCENTILE, axis=1)
     return {"frame": peaks, "strength": strength[peaks], "level": peak_level,
-            "decay": peak_level - tail, "prominence": peak_level - local}
+            "bump": bump, "prominence": peak_level - local}
 
 
 def _candidates(
     level: NDArray[np.float64], strength: NDArray[np.float64], frame_s: float, *,
-    rise_db: float, min_gap_s: float, prominence_db: float, prominence_s: float,
-    decay_db: float, relative_db: float, neighbour_db: float, neighbour_s: float,
+    rise_db: float, bump_db: float, prominence_db: float, prominence_s: float,
+    relative_db: float,
 ) -> NDArray[np.intp]:
-    """Frames that pass every clap test, ascending (see ``detect_audio_claps``)."""
+    """Frames that pass the spectral clap tests, ascending (see ``detect_audio_claps``)."""
     f = _peak_features(level, strength, frame_s, rise_db=rise_db, prominence_s=prominence_s)
-    keep = (f["decay"] >= decay_db) & (f["prominence"] >= prominence_db)
+    keep = (f["bump"] >= bump_db) & (f["prominence"] >= prominence_db)
     peaks, peak_level = f["frame"][keep], f["level"][keep]
     if peaks.size == 0:
         return peaks
-    keep = peak_level >= peak_level.max() - relative_db
-    peaks, peak_level = peaks[keep], peak_level[keep]
-    near = np.abs(peaks[:, None] - peaks[None, :]) * frame_s < neighbour_s
-    local_max = np.where(near, peak_level[None, :], -np.inf).max(axis=1)
-    keep = peak_level >= local_max - neighbour_db
-    peaks, peak_level = peaks[keep], peak_level[keep]
-    # one clap per min_gap_s: the loudest wins (a clap's own later frames, flams, echoes)
-    gap = max(1, round(min_gap_s / frame_s))
-    chosen: list[int] = []
-    for i in np.argsort(-peak_level, kind="stable"):
-        if all(abs(int(peaks[i]) - int(peaks[j])) >= gap for j in chosen):
-            chosen.append(int(i))
-    return np.sort(peaks[chosen])
+    return peaks[peak_level >= peak_level.max() - relative_db]
+
+
+def _event_power_db(mono: NDArray[np.float32], onset: float, rate: float) -> float:
+    """Full-band power (dB) of the ``_EVENT_S`` from ``onset`` (sample index), mean removed."""
+    i = max(0, int(onset) - round(0.002 * rate))
+    seg = mono[i : i + round(_EVENT_S * rate)].astype(np.float64)
+    seg = seg - seg.mean()
+    return 10.0 * np.log10(max(float(np.mean(seg * seg)), 1e-30))
+
+
+def _select(
+    onsets: NDArray[np.float64], power_db: NDArray[np.float64], rate: float, *,
+    neighbour_db: float, neighbour_s: float, min_gap_s: float, burst_db: float,
+) -> NDArray[np.float64]:
+    """Neighbour test, then one clap per burst of onsets closer than ``min_gap_s``; sorted.
+
+    The loudest unclaimed onset defines a burst (everything within ``min_gap_s`` of it); its
+    clap is the earliest onset at most ``_FLAM_S`` before the loudest and within ``burst_db``
+    of it (a clap's own echoes and flams follow it closely and can be as loud; a quieter sound
+    further before it is not the clap).
+    """
+    near = np.abs(onsets[:, None] - onsets[None, :]) < neighbour_s * rate
+    local_max = np.where(near, power_db[None, :], -np.inf).max(axis=1)
+    keep = power_db >= local_max - neighbour_db
+    onsets, power_db = onsets[keep], power_db[keep]
+    free = np.ones(onsets.shape[0], dtype=bool)
+    chosen: list[float] = []
+    for i in np.argsort(-power_db, kind="stable"):
+        if not free[i]:
+            continue
+        burst = free & (np.abs(onsets - onsets[i]) < min_gap_s * rate)
+        lead = (onsets <= onsets[i]) & (onsets >= onsets[i] - _FLAM_S * rate)
+        loud = burst & lead & (power_db >= power_db[i] - burst_db)
+        chosen.append(float(onsets[loud].min()))
+        free &= ~burst
+    return np.sort(np.asarray(chosen, dtype=np.float64))
 
 
 def _refine(
     mono: NDArray[np.float32], start: int, length: int, win: int, settle: int,
-    sos: NDArray[np.float64] | None, fraction: float,
+    sos: NDArray[np.float64] | None, fraction: float, quiet_run: int,
 ) -> float:
     """Sub-sample onset index for the candidate frame ``[start, start + length)``."""
     lo = max(0, start - win)
@@ -411,14 +474,24 @@ def _refine(
         seg = signal.sosfilt(sos, seg)
     env = np.abs(signal.hilbert(seg))[lo - pre :]
     c = start - lo
-    pk_hi = min(env.shape[0], c + length + win // 2)
-    pk = c + int(np.argmax(env[c:pk_hi])) if pk_hi > c else int(np.argmax(env))
+    # the clap's peak: from the frame to the end of the window, so that the candidate frames
+    # of one clap (and a faint sound just before it) all find the same peak
+    pk = c + int(np.argmax(env[c:])) if env.shape[0] > c else int(np.argmax(env))
     before = env[: max(1, c - length // 2)]
-    thr = max(fraction * env[pk], 3.0 * float(np.median(before)))
-    below = np.flatnonzero(env[: pk + 1] < thr)
-    if below.size == 0:
-        return float(lo)
-    i = int(below[-1])
+    thr = max(fraction * env[pk], _NOISE_FACTOR * float(np.median(before)))
+    # the last run of at least ``run`` samples below the threshold before the peak ends just
+    # before the onset
+    below = (env[: pk + 1] < thr).astype(np.int32)
+    run = max(1, min(quiet_run, pk))
+    csum = np.concatenate([[0], np.cumsum(below)])
+    full = np.flatnonzero(csum[run:] - csum[:-run] == run)  # windows [j, j + run) all below
+    if full.size:
+        i = int(full[-1]) + run - 1
+    else:  # noisy: no quiet run at all, take the last sample below
+        single = np.flatnonzero(below)
+        if single.size == 0:
+            return float(lo)
+        i = int(single[-1])
     if i >= pk:
         return float(lo + pk)
     a, b = env[i], env[i + 1]

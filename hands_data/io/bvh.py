@@ -2,7 +2,7 @@
 
 ``read_bvh`` returns a :class:`~hands_data.motion.Motion` in metres; ``write_bvh`` writes one.
 The HIERARCHY is tokenised in Python (it is small); the MOTION block is parsed in bulk by
-pandas' C parser, in a few threads for large files, and converted with numpy. Problems are
+pandas' C parser (in a few threads for large files) and converted with numpy. Problems are
 then located by a slower line scan, so that every :class:`~hands_data.errors.BvhParseError`
 names the file, the line (and frame) and what was expected. ``docs/bvh.md`` describes the
 accepted grammar, unit and up-axis detection, the root convention, lenient mode and errors.
@@ -33,11 +33,12 @@ from hands_data.conventions import (
 )
 from hands_data.errors import BvhParseError, MissingSourceError, SkeletonError, UnitError
 from hands_data.kinematics.fk import fk
-from hands_data.kinematics.rotations import EULER_ORDERS, rotmat_to_euler
+from hands_data.kinematics.rotations import EULER_ORDERS, euler_to_rotmat, rotmat_to_euler
 from hands_data.motion import EndSite, Motion
 
 __all__ = [
     "BVH_CHANNELS",
+    "BVH_EULER_ORDERS",
     "UNIT_THRESHOLDS",
     "detect_unit",
     "detect_up_axis",
@@ -47,6 +48,8 @@ __all__ = [
 
 _POSITION_CHANNELS = ("Xposition", "Yposition", "Zposition")
 _ROTATION_CHANNELS = ("Xrotation", "Yrotation", "Zrotation")
+#: The Euler orders a BVH joint can list (each axis once): the six Tait-Bryan orders.
+BVH_EULER_ORDERS = tuple(o for o in EULER_ORDERS if len(set(o)) == 3)
 #: The channel names BVH knows (matched case-insensitively).
 BVH_CHANNELS = _POSITION_CHANNELS + _ROTATION_CHANNELS
 _CHANNEL_KIND = {c.lower(): (c[1:4] == "pos", "XYZ".index(c[0])) for c in BVH_CHANNELS}
@@ -60,8 +63,10 @@ UNIT_THRESHOLDS: tuple[tuple[float, str], ...] = ((5.0, "m"), (500.0, "cm"), (ma
 _HUMAN_EXTENT_M = (0.8, 3.0)
 
 _PARSE_CHUNK_BYTES = 2 << 20  # below this the MOTION block is parsed in one call
-_EULER_BLOCK = 1 << 15  # rotations converted per block (buffers of ~0.25 MB each)
 _MAX_THREADS = 8
+# the arrays of a motion may take this much memory plus this many times the file's size
+_ALLOC_BASE = 256 << 20
+_ALLOC_PER_BYTE = 200
 _TOKEN_RE = re.compile(r"[{}]|[^\s{}]+")
 _MOTION_RE = re.compile(rb"(?m)^[ \t]*MOTION[ \t]*\r?$", re.IGNORECASE)
 _FRAMES_RE = re.compile(r"^frames\s*:\s*(.*?)\s*$", re.IGNORECASE)
@@ -99,13 +104,13 @@ class _Hierarchy:
 class _Tokens:
     """The HIERARCHY as a token stream with line numbers (1-based)."""
 
-    def __init__(self, lines: Sequence[str], path: Path, *, eof: str = "end of file",
+    def __init__(self, lines: Sequence[str], path: Path, *, eof: str = _EOF,
                  eof_line: int | None = None) -> None:
+        """``eof``/``eof_line``: what running out of tokens is reported as, and where."""
         self.path = path
-        first_line = 1
         self.toks: list[str] = []
         self.lines: list[int] = []
-        for n, text in enumerate(lines, start=first_line):
+        for n, text in enumerate(lines, start=1):
             for t in _TOKEN_RE.findall(text):
                 self.toks.append(t)
                 self.lines.append(n)
@@ -162,7 +167,7 @@ def _parse_hierarchy(tok: _Tokens, *, lenient: bool) -> _Hierarchy:
             raise BvhParseError(path, n, "'ROOT' (the first joint; lenient=True reads JOINT as ROOT)", "'JOINT'")
         msg = f"line {n}: first joint written as JOINT, read as ROOT"
         h.notes.append(msg)
-        warnings.warn(f"{path}: {msg}", stacklevel=4)
+        warnings.warn(f"{path}: {msg}", stacklevel=3)
     elif t.lower() != "root":
         raise BvhParseError(path, n, "'ROOT'", repr(t))
     # each stack entry: (joint index or -1 for an End Site, line it opened on, seen OFFSET,
@@ -196,11 +201,12 @@ def _parse_hierarchy(tok: _Tokens, *, lenient: bool) -> _Hierarchy:
         elif word == "offset":
             if top[2]:
                 raise BvhParseError(path, n, f"one OFFSET per {what}", "a second OFFSET")
-            vec = tuple(tok.number(f"a finite number in the OFFSET of {what}") for _ in range(3))
+            what_num = f"a finite number in the OFFSET of {what}"
+            vec = (tok.number(what_num), tok.number(what_num), tok.number(what_num))
             if is_site:
-                h.sites[-1].offset = vec  # type: ignore[assignment]
+                h.sites[-1].offset = vec
             else:
-                h.joints[j].offset = vec  # type: ignore[assignment]
+                h.joints[j].offset = vec
             top[2] = True
         elif word == "channels" and not is_site:
             if top[3]:
@@ -223,7 +229,8 @@ def _parse_hierarchy(tok: _Tokens, *, lenient: bool) -> _Hierarchy:
                 raise BvhParseError(path, n, f"OFFSET before child joints of {what}", "'JOINT'")
             open_joint(n, j)
         elif word == "end" and not is_site:
-            if tok.peek() is not None and tok.peek().lower() == "site" and tok.line() == n:  # type: ignore[union-attr]
+            following = tok.peek()
+            if following is not None and following.lower() == "site" and tok.line() == n:
                 tok.next("'Site'")
             site_name = " ".join(tok.rest_of_line(n))
             h.sites.append(_Site(parent=j, offset=(0.0, 0.0, 0.0), name=site_name))
@@ -255,7 +262,7 @@ def _display(b: bytes, limit: int = 40) -> str:
 
 def _parse_chunk(chunk: bytes, n_cols: int) -> NDArray[np.float64] | None:
     """Bulk-parse whitespace-separated rows of exactly ``n_cols`` numbers; ``None`` on any problem."""
-    if not chunk.strip():
+    if not chunk or chunk.isspace():
         return np.empty((0, n_cols))
     try:
         df = pd.read_csv(
@@ -285,9 +292,10 @@ def _parse_block(block: bytes, n_cols: int, threads: int) -> NDArray[np.float64]
     chunks = [block[a:b] for a, b in zip(cuts, cuts[1:], strict=False) if b > a]
     with ThreadPoolExecutor(len(chunks)) as ex:  # pandas' C parser releases the GIL
         parts = list(ex.map(_parse_chunk, chunks, [n_cols] * len(chunks)))
-    if any(p is None for p in parts):
+    done = [p for p in parts if p is not None]
+    if len(done) != len(parts):
         return None
-    return np.concatenate(parts, axis=0)  # type: ignore[arg-type]
+    return np.concatenate(done, axis=0)
 
 
 @dataclass
@@ -327,71 +335,6 @@ def _scan_block(block: bytes, n_cols: int, first_line: int) -> _BadLine | None:
         pos = end + 1
         line += 1
     return None
-
-
-def _count_data_lines(block: bytes) -> int:
-    return sum(1 for ln in block.split(b"\n") if ln.strip())
-
-
-# ---------------------------------------------------------------------------------------------
-# rotations
-# ---------------------------------------------------------------------------------------------
-def _intrinsic_euler_into(
-    out: NDArray[np.float64], cos: NDArray[np.float64], sin: NDArray[np.float64], order: str,
-    scratch: NDArray[np.float64],
-) -> None:
-    """Write ``R = A0 @ A1 @ A2`` (intrinsic ``order``) into ``out`` ``(..., 3, 3)``, in place.
-
-    ``cos``/``sin``: ``(3, ...)`` of the three angles; ``scratch``: ``(2, ...)`` work space.
-    The same matrices as ``euler_to_rotmat(..., extrinsic=False)`` (tests pin that), built
-    without temporaries: right-multiplying by a rotation about axis ``i`` only mixes the two
-    other columns, and the zeros and ones of the axis rotations are tracked, not computed.
-    """
-    # state of each entry: 0.0 or 1.0 (a constant, not yet written) or None (held in ``out``)
-    state: list[list[float | None]] = [[1.0 if r == c else 0.0 for c in range(3)] for r in range(3)]
-    tmp = scratch[0]
-    for step, axis in enumerate(order):
-        i = "XYZ".index(axis)
-        j, k = (i + 1) % 3, (i + 2) % 3
-        c, s = cos[step], sin[step]
-        for r in range(3):
-            sj, sk = state[r][j], state[r][k]
-            mj, mk = out[..., r, j], out[..., r, k]
-            if sj == 0.0 and sk == 0.0:
-                continue
-            if sj == 1.0 and sk == 0.0:  # (1, 0) -> (c, -s)
-                mj[...] = c
-                np.negative(s, out=mk)
-            elif sj == 0.0 and sk == 1.0:  # (0, 1) -> (s, c)
-                mj[...] = s
-                mk[...] = c
-            elif sk == 0.0:  # (a, 0) -> (a c, -a s)
-                if sj == 1.0:
-                    mj[...] = 1.0
-                np.multiply(mj, s, out=mk)
-                np.negative(mk, out=mk)
-                mj *= c
-            elif sj == 0.0:  # (0, b) -> (b s, b c)
-                if sk == 1.0:
-                    mk[...] = 1.0
-                np.multiply(mk, s, out=mj)
-                mk *= c
-            else:  # (a, b) -> (a c + b s, b c - a s)
-                if sj == 1.0:
-                    mj[...] = 1.0
-                if sk == 1.0:
-                    mk[...] = 1.0
-                np.multiply(mj, s, out=tmp)
-                mj *= c
-                mj += np.multiply(mk, s, out=scratch[1])
-                mk *= c
-                mk -= tmp
-            state[r][j] = state[r][k] = None
-    for r in range(3):
-        for col in range(3):
-            const = state[r][col]
-            if const is not None:
-                out[..., r, col] = const
 
 
 # ---------------------------------------------------------------------------------------------
@@ -487,42 +430,21 @@ def _rest_frame_up(parents: NDArray[np.intp], offsets: NDArray[np.float64],
 # reader
 # ---------------------------------------------------------------------------------------------
 def _euler_channels_to_rotmat(
-    rot_jm: NDArray[np.float64], js: NDArray[np.intp], vt: NDArray[np.float64],
-    cols: NDArray[np.intp], order: str,
-) -> None:
-    """Fill ``rot_jm[js]`` ``(Jg, F, 3, 3)`` from the degree channels ``vt[cols]`` (``(C, F)``).
+    vt: NDArray[np.float64], cols: NDArray[np.intp], order: str
+) -> NDArray[np.float64]:
+    """``(Jg, F, 3, 3)`` joint-major rotations from degree channels.
 
-    ``cols``: ``(Jg, 3)`` channel of each angle about ``order[k]`` (``-1``: no channel, 0).
-    Works in blocks of frames so that the angle, cosine and sine buffers stay in cache.
+    ``vt``: ``(C, F)`` channel values; ``cols``: ``(Jg, 3)`` channel of the angle about
+    ``order[k]`` (``-1``: no channel, angle 0); intrinsic, as BVH lists them.
     """
-    n_g, n_frames = js.shape[0], vt.shape[1]
-    whole = n_g == rot_jm.shape[0]  # one order for every joint: write in place
-    step = max(64, _EULER_BLOCK // max(n_g, 1))
-    ang = np.empty((3, n_g, min(step, n_frames)))
-    cos, sin = np.empty_like(ang), np.empty_like(ang)
-    scratch = np.empty((2, n_g, ang.shape[2]))
-    block = None if whole else np.empty((n_g, ang.shape[2], 3, 3))
-    deg = np.pi / 180.0
-    for f0 in range(0, n_frames, step):
-        f1 = min(f0 + step, n_frames)
-        nf = f1 - f0
-        a, c, s, w = ang[:, :, :nf], cos[:, :, :nf], sin[:, :, :nf], scratch[:, :, :nf]
-        for k in range(3):
-            have = cols[:, k] >= 0
-            if have.all():
-                np.take(vt[:, f0:f1], cols[:, k], axis=0, out=a[k])
-            else:
-                a[k] = 0.0
-                a[k, have] = vt[cols[have, k], f0:f1]
-        a *= deg
-        np.cos(a, out=c)
-        np.sin(a, out=s)
-        if whole:
-            _intrinsic_euler_into(rot_jm[:, f0:f1], c, s, order, w)
-        else:
-            assert block is not None
-            _intrinsic_euler_into(block[:, :nf], c, s, order, w)
-            rot_jm[js, f0:f1] = block[:, :nf]
+    ang = np.zeros((cols.shape[0], vt.shape[1], 3))  # joint-major in, joint-major out
+    for k in range(3):
+        have = cols[:, k] >= 0
+        if have.all():
+            ang[:, :, k] = vt[cols[:, k]]
+        elif have.any():
+            ang[have, :, k] = vt[cols[have, k]]
+    return euler_to_rotmat(ang, order, extrinsic=False)
 
 
 def _split_actor(names: list[str]) -> tuple[str | None, list[str]]:
@@ -606,8 +528,8 @@ def read_bvh(
         head_text = head.decode("latin-1")
         lenient_note(f"line {line}: not UTF-8, hierarchy read as latin-1")
     head_lines = head_text.split("\n")
-    if head_lines and head_lines[-1] == "" and m:
-        head_lines.pop()
+    if head_lines and head_lines[-1] == "":
+        head_lines.pop()  # the line break ending the last line does not start a new one
     motion_line = _line_number(raw, m.start()) if m else None
     tok = _Tokens(head_lines, p, eof="'MOTION'" if m else _EOF, eof_line=motion_line)
     h = _parse_hierarchy(tok, lenient=lenient)
@@ -679,7 +601,7 @@ def read_bvh(
 
     # -- MOTION data --------------------------------------------------------------------------
     if n_cols == 0:
-        extra = _scan_block(block, 0, first_data_line) if block.strip() else None
+        extra = None if not block or block.isspace() else _scan_block(block, 0, first_data_line)
         if extra is not None:
             raise BvhParseError(p, extra.line, "no values (the skeleton has no channels)", extra.found, frame=extra.frame)
         n_frames = frames_declared
@@ -716,6 +638,16 @@ def read_bvh(
                     f"{n_frames}",
                 )
             lenient_note(f"Frames: said {frames_declared}, data has {n_frames}; read {n_frames}")
+
+    # -- bound the arrays by the input: frames and joints are each bounded by the file's size,
+    # their product is not (many CHANNELS 0 joints over many short frame lines)
+    need = n_frames * n_joints * (9 + 3) * 8
+    if need > _ALLOC_BASE + _ALLOC_PER_BYTE * len(raw):
+        raise BvhParseError(
+            p, fline, f"a motion whose arrays fit {_ALLOC_PER_BYTE}x the file's size "
+            f"({len(raw)} bytes) plus {_ALLOC_BASE >> 20} MiB",
+            f"{n_frames} frames x {n_joints} joints ({need >> 20} MiB)",
+        )
 
     # -- names, actor -------------------------------------------------------------------------
     actor, names = _split_actor([jt.name for jt in joints])
@@ -757,16 +689,16 @@ def read_bvh(
 
     # -- arrays (joint-major buffers, returned as (F, J, ...) views) --------------------------
     vt = vals.T  # (C, F)
-    rot_jm = np.empty((n_joints, n_frames, 3, 3))
     groups: dict[str, list[int]] = {}
     for j in range(n_joints):
         groups.setdefault(orders[j] if rot_cols[j, 0] >= 0 else "", []).append(j)
-    for order, js_list in groups.items():
-        js = np.asarray(js_list, dtype=np.intp)
-        if order == "":
-            rot_jm[js] = np.eye(3)
-        else:
-            _euler_channels_to_rotmat(rot_jm, js, vt, rot_cols[js], order)
+    if len(groups) == 1 and "" not in groups:  # one order on every joint: no copy
+        rot_jm = _euler_channels_to_rotmat(vt, rot_cols, next(iter(groups)))
+    else:
+        rot_jm = np.empty((n_joints, n_frames, 3, 3))
+        for order, js_list in groups.items():
+            js = np.asarray(js_list, dtype=np.intp)
+            rot_jm[js] = np.eye(3) if order == "" else _euler_channels_to_rotmat(vt, rot_cols[js], order)
 
     trans_jm = np.empty((n_joints, n_frames, 3))
     trans_jm[:] = (offsets * scale)[:, None, :]
@@ -808,7 +740,7 @@ def read_bvh(
             )
 
     end_sites = tuple(
-        EndSite(parent=s.parent, offset=tuple((np.asarray(s.offset) * scale).tolist()), name=s.name)  # type: ignore[arg-type]
+        EndSite(parent=s.parent, offset=(s.offset[0] * scale, s.offset[1] * scale, s.offset[2] * scale), name=s.name)
         for s in h.sites
     )
     return Motion(
@@ -871,9 +803,10 @@ def write_bvh(
     rotation channels, or 6 when their per-frame translations differ from their offset by more
     than the printed precision. Lengths are converted from metres to ``unit``
     (``"m"|"cm"|"mm"``); angles are intrinsic Euler degrees printed with ``precision``
-    decimals. Joints are written depth-first (children in index order); ``motion.actor``, when
-    set, is written as a ``actor:`` name prefix. End Sites come from ``motion.end_sites``; a
-    leaf joint without one gets an ``End Site`` with a zero offset.
+    decimals (``euler_order``: one of ``BVH_EULER_ORDERS``). Joints are written depth-first
+    (children in index order); ``motion.actor``, when set, is written as an ``actor:`` name
+    prefix. End Sites come from ``motion.end_sites``; a leaf joint without one gets an
+    ``End Site`` with a zero offset.
 
     Raises ``SkeletonError`` when the motion has no root or more than one (BVH holds one
     skeleton) and ``ValueError`` for an unknown unit or Euler order.
@@ -881,8 +814,11 @@ def write_bvh(
     if unit not in UNIT_TO_METRES:
         raise ValueError(f"unit must be one of {sorted(UNIT_TO_METRES)}, got {unit!r}")
     order = euler_order.upper()
-    if order not in EULER_ORDERS:
-        raise ValueError(f"euler_order must be one of {EULER_ORDERS}, got {euler_order!r}")
+    if order not in BVH_EULER_ORDERS:
+        raise ValueError(
+            f"euler_order must be one of {BVH_EULER_ORDERS} (a BVH joint lists each rotation "
+            f"channel once), got {euler_order!r}"
+        )
     if precision < 0 or precision > 17:
         raise ValueError(f"precision must be in 0..17, got {precision}")
     scale = 1.0 / UNIT_TO_METRES[unit]

@@ -30,13 +30,13 @@ from hands_data.io.fbx_tree import MAX_NODE_DEPTH, FbxDocument, FbxNode
 
 __all__ = ["parse_ascii", "looks_like_ascii_fbx"]
 
-_NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
+_NUM = r"(?>[-+]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][-+]?\d+)?)"
 _TOKEN = re.compile(
     r"""
-    (?P<ws>(?:\s+|;[^\n]*)+)
+    (?P<ws>(?:\s++|;[^\n]*+)++)
   | (?P<key>[A-Za-z_][\w|\-.]*)[ \t]*:
   | (?P<str>"[^"]*")
-  | (?P<numlist>NUM(?:\s*,\s*NUM)*)(?![\w.#])
+  | (?P<numlist>NUM(?:\s*+,\s*+NUM)*+)(?![\w.#])
   | (?P<count>\*\d+)
   | (?P<open>\{)
   | (?P<close>\})

@@ -1,0 +1,632 @@
+"""FBX animation curves: keys, tangents and vectorised evaluation, as ufbx and the FBX SDK do.
+
+A curve is a list of keys (time, value, interpolation) with cubic Bezier tangents. The
+tangents are derived from the stored data exactly as ufbx builds them, in float32 like ufbx's
+``ufbx_tangent``:
+
+* 7.x ``AnimationCurve``: ``KeyAttrFlags`` (run-length expanded by ``KeyAttrRefCount``) say
+  constant (0x2, "next" with 0x100), linear (0x4) or cubic (0x8) interpolation and, for cubic,
+  the tangent mode: TCB (0x200, tension/continuity/bias in ``KeyAttrDataFloat``), user (0x400,
+  slopes in the data) or automatic (the FBX SDK's auto tangent: time-independent 0x2000,
+  clamped 0x1000, clamp-progressive 0x4000, with the stored slopes acting as auto bias).
+  Weighted tangents (0x1000000 right, 0x2000000 next-left) unpack two 0.4-decimal fixed-point
+  weights from the third data float; otherwise the weight is 1/3.
+* 6.1 take channels: ``Key:`` lists of time, value and letters (``L`` linear, ``C`` constant
+  with ``s``/``n``, ``U`` cubic with ``s``/``b`` slopes, ``a`` auto, and weight modes ``n``,
+  ``a``, ``l``, ``r``).
+
+Evaluation (:func:`evaluate_curve`) finds the segment with ``np.searchsorted``; a sample that
+hits a key exactly takes the key's value; constant segments hold the previous (or next) value,
+linear ones interpolate, cubic ones solve the Bezier's time polynomial for its parameter to
+machine precision. Outside the keys, the curve's pre/post extrapolation applies (constant by
+default; repeat, mirror, relative repeat and slope are supported).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hands_data.io.fbx_tree import FbxDocument, FbxNode
+
+__all__ = [
+    "CONST_NEXT",
+    "CONST_PREV",
+    "CUBIC",
+    "KTIME_PER_SECOND",
+    "LINEAR",
+    "AnimCurve",
+    "curve_from_6x",
+    "curve_from_7x",
+    "evaluate_curve",
+    "ktime_to_seconds",
+]
+
+#: FBX time unit: ticks per second (``KTime``).
+KTIME_PER_SECOND = 46186158000
+_KTIME_DOUBLE = float(KTIME_PER_SECOND)
+
+CONST_PREV, CONST_NEXT, LINEAR, CUBIC = 0, 1, 2, 3
+
+# extrapolation modes
+EXTRAP_CONSTANT, EXTRAP_REPEAT, EXTRAP_MIRROR, EXTRAP_SLOPE, EXTRAP_REPEAT_RELATIVE = range(5)
+_EXTRAP_CODES = {"C": EXTRAP_CONSTANT, "R": EXTRAP_REPEAT, "M": EXTRAP_MIRROR,
+                 "K": EXTRAP_SLOPE, "A": EXTRAP_REPEAT_RELATIVE}
+
+_F32 = np.float32
+_THIRD = _F32(0.333333)
+_KEY_CLAMP_THRESHOLD = 0.0  # ufbx's default ``key_clamp_threshold``
+
+_CONSTANT, _LINEAR, _CUBIC = 0x2, 0x4, 0x8
+_CONSTANT_NEXT, _TCB, _USER, _BROKEN = 0x100, 0x200, 0x400, 0x800
+_CLAMP, _TIME_INDEPENDENT, _CLAMP_PROGRESSIVE = 0x1000, 0x2000, 0x4000
+_WEIGHTED_RIGHT, _WEIGHTED_NEXT_LEFT = 0x1000000, 0x2000000
+
+
+def ktime_to_seconds(ticks: np.ndarray | int | float) -> np.ndarray | float:
+    """FBX ticks to seconds (divided, as ufbx does, so that times agree to the last bit)."""
+    return np.asarray(ticks, dtype=np.float64) / _KTIME_DOUBLE
+
+
+@dataclass(eq=False)
+class AnimCurve:
+    """One animation curve with per-key tangents.
+
+    ``times`` ``(K,)`` float64 seconds (sorted); ``values`` ``(K,)`` float64; ``interp``
+    ``(K,)`` int8: how to go from key ``k`` to ``k+1`` (``CONST_PREV``, ``CONST_NEXT``,
+    ``LINEAR``, ``CUBIC``); ``right_dx/right_dy``, ``left_dx/left_dy`` ``(K,)`` float64
+    holding float32 values: the Bezier control offsets after and before each key;
+    ``pre``/``post``: ``(mode, repeat_count)`` extrapolation (``repeat_count`` -1: forever).
+    """
+
+    times: np.ndarray
+    values: np.ndarray
+    interp: np.ndarray
+    right_dx: np.ndarray
+    right_dy: np.ndarray
+    left_dx: np.ndarray
+    left_dy: np.ndarray
+    pre: tuple[int, int] = (EXTRAP_CONSTANT, -1)
+    post: tuple[int, int] = (EXTRAP_CONSTANT, -1)
+    source: FbxNode | None = None
+
+
+# ---------------------------------------------------------------------------------------------
+# tangent solvers (vectorised over keys)
+# ---------------------------------------------------------------------------------------------
+def _solve_auto(prev_t, t, next_t, prev_v, v, next_v, w_left, w_right, bias, flags):  # noqa: ANN001, ANN202
+    """The FBX SDK automatic tangent at inner keys (float64 in, float32 out)."""
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        slope = (next_v - prev_v) / (next_t - prev_t)
+        dep = (flags & _TIME_INDEPENDENT) == 0
+        if np.any(dep):
+            sl = (v - prev_v) / (t - prev_t)
+            sr = (next_v - v) / (next_t - t)
+            delta = (t - prev_t) / (next_t - prev_t)
+            blended = slope * 0.5 + (sl * (1.0 - delta) + sr * delta) * 0.5
+            bw = np.abs(bias) / 100.0
+            target = np.where(bias > 0.0, sr, sl)
+            bias_delta = target - blended
+            biased = blended * (1.0 - bw) + target * bw
+            abw = bw - 5.0
+            sign_src = np.where(np.abs(bias_delta) > 0.00001, bias_delta, bias)
+            sign = np.where(sign_src > 0.0, 1.0, -1.0)
+            biased = np.where(abw > 0.0, biased + abw * abw * sign * 40.0, biased)
+            blended = np.where(bw > 0.0001, biased, blended)
+            slope = np.where(dep, blended, slope)
+        prog = (flags & _CLAMP_PROGRESSIVE) != 0
+        if np.any(prog):
+            sgn = np.where(slope >= 0.0, 1.0, -1.0)
+            a = sgn * slope
+            range_left = w_left * (t - prev_t)
+            range_right = w_right * (next_t - t)
+            max_left = np.where(range_left > 0.0, sgn * (v - prev_v) / range_left, 0.0)
+            max_right = np.where(range_right > 0.0, sgn * (next_v - v) / range_right, 0.0)
+            max_left = np.where(max_left > 0.0, max_left, 0.0)
+            max_right = np.where(max_right > 0.0, max_right, 0.0)
+            a = np.where(a > max_left, max_left, a)
+            a = np.where(a > max_right, max_right, a)
+            slope = np.where(prog, sgn * a, slope)
+        clamp = (flags & _CLAMP) != 0
+        if np.any(clamp):
+            near = np.minimum(np.abs(prev_v - v), np.abs(next_v - v)) <= _KEY_CLAMP_THRESHOLD
+            slope = np.where(clamp & near, 0.0, slope)
+    return slope.astype(_F32)
+
+
+def _solve_auto_edge(t0, t1, v0, v1, bias, flags):  # noqa: ANN001, ANN202
+    """Automatic tangent at the first or last key (one neighbour)."""
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        slope = (v1 - v0) / (t1 - t0)
+        dep = (flags & _TIME_INDEPENDENT) == 0
+        abw = np.abs(bias) / 100.0 - 5.0
+        sign = np.where(bias > 0.0, 1.0, -1.0)
+        slope = np.where(dep & (abw > 0.0), slope + abw * abw * sign * 40.0, slope)
+        clamp = ((flags & _CLAMP) != 0) & (np.abs(v1 - v0) <= _KEY_CLAMP_THRESHOLD)
+        slope = np.where(clamp, 0.0, slope)
+        slope = np.where((flags & _CLAMP_PROGRESSIVE) != 0, 0.0, slope)
+    return slope.astype(_F32)
+
+
+def _tangents(times: np.ndarray, slope_right: np.ndarray, next_slope_left: np.ndarray,
+              w_right: np.ndarray, next_w_left: np.ndarray, key_slope_left: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Slopes and weights to Bezier offsets (``dx = weight * dt`` in float32, ``dy = dx*slope``).
+
+    ``key_slope_left[i]`` is the slope of key ``i``'s left tangent; its weight is
+    ``next_w_left[i-1]``.
+    """
+    n = times.shape[0]
+    right_dx = np.zeros(n, dtype=_F32)
+    right_dy = np.zeros(n, dtype=_F32)
+    left_dx = np.zeros(n, dtype=_F32)
+    left_dy = np.zeros(n, dtype=_F32)
+    if n >= 2:
+        delta = np.diff(times)
+        ok = delta > 0
+        rdx = (w_right[:-1].astype(np.float64) * delta).astype(_F32)
+        right_dx[:-1] = np.where(ok, rdx, _F32(0))
+        right_dy[:-1] = np.where(ok, right_dx[:-1] * slope_right[:-1].astype(_F32), _F32(0))
+        ldx = (next_w_left[:-1].astype(np.float64) * delta).astype(_F32)
+        left_dx[1:] = np.where(ok, ldx, _F32(0))
+        left_dy[1:] = np.where(ok, left_dx[1:] * key_slope_left[1:].astype(_F32), _F32(0))
+    return (right_dx.astype(np.float64), right_dy.astype(np.float64),
+            left_dx.astype(np.float64), left_dy.astype(np.float64))
+
+
+def _linear_slopes(times: np.ndarray, values: np.ndarray) -> np.ndarray:
+    n = times.shape[0]
+    out = np.zeros(n, dtype=_F32)
+    if n >= 2:
+        dt = np.diff(times)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            s = np.where(dt > 0, (values[1:] - values[:-1]) / np.where(dt > 0, dt, 1.0), 0.0)
+        out[:-1] = s.astype(_F32)
+    return out
+
+
+def _extrapolation(node: FbxNode, name: str) -> tuple[int, int]:
+    child = node.first(name)
+    if child is None:
+        return EXTRAP_CONSTANT, -1
+    t = child.first("Type")
+    mode = EXTRAP_CONSTANT
+    rep = -1
+    if t is not None and t.values:
+        v = t.values[0]
+        code = chr(int(v)) if isinstance(v, int | float) and 0 <= int(v) < 128 else str(v)[:1]
+        mode = _EXTRAP_CODES.get(code, EXTRAP_CONSTANT)
+        r = child.first("Repetition")
+        if r is not None and r.values and isinstance(r.values[0], int | float):
+            rep = int(r.values[0])
+            rep = -1 if rep < 0 else rep
+    return mode, rep
+
+
+# ---------------------------------------------------------------------------------------------
+# builders
+# ---------------------------------------------------------------------------------------------
+def _numeric(node: FbxNode, name: str, doc: FbxDocument, required: bool) -> np.ndarray | None:
+    c = node.first(name)
+    if c is None or not c.values:
+        if required:
+            raise doc.error(f"animation curve has no {name}", node)
+        return None
+    v = c.values[0]
+    if isinstance(v, np.ndarray):
+        return v
+    try:
+        return np.asarray([float(x) for x in c.values])
+    except (TypeError, ValueError):
+        raise doc.error(f"{name} holds non-numeric values", c) from None
+
+
+def curve_from_7x(node: FbxNode, doc: FbxDocument) -> AnimCurve:
+    """An FBX 7.x ``AnimationCurve`` object; raises :class:`FbxParseError` on bad arrays."""
+    kt = _numeric(node, "KeyTime", doc, True)
+    kv = _numeric(node, "KeyValueFloat", doc, True)
+    assert kt is not None and kv is not None
+    if kt.shape[0] != kv.shape[0]:
+        raise doc.error(f"KeyTime has {kt.shape[0]} keys, KeyValueFloat {kv.shape[0]}",
+                        node.first("KeyTime"))
+    n = kt.shape[0]
+    times = ktime_to_seconds(kt.astype(np.int64))
+    values = kv.astype(np.float64)
+    if n >= 2 and np.any(np.diff(times) < 0):
+        raise doc.error("KeyTime is not sorted", node.first("KeyTime"))
+    flags_a = _numeric(node, "KeyAttrFlags", doc, False)
+    data_a = _numeric(node, "KeyAttrDataFloat", doc, False)
+    refs_a = _numeric(node, "KeyAttrRefCount", doc, False)
+    if flags_a is None or refs_a is None:
+        flags = np.full(n, _LINEAR, dtype=np.int64)
+        data = np.zeros((n, 4), dtype=_F32)
+    else:
+        refs = refs_a.astype(np.int64)
+        if flags_a.shape[0] != refs.shape[0] or np.any(refs < 0) or int(refs.sum()) != n:
+            raise doc.error(
+                f"KeyAttrRefCount ({refs.shape[0]} runs, {int(refs.sum())} keys) does not "
+                f"match KeyAttrFlags ({flags_a.shape[0]}) and KeyTime ({n} keys)", node)
+        if data_a is None:
+            raw = np.zeros((refs.shape[0], 4), dtype=_F32)
+        else:
+            d = data_a if data_a.dtype == _F32 else data_a.astype(_F32)
+            if d.shape[0] != refs.shape[0] * 4:
+                raise doc.error(
+                    f"KeyAttrDataFloat has {d.shape[0]} values, expected {refs.shape[0] * 4}", node)
+            raw = d.reshape(-1, 4)
+        flags = np.repeat(flags_a.astype(np.int64) & 0xFFFFFFFF, refs)
+        data = np.repeat(raw, refs, axis=0)
+    attr0 = data[:, 0].astype(_F32)
+    attr1 = data[:, 1].astype(_F32)
+    packed = np.ascontiguousarray(data[:, 2]).view(np.uint32)
+
+    w_right = np.where((flags & _WEIGHTED_RIGHT) != 0,
+                       (packed & 0xFFFF).astype(_F32) * _F32(0.0001), _THIRD).astype(_F32)
+    next_w_left = np.where((flags & _WEIGHTED_NEXT_LEFT) != 0,
+                           (packed >> 16).astype(_F32) * _F32(0.0001), _THIRD).astype(_F32)
+    const = (flags & _CONSTANT) != 0
+    cubic = ~const & ((flags & _CUBIC) != 0)
+    linear = ~const & ~cubic
+    tcb = cubic & ((flags & _TCB) != 0)
+    user = cubic & ~tcb & ((flags & _USER) != 0)
+    auto = cubic & ~tcb & ~user
+
+    interp = np.full(n, LINEAR, dtype=np.int8)
+    interp[const] = np.where((flags[const] & _CONSTANT_NEXT) != 0, CONST_NEXT, CONST_PREV)
+    interp[cubic] = CUBIC
+
+    lin = _linear_slopes(times, values)
+    slope_right = attr0.copy()
+    next_slope_left = attr1.copy()
+    # constant and linear keys reset weights; their slopes are flat or follow the segment
+    w_right[const | linear] = _THIRD
+    next_w_left[const | linear] = _THIRD
+    slope_right[const] = 0
+    next_slope_left[const] = 0
+    slope_right[linear] = lin[linear]
+    next_slope_left[linear] = lin[linear]
+    next_slope_left[tcb] = 0
+    next_w_left[tcb] = _THIRD
+    # the left slope a key starts with comes from its predecessor
+    slope_left = np.zeros(n, dtype=_F32)
+    slope_left[1:] = next_slope_left[:-1]
+    w_left = np.full(n, _THIRD, dtype=_F32)
+    w_left[1:] = next_w_left[:-1]
+    idx = np.arange(n)
+    prv = np.maximum(idx - 1, 0)
+    nxt = np.minimum(idx + 1, n - 1)
+    has_prev = (idx > 0) & (times > times[prv])
+    has_next = (idx + 1 < n) & (times[nxt] > times)
+    if np.any(tcb):
+        k = np.flatnonzero(tcb)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            sl = np.where(has_prev[k], (values[k] - values[prv[k]]) / (times[k] - times[prv[k]]), 0.0)
+            sr = np.where(has_next[k], (values[nxt[k]] - values[k]) / (times[nxt[k]] - times[k]), 0.0)
+        edge = ~(has_prev[k] & has_next[k])
+        factor = np.where(edge, 1.0, 0.5)
+        tension = data[k, 0].astype(np.float64)
+        cont = data[k, 1].astype(np.float64)
+        bias = data[k, 2].astype(np.float64)
+        d00 = factor * (1 - tension) * (1 + bias) * (1 - cont)
+        d01 = factor * (1 - tension) * (1 - bias) * (1 + cont)
+        d10 = factor * (1 - tension) * (1 + bias) * (1 + cont)
+        d11 = factor * (1 - tension) * (1 - bias) * (1 - cont)
+        slope_left[k] = (d00 * sl + d01 * sr).astype(_F32)
+        slope_right[k] = (d10 * sl + d11 * sr).astype(_F32)
+    if np.any(auto):
+        k = np.flatnonzero(auto)
+        inner = k[has_prev[k] & has_next[k]]
+        if inner.size:
+            p, q = prv[inner], nxt[inner]
+            fl = flags[inner]
+            args = (times[p], times[inner], times[q], values[p], values[inner], values[q],
+                    w_left[inner].astype(np.float64), w_right[inner].astype(np.float64))
+            in_l = slope_left[inner]
+            in_r = slope_right[inner]
+            unified = np.abs(in_l + in_r) <= _F32(0.0001)
+            s_r = _solve_auto(*args, in_r.astype(np.float64), fl)
+            s_l = _solve_auto(*args, (-in_l).astype(np.float64), fl)
+            slope_right[inner] = s_r
+            slope_left[inner] = np.where(unified, s_r, s_l)
+        last = k[has_prev[k] & ~has_next[k]]
+        if last.size:
+            p = prv[last]
+            s = _solve_auto_edge(times[p], times[last], values[p], values[last],
+                                 (-slope_left[last]).astype(np.float64), flags[last])
+            slope_left[last] = s
+            slope_right[last] = s
+        first = k[~has_prev[k] & has_next[k]]
+        if first.size:
+            q = nxt[first]
+            s = _solve_auto_edge(times[first], times[q], values[first], values[q],
+                                 slope_right[first].astype(np.float64), flags[first])
+            slope_left[first] = s
+            slope_right[first] = s
+        lone = k[~has_prev[k] & ~has_next[k]]
+        slope_left[lone] = 0
+        slope_right[lone] = 0
+    rdx, rdy, ldx, ldy = _tangents(times, slope_right, next_slope_left, w_right, next_w_left,
+                                   slope_left)
+    return AnimCurve(times, values, interp, rdx, rdy, ldx, ldy,
+                     _extrapolation(node, "Pre-Extrapolation"),
+                     _extrapolation(node, "Post-Extrapolation"), node)
+
+
+def curve_from_6x(node: FbxNode, doc: FbxDocument) -> AnimCurve | None:
+    """A 6.1 take channel's ``Key:`` list (numbers and letters), or ``None`` without keys."""
+    key_node = node.first("Key")
+    if key_node is None:
+        return None
+    count_node = node.first("KeyCount")
+    raw = key_node.values
+    if len(raw) == 1 and isinstance(raw[0], np.ndarray):
+        raw = raw[0].tolist()
+    if count_node is None or not count_node.values or not isinstance(
+            count_node.values[0], int | float):
+        raise doc.error("take channel has Key but no numeric KeyCount", node)
+    n = int(count_node.values[0])
+    if n < 0 or 3 * n > len(raw):
+        raise doc.error(f"KeyCount {n} is impossible for {len(raw)} key values", count_node)
+
+    def char(v: object) -> str:
+        if isinstance(v, str) and len(v) == 1:
+            return v
+        raise doc.error(f"expected an interpolation letter in Key, found {v!r}", key_node)
+
+    def number(v: object) -> float:
+        if isinstance(v, int | float) and not isinstance(v, bool):
+            return float(v)
+        raise doc.error(f"expected a number in Key, found {v!r}", key_node)
+
+    times = np.empty(n, dtype=np.float64)
+    values = np.empty(n, dtype=np.float64)
+    interp = np.empty(n, dtype=np.int8)
+    slope_right = np.zeros(n, dtype=_F32)
+    next_slope_left = np.zeros(n, dtype=_F32)
+    w_right = np.full(n, _THIRD, dtype=_F32)
+    next_w_left = np.full(n, _THIRD, dtype=_F32)
+    auto = np.zeros(n, dtype=bool)
+    pos = 0
+    end = len(raw)
+
+    def need(k: int) -> None:
+        if pos + k > end:
+            raise doc.error("Key list ends in the middle of a key", key_node)
+
+    for i in range(n):
+        need(3)
+        times[i] = number(raw[pos]) / _KTIME_DOUBLE
+        values[i] = number(raw[pos + 1])
+        mode = char(raw[pos + 2])
+        pos += 3
+        if mode == "U":
+            interp[i] = CUBIC
+            need(1)
+            slope_mode = char(raw[pos])
+            pos += 1
+            n_weights = 1
+            if slope_mode in ("s", "b"):
+                need(2)
+                slope_right[i] = _F32(number(raw[pos]))
+                next_slope_left[i] = _F32(number(raw[pos + 1]))
+                pos += 2
+            elif slope_mode == "a":
+                auto[i] = True
+            elif slope_mode == "p":
+                need(2)
+                pos += 2
+                n_weights = 2
+            elif slope_mode == "t":
+                need(3)
+                pos += 3
+                n_weights = 0
+            else:
+                raise doc.error(f"unknown slope mode {slope_mode!r} in Key", key_node)
+            for _ in range(n_weights):
+                need(1)
+                wm = char(raw[pos])
+                pos += 1
+                if wm == "a":
+                    need(2)
+                    w_right[i] = _F32(number(raw[pos]))
+                    next_w_left[i] = _F32(number(raw[pos + 1]))
+                    pos += 2
+                elif wm == "l":
+                    need(1)
+                    next_w_left[i] = _F32(number(raw[pos]))
+                    pos += 1
+                elif wm == "r":
+                    need(1)
+                    w_right[i] = _F32(number(raw[pos]))
+                    pos += 1
+                elif wm not in ("n", "c"):
+                    raise doc.error(f"unknown weight mode {wm!r} in Key", key_node)
+        elif mode == "L":
+            interp[i] = LINEAR
+        elif mode == "C":
+            need(1)
+            interp[i] = CONST_NEXT if raw[pos] == "n" else CONST_PREV
+            pos += 1
+        else:
+            raise doc.error(f"unknown key mode {mode!r} in Key", key_node)
+    if pos != end:
+        raise doc.error(f"Key list has {end - pos} values after its {n} keys", key_node)
+    if n >= 2 and np.any(np.diff(times) < 0):
+        raise doc.error("Key times are not sorted", key_node)
+    lin = interp == LINEAR
+    ls = _linear_slopes(times, values)
+    slope_right[lin] = ls[lin]
+    next_slope_left[lin] = ls[lin]
+    slope_left = np.zeros(n, dtype=_F32)
+    slope_left[1:] = next_slope_left[:-1]
+    if np.any(auto):
+        k = np.flatnonzero(auto)
+        later = k[k > 0]
+        if later.size:
+            # the last key's "next" is itself: the progressive clamp then flattens it
+            q = np.where(later + 1 < n, later + 1, later)
+            s = _solve_auto(times[later - 1], times[later], times[q], values[later - 1],
+                            values[later], values[q], next_w_left[later - 1].astype(np.float64),
+                            w_right[later].astype(np.float64), np.zeros(later.size),
+                            np.full(later.size, _CLAMP_PROGRESSIVE | _TIME_INDEPENDENT))
+            slope_left[later] = s
+            slope_right[later] = s
+        first = k[k == 0]
+        slope_left[first] = 0
+        slope_right[first] = 0
+    rdx, rdy, ldx, ldy = _tangents(times, slope_right, next_slope_left, w_right, next_w_left,
+                                   slope_left)
+    return AnimCurve(times, values, interp, rdx, rdy, ldx, ldy,
+                     _extrapolation(node, "Pre-Extrapolation"),
+                     _extrapolation(node, "Post-Extrapolation"), key_node)
+
+
+# ---------------------------------------------------------------------------------------------
+# evaluation
+# ---------------------------------------------------------------------------------------------
+def _solve_bezier_t(x1: np.ndarray, x2: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Parameter ``u`` in [0, 1] with ``3u(1-u)^2 x1 + 3u^2(1-u) x2 + u^3 = x``.
+
+    Newton steps from ``u = x``, each kept inside a shrinking bisection bracket, until the
+    residual is below 1e-15 (at most 64 iterations).
+    """
+    u = np.clip(x, 0.0, 1.0)
+    lo = np.zeros_like(u)
+    hi = np.ones_like(u)
+    a = 3.0 * x1
+    b = 3.0 * x2
+    active = np.ones(u.shape, dtype=bool)
+    for _ in range(64):
+        idx = np.flatnonzero(active)
+        if idx.size == 0:
+            break
+        uu = u[idx]
+        vv = 1.0 - uu
+        f = a[idx] * uu * vv * vv + b[idx] * uu * uu * vv + uu * uu * uu - x[idx]
+        done = np.abs(f) <= 1e-15
+        pos = f > 0
+        hi[idx] = np.where(pos, uu, hi[idx])
+        lo[idx] = np.where(pos, lo[idx], uu)
+        d = a[idx] * (vv * vv - 2.0 * uu * vv) + b[idx] * (2.0 * uu * vv - uu * uu) + 3.0 * uu * uu
+        with np.errstate(divide="ignore", invalid="ignore"):
+            step = uu - f / d
+        bad = ~np.isfinite(step) | (step <= lo[idx]) | (step >= hi[idx])
+        new = np.where(bad, 0.5 * (lo[idx] + hi[idx]), step)
+        narrow = (hi[idx] - lo[idx]) <= 1e-16
+        u[idx] = np.where(done, uu, new)
+        active[idx] = ~(done | narrow)
+    return u
+
+
+def _evaluate_inside(curve: AnimCurve, t: np.ndarray, seg: np.ndarray) -> np.ndarray:
+    """Values at ``t`` with ``seg = searchsorted(times, t, 'right')``, no extrapolation."""
+    n = curve.times.shape[0]
+    out = np.empty(t.shape, dtype=np.float64)
+    before = seg == 0
+    after = seg >= n
+    out[before] = curve.values[0]
+    out[after] = curve.values[-1]
+    mid = np.flatnonzero(~(before | after))
+    if mid.size == 0:
+        return out
+    nxt = seg[mid]
+    prv = nxt - 1
+    t0 = curve.times[prv]
+    t1 = curve.times[nxt]
+    tm = t[mid]
+    rcp = 1.0 / (t1 - t0)
+    frac = (tm - t0) * rcp
+    v0 = curve.values[prv]
+    v1 = curve.values[nxt]
+    mode = curve.interp[prv]
+    res = v0 * (1.0 - frac) + v1 * frac
+    cn = mode == CONST_NEXT
+    if np.any(cn):
+        res[cn] = v1[cn]
+    cp = mode == CONST_PREV
+    if np.any(cp):
+        res[cp] = v0[cp]
+    cu = np.flatnonzero(mode == CUBIC)
+    if cu.size:
+        p = prv[cu]
+        q = nxt[cu]
+        r = rcp[cu]
+        x1 = curve.right_dx[p] * r
+        x2 = 1.0 - curve.left_dx[q] * r
+        u = _solve_bezier_t(x1, x2, frac[cu])
+        w = 1.0 - u
+        y0 = v0[cu]
+        y3 = v1[cu]
+        y1 = y0 + curve.right_dy[p]
+        y2 = y3 - curve.left_dy[q]
+        res[cu] = w * w * w * y0 + 3.0 * (w * w * u * y1 + w * u * u * y2) + u * u * u * y3
+    exact = tm == t0
+    if np.any(exact):
+        res[exact] = v0[exact]
+    out[mid] = res
+    return out
+
+
+def _extrapolate(curve: AnimCurve, t: np.ndarray, pre: bool) -> np.ndarray:
+    mode, rep_count = curve.pre if pre else curve.post
+    k = 0 if pre else -1
+    key_v = curve.values[k]
+    if mode == EXTRAP_CONSTANT or (mode != EXTRAP_SLOPE and rep_count == 0):
+        return np.full(t.shape, key_v)
+    if mode == EXTRAP_SLOPE:
+        dx = curve.right_dx[0] if pre else curve.left_dx[-1]
+        dy = curve.right_dy[0] if pre else curve.left_dy[-1]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return key_v + dy * ((t - curve.times[k]) / dx)
+    scale = _KTIME_DOUBLE
+    tmin = np.rint(curve.times[0] * scale)
+    tmax = np.rint(curve.times[-1] * scale)
+    tt = t * scale
+    delta = tmin - tt if pre else tt - tmax
+    duration = tmax - tmin
+    if not duration >= 1.0:
+        return np.full(t.shape, key_v)
+    rep_n = np.floor(delta / duration)
+    rep_d = delta - rep_n * duration
+    if rep_count > 0:
+        over = rep_n >= rep_count
+        rep_n = np.where(over, rep_count - 1, rep_n)
+        rep_d = np.where(over, duration, rep_d)
+    if mode == EXTRAP_MIRROR:
+        parity = rep_n * 0.5 - np.floor(rep_n * 0.5)
+        rep_d = np.where(parity <= 0.25, duration - rep_d, rep_d)
+    if pre:
+        rep_d = duration - rep_d
+    new_t = (tmin + rep_d) / scale
+    seg = np.searchsorted(curve.times, new_t, side="right")
+    vals = _evaluate_inside(curve, new_t, seg)
+    if mode == EXTRAP_REPEAT_RELATIVE:
+        d = curve.values[-1] - curve.values[0]
+        vals = vals + (-d if pre else d) * (rep_n + 1.0)
+    return vals
+
+
+def evaluate_curve(curve: AnimCurve, t: np.ndarray, default: float,
+                   seg: np.ndarray | None = None) -> np.ndarray:
+    """Values ``(F,)`` of ``curve`` at times ``t`` ``(F,)`` seconds.
+
+    ``seg``: optional precomputed ``np.searchsorted(curve.times, t, side="right")`` (shared
+    between curves with the same key times). A curve without keys gives ``default``, one key
+    its value everywhere.
+    """
+    n = curve.times.shape[0]
+    if n == 0:
+        return np.full(t.shape, float(default))
+    if n == 1:
+        return np.full(t.shape, float(curve.values[0]))
+    if seg is None:
+        seg = np.searchsorted(curve.times, t, side="right")
+    out = _evaluate_inside(curve, t, seg)
+    lo = t < curve.times[0]
+    if np.any(lo) and curve.pre[0] != EXTRAP_CONSTANT:
+        out[lo] = _extrapolate(curve, t[lo], True)
+    hi = t > curve.times[-1]
+    if np.any(hi) and curve.post[0] != EXTRAP_CONSTANT:
+        out[hi] = _extrapolate(curve, t[hi], False)
+    return out
