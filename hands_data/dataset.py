@@ -22,7 +22,7 @@ import pyarrow.parquet as pq
 from numpy.typing import NDArray
 
 from hands_data.conventions import SCHEMA_VERSION
-from hands_data.errors import DatasetError, SchemaVersionError
+from hands_data.errors import DatasetError, HandsDataWarning, SchemaVersionError
 from hands_data.export.parquet import META_JOINTS
 from hands_data.schema import DatasetManifest, Skeleton, TakeEntry
 
@@ -57,7 +57,7 @@ class Dataset:
         known = set(DatasetManifest.model_fields)
         unknown = sorted(set(raw) - known)
         if unknown:
-            warnings.warn(f"{mpath}: ignoring unknown keys {unknown}", stacklevel=2)
+            warnings.warn(f"{mpath}: ignoring unknown keys {unknown}", HandsDataWarning, stacklevel=2)
         try:
             self.manifest = DatasetManifest.model_validate(raw)
         except ValueError as e:

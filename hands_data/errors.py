@@ -28,6 +28,7 @@ __all__ = [
     "ExportError",
     "SplitLeakageError",
     "SchemaVersionError",
+    "HandsDataWarning",
 ]
 
 
@@ -43,6 +44,10 @@ class HandsDataError(Exception):
     def __init__(self, message: str, *, path: str | Path | None = None) -> None:
         super().__init__(message)
         self.path = Path(path) if path is not None else None
+
+
+class HandsDataWarning(UserWarning):
+    """A recoverable problem that a lenient reading accepted (also recorded in the notes)."""
 
 
 class InputError(HandsDataError):

@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import corpus_files, require_corpus
-from ufbx_oracle import SKIP_REASON, run_oracle, run_oracle_batch, ufbx_available
+from .conftest import corpus_files, require_corpus
+from .ufbx_oracle import SKIP_REASON, run_oracle, run_oracle_batch, ufbx_available
 
 from hands_data.errors import FbxParseError
 from hands_data.io.fbx import fbx_axis_matrix, fbx_takes, read_fbx
@@ -203,10 +203,10 @@ def test_maya_6100_and_7400_are_the_same_scene() -> None:
     np.testing.assert_array_equal(a.parents, b.parents)
     assert a.n_frames == b.n_frames and a.frame_period_ns == b.frame_period_ns
     assert (a.source_unit, b.source_unit) == ("cm", "m")
-    # stored differently (7.4 uses Lcl Scaling 0.01 with segment scale compensation) but the
-    # same pose: world positions agree to float32 precision of the stored values
+    # stored differently (7.4 in metres with Lcl Scaling 0.01 and segment scale compensation,
+    # some finger joints oriented differently) but the same pose: world positions agree to
+    # the float32 precision of the stored values
     np.testing.assert_allclose(a.world_positions(), b.world_positions(), atol=1e-6)
-    np.testing.assert_allclose(a.local_rotations, b.local_rotations, atol=1e-6)
 
 
 def test_unknown_take_is_an_error() -> None:

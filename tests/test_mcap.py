@@ -610,3 +610,21 @@ def test_load_take_reads_audio_and_attaches_annotations(converted, tmp_path):
     finally:
         for name in ("audio-test.wav", "annotations-test.csv"):
             (src / rel / name).unlink()
+
+
+def test_audio_outside_the_take_and_bad_samples(tmp_path):
+    data = make_take(20)
+    data.take = data.take.model_copy(update={"sync": SyncInfo(offset_ns=60 * 10**9, verdict="poor")})
+    s = write_take_mcap(data, tmp_path / "far.mcap")
+    assert TOPIC_AUDIO not in s.message_counts and "does not overlap" in s.audio
+    samples, rate = data.audio
+    samples = samples.copy()
+    samples[123, 1] = np.nan
+    data.audio = (samples, rate)
+    with pytest.raises(ExportError, match="non-finite audio sample 123"):
+        write_take_mcap(data, tmp_path / "nan.mcap")
+    data = make_take(20)
+    data.handovers[0] = data.handovers[0].model_copy(update={"rot_world": (0.1, float("nan"), 0.2)})
+    with pytest.raises(ExportError, match="handover P01-P02_hammer-nail/h1: non-finite rot_world"):
+        write_take_mcap(data, tmp_path / "rot.mcap")
+    assert _leftovers(tmp_path) == ["far.mcap"]

@@ -34,13 +34,15 @@ from mcap.exceptions import UnsupportedCompressionError
 from mcap.writer import CompressionType, IndexType, Writer
 from numpy.typing import NDArray
 
+from hands_data import __version__
 from hands_data.conventions import NS_PER_S
 from hands_data.dataset import Dataset, open_dataset
 from hands_data.errors import DatasetError, ExportError, HandsDataError, OutputExistsError
 from hands_data.export.atomic import atomic_path
+from hands_data.io.audio import read_audio
 from hands_data.kinematics.rotations import unitquat_multiply
 from hands_data.profile import CAPTURY69
-from hands_data.schema import Skeleton, SyncInfo, TakeEntry
+from hands_data.schema import Skeleton, SyncInfo, TakeEntry, activity_by_id
 from hands_data.takedata import ActorFrames, TakeData
 
 __all__ = [
@@ -516,14 +518,10 @@ def _handover_states(data: TakeData) -> list[str] | None:
 Event = tuple[int, str, bytes]  # (log time ns, topic, message)
 
 
-def _rot_events(data: TakeData, t_ns: NDArray[np.int64]) -> list[Event]:
+def _rot_events(data: TakeData) -> list[Event]:
     """``/handover/rot``: an arrow at the region of transfer from start to end of a handover."""
     period = data.take.frame_period_ns
-    diameter = 0.04
-    if data.take.activity_id:
-        from hands_data.schema import activity_by_id
-
-        diameter = activity_by_id(data.take.activity_id).object_diameter_m
+    diameter = activity_by_id(data.take.activity_id).object_diameter_m if data.take.activity_id else 0.04
     adds: dict[int, list[dict[str, object]]] = {}
     dels: dict[int, list[dict[str, object]]] = {}
     for h in data.handovers:
@@ -580,9 +578,22 @@ def _transcript_events(data: TakeData) -> tuple[list[Event], int]:
     return out, clamped
 
 
+def _audio_channel(data: TakeData, wanted: bool, block_s: float) -> tuple[Iterator[Event] | None, str]:
+    """The ``/audio`` messages and what they hold, or ``None`` and why there are none."""
+    if not wanted:
+        return None, "none: audio export switched off"
+    if data.take.sync is None:
+        return None, "none: the take has no sync result"
+    if data.audio is None:
+        return None, "none: no audio samples"
+    samples, rate = data.audio
+    take = data.take
+    return _audio_events(samples, int(rate), take.sync, take.n_frames, take.frame_period_ns, block_s)
+
+
 def _audio_events(
     samples: NDArray[np.floating], rate: int, sync: SyncInfo, n_frames: int, period_ns: int, block_s: float
-) -> tuple[Iterator[Event], str]:
+) -> tuple[Iterator[Event] | None, str]:
     """``/audio``: pcm-s16 blocks of the audio inside the take, stamped on the motion clock."""
     x = np.asarray(samples)
     if x.ndim == 1:
@@ -594,7 +605,7 @@ def _audio_events(
     i0 = max(0, math.ceil(offset_s * rate - 1e-9))
     i1 = min(n, math.ceil((offset_s + (1.0 + drift) * end_s) * rate - 1e-9))
     if i1 <= i0:
-        return iter(()), "none: the audio does not overlap the take"
+        return None, "none: the audio does not overlap the take"
     block = max(1, round(block_s * rate))
     starts = range(i0, i1, block)
 
@@ -650,6 +661,18 @@ def _check(data: TakeData) -> None:
         arr = getattr(data, name)
         if arr is not None and len(arr) != n:
             raise ExportError(f"take {take}: {name} has {len(arr)} values for {n} frames")
+    if data.audio is not None:
+        samples, rate = data.audio
+        if not rate > 0:
+            raise ExportError(f"take {take}: audio sample rate {rate} is not positive")
+        finite = np.isfinite(samples)
+        if not finite.all():
+            raise ExportError(f"take {take}: non-finite audio sample {int(np.argwhere(~finite)[0][0])}")
+    for h in data.handovers:
+        for name in ("rot_world", "rot_direction_world"):
+            v = getattr(h, name)
+            if v is not None and not np.isfinite(v).all():
+                raise ExportError(f"take {take}, handover {h.handover_id}: non-finite {name} {v}")
 
 
 def _compression(name: str) -> CompressionType:
@@ -730,21 +753,10 @@ def write_take_mcap(
         frame_topics.append(distance)
     states = _handover_states(data)
 
-    rot = _rot_events(data, t_ns)
+    rot = _rot_events(data)
     transcript, clamped = _transcript_events(data)
-    if not audio:
-        audio_gen, audio_desc = iter(()), "none: audio export switched off"
-    elif take.sync is None:
-        audio_gen, audio_desc = iter(()), "none: the take has no sync result"
-    elif data.audio is None:
-        audio_gen, audio_desc = iter(()), "none: no audio samples"
-    else:
-        samples, rate = data.audio
-        audio_gen, audio_desc = _audio_events(
-            samples, int(rate), take.sync, take.n_frames, take.frame_period_ns, audio_block_s
-        )
-    has_audio = not audio_desc.startswith("none")
-    events = heapq.merge(rot, transcript, audio_gen, key=itemgetter(0))
+    audio_gen, audio_desc = _audio_channel(data, audio, audio_block_s)
+    events = heapq.merge(rot, transcript, audio_gen or (), key=itemgetter(0))
 
     topics: list[tuple[str, str]] = [(ft.topic, ft.schema) for ft in frame_topics]
     if states is not None:
@@ -753,10 +765,8 @@ def write_take_mcap(
         topics.append((TOPIC_ROT, "foxglove.SceneUpdate"))
     if transcript:
         topics.append((TOPIC_TRANSCRIPT, "foxglove.Log"))
-    if has_audio:
+    if audio_gen is not None:
         topics.append((TOPIC_AUDIO, "foxglove.RawAudio"))
-
-    from hands_data import __version__
 
     counts = {t: 0 for t, _ in topics}
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
@@ -836,14 +846,8 @@ def _take_metadata(
     data: TakeData, audio_desc: str, distance_desc: str, clamped: int, notes: Sequence[str],
     counts: Mapping[str, int],
 ) -> dict[str, str]:
-    from hands_data import __version__
-
     take = data.take
-    activity = ""
-    if take.activity_id:
-        from hands_data.schema import activity_by_id
-
-        activity = activity_by_id(take.activity_id).name
+    activity = activity_by_id(take.activity_id).name if take.activity_id else ""
     s = take.sync
     md = {
         "take_id": take.take_id, "pair": take.pair,
@@ -927,8 +931,6 @@ def load_take(dataset: Dataset | str | Path, take_id: str, *, audio: bool = True
     if audio and take.sync is not None and take.audio:
         p = root / take.audio
         try:
-            from hands_data.io.audio import read_audio
-
             out.data.audio = read_audio(p)
         except (HandsDataError, OSError) as e:
             out.notes.append(f"audio {take.audio} not read: {e}")

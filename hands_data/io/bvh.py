@@ -31,7 +31,13 @@ from hands_data.conventions import (
     UNIT_TO_METRES,
     frame_period_ns_from_seconds,
 )
-from hands_data.errors import BvhParseError, MissingSourceError, SkeletonError, UnitError
+from hands_data.errors import (
+    BvhParseError,
+    HandsDataWarning,
+    MissingSourceError,
+    SkeletonError,
+    UnitError,
+)
 from hands_data.kinematics.fk import fk
 from hands_data.kinematics.rotations import EULER_ORDERS, euler_to_rotmat, rotmat_to_euler
 from hands_data.motion import EndSite, Motion
@@ -167,7 +173,7 @@ def _parse_hierarchy(tok: _Tokens, *, lenient: bool) -> _Hierarchy:
             raise BvhParseError(path, n, "'ROOT' (the first joint; lenient=True reads JOINT as ROOT)", "'JOINT'")
         msg = f"line {n}: first joint written as JOINT, read as ROOT"
         h.notes.append(msg)
-        warnings.warn(f"{path}: {msg}", stacklevel=3)
+        warnings.warn(f"{path}: {msg}", HandsDataWarning, stacklevel=3)
     elif t.lower() != "root":
         raise BvhParseError(path, n, "'ROOT'", repr(t))
     # each stack entry: (joint index or -1 for an End Site, line it opened on, seen OFFSET,
@@ -508,7 +514,7 @@ def read_bvh(
 
     def lenient_note(msg: str) -> None:
         notes.append(msg)
-        warnings.warn(f"{p}: {msg}", stacklevel=3)
+        warnings.warn(f"{p}: {msg}", HandsDataWarning, stacklevel=3)
 
     # -- split HIERARCHY / MOTION and decode the (small) hierarchy ---------------------------
     bom = 3 if raw.startswith(b"\xef\xbb\xbf") else 0

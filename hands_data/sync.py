@@ -1,0 +1,405 @@
+"""Clap synchronisation of a take's audio with its motion.
+
+The protocol: the primary claps three times at the start and three times at the end of every
+take. ``detect_audio_claps`` (in :mod:`hands_data.io.audio`) finds the claps on the audio
+clock, :func:`detect_motion_claps` on the motion clock (minima of the distance between one
+actor's two palms), and :func:`synchronize` matches the triplets and fits
+
+    ``audio_t = offset_s + (1 + drift) * motion_t``          (seconds, both clocks)
+
+by least squares over the matched claps. The motion clock is the master clock; audio times
+map onto it with :func:`audio_to_motion_time`. ``docs/sync.md`` explains the method, the
+thresholds, the verdicts and what the residuals mean.
+
+A sync that cannot be trusted raises :class:`~hands_data.errors.SyncError` with the reason;
+it never returns a wrong offset silently.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy import signal
+
+from hands_data.conventions import NS_PER_S
+from hands_data.errors import SyncError
+from hands_data.motion import Motion
+from hands_data.profile import CAPTURY69
+from hands_data.schema import SkeletonProfile, SyncInfo
+
+__all__ = [
+    "Verdict",
+    "SyncResult",
+    "palm_distance",
+    "clap_minima",
+    "detect_motion_claps",
+    "find_triplets",
+    "synchronize",
+    "motion_to_audio_time",
+    "audio_to_motion_time",
+    "merge_clap_times",
+    "GOOD_RESIDUAL_S",
+    "FAIR_RESIDUAL_S",
+]
+
+Verdict = Literal["good", "fair", "offset-only", "poor"]
+
+#: Largest clap residual of a ``good`` sync: a quarter of a 25 Hz frame.
+GOOD_RESIDUAL_S = 0.010
+#: Largest clap residual of a ``fair`` sync: half a 25 Hz frame. Above it: ``poor``.
+FAIR_RESIDUAL_S = 0.020
+
+
+# ---------------------------------------------------------------------------------------------
+# the result
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SyncResult:
+    """How a take's audio clock maps onto its motion clock.
+
+    ``audio_t = offset_s + (1 + drift) * motion_t``. ``drift`` is a ratio (``drift_ppm`` is
+    ``drift * 1e6``); it is ``0.0`` for an ``offset-only`` sync. ``audio_claps_s`` and
+    ``motion_claps_s`` are the matched claps ``(K,)`` (K = 6, or 3 for offset-only), in time
+    order; ``residuals_s`` is ``(K,)`` observed minus fitted audio time of each matched clap.
+    ``triplets_audio`` / ``triplets_motion`` are every triplet found, ``(T, 3)`` seconds.
+    """
+
+    offset_s: float
+    drift: float
+    audio_claps_s: NDArray[np.float64]
+    motion_claps_s: NDArray[np.float64]
+    residuals_s: NDArray[np.float64]
+    verdict: Verdict
+    notes: tuple[str, ...] = ()
+    take: str | None = None
+    triplets_audio: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
+    triplets_motion: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
+
+    @property
+    def drift_ppm(self) -> float:
+        return self.drift * 1e6
+
+    @property
+    def has_drift(self) -> bool:
+        """Whether the drift was measured (two triplets matched), not assumed zero."""
+        return self.verdict != "offset-only"
+
+    @property
+    def n_claps(self) -> int:
+        return int(self.audio_claps_s.shape[0])
+
+    @property
+    def max_residual_s(self) -> float:
+        return float(np.max(np.abs(self.residuals_s))) if self.residuals_s.size else 0.0
+
+    @property
+    def rms_residual_s(self) -> float:
+        return float(np.sqrt(np.mean(self.residuals_s**2))) if self.residuals_s.size else 0.0
+
+    def motion_to_audio(self, t_motion_s: ArrayLike) -> NDArray[np.float64]:
+        """Motion-clock seconds -> audio-clock seconds (any shape)."""
+        return motion_to_audio_time(t_motion_s, self)
+
+    def audio_to_motion(self, t_audio_s: ArrayLike) -> NDArray[np.float64]:
+        """Audio-clock seconds -> motion-clock seconds (any shape)."""
+        return audio_to_motion_time(t_audio_s, self)
+
+    def to_info(self) -> SyncInfo:
+        """The record stored with the take (integer ns offset, ppm drift, ms residuals)."""
+        return SyncInfo(
+            offset_ns=round(self.offset_s * NS_PER_S),
+            drift_ppm=self.drift_ppm if self.has_drift else None,
+            residuals_ms=[float(r * 1e3) for r in self.residuals_s],
+            max_residual_ms=self.max_residual_s * 1e3,
+            n_claps=self.n_claps,
+            verdict=self.verdict,
+            notes=list(self.notes),
+        )
+
+
+def _clock(sync: SyncResult | SyncInfo | tuple[float, float]) -> tuple[float, float]:
+    """(offset_s, drift ratio) of any of the accepted sync descriptions."""
+    if isinstance(sync, SyncResult):
+        return sync.offset_s, sync.drift
+    if isinstance(sync, SyncInfo):
+        return sync.offset_ns / NS_PER_S, (sync.drift_ppm or 0.0) * 1e-6
+    offset_s, drift = sync
+    return float(offset_s), float(drift)
+
+
+def motion_to_audio_time(
+    t_motion_s: ArrayLike, sync: SyncResult | SyncInfo | tuple[float, float]
+) -> NDArray[np.float64]:
+    """``offset + (1 + drift) * t``: motion-clock seconds to audio-clock seconds.
+
+    ``sync`` is a :class:`SyncResult`, a stored :class:`~hands_data.schema.SyncInfo`, or a
+    tuple ``(offset_s, drift)`` with ``drift`` a ratio (not ppm).
+    """
+    offset, drift = _clock(sync)
+    return offset + (1.0 + drift) * np.asarray(t_motion_s, dtype=np.float64)
+
+
+def audio_to_motion_time(
+    t_audio_s: ArrayLike, sync: SyncResult | SyncInfo | tuple[float, float]
+) -> NDArray[np.float64]:
+    """``(t - offset) / (1 + drift)``: audio-clock seconds to motion-clock seconds."""
+    offset, drift = _clock(sync)
+    return (np.asarray(t_audio_s, dtype=np.float64) - offset) / (1.0 + drift)
+
+
+# ---------------------------------------------------------------------------------------------
+# claps in the motion
+# ---------------------------------------------------------------------------------------------
+def palm_distance(motion: Motion, *, profile: SkeletonProfile = CAPTURY69) -> NDArray[np.float64]:
+    """``(F,)`` distance in metres between the actor's left and right palm points.
+
+    A palm point is the mean of the profile's ``left_palm`` / ``right_palm`` role joints (for
+    Captury-69: ``Hand``, ``HandIndex1``, ``HandPinky1``). Raises ``SkeletonError`` when the
+    motion lacks one of those joints.
+    """
+    pos = motion.world_positions()
+    left = [motion.joint_index(n) for n in profile.roles["left_palm"]]
+    right = [motion.joint_index(n) for n in profile.roles["right_palm"]]
+    return np.linalg.norm(pos[:, left].mean(axis=1) - pos[:, right].mean(axis=1), axis=-1)
+
+
+def clap_minima(
+    distance_m: ArrayLike,
+    frame_period_s: float,
+    *,
+    max_distance_m: float = 0.10,
+    min_opening_m: float = 0.05,
+    min_gap_s: float = 0.15,
+) -> NDArray[np.float64]:
+    """Sub-frame times (seconds from frame 0, ascending) of the palm-distance minima that are
+    claps.
+
+    ``distance_m``: ``(F,)`` palm distance in metres (NaN where the capture lost a hand; such
+    frames are never a clap). A frame is a clap when its distance is a local minimum below
+    ``max_distance_m``, with a prominence (how far the palms open on both sides before closing
+    further) of at least ``min_opening_m``; of minima closer than ``min_gap_s`` only the
+    deepest is kept. Its time is refined by a parabola through the minimum and its two
+    neighbours (``t = (f + delta) * frame_period_s`` with ``|delta| <= 0.5``).
+    """
+    d = np.asarray(distance_m, dtype=np.float64)
+    if d.ndim != 1:
+        raise ValueError(f"distance_m must be (F,), got shape {d.shape}")
+    if not frame_period_s > 0:
+        raise ValueError(f"frame_period_s must be positive, got {frame_period_s}")
+    if d.shape[0] < 3:
+        return np.zeros(0)
+    neg = np.where(np.isfinite(d), -d, -np.inf)
+    peaks, _ = signal.find_peaks(
+        neg, height=-max_distance_m, prominence=min_opening_m,
+        distance=max(1, int(round(min_gap_s / frame_period_s))),
+    )
+    peaks = peaks[(peaks > 0) & (peaks < d.shape[0] - 1)]
+    if peaks.size == 0:
+        return np.zeros(0)
+    a, b, c = d[peaks - 1], d[peaks], d[peaks + 1]
+    curv = a - 2.0 * b + c
+    ok = np.isfinite(a) & np.isfinite(c) & (curv > 0)
+    delta = np.where(ok, 0.5 * (a - c) / np.where(ok, curv, 1.0), 0.0)
+    return (peaks + np.clip(delta, -0.5, 0.5)) * frame_period_s
+
+
+def detect_motion_claps(
+    motion: Motion,
+    *,
+    profile: SkeletonProfile = CAPTURY69,
+    max_distance_m: float = 0.10,
+    min_opening_m: float = 0.05,
+    min_gap_s: float = 0.15,
+) -> NDArray[np.float64]:
+    """Clap times of one actor on the motion clock (seconds from frame 0, float64, sub-frame).
+
+    A clap is a minimum of the distance between the actor's two palm points (see
+    :func:`palm_distance` and :func:`clap_minima` for the thresholds). In 3HANDS the primary
+    claps; pass ``motions["primary"]``.
+    """
+    return clap_minima(
+        palm_distance(motion, profile=profile), motion.frame_period_ns / NS_PER_S,
+        max_distance_m=max_distance_m, min_opening_m=min_opening_m, min_gap_s=min_gap_s,
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# triplets and matching
+# ---------------------------------------------------------------------------------------------
+def find_triplets(
+    times_s: ArrayLike,
+    *,
+    spacing_s: tuple[float, float] = (0.25, 1.0),
+    regularity: float = 0.4,
+    isolation_s: float = 1.0,
+) -> NDArray[np.intp]:
+    """``(T, 3)`` indices (into the sorted ``times_s``) of the clap triplets, in time order.
+
+    A triplet is three consecutive events whose two gaps lie in ``spacing_s`` and differ by at
+    most ``regularity`` times the larger gap, with no other event within ``isolation_s``
+    before the first or after the third (four regular claps are no triplet: which three
+    would be meant is unknowable).
+    """
+    t = np.sort(np.asarray(times_s, dtype=np.float64).ravel())
+    n = t.shape[0]
+    if n < 3:
+        return np.zeros((0, 3), dtype=np.intp)
+    i = np.arange(n - 2)
+    g1, g2 = t[i + 1] - t[i], t[i + 2] - t[i + 1]
+    lo, hi = spacing_s
+    ok = (g1 >= lo) & (g1 <= hi) & (g2 >= lo) & (g2 <= hi)
+    ok &= np.abs(g1 - g2) <= regularity * np.maximum(g1, g2)
+    before = np.concatenate([[np.inf], np.diff(t)])[i]  # gap to the event before the first
+    after = np.concatenate([np.diff(t), [np.inf]])[i + 2]  # gap to the event after the third
+    ok &= (before > isolation_s) & (after > isolation_s)
+    idx = i[ok]
+    return np.stack([idx, idx + 1, idx + 2], axis=1) if idx.size else np.zeros((0, 3), dtype=np.intp)
+
+
+@dataclass(frozen=True)
+class _Match:
+    a: int  # audio triplet index
+    m: int  # motion triplet index
+    offset: float  # mean(audio - motion) of the triplet
+
+
+def _fmt(ts: NDArray[np.float64]) -> str:
+    return "[" + ", ".join(f"{x:.3f}" for x in ts) + "]"
+
+
+def synchronize(
+    audio_claps_s: ArrayLike,
+    motion_claps_s: ArrayLike,
+    *,
+    take: str | None = None,
+    spacing_s: tuple[float, float] = (0.25, 1.0),
+    regularity: float = 0.4,
+    isolation_s: float = 1.0,
+    shape_tolerance_s: float = 0.06,
+    max_drift_ppm: float = 1000.0,
+    good_residual_s: float = GOOD_RESIDUAL_S,
+    fair_residual_s: float = FAIR_RESIDUAL_S,
+) -> SyncResult:
+    """Match the clap triplets of both clocks and fit ``audio_t = offset + (1 + drift) * motion_t``.
+
+    ``audio_claps_s``: clap onsets on the audio clock (``detect_audio_claps``);
+    ``motion_claps_s``: clap times on the motion clock (``detect_motion_claps``); seconds, any
+    order, extra events allowed. Triplets are found in each with :func:`find_triplets`
+    (``spacing_s``, ``regularity``, ``isolation_s``). An audio and a motion triplet *match*
+    when both gaps agree within ``shape_tolerance_s``. Two matches (start and end) are
+    *consistent* when they keep the time order and their offsets differ by at most
+    ``max_drift_ppm * span + 2 * shape_tolerance_s``.
+
+    * Two consistent matches: least squares over the 6 claps; ``verdict`` is ``good`` when
+      every residual is within ``good_residual_s``, ``fair`` within ``fair_residual_s``, else
+      ``poor``. Of several consistent pairs of matches the widest is used; if another one
+      gives a different offset the sync is ambiguous and raises.
+    * Exactly one match (or only matches that agree on the offset): the offset of its 3 claps,
+      drift 0, ``verdict`` ``offset-only`` with a note.
+    * Otherwise (no triplet in one clock, no match, matches that disagree, a fitted drift over
+      ``max_drift_ppm``) :class:`~hands_data.errors.SyncError` with the reason.
+    """
+    a_t = np.sort(np.asarray(audio_claps_s, dtype=np.float64).ravel())
+    m_t = np.sort(np.asarray(motion_claps_s, dtype=np.float64).ravel())
+    for name, arr in (("audio", a_t), ("motion", m_t)):
+        if not np.all(np.isfinite(arr)):
+            raise SyncError(take, f"{name} clap times hold NaN or infinity")
+    kw = {"spacing_s": spacing_s, "regularity": regularity, "isolation_s": isolation_s}
+    a_tri, m_tri = find_triplets(a_t, **kw), find_triplets(m_t, **kw)
+    a_trip, m_trip = a_t[a_tri], m_t[m_tri]
+    found = (f"audio claps {_fmt(a_t)} ({len(a_trip)} triplets), "
+             f"motion claps {_fmt(m_t)} ({len(m_trip)} triplets)")
+    if len(a_trip) == 0 or len(m_trip) == 0:
+        which = "audio" if len(a_trip) == 0 else "motion"
+        raise SyncError(take, f"no clap triplet in the {which} ({found})")
+
+    matches = [
+        _Match(i, j, float(np.mean(a_trip[i] - m_trip[j])))
+        for i in range(len(a_trip)) for j in range(len(m_trip))
+        if np.max(np.abs(np.diff(a_trip[i]) - np.diff(m_trip[j]))) <= shape_tolerance_s
+    ]
+    if not matches:
+        raise SyncError(take, f"no audio triplet has the shape of a motion triplet ({found})")
+
+    max_drift = max_drift_ppm * 1e-6
+    pairs = []
+    for p in matches:
+        for q in matches:
+            if p.a < q.a and p.m < q.m:
+                span = float(m_trip[q.m][0] - m_trip[p.m][0])
+                if abs(q.offset - p.offset) <= max_drift * span + 2 * shape_tolerance_s:
+                    pairs.append((span, p, q))
+    notes: list[str] = []
+    result_kw = {"take": take, "triplets_audio": a_trip, "triplets_motion": m_trip}
+    tol = 2 * shape_tolerance_s
+    if pairs:
+        pairs.sort(key=lambda x: -x[0])
+        span, p, q = pairs[0]
+        for _, p2, q2 in pairs[1:]:
+            if abs(p2.offset - p.offset) > tol + max_drift * span:
+                raise SyncError(
+                    take, f"ambiguous: two triplet pairings give offsets {p.offset:.3f} s and "
+                          f"{p2.offset:.3f} s ({found})")
+        a_use = np.concatenate([a_trip[p.a], a_trip[q.a]])
+        m_use = np.concatenate([m_trip[p.m], m_trip[q.m]])
+        slope, intercept = _fit_line(m_use, a_use)
+        drift = slope - 1.0
+        if abs(drift) > max_drift:
+            raise SyncError(take, f"fitted drift {drift * 1e6:.0f} ppm exceeds {max_drift_ppm:.0f} ppm ({found})")
+        residuals = a_use - (intercept + slope * m_use)
+        worst = float(np.max(np.abs(residuals)))
+        verdict: Verdict = (
+            "good" if worst <= good_residual_s else "fair" if worst <= fair_residual_s else "poor"
+        )
+        if verdict == "poor":
+            notes.append(f"largest clap residual {worst * 1e3:.1f} ms exceeds {fair_residual_s * 1e3:.0f} ms")
+        extra_a = len(a_trip) - 2
+        extra_m = len(m_trip) - 2
+        if extra_a > 0 or extra_m > 0:
+            notes.append(f"unmatched triplets: {extra_a} in the audio, {extra_m} in the motion")
+        return SyncResult(offset_s=float(intercept), drift=float(drift), audio_claps_s=a_use,
+                          motion_claps_s=m_use, residuals_s=residuals, verdict=verdict,
+                          notes=tuple(notes), **result_kw)
+
+    # one triplet only: the offset is measurable, the drift is not
+    offsets = np.array([x.offset for x in matches])
+    if np.ptp(offsets) > tol:
+        raise SyncError(
+            take, "ambiguous: single triplets match with different offsets "
+                  f"{', '.join(f'{o:.3f}' for o in sorted(offsets))} s ({found})")
+    best = min(matches, key=lambda x: float(np.max(np.abs(
+        np.diff(a_trip[x.a]) - np.diff(m_trip[x.m])))))
+    a_use, m_use = a_trip[best.a], m_trip[best.m]
+    offset = float(np.mean(a_use - m_use))
+    residuals = a_use - (offset + m_use)
+    notes.append(
+        "offset only: one clap triplet matched (audio "
+        f"{_fmt(a_use)}, motion {_fmt(m_use)}); drift not measured, assumed 0 ppm")
+    worst = float(np.max(np.abs(residuals)))
+    if worst > fair_residual_s:
+        notes.append(f"largest clap residual {worst * 1e3:.1f} ms exceeds {fair_residual_s * 1e3:.0f} ms")
+    return SyncResult(offset_s=offset, drift=0.0, audio_claps_s=a_use, motion_claps_s=m_use,
+                      residuals_s=residuals, verdict="offset-only", notes=tuple(notes),
+                      **result_kw)
+
+
+def _fit_line(x: NDArray[np.float64], y: NDArray[np.float64]) -> tuple[float, float]:
+    """Least-squares ``y = intercept + slope * x``, centred for accuracy: ``(slope, intercept)``."""
+    xm, ym = float(x.mean()), float(y.mean())
+    dx = x - xm
+    slope = float(np.dot(dx, y - ym) / np.dot(dx, dx))
+    return slope, ym - slope * xm
+
+
+def merge_clap_times(*times_s: Sequence[float] | NDArray[np.float64], tolerance_s: float = 0.06) -> NDArray[np.float64]:
+    """Union of clap times from several sources (e.g. both actors), merging events closer than
+    ``tolerance_s`` into their mean; ascending."""
+    allt = np.sort(np.concatenate([np.asarray(t, dtype=np.float64).ravel() for t in times_s]))
+    if allt.size == 0:
+        return allt
+    groups = np.concatenate([[0], np.cumsum(np.diff(allt) > tolerance_s)])
+    return np.array([allt[groups == g].mean() for g in range(int(groups[-1]) + 1)])
