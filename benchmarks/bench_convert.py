@@ -57,7 +57,7 @@ def bench_take(tmp: Path, n_frames: int) -> None:
     t_all = time.perf_counter() - t0
     size = sum(p.stat().st_size for p in (tmp / "out").rglob("*.parquet"))
     print(f"one take, 2 actors x {n_frames} frames x 69 joints: BVH -> Parquet {t_all:.3f} s "
-          f"(read + FK {t_read:.3f} s, rest {t_all - t_read:.3f} s), Parquet {size / 1e6:.1f} MB")
+          f"(of which reading + FK, timed alone: {t_read:.3f} s), Parquet {size / 1e6:.1f} MB")
 
 
 def bench_dataset(tmp: Path, workers: int) -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import base64
 import json
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import jsonschema
@@ -13,6 +14,7 @@ import pytest
 from hands_data.cli import commands  # noqa: F401
 from hands_data.cli.app import app
 from mcap.reader import make_reader
+from mcap.summary import Summary
 from typer.testing import CliRunner
 
 from hands_data.errors import ExportError, HandsDataError, OutputExistsError
@@ -101,22 +103,30 @@ def make_take(n: int = 50, *, sync: bool = True, audio: bool = True) -> TakeData
     )
 
 
-def read_all(path: Path) -> tuple[dict[str, list], object, list, list]:
-    """Every message by topic (log_time, publish_time, decoded), the summary, metadata, attachments."""
+@dataclass
+class McapLog:
+    """Everything read back from one MCAP file (with CRC validation)."""
+
+    messages: dict[str, list[tuple[int, int, dict]]]  # topic -> (log_time, publish_time, decoded)
+    schemas: dict[str, tuple[str, str, bytes, str]]  # topic -> (name, encoding, data, message encoding)
+    summary: Summary
+    metadata: dict[str, dict[str, str]]
+    attachments: list
+
+
+def read_all(path: Path) -> McapLog:
     with open(path, "rb") as fh:
         reader = make_reader(fh, validate_crcs=True)
-        by_topic: dict[str, list] = {}
-        schemas = {}
+        log = McapLog({}, {}, None, {}, [])  # type: ignore[arg-type]
         for schema, channel, message in reader.iter_messages():
-            by_topic.setdefault(channel.topic, []).append(
+            log.messages.setdefault(channel.topic, []).append(
                 (message.log_time, message.publish_time, json.loads(message.data))
             )
-            schemas[channel.topic] = (schema.name, schema.encoding, schema.data, channel.message_encoding)
-        summary = reader.get_summary()
-        metadata = list(reader.iter_metadata())
-        attachments = list(reader.iter_attachments())
-    by_topic["__schemas__"] = schemas  # type: ignore[assignment]
-    return by_topic, summary, metadata, attachments
+            log.schemas[channel.topic] = (schema.name, schema.encoding, schema.data, channel.message_encoding)
+        log.summary = reader.get_summary()
+        log.metadata = {m.name: m.metadata for m in reader.iter_metadata()}
+        log.attachments = list(reader.iter_attachments())
+    return log
 
 
 @pytest.fixture(scope="module")
@@ -128,7 +138,7 @@ def take() -> TakeData:
 def written(take, tmp_path_factory):
     path = tmp_path_factory.mktemp("mcap") / "take.mcap"
     summary = write_take_mcap(take, path, attachments={"P01-P02/hammer-nail/annotations.csv": b"segment,kind\n1,hand-over\n"})
-    return path, summary, *read_all(path)
+    return path, summary, read_all(path)
 
 
 def official(name: str) -> dict:
@@ -137,8 +147,8 @@ def official(name: str) -> dict:
 
 # --- schemas ---------------------------------------------------------------------------------
 def test_every_message_validates_against_its_official_schema(written):
-    _, _, msgs, _, _, _ = written
-    schemas = msgs.pop("__schemas__")
+    _, _, log = written
+    msgs, schemas = log.messages, log.schemas
     own = {s["title"]: s for s in (mc.HANDOVER_STATE_SCHEMA, mc.HAND_DISTANCE_SCHEMA)}
     assert set(msgs) == {*PER_FRAME, TOPIC_ROT, TOPIC_TRANSCRIPT, TOPIC_AUDIO}
     for topic, items in msgs.items():
@@ -153,7 +163,6 @@ def test_every_message_validates_against_its_official_schema(written):
         validator = jsonschema.Draft202012Validator(schema)
         for _, _, msg in items:
             validator.validate(msg)
-    msgs["__schemas__"] = schemas
 
 
 def test_foxglove_copies_are_the_official_files():
@@ -173,11 +182,9 @@ def test_own_schema_files_are_committed():
 
 # --- timestamps ------------------------------------------------------------------------------
 def test_log_times_equal_frame_times_and_are_monotonic(written, take):
-    _, _, msgs, _, _, _ = written
+    msgs = written[2].messages
     t_ns = take.t_ns().tolist()
     for topic, items in msgs.items():
-        if topic == "__schemas__":
-            continue
         times = [lt for lt, _, _ in items]
         assert times == sorted(times), topic
         assert all(lt == pt for lt, pt, _ in items), topic
@@ -191,7 +198,8 @@ def test_log_times_equal_frame_times_and_are_monotonic(written, take):
 
 
 def test_summary_statistics_and_indexes(written, take):
-    path, summary, msgs, stats_summary, _, _ = written
+    path, summary, log = written
+    msgs, stats_summary = log.messages, log.summary
     n = take.n_frames
     expected = {t: n for t in PER_FRAME}
     expected[TOPIC_ROT] = 4  # two additions, two deletions at distinct times
@@ -220,7 +228,7 @@ def test_seeking_reads_one_frame_through_the_index(written, take):
 
 # --- content ---------------------------------------------------------------------------------
 def test_joint_spheres_and_bones_are_the_frames(written, take):
-    _, _, msgs, _, _, _ = written
+    msgs = written[2].messages
     for actor in take.actors:
         parents = [j.parent for j in actor.skeleton.joints]
         hands = mc.hand_joints(actor.skeleton)
@@ -251,7 +259,7 @@ def test_joint_spheres_and_bones_are_the_frames(written, take):
 
 
 def test_tf_follows_the_hips(written, take):
-    _, _, msgs, _, _, _ = written
+    msgs = written[2].messages
     for f, (_, _, msg) in enumerate(msgs[TOPIC_TF]):
         tr = {t["child_frame_id"]: t for t in msg["transforms"]}
         assert tr["world"]["parent_frame_id"] == "z_up"
@@ -288,7 +296,7 @@ def test_hips_rotation_below_a_root_composes_the_chain(take):
 
 
 def test_handover_state_per_frame(written, take):
-    _, _, msgs, _, _, _ = written
+    msgs = written[2].messages
     for f, (_, _, m) in enumerate(msgs[TOPIC_HANDOVER]):
         assert m["frame"] == f
         assert m["phase"] == take.phase[f] and m["holder"] == take.holder[f]
@@ -298,7 +306,7 @@ def test_handover_state_per_frame(written, take):
 
 
 def test_rot_arrow_appears_during_each_handover(written, take):
-    _, _, msgs, _, _, _ = written
+    msgs = written[2].messages
     events = [(lt, m) for lt, _, m in msgs[TOPIC_ROT]]
     h1, h2 = take.handovers
     assert [lt for lt, _ in events] == [5 * PERIOD, 16 * PERIOD, 30 * PERIOD, 45 * PERIOD]
@@ -320,7 +328,7 @@ def test_rot_arrow_appears_during_each_handover(written, take):
 
 
 def test_transcript_logs(written, take):
-    _, _, msgs, _, _, _ = written
+    msgs = written[2].messages
     logs = msgs[TOPIC_TRANSCRIPT]
     assert [lt for lt, _, _ in logs] == [0, 20 * PERIOD, 33 * PERIOD]
     assert [m["name"] for _, _, m in logs] == ["primary", "robot", "unknown"]
@@ -329,7 +337,7 @@ def test_transcript_logs(written, take):
 
 
 def test_hand_distance_is_between_right_palms(written, take):
-    _, _, msgs, _, _, _ = written
+    msgs = written[2].messages
     roles = ["RightHand", "RightHandIndex1", "RightHandPinky1"]
     palms = []
     for a in take.actors:
@@ -341,7 +349,8 @@ def test_hand_distance_is_between_right_palms(written, take):
 
 
 def test_audio_blocks_are_the_take_on_the_motion_clock(written, take):
-    _, summary, msgs, _, _, _ = written
+    _, summary, log = written
+    msgs = log.messages
     blocks = msgs[TOPIC_AUDIO]
     samples, rate = take.audio
     drift = DRIFT_PPM * 1e-6
@@ -367,8 +376,7 @@ def test_audio_blocks_are_the_take_on_the_motion_clock(written, take):
 
 
 def test_metadata_and_attachment(written, take):
-    _, _, _, _, metadata, attachments = written
-    md = {m.name: m.metadata for m in metadata}
+    md, attachments = written[2].metadata, written[2].attachments
     t = md["take"]
     assert (t["take_id"], t["pair"], t["activity_id"], t["activity"]) == (
         "P01-P02_hammer-nail", "P01-P02", "hammer-nail", "Hammer a nail")
@@ -387,9 +395,9 @@ def test_no_audio_channel_without_sync_or_when_off(tmp_path, sync, audio_flag, r
     data = make_take(20, sync=sync)
     s = write_take_mcap(data, tmp_path / "a.mcap", audio=audio_flag)
     assert TOPIC_AUDIO not in s.message_counts and reason in s.audio
-    msgs, _, metadata, _ = read_all(tmp_path / "a.mcap")
-    assert TOPIC_AUDIO not in msgs
-    assert reason in {m.name: m.metadata for m in metadata}["take"]["audio"]
+    log = read_all(tmp_path / "a.mcap")
+    assert TOPIC_AUDIO not in log.messages
+    assert reason in log.metadata["take"]["audio"]
 
 
 def test_no_samples_and_no_annotations(tmp_path):
@@ -404,7 +412,7 @@ def test_no_samples_and_no_annotations(tmp_path):
 @pytest.mark.parametrize("compression", ["lz4", "none"])
 def test_other_compressions_and_small_chunks(tmp_path, compression):
     s = write_take_mcap(make_take(30), tmp_path / "c.mcap", compression=compression, chunk_size=32 << 10)
-    _, summary, _, _ = read_all(tmp_path / "c.mcap")
+    summary = read_all(tmp_path / "c.mcap").summary
     assert summary.statistics.chunk_count > 1
     assert {ci.compression for ci in summary.chunk_indexes} == {"" if compression == "none" else compression}
     assert summary.statistics.message_count == s.n_messages
@@ -485,7 +493,7 @@ def test_layout_names_the_topics_we_write(written):
     config = layout["configById"]
     three_d = next(v for k, v in config.items() if k.startswith("3D!"))
     assert three_d["followTf"] == "primary/hips"
-    assert set(three_d["topics"]) <= set(written[2]) and "/primary/skeleton" in three_d["topics"]
+    assert set(three_d["topics"]) <= set(written[2].messages) and "/primary/skeleton" in three_d["topics"]
     plot = next(v for k, v in config.items() if k.startswith("Plot!"))
     assert plot["paths"][0]["value"] == f"{TOPIC_HAND_DISTANCE}.distance_m"
     log = next(v for k, v in config.items() if k.startswith("RosOut!"))
@@ -515,7 +523,7 @@ def test_convert_mcap_equals_parquet_frames(converted):
 
     ds = open_dataset(converted)
     for take_id in ds.take_ids:
-        msgs, summary, _, _ = read_all(converted / "mcap" / f"{take_id}.mcap")
+        msgs = read_all(converted / "mcap" / f"{take_id}.mcap").messages
         for actor in ds.actors(take_id):
             pos = ds.positions(take_id, actor)
             items = msgs[f"/{actor}/skeleton"]
@@ -561,7 +569,7 @@ def test_audio_starting_after_motion_frame_zero(tmp_path):
     data = make_take(25)
     data.take = data.take.model_copy(update={"sync": SyncInfo(offset_ns=-150_000_000, drift_ppm=None, verdict="offset-only")})
     write_take_mcap(data, tmp_path / "late.mcap")
-    msgs, _, _, _ = read_all(tmp_path / "late.mcap")
+    msgs = read_all(tmp_path / "late.mcap").messages
     blocks = msgs[TOPIC_AUDIO]
     assert blocks[0][0] == 150_000_000  # the first sample is heard 0.15 s into the take
     n = sum(len(base64.b64decode(m["data"])) // 4 for _, _, m in blocks)
@@ -601,11 +609,11 @@ def test_load_take_reads_audio_and_attaches_annotations(converted, tmp_path):
         assert inp.attachments == {f"{rel}/annotations-test.csv": b"segment,kind,start_frame,end_frame\n"}
         report = export_dataset_mcap(ds, overwrite=True)
         assert report.ok
-        msgs, _, metadata, attachments = read_all(out / "mcap" / "P01-P02_mount-mic.mcap")
-        assert TOPIC_AUDIO in msgs and [a.name for a in attachments] == [f"{rel}/annotations-test.csv"]
-        msgs, _, metadata, _ = read_all(out / "mcap" / "P03-P04_hammer-nail.mcap")
-        take_md = {m.name: m.metadata for m in metadata}["take"]
-        assert TOPIC_AUDIO not in msgs and "no audio samples" in take_md["audio"]
+        log = read_all(out / "mcap" / "P01-P02_mount-mic.mcap")
+        assert TOPIC_AUDIO in log.messages and [a.name for a in log.attachments] == [f"{rel}/annotations-test.csv"]
+        log = read_all(out / "mcap" / "P03-P04_hammer-nail.mcap")
+        take_md = log.metadata["take"]
+        assert TOPIC_AUDIO not in log.messages and "no audio samples" in take_md["audio"]
         assert "missing.wav not read" in take_md["notes"]
     finally:
         for name in ("audio-test.wav", "annotations-test.csv"):
