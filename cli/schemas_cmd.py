@@ -25,9 +25,10 @@ def schemas_command(
             console.print(str(p))
         return
     with tempfile.TemporaryDirectory() as tmp:
+        rel = [p.relative_to(tmp) for p in write_schemas(tmp)]
         stale = [
-            p.name for p in write_schemas(tmp)
-            if not (outdir / p.name).is_file() or not filecmp.cmp(p, outdir / p.name, shallow=False)
+            str(r) for r in rel
+            if not (outdir / r).is_file() or not filecmp.cmp(Path(tmp) / r, outdir / r, shallow=False)
         ]
     if stale:
         console.print(f"[red]stale schemas in {outdir}:[/] {', '.join(stale)}; run `hands-data schemas`")

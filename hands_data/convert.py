@@ -426,9 +426,15 @@ def write_schemas(outdir: str | Path) -> list[Path]:
     """Write every generated schema file (JSON Schemas, profile, Parquet layouts)."""
     from hands_data.schema import write_json_schemas
 
+    from hands_data.export.mcap import own_schema_files
+
     d = Path(outdir)
     written = write_json_schemas(d)
     for name, text in table_layouts().items():
         (d / name).write_text(text, encoding="utf-8")
         written.append(d / name)
+    (d / "mcap").mkdir(exist_ok=True)
+    for name, text in own_schema_files().items():
+        (d / "mcap" / name).write_text(text, encoding="utf-8")
+        written.append(d / "mcap" / name)
     return written

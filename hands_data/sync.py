@@ -339,7 +339,7 @@ def synchronize(
     if pairs:
         pairs.sort(key=lambda x: -x[0])
         span, p, q = pairs[0]
-        for _, p2, q2 in pairs[1:]:
+        for _, p2, _q2 in pairs[1:]:
             if abs(p2.offset - p.offset) > tol + max_drift * span:
                 raise SyncError(
                     take, f"ambiguous: two triplet pairings give offsets {p.offset:.3f} s and "

@@ -23,11 +23,16 @@ from .conftest import REPO
 
 
 def test_committed_schemas_are_fresh(tmp_path):
-    written = write_schemas(tmp_path)
-    stale = [p.name for p in written if not filecmp.cmp(p, REPO / "schemas" / p.name, shallow=False)]
+    written = [p.relative_to(tmp_path) for p in write_schemas(tmp_path)]
+    stale = [
+        str(p) for p in written
+        if not (REPO / "schemas" / p).is_file()
+        or not filecmp.cmp(tmp_path / p, REPO / "schemas" / p, shallow=False)
+    ]
     assert not stale, f"run `hands-data schemas` to regenerate: {stale}"
-    committed = {p.name for p in (REPO / "schemas").glob("*.json")}
-    assert committed == {p.name for p in written}
+    committed = {p.relative_to(REPO / "schemas") for p in (REPO / "schemas").glob("*.json")}
+    committed |= {p.relative_to(REPO / "schemas") for p in (REPO / "schemas" / "mcap").glob("*.json")}
+    assert committed == set(written)
 
 
 def test_activity_catalogue_is_a_unique_grid():

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import base64
 import heapq
+import importlib.resources
 import json
 import logging
 import math
@@ -97,7 +98,8 @@ DEFAULT_CHUNK_SIZE = 1 << 20
 AUDIO_BLOCK_S = 0.1
 
 #: The project's copies of the official Foxglove JSON Schemas (see its README.md).
-FOXGLOVE_SCHEMA_DIR = Path(__file__).resolve().parents[2] / "schemas" / "foxglove"
+#: ``schemas/`` is installed as the ``hands_data.schemas`` package data, so wheels carry them.
+FOXGLOVE_SCHEMA_DIR = importlib.resources.files("hands_data.schemas") / "foxglove"
 _FOXGLOVE_TYPES = ("foxglove.SceneUpdate", "foxglove.FrameTransforms", "foxglove.Log", "foxglove.RawAudio")
 
 _COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
@@ -185,7 +187,7 @@ def foxglove_schema(name: str) -> bytes:
     except OSError:
         raise ExportError(
             f"{p}: Foxglove schema {name} not found; the exporter needs the copies in "
-            f"{FOXGLOVE_SCHEMA_DIR}", path=p,
+            f"{FOXGLOVE_SCHEMA_DIR}", path=str(p),
         ) from None
 
 

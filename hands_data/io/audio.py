@@ -69,6 +69,8 @@ _FLAM_S = 0.08
 # The envelope must stay below the onset threshold this long before the onset (shorter dips
 # belong to the clap itself).
 _QUIET_RUN_S = 0.0005
+# The refinement smooths the envelope's power over this (centred) window.
+_SMOOTH_S = 0.001
 # The refinement high-passes from this long before its window, so the filter has settled.
 _SETTLE_S = 0.02
 
@@ -365,6 +367,7 @@ def detect_audio_claps(
     win = max(8, round(refine_window_s * rate))
     settle = max(16, round(_SETTLE_S * rate))
     quiet = max(1, round(_QUIET_RUN_S * rate))
+    smooth = max(1, round(_SMOOTH_S * rate))
     sos = None
     if refine_highpass_hz > 0:
         if refine_highpass_hz >= 0.45 * rate:
@@ -373,7 +376,7 @@ def detect_audio_claps(
             )
         sos = signal.butter(4, refine_highpass_hz, btype="highpass", fs=rate, output="sos")
     onsets = np.array(
-        [_refine(mono, int(k) * hop, 2 * hop, win, settle, sos, refine_fraction, quiet)
+        [_refine(mono, int(k) * hop, 2 * hop, win, settle, sos, refine_fraction, quiet, smooth)
          for k in peaks]
     )
     power = np.array([_event_power_db(mono, o, rate) for o in onsets])
@@ -426,11 +429,20 @@ def _candidates(
 
 
 def _event_power_db(mono: NDArray[np.float32], onset: float, rate: float) -> float:
-    """Full-band power (dB) of the ``_EVENT_S`` from ``onset`` (sample index), mean removed."""
-    i = max(0, int(onset) - round(0.002 * rate))
-    seg = mono[i : i + round(_EVENT_S * rate)].astype(np.float64)
-    seg = seg - seg.mean()
-    return 10.0 * np.log10(max(float(np.mean(seg * seg)), 1e-30))
+    """Power (dB) a sound adds to its background: the mean power of the ``_EVENT_S`` from
+    ``onset`` (sample index) minus the median power of 2.5 ms blocks in the 60 ms before it."""
+    o = int(onset)
+    n_ev, n_bg, blk = round(_EVENT_S * rate), round(0.06 * rate), max(1, round(0.0025 * rate))
+    i = max(0, o - round(0.002 * rate))
+    ev = mono[i : i + n_ev].astype(np.float64)
+    bg = mono[max(0, o - n_bg) : max(0, o - round(0.005 * rate))].astype(np.float64)
+    mean = float(ev.mean()) if ev.size else 0.0
+    p_ev = float(np.mean((ev - mean) ** 2)) if ev.size else 0.0
+    p_bg = 0.0
+    if bg.size >= blk:
+        blocks = (bg[: bg.size // blk * blk] - mean).reshape(-1, blk)
+        p_bg = float(np.median(np.mean(blocks * blocks, axis=1)))
+    return 10.0 * np.log10(max(p_ev - p_bg, p_ev * 1e-6, 1e-30))
 
 
 def _select(
@@ -463,7 +475,7 @@ def _select(
 
 def _refine(
     mono: NDArray[np.float32], start: int, length: int, win: int, settle: int,
-    sos: NDArray[np.float64] | None, fraction: float, quiet_run: int,
+    sos: NDArray[np.float64] | None, fraction: float, quiet_run: int, smooth: int,
 ) -> float:
     """Sub-sample onset index for the candidate frame ``[start, start + length)``."""
     lo = max(0, start - win)
@@ -472,7 +484,10 @@ def _refine(
     seg = mono[pre:hi].astype(np.float64)
     if sos is not None:
         seg = signal.sosfilt(sos, seg)
-    env = np.abs(signal.hilbert(seg))[lo - pre :]
+    env2 = np.abs(signal.hilbert(seg)) ** 2
+    if smooth > 1:  # centred moving power: the noisy carrier of a clap has sub-ms dips
+        env2 = np.convolve(env2, np.full(smooth, 1.0 / smooth), mode="same")
+    env = np.sqrt(env2)[lo - pre :]
     c = start - lo
     # the clap's peak: from the frame to the end of the window, so that the candidate frames
     # of one clap (and a faint sound just before it) all find the same peak

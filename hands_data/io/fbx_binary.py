@@ -79,7 +79,10 @@ class _Parser:
         while True:
             if pos + hsize + 1 > end:
                 if parent.name == "" and pos == end:
-                    return pos  # top level without a closing null record
+                    raise self.fail(
+                        "file ends after a complete top-level node but without the closing "
+                        "null record: the file is truncated", pos,
+                    )
                 raise self.fail(
                     f"truncated node record: needs {hsize + 1} bytes, {max(end - pos, 0)} left",
                     pos, parent if parent.name else None,
