@@ -126,7 +126,11 @@ def _convert_one(
             from hands_data.export.mcap import write_take_mcap
 
             rel = f"mcap/{data.take.take_id}.mcap"
-            write_take_mcap(data, out / rel, overwrite=True)
+            attachments = {
+                source.rel(p) or p.name: p.read_bytes()
+                for p in (source.annotations, source.transcript) if p is not None
+            }
+            write_take_mcap(data, out / rel, overwrite=True, attachments=attachments)
             outputs.append(_output(out, rel))
         entry = TakeEntry(
             take=data.take, sources=sources, outputs=outputs,

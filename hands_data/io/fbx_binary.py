@@ -52,6 +52,8 @@ _HEAD32 = struct.Struct("<III")
 _HEAD64 = struct.Struct("<QQQ")
 #: zlib cannot expand data by more than about 1032:1; anything claiming more is corrupt.
 _ZLIB_MAX_RATIO = 1100
+#: Compressed arrays up to this size are decoded once per distinct payload.
+_SHARE_MAX_BYTES = 1 << 20
 
 
 class _Parser:
@@ -65,6 +67,7 @@ class _Parser:
         self.null_len = self.head.size + 1
         # total bytes that decompression may produce: bounded by the file's size
         self.inflate_budget = max(self.size, 1) * _ZLIB_MAX_RATIO
+        self.shared: dict[tuple[int, int, bytes], np.ndarray] = {}
 
     def fail(self, problem: str, offset: int, node: FbxNode | None = None) -> FbxParseError:
         return FbxParseError(
@@ -200,6 +203,11 @@ class _Parser:
                 f"{node.name!r}: array length {length} is impossible for {nbytes} compressed "
                 f"bytes in a {self.size}-byte file", at, node,
             )
+        key = (code, length, bytes(payload)) if nbytes <= _SHARE_MAX_BYTES else None
+        if key is not None:
+            hit = self.shared.get(key)
+            if hit is not None:  # identical arrays (e.g. the KeyTime of every curve): inflate once
+                return hit
         self.inflate_budget -= want
         try:
             dec = zlib.decompressobj()
@@ -212,7 +220,10 @@ class _Parser:
                 f"{node.name!r}: zlib array holds {len(raw)} bytes, expected {want} "
                 f"({length} x {chr(code)})", at, node,
             )
-        return np.frombuffer(raw, dtype=dtype)
+        arr = np.frombuffer(raw, dtype=dtype)  # read-only, so sharing it is safe
+        if key is not None:
+            self.shared[key] = arr
+        return arr
 
 
 def binary_version(data: bytes, path: Path | None) -> int:

@@ -275,6 +275,12 @@ def curve_from_7x(node: FbxNode, doc: FbxDocument) -> AnimCurve:
     interp = np.full(n, LINEAR, dtype=np.int8)
     interp[const] = np.where((flags[const] & _CONSTANT_NEXT) != 0, CONST_NEXT, CONST_PREV)
     interp[cubic] = CUBIC
+    pre, post = _extrapolation(node, "Pre-Extrapolation"), _extrapolation(node, "Post-Extrapolation")
+    if not np.any(cubic):
+        # no Bezier segment: tangents are never used, except by slope extrapolation
+        if pre[0] != EXTRAP_SLOPE and post[0] != EXTRAP_SLOPE:
+            zero = np.zeros(n)
+            return AnimCurve(times, values, interp, zero, zero, zero, zero, pre, post, node)
 
     lin = _linear_slopes(times, values)
     slope_right = attr0.copy()
@@ -348,9 +354,7 @@ def curve_from_7x(node: FbxNode, doc: FbxDocument) -> AnimCurve:
         slope_right[lone] = 0
     rdx, rdy, ldx, ldy = _tangents(times, slope_right, next_slope_left, w_right, next_w_left,
                                    slope_left)
-    return AnimCurve(times, values, interp, rdx, rdy, ldx, ldy,
-                     _extrapolation(node, "Pre-Extrapolation"),
-                     _extrapolation(node, "Post-Extrapolation"), node)
+    return AnimCurve(times, values, interp, rdx, rdy, ldx, ldy, pre, post, node)
 
 
 def curve_from_6x(node: FbxNode, doc: FbxDocument) -> AnimCurve | None:
