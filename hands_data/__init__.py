@@ -11,6 +11,7 @@ __version__ = "0.1.0"
 from hands_data.convert import convert, merge  # noqa: E402
 from hands_data.dataset import Dataset, open_dataset  # noqa: E402
 from hands_data.io.bvh import read_bvh, write_bvh  # noqa: E402
+from hands_data.io.fbx import fbx_takes, read_fbx, write_fbx  # noqa: E402
 from hands_data.motion import EndSite, Motion  # noqa: E402
 from hands_data.profile import CAPTURY69, match_profile  # noqa: E402
 from hands_data.schema import (  # noqa: E402
@@ -46,9 +47,12 @@ __all__ = [
     "activity_by_id",
     "convert",
     "discover",
+    "fbx_takes",
     "match_profile",
     "merge",
     "open_dataset",
     "read_bvh",
+    "read_fbx",
     "write_bvh",
+    "write_fbx",
 ]

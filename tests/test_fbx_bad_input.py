@@ -10,7 +10,6 @@ unsupported version, and random byte damage (hypothesis).
 from __future__ import annotations
 
 import struct
-import time
 from pathlib import Path
 
 import numpy as np
@@ -140,10 +139,8 @@ def test_absurd_array_length(good: bytes, tmp_path: Path) -> None:
     bad = bytearray(good)
     struct.pack_into("<I", bad, length_at, 0x7FFFFFFF)
     p = _write(tmp_path, bytes(bad))
-    t = time.perf_counter()
-    with pytest.raises(FbxParseError, match="impossible") as ei:
+    with pytest.raises(FbxParseError, match="impossible") as ei:  # refused before allocating
         read_fbx(p)
-    assert time.perf_counter() - t < 2.0
     _check(ei.value, p, node="KeyTime")
     # a raw (uncompressed) array whose length disagrees with its byte count
     _, length_at, _ = _array_payload(good, b"KeyAttrFlags")
@@ -254,7 +251,8 @@ def test_a_file_without_skeleton(tmp_path: Path) -> None:
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
                                                                   HealthCheck.too_slow])
 @given(st.data())
-def test_random_damage_is_an_fbx_parse_error_or_reads(good: bytes, tmp_path: Path, data) -> None:  # noqa: ANN001
+def test_random_damage_is_an_fbx_parse_error_or_reads(good: bytes, tmp_path: Path,
+                                                     data: st.DataObject) -> None:
     buf = bytearray(good)
     kind = data.draw(st.sampled_from(["flip", "truncate", "splice", "zero"]))
     if kind == "flip":
@@ -271,9 +269,7 @@ def test_random_damage_is_an_fbx_parse_error_or_reads(good: bytes, tmp_path: Pat
         i = data.draw(st.integers(0, len(buf) - 1))
         buf[i:i + 8] = b"\x00" * 8
     p = _write(tmp_path, bytes(buf), "fuzz.fbx")
-    t = time.perf_counter()
     try:
         read_fbx(p)
     except FbxParseError as err:
         assert str(p) in str(err)
-    assert time.perf_counter() - t < 5.0

@@ -18,20 +18,26 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from .conftest import corpus_files, require_corpus
-from .ufbx_oracle import SKIP_REASON, run_oracle, run_oracle_batch, ufbx_available
 
 from hands_data.errors import FbxParseError
 from hands_data.io.fbx import fbx_axis_matrix, fbx_takes, read_fbx
+from hands_data.motion import Motion
 from hands_data.profile import CAPTURY69, match_profile
 
+from .conftest import corpus_files, require_corpus
+from .ufbx_oracle import SKIP_REASON, run_oracle, run_oracle_batch, ufbx_available
+
 FBX_FILES = corpus_files("fbx", ".fbx")
+#: One parameter per corpus file, or a single skipped one that says why there are none.
+FILE_PARAMS = FBX_FILES or [pytest.param(None, marks=pytest.mark.skip(
+    reason="real-file corpus not found (fbx/): set HANDS_DATA_CORPUS or place it at "
+           "../shared/corpus beside the repo"))]
 #: Tolerance: world positions agree to this fraction of the skeleton's size.
 REL_TOL = 1e-6
 
 
-def _ids(paths: list[Path]) -> list[str]:
-    return [p.stem for p in paths]
+def _ids(paths: list) -> list[str]:
+    return [p.stem if isinstance(p, Path) else "no-corpus" for p in paths]
 
 
 @pytest.fixture(scope="session")
@@ -44,7 +50,7 @@ def corpus_oracle() -> dict[str, dict]:
     return {str(p): r for p, r in zip(FBX_FILES, results, strict=True)}
 
 
-def full_name(motion, name: str) -> str:  # noqa: ANN001
+def full_name(motion: Motion, name: str) -> str:
     return f"{motion.actor}:{name}" if motion.actor else name
 
 
@@ -101,7 +107,7 @@ def test_corpus_present() -> None:
     assert len(FBX_FILES) >= 1, f"no .fbx files in {d}"
 
 
-@pytest.mark.parametrize("path", FBX_FILES, ids=_ids(FBX_FILES))
+@pytest.mark.parametrize("path", FILE_PARAMS, ids=_ids(FBX_FILES or [None]))
 def test_matches_ufbx_every_stack_every_frame(path: Path, corpus_oracle: dict) -> None:
     oracle = corpus_oracle[str(path)]
     stacks = [str(s) for s in oracle["stack_names"]]
@@ -122,7 +128,7 @@ def test_matches_ufbx_every_stack_every_frame(path: Path, corpus_oracle: dict) -
         assert rel <= REL_TOL, f"{stack!r}: differs from ufbx by {rel:.2e} of the skeleton size"
 
 
-@pytest.mark.parametrize("path", FBX_FILES, ids=_ids(FBX_FILES))
+@pytest.mark.parametrize("path", FILE_PARAMS, ids=_ids(FBX_FILES or [None]))
 def test_units_and_axes_recorded(path: Path, corpus_oracle: dict) -> None:
     oracle = corpus_oracle[str(path)]
     motions = read_fbx(path)

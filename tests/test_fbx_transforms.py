@@ -148,14 +148,18 @@ CASES = _cases()
 
 
 @pytest.fixture(scope="module")
-def scenes(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[Path, dict]]:
+def scene_files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    d = tmp_path_factory.mktemp("fbx-scenes")
+    return {name: binary_scene(d / f"{name}.fbx", models, layers, **kw)
+            for name, (models, layers, kw) in CASES.items()}
+
+
+@pytest.fixture(scope="module")
+def scenes(scene_files: dict[str, Path]) -> dict[str, tuple[Path, dict]]:
     if not ufbx_available():
         pytest.skip(SKIP_REASON)
-    d = tmp_path_factory.mktemp("fbx-scenes")
-    paths = {name: binary_scene(d / f"{name}.fbx", models, layers, **kw)
-             for name, (models, layers, kw) in CASES.items()}
-    results = run_oracle_batch(list(paths.values()))
-    return {name: (p, r) for (name, p), r in zip(paths.items(), results, strict=True)}
+    results = run_oracle_batch(list(scene_files.values()))
+    return {name: (p, r) for (name, p), r in zip(scene_files.items(), results, strict=True)}
 
 
 @pytest.mark.parametrize("case", list(CASES))
@@ -174,8 +178,8 @@ def test_world_positions_match_ufbx(case: str, scenes: dict) -> None:
     assert err <= REL_TOL, f"{case}: {err:.2e} of the scene size"
 
 
-def test_z_up_scene_is_rotated_to_y_up(scenes: dict) -> None:
-    path, _ = scenes["z_up_axes"]
+def test_z_up_scene_is_rotated_to_y_up(scene_files: dict[str, Path]) -> None:
+    path = scene_files["z_up_axes"]
     y = next(iter(read_fbx(path).values()))
     z = next(iter(read_fbx(path, axes="file").values()))
     c = np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]])
@@ -183,8 +187,8 @@ def test_z_up_scene_is_rotated_to_y_up(scenes: dict) -> None:
     np.testing.assert_allclose(y.world_rotations(), c @ z.world_rotations(), atol=1e-12)
 
 
-def test_scale_is_baked_into_translations(scenes: dict) -> None:
-    path, _ = scenes["scale_uniform_inherit_1"]
+def test_scale_is_baked_into_translations(scene_files: dict[str, Path]) -> None:
+    path = scene_files["scale_uniform_inherit_1"]
     m = next(iter(read_fbx(path).values()))
     assert any(n.startswith("scale:") for n in m.notes)
     # rotations stay proper rotations (scale removed); positions come from the translations

@@ -113,13 +113,13 @@ def _child_one(path: str, out: str) -> None:  # pragma: no cover - runs in the s
     incref.argtypes = [ctypes.py_object]
     incref.restype = None
 
-    def elements(lst):  # noqa: ANN001, ANN202
+    def elements(lst: object) -> list:
         items = [lst[i] for i in range(len(lst))]
         for o in items:
             incref(o)
         return items
 
-    def trs(tr):  # noqa: ANN001, ANN202
+    def trs(tr: object) -> np.ndarray:
         (tx, ty, tz), (x, y, z, w), (sx, sy, sz) = tr.translation, tr.rotation, tr.scale
         r = np.array([
             [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],

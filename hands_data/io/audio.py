@@ -309,10 +309,10 @@ def detect_audio_claps(
     high_hz: float = 16000.0,
     n_bands: int = 12,
     rise_db: float = 3.0,
-    bump_db: float = 6.0,
+    bump_db: float = 6.5,
     prominence_db: float = 3.0,
     prominence_s: float = 1.0,
-    relative_db: float = 30.0,
+    relative_db: float = 20.0,
     neighbour_db: float = 12.0,
     neighbour_s: float = 1.0,
     min_gap_s: float = 0.15,
@@ -491,9 +491,12 @@ def _refine(
     c = start - lo
     # the clap's peak: from the frame to the end of the window, so that the candidate frames
     # of one clap (and a faint sound just before it) all find the same peak
-    pk = c + int(np.argmax(env[c:])) if env.shape[0] > c else int(np.argmax(env))
+    top = c + int(np.argmax(env[c:])) if env.shape[0] > c else int(np.argmax(env))
     before = env[: max(1, c - length // 2)]
-    thr = max(fraction * env[pk], _NOISE_FACTOR * float(np.median(before)))
+    thr = max(fraction * env[top], _NOISE_FACTOR * float(np.median(before)))
+    # search back from the clap's first strong rise, not from a later, louder ringing
+    strong = np.flatnonzero(env[c : top + 1] >= max(0.5 * env[top], thr))
+    pk = c + int(strong[0]) if strong.size else top
     # the last run of at least ``run`` samples below the threshold before the peak ends just
     # before the onset
     below = (env[: pk + 1] < thr).astype(np.int32)

@@ -11,7 +11,6 @@ reader is checked against ufbx.
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
 from pathlib import Path
 from typing import Literal
 
@@ -22,7 +21,7 @@ from hands_data.conventions import UNIT_TO_METRES, frame_period_ns_from_seconds
 from hands_data.errors import FbxParseError
 from hands_data.io.fbx_ascii import looks_like_ascii_fbx, parse_ascii
 from hands_data.io.fbx_binary import BINARY_MAGIC, MIN_VERSION, parse_binary
-from hands_data.io.fbx_eval import evaluate_hierarchy
+from hands_data.io.fbx_eval import WorldTransforms, evaluate_hierarchy
 from hands_data.io.fbx_scene import (
     ARMATURE_CLASSES,
     SKELETON_CLASSES,
@@ -32,6 +31,7 @@ from hands_data.io.fbx_scene import (
     build_scene,
 )
 from hands_data.io.fbx_tree import FbxDocument
+from hands_data.io.fbx_writer import write_fbx
 from hands_data.motion import EndSite, Motion
 
 __all__ = ["read_fbx", "write_fbx", "fbx_takes", "fbx_axis_matrix", "parse_fbx"]
@@ -360,7 +360,7 @@ def _read(p: Path, unit: str, take: str | None, axes: str, strict: bool) -> dict
 
 
 def _actor_motion(
-    scene: FbxScene, world, members: list[FbxModel], ends: list[FbxModel],  # noqa: ANN001
+    scene: FbxScene, world: WorldTransforms, members: list[FbxModel], ends: list[FbxModel],
     actor: str | None, conv: np.ndarray, mirrored: bool, scale: float, period: int,
     path: Path, source_unit: str, detected: bool, up_label: str, notes: list[str],
 ) -> Motion:
@@ -465,12 +465,3 @@ def _actor_motion(
         up_axis=up_label,
         notes=my_notes,
     )
-
-
-def write_fbx(motions: Mapping[str, Motion], path: str | os.PathLike[str], *,
-              unit: str = "mm") -> None:
-    """Write ``motions`` (actor name -> Motion) as one binary FBX 7.4 file; see
-    :func:`hands_data.io.fbx_writer.write_fbx`."""
-    from hands_data.io.fbx_writer import write_fbx as _write
-
-    _write(motions, path, unit=unit)

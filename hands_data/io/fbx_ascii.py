@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import re
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -161,7 +162,8 @@ class _ArrayCount(int):
     """The ``*N`` marker in front of a 7.x array block."""
 
 
-def _fold_array(node: FbxNode, doc: FbxDocument, fail) -> None:  # noqa: ANN001
+def _fold_array(node: FbxNode, doc: FbxDocument,
+                fail: Callable[[str, int, FbxNode | None], FbxParseError]) -> None:
     if not (len(node.values) == 1 and isinstance(node.values[0], _ArrayCount)):
         return
     count = int(node.values[0])

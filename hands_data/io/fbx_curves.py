@@ -95,7 +95,9 @@ class AnimCurve:
 # ---------------------------------------------------------------------------------------------
 # tangent solvers (vectorised over keys)
 # ---------------------------------------------------------------------------------------------
-def _solve_auto(prev_t, t, next_t, prev_v, v, next_v, w_left, w_right, bias, flags):  # noqa: ANN001, ANN202
+def _solve_auto(prev_t: np.ndarray, t: np.ndarray, next_t: np.ndarray, prev_v: np.ndarray,
+                v: np.ndarray, next_v: np.ndarray, w_left: np.ndarray, w_right: np.ndarray,
+                bias: np.ndarray, flags: np.ndarray) -> np.ndarray:
     """The FBX SDK automatic tangent at inner keys (float64 in, float32 out)."""
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         slope = (next_v - prev_v) / (next_t - prev_t)
@@ -135,7 +137,8 @@ def _solve_auto(prev_t, t, next_t, prev_v, v, next_v, w_left, w_right, bias, fla
     return slope.astype(_F32)
 
 
-def _solve_auto_edge(t0, t1, v0, v1, bias, flags):  # noqa: ANN001, ANN202
+def _solve_auto_edge(t0: np.ndarray, t1: np.ndarray, v0: np.ndarray, v1: np.ndarray,
+                     bias: np.ndarray, flags: np.ndarray) -> np.ndarray:
     """Automatic tangent at the first or last key (one neighbour)."""
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         slope = (v1 - v0) / (t1 - t0)

@@ -14,7 +14,7 @@ Built from an :class:`~hands_data.io.fbx_tree.FbxDocument` of either format and 
 Both are turned into the same :class:`FbxScene`: models, their parent, their properties
 (own, then the ``Definitions`` template, then FBX defaults), and stacks of layers of animated
 properties whose curves carry ufbx/FBX-SDK-compatible cubic tangents (see
-:func:`_curve_from_7x` and :func:`_curve_from_6x`).
+:mod:`hands_data.io.fbx_curves`).
 """
 
 from __future__ import annotations
@@ -24,7 +24,6 @@ from pathlib import Path
 
 import numpy as np
 
-from hands_data.errors import FbxParseError
 from hands_data.io.fbx_curves import (
     KTIME_PER_SECOND,
     AnimCurve,
@@ -275,7 +274,7 @@ def build_scene(doc: FbxDocument, *, strict: bool = False) -> FbxScene:
     ids = _Ids(modern)
     objects_node = doc.root.first("Objects")
     if objects_node is None:
-        raise doc.error("file has no Objects section", None)
+        raise doc.error("file has no Objects section", doc.root)
     templates = _templates(doc)
     settings = _settings(doc)
     notes: list[str] = []
@@ -601,7 +600,3 @@ def _take_prop(doc: FbxDocument, layer: AnimLayer, model: FbxModel, prop: str, n
                 raise doc.error("channel Default is not a number", d) from None
         curves[i] = curve_from_6x(ch, doc)
     layer.values.append(AnimValue(model, prop, default, curves))
-
-
-def scene_error(scene: FbxScene, problem: str, node: FbxNode | None = None) -> FbxParseError:
-    return scene.doc.error(problem, node)

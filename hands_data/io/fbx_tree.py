@@ -58,12 +58,7 @@ class FbxNode:
         node: FbxNode | None = self
         guard = 0
         while node is not None and node.name and guard <= MAX_NODE_DEPTH + 1:
-            label = node.name
-            if node.values and isinstance(node.values[0], str) and node.name not in ("P", "Property"):
-                label += f"[{split_object_name(node.values[0])[0]!r}]"
-            elif len(node.values) > 1 and isinstance(node.values[1], str):
-                label += f"[{split_object_name(node.values[1])[0]!r}]"
-            parts.append(label)
+            parts.append(node.name + _label(node))
             node = node.parent
             guard += 1
         return "/".join(reversed(parts))
@@ -84,7 +79,7 @@ class FbxDocument:
         """``offset=``/``line=``/``node_path=`` keywords for an :class:`FbxParseError` at ``node``."""
         if node is None:
             return {}
-        kw: dict[str, object] = {"node_path": node.path()}
+        kw: dict[str, object] = {"node_path": node.path() or None}
         if self.binary:
             kw["offset"] = node.pos
         else:
@@ -100,6 +95,23 @@ class FbxDocument:
     def error(self, problem: str, node: FbxNode | None = None) -> FbxParseError:
         """An :class:`FbxParseError` naming this file and ``node``'s place."""
         return FbxParseError(self.path, problem, **self.where(node))  # type: ignore[arg-type]
+
+
+def _label(node: FbxNode) -> str:
+    """``['Hips']`` for named objects, ``[id 123]`` for unnamed 7.x ones, ``['Lcl Rotation']``
+    for properties; empty for plain nodes."""
+    v = node.values
+    if not v:
+        return ""
+    if node.name in ("P", "Property"):
+        return f"[{v[0]!r}]" if isinstance(v[0], str) else ""
+    if isinstance(v[0], int) and len(v) > 1 and isinstance(v[1], str | bytes):
+        name = split_object_name(v[1])[0]
+        return f"[{name!r}]" if name else f"[id {v[0]}]"
+    if isinstance(v[0], str) and node.name not in ("C", "Connect"):
+        name = split_object_name(v[0])[0]
+        return f"[{name[:60]!r}]" if name else ""
+    return ""
 
 
 def split_object_name(raw: object) -> tuple[str, str]:

@@ -1,0 +1,427 @@
+"""Audio reading and clap detection.
+
+Reading: every WAV sample format scipy writes (and 24-bit, written by hand), channel counts and
+rates, and each kind of bad file. Detection: our own noise-burst claps at known times, then the
+real recorded claps of ``../shared/corpus/audio`` placed at known times in 24 s tracks with
+white and speech-like noise, gain changes, 16-bit quantisation and clipping.
+
+SNR, as used here: the mean power of each clap over the 20 ms after its onset (a hand clap's
+direct sound) over the mean power of the noise track. Every real clap is scaled to the same
+20 ms power first, so the SNR holds for each clap. The speech-like noise is ICRA-style:
+speech-shaped Gaussian noise (flat to 700 Hz, -6 dB/octave above, nothing below 100 Hz) gated
+by syllables (120-300 ms, 15-40 ms attacks) grouped into words with pauses, with plosive
+bursts (-15 dB, 1 ms attack) and sibilants (-10 dB, above 2.5 kHz) and a room floor at -45 dB.
+"""
+
+from __future__ import annotations
+
+import struct
+from functools import lru_cache
+from math import gcd
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import signal
+from scipy.io import wavfile
+
+from hands_data.errors import AudioError, HandsDataError, MissingSourceError
+from hands_data.io.audio import detect_audio_claps, mix_to_mono, onset_strength, read_audio
+from tests.conftest import require_corpus
+
+RATE = 48000
+
+# the corpus clips and the onsets PROVENANCE.md gives for them (seconds, ~5 ms resolution)
+CORPUS_ONSETS = {
+    "bertvanlange_clap.wav": [0.55],
+    "enesozi_clap.wav": [0.685],
+    "dnoja_clap.wav": [2.515],
+    "fftrs_clapping.wav": [0.17, 0.435, 0.70, 0.96, 1.22],
+}
+
+
+# ---------------------------------------------------------------------------------------------
+# signal helpers (also used by tests/test_sync.py)
+# ---------------------------------------------------------------------------------------------
+def noise_clap(rng: np.random.Generator, rate: int, *, rise_s: float = 0.001,
+               tau_s: float = 0.012, length_s: float = 0.15) -> tuple[np.ndarray, float]:
+    """A clap-like burst: band-passed noise, silent, a linear rise, an exponential tail.
+    Returns (samples, onset within them in seconds)."""
+    n = int(length_s * rate)
+    pre = int(0.01 * rate)
+    t = (np.arange(n) - pre) / rate
+    sos = signal.butter(2, [400, min(8000, 0.45 * rate)], btype="band", fs=rate, output="sos")
+    carrier = signal.sosfilt(sos, rng.standard_normal(n))
+    carrier /= np.abs(carrier).max()
+    env = np.where(t < 0, 0.0, np.where(t < rise_s, t / rise_s, np.exp(-(t - rise_s) / tau_s)))
+    return env * carrier, pre / rate
+
+
+def place(track: np.ndarray, seg: np.ndarray, onset_in_seg: float, onset: float, rate: int) -> float:
+    """Add ``seg`` so that its onset lands at ``onset`` (rounded to a sample); the true onset."""
+    i = int(round((onset - onset_in_seg) * rate))
+    m = min(seg.shape[0], track.shape[0] - i)
+    track[i : i + m] += seg[:m]
+    return i / rate + onset_in_seg
+
+
+def _rc(n: int) -> np.ndarray:
+    return 0.5 - 0.5 * np.cos(np.linspace(0.0, np.pi, max(n, 1)))
+
+
+def speech_like(n: int, rng: np.random.Generator, rate: int = RATE) -> np.ndarray:
+    """ICRA-style speech-like noise of unit mean power (see the module docstring)."""
+    w = rng.standard_normal(n)
+    w = signal.sosfilt(signal.butter(2, 100, "highpass", fs=rate, output="sos"), w)
+    w = signal.sosfilt(signal.butter(1, 700, "lowpass", fs=rate, output="sos"), w)
+    hf = signal.sosfilt(signal.butter(2, 2500, "highpass", fs=rate, output="sos"), rng.standard_normal(n))
+    hf *= np.sqrt(np.mean(w**2) / np.mean(hf**2))
+    env = np.zeros(n)
+    benv = np.zeros(n)
+    t = int(rng.uniform(0, 0.3) * rate)
+    while t < n:
+        for _ in range(rng.integers(1, 5)):
+            length = int(rng.uniform(0.12, 0.3) * rate)
+            att, rel = int(rng.uniform(0.015, 0.04) * rate), int(rng.uniform(0.03, 0.06) * rate)
+            e = np.ones(length)
+            e[:att] = _rc(att)
+            e[length - rel :] = _rc(rel)[::-1]
+            g = 10 ** (rng.uniform(-6, 0) / 20)
+            e *= g
+            s = slice(min(t, n), min(n, t + length))
+            env[s] = np.maximum(env[s], e[: s.stop - s.start])
+            u = rng.random()
+            if u < 0.3:  # plosive burst just before the syllable
+                bl = int(rng.uniform(0.005, 0.015) * rate)
+                b0 = max(0, t - bl)
+                k = np.arange(bl)
+                be = np.minimum(k / (0.001 * rate), 1) * np.exp(-k / (0.003 * rate)) * g * 10 ** (-15 / 20)
+                m = benv[b0 : b0 + bl].shape[0]
+                benv[b0 : b0 + m] = np.maximum(benv[b0 : b0 + m], be[:m])
+            elif u < 0.5:  # sibilant across the syllable's end
+                sl, sa = int(rng.uniform(0.08, 0.15) * rate), int(0.015 * rate)
+                se = np.ones(sl) * g * 10 ** (-10 / 20)
+                se[:sa] *= _rc(sa)
+                se[-sa:] *= _rc(sa)[::-1]
+                s0 = min(n, t + length - sl // 2)
+                m = benv[s0 : s0 + sl].shape[0]
+                benv[s0 : s0 + m] = np.maximum(benv[s0 : s0 + m], se[:m])
+            t += length + int(rng.uniform(0.0, 0.05) * rate)
+        t += int((rng.uniform(0.5, 1.5) if rng.random() < 0.15 else rng.uniform(0.1, 0.4)) * rate)
+    x = w * env + hf * benv
+    x = x + 10 ** (-45 / 20) * np.sqrt(np.mean(x**2)) * rng.standard_normal(n)
+    return x / np.sqrt(np.mean(x**2))
+
+
+def _oracle_onset(mono: np.ndarray, rate: int, t: float) -> float:
+    """Independent reference onset: the first sample within +-30 ms of ``t`` whose magnitude
+    reaches 20 % of the largest magnitude there."""
+    lo, hi = int((t - 0.03) * rate), int((t + 0.03) * rate)
+    a = np.abs(mono[lo:hi])
+    return (lo + int(np.flatnonzero(a >= 0.2 * a.max())[0])) / rate
+
+
+@lru_cache(maxsize=1)
+def corpus_claps() -> tuple[tuple[str, np.ndarray, float], ...]:
+    """Every real clap as (name, segment at 48 kHz scaled to unit 20 ms power, onset in it).
+
+    A segment runs from 0.1 s before the clap (0.3 s for the single-clap files, which keeps
+    dnoja's click 0.21 s before its clap) to 0.5 s after it, or to 0.1 s before the next clap;
+    5 ms fades; files are resampled with ``resample_poly``.
+    """
+    folder = require_corpus("audio")
+    out = []
+    for name, approx in CORPUS_ONSETS.items():
+        x, r = read_audio(folder / name, dtype=np.float64)
+        m = mix_to_mono(x).astype(np.float64)
+        if r != RATE:
+            g = gcd(RATE, r)
+            m = signal.resample_poly(m, RATE // g, r // g)
+        onsets = [_oracle_onset(m, RATE, t) for t in approx]
+        for k, o in enumerate(onsets):
+            pre = 0.3 if len(onsets) == 1 else 0.1
+            post = 0.5 if k == len(onsets) - 1 else onsets[k + 1] - o - 0.1
+            lo, hi = max(0, int((o - pre) * RATE)), min(m.shape[0], int((o + post) * RATE))
+            seg = m[lo:hi].copy()
+            fade = int(0.005 * RATE)
+            seg[:fade] *= _rc(fade)
+            seg[-fade:] *= _rc(fade)[::-1]
+            oo = o - lo / RATE
+            p20 = np.mean(seg[int(oo * RATE) : int((oo + 0.02) * RATE)] ** 2)
+            out.append((f"{name}#{k}", seg / np.sqrt(p20), oo))
+    return tuple(out)
+
+
+def corpus_track(
+    rng: np.random.Generator, *, snr_db: float | None, noise: str = "white", gain_db: float = 0.0,
+    clip: bool = False, quantize: bool = False, duration_s: float = 24.0,
+    onsets: list[float] | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """A 48 kHz stereo float32 track of real claps at known onsets, plus noise at ``snr_db``.
+
+    Without ``onsets``, claps drawn from the corpus follow each other 0.3-1.0 s apart from 1 s
+    on. The mix is scaled to peak at 0.5 full scale, then by ``gain_db``; ``clip`` clips at
+    full scale, ``quantize`` rounds to 16-bit steps. Returns (samples (n, 2), onsets (s)).
+    """
+    clips = corpus_claps()
+    n = int(duration_s * RATE)
+    x = np.zeros(n)
+    truth = []
+    if onsets is None:
+        onsets, t = [], 1.0
+        while t < duration_s - 1.0:
+            onsets.append(t)
+            t += rng.uniform(0.3, 1.0)
+    for t in onsets:
+        _, seg, on = clips[rng.integers(len(clips))]
+        truth.append(place(x, seg, on, t, RATE))
+    if snr_db is not None:
+        nz = rng.standard_normal(n) if noise == "white" else speech_like(n, rng)
+        x = x + nz * 10 ** (-snr_db / 20)
+    x *= 0.5 / np.abs(x).max() * 10 ** (gain_db / 20)
+    if clip:
+        x = np.clip(x, -1.0, 1.0)
+    st = np.stack([x, 0.8 * x], axis=1)
+    if quantize:
+        st = np.round(st * 32767) / 32767
+    return st.astype(np.float32), np.asarray(truth)
+
+
+def match(found: np.ndarray, truth: np.ndarray, tol: float) -> tuple[np.ndarray, list[float]]:
+    """Per true onset the signed error of the nearest detection; detections matching none."""
+    err = np.array([found[np.argmin(np.abs(found - t))] - t if found.size else np.inf for t in truth])
+    extra = [float(f) for f in found if np.min(np.abs(truth - f)) > tol]
+    return err, extra
+
+
+# ---------------------------------------------------------------------------------------------
+# reading
+# ---------------------------------------------------------------------------------------------
+def _write_pcm24(path: Path, ints: np.ndarray, rate: int) -> None:
+    """A 24-bit PCM WAV (scipy cannot write one): ``ints`` (n, ch) in [-2**23, 2**23)."""
+    n, ch = ints.shape
+    data = b"".join(int(v).to_bytes(3, "little", signed=True) for v in ints.ravel())
+    fmt = struct.pack("<HHIIHH", 1, ch, rate, rate * ch * 3, ch * 3, 24)
+    path.write_bytes(b"RIFF" + struct.pack("<I", 36 + len(data)) + b"WAVE"
+                     + b"fmt " + struct.pack("<I", 16) + fmt
+                     + b"data" + struct.pack("<I", len(data)) + data)
+
+
+@pytest.mark.parametrize(
+    ("dtype", "scale"),
+    [("int16", 32768.0), ("int32", 2.0**31), ("float32", 1.0), ("float64", 1.0), ("uint8", None)],
+)
+@pytest.mark.parametrize(("rate", "channels"), [(8000, 1), (44100, 2), (96000, 3)])
+def test_read_wav_sample_formats(tmp_path: Path, dtype: str, scale: float | None, rate: int,
+                                 channels: int) -> None:
+    rng = np.random.default_rng(1)
+    ref = rng.uniform(-0.9, 0.9, (257, channels))
+    if dtype == "uint8":
+        data = np.round(ref * 127 + 128).astype(np.uint8)
+        expect = (data.astype(np.float64) - 128) / 128
+    elif scale == 1.0:
+        data = ref.astype(dtype)
+        expect = data.astype(np.float64)
+    else:
+        data = np.round(ref * (scale - 1)).astype(dtype)
+        expect = data / scale
+    p = tmp_path / "a.wav"
+    wavfile.write(p, rate, data if channels > 1 else data[:, 0])
+    samples, r = read_audio(p, dtype=np.float64)
+    assert r == rate
+    assert samples.shape == (257, channels)
+    np.testing.assert_allclose(samples, expect, atol=1e-7)
+    s32, _ = read_audio(p)
+    assert s32.dtype == np.float32
+
+
+def test_read_wav_24bit(tmp_path: Path) -> None:
+    ints = np.array([[0, 1], [2**23 - 1, -(2**23)], [1000, -1000]])
+    p = tmp_path / "a24.wav"
+    _write_pcm24(p, ints, 22050)
+    samples, rate = read_audio(p, dtype=np.float64)
+    assert rate == 22050 and samples.shape == (3, 2)
+    np.testing.assert_allclose(samples, ints / 2.0**23, atol=1e-9)
+
+
+def test_read_missing_file(tmp_path: Path) -> None:
+    with pytest.raises(MissingSourceError, match="no such audio file"):
+        read_audio(tmp_path / "nope.wav")
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        (b"", "empty file"),
+        (b"this is not audio at all", "not a readable WAV"),
+        (b"RIFF\x24\x00\x00\x00WAVEfmt \x10\x00\x00", "not a readable WAV"),  # truncated header
+    ],
+)
+def test_read_unreadable_wav(tmp_path: Path, content: bytes, message: str) -> None:
+    p = tmp_path / "bad.wav"
+    p.write_bytes(content)
+    with pytest.raises(AudioError, match=message) as ei:
+        read_audio(p)
+    assert str(p) in str(ei.value) and ei.value.path == p
+    assert isinstance(ei.value, HandsDataError)
+
+
+def test_read_wav_without_samples(tmp_path: Path) -> None:
+    p = tmp_path / "none.wav"
+    wavfile.write(p, 48000, np.zeros((0, 2), dtype=np.int16))
+    with pytest.raises(AudioError, match=r"no audio samples"):
+        read_audio(p)
+
+
+def test_read_wav_rate_zero(tmp_path: Path) -> None:
+    p = tmp_path / "zero.wav"
+    wavfile.write(p, 48000, np.zeros(100, dtype=np.int16))
+    raw = bytearray(p.read_bytes())
+    raw[24:32] = struct.pack("<II", 0, 0)  # fmt chunk: sample rate and byte rate
+    p.write_bytes(bytes(raw))
+    with pytest.raises(AudioError, match=r"sample rate must be positive, header says 0 Hz") as ei:
+        read_audio(p)
+    assert str(p) in str(ei.value)
+
+
+def test_read_wav_nan_samples(tmp_path: Path) -> None:
+    x = np.zeros((50, 2), dtype=np.float32)
+    x[17, 1] = np.nan
+    x[30, 0] = np.inf
+    p = tmp_path / "nan.wav"
+    wavfile.write(p, 1000, x)
+    with pytest.raises(AudioError, match=r"non-finite sample \(nan\) at sample 17 \(0\.017000 s\), channel 1; 2 bad"):
+        read_audio(p)
+
+
+def test_read_other_format_needs_soundfile(tmp_path: Path) -> None:
+    pytest.importorskip("numpy")
+    try:
+        import soundfile  # noqa: F401
+    except ImportError:
+        p = tmp_path / "a.flac"
+        p.write_bytes(b"fLaC\x00\x00\x00\x22")
+        with pytest.raises(AudioError, match="soundfile"):
+            read_audio(p)
+    else:
+        pytest.skip("soundfile is installed; the missing-package message cannot be shown")
+
+
+# ---------------------------------------------------------------------------------------------
+# detection on our own signals
+# ---------------------------------------------------------------------------------------------
+def test_detect_rejects_bad_arrays() -> None:
+    with pytest.raises(AudioError, match="non-empty"):
+        detect_audio_claps(np.zeros((0, 2)), 48000)
+    with pytest.raises(AudioError, match="sample rate must be positive"):
+        detect_audio_claps(np.zeros(1000), 0)
+    x = np.zeros(1000)
+    x[10] = np.nan
+    with pytest.raises(AudioError, match="non-finite sample"):
+        detect_audio_claps(x, 48000)
+    with pytest.raises(ValueError, match="refine_fraction"):
+        detect_audio_claps(np.zeros(1000), 48000, refine_fraction=1.5)
+
+
+@pytest.mark.parametrize("rate", [16000, 22050, 44100, 48000, 96000])
+def test_detect_noise_bursts_any_rate(rate: int) -> None:
+    rng = np.random.default_rng(rate)
+    x = 1e-3 * rng.standard_normal(int(8 * rate))
+    truth = [place(x, *noise_clap(rng, rate), t, rate) for t in (1.0, 1.5, 2.05, 5.0, 5.43, 5.9)]
+    found = detect_audio_claps(x, rate)
+    assert found.dtype == np.float64 and found.shape == (6,)
+    np.testing.assert_allclose(found, truth, atol=1e-3)
+
+
+def test_detect_is_gain_invariant_and_mono_equivalent() -> None:
+    rng = np.random.default_rng(3)
+    x = 3e-3 * rng.standard_normal(5 * RATE)
+    for t in (1.0, 1.6, 3.3):
+        place(x, *noise_clap(rng, RATE), t, RATE)
+    ref = detect_audio_claps(x, RATE)
+    for gain_db in (-60.0, -30.0, 20.0):
+        np.testing.assert_allclose(detect_audio_claps(x * 10 ** (gain_db / 20), RATE), ref, atol=1e-9)
+    stereo = np.stack([x, x], axis=1).astype(np.float32)
+    np.testing.assert_allclose(detect_audio_claps(stereo, RATE), ref, atol=2e-5)
+    pcm = np.round(stereo * 2000).astype(np.int16)  # integer samples work as they are
+    np.testing.assert_allclose(detect_audio_claps(pcm, RATE), ref, atol=1e-4)
+
+
+@pytest.mark.parametrize("kind", ["silence", "white", "speech"])
+def test_detect_no_claps_in_noise(kind: str) -> None:
+    rng = np.random.default_rng(11)
+    n = 30 * RATE
+    x = {"silence": np.zeros(n), "white": rng.standard_normal(n), "speech": speech_like(n, rng)}[kind]
+    assert detect_audio_claps(x, RATE).size == 0
+
+
+def test_onset_strength_shapes() -> None:
+    x = np.zeros(RATE)
+    x[RATE // 2 :] = 0.1
+    t, level, strength = onset_strength(x, RATE)
+    assert t.shape == level.shape == strength.shape
+    assert np.all(np.diff(t) > 0)
+    assert t[int(np.argmax(strength))] == pytest.approx(0.5, abs=0.006)
+
+
+# ---------------------------------------------------------------------------------------------
+# real claps
+# ---------------------------------------------------------------------------------------------
+def test_corpus_clips_detected_where_documented() -> None:
+    folder = require_corpus("audio")
+    for name, documented in CORPUS_ONSETS.items():
+        x, rate = read_audio(folder / name)
+        found = detect_audio_claps(x, rate)
+        mono = mix_to_mono(x).astype(np.float64)
+        oracle = [_oracle_onset(mono, rate, t) for t in documented]
+        assert found.shape == (len(documented),), (name, found)
+        # PROVENANCE.md gives the onsets to ~5 ms; the oracle is independent of the detector
+        np.testing.assert_allclose(found, documented, atol=0.006, err_msg=name)
+        np.testing.assert_allclose(found, oracle, atol=0.002, err_msg=name)
+
+
+CONDITIONS = [
+    # (noise, snr_db, gain_db, clip, quantize)
+    ("white", 30, 0, False, False),
+    ("white", 12, 0, False, False),
+    ("white", 6, 0, False, False),
+    ("white", 6, -30, False, True),   # quiet: peaks at -36 dBFS, 16-bit steps
+    ("white", 12, 14, True, False),   # every clap clipped by 6-8 dB
+    ("speech", 30, 0, False, False),
+    ("speech", 20, 0, False, False),
+    ("speech", 12, 0, False, False),
+    ("speech", 12, -30, False, True),
+    ("speech", 20, 14, True, False),
+]
+
+
+@pytest.mark.parametrize(("noise", "snr_db", "gain_db", "clip", "quantize"), CONDITIONS)
+def test_corpus_claps_in_noise(noise: str, snr_db: float, gain_db: float, clip: bool,
+                               quantize: bool) -> None:
+    for seed in (0, 1):
+        rng = np.random.default_rng([7, seed, int(snr_db), len(noise)])
+        x, truth = corpus_track(rng, snr_db=snr_db, noise=noise, gain_db=gain_db, clip=clip,
+                                quantize=quantize)
+        found = detect_audio_claps(x, RATE)
+        err, extra = match(found, truth, 0.005)
+        assert np.all(np.abs(err) <= 0.005), (seed, truth[np.abs(err) > 0.005], err[np.abs(err) > 0.005])
+        assert not extra, (seed, extra)
+        assert found.size == truth.size
+
+
+@pytest.mark.parametrize(("snr_db", "min_found", "max_false"), [(9, 0.97, 2), (6, 0.8, 3)])
+def test_corpus_claps_in_loud_speech_characterised(snr_db: float, min_found: float,
+                                                   max_false: int) -> None:
+    """Speech-like noise at 9 and 6 dB is past the detector's design point (docs/sync.md):
+    most claps are still found on time and false claps stay rare. Guards against regressions."""
+    found_n = total = false_n = 0
+    for seed in range(4):
+        rng = np.random.default_rng([9, seed, int(snr_db)])
+        x, truth = corpus_track(rng, snr_db=snr_db, noise="speech")
+        found = detect_audio_claps(x, RATE)
+        err, extra = match(found, truth, 0.005)
+        found_n += int(np.sum(np.abs(err) <= 0.005))
+        total += truth.size
+        false_n += len(extra)
+    assert found_n >= min_found * total, (found_n, total)
+    assert false_n <= max_false
