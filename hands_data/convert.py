@@ -428,9 +428,8 @@ def _copy_checked(src: Path, dst: Path, record: OutputFile) -> None:
 
 def write_schemas(outdir: str | Path) -> list[Path]:
     """Write every generated schema file (JSON Schemas, profile, Parquet layouts)."""
-    from hands_data.schema import write_json_schemas
-
     from hands_data.export.mcap import own_schema_files
+    from hands_data.schema import write_json_schemas
 
     d = Path(outdir)
     written = write_json_schemas(d)
