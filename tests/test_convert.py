@@ -205,3 +205,33 @@ def test_frames_read_by_other_engines(export, tmp_path):
     pl = pytest.importorskip("polars", reason="polars is in the dev extra")
     df = pl.scan_parquet(glob).select(pl.len()).collect()
     assert df.item() == n
+
+
+def test_fbx_and_mixed_takes_match_bvh(export, tmp_path):
+    """A take as one two-actor FBX, or mixing FBX and BVH, converts to the BVH positions."""
+    from hands_data.io.fbx import write_fbx
+
+    src0, motions = export
+    src = tmp_path / "src"
+    m = motions["P01-P02_mount-mic"]
+    both = src / "P01-P02" / "mount-mic"
+    both.mkdir(parents=True)
+    write_fbx({"primary": m["primary"], "robot": m["robot"]}, both / "take.fbx", unit="mm")
+    mixed = src / "P01-P02" / "hammer-nail"
+    mixed.mkdir(parents=True)
+    write_fbx({"primary": m["primary"]}, mixed / "primary.fbx", unit="mm")
+    shutil.copy(src0 / "P01-P02/mount-mic/robot.bvh", mixed / "robot.bvh")
+    report = convert(src, tmp_path / "out", workers=1)
+    assert report.ok, report.failed
+    ref = tmp_path / "ref"
+    convert(src0, ref, workers=1)
+    ds, dref = open_dataset(tmp_path / "out"), open_dataset(ref)
+    for actor in ("primary", "robot"):
+        np.testing.assert_allclose(
+            ds.positions("P01-P02_mount-mic", actor), dref.positions("P01-P02_mount-mic", actor), atol=2e-5
+        )
+    np.testing.assert_allclose(
+        ds.positions("P01-P02_hammer-nail", "primary"), dref.positions("P01-P02_mount-mic", "primary"), atol=2e-5
+    )
+    takes = ds.takes().set_index("take_id")
+    assert list(takes.loc["P01-P02_hammer-nail", "source_formats"]) == ["fbx", "bvh"]
