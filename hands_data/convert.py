@@ -113,7 +113,7 @@ def _convert_one(
             prev = TakeEntry.model_validate_json(previous)
             if prev.sources == sources and _outputs_intact(out, prev):
                 return "skipped", previous
-        data = assemble_take(source, unit=options.unit, lenient=options.lenient)
+        data = assemble_take(source, unit=options.unit, lenient=options.lenient, keep_audio=options.mcap)
         outputs: list[OutputFile] = []
         for actor in data.actors:
             rel = frames_path(data.take.pair, data.take.take_id, actor.actor)

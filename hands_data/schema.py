@@ -326,6 +326,10 @@ class Take(Record):
     annotations: str | None = None
     transcript: str | None = None
     sync: SyncInfo | None = None
+    sync_status: Literal["synced", "no-audio", "failed"] = Field(
+        default="no-audio", description="synced: sync holds the result; failed: see sync_error"
+    )
+    sync_error: str | None = None
     n_handovers: int = 0
     notes: list[str] = Field(default_factory=list, description="what a lenient reading did")
 

@@ -11,9 +11,10 @@ import csv
 import io
 import json
 import re
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 
@@ -23,9 +24,15 @@ from hands_data.errors import (
     InputError,
     MissingSourceError,
     SkeletonError,
+    SyncError,
 )
+from hands_data.handovers import annotate_frames, derive_handovers
+from hands_data.io.annotations import Annotations, read_annotations
+from hands_data.io.audio import detect_audio_claps, read_audio
+from hands_data.io.transcripts import read_transcript
 from hands_data.motion import Motion
 from hands_data.schema import Actor, Take, activity_by_id
+from hands_data.sync import SyncResult, detect_motion_claps, synchronize
 from hands_data.takedata import ActorFrames, TakeData, skeleton_from_motion
 
 __all__ = ["TakeSource", "discover", "assemble_take", "read_motion_file", "MOTION_SUFFIXES"]
@@ -41,6 +48,7 @@ _ID = re.compile(r"^[A-Za-z0-9_.\-]+$")
 _PAIR = re.compile(r"^([A-Za-z0-9_.]+)-([A-Za-z0-9_.]+)$")
 _TAKE_DIR = re.compile(r"^(?P<act>[a-z0-9-]+?)(?:-(?P<rep>\d+))?$")
 _MAX_INDEX_BYTES = 16 << 20
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -358,8 +366,52 @@ def _align_frames(source: TakeSource, actors: dict[str, tuple[str, Motion, Motio
     return n, next(iter(periods.values())), notes
 
 
-def assemble_take(source: TakeSource, *, unit: str = "auto", lenient: bool = False) -> TakeData:
-    """Read every source of one take and build its `TakeData` (positions by FK, float32)."""
+def _sidecar(
+    kind: str, path: Path | None, lenient: bool, notes: list[str], source: TakeSource,
+    read: Callable[[Path], T],
+) -> T | None:
+    """Read an optional source. Strict: its errors fail the take. Lenient: recorded and skipped."""
+    if path is None:
+        return None
+    try:
+        return read(path)
+    except HandsDataError as e:
+        if not lenient:
+            raise
+        notes.append(f"{kind} {source.rel(path)} not used: {e}")
+        return None
+
+
+def _synchronise(
+    source: TakeSource, motions: Mapping[str, Motion], audio: tuple[np.ndarray, int] | None,
+) -> tuple[SyncResult | None, str, str | None]:
+    """Audio claps against the primary's claps: ``(result, status, error)``."""
+    if audio is None:
+        return None, "no-audio", None
+    primary = motions.get("primary")
+    if primary is None:
+        return None, "failed", "no primary actor to find the claps in the motion"
+    samples, rate = audio
+    try:
+        result = synchronize(
+            detect_audio_claps(samples, rate), detect_motion_claps(primary), take=source.take_id
+        )
+    except SyncError as e:
+        return None, "failed", str(e)
+    return result, "synced", None
+
+
+def assemble_take(
+    source: TakeSource, *, unit: str = "auto", lenient: bool = False, keep_audio: bool = False
+) -> TakeData:
+    """Read every source of one take and build its `TakeData` (positions by FK, float32).
+
+    Motion problems always fail the take. Problems in the audio, annotation or transcript files
+    fail it too, unless ``lenient``, where the file is skipped and the reason recorded in the
+    take's notes. Audio that cannot be synchronised is never a failure: the take converts
+    with ``sync_status="failed"`` and the reason. ``keep_audio`` keeps the samples in the
+    result (for the MCAP export).
+    """
     actors = read_take_motions(source, unit=unit, lenient=lenient)
     n_frames, period, notes = _align_frames(source, actors, lenient)
     frames: list[ActorFrames] = []
@@ -387,6 +439,38 @@ def assemble_take(source: TakeSource, *, unit: str = "auto", lenient: bool = Fal
             namespace=motion.actor, n_frames=n_frames,
         ))
         motions[name] = motion
+
+    audio = _sidecar("audio", source.audio, lenient, notes, source, read_audio)
+    sync, sync_status, sync_error = _synchronise(source, motions, audio)
+    if sync is not None:
+        notes += [f"sync: {n}" for n in sync.notes]
+    roles = {r: motions[a] for a, (r, _, _) in actors.items() if r in ("primary", "robot")}
+
+    def annotations(path: Path | None) -> Annotations:
+        return read_annotations(
+            path, take_id=source.take_id, frame_period_ns=period, n_frames=n_frames,
+            holder_path=source.holder,
+        )
+
+    ann = None
+    if source.annotations is not None or source.holder is not None:
+        ann = _sidecar("annotations", source.annotations or source.holder, lenient, notes, source,
+                       lambda _p: annotations(source.annotations))
+    handovers = derive_handovers(ann.handovers, roles, ann.holder) if ann is not None else []
+    columns = annotate_frames(n_frames, handovers, ann.holder) if ann is not None else None
+
+    utterances = []
+    if source.transcript is not None:
+        if sync is None:
+            notes.append(
+                f"transcript {source.rel(source.transcript)} not placed on the motion clock: "
+                f"no audio sync ({sync_status})"
+            )
+        else:
+            utterances = _sidecar(
+                "transcript", source.transcript, lenient, notes, source,
+                lambda p: read_transcript(p, sync, take_id=source.take_id),
+            ) or []
     try:
         take = Take(
             take_id=source.take_id, pair=source.pair,
@@ -396,7 +480,15 @@ def assemble_take(source: TakeSource, *, unit: str = "auto", lenient: bool = Fal
             frame_period_ns=period, n_frames=n_frames, actors=actor_records,
             audio=source.rel(source.audio), annotations=source.rel(source.annotations),
             transcript=source.rel(source.transcript), notes=notes,
+            sync=sync.to_info() if sync is not None else None, sync_status=sync_status,
+            sync_error=sync_error, n_handovers=len(handovers),
         )
     except ValueError as e:
         raise HandsDataError(f"take {source.take_id}: invalid take record: {e}") from None
-    return TakeData(take=take, actors=frames, motions=motions)
+    return TakeData(
+        take=take, actors=frames, motions=motions, handovers=handovers, utterances=utterances,
+        phase=columns["phase"] if columns else None,
+        handover_id=columns["handover_id"] if columns else None,
+        holder=columns["holder"] if columns else None,
+        audio=audio if keep_audio else None,
+    )

@@ -58,7 +58,7 @@ _AFTER_WINDOW_S = (0.03, 0.1)
 _SIDE_PERCENTILE = 75.0
 # ... and with this percentile of the level over +-prominence_s around it.
 _PROMINENCE_PERCENTILE = 90.0
-# The full-band power of a candidate (for the neighbour test) is taken over this window.
+# The excess power of a candidate (for the neighbour test) is taken over this window.
 _EVENT_S = 0.02
 # The onset threshold is at least this many times the median envelope before the candidate.
 _NOISE_FACTOR = 2.0
@@ -341,13 +341,16 @@ def detect_audio_claps(
     * its level is within ``relative_db`` of the loudest candidate of the track.
 
     Each candidate's onset is refined on the waveform high-passed at ``refine_highpass_hz``
-    (4th-order Butterworth, only around the candidate): the envelope (magnitude of the analytic
-    signal) is searched backwards from its peak in the ``refine_window_s`` after the frame for
-    the end of the last 0.5 ms run below ``max(refine_fraction * peak, 2 * median envelope of
-    the ``refine_window_s`` before the frame)``, and the crossing is interpolated linearly.
+    (4th-order Butterworth, only around the candidate): in the envelope (magnitude of the
+    analytic signal, its power smoothed over a centred 1 ms), from ``refine_window_s`` before
+    the frame to ``refine_window_s`` after its end, the threshold is
+    ``max(refine_fraction * peak, 2 * median envelope before the frame)``; the onset is the
+    end of the last 0.5 ms run below it before the clap's first strong rise (the first sample
+    at half the peak), interpolated linearly.
 
-    Then an onset is dropped when its full-band power over 20 ms is more than ``neighbour_db``
-    below that of an onset less than ``neighbour_s`` away, and onsets closer than
+    Then an onset is dropped when its excess power (the full-band power of the 20 ms from it
+    minus that of the 60 ms before it) is more than ``neighbour_db`` below that of an onset
+    less than ``neighbour_s`` away, and onsets closer than
     ``min_gap_s`` are one clap: the earliest onset at most 80 ms before the loudest of them and
     within 6 dB of it (echoes and flams follow a clap and may be as loud).
 

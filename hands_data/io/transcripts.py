@@ -1,0 +1,259 @@
+"""Transcripts: SRT, WebVTT and CSV cues on the audio clock -> ``Utterance`` on the motion clock.
+
+``read_transcript(path, sync, take_id=...)`` parses the file (by suffix) and maps every cue
+with ``t_motion = (t_audio - offset) / (1 + drift)`` to integer nanoseconds. A leading
+``SPEAKER: `` (one word, then a colon and a space; WebVTT also ``<v SPEAKER>``) names the
+speaker. Errors are :class:`~hands_data.errors.TranscriptError` naming the file, the line and
+the cue (1-based, in file order). ``docs/annotations.md`` describes the formats.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hands_data.conventions import NS_PER_S
+from hands_data.errors import MissingSourceError, TranscriptError
+from hands_data.schema import SyncInfo, Utterance
+from hands_data.sync import SyncResult, audio_to_motion_time
+
+__all__ = [
+    "TRANSCRIPT_SUFFIXES",
+    "Cue",
+    "parse_srt",
+    "parse_vtt",
+    "parse_transcript_csv",
+    "read_cues",
+    "read_transcript",
+    "cues_to_utterances",
+    "split_speaker",
+]
+
+TRANSCRIPT_SUFFIXES = (".srt", ".vtt", ".csv")
+_MAX_BYTES = 64 << 20
+_SPEAKER = re.compile(r"^([A-Za-z0-9_\-]+):\s+(.*)$", re.DOTALL)
+_VOICE = re.compile(r"^<v(?:\.[^ >]*)?\s+([^>]+)>(.*)$", re.DOTALL)
+_TAG = re.compile(r"</?[a-zA-Z][^>]*>|<\d[\d:.]*>")
+_SRT_TIME = re.compile(r"^\s*(\d+):([0-5]\d):([0-5]\d)[,.](\d{1,3})\s*$")
+_VTT_TIME = re.compile(r"^\s*(?:(\d+):)?([0-5]\d):([0-5]\d)\.(\d{3})\s*$")
+
+
+@dataclass(frozen=True)
+class Cue:
+    """One cue as read: times in seconds on the file's own clock; ``line`` where it starts."""
+
+    index: int
+    start_s: float
+    end_s: float
+    speaker: str | None
+    text: str
+    line: int
+
+
+def split_speaker(text: str) -> tuple[str | None, str]:
+    """``"primary: thank you"`` -> ``("primary", "thank you")``; no prefix -> ``(None, text)``."""
+    m = _SPEAKER.match(text.strip())
+    if m:
+        return m.group(1), m.group(2).strip()
+    return None, text.strip()
+
+
+def _decode(path: Path) -> str:
+    if not path.is_file():
+        raise MissingSourceError(f"{path}: no such transcript file", path=path)
+    if path.stat().st_size > _MAX_BYTES:
+        raise TranscriptError(path, f"larger than {_MAX_BYTES} bytes")
+    raw = path.read_bytes()
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        line = raw[: e.start].count(b"\n") + 1
+        before = raw[: e.start].replace(b"\r\n", b"\n")
+        cue = len([b for b in re.split(rb"\n\s*\n", before) if b.strip()]) or 1
+        raise TranscriptError(
+            path, f"not UTF-8 text (byte {e.start} is 0x{raw[e.start]:02x}); save it as UTF-8",
+            line=line, cue=cue) from None
+    return text.replace("\r\n", "\n").replace("\r", "\n")
+
+
+def _stamp(m: re.Match[str]) -> float:
+    h, mi, s, frac = m.groups()
+    return int(h or 0) * 3600 + int(mi) * 60 + int(s) + int(frac.ljust(3, "0")) / 1000.0
+
+
+def _timing(path: Path, line_text: str, line: int, cue: int, pattern: re.Pattern[str],
+            example: str) -> tuple[float, float]:
+    parts = line_text.split("-->")
+    if len(parts) != 2:
+        raise TranscriptError(path, f"expected a timing line like {example!r}, found {line_text.strip()!r}",
+                              line=line, cue=cue)
+    start_txt = parts[0]
+    end_txt = parts[1].strip().split()[0] if parts[1].strip() else ""  # WebVTT settings follow
+    ms, me = pattern.match(start_txt), pattern.match(end_txt)
+    if not ms or not me:
+        bad = start_txt.strip() if not ms else end_txt
+        raise TranscriptError(path, f"malformed timestamp {bad!r}; expected like {example!r}",
+                              line=line, cue=cue)
+    start, end = _stamp(ms), _stamp(me)
+    if end < start:
+        raise TranscriptError(path, f"cue ends ({end:.3f} s) before it starts ({start:.3f} s)",
+                              line=line, cue=cue)
+    return start, end
+
+
+def _blocks(text: str) -> list[tuple[int, list[str]]]:
+    """Blank-line separated blocks as (first line number, lines)."""
+    out: list[tuple[int, list[str]]] = []
+    cur: list[str] = []
+    first = 0
+    for k, ln in enumerate(text.split("\n"), start=1):
+        if ln.strip() == "":
+            if cur:
+                out.append((first, cur))
+                cur = []
+            continue
+        if not cur:
+            first = k
+        cur.append(ln)
+    if cur:
+        out.append((first, cur))
+    return out
+
+
+def parse_srt(text: str, path: str | os.PathLike[str] | None = None) -> list[Cue]:
+    """SubRip cues: an optional index line, ``HH:MM:SS,mmm --> HH:MM:SS,mmm``, text lines."""
+    p = Path(path) if path is not None else None
+    cues: list[Cue] = []
+    for n, (first, lines) in enumerate(_blocks(text), start=1):
+        k = 0
+        if "-->" not in lines[0]:
+            if not lines[0].strip().isdigit():
+                raise TranscriptError(p, f"expected a cue number or a timing line, found {lines[0].strip()!r}",
+                                      line=first, cue=n)
+            k = 1
+        if k >= len(lines):
+            raise TranscriptError(p, "cue has a number but no timing line", line=first, cue=n)
+        start, end = _timing(p, lines[k], first + k, n, _SRT_TIME, "00:01:02,345 --> 00:01:03,000")  # type: ignore[arg-type]
+        speaker, body = split_speaker("\n".join(lines[k + 1 :]))
+        cues.append(Cue(len(cues), start, end, speaker, body, first))
+    return cues
+
+
+def parse_vtt(text: str, path: str | os.PathLike[str] | None = None) -> list[Cue]:
+    """WebVTT cues (``WEBVTT`` header; NOTE, STYLE and REGION blocks skipped; cue settings and
+    tags dropped; ``<v Speaker>`` or ``Speaker: `` names the speaker)."""
+    p = Path(path) if path is not None else None
+    blocks = _blocks(text)
+    if not blocks or not blocks[0][1][0].lstrip("\ufeff").startswith("WEBVTT"):
+        raise TranscriptError(p, "a WebVTT file must start with 'WEBVTT'", line=1)
+    cues: list[Cue] = []
+    n = 0
+    for first, lines in blocks[1:]:
+        head = lines[0].strip()
+        if head.startswith(("NOTE", "STYLE", "REGION")) and "-->" not in head:
+            continue
+        n += 1
+        k = 0 if "-->" in lines[0] else 1  # an optional cue identifier
+        if k >= len(lines) or "-->" not in lines[k]:
+            raise TranscriptError(p, f"expected a timing line like '00:01.000 --> 00:02.000', found "
+                                     f"{lines[min(k, len(lines) - 1)].strip()!r}", line=first + min(k, len(lines) - 1), cue=n)
+        start, end = _timing(p, lines[k], first + k, n, _VTT_TIME, "00:01:02.345 --> 00:01:03.000")  # type: ignore[arg-type]
+        body = "\n".join(lines[k + 1 :]).strip()
+        speaker = None
+        mv = _VOICE.match(body)
+        if mv:
+            speaker, body = mv.group(1).strip(), mv.group(2)
+        body = _TAG.sub("", body).strip()
+        if speaker is None:
+            speaker, body = split_speaker(body)
+        cues.append(Cue(len(cues), start, end, speaker, body, first))
+    return cues
+
+
+def parse_transcript_csv(text: str, path: str | os.PathLike[str] | None = None) -> list[Cue]:
+    """CSV cues: header ``start_s,end_s,speaker,text`` (``speaker`` may be empty), seconds."""
+    p = Path(path) if path is not None else None
+    reader = csv.reader(io.StringIO(text))
+    header = [h.strip().lower() for h in next(reader, [])]
+    if header != ["start_s", "end_s", "speaker", "text"]:
+        raise TranscriptError(p, f"header must be 'start_s,end_s,speaker,text', found {','.join(header)!r}",
+                              line=1)
+    cues: list[Cue] = []
+    try:
+        for rec in reader:
+            line = reader.line_num
+            if not rec or all(c.strip() == "" for c in rec):
+                continue
+            n = len(cues) + 1
+            if len(rec) != 4:
+                raise TranscriptError(p, f"{len(rec)} cells, expected 4", line=line, cue=n)
+            times = []
+            for name, v in zip(("start_s", "end_s"), rec[:2], strict=True):
+                try:
+                    t = float(v)
+                except ValueError:
+                    raise TranscriptError(p, f"malformed timestamp {v!r} in {name}; expected seconds",
+                                          line=line, cue=n) from None
+                if not math.isfinite(t):
+                    raise TranscriptError(p, f"{name} {v!r} is not finite", line=line, cue=n)
+                times.append(t)
+            if times[1] < times[0]:
+                raise TranscriptError(p, f"cue ends ({times[1]:.3f} s) before it starts "
+                                         f"({times[0]:.3f} s)", line=line, cue=n)
+            speaker = rec[2].strip() or None
+            cues.append(Cue(len(cues), times[0], times[1], speaker, rec[3].strip(), line))
+    except csv.Error as e:
+        raise TranscriptError(p, f"malformed CSV: {e}", line=reader.line_num) from None
+    return cues
+
+
+def read_cues(path: str | os.PathLike[str]) -> list[Cue]:
+    """Parse a ``.srt``, ``.vtt`` or ``.csv`` transcript into cues (file clock, seconds)."""
+    p = Path(path)
+    suffix = p.suffix.lower()
+    parsers = {".srt": parse_srt, ".vtt": parse_vtt, ".csv": parse_transcript_csv}
+    if suffix not in parsers:
+        raise TranscriptError(p, f"unknown transcript format {suffix or '(no suffix)'}; expected "
+                                 f"{', '.join(TRANSCRIPT_SUFFIXES)}")
+    return parsers[suffix](_decode(p), p)
+
+
+def cues_to_utterances(
+    cues: list[Cue], sync: SyncResult | SyncInfo | tuple[float, float] | None, *, take_id: str,
+) -> list[Utterance]:
+    """Map cues to ``Utterance`` records on the motion clock (integer ns, rounded).
+
+    ``sync``: the take's sync (a :class:`~hands_data.sync.SyncResult`, a stored ``SyncInfo`` or
+    ``(offset_s, drift)``); ``None`` means the cue times are on the motion clock already.
+    """
+    if not cues:
+        return []
+    starts = np.array([c.start_s for c in cues])
+    ends = np.array([c.end_s for c in cues])
+    if sync is not None:
+        starts, ends = audio_to_motion_time(starts, sync), audio_to_motion_time(ends, sync)
+    s_ns = np.rint(starts * NS_PER_S).astype(np.int64)
+    e_ns = np.rint(ends * NS_PER_S).astype(np.int64)
+    return [Utterance(take_id=take_id, index=c.index, start_ns=int(a), end_ns=int(b),
+                      speaker=c.speaker, text=c.text)
+            for c, a, b in zip(cues, s_ns, e_ns, strict=True)]
+
+
+def read_transcript(
+    path: str | os.PathLike[str], sync: SyncResult | SyncInfo | tuple[float, float] | None, *,
+    take_id: str,
+) -> list[Utterance]:
+    """Read a transcript on the audio clock and return it on the motion clock.
+
+    ``sync`` maps the clocks (``t_motion = (t_audio - offset) / (1 + drift)``); pass ``None``
+    only for a transcript written on the motion clock. Raises ``TranscriptError`` (file, line,
+    cue) for malformed or reversed times and non-UTF-8 text.
+    """
+    return cues_to_utterances(read_cues(path), sync, take_id=take_id)

@@ -1,0 +1,334 @@
+"""Clap synchronisation: motion claps, triplet matching, the fit, the verdicts and the refusals.
+
+Truth comes from ``hands_data.synth`` (``truth.json``: offset, drift, the 6 clap instants on
+both clocks) and from tracks of real recorded claps (``../shared/corpus/audio``) whose onsets
+are placed at known audio times.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hands_data import synth
+from hands_data.errors import HandsDataError, SyncError
+from hands_data.io.audio import detect_audio_claps, read_audio
+from hands_data.schema import SyncInfo
+from hands_data.sync import (
+    SyncResult,
+    audio_to_motion_time,
+    clap_minima,
+    detect_motion_claps,
+    find_triplets,
+    merge_clap_times,
+    motion_to_audio_time,
+    palm_distance,
+    synchronize,
+)
+from tests.test_audio import RATE, corpus_claps, place, speech_like
+
+OFFSET_TOL_S = 0.005
+DRIFT_TOL_PPM = 20.0
+
+
+# ---------------------------------------------------------------------------------------------
+# synthetic takes (truth.json)
+# ---------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def takes() -> list[synth.TakeResult]:
+    return [synth.generate_take(act, seed=seed)
+            for seed, act in enumerate(("mount-mic", "hammer-nail", "paint-wall-high", "neutral"))]
+
+
+def test_synthetic_takes_recover_offset_and_drift(takes: list[synth.TakeResult]) -> None:
+    for r in takes:
+        tr = r.truth
+        audio = r.audio.astype(np.float32) / 32768.0
+        a = detect_audio_claps(audio, tr.audio_rate)
+        m = detect_motion_claps(r.motions["primary"])
+        np.testing.assert_allclose(a, tr.claps_audio_s, atol=0.002)
+        np.testing.assert_allclose(m, tr.claps_motion_s, atol=0.001)
+        s = synchronize(a, m, take=tr.take_id)
+        assert s.verdict == "good" and s.n_claps == 6 and s.has_drift, s.notes
+        assert abs(s.offset_s - tr.offset_s) <= OFFSET_TOL_S
+        assert abs(s.drift_ppm - tr.drift_ppm) <= DRIFT_TOL_PPM
+        assert s.max_residual_s < 0.002
+        info = s.to_info()
+        assert isinstance(info, SyncInfo)
+        assert abs(info.offset_ns - round(tr.offset_s * 1e9)) <= OFFSET_TOL_S * 1e9
+        assert info.drift_ppm == pytest.approx(s.drift_ppm) and info.n_claps == 6
+        assert len(info.residuals_ms) == 6 and info.verdict == "good"
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("sync") / "session"
+    synth.generate_session(out, pairings=1, activities=2, seed=5, workers=1, repetitions=2)
+    return out
+
+
+def test_written_session_recovers_truth(session: Path) -> None:
+    read_bvh = pytest.importorskip("hands_data.io.bvh").read_bvh
+    folders = sorted(p.parent for p in session.rglob("truth.json"))
+    assert len(folders) == 2
+    for d in folders:
+        truth = json.loads((d / "truth.json").read_text())
+        primary = read_bvh(d / "primary.bvh")
+        samples, rate = read_audio(d / "audio.wav")
+        assert rate == truth["audio_rate"] and samples.shape == (truth["audio_samples"], 1)
+        s = synchronize(detect_audio_claps(samples, rate), detect_motion_claps(primary),
+                        take=truth["take_id"])
+        assert s.verdict == "good"
+        assert abs(s.offset_s - truth["offset_s"]) <= OFFSET_TOL_S
+        assert abs(s.drift_ppm - truth["drift_ppm"]) <= DRIFT_TOL_PPM
+        np.testing.assert_allclose(s.motion_claps_s, truth["claps_motion_s"], atol=0.002)
+
+
+def test_palm_distance_closes_at_claps(takes: list[synth.TakeResult]) -> None:
+    r = takes[0]
+    d = palm_distance(r.motions["primary"])
+    assert d.shape == (r.motions["primary"].n_frames,)
+    frames = np.rint(np.array(r.truth.claps_motion_s) * 25).astype(int)
+    assert np.all(d[frames] < 0.06)
+    assert np.median(d) > 0.2
+
+
+# ---------------------------------------------------------------------------------------------
+# motion claps on our own curves
+# ---------------------------------------------------------------------------------------------
+def test_clap_minima_parabolic_subframe() -> None:
+    period = 0.04
+    t = np.arange(300) * period
+    truth = np.array([1.013, 1.517, 2.031, 8.0, 8.49, 8.97])
+    d = np.full_like(t, 0.3)
+    for c in truth:  # parabolic dips: exact for the 3-point interpolation
+        d = np.minimum(d, 0.03 + 4.0 * (t - c) ** 2)
+    np.testing.assert_allclose(clap_minima(d, period), truth, atol=1e-9)
+
+
+def test_clap_minima_thresholds_and_nan() -> None:
+    period = 0.04
+    t = np.arange(200) * period
+    d = 0.3 - 0.25 * np.exp(-((t - 2.0) / 0.1) ** 2)  # a clap: 5 cm
+    d = np.minimum(d, 0.3 - 0.1 * np.exp(-((t - 5.0) / 0.1) ** 2))  # hands near, not touching
+    d[100:103] = np.nan  # tracking lost
+    found = clap_minima(d, period)
+    assert found.shape == (1,) and found[0] == pytest.approx(2.0, abs=0.002)
+    assert clap_minima(d, period, max_distance_m=0.25).shape == (2,)
+    assert clap_minima(np.zeros(2), period).size == 0
+    with pytest.raises(ValueError):
+        clap_minima(d, 0.0)
+
+
+# ---------------------------------------------------------------------------------------------
+# triplets and matching on clap times
+# ---------------------------------------------------------------------------------------------
+START = np.array([2.0, 2.47, 2.98])
+END = np.array([50.0, 50.55, 51.03])
+
+
+def _audio(motion: np.ndarray, offset: float, drift_ppm: float) -> np.ndarray:
+    return offset + (1 + drift_ppm * 1e-6) * motion
+
+
+def test_exact_fit() -> None:
+    m = np.concatenate([START, END])
+    s = synchronize(_audio(m, 1.234, 35.0), m, take="T")
+    assert s.verdict == "good"
+    assert s.offset_s == pytest.approx(1.234, abs=1e-9)
+    assert s.drift_ppm == pytest.approx(35.0, abs=1e-6)
+    np.testing.assert_allclose(s.residuals_s, 0.0, atol=1e-9)
+    assert s.take == "T" and s.triplets_audio.shape == (2, 3)
+
+
+def test_mapping_helpers_roundtrip() -> None:
+    m = np.concatenate([START, END])
+    s = synchronize(_audio(m, 0.8, -60.0), m)
+    t = np.linspace(0, 60, 7)
+    np.testing.assert_allclose(audio_to_motion_time(motion_to_audio_time(t, s), s), t, atol=1e-12)
+    np.testing.assert_allclose(s.motion_to_audio(t), 0.8 + (1 - 60e-6) * t, atol=1e-9)
+    info = s.to_info()
+    np.testing.assert_allclose(audio_to_motion_time(s.motion_to_audio(t), info), t, atol=1e-8)
+    np.testing.assert_allclose(motion_to_audio_time(t, (0.8, -60e-6)), s.motion_to_audio(t), atol=1e-9)
+
+
+def test_extra_events_are_ignored() -> None:
+    m = np.concatenate([START, [10.0, 20.0, 20.2, 33.3], END])  # hands near in the activity
+    a = np.concatenate([_audio(np.concatenate([START, END]), 2.0, 20.0), [15.0, 40.0, 44.4]])
+    s = synchronize(a, m)
+    assert s.verdict == "good" and s.offset_s == pytest.approx(2.0, abs=1e-6)
+
+
+def test_residual_verdicts() -> None:
+    m = np.concatenate([START, END])
+    a = _audio(m, 1.0, 0.0)
+    for jitter, verdict in ((0.004, "good"), (0.014, "fair"), (0.03, "poor")):
+        s = synchronize(a + jitter * np.array([1, 0, -1, -1, 0, 1]), m)
+        assert s.verdict == verdict, (jitter, s.residuals_s)
+    assert any("exceeds" in n for n in s.notes)
+
+
+def test_one_triplet_gives_offset_only() -> None:
+    m = np.concatenate([START, END])
+    a = _audio(END, 1.5, 0.0)  # the audio started after the first claps
+    s = synchronize(a, m, take="late-audio")
+    assert s.verdict == "offset-only" and not s.has_drift and s.drift == 0.0
+    assert s.offset_s == pytest.approx(1.5, abs=1e-9)
+    assert any("offset only" in n for n in s.notes)
+    info = s.to_info()
+    assert info.drift_ppm is None and info.n_claps == 3 and info.verdict == "offset-only"
+
+
+def test_one_triplet_that_fits_both_is_refused() -> None:
+    m = np.concatenate([START, START + 40.0])  # both triplets have the same shape
+    with pytest.raises(SyncError, match="ambiguous") as ei:
+        synchronize(_audio(START + 40.0, 1.0, 0.0), m, take="P01-P02_x")
+    assert ei.value.take == "P01-P02_x" and isinstance(ei.value, HandsDataError)
+
+
+@pytest.mark.parametrize(
+    ("audio", "motion", "message"),
+    [
+        (np.zeros(0), np.concatenate([START, END]), "no clap triplet in the audio"),
+        (np.concatenate([START, END]), np.array([1.0, 2.0]), "no clap triplet in the motion"),
+        # four regular claps: which three are meant is unknowable
+        (np.concatenate([START, [3.5]]), START, "no clap triplet in the audio"),
+        # out of pattern: 0.3 s then 0.9 s
+        (np.array([2.0, 2.3, 3.2]), START, "no clap triplet in the audio"),
+        # a clap missing at both ends
+        (np.concatenate([START[:2], END[1:]]), np.concatenate([START, END]), "no clap triplet"),
+        # the shapes differ by far more than the tolerance
+        (np.array([2.0, 2.3, 2.6]), np.array([2.0, 2.9, 3.8]), "no audio triplet has the shape"),
+    ],
+)
+def test_refusals(audio: np.ndarray, motion: np.ndarray, message: str) -> None:
+    with pytest.raises(SyncError, match=message):
+        synchronize(audio, motion, take="t")
+
+
+def test_inconsistent_triplets_are_refused() -> None:
+    m = np.concatenate([START, END])
+    a = np.concatenate([START + 1.0, END + 1.5])  # 0.5 s apart: no clock drifts that much
+    with pytest.raises(SyncError, match="ambiguous"):
+        synchronize(a, m)
+
+
+def test_never_a_wrong_offset_random_patterns() -> None:
+    """Random takes with claps dropped, added or moved: a result is right, or it raises."""
+    rng = np.random.default_rng(123)
+    results = {"good": 0, "fair": 0, "poor": 0, "offset-only": 0, "error": 0}
+    for _ in range(400):
+        gaps = rng.uniform(0.3, 0.9, 4)
+        s0 = rng.uniform(1, 3)
+        e0 = s0 + rng.uniform(20, 300)
+        m = np.array([s0, s0 + gaps[0], s0 + gaps[0] + gaps[1],
+                      e0, e0 + gaps[2], e0 + gaps[2] + gaps[3]])
+        offset, drift = rng.uniform(-2, 5), rng.uniform(-80, 80)
+        a = _audio(m, offset, drift) + rng.normal(0, 0.001, 6)  # onset jitter
+        m = m + rng.normal(0, 0.002, 6)  # capture jitter
+        for _ in range(rng.integers(0, 3)):  # damage
+            what = rng.integers(4)
+            if what == 0 and a.size:
+                a = np.delete(a, rng.integers(a.size))
+            elif what == 1 and m.size:
+                m = np.delete(m, rng.integers(m.size))
+            elif what == 2:
+                a = np.append(a, rng.uniform(0, a.max() if a.size else 10))
+            else:
+                m = np.append(m, rng.uniform(0, m.max() if m.size else 10))
+        try:
+            s = synchronize(a, m)
+        except SyncError:
+            results["error"] += 1
+            continue
+        results[s.verdict] += 1
+        if s.has_drift:
+            assert abs(s.offset_s - offset) <= OFFSET_TOL_S, (s, offset)
+        else:  # right at the matched triplet; off by the unmeasured drift elsewhere
+            at = float(s.motion_claps_s.mean())
+            assert abs(s.offset_s - offset) <= OFFSET_TOL_S + abs(drift) * 1e-6 * at, (s, offset)
+        if s.has_drift:
+            assert abs(s.drift_ppm - drift) <= 1e6 * 0.02 / (e0 - s0) + 5
+    assert results["good"] > 100 and results["error"] > 20 and results["offset-only"] > 5
+
+
+def test_find_triplets_and_merge() -> None:
+    t = np.array([1.0, 1.5, 2.0, 10.0, 20.0, 20.4, 20.8, 21.2])
+    np.testing.assert_array_equal(find_triplets(t), [[0, 1, 2]])
+    np.testing.assert_array_equal(find_triplets(t, isolation_s=0.3), [[0, 1, 2], [4, 5, 6], [5, 6, 7]])
+    merged = merge_clap_times([1.0, 2.0], [1.02, 3.0])
+    np.testing.assert_allclose(merged, [1.01, 2.0, 3.0])
+
+
+def test_sync_result_rejects_nan() -> None:
+    with pytest.raises(SyncError, match="NaN"):
+        synchronize(np.array([1.0, np.nan]), START)
+
+
+# ---------------------------------------------------------------------------------------------
+# real claps
+# ---------------------------------------------------------------------------------------------
+def _real_take(rng: np.random.Generator, *, offset: float, drift_ppm: float, duration_s: float,
+               snr_db: float, drop: int | None = None,
+               extra: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """An audio track of real claps (start and end triplets) in speech-like noise, and the
+    motion clap times (with 3 ms capture jitter) that belong to it."""
+    clips = corpus_claps()
+    gaps = rng.uniform(0.35, 0.65, 4)
+    m = np.array([1.5, 1.5 + gaps[0], 1.5 + gaps[0] + gaps[1]])
+    e0 = duration_s - offset - 3.0
+    m = np.concatenate([m, [e0, e0 + gaps[2], e0 + gaps[2] + gaps[3]]])
+    a_true = _audio(m, offset, drift_ppm)
+    if extra is not None:  # one more clap, after the last one (audio seconds)
+        a_true = np.append(a_true, a_true[-1] + extra)
+    x = np.zeros(int(duration_s * RATE))
+    placed = []
+    for k, t in enumerate(a_true):
+        if k == drop:
+            continue
+        _, seg, on = clips[rng.integers(len(clips))]
+        placed.append(place(x, seg, on, t, RATE))
+    x += 10 ** (-snr_db / 20) * speech_like(x.shape[0], rng)
+    return (0.5 * x / np.abs(x).max()).astype(np.float32), m + rng.normal(0, 0.003, 6)
+
+
+@pytest.mark.parametrize("snr_db", [20, 12])
+def test_real_claps_sync(snr_db: float) -> None:
+    rng = np.random.default_rng([21, int(snr_db)])
+    x, m = _real_take(rng, offset=1.7, drift_ppm=-45.0, duration_s=90.0, snr_db=snr_db)
+    s = synchronize(detect_audio_claps(x, RATE), m, take="real")
+    assert s.verdict in ("good", "fair")
+    assert abs(s.offset_s - 1.7) <= OFFSET_TOL_S
+    assert abs(s.drift_ppm + 45.0) <= 60.0  # 3 ms capture jitter over 85 s
+
+
+def test_real_claps_missing_clap_never_wrong() -> None:
+    rng = np.random.default_rng(22)
+    x, m = _real_take(rng, offset=2.2, drift_ppm=30.0, duration_s=60.0, snr_db=20, drop=4)
+    try:
+        s = synchronize(detect_audio_claps(x, RATE), m, take="real-missing")
+    except SyncError as e:
+        assert "triplet" in e.reason or "ambiguous" in e.reason
+    else:
+        assert s.verdict == "offset-only"
+        assert abs(s.offset_s - 2.2) <= OFFSET_TOL_S
+
+
+def test_real_claps_damaged_track_refused() -> None:
+    """A clap missing at the start and a fourth clap at the end: no triplet is left."""
+    rng = np.random.default_rng(23)
+    x, m = _real_take(rng, offset=0.9, drift_ppm=-20.0, duration_s=40.0, snr_db=30, drop=1,
+                      extra=0.5)
+    a = detect_audio_claps(x, RATE)
+    assert a.size == 6  # 2 + 4 claps found, none invented
+    with pytest.raises(SyncError, match="no clap triplet in the audio"):
+        synchronize(a, m, take="damaged")
+
+
+def test_sync_result_is_a_dataclass() -> None:
+    m = np.concatenate([START, END])
+    s = synchronize(_audio(m, 1.0, 0.0), m)
+    assert isinstance(s, SyncResult) and s.rms_residual_s == pytest.approx(0.0, abs=1e-9)
