@@ -229,7 +229,10 @@ def convert(
         sources = [s for s in sources if shard_of(s.take_id, n) == i]
     previous = _prepare_out(out, source_root, force)
     out.mkdir(parents=True, exist_ok=True)
+    # A dataset written by another hands-data version is converted anew: its records may differ.
+    reusable = previous is not None and previous.tool_version == __version__
     prev_entries = {e.take.take_id: e for e in previous.takes} if previous else {}
+    reuse = prev_entries if reusable else {}
     if on_discovered:
         on_discovered(len(sources))
     options = ConvertOptions(unit=unit, lenient=lenient, mcap=mcap)
@@ -247,7 +250,7 @@ def convert(
         if progress:
             progress(status, take_id)
 
-    jobs = [(s, prev_entries[s.take_id].model_dump_json() if s.take_id in prev_entries else None) for s in sources]
+    jobs = [(s, reuse[s.take_id].model_dump_json() if s.take_id in reuse else None) for s in sources]
     n_workers = workers if workers is not None else (os.cpu_count() or 1)
     if executor is None and (n_workers <= 1 or len(jobs) <= 1):
         for s, prev in jobs:

@@ -1,0 +1,49 @@
+"""`hands-data sync-report`: every take's audio-motion sync quality, worst first."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.markup import escape
+from rich.table import Table
+
+from hands_data.dataset import open_dataset
+from hands_data.reports import sync_report
+
+from .app import app, handle_errors
+
+_STYLE = {"failed": "bold red", "no-audio": "yellow", "poor": "red", "offset-only": "yellow",
+          "fair": "yellow", "good": "green"}
+
+
+@app.command("sync-report")
+@handle_errors
+def sync_report_command(
+    out: Path = typer.Argument(..., help="A converted dataset folder."),
+    csv: Path | None = typer.Option(None, "--csv", help="Also write the table as CSV."),
+    limit: int = typer.Option(0, help="Show only the worst N takes (0: all)."),
+) -> None:
+    """List every take's sync: status, verdict, offset, drift, residual; worst first."""
+    df = sync_report(open_dataset(out))
+    if csv is not None:
+        df.to_csv(csv, index=False)
+    shown = df.head(limit) if limit else df
+    table = Table(title=f"audio-motion sync, {len(df)} takes (worst first)")
+    for col in ("take", "status", "verdict", "offset s", "drift ppm", "max resid ms", "claps", "reason"):
+        table.add_column(col, no_wrap=col == "take")
+
+    def num(v: object, fmt: str) -> str:
+        return "" if v is None or v != v else format(v, fmt)
+
+    for r in shown.itertuples(index=False):
+        key = r.verdict or r.status
+        table.add_row(
+            r.take_id, r.status, f"[{_STYLE.get(key, '')}]{r.verdict or ''}[/]",
+            num(r.offset_s, ".4f"), num(r.drift_ppm, ".1f"), num(r.max_residual_ms, ".2f"),
+            str(r.n_claps), escape(r.reason or ""),
+        )
+    Console().print(table)
+    counts = df["status"].value_counts().to_dict() if len(df) else {}
+    Console().print(", ".join(f"{v} {k}" for k, v in sorted(counts.items())))
