@@ -2,6 +2,7 @@
 
     python benchmarks/bench_convert.py            # both parts
     python benchmarks/bench_convert.py --only take
+    python benchmarks/bench_convert.py --only dataset --mcap
 
 Prints wall times, the peak memory of the worker (RSS high-water mark) and, for the single
 take, the time split between reading + FK and writing Parquet. Targets (issue 2): one
@@ -19,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hands_data.convert import convert
+from hands_data.conversion import convert
 from hands_data.io.bvh import write_bvh
 from hands_data.kinematics.rotations import euler_to_rotmat
 from hands_data.motion import Motion
@@ -60,19 +61,21 @@ def bench_take(tmp: Path, n_frames: int) -> None:
           f"(of which reading + FK, timed alone: {t_read:.3f} s), Parquet {size / 1e6:.1f} MB")
 
 
-def bench_dataset(tmp: Path, workers: int) -> None:
+def bench_dataset(tmp: Path, workers: int, mcap: bool) -> None:
     from hands_data.synth import generate_session
 
     t0 = time.perf_counter()
     generate_session(tmp / "session", pairings=12, activities=13, seed=0)
     t_gen = time.perf_counter() - t0
     t0 = time.perf_counter()
-    report = convert(tmp / "session", tmp / "ds", workers=workers)
+    report = convert(tmp / "session", tmp / "ds", workers=workers, mcap=mcap)
     t_conv = time.perf_counter() - t0
     frames = report.manifest.counts["frames"] if report.manifest else 0
+    size = sum(p.stat().st_size for p in (tmp / "ds").rglob("*") if p.is_file())
     print(f"full synthetic dataset (12 x 13 takes): generated in {t_gen:.1f} s; converted "
           f"{len(report.converted)} takes ({frames} actor-frames) in {t_conv:.1f} s with "
-          f"{workers} workers; failed {len(report.failed)}")
+          f"{workers} workers{' and --mcap' if mcap else ''}; failed {len(report.failed)}; "
+          f"output {size / 1e6:.0f} MB")
 
 
 def main() -> None:
@@ -80,6 +83,7 @@ def main() -> None:
     ap.add_argument("--only", choices=["take", "dataset"])
     ap.add_argument("--frames", type=int, default=7500)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--mcap", action="store_true", help="also write MCAP files (dataset part)")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
@@ -88,7 +92,7 @@ def main() -> None:
             peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
             print(f"peak RSS of this (single-worker) process: {peak:.0f} MB")
         if args.only in (None, "dataset"):
-            bench_dataset(tmp / "dataset", args.workers)
+            bench_dataset(tmp / "dataset", args.workers, args.mcap)
             peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
             print(f"peak RSS of the largest worker process: {peak:.0f} MB")
 

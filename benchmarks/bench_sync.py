@@ -12,7 +12,7 @@ annotations, holder, transcript) three times:
 
 It then times, best of ``--repeat`` (default 5), each in the same run:
 
-* **convert**: ``hands_data.convert.convert(src, out, workers=1)`` into a fresh ``out`` for
+* **convert**: ``hands_data.conversion.convert(src, out, workers=1)`` into a fresh ``out`` for
   each of the three folders, and the overhead ``(with - without) / without``;
 * **detection**: ``detect_audio_claps`` on the whole track as 48 kHz stereo float32
   (5 minutes = 14.4 M samples per channel), and on its clap windows;
@@ -53,7 +53,7 @@ def main() -> None:
     from scipy.io import wavfile
 
     from hands_data import synth
-    from hands_data.convert import convert
+    from hands_data.conversion import convert
     from hands_data.io import audio as audio_mod
     from hands_data.io.audio import detect_audio_claps, read_audio
     from hands_data.io.bvh import read_bvh

@@ -9,7 +9,7 @@ import typer
 from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from hands_data.convert import convert, merge
+from hands_data.conversion import convert, merge
 
 from .app import EXIT_PARTIAL, app, console, handle_errors
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import typer
 
-from hands_data.convert import write_schemas
+from hands_data.conversion import write_schemas
 
 from .app import EXIT_ERROR, app, console, handle_errors
 

@@ -8,7 +8,7 @@ from hands_data.errors import __all__ as _errors_all
 
 __version__ = "0.1.0"
 
-from hands_data.convert import convert, merge  # noqa: E402
+from hands_data.conversion import convert, merge  # noqa: E402
 from hands_data.dataset import Dataset, open_dataset  # noqa: E402
 from hands_data.io.bvh import read_bvh, write_bvh  # noqa: E402
 from hands_data.io.fbx import fbx_takes, read_fbx, write_fbx  # noqa: E402

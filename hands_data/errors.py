@@ -45,6 +45,18 @@ class HandsDataError(Exception):
         super().__init__(message)
         self.path = Path(path) if path is not None else None
 
+    def __reduce__(self) -> tuple[object, ...]:
+        # Subclasses take their data as arguments; pickle message and attributes instead, so
+        # errors cross process boundaries (worker pools, Dask) intact.
+        return (_rebuild, (type(self), self.args, self.__dict__))
+
+
+def _rebuild(cls: type[HandsDataError], args: tuple[object, ...], state: dict[str, object]) -> HandsDataError:
+    err = cls.__new__(cls)
+    Exception.__init__(err, *args)
+    err.__dict__.update(state)
+    return err
+
 
 class HandsDataWarning(UserWarning):
     """A recoverable problem that a lenient reading accepted (also recorded in the notes)."""

@@ -78,6 +78,8 @@ class TakeSource:
     holder: Path | None = None
     transcript: Path | None = None
     overrides: dict[str, object] = field(default_factory=dict)
+    #: A problem found while discovering this take: converting it reports this as its failure.
+    problem: HandsDataError | None = None
 
     def rel(self, p: Path | None) -> str | None:
         if p is None:
@@ -154,25 +156,30 @@ def _from_layout(src: Path) -> list[TakeSource]:
             both = _first(take_dir, "take", (".fbx",))
             if not (primary or robot or both):
                 continue
-            overrides = _read_take_json(take_dir / "take.json")
             motions: list[MotionSource] = []
+            problem: HandsDataError | None = None
+            try:
+                overrides = _read_take_json(take_dir / "take.json")
+            except HandsDataError as e:
+                overrides, problem = {}, e
             if both is not None and not (primary or robot):
                 actors = overrides.get("actors", {"primary": "primary", "robot": "robot"})
                 if not isinstance(actors, dict):
-                    raise InputError(f"{take_dir / 'take.json'}: 'actors' must map role to namespace")
+                    problem = InputError(f"{take_dir / 'take.json'}: 'actors' must map role to namespace")
+                    actors = {}
                 motions.append(MotionSource(
                     both, both.relative_to(src).as_posix(),
                     tuple((str(r), str(a)) for r, a in sorted(actors.items())),
                 ))
             else:
-                if primary is None or robot is None:
-                    missing = "primary" if primary is None else "robot"
-                    raise MissingSourceError(
-                        f"{take_dir}: no {missing}.bvh or {missing}.fbx beside the other actor's file",
-                        path=take_dir,
-                    )
-                motions.append(MotionSource(primary, primary.relative_to(src).as_posix(), (("primary", None),)))
-                motions.append(MotionSource(robot, robot.relative_to(src).as_posix(), (("robot", None),)))
+                for role, path in (("primary", primary), ("robot", robot)):
+                    if path is None:
+                        problem = problem or MissingSourceError(
+                            f"{take_dir}: no {role}.bvh or {role}.fbx beside the other actor's file",
+                            path=take_dir,
+                        )
+                    else:
+                        motions.append(MotionSource(path, path.relative_to(src).as_posix(), ((role, None),)))
             tm = _TAKE_DIR.match(take_dir.name)
             activity, rep = None, None
             if tm:
@@ -191,7 +198,7 @@ def _from_layout(src: Path) -> list[TakeSource]:
                 annotations=_first(take_dir, "annotations", (".csv", ".eaf")),
                 holder=_first(take_dir, "holder", (".csv",)),
                 transcript=_first(take_dir, "transcript", (".srt", ".vtt", ".csv")),
-                overrides=overrides,
+                overrides=overrides, problem=problem,
             ))
     _check_unique(takes, src)
     return takes

@@ -14,7 +14,7 @@ from hands_data.cli.app import app
 from typer.testing import CliRunner
 
 from hands_data import open_dataset
-from hands_data.convert import convert, merge
+from hands_data.conversion import convert, merge
 from hands_data.errors import IndexFileError, OutputExistsError
 from hands_data.kinematics.fk import fk_naive
 
@@ -235,3 +235,43 @@ def test_fbx_and_mixed_takes_match_bvh(export, tmp_path):
     )
     takes = ds.takes().set_index("take_id")
     assert list(takes.loc["P01-P02_hammer-nail", "source_formats"]) == ["fbx", "bvh"]
+
+
+def test_take_missing_an_actor_fails_alone(export, tmp_path):
+    src = tmp_path / "src"
+    shutil.copytree(export[0], src)
+    (src / "P02-P01/neutral/robot.bvh").unlink()
+    report = convert(src, tmp_path / "out", workers=2)
+    assert [f.take_id for f in report.failed] == ["P02-P01_neutral"]
+    assert "no robot.bvh or robot.fbx" in report.failed[0].error
+    assert report.failed[0].error_type == "MissingSourceError"
+    assert len(report.converted) == 3
+
+
+def test_internal_error_in_one_take_does_not_stop_the_run(export, tmp_path, monkeypatch):
+    import hands_data.conversion as conv
+
+    real = conv.assemble_take
+
+    def flaky(source, **kw):
+        if source.take_id == "P03-P04_clean-window":
+            raise ZeroDivisionError("boom")
+        return real(source, **kw)
+
+    monkeypatch.setattr(conv, "assemble_take", flaky)
+    report = convert(export[0], tmp_path / "out", workers=1)
+    assert [(f.take_id, f.error_type) for f in report.failed] == [("P03-P04_clean-window", "InternalError")]
+    assert "ZeroDivisionError: boom" in report.failed[0].error
+    assert len(report.converted) == 3
+
+
+def test_errors_survive_pickling():
+    import pickle
+
+    from hands_data.errors import BvhParseError, SyncError
+
+    e = pickle.loads(pickle.dumps(BvhParseError("a.bvh", 7, "a number", "'x'", frame=3)))
+    assert (e.line, e.frame, str(e.path)) == (7, 3, "a.bvh")
+    assert str(e) == "a.bvh, line 7, frame 3: expected a number, found 'x'"
+    s = pickle.loads(pickle.dumps(SyncError("t1", "no claps")))
+    assert (s.take, s.reason) == ("t1", "no claps")

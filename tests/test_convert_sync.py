@@ -12,7 +12,7 @@ from hands_data.cli.app import app
 from typer.testing import CliRunner
 
 from hands_data import open_dataset
-from hands_data.convert import convert
+from hands_data.conversion import convert
 from hands_data.reports import sync_report
 from hands_data.synth import generate_session
 

@@ -111,7 +111,7 @@ def test_rot_cloud_bad_input(tmp_path):
 def test_snapshot_cli_from_converted_dataset(tmp_path):
     pytest.importorskip("hands_data.io.bvh", reason="the BVH reader is needed to convert")
     from hands_data import open_dataset
-    from hands_data.convert import convert
+    from hands_data.conversion import convert
 
     write_export(tmp_path / "src", {"P01-P02": ["mount-mic"]}, n_frames=12)
     assert convert(tmp_path / "src", tmp_path / "out", workers=1).ok

@@ -509,7 +509,7 @@ def test_layout_names_the_topics_we_write(written):
 @pytest.fixture(scope="module")
 def converted(tmp_path_factory):
     pytest.importorskip("hands_data.io.bvh", reason="the BVH reader is needed to convert")
-    from hands_data.convert import convert
+    from hands_data.conversion import convert
 
     root = tmp_path_factory.mktemp("conv")
     write_export(root / "src", {"P01-P02": ["mount-mic"], "P03-P04": ["hammer-nail"]}, n_frames=30)

@@ -8,7 +8,7 @@ import json
 import pytest
 from pydantic import ValidationError
 
-from hands_data.convert import write_schemas
+from hands_data.conversion import write_schemas
 from hands_data.profile import CAPTURY69, match_profile
 from hands_data.schema import (
     ACTIVITIES,

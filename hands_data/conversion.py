@@ -108,6 +108,8 @@ def _convert_one(
 ) -> tuple[str, str]:
     """Worker: convert one take. Returns ``(status, json)`` with status ok|skipped|failed."""
     try:
+        if source.problem is not None:
+            raise source.problem
         sources = _hash_sources(source)
         if previous is not None:
             prev = TakeEntry.model_validate_json(previous)
@@ -138,17 +140,21 @@ def _convert_one(
         )
         return "ok", entry.model_dump_json()
     except HandsDataError as e:
-        failed = FailedTake(
-            take_id=source.take_id, sources=[source.rel(p) or str(p) for p in source.source_paths()],
-            error=str(e), error_type=type(e).__name__,
-        )
-        return "failed", failed.model_dump_json()
+        return "failed", _failed(source, str(e), type(e).__name__)
     except (MemoryError, OSError) as e:
-        failed = FailedTake(
-            take_id=source.take_id, sources=[source.rel(p) or str(p) for p in source.source_paths()],
-            error=f"{type(e).__name__}: {e}", error_type=type(e).__name__,
+        return "failed", _failed(source, f"{type(e).__name__}: {e}", type(e).__name__)
+    except Exception as e:  # a bug must not take the other takes down; the trace goes to the log
+        log.exception("take %s: internal error", source.take_id)
+        return "failed", _failed(
+            source, f"internal error ({type(e).__name__}: {e}); please report it", "InternalError"
         )
-        return "failed", failed.model_dump_json()
+
+
+def _failed(source: TakeSource, error: str, error_type: str) -> str:
+    return FailedTake(
+        take_id=source.take_id, sources=[source.rel(p) or str(p) for p in source.source_paths()],
+        error=error, error_type=error_type,
+    ).model_dump_json()
 
 
 def _output(out: Path, rel: str) -> OutputFile:
