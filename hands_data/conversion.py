@@ -8,7 +8,6 @@ a re-run converts only takes whose sources changed (sha256 in ``dataset.json``).
 from __future__ import annotations
 
 import hashlib
-import json
 import logging
 import os
 import shutil
@@ -27,7 +26,8 @@ from hands_data.conventions import (
     SCHEMA_VERSION,
     UP_AXIS,
 )
-from hands_data.errors import DatasetError, HandsDataError, OutputExistsError, SchemaVersionError
+from hands_data.dataset import MANIFEST_NAME, read_manifest
+from hands_data.errors import DatasetError, HandsDataError, OutputExistsError
 from hands_data.export.atomic import atomic_write_text, sha256_file
 from hands_data.export.parquet import (
     frames_path,
@@ -44,7 +44,6 @@ from hands_data.take import TakeSource, assemble_take, discover
 __all__ = ["ConvertOptions", "ConvertReport", "convert", "merge", "shard_of", "MANIFEST_NAME"]
 
 log = logging.getLogger(__name__)
-MANIFEST_NAME = "dataset.json"
 TABLES = ("takes.parquet", "handovers.parquet", "utterances.parquet")
 
 Progress = Callable[[str, str], None]  # (event: "start"|"done"|"skipped"|"failed", take_id)
@@ -162,32 +161,13 @@ def _output(out: Path, rel: str) -> OutputFile:
     return OutputFile(path=rel, sha256=sha256_file(p), size=p.stat().st_size)
 
 
-def _load_manifest(out: Path) -> DatasetManifest | None:
-    p = out / MANIFEST_NAME
-    if not p.is_file():
-        return None
-    try:
-        raw = json.loads(p.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise DatasetError(f"{p}: unreadable manifest ({e})", path=p) from None
-    version = str(raw.get("schema_version", "?"))
-    if version.split(".")[0] != SCHEMA_VERSION.split(".")[0]:
-        raise SchemaVersionError(
-            f"{p}: schema version {version}, this hands-data writes {SCHEMA_VERSION}", path=p
-        )
-    try:
-        return DatasetManifest.model_validate(raw)
-    except ValueError as e:
-        raise DatasetError(f"{p}: invalid manifest: {e}", path=p) from None
-
-
 def _prepare_out(out: Path, source_root: str, force: bool) -> DatasetManifest | None:
     """Check that ``out`` may be written; return its previous manifest for incremental runs."""
     if out.exists() and not out.is_dir():
         raise OutputExistsError(f"{out}: exists and is not a folder", path=out)
     if not out.exists():
         return None
-    previous = _load_manifest(out)
+    previous = read_manifest(out)
     if previous is None:
         if any(out.iterdir()) and not force:
             raise OutputExistsError(
@@ -375,7 +355,7 @@ def merge(shards: Iterable[str | Path], out: str | Path, *, force: bool = False)
     dirs = [Path(s) for s in shards]
     manifests = []
     for d in dirs:
-        m = _load_manifest(d)
+        m = read_manifest(d)
         if m is None:
             raise DatasetError(f"{d}: no {MANIFEST_NAME}; not a converted dataset", path=d)
         manifests.append(m)

@@ -26,10 +26,42 @@ from hands_data.errors import DatasetError, HandsDataWarning, SchemaVersionError
 from hands_data.export.parquet import META_JOINTS
 from hands_data.schema import DatasetManifest, Skeleton, TakeEntry
 
-__all__ = ["Dataset", "open_dataset"]
+__all__ = ["MANIFEST_NAME", "Dataset", "open_dataset", "read_manifest"]
 
 _META_COLS = ("pair", "take_id", "actor", "frame", "t_ns", "phase", "handover_id", "holder")
 _AXES = ("x", "y", "z")
+
+
+MANIFEST_NAME = "dataset.json"
+
+
+def read_manifest(root: Path) -> DatasetManifest | None:
+    """The manifest of a dataset folder, or ``None`` when it has none.
+
+    Unknown keys are ignored with a warning; a different major schema version raises
+    ``SchemaVersionError``; an unreadable or invalid manifest raises ``DatasetError``.
+    """
+    mpath = root / MANIFEST_NAME
+    if not mpath.is_file():
+        return None
+    try:
+        raw = json.loads(mpath.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise DatasetError(f"{mpath}: unreadable manifest ({e})", path=mpath) from None
+    if not isinstance(raw, dict):
+        raise DatasetError(f"{mpath}: expected a JSON object", path=mpath)
+    version = str(raw.get("schema_version", "?"))
+    if version.split(".")[0] != SCHEMA_VERSION.split(".")[0]:
+        raise SchemaVersionError(
+            f"{mpath}: schema version {version}; this hands-data reads {SCHEMA_VERSION}", path=mpath
+        )
+    unknown = sorted(set(raw) - set(DatasetManifest.model_fields))
+    if unknown:
+        warnings.warn(f"{mpath}: ignoring unknown keys {unknown}", HandsDataWarning, stacklevel=3)
+    try:
+        return DatasetManifest.model_validate(raw)
+    except ValueError as e:
+        raise DatasetError(f"{mpath}: invalid manifest: {e}", path=mpath) from None
 
 
 def open_dataset(path: str | Path) -> Dataset:
@@ -42,26 +74,10 @@ class Dataset:
 
     def __init__(self, root: Path) -> None:
         self.root = root
-        mpath = root / "dataset.json"
-        if not mpath.is_file():
-            raise DatasetError(f"{root}: no dataset.json; not a converted dataset", path=root)
-        try:
-            raw = json.loads(mpath.read_text(encoding="utf-8"))
-        except (UnicodeDecodeError, json.JSONDecodeError) as e:
-            raise DatasetError(f"{mpath}: unreadable manifest ({e})", path=mpath) from None
-        version = str(raw.get("schema_version", "?"))
-        if version.split(".")[0] != SCHEMA_VERSION.split(".")[0]:
-            raise SchemaVersionError(
-                f"{mpath}: schema version {version}; this hands-data reads {SCHEMA_VERSION}", path=mpath
-            )
-        known = set(DatasetManifest.model_fields)
-        unknown = sorted(set(raw) - known)
-        if unknown:
-            warnings.warn(f"{mpath}: ignoring unknown keys {unknown}", HandsDataWarning, stacklevel=2)
-        try:
-            self.manifest = DatasetManifest.model_validate(raw)
-        except ValueError as e:
-            raise DatasetError(f"{mpath}: invalid manifest: {e}", path=mpath) from None
+        manifest = read_manifest(root)
+        if manifest is None:
+            raise DatasetError(f"{root}: no {MANIFEST_NAME}; not a converted dataset", path=root)
+        self.manifest = manifest
 
     def __repr__(self) -> str:
         c = self.manifest.counts

@@ -275,3 +275,23 @@ def test_errors_survive_pickling():
     assert str(e) == "a.bvh, line 7, frame 3: expected a number, found 'x'"
     s = pickle.loads(pickle.dumps(SyncError("t1", "no claps")))
     assert (s.take, s.reason) == ("t1", "no claps")
+
+
+def test_manifest_versions_and_unknown_keys(export, tmp_path):
+    from hands_data.errors import DatasetError, HandsDataWarning, SchemaVersionError
+
+    out = tmp_path / "out"
+    convert(export[0], out, workers=1)
+    path = out / "dataset.json"
+    raw = json.loads(path.read_text())
+    path.write_text(json.dumps({**raw, "added_later": {"x": 1}}))
+    with pytest.warns(HandsDataWarning, match="ignoring unknown keys"):
+        assert open_dataset(out).manifest.counts["takes"] == 4
+    path.write_text(json.dumps({**raw, "schema_version": "2.0"}))
+    with pytest.raises(SchemaVersionError, match="schema version 2.0"):
+        open_dataset(out)
+    with pytest.raises(SchemaVersionError):
+        convert(export[0], out, workers=1)  # never overwrite a dataset it cannot read
+    path.write_text("{not json")
+    with pytest.raises(DatasetError, match="unreadable manifest"):
+        open_dataset(out)
