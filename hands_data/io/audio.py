@@ -3,6 +3,8 @@
 ``read_audio`` returns ``(samples, rate)``: ``(n, channels)`` floats in ``[-1, 1]`` and an
 integer rate in Hz. WAV (PCM 8/16/24/32-bit, 32/64-bit float, any channel count and rate) is
 read with ``scipy.io.wavfile``; other formats go through the optional ``soundfile`` package.
+``read_audio_windows`` reads only some spans of a file (memory-mapped WAV: only those spans
+are converted to floats), ``audio_info`` only the header.
 
 ``detect_audio_claps`` finds hand-clap onsets (seconds from the first sample, float64).
 ``docs/sync.md`` describes the method and every threshold; in short:
@@ -19,6 +21,10 @@ read with ``scipy.io.wavfile``; other formats go through the optional ``soundfil
 4. each survivor's onset is refined on the high-passed waveform to the crossing of a fraction
    of the clap's peak envelope; a quieter neighbour (a click, a plosive) and the clap's own
    echoes and flams are dropped.
+
+``windows_s=`` (and ``detect_audio_claps_windows`` on what ``read_audio_windows`` read) limits
+the search to spans of the track: the protocol puts the claps at its start and end
+(``hands_data.sync.clap_windows`` chooses the spans).
 """
 
 from __future__ import annotations
@@ -26,7 +32,10 @@ from __future__ import annotations
 import os
 import struct
 import warnings
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -39,7 +48,12 @@ from hands_data.errors import AudioError, MissingSourceError
 __all__ = [
     "WAV_SUFFIXES",
     "read_audio",
+    "AudioInfo",
+    "audio_info",
+    "AudioWindows",
+    "read_audio_windows",
     "detect_audio_claps",
+    "detect_audio_claps_windows",
     "onset_strength",
     "mix_to_mono",
 ]
