@@ -10,14 +10,18 @@ annotations, holder, transcript) three times:
 * ``mono/``: the synth's mono 16-bit ``audio.wav``;
 * ``none/``: the same folder without ``audio.wav`` (no sync; the transcript is then not placed).
 
-It then times, best of ``--repeat`` (default 5), each in the same run:
+It then times, best of ``--repeat`` (default 5), all in the same run:
 
-* **convert**: ``hands_data.conversion.convert(src, out, workers=1)`` into a fresh ``out`` for
-  each of the three folders, and the overhead ``(with - without) / without``;
+* **convert**: ``hands_data.conversion.convert(src, out, workers=1)`` into a fresh ``out``,
+  for each folder (interleaved), and for ``stereo/`` once more with
+  ``hands_data.sync.DEFAULT_CLAP_WINDOW_S = None`` (the whole track searched); the overhead
+  ``(with - without) / without``, and the part of it that is convert's sha256 of the audio
+  file (every source file is hashed for incremental runs; not part of the sync);
 * **detection**: ``detect_audio_claps`` on the whole track as 48 kHz stereo float32
   (5 minutes = 14.4 M samples per channel), and on its clap windows;
-* **sync step** as ``assemble_take`` runs it: read the WAV (whole track, or only the clap
-  windows) + ``detect_audio_claps`` + ``detect_motion_claps`` + ``synchronize``;
+* **sync step** as ``assemble_take`` runs it (motion claps, windows, read the windows of the
+  WAV, detect, ``synchronize``) and as it ran before (``read_audio`` of the whole WAV + detect
+  on the whole track + ``synchronize``);
 * **read + FK**: ``read_bvh`` of both actors + ``world_positions()``, for scale.
 
 and prints the sync's error against the take's truth. Usage:
@@ -52,14 +56,19 @@ def main() -> None:
 
     from scipy.io import wavfile
 
+    from hands_data import sync as sync_mod
     from hands_data import synth
     from hands_data.conversion import convert
-    from hands_data.io import audio as audio_mod
-    from hands_data.io.audio import detect_audio_claps, read_audio
+    from hands_data.export.atomic import sha256_file
+    from hands_data.io.audio import (
+        audio_info,
+        detect_audio_claps,
+        detect_audio_claps_windows,
+        read_audio,
+        read_audio_windows,
+    )
     from hands_data.io.bvh import read_bvh
-    from hands_data.sync import detect_motion_claps, synchronize
-
-    windowed = hasattr(audio_mod, "read_audio_windows")
+    from hands_data.sync import clap_windows, detect_motion_claps, synchronize
 
     t0 = time.perf_counter()
     take = synth.generate_long_take(args.seconds, seed=1)
@@ -78,67 +87,76 @@ def main() -> None:
             folders[name] = folder
         wavfile.write(folders["stereo"] / "audio.wav", rate, stereo16)
         (folders["none"] / "audio.wav").unlink()
-        sizes = {k: (f / "audio.wav").stat().st_size / 1e6 for k, f in folders.items()
-                 if (f / "audio.wav").exists()}
-        print(f"audio.wav: stereo {sizes['stereo']:.1f} MB, mono {sizes['mono']:.1f} MB")
+        wav = folders["stereo"] / "audio.wav"
 
         # --- conversion, with and without the audio, interleaved so drift hits all alike ---
-        best = {k: float("inf") for k in folders}
-        statuses = {}
+        runs = {"none": ("none", 0), "stereo": ("stereo", 0), "mono": ("mono", 0),
+                "stereo, whole track": ("stereo", 1)}
+        best = dict.fromkeys(runs, float("inf"))
+        status = {}
+        default = sync_mod.DEFAULT_CLAP_WINDOW_S
         for i in range(args.repeat):
-            for name in folders:
-                out = root / f"out-{name}-{i}"
-                t0 = time.perf_counter()
-                rep = convert(root / name, out, workers=1)
-                best[name] = min(best[name], time.perf_counter() - t0)
-                statuses[name] = rep.manifest.takes[0].take.sync_status if rep.manifest.takes else "failed"
+            for label, (name, whole) in runs.items():
+                out = root / f"out-{i}"
+                sync_mod.DEFAULT_CLAP_WINDOW_S = None if whole else default
+                try:
+                    t0 = time.perf_counter()
+                    rep = convert(root / name, out, workers=1)
+                    best[label] = min(best[label], time.perf_counter() - t0)
+                finally:
+                    sync_mod.DEFAULT_CLAP_WINDOW_S = default
+                status[label] = rep.manifest.takes[0].take.sync_status
                 shutil.rmtree(out)
+        t_hash = {k: _best(lambda k=k: sha256_file(folders[k] / "audio.wav"), args.repeat)[0]
+                  for k in ("stereo", "mono")}
         base = best["none"]
-        print(f"convert(workers=1), best of {args.repeat}:")
-        print(f"  without audio.wav        {base * 1e3:6.0f} ms  (sync_status {statuses['none']})")
-        for name in ("stereo", "mono"):
-            print(f"  with {name:6s} audio.wav  {best[name] * 1e3:6.0f} ms  "
-                  f"(sync_status {statuses[name]}); overhead (with - without) / without = "
-                  f"{(best[name] - base) / base:+.1%}")
+        print(f"convert(workers=1) of the {args.seconds:.0f} s take, best of {args.repeat} "
+              f"(clap_window_s = {default}):")
+        print(f"  without audio.wav                  {base * 1e3:6.0f} ms  ({status['none']})")
+        for label, (name, _) in runs.items():
+            if name == "none":
+                continue
+            over = best[label] - base
+            print(f"  with {label:20s} audio.wav {best[label] * 1e3:6.0f} ms  ({status[label]}): "
+                  f"(with - without) / without = {over / base:+.1%}, of which sha256 of "
+                  f"audio.wav {t_hash[name] * 1e3:.0f} ms = {t_hash[name] / base:.1%}, "
+                  f"the rest {(over - t_hash[name]) / base:+.1%}")
 
         # --- detection only ---
         stereo = stereo16.astype(np.float32) / 32768.0
         t_det, claps = _best(lambda: detect_audio_claps(stereo, rate), args.repeat)
         print(f"detect_audio_claps, whole {stereo.shape[0] / rate:.0f} s {rate} Hz stereo "
               f"float32: {t_det * 1e3:.0f} ms; {len(claps)} claps")
-
         ms = {r: read_bvh(folders["stereo"] / f"{r}.bvh") for r in ("primary", "robot")}
-        m_claps = detect_motion_claps(ms["primary"])
-        wav = folders["stereo"] / "audio.wav"
+        primary = ms["primary"]
+        primary.world_positions()  # convert has done FK before the sync step
+        m_claps = detect_motion_claps(primary)
+        win = clap_windows(stereo.shape[0] / rate, m_claps, clap_window_s=default)
+        t_dw, claps_w = _best(lambda: detect_audio_claps(stereo, rate, windows_s=win),
+                              args.repeat)
+        span = sum(b - a for a, b in win)
+        print(f"detect_audio_claps, clap windows {', '.join(f'{a:.1f}-{b:.1f}' for a, b in win)} s "
+              f"({span:.1f} s) of the same array: {t_dw * 1e3:.0f} ms; {len(claps_w)} claps, "
+              f"equal to the whole track's: {np.array_equal(claps, claps_w)}")
 
-        def sync_full():
+        # --- the sync step, now and as it was ---
+        def sync_windows():
+            mc = detect_motion_claps(primary)
+            w = clap_windows(audio_info(wav).duration_s, mc, clap_window_s=default)
+            aw = read_audio_windows(wav, w, mono=True)
+            return synchronize(detect_audio_claps_windows(aw), mc, take=take.take_id,
+                               clap_windows_s=w, audio_duration_s=aw.duration_s)
+
+        def sync_whole():
             x, r = read_audio(wav)
-            return synchronize(detect_audio_claps(x, r), detect_motion_claps(ms["primary"]),
+            return synchronize(detect_audio_claps(x, r), detect_motion_claps(primary),
                                take=take.take_id)
 
-        t_full, res_full = _best(sync_full, args.repeat)
-        print(f"sync step, whole track (read_audio + detect + motion claps + synchronize): "
-              f"{t_full * 1e3:.0f} ms")
-        result = res_full
-        if windowed:
-            from hands_data.io.audio import clap_windows, detect_audio_claps_windows, read_audio_windows
-            from hands_data.sync import DEFAULT_CLAP_WINDOW_S
-
-            win = clap_windows(audio_mod.audio_duration_s(wav), DEFAULT_CLAP_WINDOW_S, m_claps)
-            segs = read_audio_windows(wav, win)
-            t_dw, _ = _best(lambda: detect_audio_claps_windows(segs), args.repeat)
-            print(f"detect_audio_claps_windows on the windows {[(round(a, 1), round(b, 1)) for a, b in win]} s "
-                  f"(stereo): {t_dw * 1e3:.0f} ms")
-
-            def sync_win():
-                mc = detect_motion_claps(ms["primary"])
-                w = clap_windows(audio_mod.audio_duration_s(wav), DEFAULT_CLAP_WINDOW_S, mc)
-                return synchronize(detect_audio_claps_windows(read_audio_windows(wav, w)), mc,
-                                   take=take.take_id, clap_windows_s=w)
-
-            t_win, result = _best(sync_win, args.repeat)
-            print(f"sync step, clap windows (read_audio_windows + detect + motion claps + "
-                  f"synchronize): {t_win * 1e3:.0f} ms")
+        t_win, result = _best(sync_windows, args.repeat)
+        t_whole, result_whole = _best(sync_whole, args.repeat)
+        print(f"sync step, stereo WAV: clap windows (motion claps + clap_windows + "
+              f"read_audio_windows + detect + synchronize) {t_win * 1e3:.0f} ms; whole track "
+              f"(read_audio + detect + synchronize) {t_whole * 1e3:.0f} ms")
 
         def read_fk():
             out = {r: read_bvh(folders["stereo"] / f"{r}.bvh") for r in ("primary", "robot")}
@@ -148,10 +166,11 @@ def main() -> None:
 
         t_fk, _ = _best(read_fk, args.repeat)
         print(f"read_bvh + FK, both actors: {t_fk * 1e3:.0f} ms")
-        print(f"sync result: {result.verdict}, offset error "
-              f"{(result.offset_s - take.truth.offset_s) * 1e3:+.2f} ms, drift error "
-              f"{result.drift_ppm - take.truth.drift_ppm:+.2f} ppm, max residual "
-              f"{result.max_residual_s * 1e3:.2f} ms")
+        for label, r in (("clap windows", result), ("whole track", result_whole)):
+            print(f"sync result ({label}): {r.verdict}, offset error "
+                  f"{(r.offset_s - take.truth.offset_s) * 1e3:+.3f} ms, drift error "
+                  f"{r.drift_ppm - take.truth.drift_ppm:+.3f} ppm, max residual "
+                  f"{r.max_residual_s * 1e3:.3f} ms")
 
 
 if __name__ == "__main__":

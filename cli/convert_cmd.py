@@ -10,6 +10,7 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from hands_data.conversion import convert, merge
+from hands_data.sync import DEFAULT_CLAP_WINDOW_S
 
 from .app import EXIT_PARTIAL, app, console, handle_errors
 
@@ -35,6 +36,9 @@ def convert_command(
     unit: str = typer.Option("auto", help="Length unit of the sources: auto, m, cm or mm."),
     lenient: bool = typer.Option(False, help="Accept recoverable problems (recorded in the notes)."),
     mcap: bool = typer.Option(False, "--mcap", help="Also write mcap/<take>.mcap for Foxglove."),
+    clap_window: float = typer.Option(
+        DEFAULT_CLAP_WINDOW_S, min=0, help="Seconds at each end of the audio searched for claps (0: the whole track)."
+    ),
     shard: str | None = typer.Option(None, help="Convert only shard i of n (i/n), for cluster array jobs."),
     force: bool = typer.Option(False, help="Write into a non-empty folder or replace another dataset."),
 ) -> None:
@@ -56,6 +60,7 @@ def convert_command(
 
         report = convert(
             src, out, workers=workers or None, unit=unit, lenient=lenient, mcap=mcap,
+            clap_window_s=clap_window or None,
             shard=_parse_shard(shard), force=force, progress=on_progress,
             on_discovered=on_discovered,
         )

@@ -12,7 +12,13 @@ import logging
 import os
 import shutil
 from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
+from concurrent.futures import (
+    Executor,
+    Future,
+    ProcessPoolExecutor,
+    ThreadPoolExecutor,
+    as_completed,
+)
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -39,6 +45,7 @@ from hands_data.export.parquet import (
     write_table,
 )
 from hands_data.schema import DatasetManifest, FailedTake, OutputFile, SourceFile, TakeEntry
+from hands_data.sync import DEFAULT_CLAP_WINDOW_S
 from hands_data.take import TakeSource, assemble_take, discover
 
 __all__ = ["ConvertOptions", "ConvertReport", "convert", "merge", "shard_of", "MANIFEST_NAME"]
@@ -56,6 +63,7 @@ class ConvertOptions:
     unit: str = "auto"
     lenient: bool = False
     mcap: bool = False
+    clap_window_s: float | None = DEFAULT_CLAP_WINDOW_S
 
 
 @dataclass
@@ -109,12 +117,18 @@ def _convert_one(
     try:
         if source.problem is not None:
             raise source.problem
-        sources = _hash_sources(source)
-        if previous is not None:
-            prev = TakeEntry.model_validate_json(previous)
-            if prev.sources == sources and _outputs_intact(out, prev):
-                return "skipped", previous
-        data = assemble_take(source, unit=options.unit, lenient=options.lenient, keep_audio=options.mcap)
+        # hashing (hashlib releases the GIL) overlaps with reading when nothing can be skipped
+        with ThreadPoolExecutor(max_workers=1) as hasher:
+            hashing = hasher.submit(_hash_sources, source)
+            if previous is not None:
+                prev = TakeEntry.model_validate_json(previous)
+                if prev.sources == hashing.result() and _outputs_intact(out, prev):
+                    return "skipped", previous
+            data = assemble_take(
+                source, unit=options.unit, lenient=options.lenient, keep_audio=options.mcap,
+                clap_window_s=options.clap_window_s,
+            )
+            sources = hashing.result()
         outputs: list[OutputFile] = []
         for actor in data.actors:
             rel = frames_path(data.take.pair, data.take.take_id, actor.actor)
@@ -192,6 +206,7 @@ def convert(
     unit: str = "auto",
     lenient: bool = False,
     mcap: bool = False,
+    clap_window_s: float | None = DEFAULT_CLAP_WINDOW_S,
     shard: tuple[int, int] | None = None,
     force: bool = False,
     progress: Progress | None = None,
@@ -202,6 +217,7 @@ def convert(
     ``workers``: worker processes (default: all cores; 1 converts in this process).
     ``executor``: any ``concurrent.futures.Executor`` to use instead (e.g. a Dask client's).
     ``shard=(i, n)``: convert only the takes with ``shard_of(take_id, n) == i``.
+    ``clap_window_s``: seconds at each end of the audio searched for claps (``None``: all).
     Raises ``HandsDataError`` for problems with ``src`` or ``out`` as a whole; a failing take
     is reported in ``ConvertReport.failed`` and the others are still written.
     """
@@ -221,7 +237,7 @@ def convert(
     reuse = prev_entries if reusable else {}
     if on_discovered:
         on_discovered(len(sources))
-    options = ConvertOptions(unit=unit, lenient=lenient, mcap=mcap)
+    options = ConvertOptions(unit=unit, lenient=lenient, mcap=mcap, clap_window_s=clap_window_s)
     report = ConvertReport(out=out)
     entries: dict[str, TakeEntry] = {}
 

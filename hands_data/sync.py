@@ -11,6 +11,11 @@ by least squares over the matched claps. The motion clock is the master clock; a
 map onto it with :func:`audio_to_motion_time`. ``docs/sync.md`` explains the method, the
 thresholds, the verdicts and what the residuals mean.
 
+The protocol puts the claps at the start and the end of the recording, so the audio needs to
+be searched only there: :func:`clap_windows` chooses those spans (``clap_window_s``; ``None``
+is the whole track), widened to wherever the motion's clap triplets say the audio claps can
+be; ``synchronize(..., clap_windows_s=...)`` then only trusts audio triplets it could check.
+
 A sync that cannot be trusted raises :class:`~hands_data.errors.SyncError` with the reason;
 it never returns a wrong offset silently.
 """
@@ -38,12 +43,15 @@ __all__ = [
     "clap_minima",
     "detect_motion_claps",
     "find_triplets",
+    "clap_windows",
     "synchronize",
     "motion_to_audio_time",
     "audio_to_motion_time",
     "merge_clap_times",
     "GOOD_RESIDUAL_S",
     "FAIR_RESIDUAL_S",
+    "DEFAULT_CLAP_WINDOW_S",
+    "DEFAULT_MAX_OFFSET_S",
 ]
 
 Verdict = Literal["good", "fair", "offset-only", "poor"]
@@ -52,6 +60,10 @@ Verdict = Literal["good", "fair", "offset-only", "poor"]
 GOOD_RESIDUAL_S = 0.010
 #: Largest clap residual of a ``fair`` sync: half a 25 Hz frame. Above it: ``poor``.
 FAIR_RESIDUAL_S = 0.020
+#: Audio searched for claps at each end of the track (s), see :func:`clap_windows`.
+DEFAULT_CLAP_WINDOW_S = 15.0
+#: Largest audio-motion clock offset (s) the clap windows allow for around motion triplets.
+DEFAULT_MAX_OFFSET_S = 10.0
 
 
 # ---------------------------------------------------------------------------------------------
@@ -260,6 +272,74 @@ def find_triplets(
     return np.stack([idx, idx + 1, idx + 2], axis=1) if idx.size else np.zeros((0, 3), dtype=np.intp)
 
 
+def _merge_windows(
+    windows: Sequence[tuple[float, float]], duration_s: float
+) -> list[tuple[float, float]]:
+    """Windows clipped to ``[0, duration_s]``, sorted, overlapping ones merged, empty dropped."""
+    out: list[tuple[float, float]] = []
+    for a, b in sorted((max(0.0, float(a)), min(duration_s, float(b))) for a, b in windows):
+        if b <= a:
+            continue
+        if out and a <= out[-1][1]:
+            out[-1] = (out[-1][0], max(out[-1][1], b))
+        else:
+            out.append((a, b))
+    return out
+
+
+def clap_windows(
+    audio_duration_s: float,
+    motion_claps_s: ArrayLike | None = None,
+    *,
+    clap_window_s: float | None = DEFAULT_CLAP_WINDOW_S,
+    max_offset_s: float = DEFAULT_MAX_OFFSET_S,
+    max_drift_ppm: float = 1000.0,
+    spacing_s: tuple[float, float] = (0.25, 1.0),
+    regularity: float = 0.4,
+    isolation_s: float = 1.0,
+    margin_s: float = 0.5,
+) -> tuple[tuple[float, float], ...]:
+    """The spans of the audio track (``(start_s, end_s)``, audio clock, ascending, disjoint) to
+    search for claps.
+
+    The protocol puts the claps at the start and the end of the recording: the first and the
+    last ``clap_window_s`` of the track. With ``motion_claps_s`` (``detect_motion_claps``), the
+    windows also cover, around every clap triplet of the motion (:func:`find_triplets` with
+    ``spacing_s``, ``regularity``, ``isolation_s``), every audio time its claps can have for an
+    offset within ``±max_offset_s`` and a drift within ``±max_drift_ppm``, plus the
+    ``isolation_s`` that :func:`synchronize` checks on each side and ``margin_s``: for such
+    offsets, every audio triplet that can match a motion triplet is searched and checked, so
+    the windows give the sync of the whole track. Windows that overlap are merged; when they
+    cover the whole track (a track shorter than two windows) the result is
+    ``((0, audio_duration_s),)``. ``clap_window_s=None`` is the whole track.
+    """
+    d = float(audio_duration_s)
+    if not (np.isfinite(d) and d > 0):
+        raise ValueError(f"audio_duration_s must be positive, got {audio_duration_s}")
+    if clap_window_s is None:
+        return ((0.0, d),)
+    if not clap_window_s > 0:
+        raise ValueError(f"clap_window_s must be positive or None, got {clap_window_s}")
+    if not max_offset_s >= 0:
+        raise ValueError(f"max_offset_s must be >= 0, got {max_offset_s}")
+    wins = [(0.0, clap_window_s), (d - clap_window_s, d)]
+    if motion_claps_s is not None:
+        m = np.sort(np.asarray(motion_claps_s, dtype=np.float64).ravel())
+        m = m[np.isfinite(m)]
+        tri = find_triplets(m, spacing_s=spacing_s, regularity=regularity, isolation_s=isolation_s)
+        drift = max_drift_ppm * 1e-6
+        slack = max_offset_s + isolation_s + margin_s
+        for i0, _, i2 in tri:  # motion times are >= 0
+            lo, hi = m[i0], m[i2]
+            wins.append((lo * (1 - drift) - slack, hi * (1 + drift) + slack))
+    merged = _merge_windows(wins, d)
+    return tuple(merged) if merged else ((0.0, d),)
+
+
+def _fmt_windows(windows: Sequence[tuple[float, float]]) -> str:
+    return " and ".join(f"{a:.1f}-{b:.1f} s" for a, b in windows) or "no part"
+
+
 @dataclass(frozen=True)
 class _Match:
     a: int  # audio triplet index
@@ -283,6 +363,8 @@ def synchronize(
     max_drift_ppm: float = 1000.0,
     good_residual_s: float = GOOD_RESIDUAL_S,
     fair_residual_s: float = FAIR_RESIDUAL_S,
+    clap_windows_s: Sequence[tuple[float, float]] | None = None,
+    audio_duration_s: float | None = None,
 ) -> SyncResult:
     """Match the clap triplets of both clocks and fit ``audio_t = offset + (1 + drift) * motion_t``.
 
@@ -302,7 +384,56 @@ def synchronize(
       drift 0, ``verdict`` ``offset-only`` with a note.
     * Otherwise (no triplet in one clock, no match, matches that disagree, a fitted drift over
       ``max_drift_ppm``) :class:`~hands_data.errors.SyncError` with the reason.
+
+    ``clap_windows_s``: when the audio claps were searched only in some spans of the track
+    (:func:`clap_windows`; audio seconds), those spans, and ``audio_duration_s`` the track's
+    length (default: the end of the last span). An audio triplet is then used only when its
+    claps and the ``isolation_s`` on each side of it lie within one span or reach the track's
+    own start or end: a triplet at a span's inner edge could have a fourth clap just outside
+    it. Every ``SyncError`` then names the spans. Spans that cover the whole track change
+    nothing.
     """
+    windows: list[tuple[float, float]] | None = None
+    dur = 0.0
+    if clap_windows_s is not None:
+        ws = [(float(a), float(b)) for a, b in clap_windows_s]
+        dur = float(audio_duration_s) if audio_duration_s is not None else max(
+            (b for _, b in ws), default=0.0)
+        windows = _merge_windows(ws, dur)
+        if len(windows) == 1 and windows[0][0] <= 0.0 and windows[0][1] >= dur:
+            windows = None  # the whole track
+    try:
+        return _synchronize(
+            audio_claps_s, motion_claps_s, take=take, spacing_s=spacing_s,
+            regularity=regularity, isolation_s=isolation_s,
+            shape_tolerance_s=shape_tolerance_s, max_drift_ppm=max_drift_ppm,
+            good_residual_s=good_residual_s, fair_residual_s=fair_residual_s,
+            windows=windows, duration_s=dur,
+        )
+    except SyncError as e:
+        if windows is None:
+            raise
+        raise SyncError(
+            take, f"{e.reason}; the audio was searched for claps only in {_fmt_windows(windows)} "
+                  f"of its {dur:.1f} s (the clap windows; clap_window_s=None searches the whole "
+                  f"track)", residual=e.residual) from None
+
+
+def _synchronize(
+    audio_claps_s: ArrayLike,
+    motion_claps_s: ArrayLike,
+    *,
+    take: str | None,
+    spacing_s: tuple[float, float],
+    regularity: float,
+    isolation_s: float,
+    shape_tolerance_s: float,
+    max_drift_ppm: float,
+    good_residual_s: float,
+    fair_residual_s: float,
+    windows: list[tuple[float, float]] | None,
+    duration_s: float,
+) -> SyncResult:
     a_t = np.sort(np.asarray(audio_claps_s, dtype=np.float64).ravel())
     m_t = np.sort(np.asarray(motion_claps_s, dtype=np.float64).ravel())
     for name, arr in (("audio", a_t), ("motion", m_t)):
@@ -311,7 +442,18 @@ def synchronize(
     kw = {"spacing_s": spacing_s, "regularity": regularity, "isolation_s": isolation_s}
     a_tri, m_tri = find_triplets(a_t, **kw), find_triplets(m_t, **kw)
     a_trip, m_trip = a_t[a_tri], m_t[m_tri]
-    found = (f"audio claps {_fmt(a_t)} ({len(a_trip)} triplets), "
+    unchecked = ""
+    if windows is not None and len(a_trip):
+        lo = np.maximum(a_trip[:, 0] - isolation_s, 0.0)
+        hi = np.minimum(a_trip[:, 2] + isolation_s, duration_s)
+        inside = np.zeros(len(a_trip), dtype=bool)
+        for w0, w1 in windows:
+            inside |= (lo >= w0) & (hi <= w1)
+        if not inside.all():
+            unchecked = (f", {int((~inside).sum())} audio triplets too near a window's inner "
+                         f"edge to check their isolation not used")
+            a_trip = a_trip[inside]
+    found = (f"audio claps {_fmt(a_t)} ({len(a_trip)} triplets{unchecked}), "
              f"motion claps {_fmt(m_t)} ({len(m_trip)} triplets)")
     if len(a_trip) == 0 or len(m_trip) == 0:
         which = "audio" if len(a_trip) == 0 else "motion"

@@ -28,11 +28,23 @@ from hands_data.errors import (
 )
 from hands_data.handovers import annotate_frames, derive_handovers
 from hands_data.io.annotations import Annotations, read_annotations
-from hands_data.io.audio import detect_audio_claps, read_audio
+from hands_data.io.audio import (
+    audio_info,
+    detect_audio_claps,
+    detect_audio_claps_windows,
+    read_audio,
+    read_audio_windows,
+)
 from hands_data.io.transcripts import read_transcript
 from hands_data.motion import Motion
 from hands_data.schema import Actor, Take, activity_by_id
-from hands_data.sync import SyncResult, detect_motion_claps, synchronize
+from hands_data.sync import (
+    DEFAULT_CLAP_WINDOW_S,
+    SyncResult,
+    clap_windows,
+    detect_motion_claps,
+    synchronize,
+)
 from hands_data.takedata import ActorFrames, TakeData, skeleton_from_motion
 
 __all__ = ["TakeSource", "discover", "assemble_take", "read_motion_file", "MOTION_SUFFIXES"]
@@ -391,25 +403,55 @@ def _sidecar(
 
 def _synchronise(
     source: TakeSource, motions: Mapping[str, Motion], audio: tuple[np.ndarray, int] | None,
+    lenient: bool, notes: list[str], *, read_windows: bool, clap_window_s: float | None,
 ) -> tuple[SyncResult | None, str, str | None]:
-    """Audio claps against the primary's claps: ``(result, status, error)``."""
-    if audio is None:
+    """Audio claps against the primary's claps: ``(result, status, error)``.
+
+    Only the clap windows of the track are searched (``hands_data.sync.clap_windows`` with
+    ``clap_window_s`` at each end; ``None`` searches the whole track). ``read_windows``: read
+    only those windows of
+    ``source.audio`` (memory-mapped, mixed to mono; reading errors handled like any
+    sidecar's); otherwise ``audio`` holds the whole track the caller read (``None`` when it
+    was unreadable and skipped).
+    """
+    if source.audio is None or (audio is None and not read_windows):
         return None, "no-audio", None
     primary = motions.get("primary")
     if primary is None:
+        # a file that cannot be read is still reported, as a full read would report it
+        if read_windows and _sidecar("audio", source.audio, lenient, notes, source,
+                                     audio_info) is None:
+            return None, "no-audio", None
         return None, "failed", "no primary actor to find the claps in the motion"
-    samples, rate = audio
+    motion_claps = detect_motion_claps(primary)
+    if audio is not None:
+        samples, rate = audio
+        duration_s = samples.shape[0] / rate
+        windows = clap_windows(duration_s, motion_claps, clap_window_s=clap_window_s)
+        audio_claps = detect_audio_claps(samples, rate, windows_s=windows)
+    else:
+        def read(path: Path):  # noqa: ANN202 - (windows, AudioWindows)
+            w = clap_windows(audio_info(path).duration_s, motion_claps,
+                             clap_window_s=clap_window_s)
+            return w, read_audio_windows(path, w, mono=True)
+
+        got = _sidecar("audio", source.audio, lenient, notes, source, read)
+        if got is None:
+            return None, "no-audio", None
+        windows, aw = got
+        duration_s = aw.duration_s
+        audio_claps = detect_audio_claps_windows(aw)
     try:
-        result = synchronize(
-            detect_audio_claps(samples, rate), detect_motion_claps(primary), take=source.take_id
-        )
+        result = synchronize(audio_claps, motion_claps, take=source.take_id,
+                             clap_windows_s=windows, audio_duration_s=duration_s)
     except SyncError as e:
         return None, "failed", str(e)
     return result, "synced", None
 
 
 def assemble_take(
-    source: TakeSource, *, unit: str = "auto", lenient: bool = False, keep_audio: bool = False
+    source: TakeSource, *, unit: str = "auto", lenient: bool = False, keep_audio: bool = False,
+    clap_window_s: float | None = DEFAULT_CLAP_WINDOW_S,
 ) -> TakeData:
     """Read every source of one take and build its `TakeData` (positions by FK, float32).
 
@@ -417,7 +459,8 @@ def assemble_take(
     fail it too, unless ``lenient``, where the file is skipped and the reason recorded in the
     take's notes. Audio that cannot be synchronised is never a failure: the take converts
     with ``sync_status="failed"`` and the reason. ``keep_audio`` keeps the samples in the
-    result (for the MCAP export).
+    result (for the MCAP export). ``clap_window_s``: seconds at each end of the audio searched
+    for claps (widened around the motion's claps, see ``docs/sync.md``); ``None``: all of it.
     """
     actors = read_take_motions(source, unit=unit, lenient=lenient)
     n_frames, period, notes = _align_frames(source, actors, lenient)
@@ -447,8 +490,11 @@ def assemble_take(
         ))
         motions[name] = motion
 
-    audio = _sidecar("audio", source.audio, lenient, notes, source, read_audio)
-    sync, sync_status, sync_error = _synchronise(source, motions, audio)
+    # the whole track only when it is kept (MCAP); the sync reads just its clap windows
+    audio = _sidecar("audio", source.audio, lenient, notes, source, read_audio) if keep_audio else None
+    sync, sync_status, sync_error = _synchronise(source, motions, audio, lenient, notes,
+                                                 read_windows=not keep_audio,
+                                                 clap_window_s=clap_window_s)
     if sync is not None:
         notes += [f"sync: {n}" for n in sync.notes]
     roles = {r: motions[a] for a, (r, _, _) in actors.items() if r in ("primary", "robot")}

@@ -26,7 +26,17 @@ from scipy import signal
 from scipy.io import wavfile
 
 from hands_data.errors import AudioError, HandsDataError, MissingSourceError
-from hands_data.io.audio import detect_audio_claps, mix_to_mono, onset_strength, read_audio
+from hands_data.io.audio import (
+    AudioWindows,
+    audio_info,
+    detect_audio_claps,
+    detect_audio_claps_windows,
+    mix_to_mono,
+    onset_strength,
+    read_audio,
+    read_audio_windows,
+    sample_spans,
+)
 from tests.conftest import require_corpus
 
 RATE = 48000
@@ -425,3 +435,205 @@ def test_corpus_claps_in_loud_speech_characterised(snr_db: float, min_found: flo
         false_n += len(extra)
     assert found_n >= min_found * total, (found_n, total)
     assert false_n <= max_false
+
+
+# ---------------------------------------------------------------------------------------------
+# reading and searching spans of a track (the clap windows)
+# ---------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("dtype", ["int16", "int32", "float32", "float64", "uint8"])
+@pytest.mark.parametrize("channels", [1, 2, 3])
+def test_read_windows_equal_slices_of_the_full_read(tmp_path: Path, dtype: str,
+                                                    channels: int) -> None:
+    rng = np.random.default_rng(5)
+    rate = 1000
+    ref = rng.uniform(-0.9, 0.9, (2500, channels))
+    if dtype == "uint8":
+        data = np.round(ref * 127 + 128).astype(np.uint8)
+    elif dtype.startswith("float"):
+        data = ref.astype(dtype)
+    else:
+        data = np.round(ref * (np.iinfo(dtype).max - 1)).astype(dtype)
+    p = tmp_path / "a.wav"
+    wavfile.write(p, rate, data if channels > 1 else data[:, 0])
+    full, _ = read_audio(p)
+    # clipped, merged where they overlap, in any order; whole samples outward
+    windows = [(2.0, 9.0), (-1.0, 0.3), (0.2, 0.5), (1.2345, 1.5)]
+    aw = read_audio_windows(p, windows)
+    assert isinstance(aw, AudioWindows) and aw.rate == rate
+    assert (aw.n_samples, aw.n_channels) == (2500, channels)
+    assert aw.starts == (0, 1234, 2000)
+    assert aw.windows_s == ((0.0, 0.5), (1.234, 1.5), (2.0, 2.5))
+    assert not aw.covers_track and aw.duration_s == 2.5
+    for a, seg in zip(aw.starts, aw.segments, strict=True):
+        assert seg.dtype == np.float32 and seg.ndim == 2
+        assert type(seg) is np.ndarray and seg.flags.owndata  # no memory map of the file left
+        np.testing.assert_array_equal(seg, full[a : a + seg.shape[0]])
+    mono = read_audio_windows(p, windows, mono=True)
+    for a, seg in zip(mono.starts, mono.segments, strict=True):
+        assert seg.shape == (seg.shape[0],) and seg.dtype == np.float32
+        np.testing.assert_array_equal(seg, mix_to_mono(full[a : a + seg.shape[0]]))
+    f64 = read_audio_windows(p, [(0.1, 0.2)], dtype=np.float64)
+    np.testing.assert_allclose(f64.segments[0], read_audio(p, dtype=np.float64)[0][100:200])
+    assert audio_info(p) == (rate, 2500, channels) and audio_info(p).duration_s == 2.5
+
+
+def test_read_windows_whole_track_and_outside(tmp_path: Path) -> None:
+    p = tmp_path / "a.wav"
+    x = (np.arange(4000) % 200 - 100).astype(np.int16)
+    wavfile.write(p, 2000, x)
+    for windows in (None, [(0.0, 2.0)], [(-5.0, 50.0)], [(0.0, 1.2), (1.0, 3.0)]):
+        aw = read_audio_windows(p, windows)
+        assert aw.covers_track and aw.starts == (0,)
+        np.testing.assert_array_equal(aw.segments[0], read_audio(p)[0])
+    none = read_audio_windows(p, [(5.0, 9.0), (1.0, 1.0)])  # past the end; empty
+    assert none.starts == () and none.segments == () and none.windows_s == ()
+    assert detect_audio_claps_windows(none).shape == (0,)
+    assert sample_spans([(0.5, 0.75)], 2000, 4000) == [(1000, 1500)]
+    with pytest.raises(ValueError, match="NaN"):
+        sample_spans([(np.nan, 1.0)], 2000, 4000)
+
+
+def test_read_windows_24bit_falls_back_to_a_full_read(tmp_path: Path) -> None:
+    ints = np.arange(-600, 600).reshape(-1, 2) * 1000
+    p = tmp_path / "a24.wav"
+    _write_pcm24(p, ints, 1000)
+    aw = read_audio_windows(p, [(0.1, 0.2)], dtype=np.float64)
+    np.testing.assert_allclose(aw.segments[0], ints[100:200] / 2.0**23, atol=1e-9)
+    assert audio_info(p) == (1000, 600, 2)
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        (b"", "empty file"),
+        (b"this is not audio at all", "not a readable WAV"),
+        (b"RIFF\x24\x00\x00\x00WAVEfmt \x10\x00\x00", "not a readable WAV"),
+    ],
+)
+def test_read_windows_errors_are_read_audio_errors(tmp_path: Path, content: bytes,
+                                                   message: str) -> None:
+    p = tmp_path / "bad.wav"
+    p.write_bytes(content)
+    for reader in (lambda q: read_audio_windows(q, [(0.0, 1.0)]), audio_info):
+        with pytest.raises(AudioError, match=message) as ei:
+            reader(p)
+        assert str(p) in str(ei.value) and ei.value.path == p
+    with pytest.raises(MissingSourceError):
+        read_audio_windows(tmp_path / "nope.wav", None)
+    empty = tmp_path / "none.wav"
+    wavfile.write(empty, 48000, np.zeros((0, 2), dtype=np.int16))
+    with pytest.raises(AudioError, match="no audio samples"):
+        read_audio_windows(empty, None)
+
+
+def test_read_windows_truncated_data_chunk(tmp_path: Path) -> None:
+    """A data chunk that claims more bytes than the file has cannot be memory-mapped: it is
+    read as read_audio reads it (scipy gives what is there)."""
+    p = tmp_path / "cut.wav"
+    wavfile.write(p, 1000, np.arange(1000, dtype=np.int16))
+    p.write_bytes(p.read_bytes()[:-500])
+    try:
+        full, _ = read_audio(p)
+    except AudioError as e:
+        with pytest.raises(AudioError, match="not a readable WAV"):
+            read_audio_windows(p, None)
+        assert "not a readable WAV" in str(e)
+    else:
+        aw = read_audio_windows(p, None)
+        np.testing.assert_array_equal(aw.segments[0], full)
+
+
+def test_read_windows_non_finite_only_in_the_spans_read(tmp_path: Path) -> None:
+    x = np.zeros((3000, 2), dtype=np.float32)
+    x[2500, 1] = np.nan
+    p = tmp_path / "nan.wav"
+    wavfile.write(p, 1000, x)
+    assert read_audio_windows(p, [(0.0, 2.0)]).segments[0].shape == (2000, 2)  # not read
+    with pytest.raises(AudioError, match=r"non-finite sample \(nan\) at sample 2500 \(2\.500000 s\), channel 1"):
+        read_audio_windows(p, [(2.2, 2.8)])
+
+
+class _FakeSoundFile:
+    """Enough of ``soundfile.SoundFile`` to read spans of an in-memory track."""
+
+    data = np.zeros((0, 1))
+
+    def __init__(self, path: Path) -> None:
+        self.samplerate, self.frames, self.channels = 1000, *self.data.shape
+        self._pos = 0
+
+    def __enter__(self) -> _FakeSoundFile:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        pass
+
+    def seek(self, frame: int) -> None:
+        self._pos = frame
+
+    def read(self, frames: int, dtype: str, always_2d: bool) -> np.ndarray:
+        out = self.data[self._pos : self._pos + frames].astype(dtype)
+        self._pos += out.shape[0]
+        return out
+
+
+def test_read_windows_through_soundfile(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import sys
+    import types
+
+    rng = np.random.default_rng(2)
+    _FakeSoundFile.data = rng.uniform(-1, 1, (5000, 2))
+    fake = types.ModuleType("soundfile")
+    fake.SoundFile = _FakeSoundFile  # type: ignore[attr-defined]
+    monkeypatch.setitem(sys.modules, "soundfile", fake)
+    p = tmp_path / "a.flac"
+    p.write_bytes(b"fLaC not really")
+    assert audio_info(p) == (1000, 5000, 2)
+    aw = read_audio_windows(p, [(4.0, 9.0), (0.0, 1.0)], mono=True)
+    assert aw.starts == (0, 4000)
+    np.testing.assert_allclose(aw.segments[1], _FakeSoundFile.data[4000:].mean(axis=1), atol=1e-6)
+
+
+def _clap_track(rng: np.random.Generator, onsets: list[float], duration_s: float,
+                rate: int = RATE) -> tuple[np.ndarray, list[float]]:
+    x = 2e-3 * rng.standard_normal(int(duration_s * rate))
+    truth = [place(x, *noise_clap(rng, rate), t, rate) for t in onsets]
+    return np.stack([x, 0.7 * x], axis=1).astype(np.float32), truth
+
+
+def test_detect_in_windows_equals_the_whole_track() -> None:
+    rng = np.random.default_rng(31)
+    onsets = [1.0, 1.45, 2.0, 10.3, 10.8, 20.0, 27.2, 27.7, 28.1]
+    x, truth = _clap_track(rng, onsets, 30.0)
+    whole = detect_audio_claps(x, RATE)
+    np.testing.assert_allclose(whole, truth, atol=1e-3)
+    # windows at frame-grid and off-grid starts, the last to the end of the track
+    for windows in ([(0.0, 4.0), (25.0, 30.0)], [(0.00123, 3.5), (24.987, 99.0)],
+                    [(9.3337, 12.0), (19.001, 21.0)]):
+        found = detect_audio_claps(x, RATE, windows_s=windows)
+        inside = whole[[any(a + 0.01 <= t <= b for a, b in windows) for t in whole]]
+        # the same claps at the same times (to float rounding)
+        np.testing.assert_allclose(found, inside, rtol=0, atol=1e-9)
+    # windows that cover the track, or more: the whole track
+    for windows in ([(0.0, 30.0)], [(-10.0, 50.0)], [(0.0, 16.0), (14.0, 31.0)]):
+        np.testing.assert_array_equal(detect_audio_claps(x, RATE, windows_s=windows), whole)
+    assert found.size == 3 and whole.size == 9
+    assert detect_audio_claps(x, RATE, windows_s=[]).shape == (0,)
+    with pytest.raises(AudioError, match="non-empty"):
+        detect_audio_claps(np.zeros((0, 2)), RATE, windows_s=[(0.0, 1.0)])
+
+
+def test_detect_windows_read_from_a_file_equals_the_whole_track(tmp_path: Path) -> None:
+    rng = np.random.default_rng(32)
+    x, truth = _clap_track(rng, [0.8, 1.3, 1.9, 36.0, 36.5, 37.1], 40.0)
+    p = tmp_path / "claps.wav"
+    wavfile.write(p, RATE, np.round(x * 32767).astype(np.int16))
+    full, rate = read_audio(p)
+    whole = detect_audio_claps(full, rate)
+    assert whole.shape == (6,)
+    windows = [(0.0, 15.0), (25.0, 40.0)]
+    for mono in (False, True):
+        aw = read_audio_windows(p, windows, mono=mono)
+        np.testing.assert_allclose(detect_audio_claps_windows(aw), whole, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(
+        detect_audio_claps_windows(read_audio_windows(p, None), rise_db=3.0), whole)

@@ -15,12 +15,20 @@ import pytest
 
 from hands_data import synth
 from hands_data.errors import HandsDataError, SyncError
-from hands_data.io.audio import detect_audio_claps, read_audio
+from hands_data.io.audio import (
+    audio_info,
+    detect_audio_claps,
+    detect_audio_claps_windows,
+    read_audio,
+    read_audio_windows,
+)
 from hands_data.schema import SyncInfo
 from hands_data.sync import (
+    DEFAULT_CLAP_WINDOW_S,
     SyncResult,
     audio_to_motion_time,
     clap_minima,
+    clap_windows,
     detect_motion_claps,
     find_triplets,
     merge_clap_times,
@@ -332,3 +340,162 @@ def test_sync_result_is_a_dataclass() -> None:
     m = np.concatenate([START, END])
     s = synchronize(_audio(m, 1.0, 0.0), m)
     assert isinstance(s, SyncResult) and s.rms_residual_s == pytest.approx(0.0, abs=1e-9)
+
+
+# ---------------------------------------------------------------------------------------------
+# clap windows: the audio is searched only at the start and the end
+# ---------------------------------------------------------------------------------------------
+def test_clap_windows_layout() -> None:
+    assert clap_windows(300.0) == ((0.0, 15.0), (285.0, 300.0))
+    assert DEFAULT_CLAP_WINDOW_S == 15.0
+    assert clap_windows(300.0, clap_window_s=45.0) == ((0.0, 45.0), (255.0, 300.0))
+    assert clap_windows(300.0, clap_window_s=None) == ((0.0, 300.0),)
+    assert clap_windows(25.0) == ((0.0, 25.0),)  # both windows together cover a short track
+    assert clap_windows(30.0) == ((0.0, 30.0),)
+    # motion triplets widen the windows to every audio time their claps can have
+    m = np.concatenate([START + 10.0, [100.0], 150.0 + START, END + 200.0])
+    w = clap_windows(300.0, m, max_offset_s=4.0, max_drift_ppm=0.0, isolation_s=1.0,
+                     margin_s=0.5)
+    np.testing.assert_allclose(w, [(0.0, 18.48), (146.5, 158.48), (244.5, 256.53), (285.0, 300.0)])
+    # ... by the drift too, and the single clap at 100 s makes no window
+    w = clap_windows(300.0, m, max_offset_s=4.0, max_drift_ppm=1000.0)
+    assert w[2][0] == pytest.approx(250.0 * 0.999 - 5.5) and w[2][1] == pytest.approx(251.03 * 1.001 + 5.5)
+    # default: +-10 s of offset; a triplet near an end merges into that end's window
+    w = clap_windows(60.0, np.concatenate([START, END]))
+    assert w[0] == (0.0, 15.0)  # the start triplet's window lies within the first 15 s
+    assert clap_windows(60.0, START + 5.0)[0] == (0.0, pytest.approx(7.98 * 1.001 + 11.5))
+    assert w[1] == (pytest.approx(50.0 * 0.999 - 11.5), 60.0)
+    for bad in ({"clap_window_s": 0.0}, {"max_offset_s": -1.0}):
+        with pytest.raises(ValueError):
+            clap_windows(60.0, **bad)
+    with pytest.raises(ValueError):
+        clap_windows(0.0)
+
+
+def test_synchronize_in_windows_like_the_whole_track() -> None:
+    m = np.concatenate([START, END])
+    a = _audio(m, 1.5, 40.0)
+    ref = synchronize(a, m)
+    for windows in ([(0.0, 60.0)], [(-1.0, 100.0)], [(0.0, 30.0), (20.0, 60.0)]):
+        s = synchronize(a, m, clap_windows_s=windows, audio_duration_s=60.0)
+        assert s.offset_s == ref.offset_s and s.drift == ref.drift and s.notes == ref.notes
+    s = synchronize(a, m, clap_windows_s=[(0.0, 10.0), (45.0, 60.0)], audio_duration_s=60.0)
+    assert s.offset_s == pytest.approx(ref.offset_s, abs=1e-12) and s.verdict == "good"
+
+
+def test_synchronize_drops_triplets_at_an_inner_window_edge() -> None:
+    """A triplet within isolation_s of a window's inner edge may have a fourth clap outside
+    the window: it is not used (here the end triplet is 0.5 s after the window's start)."""
+    m = np.concatenate([START, END])
+    a = _audio(m, 1.0, 0.0)  # end claps at 51.0, 51.55, 52.03
+    s = synchronize(a, m, clap_windows_s=[(0.0, 10.0), (50.5, 60.0)], audio_duration_s=60.0)
+    assert s.verdict == "offset-only" and s.offset_s == pytest.approx(1.0)
+    # the start of the track and its end are no inner edges (without audio_duration_s the
+    # track ends where the last window does)
+    early = _audio(m, -1.5, 0.0)  # claps at 0.5 ... 1.48 s and 48.5 ... 49.53 s
+    s = synchronize(early, m, clap_windows_s=[(0.0, 3.0), (45.0, 50.0)])
+    assert s.verdict == "good"
+    s = synchronize(early, m, clap_windows_s=[(0.0, 3.0), (45.0, 50.0)], audio_duration_s=60.0)
+    assert s.verdict == "offset-only"  # 50 s is an inner edge of a 60 s track
+    with pytest.raises(SyncError, match=r"no clap triplet in the audio.*1 audio triplets too "
+                                        r"near.*searched for claps only in 2\.5-20\.0 s"):
+        synchronize(a[:3], START, clap_windows_s=[(2.5, 20.0)], audio_duration_s=60.0)
+
+
+@pytest.fixture(scope="module")
+def session_takes(session: Path) -> list:
+    from hands_data.take import discover
+
+    return discover(session)
+
+
+def test_windows_find_the_whole_tracks_claps_on_a_session(session: Path) -> None:
+    """On the written synthetic takes (40-55 s) the default windows are a start and an end
+    window; they give exactly the whole track's claps and sync."""
+    read_bvh = pytest.importorskip("hands_data.io.bvh").read_bvh
+    for d in sorted(p.parent for p in session.rglob("truth.json")):
+        wav = d / "audio.wav"
+        samples, rate = read_audio(wav)
+        motion = detect_motion_claps(read_bvh(d / "primary.bvh"))
+        whole = detect_audio_claps(samples, rate)
+        info = audio_info(wav)
+        w = clap_windows(info.duration_s, motion)
+        assert len(w) == 2 and w[0][1] < w[1][0], w  # two windows, audio between them unread
+        aw = read_audio_windows(wav, w, mono=True)
+        found = detect_audio_claps_windows(aw)
+        # the same claps, at the same times (to float rounding: 1e-14 s)
+        np.testing.assert_allclose(found, whole, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(detect_audio_claps(samples, rate, windows_s=w), whole,
+                                   rtol=0, atol=1e-9)
+        s = synchronize(found, motion, clap_windows_s=w, audio_duration_s=info.duration_s)
+        ref = synchronize(whole, motion)
+        assert s.verdict == ref.verdict == "good"
+        assert s.offset_s == pytest.approx(ref.offset_s, abs=1e-9)
+        assert s.drift == pytest.approx(ref.drift, abs=1e-9)
+
+
+def test_assemble_take_syncs_the_same_with_and_without_the_whole_audio(session_takes) -> None:
+    from hands_data.take import assemble_take
+
+    for source in session_takes:
+        windowed = assemble_take(source)
+        full = assemble_take(source, keep_audio=True)
+        assert windowed.take.sync_status == full.take.sync_status == "synced"
+        assert windowed.take.sync == full.take.sync
+        assert windowed.audio is None and full.audio is not None
+
+
+def _padded(r: synth.TakeResult, before_s: float, after_s: float, seed: int) -> np.ndarray:
+    """The take's audio (float32) with quiet noise added before and after it: the audio clock
+    offset grows by ``before_s``."""
+    rng = np.random.default_rng(seed)
+    rate = r.truth.audio_rate
+    x = r.audio.astype(np.float32) / 32768.0
+    pad = [(0.002 * rng.standard_normal(int(t * rate))).astype(np.float32)
+           for t in (before_s, after_s)]
+    return np.concatenate([pad[0], x, pad[1]])
+
+
+def _windowed_sync(x: np.ndarray, rate: int, motion: np.ndarray, take: str) -> SyncResult:
+    w = clap_windows(x.shape[0] / rate, motion)
+    return synchronize(detect_audio_claps(x, rate, windows_s=w), motion, take=take,
+                       clap_windows_s=w, audio_duration_s=x.shape[0] / rate)
+
+
+def test_claps_outside_the_windows_are_refused_naming_them(takes: list[synth.TakeResult]) -> None:
+    r = takes[0]
+    rate = r.truth.audio_rate
+    x = _padded(r, 60.0, 60.0, seed=1)  # offset ~61 s; 60 s of noise after the end claps
+    motion = detect_motion_claps(r.motions["primary"])
+    with pytest.raises(SyncError, match=r"no clap triplet in the audio.*searched for claps only "
+                                        r"in 0\.0-\d+\.\d s and \d+\.\d-\d+\.\d s and "
+                                        r"\d+\.\d-\d+\.\d s of its \d+\.\d s.*clap_window_s=None"):
+        _windowed_sync(x, rate, motion, r.take_id)
+    # the whole track still finds them
+    s = synchronize(detect_audio_claps(x, rate), motion)
+    assert s.verdict == "good" and abs(s.offset_s - (r.truth.offset_s + 60.0)) <= OFFSET_TOL_S
+
+
+def test_windowed_sync_is_right_or_refuses(takes: list[synth.TakeResult]) -> None:
+    """Audio started up to 40 s before the motion: within the windows' +-10 s of offset the
+    sync is the whole track's; beyond, it is right (offset-only on the end claps) or raises."""
+    outcomes = []
+    for k, before in enumerate((0.0, 4.0, 7.0, 12.0, 25.0, 40.0)):
+        r = takes[k % len(takes)]
+        rate = r.truth.audio_rate
+        x = _padded(r, before, 0.0, seed=k)
+        motion = detect_motion_claps(r.motions["primary"])
+        truth = r.truth.offset_s + before
+        try:
+            s = _windowed_sync(x, rate, motion, r.take_id)
+        except SyncError as e:
+            assert before + r.truth.offset_s > 10.0, e
+            assert "searched for claps only in" in e.reason
+            outcomes.append("refused")
+            continue
+        if before + r.truth.offset_s <= 10.0:
+            assert s.verdict == "good"
+        at = float(s.motion_claps_s.mean())
+        assert abs(s.offset_s - truth) <= OFFSET_TOL_S + 80e-6 * at, (before, s)
+        outcomes.append(s.verdict)
+    assert outcomes[:3] == ["good"] * 3, outcomes

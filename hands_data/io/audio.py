@@ -54,6 +54,7 @@ __all__ = [
     "read_audio_windows",
     "detect_audio_claps",
     "detect_audio_claps_windows",
+    "sample_spans",
     "onset_strength",
     "mix_to_mono",
 ]
@@ -110,6 +111,44 @@ def _to_float(data: NDArray, dtype: type[np.floating], path: Path) -> NDArray[np
     raise AudioError(f"{path}: unsupported sample type {data.dtype}", path=path)
 
 
+def _check_file(p: Path) -> None:
+    if not p.is_file():
+        raise MissingSourceError(f"{p}: no such audio file", path=p)
+    size = p.stat().st_size
+    if size == 0:
+        raise AudioError(f"{p}: empty file (0 bytes)", path=p)
+    if size > _MAX_BYTES:
+        raise AudioError(f"{p}: larger than {_MAX_BYTES} bytes", path=p)
+
+
+def _read_wav(p: Path, *, mmap: bool = False) -> tuple[int, NDArray]:
+    """``(rate, data)`` as scipy gives them (integer or float, ``(n,)`` or ``(n, channels)``).
+
+    With ``mmap`` the samples are a copy-on-write memory map of the file (nothing is read until
+    used); formats scipy cannot map (24-bit) and files it refuses to map (a data chunk longer
+    than the file) are read in full instead, so errors are those of a full read.
+    """
+    try:
+        with warnings.catch_warnings():
+            # unknown chunks (LIST, bext, ...) are skipped; not worth a warning per take
+            warnings.simplefilter("ignore", wavfile.WavFileWarning)
+            if mmap:
+                try:
+                    return wavfile.read(p, mmap=True)
+                except (ValueError, OSError):  # cannot be mapped: read it (and fail like that)
+                    pass
+            return wavfile.read(p)
+    except (ValueError, EOFError, struct.error, OSError, TypeError) as e:
+        raise AudioError(f"{p}: not a readable WAV file ({e})", path=p) from None
+
+
+def _check_shape(p: Path, rate: int, n: int, channels: int) -> None:
+    if rate <= 0:
+        raise AudioError(f"{p}: sample rate must be positive, header says {rate} Hz", path=p)
+    if n == 0 or channels == 0:
+        raise AudioError(f"{p}: no audio samples (shape {(n, channels)})", path=p)
+
+
 def read_audio(
     path: str | os.PathLike[str], *, dtype: type[np.floating] = np.float32
 ) -> tuple[NDArray[np.floating], int]:
@@ -118,7 +157,8 @@ def read_audio(
     ``samples`` is ``(n, channels)`` of ``dtype`` (float32 or float64), full scale ``[-1, 1]``
     (integer PCM is divided by ``2**(bits-1)``; float files are kept as stored); ``rate`` is
     the sample rate in Hz (int). WAV is read with ``scipy.io.wavfile``; other suffixes need the
-    optional ``soundfile`` package.
+    optional ``soundfile`` package. The whole file is read; :func:`read_audio_windows` reads
+    spans of it.
 
     Raises ``MissingSourceError`` for a missing file and ``AudioError`` (naming the file) for an
     unreadable or truncated file, an unknown format without ``soundfile``, a sample rate that
@@ -127,36 +167,168 @@ def read_audio(
     p = Path(path)
     if np.dtype(dtype).kind != "f":
         raise ValueError(f"dtype must be a float type, got {dtype!r}")
-    if not p.is_file():
-        raise MissingSourceError(f"{p}: no such audio file", path=p)
-    size = p.stat().st_size
-    if size == 0:
-        raise AudioError(f"{p}: empty file (0 bytes)", path=p)
-    if size > _MAX_BYTES:
-        raise AudioError(f"{p}: larger than {_MAX_BYTES} bytes", path=p)
+    _check_file(p)
     if p.suffix.lower() in WAV_SUFFIXES:
-        try:
-            with warnings.catch_warnings():
-                # unknown chunks (LIST, bext, ...) are skipped; not worth a warning per take
-                warnings.simplefilter("ignore", wavfile.WavFileWarning)
-                rate, data = wavfile.read(p)
-        except (ValueError, EOFError, struct.error, OSError, TypeError) as e:
-            raise AudioError(f"{p}: not a readable WAV file ({e})", path=p) from None
+        rate, data = _read_wav(p)
         samples = _to_float(np.asarray(data), dtype, p)
     else:
         rate, samples = _read_soundfile(p, dtype)
     if samples.ndim == 1:
         samples = samples[:, None]
     rate = int(rate)
-    if rate <= 0:
-        raise AudioError(f"{p}: sample rate must be positive, header says {rate} Hz", path=p)
-    if samples.shape[0] == 0 or samples.shape[1] == 0:
-        raise AudioError(f"{p}: no audio samples (shape {samples.shape})", path=p)
+    _check_shape(p, rate, samples.shape[0], samples.shape[1])
     _check_finite(samples, rate, p)
     return samples, rate
 
 
-def _read_soundfile(p: Path, dtype: type[np.floating]) -> tuple[int, NDArray[np.floating]]:
+class AudioInfo(NamedTuple):
+    """What an audio file's header says: rate (Hz), samples per channel, channels."""
+
+    rate: int
+    n_samples: int
+    n_channels: int
+
+    @property
+    def duration_s(self) -> float:
+        return self.n_samples / self.rate
+
+
+def audio_info(path: str | os.PathLike[str]) -> AudioInfo:
+    """Rate, length and channel count of an audio file, without reading its samples (a WAV is
+    memory-mapped; 24-bit WAV is read). Raises like :func:`read_audio`, except that samples
+    are not checked for NaN or infinity."""
+    p = Path(path)
+    _check_file(p)
+    if p.suffix.lower() in WAV_SUFFIXES:
+        rate, data = _read_wav(p, mmap=True)
+        n, ch = data.shape[0], (data.shape[1] if data.ndim == 2 else 1)
+        del data  # closes the memory map
+    else:
+        with _open_soundfile(p) as f:
+            rate, n, ch = f.samplerate, f.frames, f.channels
+    info = AudioInfo(int(rate), int(n), int(ch))
+    _check_shape(p, info.rate, info.n_samples, info.n_channels)
+    return info
+
+
+@dataclass(frozen=True)
+class AudioWindows:
+    """Spans of an audio track, as :func:`read_audio_windows` reads them.
+
+    ``segments[k]`` holds the samples ``starts[k] : starts[k] + len(segments[k])`` of the
+    track: ``(n_k, channels)`` floats in [-1, 1], or ``(n_k,)`` float32 channel means when
+    read with ``mono=True``. Spans are ascending and do not overlap. ``n_samples`` and
+    ``n_channels`` describe the whole track.
+    """
+
+    rate: int
+    n_samples: int
+    n_channels: int
+    starts: tuple[int, ...]
+    segments: tuple[NDArray[np.floating], ...]
+
+    @property
+    def duration_s(self) -> float:
+        """Length of the whole track (s)."""
+        return self.n_samples / self.rate
+
+    @property
+    def windows_s(self) -> tuple[tuple[float, float], ...]:
+        """``(start_s, end_s)`` of each span, seconds from the track's first sample."""
+        return tuple((a / self.rate, (a + s.shape[0]) / self.rate)
+                     for a, s in zip(self.starts, self.segments, strict=True))
+
+    @property
+    def covers_track(self) -> bool:
+        """Whether the spans are the whole track."""
+        return (len(self.starts) == 1 and self.starts[0] == 0
+                and self.segments[0].shape[0] == self.n_samples)
+
+
+def sample_spans(
+    windows_s: Iterable[tuple[float, float]] | None, rate: float, n_samples: int
+) -> list[tuple[int, int]]:
+    """Sample ranges ``[a, b)`` of the windows ``(start_s, end_s)`` (seconds of the track):
+    widened to whole samples, clipped to the track, sorted, overlapping or touching ones
+    merged, empty ones dropped. ``None`` is the whole track."""
+    if windows_s is None:
+        return [(0, n_samples)] if n_samples > 0 else []
+    spans = []
+    for w in windows_s:
+        t0, t1 = (float(v) for v in w)
+        if np.isnan(t0) or np.isnan(t1):
+            raise ValueError(f"window {tuple(w)!r}: NaN in a window")
+        a = 0 if t0 <= 0 else min(n_samples, int(np.floor(t0 * rate)))
+        b = n_samples if t1 >= n_samples / rate else max(0, int(np.ceil(t1 * rate)))
+        if b > a:
+            spans.append((a, b))
+    spans.sort()
+    merged: list[tuple[int, int]] = []
+    for a, b in spans:
+        if merged and a <= merged[-1][1]:
+            merged[-1] = (merged[-1][0], max(merged[-1][1], b))
+        else:
+            merged.append((a, b))
+    return merged
+
+
+def read_audio_windows(
+    path: str | os.PathLike[str],
+    windows_s: Sequence[tuple[float, float]] | None,
+    *,
+    dtype: type[np.floating] = np.float32,
+    mono: bool = False,
+) -> AudioWindows:
+    """Read only the spans ``windows_s`` (``(start_s, end_s)`` pairs, seconds from the first
+    sample; ``None`` = the whole track) of an audio file.
+
+    A WAV is memory-mapped (``scipy.io.wavfile.read(mmap=True)``) and only the spans are
+    converted to floats, as :func:`read_audio` converts them; with ``mono=True`` each span is
+    mixed to the ``(n,)`` float32 mean of its channels (what the clap detector analyses). Other
+    formats are read span by span with ``soundfile``. Windows are clipped to the track and
+    merged where they overlap (:func:`sample_spans`); windows wholly outside it give no span.
+
+    Raises like :func:`read_audio`; NaN or infinity is looked for only in the spans read.
+    """
+    p = Path(path)
+    if np.dtype(dtype).kind != "f":
+        raise ValueError(f"dtype must be a float type, got {dtype!r}")
+    _check_file(p)
+    segments: list[NDArray[np.floating]] = []
+    if p.suffix.lower() in WAV_SUFFIXES:
+        rate, data = _read_wav(p, mmap=True)
+        rate = int(rate)
+        if data.ndim == 1:
+            data = data[:, None]
+        _check_shape(p, rate, data.shape[0], data.shape[1])
+        n, ch = data.shape
+        spans = sample_spans(windows_s, rate, n)
+        for a, b in spans:
+            seg = _to_float(np.asarray(data[a:b]), dtype, p)
+            if np.may_share_memory(seg, data):  # float samples kept as stored: own them, so
+                seg = seg.copy()                # nothing refers to the file once we return
+            _check_finite(seg, rate, p, offset=a)
+            segments.append(mix_to_mono(seg) if mono else seg)
+        del data  # closes the memory map
+    else:
+        with _open_soundfile(p) as f:
+            rate, n, ch = int(f.samplerate), int(f.frames), int(f.channels)
+            _check_shape(p, rate, n, ch)
+            spans = sample_spans(windows_s, rate, n)
+            for a, b in spans:
+                try:
+                    f.seek(a)
+                    seg = np.asarray(f.read(b - a, dtype=np.dtype(dtype).name, always_2d=True),
+                                     dtype=dtype)
+                except Exception as e:  # libsndfile raises its own error types
+                    raise AudioError(f"{p}: not a readable audio file ({e})", path=p) from None
+                _check_finite(seg, rate, p, offset=a)
+                segments.append(mix_to_mono(seg) if mono else seg)
+    return AudioWindows(rate=rate, n_samples=n, n_channels=ch,
+                        starts=tuple(a for a, _ in spans), segments=tuple(segments))
+
+
+def _soundfile_module(p: Path):  # noqa: ANN202 - the optional module
     try:
         import soundfile  # type: ignore[import-not-found]
     except ImportError:
@@ -165,6 +337,19 @@ def _read_soundfile(p: Path, dtype: type[np.floating]) -> tuple[int, NDArray[np.
             f"(pip install soundfile); WAV files are read without it",
             path=p,
         ) from None
+    return soundfile
+
+
+def _open_soundfile(p: Path):  # noqa: ANN202 - soundfile.SoundFile
+    soundfile = _soundfile_module(p)
+    try:
+        return soundfile.SoundFile(p)
+    except Exception as e:  # libsndfile raises its own error types (RuntimeError subclasses)
+        raise AudioError(f"{p}: not a readable audio file ({e})", path=p) from None
+
+
+def _read_soundfile(p: Path, dtype: type[np.floating]) -> tuple[int, NDArray[np.floating]]:
+    soundfile = _soundfile_module(p)
     try:
         data, rate = soundfile.read(p, dtype=np.dtype(dtype).name, always_2d=True)
     except Exception as e:  # libsndfile raises its own error types (RuntimeError subclasses)
@@ -172,14 +357,23 @@ def _read_soundfile(p: Path, dtype: type[np.floating]) -> tuple[int, NDArray[np.
     return int(rate), np.asarray(data, dtype=dtype)
 
 
-def _check_finite(samples: NDArray[np.floating], rate: int, path: Path | None) -> None:
+def _check_finite(
+    samples: NDArray[np.floating], rate: int, path: Path | None, *, offset: int = 0
+) -> None:
+    """Raise naming the first non-finite sample (index ``offset`` + its row)."""
+    if samples.dtype.kind != "f":
+        return
+    # one float32 sum finds any NaN or infinity cheaply (a sum that overflows is looked at too)
+    if np.isfinite(np.add.reduce(samples.ravel(), dtype=np.float32)):
+        return
     bad = ~np.isfinite(samples)
     if bad.any():
         i, c = np.argwhere(bad)[0]
         where = f"{path}: " if path is not None else ""
+        k = int(i) + offset
         raise AudioError(
-            f"{where}non-finite sample ({samples[i, c]}) at sample {i} "
-            f"({i / rate:.6f} s), channel {c}; {int(bad.sum())} bad samples in all",
+            f"{where}non-finite sample ({samples[i, c]}) at sample {k} "
+            f"({k / rate:.6f} s), channel {c}; {int(bad.sum())} bad samples in all",
             path=path,
         )
 
@@ -195,15 +389,20 @@ def mix_to_mono(samples: ArrayLike) -> NDArray[np.float32]:
     if x.ndim != 2:
         raise AudioError(f"samples must be (n,) or (n, channels), got shape {x.shape}")
     # a per-column sum is several times faster than x.mean(axis=1) on (n, 2) arrays
-    out = x[:, 0].astype(np.float32)
-    for c in range(1, x.shape[1]):
+    if x.shape[1] > 1 and x.dtype == np.float32:
+        out = np.add(x[:, 0], x[:, 1])  # saves the copy of the first column
+        first = 2
+    else:
+        out = x[:, 0].astype(np.float32)
+        first = 1
+    for c in range(first, x.shape[1]):
         out += x[:, c]
     if x.shape[1] > 1:
         out *= np.float32(1.0 / x.shape[1])
     return out
 
 
-def _validate(samples: ArrayLike, rate: float) -> tuple[NDArray[np.float32], float]:
+def _check_array(samples: ArrayLike, rate: float) -> NDArray:
     if not (np.isfinite(rate) and rate > 0):
         raise AudioError(f"sample rate must be positive, got {rate!r}")
     x = np.asarray(samples)
@@ -211,9 +410,15 @@ def _validate(samples: ArrayLike, rate: float) -> tuple[NDArray[np.float32], flo
         raise AudioError(f"samples must be a non-empty (n,) or (n, channels) array, got shape {x.shape}")
     if x.dtype.kind not in "fiu":
         raise AudioError(f"samples must be numeric, got {x.dtype}")
+    return x
+
+
+def _validate(samples: ArrayLike, rate: float) -> tuple[NDArray[np.float32], float]:
+    x = _check_array(samples, rate)
     mono = mix_to_mono(x)
-    # one sum finds any NaN or infinity cheaply; only then look for the first one
-    if x.dtype.kind == "f" and not np.isfinite(mono.sum(dtype=np.float64)):
+    # one sum finds any NaN or infinity cheaply; only then look for the first one (a sum
+    # that overflows is looked at too, and passes)
+    if x.dtype.kind == "f" and not np.isfinite(np.add.reduce(mono, dtype=np.float32)):
         _check_finite(x if x.ndim == 2 else x[:, None], max(1, int(rate)), None)
     return mono, float(rate)
 
@@ -237,7 +442,7 @@ def _band_edges(rate: float, n_fft: int, low_hz: float, high_hz: float, n_bands:
 
 
 def _band_powers(
-    mono: NDArray[np.float32], hop: int, edges: NDArray[np.intp], block: int = 8192
+    mono: NDArray[np.float32], hop: int, edges: NDArray[np.intp], block: int = 1024
 ) -> NDArray[np.float32]:
     """``(F, B)`` Hann-windowed short-time power per band; frame ``k`` starts at ``k * hop``."""
     n_fft = 2 * hop
@@ -245,35 +450,44 @@ def _band_powers(
         mono = np.concatenate([mono, np.zeros(n_fft - mono.shape[0], dtype=np.float32)])
     frames = np.lib.stride_tricks.sliding_window_view(mono, n_fft)[::hop]
     window = signal.windows.hann(n_fft, sym=False).astype(np.float32)
-    out = np.empty((frames.shape[0], edges.shape[0] - 1), dtype=np.float32)
+    n_bands = edges.shape[0] - 1
     first, last = int(edges[0]), int(edges[-1])
-    starts = edges[:-1] - first
+    # the spectrum's bins as (re, im) float pairs; this 0/1 matrix sums re^2 + im^2 over the
+    # bins of each band (one matrix product instead of |X|^2 and a reduceat)
+    to_bands = np.zeros((2 * (last - first), n_bands), dtype=np.float32)
+    for k in range(n_bands):
+        to_bands[2 * (int(edges[k]) - first) : 2 * (int(edges[k + 1]) - first), k] = 1.0
+    out = np.empty((frames.shape[0], n_bands), dtype=np.float32)
     for s in range(0, frames.shape[0], block):  # blocks keep the temporaries in cache
         spec = sp_fft.rfft(frames[s : s + block] * window, axis=1)[:, first:last]
-        power = spec.real * spec.real + spec.imag * spec.imag
-        out[s : s + block] = np.add.reduceat(power, starts, axis=1)
+        pairs = spec.view(np.float32)
+        np.matmul(pairs * pairs, to_bands, out=out[s : s + block])
     return out
 
 
-def _band_rises(powers: NDArray[np.float32], width: int, gap: int) -> NDArray[np.float64]:
+def _band_rises(powers: NDArray[np.float32], width: int, gap: int) -> NDArray[np.float32]:
     """``(F, B)`` dB rise of each band over the mean of its ``width`` frames ending ``gap`` before.
 
     The reference never drops below the band's median over the whole track, so a rise out of
     digital silence is a rise over the track's typical level, not over zero.
     """
     n = powers.shape[0]
-    floor = np.median(powers, axis=0).astype(np.float64)
+    # the median along contiguous rows is faster than along the (F, B) array's columns
+    floor = np.median(np.ascontiguousarray(powers.T), axis=1).astype(np.float64)
     tiny = max(float(powers.max()), 1e-30) * 1e-15
     floor = np.maximum(floor, tiny)
-    cs = np.concatenate([np.zeros((1, powers.shape[1])), np.cumsum(powers, axis=0, dtype=np.float64)])
+    cs = np.empty((n + 1, powers.shape[1]))
+    cs[0] = 0.0
+    np.cumsum(powers, axis=0, dtype=np.float64, out=cs[1:])
     k = np.arange(n)
     hi = np.clip(k - gap + 1, 0, n)  # exclusive end of the reference window
     lo = np.clip(hi - width, 0, n)
     count = np.maximum(hi - lo, 1)[:, None]
     ref = (cs[hi] - cs[lo]) / count
     ref = np.where((hi > lo)[:, None], ref, floor)
-    ref = np.maximum(ref, floor)
-    return 10.0 * np.log10(np.maximum(powers, tiny) / ref)
+    ref = np.maximum(ref, floor).astype(np.float32)
+    # float32 is plenty for dB (1e-6 dB steps)
+    return 10.0 * np.log10(np.maximum(powers, np.float32(tiny)) / ref)
 
 
 def _analyse(
@@ -285,7 +499,7 @@ def _analyse(
     rises = _band_rises(powers, max(1, round(background_s * rate / hop)), 2)
     # spectral flux on whitened bands: the mean of the half-wave-rectified rises, each capped
     # so that one band alone cannot make a strong onset
-    strength = np.clip(rises, 0.0, _RISE_CAP_DB).mean(axis=1)
+    strength = np.clip(rises, 0.0, _RISE_CAP_DB).mean(axis=1, dtype=np.float64)
     total = powers.sum(axis=1, dtype=np.float64)
     floor = max(float(np.median(total)), max(float(total.max()), 1e-30) * 1e-15)
     level = 10.0 * np.log10(np.maximum(total, floor * 1e-15) / floor)
@@ -317,6 +531,7 @@ def detect_audio_claps(
     samples: ArrayLike,
     rate: float,
     *,
+    windows_s: Sequence[tuple[float, float]] | None = None,
     hop_s: float = 0.0025,
     background_s: float = 0.03,
     low_hz: float = 300.0,
@@ -338,6 +553,13 @@ def detect_audio_claps(
 
     ``samples``: ``(n,)`` or ``(n, channels)`` (channels are averaged), any numeric dtype, any
     scale (the tests are relative, a quiet track works as a loud one); ``rate`` in Hz.
+
+    ``windows_s``: ``(start_s, end_s)`` spans of the track to search (clipped, merged where
+    they overlap; see :func:`sample_spans`); ``None`` searches the whole track. Each span is
+    analysed on its own, as if it were a track (its start moved to the next frame of the
+    whole track's grid, at most ``hop_s`` later, so that the frames are those of the whole
+    track): a clap found in a span is found at the same time as in the whole track, as long
+    as the span holds the second or so of sound around it.
 
     Analysis: frames of ``2 * hop_s`` (Hann) every ``hop_s``, summed into ``n_bands``
     log-spaced bands from ``low_hz`` to ``min(high_hz, 0.45 * rate)``. A frame's *level* is
@@ -368,9 +590,68 @@ def detect_audio_claps(
     ``min_gap_s`` are one clap: the earliest onset at most 80 ms before the loudest of them and
     within 6 dB of it (echoes and flams follow a clap and may be as loud).
 
-    Raises ``AudioError`` for an empty array, a non-positive rate, non-finite samples, or a
-    rate too low for the bands; ``ValueError`` for a ``refine_fraction`` outside (0, 1).
+    Raises ``AudioError`` for an empty array, a non-positive rate, non-finite samples (in the
+    spans searched), or a rate too low for the bands; ``ValueError`` for a ``refine_fraction``
+    outside (0, 1).
     """
+    kw = {"hop_s": hop_s, "background_s": background_s, "low_hz": low_hz, "high_hz": high_hz, "n_bands": n_bands, "rise_db": rise_db, "bump_db": bump_db, "prominence_db": prominence_db, "prominence_s": prominence_s, "relative_db": relative_db, "neighbour_db": neighbour_db, "neighbour_s": neighbour_s, "min_gap_s": min_gap_s, "refine_highpass_hz": refine_highpass_hz, "refine_fraction": refine_fraction, "refine_window_s": refine_window_s}
+    if windows_s is None:
+        return _clap_onsets(samples, rate, **kw) / float(rate)
+    x = _check_array(samples, rate)
+    spans = sample_spans(windows_s, rate, x.shape[0])
+    return _claps_in_spans([(a, x[a:b]) for a, b in spans], rate, kw)
+
+
+def detect_audio_claps_windows(audio: AudioWindows, **kwargs: float) -> NDArray[np.float64]:
+    """:func:`detect_audio_claps` on the spans :func:`read_audio_windows` read: onset times in
+    seconds from the track's first sample. ``kwargs`` are the detector's thresholds."""
+    return _claps_in_spans(list(zip(audio.starts, audio.segments, strict=True)), audio.rate,
+                           kwargs)
+
+
+def _claps_in_spans(
+    spans: Sequence[tuple[int, NDArray]], rate: float, kw: dict[str, float]
+) -> NDArray[np.float64]:
+    """Claps of each ``(first sample, samples)`` span, in seconds of the track, ascending.
+
+    A span's analysis starts at the next multiple of the hop, so its frames are the whole
+    track's frames and a clap is refined from the same frame as in the whole track."""
+    if not (np.isfinite(rate) and rate > 0):
+        raise AudioError(f"sample rate must be positive, got {rate!r}")
+    hop = max(2, round(kw.get("hop_s", 0.0025) * rate))
+    found = []
+    for start, seg in spans:
+        skip = (-int(start)) % hop
+        if seg.shape[0] <= skip:
+            continue
+        found.append(_clap_onsets(seg[skip:], rate, **kw) + float(start + skip))
+    if not found:
+        return np.zeros(0)
+    return np.sort(np.concatenate(found)) / float(rate)
+
+
+def _clap_onsets(
+    samples: ArrayLike,
+    rate: float,
+    *,
+    hop_s: float = 0.0025,
+    background_s: float = 0.03,
+    low_hz: float = 300.0,
+    high_hz: float = 16000.0,
+    n_bands: int = 12,
+    rise_db: float = 3.0,
+    bump_db: float = 6.5,
+    prominence_db: float = 3.0,
+    prominence_s: float = 1.0,
+    relative_db: float = 20.0,
+    neighbour_db: float = 12.0,
+    neighbour_s: float = 1.0,
+    min_gap_s: float = 0.15,
+    refine_highpass_hz: float = 300.0,
+    refine_fraction: float = 0.3,
+    refine_window_s: float = 0.01,
+) -> NDArray[np.float64]:
+    """The detector on one track: onsets as sample indices (float64, ascending)."""
     mono, rate = _validate(samples, rate)
     if not 0.0 < refine_fraction < 1.0:
         raise ValueError(f"refine_fraction must be in (0, 1), got {refine_fraction}")
@@ -399,7 +680,7 @@ def detect_audio_claps(
     power = np.array([_event_power_db(mono, o, rate) for o in onsets])
     onsets = _select(onsets, power, rate, neighbour_db=neighbour_db, neighbour_s=neighbour_s,
                      min_gap_s=min_gap_s, burst_db=_BURST_DB)
-    return np.sort(np.asarray(onsets, dtype=np.float64) / rate)
+    return np.sort(np.asarray(onsets, dtype=np.float64))
 
 
 def _peak_features(
