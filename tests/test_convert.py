@@ -295,3 +295,30 @@ def test_manifest_versions_and_unknown_keys(export, tmp_path):
     path.write_text("{not json")
     with pytest.raises(DatasetError, match="unreadable manifest"):
         open_dataset(out)
+
+
+def test_index_naming_a_missing_file(export, tmp_path):
+    from hands_data.errors import MissingSourceError
+
+    src = tmp_path / "src"
+    shutil.copytree(export[0], src)
+    (src / "index.json").write_text(json.dumps([
+        {"take_id": "t1", "primary_motion": "P01-P02/mount-mic/primary.bvh",
+         "robot_motion": "P01-P02/mount-mic/gone.bvh"},
+    ]))
+    with pytest.raises(MissingSourceError, match=r"item 1: robot_motion 'P01-P02/mount-mic/gone.bvh' does not exist"):
+        convert(src, tmp_path / "out", workers=1)
+    res = CliRunner().invoke(app, ["convert", str(src), "--out", str(tmp_path / "o")])
+    assert res.exit_code == 2 and "gone.bvh" in res.output and "Traceback" not in res.output
+
+
+def test_cli_reports_a_bad_take_and_exits_1(export, tmp_path):
+    src = tmp_path / "src"
+    shutil.copytree(export[0], src)
+    bad = src / "P03-P04/clean-window/robot.bvh"
+    bad.write_text(bad.read_text().replace("MOTION", "MOTON"))
+    res = CliRunner().invoke(app, ["convert", str(src), "--out", str(tmp_path / "o"), "-j", "1"])
+    assert res.exit_code == 1
+    assert "3 converted" in res.output and "1 failed" in res.output
+    assert "P03-P04_clean-window" in res.output and "robot.bvh, line" in res.output
+    assert "Traceback" not in res.output
