@@ -50,14 +50,16 @@ def bench_take(tmp: Path, n_frames: int) -> None:
     from hands_data.take import assemble_take, discover
 
     src = discover(tmp / "src")[0]
-    t0 = time.perf_counter()
-    assemble_take(src)
-    t_read = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    convert(tmp / "src", tmp / "out", workers=1)
-    t_all = time.perf_counter() - t0
-    size = sum(p.stat().st_size for p in (tmp / "out").rglob("*.parquet"))
-    print(f"one take, 2 actors x {n_frames} frames x 69 joints: BVH -> Parquet {t_all:.3f} s "
+    t_read = t_all = float("inf")
+    for i in range(3):  # best of 3: the machine may be shared
+        t0 = time.perf_counter()
+        assemble_take(src)
+        t_read = min(t_read, time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        convert(tmp / "src", tmp / f"out{i}", workers=1)
+        t_all = min(t_all, time.perf_counter() - t0)
+    size = sum(p.stat().st_size for p in (tmp / "out0").rglob("*.parquet"))
+    print(f"one take, 2 actors x {n_frames} frames x 69 joints: BVH -> Parquet {t_all:.3f} s best of 3 "
           f"(of which reading + FK, timed alone: {t_read:.3f} s), Parquet {size / 1e6:.1f} MB")
 
 

@@ -130,9 +130,10 @@ def _convert_one(
             )
             sources = hashing.result()
         outputs: list[OutputFile] = []
-        for actor in data.actors:
-            rel = frames_path(data.take.pair, data.take.take_id, actor.actor)
-            write_frames(data, actor, str(out / rel))
+        rels = [frames_path(data.take.pair, data.take.take_id, a.actor) for a in data.actors]
+        with ThreadPoolExecutor(max_workers=max(1, len(rels))) as writers:  # pyarrow frees the GIL
+            list(writers.map(lambda a, rel: write_frames(data, a, str(out / rel)), data.actors, rels))
+        for actor, rel in zip(data.actors, rels, strict=True):
             outputs.append(_output(out, rel))
             skel_rel = f"skeletons/{actor.skeleton.skeleton_id}.json"
             if not (out / skel_rel).is_file():

@@ -12,6 +12,7 @@ import io
 import json
 import re
 from collections.abc import Callable, Mapping
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TypeVar
@@ -357,8 +358,10 @@ def _pick(motions: Mapping[str, Motion], actor: str | None, path: Path, role: st
 def read_take_motions(source: TakeSource, *, unit: str = "auto", lenient: bool = False) -> dict[str, tuple[str, Motion, MotionSource]]:
     """Read a take's motion files: ``actor -> (role, Motion, MotionSource)`` in role order."""
     out: dict[str, tuple[str, Motion, MotionSource]] = {}
-    for ms in source.motions:
-        motions = read_motion_file(ms.path, unit=unit, lenient=lenient)
+    # one thread per file: the parsers spend their time in numpy and pandas, outside the GIL
+    with ThreadPoolExecutor(max_workers=max(1, len(source.motions))) as pool:
+        read = list(pool.map(lambda ms: read_motion_file(ms.path, unit=unit, lenient=lenient), source.motions))
+    for ms, motions in zip(source.motions, read, strict=True):
         if not ms.roles:  # a single file of unknown roles: every actor as it is named
             for name, m in motions.items():
                 out[name] = ("unknown", m, ms)
@@ -467,19 +470,25 @@ def assemble_take(
     frames: list[ActorFrames] = []
     actor_records: list[Actor] = []
     motions: dict[str, Motion] = {}
-    for name, (role, motion, ms) in actors.items():
+    def kinematics(item: tuple[str, tuple[str, Motion, MotionSource]]) -> tuple[Motion, ActorFrames]:
+        name, (_, motion, ms) = item
         if motion.n_frames != n_frames:
             motion = motion.select_frames(slice(0, n_frames))
-        skel = skeleton_from_motion(motion)
         pos = motion.world_positions()
         if not np.all(np.isfinite(pos)):
             f = int(np.flatnonzero(~np.isfinite(pos).all(axis=(1, 2)))[0])
             raise InputError(f"{ms.path}: non-finite world position at frame {f}", path=ms.path)
-        frames.append(ActorFrames(
-            actor=name, skeleton=skel,
+        return motion, ActorFrames(
+            actor=name, skeleton=skeleton_from_motion(motion),
             positions=pos.astype(np.float32),
             rotations=motion.local_unitquats().astype(np.float32),
-        ))
+        )
+
+    with ThreadPoolExecutor(max_workers=max(1, len(actors))) as pool:
+        computed = list(pool.map(kinematics, actors.items()))
+    for (name, (role, _, ms)), (motion, af) in zip(actors.items(), computed, strict=True):
+        skel = af.skeleton
+        frames.append(af)
         notes += [f"{ms.rel}: {n}" for n in motion.notes]
         actor_records.append(Actor(
             name=name, role=role,  # type: ignore[arg-type]
