@@ -419,11 +419,14 @@ def test_corpus_claps_in_noise(noise: str, snr_db: float, gain_db: float, clip: 
         assert found.size == truth.size
 
 
-@pytest.mark.parametrize(("snr_db", "min_found", "max_false"), [(9, 0.97, 2), (6, 0.8, 3)])
+# measured on these 4 tracks: 9 dB 129/131 found (98.5 %), 0 false; 6 dB 127/143 (88.8 %), 0
+# false (20 tracks, benchmarks/bench_claps.py: 99.3 % / 0 and 92.5 % / 1)
+@pytest.mark.parametrize(("snr_db", "min_found", "max_false"), [(9, 0.98, 0), (6, 0.88, 1)])
 def test_corpus_claps_in_loud_speech_characterised(snr_db: float, min_found: float,
                                                    max_false: int) -> None:
     """Speech-like noise at 9 and 6 dB is past the detector's design point (docs/sync.md):
-    most claps are still found on time and false claps stay rare. Guards against regressions."""
+    most claps are still found on time and false claps stay rare. Pins the measured rates
+    (with a small margin) against regressions; not yet the exact assertion of the others."""
     found_n = total = false_n = 0
     for seed in range(4):
         rng = np.random.default_rng([9, seed, int(snr_db)])
