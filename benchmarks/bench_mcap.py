@@ -29,32 +29,15 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _motions import long_motion
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
 from hands_data.export import mcap as mc
-from hands_data.kinematics.rotations import euler_to_rotmat
-from hands_data.motion import Motion
-from hands_data.profile import CAPTURY69
 from hands_data.schema import Actor, Handover, SyncInfo, Take, Utterance
 from hands_data.takedata import ActorFrames, TakeData, skeleton_from_motion
 
 PERIOD = 40_000_000
-
-
-def long_motion(n_frames: int, seed: int, x: float) -> Motion:
-    rng = np.random.default_rng(seed)
-    j = len(CAPTURY69.joints)
-    offsets = np.array([jp.rest_offset for jp in CAPTURY69.joints])
-    t = np.arange(n_frames)[:, None, None] / 25.0
-    angles = 25.0 * np.sin(2 * np.pi * rng.uniform(0.1, 1.5, (1, j, 3)) * t + rng.uniform(0, 6.3, (1, j, 3)))
-    trans = np.broadcast_to(offsets, (n_frames, j, 3)).copy()
-    trans[:, 0, 0] += x
-    return Motion(
-        joint_names=tuple(CAPTURY69.joint_names), parents=np.array(CAPTURY69.parent_indices()),
-        offsets=offsets, local_rotations=euler_to_rotmat(angles, "ZXY", extrinsic=False),
-        local_translations=trans, frame_period_ns=PERIOD,
-    )
 
 
 def synthetic_take(n: int, rate: int = 48000) -> TakeData:
