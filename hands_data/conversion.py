@@ -7,7 +7,9 @@ a re-run converts only takes whose sources changed (sha256 in ``dataset.json``).
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
+import json
 import logging
 import os
 import shutil
@@ -232,13 +234,17 @@ def convert(
         sources = [s for s in sources if shard_of(s.take_id, n) == i]
     previous = _prepare_out(out, source_root, force)
     out.mkdir(parents=True, exist_ok=True)
-    # A dataset written by another hands-data version is converted anew: its records may differ.
-    reusable = previous is not None and previous.tool_version == __version__
+    options = ConvertOptions(unit=unit, lenient=lenient, mcap=mcap, clap_window_s=clap_window_s)
+    # A dataset written by another hands-data version, or with other options, is converted
+    # anew: its records may differ.
+    reusable = (
+        previous is not None and previous.tool_version == __version__
+        and previous.options == dataclasses.asdict(options)
+    )
     prev_entries = {e.take.take_id: e for e in previous.takes} if previous else {}
     reuse = prev_entries if reusable else {}
     if on_discovered:
         on_discovered(len(sources))
-    options = ConvertOptions(unit=unit, lenient=lenient, mcap=mcap, clap_window_s=clap_window_s)
     report = ConvertReport(out=out)
     entries: dict[str, TakeEntry] = {}
 
@@ -283,7 +289,7 @@ def convert(
     report.failed.sort(key=lambda f: f.take_id)
     report.manifest = _finalize(
         out, [entries[k] for k in sorted(entries)], report.failed, source_root,
-        shard=f"{shard[0]}/{shard[1]}" if shard else None,
+        shard=f"{shard[0]}/{shard[1]}" if shard else None, options=dataclasses.asdict(options),
     )
     assert not (failed_ids & set(entries))
     return report
@@ -291,7 +297,7 @@ def convert(
 
 def _finalize(
     out: Path, entries: Sequence[TakeEntry], failed: Sequence[FailedTake], source_root: str,
-    *, shard: str | None,
+    *, shard: str | None, options: dict[str, object],
 ) -> DatasetManifest:
     """Write the dataset tables, the dataset card and the manifest (last), atomically."""
     takes = [e.take for e in entries]
@@ -304,6 +310,7 @@ def _finalize(
     atomic_write_text(out / "README.md", dataset_card(takes, len(handovers), len(utterances)))
     manifest = DatasetManifest(
         tool_version=__version__, conventions=_conventions(), source_root=source_root,
+        options=options,
         counts={
             "takes": len(takes), "failed": len(failed),
             "frames": sum(t.n_frames * len(t.actors) for t in takes),
@@ -379,6 +386,9 @@ def merge(shards: Iterable[str | Path], out: str | Path, *, force: bool = False)
     roots = {m.source_root for m in manifests}
     if len(roots) != 1:
         raise DatasetError(f"shards come from different sources: {sorted(roots)}")
+    if len({json.dumps(m.options, sort_keys=True) for m in manifests}) != 1:
+        raise DatasetError("shards were converted with different options: " + "; ".join(
+            f"{d}: {m.options}" for d, m in zip(dirs, manifests, strict=True)))
     versions = {m.tool_version for m in manifests}
     if len(versions) != 1:
         raise DatasetError(f"shards were written by different hands-data versions: {sorted(versions)}")
@@ -418,7 +428,7 @@ def merge(shards: Iterable[str | Path], out: str | Path, *, force: bool = False)
         failed += m.failed
     entries.sort(key=lambda e: e.take.take_id)
     failed.sort(key=lambda f: f.take_id)
-    return _finalize(out, entries, failed, root, shard=None)
+    return _finalize(out, entries, failed, root, shard=None, options=manifests[0].options)
 
 
 def _copy_checked(src: Path, dst: Path, record: OutputFile) -> None:

@@ -384,6 +384,9 @@ class DatasetManifest(Record):
     tool_version: str
     conventions: dict[str, str]
     source_root: str
+    options: dict[str, str | float | bool | None] = Field(
+        default_factory=dict, description="conversion options; a re-run with others converts anew"
+    )
     counts: dict[str, int]
     takes: list[TakeEntry]
     failed: list[FailedTake] = Field(default_factory=list)

@@ -322,3 +322,14 @@ def test_cli_reports_a_bad_take_and_exits_1(export, tmp_path):
     assert "3 converted" in res.output and "1 failed" in res.output
     assert "P03-P04_clean-window" in res.output and "robot.bvh, line" in res.output
     assert "Traceback" not in res.output
+
+
+def test_rerun_with_other_options_converts_anew(export, tmp_path):
+    out = tmp_path / "out"
+    convert(export[0], out, workers=1)
+    again = convert(export[0], out, workers=1, mcap=True)
+    assert len(again.converted) == 4 and again.skipped == []
+    assert len(list((out / "mcap").glob("*.mcap"))) == 4
+    third = convert(export[0], out, workers=1, mcap=True)
+    assert third.converted == [] and len(third.skipped) == 4
+    assert json.loads((out / "dataset.json").read_text())["options"]["mcap"] is True
