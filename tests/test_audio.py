@@ -28,6 +28,7 @@ from scipy.io import wavfile
 from hands_data.errors import AudioError, HandsDataError, MissingSourceError
 from hands_data.io.audio import (
     AudioWindows,
+    ClapParams,
     audio_info,
     detect_audio_claps,
     detect_audio_claps_windows,
@@ -330,7 +331,7 @@ def test_detect_rejects_bad_arrays() -> None:
     with pytest.raises(AudioError, match="non-finite sample"):
         detect_audio_claps(x, 48000)
     with pytest.raises(ValueError, match="refine_fraction"):
-        detect_audio_claps(np.zeros(1000), 48000, refine_fraction=1.5)
+        detect_audio_claps(np.zeros(1000), 48000, params=ClapParams(refine_fraction=1.5))
 
 
 @pytest.mark.parametrize("rate", [16000, 22050, 44100, 48000, 96000])
@@ -639,4 +640,4 @@ def test_detect_windows_read_from_a_file_equals_the_whole_track(tmp_path: Path) 
         aw = read_audio_windows(p, windows, mono=mono)
         np.testing.assert_allclose(detect_audio_claps_windows(aw), whole, rtol=0, atol=1e-9)
     np.testing.assert_array_equal(
-        detect_audio_claps_windows(read_audio_windows(p, None), rise_db=3.0), whole)
+        detect_audio_claps_windows(read_audio_windows(p, None), ClapParams(rise_db=3.0)), whole)

@@ -54,6 +54,7 @@ __all__ = [
     "read_audio_windows",
     "detect_audio_claps",
     "detect_audio_claps_windows",
+    "ClapParams",
     "sample_spans",
     "onset_strength",
     "mix_to_mono",
@@ -527,27 +528,38 @@ def onset_strength(
     return np.arange(level.shape[0]) * (hop / rate), level, strength
 
 
+@dataclass(frozen=True)
+class ClapParams:
+    """Thresholds of :func:`detect_audio_claps` (documented there), with their defaults."""
+
+    hop_s: float = 0.0025
+    background_s: float = 0.03
+    low_hz: float = 300.0
+    high_hz: float = 16000.0
+    n_bands: int = 12
+    rise_db: float = 3.0
+    bump_db: float = 6.5
+    prominence_db: float = 3.0
+    prominence_s: float = 1.0
+    relative_db: float = 20.0
+    neighbour_db: float = 12.0
+    neighbour_s: float = 1.0
+    min_gap_s: float = 0.15
+    refine_highpass_hz: float = 300.0
+    refine_fraction: float = 0.3
+    refine_window_s: float = 0.01
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.refine_fraction < 1.0:
+            raise ValueError(f"refine_fraction must be in (0, 1), got {self.refine_fraction}")
+
+
 def detect_audio_claps(
     samples: ArrayLike,
     rate: float,
     *,
     windows_s: Sequence[tuple[float, float]] | None = None,
-    hop_s: float = 0.0025,
-    background_s: float = 0.03,
-    low_hz: float = 300.0,
-    high_hz: float = 16000.0,
-    n_bands: int = 12,
-    rise_db: float = 3.0,
-    bump_db: float = 6.5,
-    prominence_db: float = 3.0,
-    prominence_s: float = 1.0,
-    relative_db: float = 20.0,
-    neighbour_db: float = 12.0,
-    neighbour_s: float = 1.0,
-    min_gap_s: float = 0.15,
-    refine_highpass_hz: float = 300.0,
-    refine_fraction: float = 0.3,
-    refine_window_s: float = 0.01,
+    params: ClapParams | None = None,
 ) -> NDArray[np.float64]:
     """Onset times (seconds from the first sample, float64, ascending) of hand claps.
 
@@ -594,23 +606,25 @@ def detect_audio_claps(
     spans searched), or a rate too low for the bands; ``ValueError`` for a ``refine_fraction``
     outside (0, 1).
     """
-    kw = {"hop_s": hop_s, "background_s": background_s, "low_hz": low_hz, "high_hz": high_hz, "n_bands": n_bands, "rise_db": rise_db, "bump_db": bump_db, "prominence_db": prominence_db, "prominence_s": prominence_s, "relative_db": relative_db, "neighbour_db": neighbour_db, "neighbour_s": neighbour_s, "min_gap_s": min_gap_s, "refine_highpass_hz": refine_highpass_hz, "refine_fraction": refine_fraction, "refine_window_s": refine_window_s}
+    kw = params or ClapParams()
     if windows_s is None:
-        return _clap_onsets(samples, rate, **kw) / float(rate)
+        return _clap_onsets(samples, rate, kw) / float(rate)
     x = _check_array(samples, rate)
     spans = sample_spans(windows_s, rate, x.shape[0])
     return _claps_in_spans([(a, x[a:b]) for a, b in spans], rate, kw)
 
 
-def detect_audio_claps_windows(audio: AudioWindows, **kwargs: float) -> NDArray[np.float64]:
+def detect_audio_claps_windows(
+    audio: AudioWindows, params: ClapParams | None = None
+) -> NDArray[np.float64]:
     """:func:`detect_audio_claps` on the spans :func:`read_audio_windows` read: onset times in
-    seconds from the track's first sample. ``kwargs`` are the detector's thresholds."""
+    seconds from the track's first sample. ``params``: the detector's thresholds."""
     return _claps_in_spans(list(zip(audio.starts, audio.segments, strict=True)), audio.rate,
-                           kwargs)
+                           params or ClapParams())
 
 
 def _claps_in_spans(
-    spans: Sequence[tuple[int, NDArray]], rate: float, kw: dict[str, float]
+    spans: Sequence[tuple[int, NDArray]], rate: float, kw: ClapParams
 ) -> NDArray[np.float64]:
     """Claps of each ``(first sample, samples)`` span, in seconds of the track, ascending.
 
@@ -618,68 +632,46 @@ def _claps_in_spans(
     track's frames and a clap is refined from the same frame as in the whole track."""
     if not (np.isfinite(rate) and rate > 0):
         raise AudioError(f"sample rate must be positive, got {rate!r}")
-    hop = max(2, round(kw.get("hop_s", 0.0025) * rate))
+    hop = max(2, round(kw.hop_s * rate))
     found = []
     for start, seg in spans:
         skip = (-int(start)) % hop
         if seg.shape[0] <= skip:
             continue
-        found.append(_clap_onsets(seg[skip:], rate, **kw) + float(start + skip))
+        found.append(_clap_onsets(seg[skip:], rate, kw) + float(start + skip))
     if not found:
         return np.zeros(0)
     return np.sort(np.concatenate(found)) / float(rate)
 
 
-def _clap_onsets(
-    samples: ArrayLike,
-    rate: float,
-    *,
-    hop_s: float = 0.0025,
-    background_s: float = 0.03,
-    low_hz: float = 300.0,
-    high_hz: float = 16000.0,
-    n_bands: int = 12,
-    rise_db: float = 3.0,
-    bump_db: float = 6.5,
-    prominence_db: float = 3.0,
-    prominence_s: float = 1.0,
-    relative_db: float = 20.0,
-    neighbour_db: float = 12.0,
-    neighbour_s: float = 1.0,
-    min_gap_s: float = 0.15,
-    refine_highpass_hz: float = 300.0,
-    refine_fraction: float = 0.3,
-    refine_window_s: float = 0.01,
-) -> NDArray[np.float64]:
+def _clap_onsets(samples: ArrayLike, rate: float, p: ClapParams) -> NDArray[np.float64]:
     """The detector on one track: onsets as sample indices (float64, ascending)."""
     mono, rate = _validate(samples, rate)
-    if not 0.0 < refine_fraction < 1.0:
-        raise ValueError(f"refine_fraction must be in (0, 1), got {refine_fraction}")
-    hop, level, strength = _analyse(mono, rate, hop_s, background_s, low_hz, high_hz, n_bands)
+    hop, level, strength = _analyse(mono, rate, p.hop_s, p.background_s, p.low_hz, p.high_hz, p.n_bands)
     peaks = _candidates(
-        level, strength, hop / rate, rise_db=rise_db, bump_db=bump_db,
-        prominence_db=prominence_db, prominence_s=prominence_s, relative_db=relative_db,
+        level, strength, hop / rate, rise_db=p.rise_db, bump_db=p.bump_db,
+        prominence_db=p.prominence_db, prominence_s=p.prominence_s, relative_db=p.relative_db,
     )
     if peaks.size == 0:
         return np.zeros(0)
-    win = max(8, round(refine_window_s * rate))
+    win = max(8, round(p.refine_window_s * rate))
     settle = max(16, round(_SETTLE_S * rate))
     quiet = max(1, round(_QUIET_RUN_S * rate))
     smooth = max(1, round(_SMOOTH_S * rate))
     sos = None
-    if refine_highpass_hz > 0:
-        if refine_highpass_hz >= 0.45 * rate:
+    if p.refine_highpass_hz > 0:
+        if p.refine_highpass_hz >= 0.45 * rate:
             raise AudioError(
-                f"refine_highpass_hz {refine_highpass_hz} Hz is above 0.45 x the rate {rate:g} Hz"
+                f"refine_highpass_hz {p.refine_highpass_hz} Hz is above 0.45 x the rate {rate:g} Hz"
             )
-        sos = signal.butter(4, refine_highpass_hz, btype="highpass", fs=rate, output="sos")
+        sos = signal.butter(4, p.refine_highpass_hz, btype="highpass", fs=rate, output="sos")
     onsets = np.array(
-        [_refine(mono, int(k) * hop, 2 * hop, win, settle, sos, refine_fraction, quiet, smooth)
+        [_refine(mono, int(k) * hop, 2 * hop, win, settle, sos, p.refine_fraction, quiet, smooth)
          for k in peaks]
     )
     power = np.array([_event_power_db(mono, o, rate) for o in onsets])
-    onsets = _select(onsets, power, rate, neighbour_db=neighbour_db, neighbour_s=neighbour_s,
-                     min_gap_s=min_gap_s, burst_db=_BURST_DB)
+    onsets = _select(onsets, power, rate, neighbour_db=p.neighbour_db, neighbour_s=p.neighbour_s,
+                     min_gap_s=p.min_gap_s, burst_db=_BURST_DB)
     return np.sort(np.asarray(onsets, dtype=np.float64))
 
 
