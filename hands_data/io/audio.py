@@ -566,6 +566,8 @@ def detect_audio_claps(
     ``samples``: ``(n,)`` or ``(n, channels)`` (channels are averaged), any numeric dtype, any
     scale (the tests are relative, a quiet track works as a loud one); ``rate`` in Hz.
 
+    ``params``: the thresholds below (:class:`ClapParams`; its defaults when ``None``).
+
     ``windows_s``: ``(start_s, end_s)`` spans of the track to search (clipped, merged where
     they overlap; see :func:`sample_spans`); ``None`` searches the whole track. Each span is
     analysed on its own, as if it were a track (its start moved to the next frame of the
