@@ -327,29 +327,26 @@ def _finalize(
 
 
 def dataset_card(takes: Sequence, n_handovers: int, n_utterances: int) -> str:
-    """A Hugging Face dataset card: YAML configs for each table so no split is guessed."""
+    """A Hugging Face dataset card: YAML configs for each table so no split is guessed.
+
+    Tables without rows get no config: `datasets` cannot load an empty Parquet file.
+    """
     frames = sum(t.n_frames * len(t.actors) for t in takes)
     pairs = sorted({t.pair for t in takes})
+    tables = [("frames", '"frames/*/*.parquet"', frames), ("takes", "takes.parquet", len(takes)),
+              ("handovers", "handovers.parquet", n_handovers),
+              ("utterances", "utterances.parquet", n_utterances)]
+    lines = [
+        f"- config_name: {name}\n  data_files:\n  - split: full\n    path: {path}"
+        for name, path, rows in tables if rows > 0
+    ]
+    configs = ("\n" + "\n".join(lines)) if lines else " []"
+    empty = [name for name, _, rows in tables if rows == 0]
+    note = (f"\nTables without rows, and so without a config: {', '.join(empty)}.\n" if empty else "")
     return f"""---
 license: other
 pretty_name: 3HANDS (converted by hands-data {__version__})
-configs:
-- config_name: frames
-  data_files:
-  - split: all
-    path: "frames/*/*.parquet"
-- config_name: takes
-  data_files:
-  - split: all
-    path: takes.parquet
-- config_name: handovers
-  data_files:
-  - split: all
-    path: handovers.parquet
-- config_name: utterances
-  data_files:
-  - split: all
-    path: utterances.parquet
+configs:{configs}
 ---
 
 # 3HANDS, converted
@@ -365,9 +362,9 @@ pairings: {", ".join(pairs) or "none"}.
   utterance.
 * `dataset.json`: the manifest with the sha256 of every source and output.
 
-Every config has one split named `all`: split by participant pair with `hands-data split`,
+Every config has one split named `full`: split by participant pair with `hands-data split`,
 never by row.
-"""
+{note}"""
 
 
 def merge(shards: Iterable[str | Path], out: str | Path, *, force: bool = False) -> DatasetManifest:

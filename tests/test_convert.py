@@ -333,3 +333,23 @@ def test_rerun_with_other_options_converts_anew(export, tmp_path):
     third = convert(export[0], out, workers=1, mcap=True)
     assert third.converted == [] and len(third.skipped) == 4
     assert json.loads((out / "dataset.json").read_text())["options"]["mcap"] is True
+
+
+def test_hugging_face_datasets_reads_every_config(export, tmp_path, monkeypatch):
+    """The dataset card's configs load with `datasets` as they are, with no row lost."""
+    monkeypatch.setenv("HF_HUB_OFFLINE", "1")
+    monkeypatch.setenv("HF_DATASETS_OFFLINE", "1")
+    hf = pytest.importorskip("datasets", reason="datasets is in the dev extra")
+    out = tmp_path / "out"
+    counts = convert(export[0], out, workers=1).manifest.counts
+    expected = {"frames": counts["frames"], "takes": counts["takes"],
+                "handovers": counts["handovers"], "utterances": counts["utterances"]}
+    card = (out / "README.md").read_text()
+    for config, rows in expected.items():
+        if rows == 0:  # `datasets` cannot load an empty Parquet file: no config for it
+            assert f"config_name: {config}" not in card
+            continue
+        d = hf.load_dataset(str(out), config, cache_dir=str(tmp_path / "hf-cache"))
+        assert list(d) == ["full"] and d["full"].num_rows == rows, config
+    frames = hf.load_dataset(str(out), "frames", cache_dir=str(tmp_path / "hf-cache"))["full"]
+    assert len(frames[0]["positions"]) == 69 * 3 and set(frames["pair"]) == set(TAKES)

@@ -140,3 +140,13 @@ def test_sync_report_cli(converted):
     res = CliRunner().invoke(app, ["sync-report", str(converted.root)])
     assert res.exit_code == 0, res.output
     assert "synced" in res.output and "good" in res.output
+
+
+def test_hugging_face_datasets_reads_annotated_tables(converted, tmp_path, monkeypatch):
+    monkeypatch.setenv("HF_HUB_OFFLINE", "1")
+    monkeypatch.setenv("HF_DATASETS_OFFLINE", "1")
+    hf = pytest.importorskip("datasets", reason="datasets is in the dev extra")
+    counts = converted.manifest.counts
+    for config in ("handovers", "utterances", "takes"):
+        d = hf.load_dataset(str(converted.root), config, cache_dir=str(tmp_path / "hf"))
+        assert d["full"].num_rows == counts[config] > 0
