@@ -353,3 +353,13 @@ def test_hugging_face_datasets_reads_every_config(export, tmp_path, monkeypatch)
         assert list(d) == ["full"] and d["full"].num_rows == rows, config
     frames = hf.load_dataset(str(out), "frames", cache_dir=str(tmp_path / "hf-cache"))["full"]
     assert len(frames[0]["positions"]) == 69 * 3 and set(frames["pair"]) == set(TAKES)
+
+
+def test_any_executor_runs_the_takes(export, tmp_path):
+    from concurrent.futures import ThreadPoolExecutor
+
+    convert(export[0], tmp_path / "serial", workers=1)
+    with ThreadPoolExecutor(max_workers=2) as ex:
+        report = convert(export[0], tmp_path / "threads", executor=ex)
+    assert report.ok and len(report.converted) == 4
+    assert _tree_bytes(tmp_path / "serial") == _tree_bytes(tmp_path / "threads")
