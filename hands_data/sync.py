@@ -32,6 +32,7 @@ from scipy import signal
 
 from hands_data.conventions import NS_PER_S
 from hands_data.errors import SyncError
+from hands_data.io.audio import merge_spans
 from hands_data.motion import Motion
 from hands_data.profile import CAPTURY69
 from hands_data.schema import SkeletonProfile, SyncInfo
@@ -276,15 +277,7 @@ def _merge_windows(
     windows: Sequence[tuple[float, float]], duration_s: float
 ) -> list[tuple[float, float]]:
     """Windows clipped to ``[0, duration_s]``, sorted, overlapping ones merged, empty dropped."""
-    out: list[tuple[float, float]] = []
-    for a, b in sorted((max(0.0, float(a)), min(duration_s, float(b))) for a, b in windows):
-        if b <= a:
-            continue
-        if out and a <= out[-1][1]:
-            out[-1] = (out[-1][0], max(out[-1][1], b))
-        else:
-            out.append((a, b))
-    return out
+    return merge_spans((max(0.0, float(a)), min(duration_s, float(b))) for a, b in windows)
 
 
 def clap_windows(

@@ -35,7 +35,7 @@ import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import NamedTuple
+from typing import NamedTuple, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -263,9 +263,16 @@ def sample_spans(
         b = n_samples if t1 >= n_samples / rate else max(0, int(np.ceil(t1 * rate)))
         if b > a:
             spans.append((a, b))
-    spans.sort()
-    merged: list[tuple[int, int]] = []
-    for a, b in spans:
+    return merge_spans(spans)
+
+
+T = TypeVar("T", int, float)
+
+
+def merge_spans(spans: Iterable[tuple[T, T]]) -> list[tuple[T, T]]:
+    """Non-empty ``(a, b)`` spans sorted, overlapping or touching ones merged into one."""
+    merged: list[tuple[T, T]] = []
+    for a, b in sorted((a, b) for a, b in spans if b > a):
         if merged and a <= merged[-1][1]:
             merged[-1] = (merged[-1][0], max(merged[-1][1], b))
         else:
