@@ -252,7 +252,7 @@ def convert(
         if status == "failed":
             f = FailedTake.model_validate_json(payload)
             report.failed.append(f)
-            log.warning("take %s failed: %s", take_id, f.error)
+            log.info("take %s failed: %s", take_id, f.error)  # the report carries it; the CLI prints it
         else:
             entries[take_id] = TakeEntry.model_validate_json(payload)
             (report.skipped if status == "skipped" else report.converted).append(take_id)

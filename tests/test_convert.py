@@ -363,3 +363,33 @@ def test_any_executor_runs_the_takes(export, tmp_path):
         report = convert(export[0], tmp_path / "threads", executor=ex)
     assert report.ok and len(report.converted) == 4
     assert _tree_bytes(tmp_path / "serial") == _tree_bytes(tmp_path / "threads")
+
+
+def test_take_removed_from_source_is_removed_from_output(export, tmp_path):
+    src = tmp_path / "src"
+    shutil.copytree(export[0], src)
+    out = tmp_path / "out"
+    convert(src, out, workers=1)
+    old = out / "frames/pair=P02-P01/part-P02-P01_neutral.robot.parquet"
+    assert old.is_file()
+    shutil.rmtree(src / "P02-P01")
+    report = convert(src, out, workers=1)
+    assert len(report.skipped) == 3 and not old.exists()
+    assert "P02-P01_neutral" not in open_dataset(out).take_ids
+
+
+def test_merge_refuses_incomplete_or_foreign_shards(export, tmp_path):
+    from hands_data.errors import DatasetError
+
+    shards = [tmp_path / f"s{i}" for i in range(3)]
+    for i, d in enumerate(shards):
+        convert(export[0], d, workers=1, shard=(i, 3))
+    with pytest.raises(DatasetError, match=r"missing \[2\]"):
+        merge(shards[:2], tmp_path / "m1")
+    convert(export[0], tmp_path / "whole", workers=1)
+    with pytest.raises(DatasetError, match="not a shard"):
+        merge([*shards[:2], tmp_path / "whole"], tmp_path / "m2")
+    victim = next((shards[0] / "frames").rglob("*.parquet"), None) or next((shards[1] / "frames").rglob("*.parquet"))
+    victim.write_bytes(victim.read_bytes()[:-10] + b"0123456789")
+    with pytest.raises(DatasetError, match="sha256 differs"):
+        merge(shards, tmp_path / "m3")
