@@ -53,6 +53,7 @@ __all__ = [
     "FAIR_RESIDUAL_S",
     "DEFAULT_CLAP_WINDOW_S",
     "DEFAULT_MAX_OFFSET_S",
+    "DEFAULT_GUIDED_TOLERANCE_S",
 ]
 
 Verdict = Literal["good", "fair", "offset-only", "poor"]
@@ -65,6 +66,12 @@ FAIR_RESIDUAL_S = 0.020
 DEFAULT_CLAP_WINDOW_S = 15.0
 #: Largest audio-motion clock offset (s) the clap windows allow for around motion triplets.
 DEFAULT_MAX_OFFSET_S = 10.0
+#: How far (s) each gap of a guided audio triplet may be from its motion triplet's gap.
+DEFAULT_GUIDED_TOLERANCE_S = 0.03
+# A candidate this near a clap is the same event.
+_SAME_EVENT_S = 0.005
+# More guided matches than this: the events are no claps (a track of clicks); not searched on.
+_MAX_GUIDED_MATCHES = 10_000
 
 
 # ---------------------------------------------------------------------------------------------
@@ -358,6 +365,8 @@ def synchronize(
     fair_residual_s: float = FAIR_RESIDUAL_S,
     clap_windows_s: Sequence[tuple[float, float]] | None = None,
     audio_duration_s: float | None = None,
+    audio_candidates_s: ArrayLike | None = None,
+    guided_tolerance_s: float = DEFAULT_GUIDED_TOLERANCE_S,
 ) -> SyncResult:
     """Match the clap triplets of both clocks and fit ``audio_t = offset + (1 + drift) * motion_t``.
 
@@ -385,6 +394,17 @@ def synchronize(
     own start or end: a triplet at a span's inner edge could have a fourth clap just outside
     it. Every ``SyncError`` then names the spans. Spans that cover the whole track change
     nothing.
+
+    ``audio_candidates_s``: weaker clap candidates (``detect_audio_claps`` with
+    ``SENSITIVE_CLAP_PARAMS``: more of the claps, and more false ones), used only when the
+    claps above give no sync with drift (``offset-only`` or a refusal). The *guided* match then
+    looks, among the claps and candidates together, for three events with the gaps of a
+    motion triplet (each within ``guided_tolerance_s``), with no isolation asked for: a false
+    clap beside a triplet, or a clap only the candidates hold, no longer hides it. It is used
+    only when it gives a start and an end match that are consistent as above (a single guided
+    match is never used), every consistent pairing agrees on the offset, and an
+    ``offset-only`` result of the claps agrees with it; otherwise the result (or the refusal) of
+    the claps stands. A guided result says so in its notes.
     """
     windows: list[tuple[float, float]] | None = None
     dur = 0.0
@@ -395,14 +415,36 @@ def synchronize(
         windows = _merge_windows(ws, dur)
         if len(windows) == 1 and windows[0][0] <= 0.0 and windows[0][1] >= dur:
             windows = None  # the whole track
+    if not guided_tolerance_s > 0:
+        raise ValueError(f"guided_tolerance_s must be positive, got {guided_tolerance_s}")
+    kw = {"take": take, "spacing_s": spacing_s, "regularity": regularity,
+          "isolation_s": isolation_s, "max_drift_ppm": max_drift_ppm,
+          "good_residual_s": good_residual_s, "fair_residual_s": fair_residual_s}
     try:
-        return _synchronize(
-            audio_claps_s, motion_claps_s, take=take, spacing_s=spacing_s,
-            regularity=regularity, isolation_s=isolation_s,
-            shape_tolerance_s=shape_tolerance_s, max_drift_ppm=max_drift_ppm,
-            good_residual_s=good_residual_s, fair_residual_s=fair_residual_s,
-            windows=windows, duration_s=dur,
-        )
+        try:
+            result = _synchronize(audio_claps_s, motion_claps_s, shape_tolerance_s=shape_tolerance_s,
+                                  windows=windows, duration_s=dur, **kw)
+        except SyncError as e:
+            if audio_candidates_s is None:
+                raise
+            guided = _guided(audio_claps_s, audio_candidates_s, motion_claps_s,
+                             tolerance_s=guided_tolerance_s, **kw)
+            if guided is None:
+                raise SyncError(take, f"{e.reason}; nor do the audio's clap candidates, matched "
+                                      f"to the motion triplets' gaps", residual=e.residual) from None
+            return guided
+        if result.verdict != "offset-only" or audio_candidates_s is None:
+            return result
+        guided = _guided(audio_claps_s, audio_candidates_s, motion_claps_s,
+                         tolerance_s=guided_tolerance_s, **kw)
+        if guided is None:
+            return result
+        if abs(guided.offset_s - result.offset_s) > 2 * guided_tolerance_s + abs(guided.drift) * float(
+                np.mean(result.motion_claps_s)):
+            raise SyncError(take, f"ambiguous: the claps' one triplet gives offset "
+                                  f"{result.offset_s:.3f} s, the guided match of the clap "
+                                  f"candidates {guided.offset_s:.3f} s")
+        return guided
     except SyncError as e:
         if windows is None:
             raise
@@ -520,6 +562,108 @@ def _synchronize(
     return SyncResult(offset_s=offset, drift=0.0, audio_claps_s=a_use, motion_claps_s=m_use,
                       residuals_s=residuals, verdict="offset-only", notes=tuple(notes),
                       **result_kw)
+
+
+def _guided(
+    audio_claps_s: ArrayLike,
+    audio_candidates_s: ArrayLike,
+    motion_claps_s: ArrayLike,
+    *,
+    take: str | None,
+    tolerance_s: float,
+    spacing_s: tuple[float, float],
+    regularity: float,
+    isolation_s: float,
+    max_drift_ppm: float,
+    good_residual_s: float,
+    fair_residual_s: float,
+) -> SyncResult | None:
+    """The guided match (see :func:`synchronize`): a start and an end audio triplet with the
+    gaps of two motion triplets, taken from the claps and the candidates; ``None`` when there
+    is no consistent pair. Raises ``SyncError`` when consistent pairs disagree on the offset."""
+    claps = np.sort(np.asarray(audio_claps_s, dtype=np.float64).ravel())
+    cands = np.sort(np.asarray(audio_candidates_s, dtype=np.float64).ravel())
+    m_t = np.sort(np.asarray(motion_claps_s, dtype=np.float64).ravel())
+    if not (np.all(np.isfinite(cands)) and np.all(np.isfinite(claps)) and np.all(np.isfinite(m_t))):
+        raise SyncError(take, "clap times hold NaN or infinity")
+    # one event per clap: a candidate within 5 ms of a clap is that clap
+    if claps.size and cands.size:
+        near = np.abs(cands[:, None] - claps[None, :]).min(axis=1) <= _SAME_EVENT_S
+        cands = cands[~near]
+    events = np.concatenate([claps, cands])
+    from_cands = np.concatenate([np.zeros(claps.size, bool), np.ones(cands.size, bool)])
+    order = np.argsort(events, kind="stable")
+    events, from_cands = events[order], from_cands[order]
+    m_trip = m_t[find_triplets(m_t, spacing_s=spacing_s, regularity=regularity,
+                               isolation_s=isolation_s)]
+    if len(m_trip) < 2 or events.size < 6:
+        return None
+    # every audio (i, j, k) whose gaps are those of a motion triplet
+    matches: list[tuple[int, NDArray[np.intp], float, float]] = []  # (motion, idx, offset, err)
+    for mi, tri in enumerate(m_trip):
+        g1, g2 = tri[1] - tri[0], tri[2] - tri[1]
+        for i in range(events.size):
+            lo, hi = np.searchsorted(events, [events[i] + g1 - tolerance_s,
+                                              events[i] + g1 + tolerance_s], side="left")
+            for j in range(max(lo, i + 1), hi):
+                lo2, hi2 = np.searchsorted(events, [events[j] + g2 - tolerance_s,
+                                                    events[j] + g2 + tolerance_s], side="left")
+                for k in range(max(lo2, j + 1), hi2):
+                    idx = np.array([i, j, k])
+                    err = max(abs(events[j] - events[i] - g1), abs(events[k] - events[j] - g2))
+                    matches.append((mi, idx, float(np.mean(events[idx] - tri)), err))
+            if len(matches) > _MAX_GUIDED_MATCHES:  # a track of clicks, not claps
+                return None
+    max_drift = max_drift_ppm * 1e-6
+    pairs = []
+    for p in matches:
+        for q in matches:
+            if p[0] < q[0] and events[p[1][2]] < events[q[1][0]]:
+                span = float(m_trip[q[0]][0] - m_trip[p[0]][0])
+                if abs(q[2] - p[2]) <= max_drift * span + 2 * tolerance_s:
+                    pairs.append((span, p, q))
+    if not pairs:
+        return None
+    widest = max(x[0] for x in pairs)
+    best = None
+    for span, p, q in pairs:
+        if span < widest:
+            continue
+        a_use = events[np.concatenate([p[1], q[1]])]
+        m_use = np.concatenate([m_trip[p[0]], m_trip[q[0]]])
+        slope, intercept = _fit_line(m_use, a_use)
+        rms = float(np.sqrt(np.mean((a_use - (intercept + slope * m_use)) ** 2)))
+        if best is None or rms < best[0]:
+            best = (rms, p, q, slope, intercept, a_use, m_use)
+    _, p, q, slope, intercept, a_use, m_use = best
+    # every consistent pairing must lie on the chosen line (its matches' mean audio - motion
+    # at their motion time), or which one is meant is unknowable
+    for span, p2, q2 in pairs:
+        for mi, _, off, _ in (p2, q2):
+            expected = intercept + (slope - 1.0) * float(np.mean(m_trip[mi]))
+            if abs(off - expected) > 2 * tolerance_s + max_drift * span:
+                raise SyncError(
+                    take, f"ambiguous: guided matches of the clap candidates to the motion "
+                          f"triplets give offsets {expected:.3f} s and {off:.3f} s")
+    drift = slope - 1.0
+    if abs(drift) > max_drift:
+        return None
+    residuals = a_use - (intercept + slope * m_use)
+    worst = float(np.max(np.abs(residuals)))
+    verdict: Verdict = (
+        "good" if worst <= good_residual_s else "fair" if worst <= fair_residual_s else "poor"
+    )
+    used = from_cands[np.concatenate([p[1], q[1]])]
+    notes = [f"guided: the audio triplets were matched to the motion triplets' gaps among the "
+             f"claps and the clap candidates ({int(used.sum())} of the 6 claps are candidates; "
+             f"audio {_fmt(a_use)})"]
+    if verdict == "poor":
+        notes.append(f"largest clap residual {worst * 1e3:.1f} ms exceeds {fair_residual_s * 1e3:.0f} ms")
+    return SyncResult(offset_s=float(intercept), drift=float(drift), audio_claps_s=a_use,
+                      motion_claps_s=m_use, residuals_s=residuals, verdict=verdict,
+                      notes=tuple(notes), take=take,
+                      triplets_audio=np.stack([events[p[1]], events[q[1]]]),
+                      triplets_motion=m_trip)
 
 
 def _fit_line(x: NDArray[np.float64], y: NDArray[np.float64]) -> tuple[float, float]:

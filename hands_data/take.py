@@ -31,8 +31,7 @@ from hands_data.handovers import annotate_frames, derive_handovers
 from hands_data.io.annotations import Annotations, read_annotations
 from hands_data.io.audio import (
     audio_info,
-    detect_audio_claps,
-    detect_audio_claps_windows,
+    find_claps,
     read_audio,
     read_audio_windows,
 )
@@ -411,11 +410,11 @@ def _synchronise(
     """Audio claps against the primary's claps: ``(result, status, error)``.
 
     Only the clap windows of the track are searched (``hands_data.sync.clap_windows`` with
-    ``clap_window_s`` at each end; ``None`` searches the whole track). ``read_windows``: read
-    only those windows of
-    ``source.audio`` (memory-mapped, mixed to mono; reading errors handled like any
-    sidecar's); otherwise ``audio`` holds the whole track the caller read (``None`` when it
-    was unreadable and skipped).
+    ``clap_window_s`` at each end; ``None`` searches the whole track), for claps and for clap
+    candidates (``find_claps``; the candidates serve the guided match of ``synchronize``).
+    ``read_windows``: read only those windows of ``source.audio`` (memory-mapped, mixed to
+    mono; reading errors handled like any sidecar's); otherwise ``audio`` holds the whole track
+    the caller read (``None`` when it was unreadable and skipped).
     """
     if source.audio is None or (audio is None and not read_windows):
         return None, "no-audio", None
@@ -431,7 +430,7 @@ def _synchronise(
         samples, rate = audio
         duration_s = samples.shape[0] / rate
         windows = clap_windows(duration_s, motion_claps, clap_window_s=clap_window_s)
-        audio_claps = detect_audio_claps(samples, rate, windows_s=windows)
+        found = find_claps((samples, rate), windows_s=windows)
     else:
         def read(path: Path):  # noqa: ANN202 - (windows, AudioWindows)
             w = clap_windows(audio_info(path).duration_s, motion_claps,
@@ -443,10 +442,11 @@ def _synchronise(
             return None, "no-audio", None
         windows, aw = got
         duration_s = aw.duration_s
-        audio_claps = detect_audio_claps_windows(aw)
+        found = find_claps(aw)
     try:
-        result = synchronize(audio_claps, motion_claps, take=source.take_id,
-                             clap_windows_s=windows, audio_duration_s=duration_s)
+        result = synchronize(found.claps, motion_claps, take=source.take_id,
+                             clap_windows_s=windows, audio_duration_s=duration_s,
+                             audio_candidates_s=found.candidates)
     except SyncError as e:
         return None, "failed", str(e)
     return result, "synced", None

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pytest
@@ -279,13 +280,22 @@ def test_sync_result_rejects_nan() -> None:
 # ---------------------------------------------------------------------------------------------
 # real claps
 # ---------------------------------------------------------------------------------------------
-def _real_take(rng: np.random.Generator, *, offset: float, drift_ppm: float, duration_s: float,
-               snr_db: float, drop: int | None = None,
-               extra: float | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """An audio track of real claps (start and end triplets) in speech-like noise, and the
-    motion clap times (with 3 ms capture jitter) that belong to it."""
+class RealTake(NamedTuple):
+    """A take's audio track of real claps and the clap times that belong to it."""
+
+    samples: np.ndarray  # (n,) float32 at RATE, peak 0.5
+    motion_claps_s: np.ndarray  # (6,) motion clock, with 3 ms capture jitter
+    audio_claps_s: np.ndarray  # the onsets placed in the audio (audio clock), true to a sample
+
+
+def real_take(rng: np.random.Generator, *, offset: float, drift_ppm: float, duration_s: float,
+              snr_db: float, drop: int | None = None, extra: float | None = None) -> RealTake:
+    """Real claps (start and end triplets, 0.35-0.65 s apart, the second gap 0.8-1.25 x the first) in speech-like noise at
+    ``snr_db`` (as ``tests/test_audio.py`` defines it) over a track of ``duration_s``; clap
+    ``drop`` left out, one ``extra`` clap that long after the last."""
     clips = corpus_claps()
     gaps = rng.uniform(0.35, 0.65, 4)
+    gaps[1::2] = gaps[::2] * rng.uniform(0.8, 1.25, 2)  # a person claps evenly, give or take
     m = np.array([1.5, 1.5 + gaps[0], 1.5 + gaps[0] + gaps[1]])
     e0 = duration_s - offset - 3.0
     m = np.concatenate([m, [e0, e0 + gaps[2], e0 + gaps[2] + gaps[3]]])
@@ -300,13 +310,14 @@ def _real_take(rng: np.random.Generator, *, offset: float, drift_ppm: float, dur
         _, seg, on = clips[rng.integers(len(clips))]
         placed.append(place(x, seg, on, t, RATE))
     x += 10 ** (-snr_db / 20) * speech_like(x.shape[0], rng)
-    return (0.5 * x / np.abs(x).max()).astype(np.float32), m + rng.normal(0, 0.003, 6)
+    return RealTake((0.5 * x / np.abs(x).max()).astype(np.float32), m + rng.normal(0, 0.003, 6),
+                    np.asarray(placed))
 
 
 @pytest.mark.parametrize("snr_db", [20, 12])
 def test_real_claps_sync(snr_db: float) -> None:
     rng = np.random.default_rng([21, int(snr_db)])
-    x, m = _real_take(rng, offset=1.7, drift_ppm=-45.0, duration_s=90.0, snr_db=snr_db)
+    x, m, _ = real_take(rng, offset=1.7, drift_ppm=-45.0, duration_s=90.0, snr_db=snr_db)
     s = synchronize(detect_audio_claps(x, RATE), m, take="real")
     assert s.verdict in ("good", "fair")
     assert abs(s.offset_s - 1.7) <= OFFSET_TOL_S
@@ -315,7 +326,7 @@ def test_real_claps_sync(snr_db: float) -> None:
 
 def test_real_claps_missing_clap_never_wrong() -> None:
     rng = np.random.default_rng(22)
-    x, m = _real_take(rng, offset=2.2, drift_ppm=30.0, duration_s=60.0, snr_db=20, drop=4)
+    x, m, _ = real_take(rng, offset=2.2, drift_ppm=30.0, duration_s=60.0, snr_db=20, drop=4)
     try:
         s = synchronize(detect_audio_claps(x, RATE), m, take="real-missing")
     except SyncError as e:
@@ -328,7 +339,7 @@ def test_real_claps_missing_clap_never_wrong() -> None:
 def test_real_claps_damaged_track_refused() -> None:
     """A clap missing at the start and a fourth clap at the end: no triplet is left."""
     rng = np.random.default_rng(23)
-    x, m = _real_take(rng, offset=0.9, drift_ppm=-20.0, duration_s=40.0, snr_db=30, drop=1,
+    x, m, _ = real_take(rng, offset=0.9, drift_ppm=-20.0, duration_s=40.0, snr_db=30, drop=1,
                       extra=0.5)
     a = detect_audio_claps(x, RATE)
     assert a.size == 6  # 2 + 4 claps found, none invented

@@ -54,7 +54,10 @@ __all__ = [
     "read_audio_windows",
     "detect_audio_claps",
     "detect_audio_claps_windows",
+    "find_claps",
+    "ClapsAndCandidates",
     "ClapParams",
+    "SENSITIVE_CLAP_PARAMS",
     "sample_spans",
     "onset_strength",
     "mix_to_mono",
@@ -561,6 +564,13 @@ class ClapParams:
             raise ValueError(f"refine_fraction must be in (0, 1), got {self.refine_fraction}")
 
 
+#: Thresholds for clap *candidates* (``synchronize(audio_candidates_s=...)``): a weaker bump
+#: and prominence find more of the claps in loud noise (at 6 dB of speech-like noise 98.7 %
+#: against 92.5 %) and many more false ones, so they are only trusted where they have the gaps
+#: of the motion's clap triplets.
+SENSITIVE_CLAP_PARAMS = ClapParams(bump_db=4.0, prominence_db=1.0)
+
+
 def detect_audio_claps(
     samples: ArrayLike,
     rate: float,
@@ -617,10 +627,10 @@ def detect_audio_claps(
     """
     kw = params or ClapParams()
     if windows_s is None:
-        return _clap_onsets(samples, rate, kw) / float(rate)
+        return _clap_onsets(samples, rate, (kw,))[0] / float(rate)
     x = _check_array(samples, rate)
     spans = sample_spans(windows_s, rate, x.shape[0])
-    return _claps_in_spans([(a, x[a:b]) for a, b in spans], rate, kw)
+    return _claps_in_spans([(a, x[a:b]) for a, b in spans], rate, (kw,))[0]
 
 
 def detect_audio_claps_windows(
@@ -629,59 +639,115 @@ def detect_audio_claps_windows(
     """:func:`detect_audio_claps` on the spans :func:`read_audio_windows` read: onset times in
     seconds from the track's first sample. ``params``: the detector's thresholds."""
     return _claps_in_spans(list(zip(audio.starts, audio.segments, strict=True)), audio.rate,
-                           params or ClapParams())
+                           (params or ClapParams(),))[0]
+
+
+class ClapsAndCandidates(NamedTuple):
+    """Clap onsets and weaker clap candidates (seconds, float64, ascending), see
+    :func:`find_claps`."""
+
+    claps: NDArray[np.float64]
+    candidates: NDArray[np.float64]
+
+
+def find_claps(
+    audio: AudioWindows | tuple[ArrayLike, float],
+    *,
+    windows_s: Sequence[tuple[float, float]] | None = None,
+    params: ClapParams | None = None,
+    candidate_params: ClapParams = SENSITIVE_CLAP_PARAMS,
+) -> ClapsAndCandidates:
+    """Claps (:func:`detect_audio_claps` with ``params``) and clap candidates (the same with
+    ``candidate_params``, :data:`SENSITIVE_CLAP_PARAMS` by default) in one analysis: what
+    ``synchronize(audio_claps_s=..., audio_candidates_s=...)`` takes.
+
+    ``audio``: what :func:`read_audio_windows` read, or ``(samples, rate)`` searched in
+    ``windows_s`` (``None``: the whole track). Both threshold sets must share the analysis
+    fields (``hop_s``, ``background_s``, ``low_hz``, ``high_hz``, ``n_bands``); ``ValueError``
+    otherwise.
+    """
+    kw = params or ClapParams()
+    shared = ("hop_s", "background_s", "low_hz", "high_hz", "n_bands")
+    if any(getattr(kw, f) != getattr(candidate_params, f) for f in shared):
+        raise ValueError(f"params and candidate_params must share {', '.join(shared)}")
+    if isinstance(audio, AudioWindows):
+        if windows_s is not None:
+            raise ValueError("windows_s is for (samples, rate); AudioWindows holds its spans")
+        spans = list(zip(audio.starts, audio.segments, strict=True))
+        rate: float = audio.rate
+    else:
+        samples, rate = audio
+        x = _check_array(samples, rate)
+        spans = [(a, x[a:b]) for a, b in sample_spans(windows_s, rate, x.shape[0])]
+    claps, cands = _claps_in_spans(spans, rate, (kw, candidate_params))
+    return ClapsAndCandidates(claps, cands)
 
 
 def _claps_in_spans(
-    spans: Sequence[tuple[int, NDArray]], rate: float, kw: ClapParams
-) -> NDArray[np.float64]:
-    """Claps of each ``(first sample, samples)`` span, in seconds of the track, ascending.
+    spans: Sequence[tuple[int, NDArray]], rate: float, kws: Sequence[ClapParams]
+) -> list[NDArray[np.float64]]:
+    """Claps of each ``(first sample, samples)`` span, in seconds of the track, ascending, for
+    each threshold set of ``kws`` (which share the analysis).
 
     A span's analysis starts at the next multiple of the hop, so its frames are the whole
     track's frames and a clap is refined from the same frame as in the whole track."""
     if not (np.isfinite(rate) and rate > 0):
         raise AudioError(f"sample rate must be positive, got {rate!r}")
-    hop = max(2, round(kw.hop_s * rate))
-    found = []
+    hop = max(2, round(kws[0].hop_s * rate))
+    found: list[list[NDArray[np.float64]]] = [[] for _ in kws]
     for start, seg in spans:
         skip = (-int(start)) % hop
         if seg.shape[0] <= skip:
             continue
-        found.append(_clap_onsets(seg[skip:], rate, kw) + float(start + skip))
-    if not found:
-        return np.zeros(0)
-    return np.sort(np.concatenate(found)) / float(rate)
+        for acc, onsets in zip(found, _clap_onsets(seg[skip:], rate, kws), strict=True):
+            acc.append(onsets + float(start + skip))
+    return [np.sort(np.concatenate(f)) / float(rate) if f else np.zeros(0) for f in found]
 
 
-def _clap_onsets(samples: ArrayLike, rate: float, p: ClapParams) -> NDArray[np.float64]:
-    """The detector on one track: onsets as sample indices (float64, ascending)."""
+def _clap_onsets(
+    samples: ArrayLike, rate: float, kws: Sequence[ClapParams]
+) -> list[NDArray[np.float64]]:
+    """The detector on one track, once per threshold set (one analysis for all; they share
+    its fields): onsets as sample indices (float64, ascending)."""
     mono, rate = _validate(samples, rate)
-    hop, level, strength = _analyse(mono, rate, p.hop_s, p.background_s, p.low_hz, p.high_hz, p.n_bands)
-    peaks = _candidates(
-        level, strength, hop / rate, rise_db=p.rise_db, bump_db=p.bump_db,
-        prominence_db=p.prominence_db, prominence_s=p.prominence_s, relative_db=p.relative_db,
-    )
-    if peaks.size == 0:
-        return np.zeros(0)
-    win = max(8, round(p.refine_window_s * rate))
-    settle = max(16, round(_SETTLE_S * rate))
-    quiet = max(1, round(_QUIET_RUN_S * rate))
-    smooth = max(1, round(_SMOOTH_S * rate))
-    sos = None
-    if p.refine_highpass_hz > 0:
-        if p.refine_highpass_hz >= 0.45 * rate:
-            raise AudioError(
-                f"refine_highpass_hz {p.refine_highpass_hz} Hz is above 0.45 x the rate {rate:g} Hz"
-            )
-        sos = signal.butter(4, p.refine_highpass_hz, btype="highpass", fs=rate, output="sos")
-    onsets = np.array(
-        [_refine(mono, int(k) * hop, 2 * hop, win, settle, sos, p.refine_fraction, quiet, smooth)
-         for k in peaks]
-    )
-    power = np.array([_event_power_db(mono, o, rate) for o in onsets])
-    onsets = _select(onsets, power, rate, neighbour_db=p.neighbour_db, neighbour_s=p.neighbour_s,
-                     min_gap_s=p.min_gap_s, burst_db=_BURST_DB)
-    return np.sort(np.asarray(onsets, dtype=np.float64))
+    p0 = kws[0]
+    hop, level, strength = _analyse(mono, rate, p0.hop_s, p0.background_s, p0.low_hz, p0.high_hz,
+                                    p0.n_bands)
+    out = []
+    refined: dict[tuple, float] = {}  # (refinement, frame) -> onset, shared by the sets
+    for p in kws:
+        peaks = _candidates(
+            level, strength, hop / rate, rise_db=p.rise_db, bump_db=p.bump_db,
+            prominence_db=p.prominence_db, prominence_s=p.prominence_s, relative_db=p.relative_db,
+        )
+        if peaks.size == 0:
+            out.append(np.zeros(0))
+            continue
+        win = max(8, round(p.refine_window_s * rate))
+        settle = max(16, round(_SETTLE_S * rate))
+        quiet = max(1, round(_QUIET_RUN_S * rate))
+        smooth = max(1, round(_SMOOTH_S * rate))
+        sos = None
+        if p.refine_highpass_hz > 0:
+            if p.refine_highpass_hz >= 0.45 * rate:
+                raise AudioError(
+                    f"refine_highpass_hz {p.refine_highpass_hz} Hz is above 0.45 x the rate {rate:g} Hz"
+                )
+            sos = signal.butter(4, p.refine_highpass_hz, btype="highpass", fs=rate, output="sos")
+        key = (p.refine_highpass_hz, p.refine_fraction, p.refine_window_s)
+        onsets = []
+        for k in peaks:
+            ck = (key, int(k))
+            if ck not in refined:
+                refined[ck] = _refine(mono, int(k) * hop, 2 * hop, win, settle, sos,
+                                      p.refine_fraction, quiet, smooth)
+            onsets.append(refined[ck])
+        onsets_a = np.array(onsets)
+        power = np.array([_event_power_db(mono, o, rate) for o in onsets_a])
+        chosen = _select(onsets_a, power, rate, neighbour_db=p.neighbour_db,
+                         neighbour_s=p.neighbour_s, min_gap_s=p.min_gap_s, burst_db=_BURST_DB)
+        out.append(np.sort(np.asarray(chosen, dtype=np.float64)))
+    return out
 
 
 def _peak_features(
