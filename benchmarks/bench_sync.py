@@ -18,9 +18,10 @@ It then times, best of ``--repeat`` (default 5), all in the same run:
   ``(with - without) / without``, and the part of it that is convert's sha256 of the audio
   file (every source file is hashed for incremental runs; not part of the sync);
 * **detection**: ``detect_audio_claps`` on the whole track as 48 kHz stereo float32
-  (5 minutes = 14.4 M samples per channel), and on its clap windows;
+  (5 minutes = 14.4 M samples per channel), and on its clap windows; ``find_claps`` (claps
+  and candidates) on the clap windows;
 * **sync step** as ``assemble_take`` runs it (motion claps, windows, read the windows of the
-  WAV, detect, ``synchronize``) and as it ran before (``read_audio`` of the whole WAV + detect
+  WAV, ``find_claps``, ``synchronize``) and as it ran before (``read_audio`` of the whole WAV + detect
   on the whole track + ``synchronize``);
 * **read + FK**: ``read_bvh`` of both actors + ``world_positions()``, for scale.
 
@@ -63,7 +64,7 @@ def main() -> None:
     from hands_data.io.audio import (
         audio_info,
         detect_audio_claps,
-        detect_audio_claps_windows,
+        find_claps,
         read_audio,
         read_audio_windows,
     )
@@ -138,14 +139,17 @@ def main() -> None:
         print(f"detect_audio_claps, clap windows {', '.join(f'{a:.1f}-{b:.1f}' for a, b in win)} s "
               f"({span:.1f} s) of the same array: {t_dw * 1e3:.0f} ms; {len(claps_w)} claps, "
               f"equal to the whole track's: {np.array_equal(claps, claps_w)}")
+        t_fc, _ = _best(lambda: find_claps((stereo, rate), windows_s=win), args.repeat)
+        print(f"find_claps (claps and candidates), the same clap windows: {t_fc * 1e3:.0f} ms")
 
         # --- the sync step, now and as it was ---
         def sync_windows():
             mc = detect_motion_claps(primary)
             w = clap_windows(audio_info(wav).duration_s, mc, clap_window_s=default)
             aw = read_audio_windows(wav, w, mono=True)
-            return synchronize(detect_audio_claps_windows(aw), mc, take=take.take_id,
-                               clap_windows_s=w, audio_duration_s=aw.duration_s)
+            found = find_claps(aw)
+            return synchronize(found.claps, mc, take=take.take_id, clap_windows_s=w,
+                               audio_duration_s=aw.duration_s, audio_candidates_s=found.candidates)
 
         def sync_whole():
             x, r = read_audio(wav)

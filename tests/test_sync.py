@@ -20,6 +20,7 @@ from hands_data.io.audio import (
     audio_info,
     detect_audio_claps,
     detect_audio_claps_windows,
+    find_claps,
     read_audio,
     read_audio_windows,
 )
@@ -264,6 +265,111 @@ def test_never_a_wrong_offset_random_patterns() -> None:
     assert results["good"] > 100 and results["error"] > 20 and results["offset-only"] > 5
 
 
+# ---------------------------------------------------------------------------------------------
+# the guided match (clap candidates)
+# ---------------------------------------------------------------------------------------------
+def test_guided_recovers_a_clap_only_the_candidates_hold() -> None:
+    m = np.concatenate([START, END])
+    a = _audio(m, 1.3, 40.0)
+    claps = np.delete(a, 4)  # the end triplet lost a clap: offset only
+    assert synchronize(claps, m).verdict == "offset-only"
+    cands = np.array([0.4, a[4] + 0.002, 20.0, 33.3])  # the clap, a little off, and noise
+    s = synchronize(claps, m, audio_candidates_s=cands)
+    assert s.verdict == "good" and s.has_drift
+    assert abs(s.offset_s - 1.3) < 1e-3 and abs(s.drift_ppm - 40.0) < 60.0
+    assert "guided" in s.notes[0] and "1 of the 6 claps are candidates" in s.notes[0]
+    np.testing.assert_allclose(s.audio_claps_s, np.sort(np.append(claps, a[4] + 0.002)))
+
+
+def test_guided_sees_past_a_false_clap_beside_a_triplet() -> None:
+    m = np.concatenate([START, END])
+    a = _audio(m, 0.7, -30.0)
+    claps = np.sort(np.append(a, a[2] + 0.6))  # a false clap 0.6 s after the start triplet
+    assert synchronize(claps, m).verdict == "offset-only"  # its isolation is gone
+    s = synchronize(claps, m, audio_candidates_s=np.zeros(0))
+    assert s.verdict == "good" and abs(s.offset_s - 0.7) < 1e-6
+    assert "0 of the 6 claps are candidates" in s.notes[0]
+
+
+def test_guided_needs_a_start_and_an_end() -> None:
+    m = np.concatenate([START, END])
+    a = _audio(m, 0.7, 0.0)
+    claps = a[:3]
+    s = synchronize(claps, m, audio_candidates_s=np.array([a[3], 44.0]))  # one end clap only
+    assert s.verdict == "offset-only" and not any("guided" in n for n in s.notes)
+    with pytest.raises(SyncError, match="nor do the audio's clap candidates"):
+        synchronize(a[:2], m, audio_candidates_s=np.array([a[3], a[4]]))
+
+
+def test_guided_refuses_four_regular_claps() -> None:
+    """Among the candidates a fourth clap with the same gap before each triplet: which three
+    are meant is unknowable, so the guided match refuses (as the claps alone would)."""
+    g = 0.5
+    m = np.array([2.0, 2.5, 3.0, 50.0, 50.5, 51.0])
+    a = _audio(m, 1.0, 0.0)
+    claps = a[[1, 2, 4, 5]]  # the first clap of each triplet only among the candidates
+    cands = np.array([a[0] - g, a[0], a[3] - g, a[3]])
+    with pytest.raises(SyncError, match="ambiguous: guided"):
+        synchronize(claps, m, audio_candidates_s=cands)
+    with pytest.raises(SyncError, match="no clap triplet in the audio"):
+        synchronize(np.sort(np.concatenate([claps, cands])), m)
+    s = synchronize(claps, m, audio_candidates_s=cands[[1, 3]])  # without the fourth claps
+    assert s.verdict == "good" and abs(s.offset_s - 1.0) < 1e-9
+
+
+def test_guided_disagreeing_with_the_claps_refuses() -> None:
+    m = np.concatenate([START, END])
+    claps = _audio(m[:3], 1.0, 0.0)  # one isolated triplet: offset 1.0
+    cands = _audio(m, 1.2, 0.0)  # candidates that say 1.2 at both ends
+    with pytest.raises(SyncError, match="ambiguous: the claps' one triplet"):
+        synchronize(claps, m, audio_candidates_s=cands)
+
+
+def test_guided_tolerance_must_be_positive() -> None:
+    m = np.concatenate([START, END])
+    with pytest.raises(ValueError, match="guided_tolerance_s"):
+        synchronize(_audio(m, 1.0, 0.0), m, guided_tolerance_s=0.0)
+
+
+def test_guided_never_a_wrong_offset_random_patterns() -> None:
+    """Claps dropped, added or moved, and candidates holding some of the lost claps among
+    random false ones: a result is right, or it raises."""
+    rng = np.random.default_rng(321)
+    results = {"good": 0, "fair": 0, "poor": 0, "offset-only": 0, "error": 0, "guided": 0}
+    for _ in range(400):
+        gaps = rng.uniform(0.3, 0.9, 2)
+        gaps = np.concatenate([gaps, gaps * rng.uniform(0.8, 1.25, 2)])[[0, 2, 1, 3]]
+        s0 = rng.uniform(1, 3)
+        e0 = s0 + rng.uniform(20, 300)
+        m = np.array([s0, s0 + gaps[0], s0 + gaps[0] + gaps[1],
+                      e0, e0 + gaps[2], e0 + gaps[2] + gaps[3]])
+        offset, drift = rng.uniform(-2, 5), rng.uniform(-80, 80)
+        a = _audio(m, offset, drift) + rng.normal(0, 0.001, 6)
+        m = m + rng.normal(0, 0.002, 6)
+        lost = rng.random(6) < 0.25
+        claps = a[~lost]
+        kept = lost & (rng.random(6) < 0.7)  # the candidates hold most of the lost claps
+        cands = [a[kept] + rng.normal(0, 0.002, int(kept.sum()))]
+        span = float(a.max()) + 2
+        cands.append(rng.uniform(0, span, rng.integers(0, 30)))  # false candidates
+        if rng.random() < 0.3:  # a false clap among the claps, near a triplet
+            claps = np.append(claps, a[rng.integers(6)] + rng.choice([-1, 1]) * rng.uniform(0.2, 0.9))
+        try:
+            s = synchronize(claps, m, audio_candidates_s=np.concatenate(cands))
+        except SyncError:
+            results["error"] += 1
+            continue
+        results[s.verdict] += 1
+        results["guided"] += any("guided" in n for n in s.notes)
+        if s.has_drift:
+            assert abs(s.offset_s - offset) <= OFFSET_TOL_S, (s, offset)
+            assert abs(s.drift_ppm - drift) <= 1e6 * 0.02 / (e0 - s0) + 5
+        else:
+            at = float(s.motion_claps_s.mean())
+            assert abs(s.offset_s - offset) <= OFFSET_TOL_S + abs(drift) * 1e-6 * at, (s, offset)
+    assert results["guided"] > 100 and results["good"] > 200 and results["error"] > 5, results
+
+
 def test_find_triplets_and_merge() -> None:
     t = np.array([1.0, 1.5, 2.0, 10.0, 20.0, 20.4, 20.8, 21.2])
     np.testing.assert_array_equal(find_triplets(t), [[0, 1, 2]])
@@ -334,6 +440,33 @@ def test_real_claps_missing_clap_never_wrong() -> None:
     else:
         assert s.verdict == "offset-only"
         assert abs(s.offset_s - 2.2) <= OFFSET_TOL_S
+
+
+def test_real_claps_in_loud_speech_guided_sync() -> None:
+    """Protocol takes in speech-like noise at 6 dB, synchronised as ``convert`` does (clap
+    windows, claps and candidates): every result is right or refused, and the guided match
+    gives more syncs with drift than the claps alone (characterised, seeded; see
+    ``benchmarks/bench_claps.py --protocol`` for 40 takes per SNR)."""
+    plain = {"good": 0, "offset-only": 0, "refused": 0}
+    guided = dict(plain)
+    for k in range(8):
+        rng = np.random.default_rng([31, k])
+        off, drift = rng.uniform(0.5, 1.4), rng.uniform(-80.0, 80.0)
+        x, m, _ = real_take(rng, offset=off, drift_ppm=drift, duration_s=40.0, snr_db=6.0)
+        windows = clap_windows(40.0, m)
+        found = find_claps((x, RATE), windows_s=windows)
+        np.testing.assert_array_equal(found.claps, detect_audio_claps(x, RATE, windows_s=windows))
+        for tally, cands in ((plain, None), (guided, found.candidates)):
+            try:
+                s = synchronize(found.claps, m, clap_windows_s=windows, audio_duration_s=40.0,
+                                audio_candidates_s=cands)
+            except SyncError:
+                tally["refused"] += 1
+                continue
+            assert s.verdict in ("good", "offset-only")
+            tally[s.verdict] += 1
+            assert abs(s.offset_s - off) <= 0.01  # 3 ms motion jitter on each clap
+    assert guided["good"] >= 7 and guided["good"] > plain["good"], (plain, guided)
 
 
 def test_real_claps_damaged_track_refused() -> None:
