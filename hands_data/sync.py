@@ -71,7 +71,7 @@ DEFAULT_GUIDED_TOLERANCE_S = 0.03
 # A candidate this near a clap is the same event.
 _SAME_EVENT_S = 0.005
 # More guided matches than this: the events are no claps (a track of clicks); not searched on.
-_MAX_GUIDED_MATCHES = 10_000
+_MAX_GUIDED_MATCHES = 1_000
 
 
 # ---------------------------------------------------------------------------------------------

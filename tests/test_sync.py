@@ -325,6 +325,16 @@ def test_guided_disagreeing_with_the_claps_refuses() -> None:
         synchronize(claps, m, audio_candidates_s=cands)
 
 
+def test_guided_gives_up_on_a_click_track() -> None:
+    """Candidates every 20 ms (a click track, a rattle): thousands of guided matches; the
+    search stops and the claps' own refusal stands (quickly, not after a quadratic search)."""
+    m = np.concatenate([START, END])
+    a = _audio(m, 1.0, 0.0)
+    clicks = np.arange(0.0, 60.0, 0.02)
+    with pytest.raises(SyncError, match="nor do the audio's clap candidates"):
+        synchronize(a[:2], m, audio_candidates_s=clicks)
+
+
 def test_guided_tolerance_must_be_positive() -> None:
     m = np.concatenate([START, END])
     with pytest.raises(ValueError, match="guided_tolerance_s"):
