@@ -13,8 +13,9 @@ Two kinds of track, both built by the tests' own helpers:
   ``--seconds`` long, offset 0.5-1.4 s, drift within +-80 ppm, 3 ms motion jitter), run through
   what ``convert`` does: ``clap_windows`` -> ``detect_audio_claps(windows_s=...)`` ->
   ``synchronize``. Prints the claps found, the false claps in the windows and over the whole
-  track (per hour of speech), and the sync outcomes: good / fair / poor, offset-only, refused
-  (``SyncError``) and wrong (offset more than 20 ms off; must be 0). Seeds ``[77, k, snr]``.
+  track (per hour of speech), the sync outcomes: good / fair / poor, offset-only, refused
+  (``SyncError``) and wrong (offset more than 20 ms off; must be 0), and how many of the claps
+  the syncs used are true claps (within 5 ms). Seeds ``[77, k, snr]``.
 
 Usage::
 
@@ -69,7 +70,7 @@ def dense(args: argparse.Namespace) -> None:
 def protocol(args: argparse.Namespace) -> None:
     d = float(args.seconds)
     for snr in args.snr:
-        found_n = total = false_win = false_all = 0
+        found_n = total = false_win = false_all = used_n = used_true = five = 0
         outcomes: Counter[str] = Counter()
         worst = 0.0
         for k in range(args.tracks):
@@ -91,6 +92,9 @@ def protocol(args: argparse.Namespace) -> None:
             except SyncError:
                 outcomes["refused"] += 1
                 continue
+            used_n += s.n_claps
+            used_true += int((np.abs(match(truth, s.audio_claps_s, 0.005)[0]) <= 0.005).sum())
+            five += s.n_claps == 5
             e = abs(s.offset_s - off)
             if e > WRONG_S:
                 outcomes["WRONG"] += 1
@@ -103,7 +107,8 @@ def protocol(args: argparse.Namespace) -> None:
         print(f"speech {snr:4.0f} dB, {args.tracks} takes of {d:.0f} s: claps {found_n}/{total} "
               f"= {found_n / total:.1%} within 5 ms, {false_win} false in the clap windows, "
               f"{false_all} over whole tracks ({false_all / hours:.1f} per hour); sync: {shown}; "
-              f"worst offset error of a sync {worst * 1e3:.1f} ms")
+              f"worst offset error of a sync {worst * 1e3:.1f} ms; the syncs used {used_n} claps, "
+              f"{used_true} of them within 5 ms of a true clap ({five} syncs on 5 claps)")
 
 
 def main() -> None:

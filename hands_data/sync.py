@@ -24,7 +24,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -83,8 +83,8 @@ class SyncResult:
 
     ``audio_t = offset_s + (1 + drift) * motion_t``. ``drift`` is a ratio (``drift_ppm`` is
     ``drift * 1e6``); it is ``0.0`` for an ``offset-only`` sync. ``audio_claps_s`` and
-    ``motion_claps_s`` are the matched claps ``(K,)`` (K = 6, or 3 for offset-only), in time
-    order; ``residuals_s`` is ``(K,)`` observed minus fitted audio time of each matched clap.
+    ``motion_claps_s`` are the matched claps ``(K,)`` (K = 6; 5 for a guided match that lost
+    one clap; 3 for offset-only), in time order; ``residuals_s`` is ``(K,)`` observed minus fitted audio time of each matched clap.
     ``triplets_audio`` / ``triplets_motion`` are every triplet found, ``(T, 3)`` seconds.
     """
 
@@ -402,9 +402,11 @@ def synchronize(
     motion triplet (each within ``guided_tolerance_s``), with no isolation asked for: a false
     clap beside a triplet, or a clap only the candidates hold, no longer hides it. It is used
     only when it gives a start and an end match that are consistent as above (a single guided
-    match is never used), every consistent pairing agrees on the offset, and an
-    ``offset-only`` result of the claps agrees with it; otherwise the result (or the refusal) of
-    the claps stands. A guided result says so in its notes.
+    match is never used; failing two whole triplets, a whole one at one end and two events
+    with one of the gaps of the other motion triplet, fitted on 5 claps), every consistent
+    pairing agrees on the offset, and an ``offset-only`` result of the claps agrees with it;
+    otherwise the result (or the refusal) of the claps stands. A guided result says so in
+    its notes.
     """
     windows: list[tuple[float, float]] | None = None
     dur = 0.0
@@ -564,6 +566,38 @@ def _synchronize(
                       **result_kw)
 
 
+class _GMatch(NamedTuple):
+    """A guided match: audio events ``idx`` (into the events) for the claps ``which`` (0-2)
+    of motion triplet ``m``; ``offset`` is their mean audio - motion time."""
+
+    m: int
+    which: tuple[int, ...]
+    idx: tuple[int, ...]
+    offset: float
+
+
+def _guided_matches(events: NDArray[np.float64], m_trip: NDArray[np.float64],
+                    which: tuple[int, ...], tolerance_s: float) -> list[_GMatch] | None:
+    """Every run of audio events (any events between them) whose gaps are those of the claps
+    ``which`` of a motion triplet, each within ``tolerance_s``; ``None`` past the limit."""
+    out: list[_GMatch] = []
+    for mi, tri in enumerate(m_trip):
+        gaps = np.diff(tri[list(which)])
+        chains = [(i,) for i in range(events.size)]
+        for g in gaps:
+            nxt = []
+            for c in chains:
+                lo, hi = np.searchsorted(events, [events[c[-1]] + g - tolerance_s,
+                                                  events[c[-1]] + g + tolerance_s])
+                nxt.extend(c + (k,) for k in range(max(int(lo), c[-1] + 1), int(hi)))
+            chains = nxt
+            if len(chains) + len(out) > _MAX_GUIDED_MATCHES:  # a click track, not claps
+                return None
+        out.extend(_GMatch(mi, which, c, float(np.mean(events[list(c)] - tri[list(which)])))
+                   for c in chains)
+    return out
+
+
 def _guided(
     audio_claps_s: ArrayLike,
     audio_candidates_s: ArrayLike,
@@ -579,8 +613,9 @@ def _guided(
     fair_residual_s: float,
 ) -> SyncResult | None:
     """The guided match (see :func:`synchronize`): a start and an end audio triplet with the
-    gaps of two motion triplets, taken from the claps and the candidates; ``None`` when there
-    is no consistent pair. Raises ``SyncError`` when consistent pairs disagree on the offset."""
+    gaps of two motion triplets, taken from the claps and the candidates, or failing that a
+    whole triplet at one end and two of the three claps at the other; ``None`` when there is
+    no consistent pair. Raises ``SyncError`` when consistent pairs disagree on the offset."""
     claps = np.sort(np.asarray(audio_claps_s, dtype=np.float64).ravel())
     cands = np.sort(np.asarray(audio_candidates_s, dtype=np.float64).ravel())
     m_t = np.sort(np.asarray(motion_claps_s, dtype=np.float64).ravel())
@@ -596,73 +631,84 @@ def _guided(
     events, from_cands = events[order], from_cands[order]
     m_trip = m_t[find_triplets(m_t, spacing_s=spacing_s, regularity=regularity,
                                isolation_s=isolation_s)]
-    if len(m_trip) < 2 or events.size < 6:
+    if len(m_trip) < 2 or events.size < 5:
         return None
-    # every audio (i, j, k) whose gaps are those of a motion triplet
-    matches: list[tuple[int, NDArray[np.intp], float, float]] = []  # (motion, idx, offset, err)
-    for mi, tri in enumerate(m_trip):
-        g1, g2 = tri[1] - tri[0], tri[2] - tri[1]
-        for i in range(events.size):
-            lo, hi = np.searchsorted(events, [events[i] + g1 - tolerance_s,
-                                              events[i] + g1 + tolerance_s], side="left")
-            for j in range(max(lo, i + 1), hi):
-                lo2, hi2 = np.searchsorted(events, [events[j] + g2 - tolerance_s,
-                                                    events[j] + g2 + tolerance_s], side="left")
-                for k in range(max(lo2, j + 1), hi2):
-                    idx = np.array([i, j, k])
-                    err = max(abs(events[j] - events[i] - g1), abs(events[k] - events[j] - g2))
-                    matches.append((mi, idx, float(np.mean(events[idx] - tri)), err))
-            if len(matches) > _MAX_GUIDED_MATCHES:  # a track of clicks, not claps
-                return None
+    full = _guided_matches(events, m_trip, (0, 1, 2), tolerance_s)
+    if full is None:
+        return None
     max_drift = max_drift_ppm * 1e-6
-    pairs = []
-    for p in matches:
-        for q in matches:
-            if p[0] < q[0] and events[p[1][2]] < events[q[1][0]]:
-                span = float(m_trip[q[0]][0] - m_trip[p[0]][0])
-                if abs(q[2] - p[2]) <= max_drift * span + 2 * tolerance_s:
-                    pairs.append((span, p, q))
+
+    def consistent(ps: list[_GMatch], qs: list[_GMatch]) -> list[tuple[float, _GMatch, _GMatch]]:
+        out = []
+        for a in ps:
+            for b in qs:
+                first, second = (a, b) if a.m < b.m else (b, a)
+                if first.m == second.m or events[first.idx[-1]] >= events[second.idx[0]]:
+                    continue
+                span = float(m_trip[second.m][0] - m_trip[first.m][0])
+                if abs(second.offset - first.offset) <= max_drift * span + 2 * tolerance_s:
+                    out.append((span, first, second))
+        return out
+
+    pairs = consistent(full, full)
+    partial = False
+    if not pairs:  # a whole triplet at one end, two of the three claps at the other
+        part: list[_GMatch] = []
+        for which in ((0, 1), (1, 2), (0, 2)):
+            got = _guided_matches(events, m_trip, which, tolerance_s)
+            if got is None:
+                return None
+            part.extend(got)
+        pairs = consistent(full, part)
+        partial = True
     if not pairs:
         return None
     widest = max(x[0] for x in pairs)
     best = None
-    for span, p, q in pairs:
+    for span, a, b in pairs:
         if span < widest:
             continue
-        a_use = events[np.concatenate([p[1], q[1]])]
-        m_use = np.concatenate([m_trip[p[0]], m_trip[q[0]]])
-        slope, intercept = _fit_line(m_use, a_use)
-        rms = float(np.sqrt(np.mean((a_use - (intercept + slope * m_use)) ** 2)))
+        idx = np.array(a.idx + b.idx)
+        m_use = np.concatenate([m_trip[a.m][list(a.which)], m_trip[b.m][list(b.which)]])
+        slope, intercept = _fit_line(m_use, events[idx])
+        rms = float(np.sqrt(np.mean((events[idx] - (intercept + slope * m_use)) ** 2)))
         if best is None or rms < best[0]:
-            best = (rms, p, q, slope, intercept, a_use, m_use)
-    _, p, q, slope, intercept, a_use, m_use = best
+            best = (rms, a, b, slope, intercept, idx, m_use)
+    _, a, b, slope, intercept, idx, m_use = best
     # every consistent pairing must lie on the chosen line (its matches' mean audio - motion
     # at their motion time), or which one is meant is unknowable
-    for span, p2, q2 in pairs:
-        for mi, _, off, _ in (p2, q2):
-            expected = intercept + (slope - 1.0) * float(np.mean(m_trip[mi]))
-            if abs(off - expected) > 2 * tolerance_s + max_drift * span:
+    for span, a2, b2 in pairs:
+        for g in (a2, b2):
+            expected = intercept + (slope - 1.0) * float(np.mean(m_trip[g.m][list(g.which)]))
+            if abs(g.offset - expected) > 2 * tolerance_s + max_drift * span:
                 raise SyncError(
                     take, f"ambiguous: guided matches of the clap candidates to the motion "
-                          f"triplets give offsets {expected:.3f} s and {off:.3f} s")
+                          f"triplets give offsets {expected:.3f} s and {g.offset:.3f} s")
     drift = slope - 1.0
     if abs(drift) > max_drift:
         return None
+    a_use = events[idx]
     residuals = a_use - (intercept + slope * m_use)
     worst = float(np.max(np.abs(residuals)))
     verdict: Verdict = (
         "good" if worst <= good_residual_s else "fair" if worst <= fair_residual_s else "poor"
     )
-    used = from_cands[np.concatenate([p[1], q[1]])]
+    used = from_cands[idx]
     notes = [f"guided: the audio triplets were matched to the motion triplets' gaps among the "
-             f"claps and the clap candidates ({int(used.sum())} of the 6 claps are candidates; "
-             f"audio {_fmt(a_use)})"]
+             f"claps and the clap candidates ({int(used.sum())} of the {idx.size} claps are "
+             f"candidates; audio {_fmt(a_use)})"]
+    if partial:
+        short = b if len(b.idx) == 2 else a
+        lost = [k for k in range(3) if k not in short.which][0]
+        notes.append(f"5 claps: no audio clap for the motion clap at "
+                     f"{m_trip[short.m][lost]:.3f} s")
     if verdict == "poor":
         notes.append(f"largest clap residual {worst * 1e3:.1f} ms exceeds {fair_residual_s * 1e3:.0f} ms")
     return SyncResult(offset_s=float(intercept), drift=float(drift), audio_claps_s=a_use,
                       motion_claps_s=m_use, residuals_s=residuals, verdict=verdict,
                       notes=tuple(notes), take=take,
-                      triplets_audio=np.stack([events[p[1]], events[q[1]]]),
+                      triplets_audio=np.stack([events[list(a.idx)], events[list(b.idx)]])
+                      if not partial else events[list((a if len(a.idx) == 3 else b).idx)][None, :],
                       triplets_motion=m_trip)
 
 

@@ -291,6 +291,28 @@ def test_guided_sees_past_a_false_clap_beside_a_triplet() -> None:
     assert "0 of the 6 claps are candidates" in s.notes[0]
 
 
+def test_guided_fits_five_claps_when_one_is_lost_everywhere() -> None:
+    m = np.concatenate([START, END])
+    a = _audio(m, 1.1, -25.0)
+    lost = np.delete(a, 3)  # the first end clap: in neither list
+    s = synchronize(lost[[0, 1, 3, 4]], m, audio_candidates_s=np.array([lost[2], 30.0]))
+    assert s.verdict == "good" and s.n_claps == 5 and s.has_drift
+    assert abs(s.offset_s - 1.1) < 1e-6 and abs(s.drift_ppm + 25.0) < 1e-3
+    assert f"no audio clap for the motion clap at {END[0]:.3f} s" in s.notes[1]
+    np.testing.assert_allclose(s.motion_claps_s, np.delete(m, 3))
+    assert s.to_info().n_claps == 5
+
+
+def test_guided_five_claps_never_shifted_by_a_gap() -> None:
+    """Even gaps at the end: the two claps left also have the gap of the lost clap and the
+    next one; only the pairing that agrees with the start triplet's offset is used."""
+    m = np.array([2.0, 2.5, 3.0, 50.0, 50.5, 51.0])
+    a = _audio(m, 0.8, 0.0)
+    s = synchronize(a[[0, 1, 2]], m, audio_candidates_s=a[[4, 5]], isolation_s=0.4)
+    assert s.n_claps == 5 and abs(s.offset_s - 0.8) < 1e-9 and abs(s.drift_ppm) < 1e-6
+    assert "50.000 s" in s.notes[1]
+
+
 def test_guided_needs_a_start_and_an_end() -> None:
     m = np.concatenate([START, END])
     a = _audio(m, 0.7, 0.0)
@@ -345,7 +367,8 @@ def test_guided_never_a_wrong_offset_random_patterns() -> None:
     """Claps dropped, added or moved, and candidates holding some of the lost claps among
     random false ones: a result is right, or it raises."""
     rng = np.random.default_rng(321)
-    results = {"good": 0, "fair": 0, "poor": 0, "offset-only": 0, "error": 0, "guided": 0}
+    results = {"good": 0, "fair": 0, "poor": 0, "offset-only": 0, "error": 0, "guided": 0,
+               "5 claps": 0}
     for _ in range(400):
         gaps = rng.uniform(0.3, 0.9, 2)
         gaps = np.concatenate([gaps, gaps * rng.uniform(0.8, 1.25, 2)])[[0, 2, 1, 3]]
@@ -371,13 +394,15 @@ def test_guided_never_a_wrong_offset_random_patterns() -> None:
             continue
         results[s.verdict] += 1
         results["guided"] += any("guided" in n for n in s.notes)
-        if s.has_drift:
-            assert abs(s.offset_s - offset) <= OFFSET_TOL_S, (s, offset)
+        results["5 claps"] += s.n_claps == 5
+        if s.has_drift:  # 5 claps (jitter 2 ms on each) fix the offset less well than 6
+            assert abs(s.offset_s - offset) <= (OFFSET_TOL_S if s.n_claps == 6 else 0.008), s
             assert abs(s.drift_ppm - drift) <= 1e6 * 0.02 / (e0 - s0) + 5
         else:
             at = float(s.motion_claps_s.mean())
             assert abs(s.offset_s - offset) <= OFFSET_TOL_S + abs(drift) * 1e-6 * at, (s, offset)
-    assert results["guided"] > 100 and results["good"] > 200 and results["error"] > 5, results
+    assert results["guided"] > 200 and results["good"] > 300 and results["5 claps"] > 50, results
+    assert results["error"] > 5, results
 
 
 def test_find_triplets_and_merge() -> None:
@@ -454,15 +479,15 @@ def test_real_claps_missing_clap_never_wrong() -> None:
 
 def test_real_claps_in_loud_speech_guided_sync() -> None:
     """Protocol takes in speech-like noise at 6 dB, synchronised as ``convert`` does (clap
-    windows, claps and candidates): every result is right or refused, and the guided match
-    gives more syncs with drift than the claps alone (characterised, seeded; see
+    windows, claps and candidates): every result is right or refused and uses true claps only,
+    and the guided match gives more syncs with drift than the claps alone (seeded; see
     ``benchmarks/bench_claps.py --protocol`` for 40 takes per SNR)."""
     plain = {"good": 0, "offset-only": 0, "refused": 0}
     guided = dict(plain)
     for k in range(8):
         rng = np.random.default_rng([31, k])
         off, drift = rng.uniform(0.5, 1.4), rng.uniform(-80.0, 80.0)
-        x, m, _ = real_take(rng, offset=off, drift_ppm=drift, duration_s=40.0, snr_db=6.0)
+        x, m, truth = real_take(rng, offset=off, drift_ppm=drift, duration_s=40.0, snr_db=6.0)
         windows = clap_windows(40.0, m)
         found = find_claps((x, RATE), windows_s=windows)
         np.testing.assert_array_equal(found.claps, detect_audio_claps(x, RATE, windows_s=windows))
@@ -476,6 +501,8 @@ def test_real_claps_in_loud_speech_guided_sync() -> None:
             assert s.verdict in ("good", "offset-only")
             tally[s.verdict] += 1
             assert abs(s.offset_s - off) <= 0.01  # 3 ms motion jitter on each clap
+            # every clap a sync uses is a true one
+            assert np.abs(s.audio_claps_s[:, None] - truth[None, :]).min(axis=1).max() <= 0.005
     assert guided["good"] >= 7 and guided["good"] > plain["good"], (plain, guided)
 
 
