@@ -115,7 +115,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tracks", type=int, default=None, help="tracks per SNR (20; 40 with --protocol)")
     ap.add_argument("--snr", type=float, nargs="+", default=[12.0, 9.0, 6.0])
-    ap.add_argument("--noise", choices=["speech", "white"], default="speech")
+    ap.add_argument("--noise", choices=["speech", "white", "pink", "brown"], default="speech")
     ap.add_argument("--protocol", action="store_true", help="protocol takes, through the sync")
     ap.add_argument("--seconds", type=float, default=60.0, help="length of a protocol take")
     ap.add_argument("--no-guided", dest="guided", action="store_false",

@@ -5,8 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
+from rich import box
 from rich.console import Console
 from rich.markup import escape
+from rich.measure import Measurement
 from rich.table import Table
 
 from hands_data.dataset import open_dataset
@@ -30,20 +32,32 @@ def sync_report_command(
     if csv is not None:
         df.to_csv(csv, index=False)
     shown = df.head(limit) if limit else df
-    table = Table(title=f"audio-motion sync, {len(df)} takes (worst first)")
-    for col in ("take", "status", "verdict", "offset s", "drift ppm", "max resid ms", "claps", "reason"):
-        table.add_column(col, no_wrap=col == "take")
+    console = Console()
+    # numbers are never cut: the columns do not wrap, and the reasons (long) follow the table
+    table = Table(title=f"audio-motion sync, {len(df)} takes (worst first)",
+                  box=box.SIMPLE_HEAD)
+    for col in ("take", "status", "verdict", "offset s", "drift ppm", "resid ms", "claps"):
+        table.add_column(col, no_wrap=True, overflow="fold",
+                         justify="left" if col in ("take", "status", "verdict") else "right")
 
     def num(v: object, fmt: str) -> str:
         return "" if v is None or v != v else format(v, fmt)
 
+    reasons = []
     for r in shown.itertuples(index=False):
         key = r.verdict or r.status
         table.add_row(
             r.take_id, r.status, f"[{_STYLE.get(key, '')}]{r.verdict or ''}[/]",
             num(r.offset_s, ".4f"), num(r.drift_ppm, ".1f"), num(r.max_residual_ms, ".2f"),
-            str(r.n_claps), escape(r.reason or ""),
+            str(r.n_claps),
         )
-    Console().print(table)
+        if r.reason:
+            reasons.append(f"[bold]{escape(r.take_id)}[/]: {escape(r.reason)}")
+    # never narrower than the table (a pipe is 80 columns): numbers are cut otherwise
+    need = Measurement.get(console, console.options.update(width=10_000), table).maximum
+    console.width = max(console.width, need)
+    console.print(table)
+    for line in reasons:
+        console.print(line, soft_wrap=True)
     counts = df["status"].value_counts().to_dict() if len(df) else {}
-    Console().print(", ".join(f"{v} {k}" for k, v in sorted(counts.items())))
+    console.print(", ".join(f"{v} {k}" for k, v in sorted(counts.items())))

@@ -3,7 +3,8 @@
 Reading: every WAV sample format scipy writes (and 24-bit, written by hand), channel counts and
 rates, and each kind of bad file. Detection: our own noise-burst claps at known times, then the
 real recorded claps of ``../shared/corpus/audio`` placed at known times in 24 s tracks with
-white and speech-like noise, gain changes, 16-bit quantisation and clipping.
+white, room (pink and brown) and speech-like noise, gain changes, 16-bit quantisation and
+clipping.
 
 SNR, as used here: the mean power of each clap over the 20 ms after its onset (a hand clap's
 direct sound) over the mean power of the noise track. Every real clap is scaled to the same
@@ -124,6 +125,15 @@ def speech_like(n: int, rng: np.random.Generator, rate: int = RATE) -> np.ndarra
     return x / np.sqrt(np.mean(x**2))
 
 
+def room_noise(n: int, rng: np.random.Generator, beta: float, rate: int = RATE) -> np.ndarray:
+    """Stationary room noise of unit mean power with a 1/f**beta power spectrum (pink: 1,
+    brown: 2, as ventilation and traffic rumble), flat below 20 Hz."""
+    spec = np.fft.rfft(rng.standard_normal(n))
+    f = np.maximum(np.fft.rfftfreq(n, 1.0 / rate), 20.0)
+    x = np.fft.irfft(spec / f ** (beta / 2), n)
+    return x / np.sqrt(np.mean(x**2))
+
+
 def _oracle_onset(mono: np.ndarray, rate: int, t: float) -> float:
     """Independent reference onset: the first sample within +-30 ms of ``t`` whose magnitude
     reaches 20 % of the largest magnitude there."""
@@ -168,7 +178,8 @@ def corpus_track(
     clip: bool = False, quantize: bool = False, duration_s: float = 24.0,
     onsets: list[float] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """A 48 kHz stereo float32 track of real claps at known onsets, plus noise at ``snr_db``.
+    """A 48 kHz stereo float32 track of real claps at known onsets, plus noise at ``snr_db``
+    (``noise``: "white", "pink", "brown" (``room_noise``) or "speech" (``speech_like``)).
 
     Without ``onsets``, claps drawn from the corpus follow each other 0.3-1.0 s apart from 1 s
     on. The mix is scaled to peak at 0.5 full scale, then by ``gain_db``; ``clip`` clips at
@@ -187,7 +198,12 @@ def corpus_track(
         _, seg, on = clips[rng.integers(len(clips))]
         truth.append(place(x, seg, on, t, RATE))
     if snr_db is not None:
-        nz = rng.standard_normal(n) if noise == "white" else speech_like(n, rng)
+        if noise == "white":
+            nz = rng.standard_normal(n)
+        elif noise in ("pink", "brown"):
+            nz = room_noise(n, rng, 1.0 if noise == "pink" else 2.0)
+        else:
+            nz = speech_like(n, rng)
         x = x + nz * 10 ** (-snr_db / 20)
     x *= 0.5 / np.abs(x).max() * 10 ** (gain_db / 20)
     if clip:
@@ -398,6 +414,8 @@ CONDITIONS = [
     ("white", 6, 0, False, False),
     ("white", 6, -30, False, True),   # quiet: peaks at -36 dBFS, 16-bit steps
     ("white", 12, 14, True, False),   # every clap clipped by 6-8 dB
+    ("pink", 6, 0, False, False),     # room noise
+    ("brown", 6, 0, False, False),
     ("speech", 30, 0, False, False),
     ("speech", 20, 0, False, False),
     ("speech", 12, 0, False, False),

@@ -142,6 +142,17 @@ def test_sync_report_cli(converted):
     assert "synced" in res.output and "good" in res.output
 
 
+def test_sync_report_cli_never_cuts_numbers(converted):
+    """A narrow console (or a pipe) still gets every take id and number whole."""
+    res = CliRunner().invoke(app, ["sync-report", str(converted.root)], env={"COLUMNS": "40"})
+    assert res.exit_code == 0, res.output
+    df = sync_report(converted)
+    for r in df.itertuples():
+        assert r.take_id in res.output
+        assert f"{r.offset_s:.4f}" in res.output and f"{r.drift_ppm:.1f}" in res.output
+    assert "…" not in res.output
+
+
 def test_hugging_face_datasets_reads_annotated_tables(converted, tmp_path, monkeypatch):
     monkeypatch.setenv("HF_HUB_OFFLINE", "1")
     monkeypatch.setenv("HF_DATASETS_OFFLINE", "1")

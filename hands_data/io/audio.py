@@ -77,8 +77,11 @@ _AFTER_WINDOW_S = (0.03, 0.1)
 _SIDE_PERCENTILE = 75.0
 # ... and with this percentile of the level over +-prominence_s around it.
 _PROMINENCE_PERCENTILE = 90.0
-# The excess power of a candidate (for the neighbour test) is taken over this window.
+# The excess power of a candidate (for the neighbour test) is taken over this window,
 _EVENT_S = 0.02
+# ... on the waveform high-passed here (4th order): rumble (ventilation, traffic, a mic
+# handled) has most of its power below it and would swamp the measure; claps have almost none.
+_EVENT_HIGHPASS_HZ = 100.0
 # The onset threshold is at least this many times the median envelope before the candidate.
 _NOISE_FACTOR = 2.0
 # Within a burst of onsets, the earliest one at most this much quieter than the loudest wins.
@@ -615,8 +618,9 @@ def detect_audio_claps(
     end of the last 0.5 ms run below it before the clap's first strong rise (the first sample
     at half the peak), interpolated linearly.
 
-    Then an onset is dropped when its excess power (the full-band power of the 20 ms from it
-    minus that of the 60 ms before it) is more than ``neighbour_db`` below that of an onset
+    Then an onset is dropped when its excess power (the power of the 20 ms from it minus that
+    of the 60 ms before it, on the waveform high-passed at 100 Hz) is more than
+    ``neighbour_db`` below that of an onset
     less than ``neighbour_s`` away, and onsets closer than
     ``min_gap_s`` are one clap: the earliest onset at most 80 ms before the loudest of them and
     within 6 dB of it (echoes and flams follow a clap and may be as loud).
@@ -715,6 +719,7 @@ def _clap_onsets(
                                     p0.n_bands)
     out = []
     refined: dict[tuple, float] = {}  # (refinement, frame) -> onset, shared by the sets
+    ev_sos = signal.butter(4, _EVENT_HIGHPASS_HZ, btype="highpass", fs=rate, output="sos")
     for p in kws:
         peaks = _candidates(
             level, strength, hop / rate, rise_db=p.rise_db, bump_db=p.bump_db,
@@ -743,7 +748,7 @@ def _clap_onsets(
                                       p.refine_fraction, quiet, smooth)
             onsets.append(refined[ck])
         onsets_a = np.array(onsets)
-        power = np.array([_event_power_db(mono, o, rate) for o in onsets_a])
+        power = np.array([_event_power_db(mono, o, rate, ev_sos, settle) for o in onsets_a])
         chosen = _select(onsets_a, power, rate, neighbour_db=p.neighbour_db,
                          neighbour_s=p.neighbour_s, min_gap_s=p.min_gap_s, burst_db=_BURST_DB)
         out.append(np.sort(np.asarray(chosen, dtype=np.float64)))
@@ -793,9 +798,21 @@ def _candidates(
     return peaks[peak_level >= peak_level.max() - relative_db]
 
 
-def _event_power_db(mono: NDArray[np.float32], onset: float, rate: float) -> float:
+def _event_power_db(mono: NDArray[np.float32], onset: float, rate: float,
+                    sos: NDArray[np.float64] | None = None, settle: int = 0) -> float:
     """Power (dB) a sound adds to its background: the mean power of the ``_EVENT_S`` from
-    ``onset`` (sample index) minus the median power of 2.5 ms blocks in the 60 ms before it."""
+    ``onset`` (sample index) minus the median power of 2.5 ms blocks in the 60 ms before it,
+    on the waveform high-passed by ``sos`` (filtered from ``settle`` samples earlier; rumble
+    would otherwise swamp both)."""
+    if sos is None:
+        return _excess_power_db(mono, onset, rate)
+    a = max(0, int(onset) - round(0.06 * rate) - settle)
+    b = min(mono.shape[0], int(onset) + round(_EVENT_S * rate) + 1)
+    return _excess_power_db(signal.sosfilt(sos, mono[a:b].astype(np.float64)), onset - a, rate)
+
+
+def _excess_power_db(mono: NDArray[np.floating], onset: float, rate: float) -> float:
+    """:func:`_event_power_db` on samples as they are."""
     o = int(onset)
     n_ev, n_bg, blk = round(_EVENT_S * rate), round(0.06 * rate), max(1, round(0.0025 * rate))
     i = max(0, o - round(0.002 * rate))
