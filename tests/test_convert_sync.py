@@ -41,6 +41,9 @@ def test_sync_recovers_true_offset_and_drift(session, converted):
     for take_id, truth in _truths(session).items():
         row = takes.loc[take_id]
         assert row.sync_status == "synced" and row.sync_verdict == "good"
+        assert row.sync_n_claps == 6 == len(row.sync_residuals_ms)
+        entry = next(e for e in converted.manifest.takes if e.take.take_id == take_id)
+        assert list(row.sync_notes) == entry.take.sync.notes
         assert abs(row.sync_offset_ns / 1e9 - truth["offset_s"]) < 0.005
         assert abs(row.sync_drift_ppm - truth["drift_ppm"]) < 20
 

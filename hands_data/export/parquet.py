@@ -120,7 +120,8 @@ TAKES_SCHEMA = pa.schema([
     ("has_audio", pa.bool_()), ("has_annotations", pa.bool_()), ("has_transcript", pa.bool_()),
     ("sync_offset_ns", pa.int64()), ("sync_drift_ppm", pa.float64()),
     ("sync_max_residual_ms", pa.float64()), ("sync_residuals_ms", pa.list_(pa.float64())),
-    ("sync_verdict", pa.string()), ("sync_status", pa.string()), ("sync_error", pa.string()),
+    ("sync_verdict", pa.string()), ("sync_n_claps", pa.int32()),
+    ("sync_notes", pa.list_(pa.string())), ("sync_status", pa.string()), ("sync_error", pa.string()),
     ("n_handovers", pa.int32()), ("notes", pa.list_(pa.string())),
 ])
 
@@ -164,6 +165,7 @@ def takes_table(takes: Sequence[Take]) -> pa.Table:
             "sync_offset_ns": s.offset_ns if s else None, "sync_drift_ppm": s.drift_ppm if s else None,
             "sync_max_residual_ms": s.max_residual_ms if s else None,
             "sync_residuals_ms": s.residuals_ms if s else None, "sync_verdict": s.verdict if s else None,
+            "sync_n_claps": s.n_claps if s else None, "sync_notes": s.notes if s else None,
             "sync_status": t.sync_status, "sync_error": t.sync_error,
             "n_handovers": t.n_handovers, "notes": t.notes,
         })
