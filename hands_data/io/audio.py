@@ -568,8 +568,8 @@ class ClapParams:
 
 
 #: Thresholds for clap *candidates* (``synchronize(audio_candidates_s=...)``): a weaker bump
-#: and prominence find more of the claps in loud noise (at 6 dB of speech-like noise 98.7 %
-#: against 92.5 %) and many more false ones, so they are only trusted where they have the gaps
+#: and prominence find more of the claps in loud noise (at 6 dB of speech-like noise 98.6 %
+#: against 92.4 %) and many more false ones, so they are only trusted where they have the gaps
 #: of the motion's clap triplets.
 SENSITIVE_CLAP_PARAMS = ClapParams(bump_db=4.0, prominence_db=1.0)
 
