@@ -28,11 +28,13 @@ from scipy.io import wavfile
 
 from hands_data.errors import AudioError, HandsDataError, MissingSourceError
 from hands_data.io.audio import (
+    SENSITIVE_CLAP_PARAMS,
     AudioWindows,
     ClapParams,
     audio_info,
     detect_audio_claps,
     detect_audio_claps_windows,
+    find_claps,
     mix_to_mono,
     onset_strength,
     read_audio,
@@ -659,3 +661,30 @@ def test_detect_windows_read_from_a_file_equals_the_whole_track(tmp_path: Path) 
         np.testing.assert_allclose(detect_audio_claps_windows(aw), whole, rtol=0, atol=1e-9)
     np.testing.assert_array_equal(
         detect_audio_claps_windows(read_audio_windows(p, None), ClapParams(rise_db=3.0)), whole)
+
+
+def test_find_claps_is_the_detector_twice_in_one_analysis() -> None:
+    rng = np.random.default_rng(41)
+    x = 0.002 * rng.standard_normal(3 * RATE)
+    truth = [place(x, *noise_clap(rng, RATE), t, RATE) for t in (0.6, 1.3, 2.1)]
+    found = find_claps((x, RATE))
+    np.testing.assert_array_equal(found.claps, detect_audio_claps(x, RATE))
+    np.testing.assert_array_equal(found.candidates,
+                                  detect_audio_claps(x, RATE, params=SENSITIVE_CLAP_PARAMS))
+    assert np.all(np.abs(found.claps - np.asarray(truth)) < 0.003)
+    windows = [(0.0, 1.0), (1.8, 3.0)]
+    in_windows = find_claps((x, RATE), windows_s=windows)
+    np.testing.assert_array_equal(in_windows.claps, detect_audio_claps(x, RATE, windows_s=windows))
+    aw = AudioWindows(rate=RATE, n_samples=x.shape[0], n_channels=1, starts=(0, int(1.8 * RATE)),
+                      segments=(x[:RATE].astype(np.float32), x[int(1.8 * RATE):].astype(np.float32)))
+    np.testing.assert_array_equal(find_claps(aw).claps, detect_audio_claps_windows(aw))
+
+
+def test_find_claps_refuses_mismatched_arguments() -> None:
+    x = np.zeros(RATE)
+    with pytest.raises(ValueError, match="share hop_s"):
+        find_claps((x, RATE), candidate_params=ClapParams(hop_s=0.005))
+    aw = AudioWindows(rate=RATE, n_samples=RATE, n_channels=1, starts=(0,),
+                      segments=(x.astype(np.float32),))
+    with pytest.raises(ValueError, match="AudioWindows holds its spans"):
+        find_claps(aw, windows_s=[(0.0, 0.5)])
