@@ -10,6 +10,7 @@ from typing import Any, TypeVar
 import typer
 from rich.console import Console
 from rich.markup import escape
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from hands_data.errors import HandsDataError
 
@@ -21,6 +22,15 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 console = Console(stderr=True)
+
+
+def progress_bar(command: str) -> Progress:
+    """The progress bar of a long command (on stderr): its name, bar, done/total, time, and a
+    line of text per update."""
+    return Progress(
+        TextColumn(f"[bold]{command}[/]"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+        TextColumn("{task.description}"), console=console, transient=False,
+    )
 F = TypeVar("F", bound=Callable[..., Any])
 
 #: Exit codes: 0 all good; 1 some takes failed; 2 bad input or usage.

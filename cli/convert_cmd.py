@@ -7,12 +7,11 @@ from pathlib import Path
 
 import typer
 from rich.markup import escape
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from hands_data.conversion import convert, merge
 from hands_data.sync import DEFAULT_CLAP_WINDOW_S
 
-from .app import EXIT_PARTIAL, app, console, handle_errors
+from .app import EXIT_PARTIAL, app, console, handle_errors, progress_bar
 
 
 def _parse_shard(text: str | None) -> tuple[int, int] | None:
@@ -46,10 +45,7 @@ def convert_command(
     if unit not in ("auto", "m", "cm", "mm"):
         raise typer.BadParameter(f"unit must be auto, m, cm or mm, got {unit!r}")
     t0 = time.perf_counter()
-    with Progress(
-        TextColumn("[bold]convert[/]"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-        TextColumn("{task.description}"), console=console, transient=False,
-    ) as bar:
+    with progress_bar("convert") as bar:
         task = bar.add_task("", total=None)
 
         def on_discovered(n: int) -> None:

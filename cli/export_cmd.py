@@ -6,13 +6,12 @@ import time
 from pathlib import Path
 
 import typer
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from hands_data.dataset import open_dataset
 from hands_data.export.glb import dataset_actors, write_rot_cloud, write_snapshot_glb
 from hands_data.export.mcap import McapSummary, export_dataset_mcap
 
-from .app import EXIT_PARTIAL, app, console, handle_errors
+from .app import EXIT_PARTIAL, app, console, handle_errors, progress_bar
 
 
 @app.command("export-mcap")
@@ -28,10 +27,7 @@ def export_mcap_command(
     if compression not in ("zstd", "lz4", "none"):
         raise typer.BadParameter(f"compression must be zstd, lz4 or none, got {compression!r}")
     t0 = time.perf_counter()
-    with Progress(
-        TextColumn("[bold]export-mcap[/]"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-        TextColumn("{task.description}"), console=console, transient=False,
-    ) as bar:
+    with progress_bar("export-mcap") as bar:
         task = bar.add_task("", total=None)
 
         def on_start(n: int) -> None:

@@ -5,9 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from .app import app, console, handle_errors
+from .app import app, console, handle_errors, progress_bar
 
 
 @app.command("synth")
@@ -27,9 +26,7 @@ def synth_command(
 
     if format not in ("bvh", "fbx", "both"):
         raise typer.BadParameter(f"format must be bvh, fbx or both, got {format!r}")
-    with Progress(
-        TextColumn("[bold]synth[/]"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=console,
-    ) as bar:
+    with progress_bar("synth") as bar:
         task = bar.add_task("", total=None)
 
         def on_progress(done: int, total: int) -> None:
