@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 from hands_data.conventions import SCHEMA_VERSION
 from hands_data.errors import DatasetError, HandsDataWarning, SchemaVersionError
 from hands_data.export.parquet import META_JOINTS
+from hands_data.io.jsonfile import read_json_object
 from hands_data.schema import DatasetManifest, Skeleton, TakeEntry
 
 __all__ = ["MANIFEST_NAME", "Dataset", "open_dataset", "read_manifest"]
@@ -33,6 +34,8 @@ _AXES = ("x", "y", "z")
 
 
 MANIFEST_NAME = "dataset.json"
+# A manifest is about 10 kB per take; this is far above any dataset and below any harm.
+_MAX_MANIFEST_BYTES = 512 << 20
 
 
 def read_manifest(root: Path) -> DatasetManifest | None:
@@ -44,12 +47,7 @@ def read_manifest(root: Path) -> DatasetManifest | None:
     mpath = root / MANIFEST_NAME
     if not mpath.is_file():
         return None
-    try:
-        raw = json.loads(mpath.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise DatasetError(f"{mpath}: unreadable manifest ({e})", path=mpath) from None
-    if not isinstance(raw, dict):
-        raise DatasetError(f"{mpath}: expected a JSON object", path=mpath)
+    raw = read_json_object(mpath, DatasetError, max_bytes=_MAX_MANIFEST_BYTES)
     version = str(raw.get("schema_version", "?"))
     if version.split(".")[0] != SCHEMA_VERSION.split(".")[0]:
         raise SchemaVersionError(

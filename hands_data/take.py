@@ -35,6 +35,7 @@ from hands_data.io.audio import (
     read_audio,
     read_audio_windows,
 )
+from hands_data.io.jsonfile import read_json_object
 from hands_data.io.transcripts import read_transcript
 from hands_data.motion import Motion
 from hands_data.schema import Actor, Take, activity_by_id
@@ -219,15 +220,7 @@ def _from_layout(src: Path) -> list[TakeSource]:
 def _read_take_json(path: Path) -> dict[str, object]:
     if not path.is_file():
         return {}
-    if path.stat().st_size > _MAX_INDEX_BYTES:
-        raise InputError(f"{path}: larger than {_MAX_INDEX_BYTES} bytes", path=path)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise InputError(f"{path}: not valid UTF-8 JSON ({e})", path=path) from None
-    if not isinstance(data, dict):
-        raise InputError(f"{path}: expected a JSON object", path=path)
-    return data
+    return read_json_object(path, InputError, max_bytes=_MAX_INDEX_BYTES)
 
 
 def _check_unique(takes: list[TakeSource], where: Path) -> None:

@@ -293,7 +293,7 @@ def test_manifest_versions_and_unknown_keys(export, tmp_path):
     with pytest.raises(SchemaVersionError):
         convert(export[0], out, workers=1)  # never overwrite a dataset it cannot read
     path.write_text("{not json")
-    with pytest.raises(DatasetError, match="unreadable manifest"):
+    with pytest.raises(DatasetError, match=r"dataset.json: line 1: invalid JSON"):
         open_dataset(out)
 
 

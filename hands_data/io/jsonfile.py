@@ -1,0 +1,34 @@
+"""Reading a small JSON object file (a manifest, a take.json) as untrusted input."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from hands_data.errors import HandsDataError
+
+__all__ = ["read_json_object"]
+
+
+def read_json_object(path: Path, error: type[HandsDataError], *, max_bytes: int) -> dict[str, object]:
+    """The JSON object in ``path`` (UTF-8, a BOM allowed).
+
+    Raises ``error(message, path=path)`` naming the file, and the line for a syntax error, when
+    the file is larger than ``max_bytes``, cannot be read, is not UTF-8 or not JSON, or holds
+    anything but an object.
+    """
+    try:
+        if path.stat().st_size > max_bytes:
+            raise error(f"{path}: larger than {max_bytes} bytes", path=path)
+        text = path.read_text(encoding="utf-8-sig")
+    except OSError as e:
+        raise error(f"{path}: cannot be read ({e.strerror or e})", path=path) from None
+    except UnicodeDecodeError as e:
+        raise error(f"{path}: not UTF-8 (byte {e.start})", path=path) from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise error(f"{path}: line {e.lineno}: invalid JSON ({e.msg})", path=path) from None
+    if not isinstance(data, dict):
+        raise error(f"{path}: expected a JSON object, found {type(data).__name__}", path=path)
+    return data
