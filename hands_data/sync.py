@@ -423,30 +423,9 @@ def synchronize(
           "isolation_s": isolation_s, "max_drift_ppm": max_drift_ppm,
           "good_residual_s": good_residual_s, "fair_residual_s": fair_residual_s}
     try:
-        try:
-            result = _synchronize(audio_claps_s, motion_claps_s, shape_tolerance_s=shape_tolerance_s,
-                                  windows=windows, duration_s=dur, **kw)
-        except SyncError as e:
-            if audio_candidates_s is None:
-                raise
-            guided = _guided(audio_claps_s, audio_candidates_s, motion_claps_s,
-                             tolerance_s=guided_tolerance_s, **kw)
-            if guided is None:
-                raise SyncError(take, f"{e.reason}; nor do the audio's clap candidates, matched "
-                                      f"to the motion triplets' gaps", residual=e.residual) from None
-            return guided
-        if result.verdict != "offset-only" or audio_candidates_s is None:
-            return result
-        guided = _guided(audio_claps_s, audio_candidates_s, motion_claps_s,
-                         tolerance_s=guided_tolerance_s, **kw)
-        if guided is None:
-            return result
-        if abs(guided.offset_s - result.offset_s) > 2 * guided_tolerance_s + abs(guided.drift) * float(
-                np.mean(result.motion_claps_s)):
-            raise SyncError(take, f"ambiguous: the claps' one triplet gives offset "
-                                  f"{result.offset_s:.3f} s, the guided match of the clap "
-                                  f"candidates {guided.offset_s:.3f} s")
-        return guided
+        return _sync_or_guided(audio_claps_s, motion_claps_s, audio_candidates_s,
+                               shape_tolerance_s=shape_tolerance_s, windows=windows, duration_s=dur,
+                               guided_tolerance_s=guided_tolerance_s, kw=kw)
     except SyncError as e:
         if windows is None:
             raise
@@ -454,6 +433,41 @@ def synchronize(
             take, f"{e.reason}; the audio was searched for claps only in {_fmt_windows(windows)} "
                   f"of its {dur:.1f} s (the clap windows; clap_window_s=None searches the whole "
                   f"track)", residual=e.residual) from None
+
+
+def _sync_or_guided(
+    audio_claps_s: ArrayLike, motion_claps_s: ArrayLike, audio_candidates_s: ArrayLike | None, *,
+    shape_tolerance_s: float, windows: list[tuple[float, float]] | None, duration_s: float,
+    guided_tolerance_s: float, kw: dict,
+) -> SyncResult:
+    """The claps' own sync; the guided match where that has no drift and candidates are given
+    (see :func:`synchronize`)."""
+    result: SyncResult | None = None
+    try:
+        result = _synchronize(audio_claps_s, motion_claps_s, shape_tolerance_s=shape_tolerance_s,
+                              windows=windows, duration_s=duration_s, **kw)
+    except SyncError as e:
+        if audio_candidates_s is None:
+            raise
+        refusal = e
+    else:
+        if result.verdict != "offset-only" or audio_candidates_s is None:
+            return result
+    guided = _guided(audio_claps_s, audio_candidates_s, motion_claps_s,
+                     tolerance_s=guided_tolerance_s, **kw)
+    if guided is None:
+        if result is not None:
+            return result
+        raise SyncError(kw["take"], f"{refusal.reason}; nor do the audio's clap candidates, "
+                                    f"matched to the motion triplets' gaps", residual=refusal.residual)
+    if result is not None:  # the claps' one triplet must lie on the guided line
+        at = float(np.mean(result.motion_claps_s))
+        expected = guided.offset_s + guided.drift * at
+        if abs(expected - result.offset_s) > 2 * guided_tolerance_s:
+            raise SyncError(kw["take"], f"ambiguous: the claps' one triplet gives offset "
+                                        f"{result.offset_s:.3f} s, the guided match of the clap "
+                                        f"candidates {expected:.3f} s there")
+    return guided
 
 
 def _synchronize(
@@ -707,8 +721,7 @@ def _guided(
     return SyncResult(offset_s=float(intercept), drift=float(drift), audio_claps_s=a_use,
                       motion_claps_s=m_use, residuals_s=residuals, verdict=verdict,
                       notes=tuple(notes), take=take,
-                      triplets_audio=np.stack([events[list(a.idx)], events[list(b.idx)]])
-                      if not partial else events[list((a if len(a.idx) == 3 else b).idx)][None, :],
+                      triplets_audio=np.stack([events[list(g.idx)] for g in (a, b) if len(g.idx) == 3]),
                       triplets_motion=m_trip)
 
 
