@@ -284,6 +284,13 @@ def test_read_missing_file(tmp_path: Path) -> None:
         (b"", "empty file"),
         (b"this is not audio at all", "not a readable WAV"),
         (b"RIFF\x24\x00\x00\x00WAVEfmt \x10\x00\x00", "not a readable WAV"),  # truncated header
+        (b"RIFF\x00\x00\x00\x00WAVE", "not a readable WAV"),  # no chunk at all
+        # 0 channels and 0 block size (scipy divides by them)
+        (b"RIFF" + struct.pack("<I", 38) + b"WAVEfmt " + struct.pack("<IHHIIHH", 16, 1, 0, 48000, 0, 0, 16)
+         + b"data" + struct.pack("<I", 2) + b"\0\0", "not a readable WAV"),
+        # a fmt chunk that claims 4 GB
+        (b"RIFF" + struct.pack("<I", 38) + b"WAVEfmt " + struct.pack("<IHHIIHH", 0xFFFFFFF0, 1, 1, 8000, 16000, 2, 16)
+         + b"data" + struct.pack("<I", 2) + b"\0\0", "not a readable WAV"),
     ],
 )
 def test_read_unreadable_wav(tmp_path: Path, content: bytes, message: str) -> None:
@@ -550,21 +557,30 @@ def test_read_windows_errors_are_read_audio_errors(tmp_path: Path, content: byte
         read_audio_windows(empty, None)
 
 
-def test_read_windows_truncated_data_chunk(tmp_path: Path) -> None:
-    """A data chunk that claims more bytes than the file has cannot be memory-mapped: it is
-    read as read_audio reads it (scipy gives what is there)."""
+def test_truncated_data_chunk_is_refused(tmp_path: Path) -> None:
+    """A data chunk that claims more bytes than the file has: every reader refuses it, naming
+    the chunk (scipy alone would return the samples that are there, without a word)."""
     p = tmp_path / "cut.wav"
     wavfile.write(p, 1000, np.arange(1000, dtype=np.int16))
     p.write_bytes(p.read_bytes()[:-500])
+    for read in (read_audio, audio_info, lambda q: read_audio_windows(q, None)):
+        with pytest.raises(AudioError, match=r"cut.wav: truncated: its data chunk \(at byte 36\) "
+                                             r"declares 2000 bytes, the file holds 1500"):
+            read(p)
+
+
+def test_streamed_wav_with_unknown_data_size_reads_to_the_end(tmp_path: Path) -> None:
+    p = tmp_path / "stream.wav"
+    wavfile.write(p, 1000, np.arange(1000, dtype=np.int16))
+    b = bytearray(p.read_bytes())
+    b[40:44] = struct.pack("<I", 0xFFFFFFFF)  # the size a recorder writes before it knows it
+    p.write_bytes(bytes(b))
     try:
-        full, _ = read_audio(p)
-    except AudioError as e:
-        with pytest.raises(AudioError, match="not a readable WAV"):
-            read_audio_windows(p, None)
+        x, _ = read_audio(p)
+    except AudioError as e:  # scipy may refuse the size itself; then it says so, cleanly
         assert "not a readable WAV" in str(e)
     else:
-        aw = read_audio_windows(p, None)
-        np.testing.assert_array_equal(aw.segments[0], full)
+        assert x.shape[0] >= 1000
 
 
 def test_read_windows_non_finite_only_in_the_spans_read(tmp_path: Path) -> None:

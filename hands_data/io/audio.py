@@ -135,6 +135,7 @@ def _read_wav(p: Path, *, mmap: bool = False) -> tuple[int, NDArray]:
     used); formats scipy cannot map (24-bit) and files it refuses to map (a data chunk longer
     than the file) are read in full instead, so errors are those of a full read.
     """
+    _check_wav_chunks(p)
     try:
         with warnings.catch_warnings():
             # unknown chunks (LIST, bext, ...) are skipped; not worth a warning per take
@@ -145,8 +146,41 @@ def _read_wav(p: Path, *, mmap: bool = False) -> tuple[int, NDArray]:
                 except (ValueError, OSError):  # cannot be mapped: read it (and fail like that)
                     pass
             return wavfile.read(p)
-    except (ValueError, EOFError, struct.error, OSError, TypeError) as e:
-        raise AudioError(f"{p}: not a readable WAV file ({e})", path=p) from None
+    # scipy's reader lets a zero channel count or block size, or a chunk it never reached,
+    # surface as ZeroDivisionError / UnboundLocalError
+    except (ValueError, EOFError, struct.error, OSError, TypeError, ZeroDivisionError,
+            UnboundLocalError, OverflowError) as e:
+        raise AudioError(f"{p}: not a readable WAV file ({type(e).__name__}: {e})", path=p) from None
+
+
+# A streamed WAV may leave its data chunk's size at one of these (unknown length: to the end).
+_UNKNOWN_SIZES = (0, 0xFFFFFFFF)
+
+
+def _check_wav_chunks(p: Path) -> None:
+    """Refuse a WAV whose ``data`` chunk declares more bytes than the file holds (a truncated
+    file, which scipy reads short without a word). Walks the RIFF chunk headers only, at most
+    one per 8 bytes of the file; anything else malformed is left to scipy's reader."""
+    size = p.stat().st_size
+    try:
+        with open(p, "rb") as f:
+            head = f.read(12)
+            if len(head) < 12 or head[:4] != b"RIFF" or head[8:12] != b"WAVE":
+                return
+            pos = 12
+            while pos + 8 <= size:
+                f.seek(pos)
+                cid, n = struct.unpack("<4sI", f.read(8))
+                if cid == b"data":
+                    held = size - pos - 8
+                    if n not in _UNKNOWN_SIZES and n > held:
+                        raise AudioError(
+                            f"{p}: truncated: its data chunk (at byte {pos}) declares {n} bytes, "
+                            f"the file holds {held} after it", path=p)
+                    return
+                pos += 8 + n + (n & 1)  # chunks are padded to an even size
+    except OSError as e:
+        raise AudioError(f"{p}: cannot be read ({e.strerror or e})", path=p) from None
 
 
 def _check_shape(p: Path, rate: int, n: int, channels: int) -> None:
