@@ -12,9 +12,9 @@ import re
 import sys
 from enum import StrEnum
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from hands_data.conventions import SCHEMA_VERSION
 
@@ -53,6 +53,22 @@ class Record(BaseModel):
     """Base of every record: strict about unknown fields, validated on assignment."""
 
     model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False)
+
+
+def inside_path(v: str) -> str:
+    """A path that stays inside its folder: relative, '/'-separated, no '..', no drive.
+
+    Manifests are read back (and their outputs replaced or deleted) by later runs, so a path
+    in one must not reach outside the folder, whoever wrote the file."""
+    parts = v.split("/")
+    if (not v or v.startswith("/") or "\\" in v or "\0" in v or re.match(r"[A-Za-z]:", v)
+            or any(part in ("", ".", "..") for part in parts)):
+        raise ValueError(f"expected a relative path inside the folder ('a/b.ext', no '..'), got {v!r}")
+    return v
+
+
+#: A path kept inside its folder (:func:`inside_path`).
+InsidePath = Annotated[str, AfterValidator(inside_path)]
 
 
 # --- skeleton profile ----------------------------------------------------------------------
@@ -233,10 +249,15 @@ def activity_by_id(activity_id: str) -> Activity:
 
 
 # --- takes ---------------------------------------------------------------------------------
+#: An actor name: it names the actor's frames file, so no path separators and no leading dot.
+ACTOR_NAME_RE = re.compile(r"[A-Za-z0-9_\-][A-Za-z0-9_.\- ]*")
+
+
 class Actor(Record):
     """One person in a take."""
 
-    name: str = Field(description="actor name as stored in frames (the role, or the namespace)")
+    name: str = Field(pattern=f"^{ACTOR_NAME_RE.pattern}$",
+                      description="actor name as stored in frames (the role, or the namespace)")
     role: Literal["primary", "robot", "unknown"]
     participant_id: str | None = None
     skeleton_id: str
@@ -322,9 +343,9 @@ class Take(Record):
     frame_period_ns: int = Field(gt=0)
     n_frames: int = Field(ge=0)
     actors: list[Actor]
-    audio: str | None = None
-    annotations: str | None = None
-    transcript: str | None = None
+    audio: InsidePath | None = None
+    annotations: InsidePath | None = None
+    transcript: InsidePath | None = None
     sync: SyncInfo | None = None
     sync_status: Literal["synced", "no-audio", "failed"] = Field(
         default="no-audio", description="synced: sync holds the result; failed: see sync_error"
@@ -346,13 +367,13 @@ class Take(Record):
 
 # --- manifest ------------------------------------------------------------------------------
 class SourceFile(Record):
-    path: str = Field(description="relative to the export folder (or the file name for one file)")
+    path: InsidePath = Field(description="relative to the export folder (or the file name for one file)")
     sha256: str = Field(pattern=r"^[0-9a-f]{64}$")
     size: int = Field(ge=0)
 
 
 class OutputFile(Record):
-    path: str = Field(description="relative to the dataset folder")
+    path: InsidePath = Field(description="relative to the dataset folder")
     sha256: str = Field(pattern=r"^[0-9a-f]{64}$")
     size: int = Field(ge=0)
 

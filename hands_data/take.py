@@ -38,7 +38,7 @@ from hands_data.io.audio import (
 from hands_data.io.jsonfile import read_json_object
 from hands_data.io.transcripts import read_transcript
 from hands_data.motion import Motion
-from hands_data.schema import Actor, Take, activity_by_id
+from hands_data.schema import ACTOR_NAME_RE, Actor, Take, activity_by_id
 from hands_data.sync import (
     DEFAULT_CLAP_WINDOW_S,
     SyncResult,
@@ -356,6 +356,11 @@ def read_take_motions(source: TakeSource, *, unit: str = "auto", lenient: bool =
     for ms, motions in zip(source.motions, read, strict=True):
         if not ms.roles:  # a single file of unknown roles: every actor as it is named
             for name, m in motions.items():
+                if not ACTOR_NAME_RE.fullmatch(name):  # it names an output file
+                    raise InputError(
+                        f"{ms.path}: actor name {name!r} (from its joint names or namespace) "
+                        f"cannot name a frames file: expected letters, digits, '_', '-', '.' or "
+                        f"spaces, not starting with '.' or a space", path=ms.path)
                 out[name] = ("unknown", m, ms)
             continue
         for role, actor in ms.roles:

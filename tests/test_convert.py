@@ -15,7 +15,7 @@ from typer.testing import CliRunner
 
 from hands_data import open_dataset
 from hands_data.conversion import convert, merge
-from hands_data.errors import IndexFileError, OutputExistsError
+from hands_data.errors import DatasetError, IndexFileError, OutputExistsError
 from hands_data.kinematics.fk import fk_naive
 
 from .factories import write_export
@@ -140,6 +140,39 @@ def test_single_bvh_file(export, tmp_path):
     ds = open_dataset(tmp_path / "out")
     assert ds.take_ids == ["primary"]
     assert ds.positions("primary", ds.actors("primary")[0]).shape == (40, 69, 3)
+
+
+def test_actor_names_cannot_leave_the_output(export, tmp_path):
+    """An actor's name (a joint-name prefix of a single BVH) names its frames file: one that
+    climbs out of the folder fails that take, naming the file, and writes nothing outside."""
+    src, _ = export
+    text = (src / "P01-P02/mount-mic/primary.bvh").read_text()
+    evil = tmp_path / "take.bvh"
+    evil.write_text(text.replace("JOINT ", "JOINT ../../../evil:").replace("ROOT ", "ROOT ../../../evil:"))
+    report = convert(evil, tmp_path / "out", workers=1)
+    assert not report.ok
+    (failure,) = report.manifest.failed
+    assert "take.bvh: actor name '../../../evil'" in failure.error
+    assert not list(tmp_path.rglob("evil*.parquet"))
+
+
+def test_manifest_paths_outside_the_folder_are_refused(export, tmp_path):
+    """A re-run replaces and deletes what the manifest lists: a listed path that leaves the
+    folder makes the manifest invalid, and nothing outside is touched."""
+    src, _ = export
+    out = tmp_path / "out"
+    assert convert(src, out, workers=1).ok
+    victim = tmp_path / "victim.txt"
+    victim.write_text("mine")
+    manifest = json.loads((out / "dataset.json").read_text())
+    manifest["takes"][0]["outputs"][0]["path"] = "../victim.txt"
+    manifest["takes"][0]["take"]["take_id"] = "gone"  # counts as removed: its outputs deleted
+    (out / "dataset.json").write_text(json.dumps(manifest))
+    with pytest.raises(DatasetError, match=r"(?s)dataset.json: invalid manifest.*'\.\./victim.txt'"):
+        convert(src, out, workers=1)
+    assert victim.read_text() == "mine"
+    with pytest.raises(DatasetError, match="invalid manifest"):
+        open_dataset(out)
 
 
 def test_index_file_paths_stay_inside(export, tmp_path):
