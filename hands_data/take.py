@@ -238,7 +238,7 @@ def _inside(root: Path, rel: str, index: Path, entry: int | str, column: str) ->
     if not rel:
         raise IndexFileError(index, entry, f"column {column!r} is empty")
     p = Path(rel)
-    if p.is_absolute() or ".." in p.parts:
+    if p.is_absolute() or ".." in p.parts or "\0" in rel:
         raise IndexFileError(index, entry, f"{column} {rel!r} must be a relative path inside {root}")
     full = (root / p).resolve()
     if not full.is_relative_to(root.resolve()):
@@ -261,15 +261,20 @@ def _from_index(src: Path, index: Path) -> list[TakeSource]:
             data = json.loads(text)
         except json.JSONDecodeError as e:
             raise IndexFileError(index, f"line {e.lineno}", f"invalid JSON: {e.msg}") from None
+        except RecursionError:
+            raise IndexFileError(index, None, "invalid JSON: nested too deeply") from None
         if not isinstance(data, list) or not all(isinstance(r, dict) for r in data):
             raise IndexFileError(index, None, "expected a JSON list of objects")
         rows = data
     else:
         reader = csv.DictReader(io.StringIO(text))
-        unknown = set(reader.fieldnames or []) - set(INDEX_COLUMNS)
-        if unknown:
-            raise IndexFileError(index, "header", f"unknown columns {sorted(unknown)}; known: {', '.join(INDEX_COLUMNS)}")
-        rows = list(reader)
+        try:
+            unknown = set(reader.fieldnames or []) - set(INDEX_COLUMNS)
+            if unknown:
+                raise IndexFileError(index, "header", f"unknown columns {sorted(unknown)}; known: {', '.join(INDEX_COLUMNS)}")
+            rows = list(reader)
+        except csv.Error as e:  # a field over csv's limit (128 kB), a NUL
+            raise IndexFileError(index, None, f"not a readable CSV row after line {reader.line_num} ({e})") from None
     takes = []
     root = src.resolve()
     for i, row in enumerate(rows, start=1):

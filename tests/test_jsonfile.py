@@ -35,3 +35,10 @@ def test_unreadable_is_an_error_not_a_traceback(tmp_path: Path) -> None:
     d.mkdir()  # a folder where the file should be
     with pytest.raises(InputError, match=r"a.json: cannot be read"):
         read_json_object(d, InputError, max_bytes=1 << 20)
+
+
+def test_deep_nesting_is_an_error_not_a_recursion_error(tmp_path: Path) -> None:
+    p = tmp_path / "a.json"
+    p.write_bytes(b"[" * 100_000)
+    with pytest.raises(DatasetError, match=r"a.json: invalid JSON \(nested too deeply\)"):
+        read_json_object(p, DatasetError, max_bytes=1 << 20)

@@ -29,6 +29,8 @@ def read_json_object(path: Path, error: type[HandsDataError], *, max_bytes: int)
         data = json.loads(text)
     except json.JSONDecodeError as e:
         raise error(f"{path}: line {e.lineno}: invalid JSON ({e.msg})", path=path) from None
+    except RecursionError:
+        raise error(f"{path}: invalid JSON (nested too deeply)", path=path) from None
     if not isinstance(data, dict):
         raise error(f"{path}: expected a JSON object, found {type(data).__name__}", path=path)
     return data
