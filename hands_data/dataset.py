@@ -38,6 +38,20 @@ MANIFEST_NAME = "dataset.json"
 _MAX_MANIFEST_BYTES = 512 << 20
 
 
+def _read_parquet(path: Path, *, columns: Sequence[str] | None = None,
+                  schema_only: bool = False):  # noqa: ANN202 - pa.Table or pa.Schema
+    """A Parquet file of the dataset (memory-mapped), or ``DatasetError`` naming it when it is
+    missing, unreadable or not Parquet (a damaged or half-copied dataset)."""
+    try:
+        if schema_only:
+            return pq.read_schema(path, memory_map=True)
+        return pq.read_table(path, columns=columns, memory_map=True)
+    except FileNotFoundError:
+        raise DatasetError(f"{path}: missing", path=path) from None
+    except (OSError, pa.ArrowException) as e:
+        raise DatasetError(f"{path}: not a readable Parquet file ({e})", path=path) from None
+
+
 def read_manifest(root: Path) -> DatasetManifest | None:
     """The manifest of a dataset folder, or ``None`` when it has none.
 
@@ -83,10 +97,7 @@ class Dataset:
 
     # --- tables ----------------------------------------------------------------------------
     def _table(self, name: str) -> pd.DataFrame:
-        p = self.root / name
-        if not p.is_file():
-            raise DatasetError(f"{p}: missing", path=p)
-        return pq.read_table(p).to_pandas()
+        return _read_parquet(self.root / name).to_pandas()
 
     def takes(self) -> pd.DataFrame:
         """One row per take (ids, pair, roles, activity and its attributes, sync columns)."""
@@ -129,19 +140,35 @@ class Dataset:
         e = self._entry(take)
         for a in e.take.actors:
             if a.name == actor:
-                p = self.root / "skeletons" / f"{a.skeleton_id}.json"
-                return Skeleton.model_validate_json(p.read_text(encoding="utf-8"))
+                return self._skeleton(a.skeleton_id)
         raise DatasetError(f"{self.root}: take {take!r} has no actor {actor!r}")
+
+    @cached_property
+    def _skeletons(self) -> dict[str, Skeleton]:
+        return {}  # skeleton id -> Skeleton, read once: takes of one pairing share them
+
+    def _skeleton(self, skeleton_id: str) -> Skeleton:
+        if skeleton_id in self._skeletons:
+            return self._skeletons[skeleton_id]
+        p = self.root / "skeletons" / f"{skeleton_id}.json"
+        try:
+            sk = self._skeletons[skeleton_id] = Skeleton.model_validate_json(p.read_bytes())
+            return sk
+        except OSError as e:
+            raise DatasetError(f"{p}: cannot be read ({e.strerror or e})", path=p) from None
+        except ValueError as e:  # pydantic's ValidationError, bad JSON
+            raise DatasetError(f"{p}: not a valid skeleton: {e}", path=p) from None
 
     def joint_names(self, take: str, actor: str) -> list[str]:
         """Joint names in storage order (from the frames file's schema metadata)."""
-        schema = pq.read_schema(self._frames_file(take, actor))
+        path = self._frames_file(take, actor)
+        schema = _read_parquet(path, schema_only=True)
         return json.loads(schema.metadata[META_JOINTS])
 
     # --- arrays ----------------------------------------------------------------------------
     def _column_array(self, take: str, actor: str, column: str, width: int) -> NDArray[np.float32]:
         path = self._frames_file(take, actor)
-        table = pq.read_table(path, columns=[column], memory_map=True)
+        table = _read_parquet(path, columns=[column])
         col = table.column(column).combine_chunks()
         flat = col.values.to_numpy(zero_copy_only=True)
         return flat.reshape(len(col), -1, width)
@@ -188,7 +215,7 @@ class Dataset:
     ) -> pd.DataFrame:
         path = self._frames_file(take, actor)
         cols = [*_META_COLS, "positions", *(["rotations"] if with_rot else [])]
-        table = pq.read_table(path, columns=cols, memory_map=True)
+        table = _read_parquet(path, columns=cols)
         names = json.loads(table.schema.metadata[META_JOINTS])
         if joints is None:
             idx = np.arange(len(names))
@@ -227,4 +254,4 @@ class Dataset:
 
     def arrow_frames(self, take: str, actor: str) -> pa.Table:
         """The raw Arrow table of one actor's frames (all columns)."""
-        return pq.read_table(self._frames_file(take, actor), memory_map=True)
+        return _read_parquet(self._frames_file(take, actor))

@@ -160,7 +160,8 @@ class EndSiteRecord(Record):
 class Skeleton(Record):
     """The skeleton of one actor in one take, in storage order."""
 
-    skeleton_id: str = Field(description="content hash of names, parents and offsets")
+    skeleton_id: str = Field(pattern=r"^[0-9a-f]{16}$",
+                             description="content hash of names, parents and offsets")
     joints: list[Joint]
     end_sites: list[EndSiteRecord] = Field(default_factory=list)
     source_unit: Literal["m", "cm", "mm"]
@@ -260,8 +261,8 @@ class Actor(Record):
                       description="actor name as stored in frames (the role, or the namespace)")
     role: Literal["primary", "robot", "unknown"]
     participant_id: str | None = None
-    skeleton_id: str
-    source: str = Field(description="motion source, relative to the export folder")
+    skeleton_id: str = Field(pattern=r"^[0-9a-f]{16}$", description="names skeletons/<id>.json")
+    source: InsidePath = Field(description="motion source, relative to the export folder")
     source_format: Literal["bvh", "fbx"]
     namespace: str | None = Field(default=None, description="namespace prefix split off joint names")
     n_frames: int = Field(ge=0)

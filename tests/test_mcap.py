@@ -636,3 +636,31 @@ def test_audio_outside_the_take_and_bad_samples(tmp_path):
     with pytest.raises(ExportError, match="handover P01-P02_hammer-nail/h1: non-finite rot_world"):
         write_take_mcap(data, tmp_path / "rot.mcap")
     assert _leftovers(tmp_path) == ["far.mcap"]
+
+
+def test_damaged_dataset_gives_errors_and_the_other_takes_export(converted, tmp_path):
+    """A frames file cut short, a skeleton deleted: the reader names the file (no pyarrow or
+    OS traceback), and export-mcap still writes the take that is whole."""
+    import shutil
+
+    from hands_data import open_dataset
+    from hands_data.errors import DatasetError
+
+    d = tmp_path / "copy"
+    shutil.copytree(converted, d)
+    ds = open_dataset(d)
+    broken = ds._frames_file("P01-P02_mount-mic", "primary")
+    broken.write_bytes(broken.read_bytes()[:1000])
+    with pytest.raises(DatasetError, match=r"part-P01-P02_mount-mic.primary.parquet: not a readable Parquet"):
+        ds.positions("P01-P02_mount-mic", "primary")
+    report = export_dataset_mcap(d, ["P01-P02_mount-mic", "P03-P04_hammer-nail", "P03-P04_hammer-nail"],
+                                 overwrite=True)
+    assert [s.take_id for s in report.written] == ["P03-P04_hammer-nail"]  # once, though named twice
+    assert [t for t, _ in report.failed] == ["P01-P02_mount-mic"]
+    sk = d / "skeletons" / f"{ds._entry('P03-P04_hammer-nail').take.actors[0].skeleton_id}.json"
+    sk.unlink()
+    with pytest.raises(DatasetError, match=r"skeletons/[0-9a-f]{16}.json: cannot be read"):
+        open_dataset(d).skeleton("P03-P04_hammer-nail", "primary")
+    (d / "takes.parquet").unlink()
+    with pytest.raises(DatasetError, match=r"takes.parquet: missing"):
+        open_dataset(d).takes()

@@ -978,7 +978,7 @@ def export_dataset_mcap(
     ``failed`` and the others are still written.
     """
     ds = dataset if isinstance(dataset, Dataset) else open_dataset(dataset)
-    ids = list(takes) if takes else ds.take_ids
+    ids = list(dict.fromkeys(takes)) if takes else ds.take_ids  # a take named twice: once
     unknown = [t for t in ids if t not in ds.take_ids]
     if unknown:
         raise DatasetError(f"{ds.root}: no takes {unknown}; takes are {ds.take_ids[:8]}…", path=ds.root)
