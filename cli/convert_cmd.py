@@ -64,7 +64,7 @@ def convert_command(
     m = report.manifest
     console.print(
         f"{len(report.converted)} converted, {len(report.skipped)} unchanged, "
-        f"{len(report.failed)} failed in {dt:.1f} s -> {out} "
+        f"{len(report.failed)} failed in {dt:.1f} s -> {escape(str(out))} "
         f"({m.counts['frames'] if m else 0} actor-frames)"
     )
     for f in report.failed:
@@ -82,4 +82,4 @@ def merge_command(
 ) -> None:
     """Merge sharded conversions into one dataset (equal to one unsharded run)."""
     m = merge(shards, out, force=force)
-    console.print(f"merged {len(shards)} shards: {m.counts['takes']} takes -> {out}")
+    console.print(f"merged {len(shards)} shards: {m.counts['takes']} takes -> {escape(str(out))}")

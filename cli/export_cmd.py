@@ -6,6 +6,7 @@ import time
 from pathlib import Path
 
 import typer
+from rich.markup import escape
 
 from hands_data.dataset import open_dataset
 from hands_data.export.glb import dataset_actors, write_rot_cloud, write_snapshot_glb
@@ -44,10 +45,10 @@ def export_mcap_command(
     size = sum(s.size_bytes for s in report.written)
     console.print(
         f"{len(report.written)} MCAP files ({size / 1e6:.1f} MB), {len(report.failed)} failed "
-        f"in {time.perf_counter() - t0:.1f} s -> {out / 'mcap'}"
+        f"in {time.perf_counter() - t0:.1f} s -> {escape(str(out / 'mcap'))}"
     )
     for take_id, error in report.failed:
-        console.print(f"[red]failed[/] {take_id}: {error}", highlight=False)
+        console.print(f"[red]failed[/] {take_id}: {escape(error)}", highlight=False, soft_wrap=True)
     if not report.ok:
         raise typer.Exit(EXIT_PARTIAL)
 
@@ -68,11 +69,11 @@ def snapshot_command(
         if take is not None:
             raise typer.BadParameter("give either TAKE (skeleton snapshot) or --rot, not both")
         n = write_rot_cloud(ds, output, overwrite=force)
-        console.print(f"{n} regions of transfer -> {output}")
+        console.print(f"{n} regions of transfer -> {escape(str(output))}")
         return
     if take is None:
         raise typer.BadParameter("TAKE is required (or --rot for the regions of transfer)")
     if output.suffix.lower() != ".glb":
         raise typer.BadParameter(f"a skeleton snapshot is written as .glb, got {output.name!r}")
     write_snapshot_glb(dataset_actors(ds, take), output, frame, overwrite=force, take_id=take)
-    console.print(f"{take} frame {frame} -> {output}")
+    console.print(f"{take} frame {frame} -> {escape(str(output))}")

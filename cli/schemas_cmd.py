@@ -7,6 +7,7 @@ import tempfile
 from pathlib import Path
 
 import typer
+from rich.markup import escape
 
 from hands_data.conversion import write_schemas
 
@@ -22,7 +23,7 @@ def schemas_command(
     """Write JSON Schemas of the data model, the Captury-69 profile and the Parquet layouts."""
     if not check:
         for p in write_schemas(outdir):
-            console.print(str(p))
+            console.print(escape(str(p)))
         return
     with tempfile.TemporaryDirectory() as tmp:
         rel = [p.relative_to(tmp) for p in write_schemas(tmp)]
@@ -31,6 +32,6 @@ def schemas_command(
             if not (outdir / r).is_file() or not filecmp.cmp(Path(tmp) / r, outdir / r, shallow=False)
         ]
     if stale:
-        console.print(f"[red]stale schemas in {outdir}:[/] {', '.join(stale)}; run `hands-data schemas`")
+        console.print(f"[red]stale schemas in {escape(str(outdir))}:[/] {escape(', '.join(stale))}; run `hands-data schemas`")
         raise typer.Exit(EXIT_ERROR)
-    console.print(f"{outdir}: up to date")
+    console.print(f"{escape(str(outdir))}: up to date")

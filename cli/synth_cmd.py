@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
+from rich.markup import escape
 
 from .app import app, console, handle_errors, progress_bar
 
@@ -37,4 +38,4 @@ def synth_command(
             audio_rate=audio_rate, overwrite=overwrite, progress=on_progress,
             workers=workers or None,
         )
-    console.print(f"{len(summary.take_ids)} takes -> {out}")
+    console.print(f"{len(summary.take_ids)} takes -> {escape(str(out))}")

@@ -439,3 +439,13 @@ def test_merge_refuses_incomplete_or_foreign_shards(export, tmp_path):
     victim.write_bytes(victim.read_bytes()[:-10] + b"0123456789")
     with pytest.raises(DatasetError, match="sha256 differs"):
         merge(shards, tmp_path / "m3")
+
+
+def test_cli_prints_paths_that_look_like_markup(export, tmp_path):
+    """Rich markup in a user's path ('[/]') is printed as it is, not parsed (it raised)."""
+    src, _ = export
+    (tmp_path / "a[").mkdir()
+    out = tmp_path / "a[" / "]c"
+    r = CliRunner().invoke(app, ["convert", str(src), "--out", str(out), "--workers", "1"])
+    assert r.exit_code == 0, r.output
+    assert f"-> {out}" in r.output.replace("\n", "")
