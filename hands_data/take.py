@@ -20,6 +20,7 @@ from typing import TypeVar
 import numpy as np
 
 from hands_data.errors import (
+    AudioError,
     HandsDataError,
     IndexFileError,
     InputError,
@@ -30,6 +31,7 @@ from hands_data.errors import (
 from hands_data.handovers import annotate_frames, derive_handovers
 from hands_data.io.annotations import Annotations, read_annotations
 from hands_data.io.audio import (
+    AudioWindows,
     audio_info,
     find_claps,
     read_audio,
@@ -433,7 +435,8 @@ def _synchronise(
         samples, rate = audio
         duration_s = samples.shape[0] / rate
         windows = clap_windows(duration_s, motion_claps, clap_window_s=clap_window_s)
-        found = find_claps((samples, rate), windows_s=windows)
+        audio_in: AudioWindows | tuple[np.ndarray, int] = (samples, rate)
+        search: tuple[tuple[float, float], ...] | None = windows
     else:
         def read(path: Path):  # noqa: ANN202 - (windows, AudioWindows)
             w = clap_windows(audio_info(path).duration_s, motion_claps,
@@ -445,7 +448,11 @@ def _synchronise(
             return None, "no-audio", None
         windows, aw = got
         duration_s = aw.duration_s
-        found = find_claps(aw)
+        audio_in, search = aw, None  # the windows were read
+    try:  # audio the detector cannot analyse (a rate too low for its bands) fails the sync only
+        found = find_claps(audio_in, windows_s=search)
+    except AudioError as e:
+        return None, "failed", f"{source.audio}: {e}"
     try:
         result = synchronize(found.claps, motion_claps, take=source.take_id,
                              clap_windows_s=windows, audio_duration_s=duration_s,

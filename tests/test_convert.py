@@ -449,3 +449,16 @@ def test_cli_prints_paths_that_look_like_markup(export, tmp_path):
     r = CliRunner().invoke(app, ["convert", str(src), "--out", str(out), "--workers", "1"])
     assert r.exit_code == 0, r.output
     assert f"-> {out}" in r.output.replace("\n", "")
+
+
+def test_audio_too_low_a_rate_fails_the_sync_not_the_take(export, tmp_path):
+    from scipy.io import wavfile
+
+    src = tmp_path / "src"
+    shutil.copytree(export[0], src)
+    wavfile.write(src / "P01-P02/mount-mic/audio.wav", 1000, np.zeros(2000, dtype=np.int16))
+    report = convert(src, tmp_path / "out", workers=1)
+    assert report.ok
+    row = open_dataset(tmp_path / "out").takes().set_index("take_id").loc["P01-P02_mount-mic"]
+    assert row.sync_status == "failed"
+    assert "audio.wav: a 1000 Hz track has no band" in row.sync_error
