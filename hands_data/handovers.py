@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hands_data.errors import SkeletonError
-from hands_data.io.annotations import holder_changes
+from hands_data.io.annotations import _GIVER, holder_transfer_frame
 from hands_data.motion import Motion
 from hands_data.profile import CAPTURY69
 from hands_data.schema import Handover, SkeletonProfile
@@ -36,8 +36,6 @@ __all__ = [
 #: Per-frame phases: outside every segment; from the segment start to the frame before the
 #: transfer; from the transfer frame to the segment end; a segment without a transfer frame.
 PHASES = ("none", "approach", "return", "segment")
-
-_GIVER = {"hand-over": ("robot", "primary"), "take-back": ("primary", "robot")}
 
 
 @dataclass(frozen=True)
@@ -109,22 +107,24 @@ def derive_handovers(
     * ``duration_ns``: ``(end_frame - start_frame) * frame_period`` (as read).
     * ``rot_world``, ``rot_direction_world``, ``rot_hip``, ``rot_direction_hip``: the region of
       transfer (:func:`transfer_region`) when ``motions`` (``{"primary": ..., "robot": ...}``)
-      are given and the transfer frame is known.
+      are given and the transfer frame is known. They stay ``None`` (the timing is kept) when
+      ``motions`` lacks the primary or the robot participant, as a take assembled leniently
+      without one of its motion files does: no palms, no region of transfer.
     """
     out = []
     h_arr = np.asarray(holder) if holder is not None else None
+    roles = motions if motions is not None and {"primary", "robot"} <= motions.keys() else None
     for h in handovers:
         giver, receiver = _GIVER[h.kind.value]
         upd: dict[str, object] = {"giver": giver, "receiver": receiver}
         tf = h.transfer_frame
         if tf is None and h_arr is not None:
-            for f in holder_changes(h_arr).tolist():
-                if h.start_frame <= f <= h.end_frame and h_arr[f] == receiver:
-                    tf = f
-                    upd.update(transfer_frame=f, transfer_source="holder-change")
-                    break
-        if tf is not None and motions is not None:
-            reg = transfer_region(motions[giver], motions[receiver], motions["primary"], tf,
+            # the same rule as the readers' validate (records may come without it)
+            tf = holder_transfer_frame(h_arr, h)
+            if tf is not None:
+                upd.update(transfer_frame=tf, transfer_source="holder-change")
+        if tf is not None and roles is not None:
+            reg = transfer_region(roles[giver], roles[receiver], roles["primary"], tf,
                                   profile=profile)
             upd.update(rot_world=_vec(reg.point_world), rot_direction_world=_vec(reg.direction_world),
                        rot_hip=_vec(reg.point_hip), rot_direction_hip=_vec(reg.direction_hip))

@@ -165,7 +165,7 @@ def test_elan_tier_names_are_parameters(tmp_path: Path) -> None:
 
 
 def test_read_annotations_holder_only_and_suffix(tmp_path: Path) -> None:
-    holder = holder_for(SEGMENTS)
+    holder = np.full(N, "robot", dtype="<U7")  # no segments: the holder never changes
     got = read_annotations(None, take_id=TAKE, frame_period_ns=PERIOD, n_frames=N,
                            holder_path=write_holder(tmp_path / "h.csv", holder))
     assert got.handovers == () and got.holder is not None
@@ -283,6 +283,93 @@ def test_holder_change_named_with_holder_file(tmp_path: Path) -> None:
         read_annotations(write_csv(tmp_path / "a.csv", seg_rows(SEGMENTS)), take_id=TAKE,
                          frame_period_ns=PERIOD, n_frames=N, holder_path=hp)
     assert ei.value.path == hp and ei.value.time == pytest.approx(6.0)
+
+
+def test_holder_file_alone_is_validated(tmp_path: Path) -> None:
+    """Without an annotations file the holder is checked like with one: a change is outside
+    every (absent) segment."""
+    hp = write_holder(tmp_path / "holder.csv", holder_for(SEGMENTS))
+    with pytest.raises(AnnotationError, match="robot to primary at frame 80, outside every handover "
+                                              "segment") as ei:
+        read_annotations(None, take_id=TAKE, frame_period_ns=PERIOD, n_frames=N, holder_path=hp)
+    assert ei.value.path == hp and ei.value.time == pytest.approx(3.2)
+
+
+@pytest.mark.parametrize("header", ["frame" + "x" * 200_000 + ",holder", "kind" + "x" * 200_000])
+def test_oversized_header_field(tmp_path: Path, header: str) -> None:
+    """A header field past the csv module's field limit names the file and row 1 (both readers)."""
+    p = tmp_path / "big.csv"
+    p.write_text(header + "\n")
+    with pytest.raises(AnnotationError, match="malformed CSV: field larger than field limit") as ei:
+        if header.startswith("frame"):
+            read_holder_csv(p, n_frames=10)
+        else:
+            read_csv(p)
+    assert ei.value.path == p and ei.value.row == 1
+
+
+@pytest.mark.parametrize("value", ["1e300", "1e6", "-1e300", "9" * 400])
+def test_csv_seconds_beyond_the_bound(tmp_path: Path, value: str) -> None:
+    p = write_csv(tmp_path / "s.csv", [f"hand-over,1,{value},"], header="kind,start_s,end_s,transfer_s")
+    with pytest.raises(AnnotationError, match=r"end_s '.*' is not below the largest supported time "
+                                              r"1e\+06 s|end_s '.*' is not finite") as ei:
+        read_csv(p)
+    assert ei.value.path == p and ei.value.row == 2
+    with pytest.raises(ValueError, match="not a finite time"):
+        time_to_frame(1e300, PERIOD)
+
+
+def _eaf_doc(slots: str, tiers: str) -> str:
+    return (f"<ANNOTATION_DOCUMENT><TIME_ORDER>{slots}</TIME_ORDER>{tiers}</ANNOTATION_DOCUMENT>")
+
+
+def _eaf_seg(aid: str, r1: str, r2: str, value: str = "hand-over") -> str:
+    return (f'<ANNOTATION><ALIGNABLE_ANNOTATION ANNOTATION_ID="{aid}" TIME_SLOT_REF1="{r1}" '
+            f'TIME_SLOT_REF2="{r2}"><ANNOTATION_VALUE>{value}</ANNOTATION_VALUE>'
+            f"</ALIGNABLE_ANNOTATION></ANNOTATION>")
+
+
+def test_elan_huge_time_value(tmp_path: Path) -> None:
+    p = tmp_path / "huge.eaf"
+    p.write_text(_eaf_doc('<TIME_SLOT TIME_SLOT_ID="ts1" TIME_VALUE="2000"/>'
+                          '<TIME_SLOT TIME_SLOT_ID="ts2" TIME_VALUE="1e306"/>',
+                          f'<TIER TIER_ID="handover">{_eaf_seg("a1", "ts1", "ts2")}</TIER>'))
+    _eaf_err(p, r"time slot ts2: TIME_VALUE '1e306' ms is not below the largest supported time")
+
+
+def test_elan_duplicate_ids(tmp_path: Path) -> None:
+    slots = ('<TIME_SLOT TIME_SLOT_ID="ts1" TIME_VALUE="2000"/>'
+             '<TIME_SLOT TIME_SLOT_ID="ts2" TIME_VALUE="4000"/>')
+    seg = f'<TIER TIER_ID="handover">{_eaf_seg("a1", "ts1", "ts2")}</TIER>'
+    p = tmp_path / "tier.eaf"
+    p.write_text(_eaf_doc(slots, seg + '<TIER TIER_ID="handover"/>'))  # was: 0 handovers
+    _eaf_err(p, r"tier id 'handover' is used by two TIERs")
+    p.write_text(_eaf_doc(slots, seg + '<TIER TIER_ID="HandOver"/>'))  # which one is meant?
+    _eaf_err(p, r"tiers 'handover', 'HandOver' all match the tier name 'handover'")
+    p.write_text(_eaf_doc(slots + '<TIME_SLOT TIME_SLOT_ID="ts1" TIME_VALUE="3000"/>', seg))
+    _eaf_err(p, r"time slot id 'ts1' is used by two TIME_SLOTs")
+
+
+def test_elan_transfers_matched_by_bisection(tmp_path: Path) -> None:
+    """Many segments and transfers: matched in n log n, each to its own segment; a transfer
+    between segments, or a second one in a segment, is still refused."""
+    k = 3000
+    slots = "".join(f'<TIME_SLOT TIME_SLOT_ID="s{i}" TIME_VALUE="{i * 200}"/>' for i in range(3 * k))
+    segs = "".join(_eaf_seg(f"a{i}", f"s{3 * i}", f"s{3 * i + 1}") for i in range(k))
+    trs = "".join(_eaf_seg(f"t{i}", f"s{3 * i + 1}", f"s{3 * i + 2}", "x") for i in range(k))
+    p = tmp_path / "many.eaf"
+    p.write_text(_eaf_doc(slots, f'<TIER TIER_ID="handover">{segs}</TIER><TIER TIER_ID="transfer">{trs}</TIER>'))
+    got = read_eaf(p, take_id=TAKE, frame_period_ns=PERIOD, n_frames=50_000).handovers
+    assert [h.transfer_frame for h in got] == [(3 * i + 1) * 5 for i in range(k)]
+    assert all(h.transfer_source == "annotated" for h in got)
+    slots = "".join(f'<TIME_SLOT TIME_SLOT_ID="s{i}" TIME_VALUE="{i * 1000}"/>' for i in range(6))
+    segs = _eaf_seg("a0", "s0", "s1") + _eaf_seg("a1", "s3", "s4")
+    p.write_text(_eaf_doc(slots, f'<TIER TIER_ID="handover">{segs}</TIER><TIER TIER_ID="transfer">'
+                                 f'{_eaf_seg("t0", "s2", "s5", "x")}</TIER>'))
+    _eaf_err(p, r"transfer annotation t0 at 2.000 s lies in no handover segment", time=2.0)
+    p.write_text(_eaf_doc(slots, f'<TIER TIER_ID="handover">{segs}</TIER><TIER TIER_ID="transfer">'
+                                 f'{_eaf_seg("t0", "s3", "s5", "x")}{_eaf_seg("t1", "s4", "s5", "x")}</TIER>'))
+    _eaf_err(p, r"segment at 3.000 s has two transfer annotations", time=4.0)
 
 
 def _eaf_err(p: Path, message: str, time: float | None = None) -> None:

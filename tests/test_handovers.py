@@ -102,6 +102,18 @@ def test_transfer_from_holder_and_none(tmp_path: Path, take: synth.TakeResult) -
     assert none[0].giver == "robot"
 
 
+def test_missing_actor_keeps_timing(tmp_path: Path, take: synth.TakeResult) -> None:
+    """A take without the robot's motion (lenient assembly): no region of transfer, no KeyError."""
+    hs = _annotations(tmp_path, take)
+    for motions in ({"primary": take.motions["primary"]}, {"robot": take.motions["robot"]}, {}):
+        got = derive_handovers(hs, motions, take.holder)
+        assert [h.transfer_frame for h in got] == [s.transfer_frame for s in take.truth.segments]
+        assert all(h.rot_world is None and h.rot_hip is None and h.rot_direction_world is None
+                   and h.rot_direction_hip is None for h in got)
+        assert [(h.start_frame, h.end_frame, h.giver) for h in got] == [
+            (h.start_frame, h.end_frame, h.giver) for h in hs]
+
+
 def test_region_errors(take: synth.TakeResult) -> None:
     prim, rob = take.motions["primary"], take.motions["robot"]
     with pytest.raises(SkeletonError, match="outside the motion"):

@@ -132,6 +132,47 @@ def test_errors(tmp_path: Path, name: str, text: str, line: int, cue: int, messa
     assert str(e).startswith(f"{p}, line {line}, cue {cue}: ")
 
 
+@pytest.mark.parametrize(
+    ("name", "text", "line", "cue", "message"),
+    [  # hours with hundreds / thousands of digits: OverflowError / int digit limit before
+        ("h400.srt", "1\n" + "9" * 400 + ":00:01,000 --> " + "9" * 400 + ":00:02,000\nx\n", 2, 1,
+         r"malformed timestamp '9{57}\.\.\.'"),
+        ("h5000.srt", "1\n" + "9" * 5000 + ":00:01,000 --> 00:00:02,000\nx\n", 2, 1, r"malformed timestamp"),
+        ("h5000.vtt", "WEBVTT\n\n" + "9" * 5000 + ":00:01.000 --> 00:02.000\nx\n", 3, 1, r"malformed timestamp"),
+        # in the pattern, past the bound (999 h): was accepted
+        ("h999.srt", "1\n00:00:01,000 --> 999:00:02,000\nx\n", 2, 1,
+         r"end 3596402\.0 s is not below the largest supported time 1e\+06 s"),
+        # out of range in CSV: start_ns was INT64_MIN
+        ("big.csv", "start_s,end_s,speaker,text\n1e10,1e10,p,x\n", 2, 1,
+         r"start_s 10000000000\.0 s is not below the largest supported time 1e\+06 s"),
+        ("huge.csv", "start_s,end_s,speaker,text\n1,2,p,x\n1,1e300,p,x\n", 3, 2, r"end_s 1e\+300 s is not below"),
+        ("neg.csv", "start_s,end_s,speaker,text\n-5,-4,p,x\n", 2, 1, r"start_s -5\.0 s is negative"),
+    ],
+)
+def test_times_out_of_range(tmp_path: Path, name: str, text: str, line: int, cue: int, message: str) -> None:
+    p = _write(tmp_path, name, text)
+    with pytest.raises(TranscriptError, match=message) as ei:
+        read_transcript(p, None, take_id="T")
+    assert ei.value.path == p and (ei.value.line, ei.value.cue) == (line, cue)
+    assert len(str(ei.value)) < 300  # the bad stamp is shortened, not repeated in full
+
+
+@pytest.mark.parametrize("sync", [(0.0, -1.0), (float("nan"), 0.0), (-2e6, 0.0)])
+def test_sync_out_of_range(tmp_path: Path, sync: tuple[float, float]) -> None:
+    """A degenerate sync cannot turn cue times into int64 garbage (INT64_MIN before)."""
+    p = _write(tmp_path, "t.srt", SRT)
+    with pytest.raises(TranscriptError, match=r"start 1\.5 s maps to .* on the motion clock") as ei:
+        read_transcript(p, sync, take_id="T")
+    assert ei.value.path == p and (ei.value.line, ei.value.cue) == (1, 1)
+
+
+def test_oversized_header_field(tmp_path: Path) -> None:
+    p = _write(tmp_path, "big.csv", "start_s" + "x" * 200_000 + ",end_s,speaker,text\n")
+    with pytest.raises(TranscriptError, match="malformed CSV: field larger than field limit") as ei:
+        read_cues(p)
+    assert ei.value.path == p and ei.value.line == 1
+
+
 def test_not_utf8(tmp_path: Path) -> None:
     text = b"1\n00:00:01,000 --> 00:00:02,000\nok\n\n2\n00:00:03,000 --> 00:00:04,000\n"
     p = _write(tmp_path, "latin.srt", text + "primary: Gr\u00fc\u00dfe\n".encode("latin-1"))

@@ -5,6 +5,8 @@ the take: segments inside it, not overlapping, of a known kind; holder values kn
 changing only inside segments. Each problem is an :class:`~hands_data.errors.AnnotationError`
 naming the file and the row (CSV: the line number, the header being line 1) or the time (ELAN:
 seconds on the motion clock). ``docs/annotations.md`` describes the formats and the rules.
+Times (CSV seconds, ELAN time slots) must be finite and below :data:`MAX_TIME_S` in absolute
+value.
 
 * :func:`read_annotations`: one call for a take (``.csv`` or ``.eaf``, optional ``holder.csv``).
 * :func:`read_annotations_csv`, :func:`read_eaf`, :func:`read_holder_csv`: the single formats.
@@ -17,7 +19,8 @@ import io
 import math
 import os
 import re
-from collections.abc import Sequence
+from bisect import bisect_right
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -32,6 +35,7 @@ from hands_data.schema import Handover, HandoverKind
 __all__ = [
     "HANDOVER_KINDS",
     "HOLDERS",
+    "MAX_TIME_S",
     "SEGMENT_TIER",
     "HOLDER_TIER",
     "TRANSFER_TIER",
@@ -44,6 +48,7 @@ __all__ = [
     "handover_id",
     "time_to_frame",
     "holder_changes",
+    "holder_transfer_frame",
     "validate",
 ]
 
@@ -55,7 +60,10 @@ HOLDERS = ("primary", "robot", "none")
 SEGMENT_TIER = "handover"
 HOLDER_TIER = "holder"
 TRANSFER_TIER = "transfer"
+#: Largest annotated time, in seconds (absolute value): a million seconds, 11.6 days.
+MAX_TIME_S = 1e6
 
+#: kind -> (giver, receiver)
 _GIVER = {"hand-over": ("robot", "primary"), "take-back": ("primary", "robot")}
 _KIND_ALIASES = {"hand-over": "hand-over", "handover": "hand-over",
                  "take-back": "take-back", "takeback": "take-back"}
@@ -90,7 +98,13 @@ def handover_id(take_id: str, segment: int) -> str:
 
 
 def time_to_frame(t_s: float, frame_period_ns: int) -> int:
-    """The frame nearest to ``t_s`` seconds (halves round up): ``floor(t / period + 0.5)``."""
+    """The frame nearest to ``t_s`` seconds (halves round up): ``floor(t / period + 0.5)``.
+
+    ``t_s`` must be finite and below :data:`MAX_TIME_S` in absolute value (``ValueError``
+    otherwise; the readers check their times first and name the file).
+    """
+    if not abs(t_s) < MAX_TIME_S:  # also NaN
+        raise ValueError(f"time {t_s!r} s is not a finite time within +-{MAX_TIME_S:g} s")
     return math.floor(t_s * NS_PER_S / frame_period_ns + 0.5)
 
 
@@ -98,6 +112,30 @@ def holder_changes(holder: NDArray[np.str_]) -> NDArray[np.intp]:
     """Frames ``f`` where ``holder[f] != holder[f - 1]`` (the first frame of each new holder)."""
     h = np.asarray(holder)
     return np.flatnonzero(h[1:] != h[:-1]) + 1
+
+
+def holder_transfer_frame(holder: NDArray[np.str_], segment: Handover) -> int | None:
+    """The transfer frame the holder gives ``segment``: the first frame of the segment where
+    the holder becomes the segment's receiver (it did not hold the frame before); ``None``
+    when there is none."""
+    h = np.asarray(holder)
+    receiver = segment.receiver or _GIVER[segment.kind.value][1]
+    a, b = max(segment.start_frame, 1), min(segment.end_frame, h.shape[0] - 1)
+    if a > b:
+        return None
+    hit = np.flatnonzero((h[a : b + 1] == receiver) & (h[a - 1 : b] != receiver))
+    return a + int(hit[0]) if hit.size else None
+
+
+def _csv_header(path: Path, reader: Iterator[list[str]]) -> list[str] | None:
+    """The header row of a CSV file (cells stripped, lower case); ``None`` for an empty file.
+    A CSV error on it (an oversized field, say) is an ``AnnotationError`` at row 1."""
+    try:
+        return [h.strip().lower() for h in next(reader)]
+    except StopIteration:
+        return None
+    except csv.Error as e:
+        raise AnnotationError(path, f"malformed CSV: {e}", row=1) from None
 
 
 def _read_text(path: Path, what: str) -> str:
@@ -113,12 +151,14 @@ def _read_text(path: Path, what: str) -> str:
         raise AnnotationError(path, f"not UTF-8 (byte {e.start} is 0x{raw[e.start]:02x})", row=line) from None
 
 
-def _build(
-    path: Path, take_id: str, frame_period_ns: int, rows: Sequence[dict[str, object]],
-) -> list[Handover]:
-    """Handover records from checked rows (keys: segment, kind, repetition, start, end,
-    transfer, where); segment numbers and repetitions are filled in where absent."""
-    rows = sorted(rows, key=lambda r: (int(r["start"]), int(r["end"])))  # type: ignore[call-overload]
+def _by_start(row: dict[str, object]) -> tuple[int, int]:
+    return int(row["start"]), int(row["end"])  # type: ignore[call-overload]
+
+
+def _build(take_id: str, frame_period_ns: int, rows: Sequence[dict[str, object]]) -> list[Handover]:
+    """Handover records from checked rows sorted by :func:`_by_start` (keys: segment, kind,
+    repetition, start, end, transfer); segment numbers and repetitions are filled in where
+    absent."""
     counts = {"hand-over": 0, "take-back": 0}
     out = []
     for k, r in enumerate(rows, start=1):
@@ -206,15 +246,10 @@ def validate(
     for k, seg in enumerate(out):
         if seg.transfer_frame is not None:
             continue
-        inside = h_arr[seg.start_frame : seg.end_frame + 1]
-        hit = np.flatnonzero(inside == seg.receiver)
-        # the first frame where the receiver holds it, and did not hold it the frame before
-        for i in hit.tolist():
-            f = seg.start_frame + i
-            if f > 0 and h_arr[f - 1] != seg.receiver:
-                out[k] = Handover(**{**seg.model_dump(), "transfer_frame": f,
-                                     "transfer_source": "holder-change"})
-                break
+        f = holder_transfer_frame(h_arr, seg)
+        if f is not None:
+            out[k] = Handover(**{**seg.model_dump(), "transfer_frame": f,
+                                 "transfer_source": "holder-change"})
     return out
 
 
@@ -246,6 +281,9 @@ def _cell_time(path: Path, line: int, col: str, value: str, period: int) -> int 
         raise AnnotationError(path, f"{col} {value!r} is not a number of seconds", row=line) from None
     if not math.isfinite(t):
         raise AnnotationError(path, f"{col} {value!r} is not finite", row=line)
+    if abs(t) >= MAX_TIME_S:
+        raise AnnotationError(path, f"{col} {value!r} is not below the largest supported time "
+                                    f"{MAX_TIME_S:g} s", row=line, time=t)
     f = time_to_frame(t, period)
     if f < 0:
         raise AnnotationError(path, f"{col} {t} s is before the take's start", row=line, time=t)
@@ -266,12 +304,9 @@ def read_annotations_csv(
     p = Path(path)
     text = _read_text(p, "annotation")
     reader = csv.reader(io.StringIO(text))
-    try:
-        header = [h.strip().lower() for h in next(reader)]
-    except StopIteration:
-        raise AnnotationError(p, "empty file: expected a header line", row=1) from None
-    except csv.Error as e:
-        raise AnnotationError(p, f"malformed CSV: {e}", row=1) from None
+    header = _csv_header(p, reader)
+    if header is None:
+        raise AnnotationError(p, "empty file: expected a header line", row=1)
     unknown = [h for h in header if h not in _CSV_COLS]
     if unknown:
         raise AnnotationError(p, f"unknown columns {unknown}; known: {', '.join(_CSV_COLS)}", row=1)
@@ -326,9 +361,9 @@ def read_annotations_csv(
         raise AnnotationError(p, f"segment numbers repeat: {sorted(numbers)}")  # type: ignore[type-var]
     if numbers and len(numbers) != len(rows):
         raise AnnotationError(p, "the segment column is empty in some rows and not in others")
-    handovers = _build(p, take_id, frame_period_ns, rows)
-    order = sorted(rows, key=lambda r: (int(r["start"]), int(r["end"])))  # type: ignore[call-overload]
-    row_of = [int(r["line"]) for r in order]  # type: ignore[call-overload]
+    rows.sort(key=_by_start)
+    handovers = _build(take_id, frame_period_ns, rows)
+    row_of = [int(r["line"]) for r in rows]  # type: ignore[call-overload]
     return validate(handovers, holder, n_frames=n_frames, path=p, holder_path=holder_path,
                     frame_period_ns=frame_period_ns, rows=row_of)
 
@@ -342,9 +377,11 @@ def read_holder_csv(path: str | os.PathLike[str], *, n_frames: int) -> NDArray[n
     p = Path(path)
     text = _read_text(p, "holder")
     reader = csv.reader(io.StringIO(text))
-    header = [h.strip().lower() for h in next(reader, [])]
+    header = _csv_header(p, reader) or []
     if header != ["frame", "holder"]:
-        raise AnnotationError(p, f"header must be 'frame,holder', found {','.join(header)!r}", row=1)
+        found = ",".join(header)
+        found = found if len(found) <= 60 else found[:57] + "..."
+        raise AnnotationError(p, f"header must be 'frame,holder', found {found!r}", row=1)
     out = np.full(n_frames, "", dtype="<U7")
     seen = np.zeros(n_frames, dtype=bool)
     try:
@@ -387,8 +424,8 @@ class _EafAnnotation:
     value: str
 
 
-def _eaf_tiers(path: Path, text: str) -> tuple[dict[str, list[_EafAnnotation]], str]:
-    """Tier id -> time-aligned annotations (sorted); and the time units of the header."""
+def _eaf_tiers(path: Path, text: str) -> dict[str, list[_EafAnnotation]]:
+    """Tier id -> time-aligned annotations (sorted). Time slot and tier ids must be unique."""
     try:
         root = DET.fromstring(text)
     except DET.ParseError as e:
@@ -409,6 +446,9 @@ def _eaf_tiers(path: Path, text: str) -> tuple[dict[str, list[_EafAnnotation]], 
         sid = ts.get("TIME_SLOT_ID")
         if sid is None:
             raise AnnotationError(path, "a TIME_SLOT has no TIME_SLOT_ID")
+        if sid in slots:
+            raise AnnotationError(path, f"time slot id {sid!r} is used by two TIME_SLOTs; ids "
+                                        f"must be unique")
         v = ts.get("TIME_VALUE")
         if v is None:
             slots[sid] = None
@@ -419,10 +459,15 @@ def _eaf_tiers(path: Path, text: str) -> tuple[dict[str, list[_EafAnnotation]], 
             raise AnnotationError(path, f"time slot {sid}: TIME_VALUE {v!r} is not a number") from None
         if not math.isfinite(ms):
             raise AnnotationError(path, f"time slot {sid}: TIME_VALUE {v!r} is not finite")
+        if abs(ms) >= MAX_TIME_S * 1e3:
+            raise AnnotationError(path, f"time slot {sid}: TIME_VALUE {v!r} ms is not below the "
+                                        f"largest supported time {MAX_TIME_S:g} s")
         slots[sid] = ms
     tiers: dict[str, list[_EafAnnotation]] = {}
     for tier in root.findall("TIER"):
         tid = tier.get("TIER_ID", "")
+        if tid in tiers:
+            raise AnnotationError(path, f"tier id {tid!r} is used by two TIERs; ids must be unique")
         anns = []
         for al in tier.iter("ALIGNABLE_ANNOTATION"):
             aid = al.get("ANNOTATION_ID", "?")
@@ -439,14 +484,16 @@ def _eaf_tiers(path: Path, text: str) -> tuple[dict[str, list[_EafAnnotation]], 
             anns.append(_EafAnnotation(aid, float(times[0]), float(times[1]),  # type: ignore[arg-type]
                                        (val.text or "").strip() if val is not None else ""))
         tiers[tid] = sorted(anns, key=lambda a: (a.start_ms, a.end_ms))
-    return tiers, units
+    return tiers
 
 
-def _find_tier(tiers: dict[str, list[_EafAnnotation]], name: str) -> str | None:
-    for tid in tiers:
-        if tid.strip().lower() == name.strip().lower():
-            return tid
-    return None
+def _find_tier(path: Path, tiers: dict[str, list[_EafAnnotation]], name: str) -> str | None:
+    """The id of the tier named ``name`` (case-insensitively); two such tiers are an error."""
+    found = [tid for tid in tiers if tid.strip().lower() == name.strip().lower()]
+    if len(found) > 1:
+        raise AnnotationError(path, f"tiers {', '.join(map(repr, found))} all match the tier name "
+                                    f"{name!r}; rename all but one")
+    return found[0] if found else None
 
 
 def read_eaf(
@@ -468,8 +515,8 @@ def read_eaf(
     """
     p = Path(path)
     text = _read_text(p, "ELAN")
-    tiers, _ = _eaf_tiers(p, text)
-    sid = _find_tier(tiers, segment_tier)
+    tiers = _eaf_tiers(p, text)
+    sid = _find_tier(p, tiers, segment_tier)
     if sid is None:
         raise AnnotationError(p, f"no tier named {segment_tier!r}; tiers: {', '.join(tiers) or 'none'}")
     period_s = frame_period_ns / NS_PER_S
@@ -488,26 +535,32 @@ def read_eaf(
                                      f"({t0:.3f}-{t1:.3f} s)", time=t0)
         rows.append({"segment": None, "kind": kind, "repetition": None, "start": start,
                      "end": end, "transfer": None, "t0": t0})
-    tid = _find_tier(tiers, transfer_tier) if transfer_tier else None
+    rows.sort(key=_by_start)
+    tid = _find_tier(p, tiers, transfer_tier) if transfer_tier else None
     if tid is not None:
+        # the segments first (inside the take, not overlapping): then the one whose start is
+        # the last at or before a transfer is the only one that can hold it
+        validate(_build(take_id, frame_period_ns, rows), None, n_frames=n_frames, path=p,
+                 frame_period_ns=frame_period_ns)
+        starts = [int(r["start"]) for r in rows]  # type: ignore[call-overload]
         for a in tiers[tid]:
             t = a.start_ms / 1e3
             f = time_to_frame(t, frame_period_ns)
-            owners = [r for r in rows if int(r["start"]) <= f <= int(r["end"])]  # type: ignore[call-overload]
-            if len(owners) != 1:
+            k = bisect_right(starts, f) - 1
+            if k < 0 or f > int(rows[k]["end"]):  # type: ignore[call-overload]
                 raise AnnotationError(p, f"transfer annotation {a.annotation_id} at {t:.3f} s lies in "
-                                         f"{'no' if not owners else 'more than one'} handover segment", time=t)
-            if owners[0]["transfer"] is not None:
-                raise AnnotationError(p, f"segment at {owners[0]['t0']:.3f} s has two transfer "
+                                         f"no handover segment", time=t)
+            if rows[k]["transfer"] is not None:
+                raise AnnotationError(p, f"segment at {rows[k]['t0']:.3f} s has two transfer "
                                          f"annotations", time=t)
-            owners[0]["transfer"] = f
+            rows[k]["transfer"] = f
     h_arr = holder
     if h_arr is None and holder_tier:
-        hid = _find_tier(tiers, holder_tier)
+        hid = _find_tier(p, tiers, holder_tier)
         if hid is not None:
             h_arr = _holder_from_tier(p, tiers[hid], n_frames, period_s)
             holder_path = p
-    handovers = _build(p, take_id, frame_period_ns, rows)
+    handovers = _build(take_id, frame_period_ns, rows)
     out = validate(handovers, h_arr, n_frames=n_frames, path=p, holder_path=holder_path,
                    frame_period_ns=frame_period_ns)
     return Annotations(handovers=tuple(out), holder=h_arr)
@@ -552,7 +605,9 @@ def read_annotations(
     tier. Everything is validated together (see :func:`validate`).
     """
     holder = read_holder_csv(holder_path, n_frames=n_frames) if holder_path is not None else None
-    if path is None:
+    if path is None:  # no segments: the holder must not change at all
+        validate([], holder, n_frames=n_frames, holder_path=holder_path,
+                 frame_period_ns=frame_period_ns)
         return Annotations(handovers=(), holder=holder)
     p = Path(path)
     suffix = p.suffix.lower()

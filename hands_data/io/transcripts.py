@@ -5,6 +5,10 @@ with ``t_motion = (t_audio - offset) / (1 + drift)`` to integer nanoseconds. A l
 ``SPEAKER: `` (one word, then a colon and a space; WebVTT also ``<v SPEAKER>``) names the
 speaker. Errors are :class:`~hands_data.errors.TranscriptError` naming the file, the line and
 the cue (1-based, in file order). ``docs/annotations.md`` describes the formats.
+
+Times on the file's clock must lie in ``[0, MAX_TIME_S)`` (a million seconds, eleven and a half
+days), and so must their motion-clock images (in absolute value): longer is no recording this
+reader knows, and the nanoseconds must fit an ``int64``.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ from hands_data.sync import SyncResult, audio_to_motion_time
 
 __all__ = [
     "TRANSCRIPT_SUFFIXES",
+    "MAX_TIME_S",
     "Cue",
     "parse_srt",
     "parse_vtt",
@@ -37,12 +42,15 @@ __all__ = [
 ]
 
 TRANSCRIPT_SUFFIXES = (".srt", ".vtt", ".csv")
+#: Largest time a cue may have, in seconds (file clock; and, in absolute value, motion clock).
+MAX_TIME_S = 1e6
 _MAX_BYTES = 64 << 20
 _SPEAKER = re.compile(r"^([A-Za-z0-9_\-]+):\s+(.*)$", re.DOTALL)
 _VOICE = re.compile(r"^<v(?:\.[^ >]*)?\s+([^>]+)>(.*)$", re.DOTALL)
 _TAG = re.compile(r"</?[a-zA-Z][^>]*>|<\d[\d:.]*>")
-_SRT_TIME = re.compile(r"^\s*(\d+):([0-5]\d):([0-5]\d)[,.](\d{1,3})\s*$")
-_VTT_TIME = re.compile(r"^\s*(?:(\d+):)?([0-5]\d):([0-5]\d)\.(\d{3})\s*$")
+# hours: at most 3 digits (999 h is past MAX_TIME_S already, which _timing then names)
+_SRT_TIME = re.compile(r"^\s*(\d{1,3}):([0-5]\d):([0-5]\d)[,.](\d{1,3})\s*$")
+_VTT_TIME = re.compile(r"^\s*(?:(\d{1,3}):)?([0-5]\d):([0-5]\d)\.(\d{3})\s*$")
 
 
 @dataclass(frozen=True)
@@ -83,9 +91,27 @@ def _decode(path: Path) -> str:
     return text.replace("\r\n", "\n").replace("\r", "\n")
 
 
+def _clip(text: str, n: int = 60) -> str:
+    """``text`` shortened to ``n`` characters for a message (``...`` marks the cut)."""
+    return text if len(text) <= n else text[: n - 3] + "..."
+
+
 def _stamp(m: re.Match[str]) -> float:
+    # the patterns bound every group to a few digits, so int() and the sum stay small
     h, mi, s, frac = m.groups()
     return int(h or 0) * 3600 + int(mi) * 60 + int(s) + int(frac.ljust(3, "0")) / 1000.0
+
+
+def _check_time(path: Path | None, name: str, t: float, line: int, cue: int) -> None:
+    """File-clock seconds must be finite, not negative and below :data:`MAX_TIME_S`."""
+    if not math.isfinite(t):
+        raise TranscriptError(path, f"{name} {t!r} is not finite", line=line, cue=cue)
+    if t < 0:
+        raise TranscriptError(path, f"{name} {t!r} s is negative; expected seconds from the "
+                                    f"start of the recording", line=line, cue=cue)
+    if t >= MAX_TIME_S:
+        raise TranscriptError(path, f"{name} {t!r} s is not below the largest supported time "
+                                    f"{MAX_TIME_S:g} s", line=line, cue=cue)
 
 
 def _timing(path: Path, line_text: str, line: int, cue: int, pattern: re.Pattern[str],
@@ -99,9 +125,11 @@ def _timing(path: Path, line_text: str, line: int, cue: int, pattern: re.Pattern
     ms, me = pattern.match(start_txt), pattern.match(end_txt)
     if not ms or not me:
         bad = start_txt.strip() if not ms else end_txt
-        raise TranscriptError(path, f"malformed timestamp {bad!r}; expected like {example!r}",
+        raise TranscriptError(path, f"malformed timestamp {_clip(bad)!r}; expected like {example!r}",
                               line=line, cue=cue)
     start, end = _stamp(ms), _stamp(me)
+    _check_time(path, "start", start, line, cue)
+    _check_time(path, "end", end, line, cue)
     if end < start:
         raise TranscriptError(path, f"cue ends ({end:.3f} s) before it starts ({start:.3f} s)",
                               line=line, cue=cue)
@@ -181,12 +209,12 @@ def parse_transcript_csv(text: str, path: str | os.PathLike[str] | None = None) 
     """CSV cues: header ``start_s,end_s,speaker,text`` (``speaker`` may be empty), seconds."""
     p = Path(path) if path is not None else None
     reader = csv.reader(io.StringIO(text))
-    header = [h.strip().lower() for h in next(reader, [])]
-    if header != ["start_s", "end_s", "speaker", "text"]:
-        raise TranscriptError(p, f"header must be 'start_s,end_s,speaker,text', found {','.join(header)!r}",
-                              line=1)
     cues: list[Cue] = []
-    try:
+    try:  # the header too: csv.Error (an oversized field, say) can come from its line
+        header = [h.strip().lower() for h in next(reader, [])]
+        if header != ["start_s", "end_s", "speaker", "text"]:
+            raise TranscriptError(p, f"header must be 'start_s,end_s,speaker,text', found "
+                                     f"{_clip(','.join(header))!r}", line=1)
         for rec in reader:
             line = reader.line_num
             if not rec or all(c.strip() == "" for c in rec):
@@ -199,10 +227,9 @@ def parse_transcript_csv(text: str, path: str | os.PathLike[str] | None = None) 
                 try:
                     t = float(v)
                 except ValueError:
-                    raise TranscriptError(p, f"malformed timestamp {v!r} in {name}; expected seconds",
-                                          line=line, cue=n) from None
-                if not math.isfinite(t):
-                    raise TranscriptError(p, f"{name} {v!r} is not finite", line=line, cue=n)
+                    raise TranscriptError(p, f"malformed timestamp {_clip(v)!r} in {name}; expected "
+                                             f"seconds", line=line, cue=n) from None
+                _check_time(p, name, t, line, cue=n)
                 times.append(t)
             if times[1] < times[0]:
                 raise TranscriptError(p, f"cue ends ({times[1]:.3f} s) before it starts "
@@ -227,18 +254,31 @@ def read_cues(path: str | os.PathLike[str]) -> list[Cue]:
 
 def cues_to_utterances(
     cues: list[Cue], sync: SyncResult | SyncInfo | tuple[float, float] | None, *, take_id: str,
+    path: str | os.PathLike[str] | None = None,
 ) -> list[Utterance]:
     """Map cues to ``Utterance`` records on the motion clock (integer ns, rounded).
 
     ``sync``: the take's sync (a :class:`~hands_data.sync.SyncResult`, a stored ``SyncInfo`` or
     ``(offset_s, drift)``); ``None`` means the cue times are on the motion clock already.
+    Raises ``TranscriptError`` (``path``, the cue's line and number) where a motion-clock time
+    is not finite or not below :data:`MAX_TIME_S` in absolute value (a broken sync, say).
     """
     if not cues:
         return []
-    starts = np.array([c.start_s for c in cues])
-    ends = np.array([c.end_s for c in cues])
+    starts = np.array([c.start_s for c in cues], dtype=np.float64)
+    ends = np.array([c.end_s for c in cues], dtype=np.float64)
     if sync is not None:
-        starts, ends = audio_to_motion_time(starts, sync), audio_to_motion_time(ends, sync)
+        with np.errstate(all="ignore"):  # a degenerate sync is named below, cue by cue
+            starts, ends = audio_to_motion_time(starts, sync), audio_to_motion_time(ends, sync)
+    for name, t in (("start", starts), ("end", ends)):
+        bad = ~(np.abs(t) < MAX_TIME_S)  # also NaN
+        if bad.any():
+            k = int(np.flatnonzero(bad)[0])
+            c = cues[k]
+            raise TranscriptError(
+                path, f"{name} {getattr(c, name + '_s')!r} s maps to {float(t[k])!r} s on the motion "
+                      f"clock; expected a finite time within +-{MAX_TIME_S:g} s (check the sync)",
+                line=c.line, cue=c.index + 1)
     s_ns = np.rint(starts * NS_PER_S).astype(np.int64)
     e_ns = np.rint(ends * NS_PER_S).astype(np.int64)
     return [Utterance(take_id=take_id, index=c.index, start_ns=int(a), end_ns=int(b),
@@ -254,6 +294,7 @@ def read_transcript(
 
     ``sync`` maps the clocks (``t_motion = (t_audio - offset) / (1 + drift)``); pass ``None``
     only for a transcript written on the motion clock. Raises ``TranscriptError`` (file, line,
-    cue) for malformed or reversed times and non-UTF-8 text.
+    cue) for malformed, reversed or out-of-range times (see :data:`MAX_TIME_S`) and non-UTF-8
+    text.
     """
-    return cues_to_utterances(read_cues(path), sync, take_id=take_id)
+    return cues_to_utterances(read_cues(path), sync, take_id=take_id, path=path)
