@@ -429,6 +429,10 @@ def test_no_motion_section(tmp_path: Path) -> None:
         ("MOTION\nFrames: -1\nFrame Time: 0.04\n", r"line 40: expected a whole number of frames, found '-1'"),
         ("MOTION\nFrames: 0\nFrame Time: 0\n", r"line 41: expected a positive frame time in seconds, found '0'"),
         ("MOTION\nFrames: 0\nFrame Time: fast\n", r"line 41: expected a positive frame time in seconds, found 'fast'"),
+        ("MOTION\nFrames: 0\nFrame Time: 1e300\n", r"line 41: expected a frame time from 1e-06 to 3600 s, found '1e300'"),
+        ("MOTION\nFrames: 0\nFrame Time: 1e-12\n", r"line 41: expected a frame time from 1e-06 to 3600 s, found '1e-12'"),
+        ("MOTION\nFrames: 0\nFrame Time: 0_033\n", r"line 41: expected a positive frame time in seconds, found '0_033'"),
+        ("MOTION\nFrames: 0\nFrame Time: inf\n", r"line 41: expected a positive frame time in seconds, found 'inf'"),
         ("MOTION\nFrames: 0\nFrameTime 0.1\n", r"line 41: expected 'Frame Time: <seconds>', found 'FrameTime 0.1'"),
     ],
 )
@@ -519,6 +523,8 @@ def test_unknown_channel(tmp_path: Path) -> None:
     [
         ("CHANNELS 7 Xposition", r"line 9, joint Spine: expected a channel count 0..6, found '7'"),
         ("CHANNELS x", r"line 9, joint Spine: expected a channel count 0..6, found 'x'"),
+        ("CHANNELS \u00b3 Zrotation Xrotation Yrotation", r"line 9, joint Spine: expected a channel count 0..6, found '\u00b3'"),
+        ("CHANNELS \uff13 Zrotation Xrotation Yrotation", r"line 9, joint Spine: expected a channel count 0..6, found '\uff13'"),
         ("CHANNELS 2 Zrotation Zrotation", r"line 9, joint Spine: expected each channel at most once"),
         ("CHANNELS 4 Zrotation Xrotation Yrotation", r"line 10, joint Spine: expected a channel name .*found 'JOINT'"),
     ],

@@ -78,6 +78,10 @@ _MOTION_RE = re.compile(rb"(?m)^[ \t]*MOTION[ \t]*\r?$", re.IGNORECASE)
 _FRAMES_RE = re.compile(r"^frames\s*:\s*(.*?)\s*$", re.IGNORECASE)
 _FRAME_TIME_RE = re.compile(r"^frame\s*time\s*:\s*(.*?)\s*$", re.IGNORECASE)
 _NUMBER_RE = re.compile(rb"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
+# A frame time must give a whole number of nanoseconds per frame that means something: from a
+# microsecond (1 MHz capture) to an hour per frame.
+_MIN_FRAME_TIME_S = 1e-6
+_MAX_FRAME_TIME_S = 3600.0
 _EOF = "end of file"
 
 
@@ -218,7 +222,7 @@ def _parse_hierarchy(tok: _Tokens, *, lenient: bool) -> _Hierarchy:
             if top[3]:
                 raise BvhParseError(path, n, f"one CHANNELS per {what}", "a second CHANNELS", joint=owner)
             c, cn = tok.next("a channel count 0..6")
-            if not c.isdigit() or int(c) > 6:
+            if not (c.isascii() and c.isdigit()) or int(c) > 6:
                 raise BvhParseError(path, cn, "a channel count 0..6", repr(c), joint=owner)
             names: list[str] = []
             for _ in range(int(c)):
@@ -576,12 +580,14 @@ def read_bvh(
     tm = _FRAME_TIME_RE.match(ttext)
     if not tm:
         raise BvhParseError(p, tline, "'Frame Time: <seconds>'", repr(ttext[:40]))
-    try:
-        frame_time = float(tm.group(1))
-    except ValueError:
-        frame_time = math.nan
+    ft_text = tm.group(1)
+    frame_time = (float(ft_text) if _NUMBER_RE.fullmatch(ft_text.encode("ascii", "replace"))
+                  else math.nan)  # float() alone also takes '0_033', 'inf', '１'
     if not (math.isfinite(frame_time) and frame_time > 0):
-        raise BvhParseError(p, tline, "a positive frame time in seconds", repr(tm.group(1)[:40]))
+        raise BvhParseError(p, tline, "a positive frame time in seconds", repr(ft_text[:40]))
+    if not _MIN_FRAME_TIME_S <= frame_time <= _MAX_FRAME_TIME_S:
+        raise BvhParseError(p, tline, f"a frame time from {_MIN_FRAME_TIME_S:g} to "
+                                      f"{_MAX_FRAME_TIME_S:g} s", repr(ft_text[:40]))
     block = raw[pos:] if pos < len(raw) else b""
     first_data_line = line_no
 
