@@ -72,6 +72,8 @@ DEFAULT_GUIDED_TOLERANCE_S = 0.03
 _SAME_EVENT_S = 0.005
 # More guided matches than this: the events are no claps (a track of clicks); not searched on.
 _MAX_GUIDED_MATCHES = 1_000
+# More triplet matches than this (a take is 2 x 2): the triplets are no protocol marks.
+_MAX_MATCHES = 200
 
 
 # ---------------------------------------------------------------------------------------------
@@ -517,6 +519,11 @@ def _synchronize(
     ]
     if not matches:
         raise SyncError(take, f"no audio triplet has the shape of a motion triplet ({found})")
+    if len(matches) > _MAX_MATCHES:  # the pairing below is quadratic in them
+        raise SyncError(take, f"{len(matches)} audio triplets have the shape of a motion "
+                              f"triplet (more than {_MAX_MATCHES}): clap triplets are no protocol "
+                              f"marks in this take ({len(a_trip)} in the audio, {len(m_trip)} in "
+                              f"the motion)")
 
     max_drift = max_drift_ppm * 1e-6
     pairs = []

@@ -680,3 +680,12 @@ def test_windowed_sync_is_right_or_refuses(takes: list[synth.TakeResult]) -> Non
         assert abs(s.offset_s - truth) <= OFFSET_TOL_S + 80e-6 * at, (before, s)
         outcomes.append(s.verdict)
     assert outcomes[:3] == ["good"] * 3, outcomes
+
+
+def test_a_take_full_of_triplets_is_refused_quickly() -> None:
+    """Regular triplets every 3.5 s on both clocks (a rhythm, not the protocol): the number of
+    matches is bounded before the quadratic pairing (400 s took 20 s and more)."""
+    base = np.arange(0.0, 400.0, 3.5)
+    m = np.sort(np.concatenate([base, base + 0.5, base + 1.0]))
+    with pytest.raises(SyncError, match=r"audio triplets have the shape of a motion triplet \(more than 200\)"):
+        synchronize(m + 2.0, m)
