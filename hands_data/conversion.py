@@ -105,11 +105,12 @@ def _hash_sources(source: TakeSource) -> list[SourceFile]:
 
 
 def _outputs_intact(out: Path, entry: TakeEntry) -> bool:
+    """Whether a take's outputs, and the skeletons its actors name, are still there."""
     for o in entry.outputs:
         p = out / o.path
         if not p.is_file() or p.stat().st_size != o.size:
             return False
-    return True
+    return all((out / "skeletons" / f"{a.skeleton_id}.json").is_file() for a in entry.take.actors)
 
 
 def _convert_one(
@@ -409,6 +410,8 @@ def merge(shards: Iterable[str | Path], out: str | Path, *, force: bool = False)
         dup = sorted({x for x in have if have.count(x) > 1})
         raise DatasetError(f"shards do not cover 0..{n - 1} once: missing {missing}, repeated {dup}")
     root = roots.pop()
+    if out.exists() and not out.is_dir():
+        raise OutputExistsError(f"{out}: exists and is not a folder", path=out)
     if out.exists() and any(out.iterdir()):
         if not force:
             raise OutputExistsError(f"{out}: not empty; pass --force to merge into it", path=out)
@@ -445,6 +448,8 @@ def write_schemas(outdir: str | Path) -> list[Path]:
     from hands_data.schema import write_json_schemas
 
     d = Path(outdir)
+    if d.exists() and not d.is_dir():
+        raise OutputExistsError(f"{d}: exists and is not a folder", path=d)
     written = write_json_schemas(d)
     for name, text in table_layouts().items():
         (d / name).write_text(text, encoding="utf-8")

@@ -414,7 +414,8 @@ class DatasetManifest(Record):
     failed: list[FailedTake] = Field(default_factory=list)
     skeletons: list[OutputFile] = Field(default_factory=list)
     tables: list[OutputFile] = Field(default_factory=list)
-    shard: str | None = Field(default=None, description="'i/n' for a shard of a sharded run")
+    shard: str | None = Field(default=None, pattern=r"^\d{1,6}/\d{1,6}$",
+                              description="'i/n' for a shard of a sharded run")
 
 
 _MODELS: tuple[type[BaseModel], ...] = (

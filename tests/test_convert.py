@@ -462,3 +462,45 @@ def test_audio_too_low_a_rate_fails_the_sync_not_the_take(export, tmp_path):
     row = open_dataset(tmp_path / "out").takes().set_index("take_id").loc["P01-P02_mount-mic"]
     assert row.sync_status == "failed"
     assert "audio.wav: a 1000 Hz track has no band" in row.sync_error
+
+
+def test_deleted_skeleton_is_rewritten_by_a_rerun(export, tmp_path):
+    src, _ = export
+    out = tmp_path / "out"
+    assert convert(src, out, workers=1).ok
+    for p in (out / "skeletons").glob("*.json"):
+        p.unlink()
+    again = convert(src, out, workers=1)  # the first take of a pairing writes its skeletons
+    assert again.ok and again.converted  # (it crashed in the manifest step)
+    ds = open_dataset(out)
+    for t in ds.take_ids:
+        for a in ds.actors(t):
+            assert ds.skeleton(t, a).joints
+
+
+@pytest.mark.parametrize("what", ["merge", "schemas"])
+def test_output_that_is_a_file_is_an_error(export, tmp_path, what):
+    target = tmp_path / "afile"
+    target.write_text("mine")
+    if what == "merge":
+        src, _ = export
+        for i in range(2):
+            convert(src, tmp_path / f"s{i}", workers=1, shard=(i, 2))
+        with pytest.raises(OutputExistsError, match="afile: exists and is not a folder"):
+            merge([tmp_path / "s0", tmp_path / "s1"], target, force=True)
+    else:
+        from hands_data.conversion import write_schemas
+
+        with pytest.raises(OutputExistsError, match="afile: exists and is not a folder"):
+            write_schemas(target)
+    assert target.read_text() == "mine"
+
+
+def test_shard_field_must_be_i_of_n(export, tmp_path):
+    src, _ = export
+    convert(src, tmp_path / "s0", workers=1, shard=(0, 1))
+    m = json.loads((tmp_path / "s0" / "dataset.json").read_text())
+    m["shard"] = "x"
+    (tmp_path / "s0" / "dataset.json").write_text(json.dumps(m))
+    with pytest.raises(DatasetError, match="(?s)invalid manifest.*shard"):
+        merge([tmp_path / "s0"], tmp_path / "m")
