@@ -12,6 +12,8 @@ from rich.measure import Measurement
 from rich.table import Table
 
 from hands_data.dataset import open_dataset
+from hands_data.errors import OutputExistsError
+from hands_data.export.atomic import atomic_write_text
 from hands_data.reports import sync_report
 
 from .app import app, handle_errors
@@ -26,11 +28,14 @@ def sync_report_command(
     out: Path = typer.Argument(..., help="A converted dataset folder."),
     csv: Path | None = typer.Option(None, "--csv", help="Also write the table as CSV."),
     limit: int = typer.Option(0, help="Show only the worst N takes (0: all)."),
+    force: bool = typer.Option(False, "--force", help="Replace an existing --csv file."),
 ) -> None:
     """List every take's sync: status, verdict, offset, drift, residual; worst first."""
     df = sync_report(open_dataset(out))
     if csv is not None:
-        df.to_csv(csv, index=False)
+        if csv.exists() and not force:
+            raise OutputExistsError(f"{csv}: exists; pass --force to replace it", path=csv)
+        atomic_write_text(csv, df.to_csv(index=False))
     shown = df.head(limit) if limit else df
     console = Console()
     # numbers are never cut: the columns do not wrap, and the reasons (long) follow the table

@@ -164,3 +164,19 @@ def test_hugging_face_datasets_reads_annotated_tables(converted, tmp_path, monke
     for config in ("handovers", "utterances", "takes"):
         d = hf.load_dataset(str(converted.root), config, cache_dir=str(tmp_path / "hf"))
         assert d["full"].num_rows == counts[config] > 0
+
+
+def test_sync_report_csv_is_atomic_and_never_replaces_unasked(converted, tmp_path):
+    target = tmp_path / "mine.csv"
+    target.write_text("mine")
+    r = CliRunner().invoke(app, ["sync-report", str(converted.root), "--csv", str(target)])
+    assert r.exit_code == 2 and "pass --force" in r.output and target.read_text() == "mine"
+    r = CliRunner().invoke(app, ["sync-report", str(converted.root), "--csv", str(target), "--force"])
+    assert r.exit_code == 0, r.output
+    assert target.read_text().startswith("take_id,pair,status")
+    r = CliRunner().invoke(app, ["sync-report", str(converted.root), "--csv", str(tmp_path), "--force"])
+    assert r.exit_code == 2 and "is a folder, not a file to write" in r.output
+    blocker = tmp_path / "afile"
+    blocker.write_text("x")
+    r = CliRunner().invoke(app, ["sync-report", str(converted.root), "--csv", str(blocker / "x.csv")])
+    assert r.exit_code == 2 and "x.csv: cannot be written" in r.output

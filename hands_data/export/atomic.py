@@ -13,6 +13,8 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from hands_data.errors import ExportError, OutputExistsError
+
 __all__ = ["atomic_path", "atomic_write_bytes", "atomic_write_text", "sha256_file"]
 
 
@@ -20,11 +22,18 @@ __all__ = ["atomic_path", "atomic_write_bytes", "atomic_write_text", "sha256_fil
 def atomic_path(final: str | Path) -> Iterator[Path]:
     """Yield a temporary path beside ``final``; on success rename it to ``final``.
 
-    On an exception the temporary file is removed and ``final`` is left as it was.
+    On an exception the temporary file is removed and ``final`` is left as it was. A ``final``
+    that is a folder raises ``OutputExistsError``; one whose folder cannot be made or written
+    raises ``ExportError``.
     """
     final = Path(final)
-    final.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{final.name}.", suffix=".tmp", dir=final.parent)
+    if final.is_dir():
+        raise OutputExistsError(f"{final}: is a folder, not a file to write", path=final)
+    try:
+        final.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{final.name}.", suffix=".tmp", dir=final.parent)
+    except OSError as e:  # a parent that is a file, no permission, a read-only disk
+        raise ExportError(f"{final}: cannot be written ({e.strerror or e})", path=final) from None
     os.close(fd)
     tmp_path = Path(tmp)
     os.chmod(tmp_path, 0o666 & ~_UMASK)  # mkstemp makes 0600; outputs are shared data
