@@ -180,7 +180,9 @@ def _output(out: Path, rel: str) -> OutputFile:
 
 
 def _prepare_out(out: Path, source_root: str, force: bool) -> DatasetManifest | None:
-    """Check that ``out`` may be written; return its previous manifest for incremental runs."""
+    """Check that ``out`` may be written; return its previous manifest (for incremental runs
+    when it was converted from ``source_root``; with ``force`` over another dataset, so that
+    its outputs are removed)."""
     if out.exists() and not out.is_dir():
         raise OutputExistsError(f"{out}: exists and is not a folder", path=out)
     if not out.exists():
@@ -198,7 +200,7 @@ def _prepare_out(out: Path, source_root: str, force: bool) -> DatasetManifest | 
             f"{out}: holds a dataset converted from {previous.source_root}, not {source_root}; "
             f"pass --force to replace it", path=out,
         )
-    return previous if previous.source_root == source_root else None
+    return previous
 
 
 def convert(
@@ -239,8 +241,8 @@ def convert(
     # A dataset written by another hands-data version, or with other options, is converted
     # anew: its records may differ.
     reusable = (
-        previous is not None and previous.tool_version == __version__
-        and previous.options == dataclasses.asdict(options)
+        previous is not None and previous.source_root == source_root
+        and previous.tool_version == __version__ and previous.options == dataclasses.asdict(options)
     )
     prev_entries = {e.take.take_id: e for e in previous.takes} if previous else {}
     reuse = prev_entries if reusable else {}
@@ -283,10 +285,14 @@ def convert(
     failed_ids = {f.take_id for f in report.failed}
     stale = [e for tid, e in prev_entries.items() if tid not in entries]
     keep_paths = {o.path for e in entries.values() for o in e.outputs}
-    for e in stale:  # removed from the source, or failing now: its old outputs are not valid
+    for e in stale:  # removed from the source, failing now, or of the dataset --force replaced
         for o in e.outputs:
             if o.path not in keep_paths:
                 (out / o.path).unlink(missing_ok=True)
+    used = {f"skeletons/{a.skeleton_id}.json" for e in entries.values() for a in e.take.actors}
+    for sk in previous.skeletons if previous else ():
+        if sk.path not in used:
+            (out / sk.path).unlink(missing_ok=True)
     report.failed.sort(key=lambda f: f.take_id)
     report.manifest = _finalize(
         out, [entries[k] for k in sorted(entries)], report.failed, source_root,

@@ -504,3 +504,18 @@ def test_shard_field_must_be_i_of_n(export, tmp_path):
     (tmp_path / "s0" / "dataset.json").write_text(json.dumps(m))
     with pytest.raises(DatasetError, match="(?s)invalid manifest.*shard"):
         merge([tmp_path / "s0"], tmp_path / "m")
+
+
+def test_force_over_another_dataset_leaves_none_of_its_files(tmp_path):
+    write_export(tmp_path / "a", {"P01-P02": ["mount-mic", "clean-window"]})
+    write_export(tmp_path / "b", {"P05-P06": ["hammer-nail"]})
+    out = tmp_path / "out"
+    assert convert(tmp_path / "a", out, workers=1).ok
+    with pytest.raises(OutputExistsError, match="converted from"):
+        convert(tmp_path / "b", out, workers=1)
+    assert convert(tmp_path / "b", out, workers=1, force=True).ok
+    frames = sorted(p.relative_to(out).as_posix() for p in (out / "frames").rglob("*.parquet"))
+    assert frames and all("P05-P06" in f for f in frames), frames
+    ds = open_dataset(out)
+    used = {f"{a.skeleton_id}.json" for e in ds.manifest.takes for a in e.take.actors}
+    assert {p.name for p in (out / "skeletons").glob("*.json")} == used
