@@ -167,11 +167,7 @@ class Dataset:
 
     # --- arrays ----------------------------------------------------------------------------
     def _column_array(self, take: str, actor: str, column: str, width: int) -> NDArray[np.float32]:
-        path = self._frames_file(take, actor)
-        table = _read_parquet(path, columns=[column])
-        col = table.column(column).combine_chunks()
-        flat = col.values.to_numpy(zero_copy_only=True)
-        return flat.reshape(len(col), -1, width)
+        return frames_array(self.arrow_frames(take, actor, [column]), column, width)
 
     def positions(self, take: str, actor: str) -> NDArray[np.float32]:
         """``(F, J, 3)`` float32 world positions in metres (read-only view of the column)."""
@@ -252,6 +248,14 @@ class Dataset:
         df.columns = pd.MultiIndex.from_tuples(df.columns)
         return df
 
-    def arrow_frames(self, take: str, actor: str) -> pa.Table:
-        """The raw Arrow table of one actor's frames (all columns)."""
-        return _read_parquet(self._frames_file(take, actor))
+    def arrow_frames(self, take: str, actor: str, columns: Sequence[str] | None = None) -> pa.Table:
+        """The raw Arrow table of one actor's frames (``columns``, default all; memory-mapped)."""
+        return _read_parquet(self._frames_file(take, actor), columns=columns)
+
+
+def frames_array(table: pa.Table, column: str, width: int) -> NDArray[np.float32]:
+    """``(F, J, width)`` float32 view of a list column of a frames table (``positions``: 3,
+    ``rotations``: 4), without a copy."""
+    col = table.column(column).combine_chunks()
+    flat = col.values.to_numpy(zero_copy_only=True)
+    return flat.reshape(len(col), -1, width)

@@ -37,7 +37,7 @@ from numpy.typing import NDArray
 
 from hands_data import __version__
 from hands_data.conventions import NS_PER_S
-from hands_data.dataset import Dataset, open_dataset
+from hands_data.dataset import Dataset, frames_array, open_dataset
 from hands_data.errors import DatasetError, ExportError, HandsDataError, OutputExistsError
 from hands_data.export.atomic import atomic_path
 from hands_data.io.audio import read_audio
@@ -909,8 +909,11 @@ def load_take(dataset: Dataset | str | Path, take_id: str, *, audio: bool = True
         raise DatasetError(f"{ds.root}: no take {take_id!r}", path=ds.root)
     take = entry.take
     actors = []
-    for a in take.actors:
-        pos = ds.positions(take_id, a.name)
+    per_frame: dict[str, NDArray[np.object_] | None] = dict.fromkeys(("phase", "handover_id", "holder"))
+    for i, a in enumerate(take.actors):  # one read of each frames file
+        table = ds.arrow_frames(take_id, a.name,
+                                ["positions", "rotations", *(per_frame if i == 0 else ())])
+        pos = frames_array(table, "positions", 3)
         if pos.shape[0] != take.n_frames:
             raise DatasetError(
                 f"{ds.root}: take {take_id}, actor {a.name}: {pos.shape[0]} frames stored, "
@@ -918,13 +921,11 @@ def load_take(dataset: Dataset | str | Path, take_id: str, *, audio: bool = True
             )
         actors.append(ActorFrames(
             actor=a.name, skeleton=ds.skeleton(take_id, a.name), positions=pos,
-            rotations=ds.rotations(take_id, a.name),
+            rotations=frames_array(table, "rotations", 4),
         ))
-    per_frame: dict[str, NDArray[np.object_] | None] = dict.fromkeys(("phase", "handover_id", "holder"))
-    if take.actors:
-        table = ds.arrow_frames(take_id, take.actors[0].name).select(list(per_frame))
-        for name in per_frame:
-            per_frame[name] = _object_column(table.column(name).to_pylist())
+        if i == 0:  # the per-frame labels are the same in every actor's file
+            for name in per_frame:
+                per_frame[name] = _object_column(table.column(name).to_pylist())
     out = TakeExport(TakeData(
         take=take, actors=actors, handovers=list(entry.handovers),
         utterances=list(entry.utterances), **per_frame,
