@@ -38,8 +38,11 @@ __all__ = ["read_fbx", "write_fbx", "fbx_takes", "fbx_axis_matrix", "parse_fbx"]
 
 #: The most frames one stack may be sampled to (bounds every allocation by a sane size).
 MAX_FRAMES = 2_000_000
-#: Node-frames evaluated at most: the larger of this and ``NODE_FRAMES_PER_BYTE`` x file size.
-MIN_NODE_FRAMES = 2_000_000
+#: Node-frames (one model at one frame, several hundred bytes of transforms while evaluating)
+#: evaluated at most: ``NODE_FRAMES_PER_BYTE`` x file size, and at least this small floor
+#: (a few MB), so memory is bounded by the file's size. Real files need far less than one
+#: node-frame per byte (each animated node-frame is stored as keys).
+MIN_NODE_FRAMES = 4096
 NODE_FRAMES_PER_BYTE = 4
 _AXIS_NAMES = "XYZ"
 
@@ -280,7 +283,7 @@ def _read(p: Path, unit: str, take: str | None, axes: str, strict: bool) -> dict
     stack = _choose_stack(scene, take)
     notes: list[str] = list(scene.notes)
     if stack is None:
-        t = np.zeros(1)
+        n_frames = 1
         fps = scene.fps
         notes.append("no animation stack: one frame of the rest pose")
     else:
@@ -294,7 +297,6 @@ def _read(p: Path, unit: str, take: str | None, axes: str, strict: bool) -> dict
                 f"animation stack {stack.name!r} spans {span:.0f} s at {fps:g} fps "
                 f"({n_frames} frames, more than {MAX_FRAMES})", stack.node,
             )
-        t = stack.time_begin + np.arange(n_frames) / fps
         notes.append(f"animation stack {stack.name!r}: {n_frames} frames from "
                      f"{stack.time_begin:.6g} s at {fps:g} fps")
         notes.extend(stack.notes)
@@ -319,12 +321,13 @@ def _read(p: Path, unit: str, take: str | None, axes: str, strict: bool) -> dict
             needed[k.order] = k
             k = k.parent
     budget = max(MIN_NODE_FRAMES, NODE_FRAMES_PER_BYTE * doc.size)
-    if (t.shape[0] + 1) * len(needed) > budget:
+    if (n_frames + 1) * len(needed) > budget:
         raise doc.error(
-            f"sampling {t.shape[0]} frames of {len(needed)} nodes is more than a "
+            f"sampling {n_frames} frames of {len(needed)} nodes is more than a "
             f"{doc.size}-byte file can hold (limit {budget} node-frames)",
             stack.node if stack is not None else None,
         )
+    t = np.zeros(1) if stack is None else stack.time_begin + np.arange(n_frames) / fps
     world = evaluate_hierarchy(scene, list(needed.values()), stack, t, static_frame=True)
 
     right, up, front = scene.axes
@@ -351,6 +354,10 @@ def _read(p: Path, unit: str, take: str | None, axes: str, strict: bool) -> dict
         key = actor if actor is not None else stem
         if key in out:
             key = f"{key} (no namespace)"
+            k = 2
+            while key in out:  # a namespace already spelled that way
+                key = f"{actor if actor is not None else stem} (no namespace {k})"
+                k += 1
         motion = _actor_motion(
             scene, world, members, ends, actor, conv, mirrored, scale, period, p,
             source_unit, detected, _axis_label(up), base_notes + notes,
@@ -377,17 +384,23 @@ def _actor_motion(
     ordered = _file_order(members, parent_of)
     index = {m.order: i for i, m in enumerate(ordered)}
     names: list[str] = []
-    seen: dict[str, int] = {}
     my_notes = list(notes)
-    for m in ordered:
-        base = _split_namespace(m.name)[1] if actor is not None else m.name
-        if base in seen:
-            seen[base] += 1
-            new = f"{base}#{seen[base]}"
+    bases = [_split_namespace(m.name)[1] if actor is not None else m.name for m in ordered]
+    # a renamed duplicate takes the first "name#k" that no joint has or is given
+    taken = set(bases)
+    used: set[str] = set()
+    next_k: dict[str, int] = {}
+    for base in bases:
+        if base in used:
+            k = next_k.get(base, 1)
+            while f"{base}#{k}" in taken:
+                k += 1
+            next_k[base] = k + 1
+            new = f"{base}#{k}"
+            taken.add(new)
             my_notes.append(f"duplicate joint name {base!r} renamed {new!r}")
             base = new
-        else:
-            seen[base] = 0
+        used.add(base)
         names.append(base)
     n_j = len(ordered)
     f_all = next(iter(world.rot.values())).shape[0]

@@ -208,17 +208,26 @@ class _Parser:
             hit = self.shared.get(key)
             if hit is not None:  # identical arrays (e.g. the KeyTime of every curve): inflate once
                 return hit
-        self.inflate_budget -= want
+        # Inflate at most one byte more than the array needs: ``max_length`` 0 would mean
+        # "unlimited", so an empty array (want == 0) must still be capped, and the extra byte
+        # tells a stream that holds more than the header says. Every inflation is charged.
+        limit = want + 1
+        if limit > self.inflate_budget:
+            raise self.fail(
+                f"{node.name!r}: zlib arrays inflate to more than a {self.size}-byte file "
+                "can hold", at, node,
+            )
+        self.inflate_budget -= limit
         try:
             dec = zlib.decompressobj()
-            raw = dec.decompress(payload, want)
-            tail_ok = dec.eof or (len(raw) == want and not dec.unconsumed_tail)
+            raw = dec.decompress(payload, limit)
         except zlib.error as exc:
             raise self.fail(f"{node.name!r}: corrupt zlib array data ({exc})", at, node) from None
-        if len(raw) != want or not tail_ok:
+        if len(raw) != want:
+            held = "more than that" if len(raw) > want else f"{len(raw)}"
             raise self.fail(
-                f"{node.name!r}: zlib array holds {len(raw)} bytes, expected {want} "
-                f"({length} x {chr(code)})", at, node,
+                f"{node.name!r}: zlib array should inflate to {want} bytes ({length} x "
+                f"{chr(code)}), its data holds {held}", at, node,
             )
         arr = np.frombuffer(raw, dtype=dtype)  # read-only, so sharing it is safe
         if key is not None:

@@ -56,6 +56,7 @@ _EXTRAP_CODES = {"C": EXTRAP_CONSTANT, "R": EXTRAP_REPEAT, "M": EXTRAP_MIRROR,
 
 _F32 = np.float32
 _THIRD = _F32(0.333333)
+_F32_MAX = float(np.finfo(_F32).max)
 _KEY_CLAMP_THRESHOLD = 0.0  # ufbx's default ``key_clamp_threshold``
 
 _CONSTANT, _LINEAR, _CUBIC = 0x2, 0x4, 0x8
@@ -67,6 +68,53 @@ _WEIGHTED_RIGHT, _WEIGHTED_NEXT_LEFT = 0x1000000, 0x2000000
 def ktime_to_seconds(ticks: np.ndarray | int | float) -> np.ndarray | float:
     """FBX ticks to seconds (divided, as ufbx does, so that times agree to the last bit)."""
     return np.asarray(ticks, dtype=np.float64) / _KTIME_DOUBLE
+
+
+def finite_number(v: object) -> float | None:
+    """``v`` as a finite float, or ``None`` when it is not a number (a string that does not
+    parse, an array, ...), NaN, infinite or too large for a float."""
+    if isinstance(v, str):
+        try:
+            f = float(v)
+        except ValueError:
+            return None
+    elif isinstance(v, int | float | np.integer | np.floating):
+        try:
+            f = float(v)
+        except OverflowError:
+            return None
+    else:
+        return None
+    return f if np.isfinite(f) else None
+
+
+#: The range of FBX ``int``/``enum``/``bool`` properties (stored as 32-bit integers).
+INT32_RANGE = (-(2**31), 2**31 - 1)
+
+
+def checked_int(v: object, doc: FbxDocument, node: FbxNode | None, what: str,
+                lo: int = INT32_RANGE[0], hi: int = INT32_RANGE[1]) -> int:
+    """``v`` as an ``int`` in ``lo..hi``; an :class:`FbxParseError` at ``node`` naming
+    ``what`` when it is not a finite number in that range (NaN, inf, 1e300, an array, ...)."""
+    f = finite_number(v)
+    if f is None or not lo <= f <= hi:
+        raise doc.error(f"{what} must be an integer in {lo}..{hi}, found {_show(v)}", node)
+    return int(f)
+
+
+def checked_float(v: object, doc: FbxDocument, node: FbxNode | None, what: str) -> float:
+    """``v`` as a finite float; an :class:`FbxParseError` at ``node`` naming ``what`` if not."""
+    f = finite_number(v)
+    if f is None:
+        raise doc.error(f"{what} must be a finite number, found {_show(v)}", node)
+    return f
+
+
+def _show(v: object) -> str:
+    if isinstance(v, np.ndarray):
+        return f"an array of {v.shape[0] if v.ndim else 1} values"
+    r = repr(v)
+    return r if len(r) <= 40 else r[:37] + "..."
 
 
 @dataclass(eq=False)
@@ -189,7 +237,7 @@ def _linear_slopes(times: np.ndarray, values: np.ndarray) -> np.ndarray:
     return out
 
 
-def _extrapolation(node: FbxNode, name: str) -> tuple[int, int]:
+def _extrapolation(node: FbxNode, name: str, doc: FbxDocument) -> tuple[int, int]:
     child = node.first(name)
     if child is None:
         return EXTRAP_CONSTANT, -1
@@ -198,11 +246,16 @@ def _extrapolation(node: FbxNode, name: str) -> tuple[int, int]:
     rep = -1
     if t is not None and t.values:
         v = t.values[0]
-        code = chr(int(v)) if isinstance(v, int | float) and 0 <= int(v) < 128 else str(v)[:1]
+        if isinstance(v, str | bytes):
+            code = (v.decode("latin-1") if isinstance(v, bytes) else v)[:1]
+        else:
+            # a character code: 'C', 'R', 'M', 'K', 'A' (other codes read as constant)
+            f = checked_float(v, doc, t, f"{name} Type (a character code)")
+            code = chr(int(f)) if 0 <= f < 128 else ""
         mode = _EXTRAP_CODES.get(code, EXTRAP_CONSTANT)
         r = child.first("Repetition")
-        if r is not None and r.values and isinstance(r.values[0], int | float):
-            rep = int(r.values[0])
+        if r is not None and r.values and not isinstance(r.values[0], str | bytes):
+            rep = checked_int(r.values[0], doc, r, f"{name} Repetition", -(2**63), 2**63 - 1)
             rep = -1 if rep < 0 else rep
     return mode, rep
 
@@ -221,8 +274,75 @@ def _numeric(node: FbxNode, name: str, doc: FbxDocument, required: bool) -> np.n
         return v
     try:
         return np.asarray([float(x) for x in c.values])
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise doc.error(f"{name} holds non-numeric values", c) from None
+
+
+def _first_bad(bad: np.ndarray) -> int | None:
+    """Index of the first ``True`` in ``bad``, or ``None``."""
+    return int(np.flatnonzero(bad)[0]) if np.any(bad) else None
+
+
+def _require_finite(a: np.ndarray, name: str, doc: FbxDocument, node: FbxNode,
+                    int_range: bool = False) -> None:
+    """Raise naming ``node`` (the curve), ``name`` and the key index of the first value of
+    ``a`` that is NaN or infinite (or, with ``int_range``, outside the int64 range)."""
+    if a.dtype.kind not in "fc":
+        return
+    bad = ~np.isfinite(a)
+    if int_range:
+        bad |= np.abs(np.where(bad, 0.0, a)) >= 2.0**63
+    i = _first_bad(bad)
+    if i is not None:
+        raise doc.error(
+            f"{name}[{i}] is {a[i].item()!r}; expected a finite "
+            + ("64-bit integer" if int_range else "number"), node.first(name) or node,
+        )
+
+
+def _check_run_counts(refs_a: np.ndarray, n_runs: int, n: int, doc: FbxDocument,
+                      node: FbxNode) -> np.ndarray:
+    """``KeyAttrRefCount`` as int64 run lengths: each in ``0..n`` and summing to ``n`` (the
+    number of keys), summed without wrap-around; raises :class:`FbxParseError` otherwise."""
+    where = node.first("KeyAttrRefCount") or node
+    if refs_a.shape[0] != n_runs:
+        raise doc.error(
+            f"KeyAttrRefCount has {refs_a.shape[0]} runs, KeyAttrFlags {n_runs}", where)
+    if refs_a.dtype.kind in "fc":
+        bad = ~np.isfinite(refs_a) | (refs_a != np.floor(np.where(np.isfinite(refs_a), refs_a, 0)))
+        bad |= (refs_a < 0) | (refs_a > n)
+    else:
+        bad = (refs_a < 0) | (refs_a > n)
+    i = _first_bad(bad)
+    if i is not None:
+        raise doc.error(
+            f"KeyAttrRefCount[{i}] is {refs_a[i].item()!r}; expected a key count in 0..{n} "
+            f"(KeyTime has {n} keys)", where)
+    refs = refs_a.astype(np.int64)
+    # each count is at most n, so the int64 sum cannot wrap unless n_runs * n is huge
+    total = int(refs.sum()) if n_runs * n < 2**62 else sum(int(r) for r in refs)
+    if total != n:
+        raise doc.error(
+            f"KeyAttrRefCount runs cover {total} keys, KeyTime has {n}", where)
+    return refs
+
+
+def _check_tangents(curve: AnimCurve, doc: FbxDocument, node: FbxNode, data_name: str) -> None:
+    """Every cubic segment's Bezier control offsets must be finite (a NaN or infinite slope,
+    weight or TCB parameter would make every sample of the segment NaN)."""
+    n = curve.times.shape[0]
+    if n < 2:
+        return
+    seg = curve.interp[:-1] == CUBIC
+    if not np.any(seg):
+        return
+    ok = (np.isfinite(curve.right_dx[:-1]) & np.isfinite(curve.right_dy[:-1])
+          & np.isfinite(curve.left_dx[1:]) & np.isfinite(curve.left_dy[1:]))
+    i = _first_bad(seg & ~ok)
+    if i is not None:
+        raise doc.error(
+            f"the cubic segment from key {i} to key {i + 1} has a non-finite tangent "
+            f"(from {data_name}); expected finite slopes and weights", node)
 
 
 def curve_from_7x(node: FbxNode, doc: FbxDocument) -> AnimCurve:
@@ -234,6 +354,8 @@ def curve_from_7x(node: FbxNode, doc: FbxDocument) -> AnimCurve:
         raise doc.error(f"KeyTime has {kt.shape[0]} keys, KeyValueFloat {kv.shape[0]}",
                         node.first("KeyTime"))
     n = kt.shape[0]
+    _require_finite(kt, "KeyTime", doc, node, int_range=True)
+    _require_finite(kv, "KeyValueFloat", doc, node)
     times = ktime_to_seconds(kt.astype(np.int64))
     values = kv.astype(np.float64)
     if n >= 2 and np.any(np.diff(times) < 0):
@@ -245,15 +367,13 @@ def curve_from_7x(node: FbxNode, doc: FbxDocument) -> AnimCurve:
         flags = np.full(n, _LINEAR, dtype=np.int64)
         data = np.zeros((n, 4), dtype=_F32)
     else:
-        refs = refs_a.astype(np.int64)
-        if flags_a.shape[0] != refs.shape[0] or np.any(refs < 0) or int(refs.sum()) != n:
-            raise doc.error(
-                f"KeyAttrRefCount ({refs.shape[0]} runs, {int(refs.sum())} keys) does not "
-                f"match KeyAttrFlags ({flags_a.shape[0]}) and KeyTime ({n} keys)", node)
+        _require_finite(flags_a, "KeyAttrFlags", doc, node, int_range=True)
+        refs = _check_run_counts(refs_a, flags_a.shape[0], n, doc, node)
         if data_a is None:
             raw = np.zeros((refs.shape[0], 4), dtype=_F32)
         else:
-            d = data_a if data_a.dtype == _F32 else data_a.astype(_F32)
+            with np.errstate(over="ignore", invalid="ignore"):  # checked by _check_tangents
+                d = data_a if data_a.dtype == _F32 else data_a.astype(_F32)
             if d.shape[0] != refs.shape[0] * 4:
                 raise doc.error(
                     f"KeyAttrDataFloat has {d.shape[0]} values, expected {refs.shape[0] * 4}", node)
@@ -278,7 +398,8 @@ def curve_from_7x(node: FbxNode, doc: FbxDocument) -> AnimCurve:
     interp = np.full(n, LINEAR, dtype=np.int8)
     interp[const] = np.where((flags[const] & _CONSTANT_NEXT) != 0, CONST_NEXT, CONST_PREV)
     interp[cubic] = CUBIC
-    pre, post = _extrapolation(node, "Pre-Extrapolation"), _extrapolation(node, "Post-Extrapolation")
+    pre = _extrapolation(node, "Pre-Extrapolation", doc)
+    post = _extrapolation(node, "Post-Extrapolation", doc)
     if not np.any(cubic):
         # no Bezier segment: tangents are never used, except by slope extrapolation
         if pre[0] != EXTRAP_SLOPE and post[0] != EXTRAP_SLOPE:
@@ -357,7 +478,9 @@ def curve_from_7x(node: FbxNode, doc: FbxDocument) -> AnimCurve:
         slope_right[lone] = 0
     rdx, rdy, ldx, ldy = _tangents(times, slope_right, next_slope_left, w_right, next_w_left,
                                    slope_left)
-    return AnimCurve(times, values, interp, rdx, rdy, ldx, ldy, pre, post, node)
+    curve = AnimCurve(times, values, interp, rdx, rdy, ldx, ldy, pre, post, node)
+    _check_tangents(curve, doc, node, "KeyAttrDataFloat")
+    return curve
 
 
 def curve_from_6x(node: FbxNode, doc: FbxDocument) -> AnimCurve | None:
@@ -372,7 +495,7 @@ def curve_from_6x(node: FbxNode, doc: FbxDocument) -> AnimCurve | None:
     if count_node is None or not count_node.values or not isinstance(
             count_node.values[0], int | float):
         raise doc.error("take channel has Key but no numeric KeyCount", node)
-    n = int(count_node.values[0])
+    n = checked_int(count_node.values[0], doc, count_node, "KeyCount", 0, 2**63 - 1)
     if n < 0 or 3 * n > len(raw):
         raise doc.error(f"KeyCount {n} is impossible for {len(raw)} key values", count_node)
 
@@ -381,10 +504,12 @@ def curve_from_6x(node: FbxNode, doc: FbxDocument) -> AnimCurve | None:
             return v
         raise doc.error(f"expected an interpolation letter in Key, found {v!r}", key_node)
 
-    def number(v: object) -> float:
-        if isinstance(v, int | float) and not isinstance(v, bool):
-            return float(v)
-        raise doc.error(f"expected a number in Key, found {v!r}", key_node)
+    def number(v: object, i: int, what: str) -> float:
+        f = finite_number(v) if isinstance(v, int | float) and not isinstance(v, bool) else None
+        if f is None or (what in ("slope", "weight") and abs(f) > _F32_MAX):
+            raise doc.error(f"key {i}: expected a finite number ({what}) in Key, found "
+                            f"{_show(v)}", key_node)
+        return f
 
     times = np.empty(n, dtype=np.float64)
     values = np.empty(n, dtype=np.float64)
@@ -403,8 +528,8 @@ def curve_from_6x(node: FbxNode, doc: FbxDocument) -> AnimCurve | None:
 
     for i in range(n):
         need(3)
-        times[i] = number(raw[pos]) / _KTIME_DOUBLE
-        values[i] = number(raw[pos + 1])
+        times[i] = number(raw[pos], i, "time") / _KTIME_DOUBLE
+        values[i] = number(raw[pos + 1], i, "value")
         mode = char(raw[pos + 2])
         pos += 3
         if mode == "U":
@@ -415,8 +540,8 @@ def curve_from_6x(node: FbxNode, doc: FbxDocument) -> AnimCurve | None:
             n_weights = 1
             if slope_mode in ("s", "b"):
                 need(2)
-                slope_right[i] = _F32(number(raw[pos]))
-                next_slope_left[i] = _F32(number(raw[pos + 1]))
+                slope_right[i] = _F32(number(raw[pos], i, "slope"))
+                next_slope_left[i] = _F32(number(raw[pos + 1], i, "slope"))
                 pos += 2
             elif slope_mode == "a":
                 auto[i] = True
@@ -436,16 +561,16 @@ def curve_from_6x(node: FbxNode, doc: FbxDocument) -> AnimCurve | None:
                 pos += 1
                 if wm == "a":
                     need(2)
-                    w_right[i] = _F32(number(raw[pos]))
-                    next_w_left[i] = _F32(number(raw[pos + 1]))
+                    w_right[i] = _F32(number(raw[pos], i, "weight"))
+                    next_w_left[i] = _F32(number(raw[pos + 1], i, "weight"))
                     pos += 2
                 elif wm == "l":
                     need(1)
-                    next_w_left[i] = _F32(number(raw[pos]))
+                    next_w_left[i] = _F32(number(raw[pos], i, "weight"))
                     pos += 1
                 elif wm == "r":
                     need(1)
-                    w_right[i] = _F32(number(raw[pos]))
+                    w_right[i] = _F32(number(raw[pos], i, "weight"))
                     pos += 1
                 elif wm not in ("n", "c"):
                     raise doc.error(f"unknown weight mode {wm!r} in Key", key_node)
@@ -484,9 +609,11 @@ def curve_from_6x(node: FbxNode, doc: FbxDocument) -> AnimCurve | None:
         slope_right[first] = 0
     rdx, rdy, ldx, ldy = _tangents(times, slope_right, next_slope_left, w_right, next_w_left,
                                    slope_left)
-    return AnimCurve(times, values, interp, rdx, rdy, ldx, ldy,
-                     _extrapolation(node, "Pre-Extrapolation"),
-                     _extrapolation(node, "Post-Extrapolation"), key_node)
+    curve = AnimCurve(times, values, interp, rdx, rdy, ldx, ldy,
+                      _extrapolation(node, "Pre-Extrapolation", doc),
+                      _extrapolation(node, "Post-Extrapolation", doc), key_node)
+    _check_tangents(curve, doc, key_node, "the Key slopes and weights")
+    return curve
 
 
 # ---------------------------------------------------------------------------------------------

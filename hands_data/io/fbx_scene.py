@@ -27,6 +27,8 @@ import numpy as np
 from hands_data.io.fbx_curves import (
     KTIME_PER_SECOND,
     AnimCurve,
+    checked_float,
+    checked_int,
     curve_from_6x,
     curve_from_7x,
     ktime_to_seconds,
@@ -51,6 +53,9 @@ _TIME_MODE_FPS = [float(np.float32(x)) for x in (
     24.0, 96.0, 72.0, 59.94,
 )]
 _TIME_MODE_CUSTOM = 14
+#: Custom frame rates accepted (a frame period between 1 ns and about 11.6 days).
+MIN_CUSTOM_FPS = 1e-6
+MAX_CUSTOM_FPS = 1e9
 
 #: Model sub-classes that are skeleton joints.
 SKELETON_CLASSES = frozenset({"LimbNode", "Limb", "Root"})
@@ -97,6 +102,40 @@ def _props(node: FbxNode) -> dict[str, list]:
     return out
 
 
+def _prop_node(owner: FbxNode | None, name: str) -> FbxNode | None:
+    """The ``P``/``Property`` node that gives ``owner`` its property ``name`` (the last one,
+    as :func:`_props` keeps), for error messages; ``owner`` itself when there is none."""
+    if owner is None:
+        return None
+    found = None
+    for block in ("Properties70", "Properties60"):
+        pb = owner.first(block)
+        if pb is not None:
+            for p in pb.children:
+                if p.values and p.values[0] == name:
+                    found = p
+            break
+    return found or owner
+
+
+def _int_prop(values: list | None, default: int, doc: FbxDocument, owner: FbxNode | None,
+              name: str, what: str) -> int:
+    """An ``int``/``enum``/``bool`` property: ``default`` when absent, an
+    :class:`FbxParseError` at its ``P`` node when not a finite 32-bit integer."""
+    if not values:
+        return default
+    return checked_int(values[0], doc, _prop_node(owner, name), f"{what} property {name!r}")
+
+
+def _float_prop(values: list | None, default: float, doc: FbxDocument, owner: FbxNode | None,
+                name: str, what: str) -> float:
+    """A number property: ``default`` when absent, an :class:`FbxParseError` at its ``P``
+    node when not a finite number."""
+    if not values:
+        return default
+    return checked_float(values[0], doc, _prop_node(owner, name), f"{what} property {name!r}")
+
+
 def _num(v: object) -> float:
     if isinstance(v, int | float | np.integer | np.floating):
         return float(v)
@@ -130,20 +169,18 @@ class FbxModel:
         if v is None or len(v) < 3:
             return _DEFAULTS_VEC.get(name, (0.0, 0.0, 0.0))
         try:
-            return (_num(v[0]), _num(v[1]), _num(v[2]))
-        except ValueError:
+            x, y, z = (_num(v[0]), _num(v[1]), _num(v[2]))
+        except (ValueError, OverflowError):
             raise doc.error(f"property {name!r} of {self.name!r} is not a 3-vector: {v[:3]!r}",
-                            self.node) from None
+                            _prop_node(self.node, name)) from None
+        if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z)):
+            raise doc.error(f"property {name!r} of {self.name!r} must be a finite 3-vector, "
+                            f"found {(x, y, z)!r}", _prop_node(self.node, name))
+        return x, y, z
 
     def integer(self, name: str, doc: FbxDocument) -> int:
-        v = self.prop(name)
-        if not v:
-            return _DEFAULTS_INT.get(name, 0)
-        try:
-            return int(_num(v[0]))
-        except ValueError:
-            raise doc.error(f"property {name!r} of {self.name!r} is not an integer: {v[0]!r}",
-                            self.node) from None
+        return _int_prop(self.prop(name), _DEFAULTS_INT.get(name, 0), doc, self.node, name,
+                         f"model {self.name!r}")
 
 
 @dataclass(eq=False)
@@ -216,25 +253,23 @@ def _templates(doc: FbxDocument) -> dict[str, dict[str, list]]:
     return out
 
 
-def _settings(doc: FbxDocument) -> dict[str, list]:
+def _settings_node(doc: FbxDocument) -> FbxNode | None:
     gs = doc.root.first("GlobalSettings")
     if gs is None:
         objs = doc.root.first("Objects")
         gs = objs.first("GlobalSettings") if objs is not None else None
-    return _props(gs) if gs is not None else {}
+    return gs
 
 
-def _axis(settings: dict[str, list], axis: str, default: int) -> tuple[int, int]:
-    a = settings.get(axis)
-    s = settings.get(axis + "Sign")
-    try:
-        ax = int(_num(a[0])) if a else default
-        sg = 1 if not s or _num(s[0]) > 0 else -1
-    except ValueError:
-        return default, 1
+def _axis(settings: dict[str, list], axis: str, default: int, doc: FbxDocument,
+          gs: FbxNode | None) -> tuple[int, int]:
+    """``(axis, sign)``; an axis other than 0, 1, 2 reads as ``default`` (as ufbx does), one
+    that is not a finite integer is an :class:`FbxParseError`."""
+    ax = _int_prop(settings.get(axis), default, doc, gs, axis, "GlobalSettings")
+    sign = _float_prop(settings.get(axis + "Sign"), 1.0, doc, gs, axis + "Sign", "GlobalSettings")
     if ax not in (0, 1, 2):
         ax = default
-    return ax, sg
+    return ax, 1 if sign > 0 else -1
 
 
 def _round_if_near_pow10(value: float) -> float:
@@ -248,10 +283,16 @@ def _round_if_near_pow10(value: float) -> float:
 class _Ids:
     """Object identity: 7.x numeric ids; 6.1 ``(name, class)`` pairs."""
 
-    def __init__(self, modern: bool) -> None:
+    def __init__(self, modern: bool, doc: FbxDocument) -> None:
         self.modern = modern
+        self.doc = doc
 
-    def key(self, v: object) -> object:
+    def key(self, v: object, node: FbxNode, what: str) -> object:
+        """The identity of ``v``, the id of ``what`` (for errors, at ``node``)."""
+        if isinstance(v, np.ndarray) or not isinstance(v, int | float | str | bytes | np.generic):
+            raise self.doc.error(
+                f"{what} is {'an array' if isinstance(v, np.ndarray) else type(v).__name__}; "
+                "expected an integer id or an object name", node)
         if self.modern:
             if isinstance(v, int | np.integer):
                 return int(v)
@@ -271,12 +312,13 @@ def build_scene(doc: FbxDocument, *, strict: bool = False) -> FbxScene:
     animation (or, with ``strict``, always); others are ignored, as ufbx does.
     """
     modern = doc.version >= 7000
-    ids = _Ids(modern)
+    ids = _Ids(modern, doc)
     objects_node = doc.root.first("Objects")
     if objects_node is None:
         raise doc.error("file has no Objects section", doc.root)
     templates = _templates(doc)
-    settings = _settings(doc)
+    gs_node = _settings_node(doc)
+    settings = _props(gs_node) if gs_node is not None else {}
     notes: list[str] = []
 
     usf_v = settings.get("UnitScaleFactor")
@@ -287,20 +329,28 @@ def build_scene(doc: FbxDocument, *, strict: bool = False) -> FbxScene:
     if not (usf > 0 and np.isfinite(usf)):
         raise doc.error(f"UnitScaleFactor {usf!r} is not a positive number", objects_node)
     unit_meters = _round_if_near_pow10(usf * 0.01)
-    try:
-        fps = _num(settings["CustomFrameRate"][0]) if settings.get("CustomFrameRate") else 24.0
-        mode = int(_num(settings["TimeMode"][0])) if settings.get("TimeMode") else 11
-    except ValueError:
-        fps, mode = 24.0, 11
+    mode = _int_prop(settings.get("TimeMode"), 11, doc, gs_node, "TimeMode", "GlobalSettings")
     if not 0 <= mode <= 17:
         mode = 11
     if mode != _TIME_MODE_CUSTOM:
         fps = _TIME_MODE_FPS[mode]
-    if not (fps > 0 and np.isfinite(fps)):
-        notes.append(f"frame rate {fps!r} unusable; 24 fps assumed")
-        fps = 24.0
-    axes = (_axis(settings, "CoordAxis", 0), _axis(settings, "UpAxis", 1),
-            _axis(settings, "FrontAxis", 2))
+    else:
+        fv = settings.get("CustomFrameRate")
+        try:
+            fps = _num(fv[0]) if fv else 24.0
+        except (ValueError, OverflowError):
+            fps = float("nan")
+        if not (fps > 0 and np.isfinite(fps)):
+            notes.append(f"frame rate {fps!r} unusable; 24 fps assumed")
+            fps = 24.0
+        elif not MIN_CUSTOM_FPS <= fps <= MAX_CUSTOM_FPS:
+            raise doc.error(
+                f"GlobalSettings property 'CustomFrameRate' is {fps!r}; expected a frame rate "
+                f"between {MIN_CUSTOM_FPS:g} and {MAX_CUSTOM_FPS:g} fps",
+                _prop_node(gs_node, "CustomFrameRate"),
+            )
+    axes = (_axis(settings, "CoordAxis", 0, doc, gs_node), _axis(settings, "UpAxis", 1, doc, gs_node),
+            _axis(settings, "FrontAxis", 2, doc, gs_node))
     creator = ""
     cr = doc.root.first("Creator")
     if cr is not None and cr.values and isinstance(cr.values[0], str):
@@ -321,13 +371,13 @@ def build_scene(doc: FbxDocument, *, strict: bool = False) -> FbxScene:
         if modern:
             if len(vals) < 2:
                 continue
-            key = ids.key(vals[0])
+            key = ids.key(vals[0], obj, f"the id of {obj.name}")
             name_raw = vals[1]
             cls = vals[2] if len(vals) > 2 and isinstance(vals[2], str) else ""
         else:
             if not vals:
                 continue
-            key = ids.key(vals[0])
+            key = ids.key(vals[0], obj, f"the name of {obj.name}")
             name_raw = vals[0]
             cls = vals[1] if len(vals) > 1 and isinstance(vals[1], str) else ""
         name, _ = split_object_name(name_raw)
@@ -362,8 +412,8 @@ def build_scene(doc: FbxDocument, *, strict: bool = False) -> FbxScene:
             if c.name not in ("C", "Connect") or len(c.values) < 3:
                 continue
             ctype = c.values[0]
-            src = ids.key(c.values[1])
-            dst = ids.key(c.values[2])
+            src = ids.key(c.values[1], c, "the source of a connection")
+            dst = ids.key(c.values[2], c, "the destination of a connection")
             if ctype == "OO":
                 prop = None
             elif ctype == "OP":
@@ -437,17 +487,22 @@ def build_scene(doc: FbxDocument, *, strict: bool = False) -> FbxScene:
                 lt = templates.get("AnimationLayer", {})
                 layer = AnimLayer(split_object_name(lnode.values[1])[0] if len(lnode.values) > 1
                                   else "", [])
-                blend = int(_num((lprops.get("BlendMode") or lt.get("BlendMode") or [0])[0]))
+                what = f"animation layer {layer.name!r}"
+                lp = lt | {k: v for k, v in lprops.items() if v}  # own, then the template
+                lprop = lp.get
+                blend = _int_prop(lprop("BlendMode"), 0, doc, lnode, "BlendMode", what)
                 layer.additive = blend == 0
                 layer.blended = blend in (0, 2)
-                w = lprops.get("Weight") or lt.get("Weight")
-                layer.weight = min(max(_num(w[0]) / 100.0, 0.0), 1.0) if w else 1.0
+                w = _float_prop(lprop("Weight"), 100.0, doc, lnode, "Weight", what)
+                layer.weight = min(max(w / 100.0, 0.0), 1.0)
                 if layer.weight > 0.99999:
                     layer.weight = 1.0
-                ram = lprops.get("RotationAccumulationMode") or lt.get("RotationAccumulationMode")
-                sam = lprops.get("ScaleAccumulationMode") or lt.get("ScaleAccumulationMode")
-                layer.compose_rotation = not ram or int(_num(ram[0])) == 0
-                layer.compose_scale = not sam or int(_num(sam[0])) == 0
+                ram = _int_prop(lprop("RotationAccumulationMode"), 0, doc, lnode,
+                                "RotationAccumulationMode", what)
+                sam = _int_prop(lprop("ScaleAccumulationMode"), 0, doc, lnode,
+                                "ScaleAccumulationMode", what)
+                layer.compose_rotation = ram == 0
+                layer.compose_scale = sam == 0
                 for ckey in oo_children.get(lkey, []):
                     cnode = curve_nodes.get(ckey)
                     if cnode is None:
@@ -460,11 +515,9 @@ def build_scene(doc: FbxDocument, *, strict: bool = False) -> FbxScene:
                     default = []
                     for comp in ("X", "Y", "Z"):
                         v = cprops.get("d|" + comp) or cprops.get(comp) or ctempl.get("d|" + comp)
-                        try:
-                            default.append(_num(v[0]) if v else 0.0)
-                        except ValueError:
-                            raise doc.error(f"curve node default d|{comp} is not a number",
-                                            cnode) from None
+                        default.append(checked_float(
+                            v[0], doc, _prop_node(cnode, "d|" + comp),
+                            f"curve node default d|{comp}") if v else 0.0)
                     comp_curves: list[AnimCurve | None] = [None, None, None]
                     for pname, crv_key in cn_curves.get(ckey, {}).items():
                         idx = {"d|X": 0, "X": 0, "d|Y": 1, "Y": 1, "d|Z": 2, "Z": 2}.get(pname)
@@ -475,7 +528,8 @@ def build_scene(doc: FbxDocument, *, strict: bool = False) -> FbxScene:
                         comp_curves[idx] = parsed_curves[crv_key]
                         pv = cprops.get(pname)
                         if pv:
-                            default[idx] = _num(pv[0])
+                            default[idx] = checked_float(pv[0], doc, _prop_node(cnode, pname),
+                                                         f"curve node default {pname}")
                     for model, prop in targets:
                         layer.values.append(AnimValue(model, prop, list(default), comp_curves))
                 stack_layers.append(layer)
@@ -554,7 +608,7 @@ def _takes_6x(doc: FbxDocument, model_by_key: dict[object, FbxModel], ids: _Ids)
         for mnode in tk.all("Model"):
             if not mnode.values:
                 continue
-            model = model_by_key.get(ids.key(mnode.values[0]))
+            model = model_by_key.get(ids.key(mnode.values[0], mnode, "the model of a take"))
             if model is None:
                 raise doc.error(
                     f"take {tk.values[0]!r} animates model {mnode.values[0]!r}, which does not "
@@ -594,9 +648,6 @@ def _take_prop(doc: FbxDocument, layer: AnimLayer, model: FbxModel, prop: str, n
     for i, ch in channels:
         d = ch.first("Default")
         if d is not None and d.values:
-            try:
-                default[i] = _num(d.values[0])
-            except ValueError:
-                raise doc.error("channel Default is not a number", d) from None
+            default[i] = checked_float(d.values[0], doc, d, "channel Default")
         curves[i] = curve_from_6x(ch, doc)
     layer.values.append(AnimValue(model, prop, default, curves))
