@@ -43,7 +43,7 @@ def make_take(n_frames: int, seed: int = 0) -> Motion:
     from hands_data.conventions import CAPTURY_FRAME_PERIOD_NS
     from hands_data.kinematics.rotations import euler_to_rotmat
     from hands_data.motion import Motion
-    from hands_data.profile import CAPTURY69
+    from hands_data.skeleton_profile import CAPTURY69
 
     rng = np.random.default_rng(seed)
     joints = CAPTURY69.joints

@@ -29,7 +29,8 @@ def bench_take(tmp: Path, n_frames: int) -> None:
     take.mkdir(parents=True)
     write_bvh(long_motion(n_frames, 1, 0.0), take / "primary.bvh", unit="mm")
     write_bvh(long_motion(n_frames, 2, 0.3), take / "robot.bvh", unit="mm")
-    from hands_data.take import assemble_take, discover
+    from hands_data.assembly import assemble_take
+    from hands_data.discovery import discover
 
     src = discover(tmp / "src")[0]
     t_read = t_all = float("inf")

@@ -29,7 +29,7 @@ import numpy as np
 from hands_data.io.fbx import read_fbx, write_fbx
 from hands_data.kinematics.rotations import euler_to_rotmat
 from hands_data.motion import Motion
-from hands_data.profile import CAPTURY69
+from hands_data.skeleton_profile import CAPTURY69
 
 _UFBX_CHILD = r"""
 import ctypes, json, os, sys, time

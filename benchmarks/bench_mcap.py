@@ -34,7 +34,7 @@ from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
 from hands_data.export import mcap as mc
-from hands_data.schema import Actor, Handover, SyncInfo, Take, Utterance
+from hands_data.records import Actor, Handover, SyncInfo, Take, Utterance
 from hands_data.takedata import ActorFrames, TakeData, skeleton_from_motion
 
 PERIOD = 40_000_000

@@ -60,7 +60,7 @@ def main() -> None:
     from hands_data import sync as sync_mod
     from hands_data import synth
     from hands_data.conversion import convert
-    from hands_data.export.atomic import sha256_file
+    from hands_data.atomic import sha256_file
     from hands_data.io.audio import (
         audio_info,
         detect_audio_claps,

@@ -24,8 +24,8 @@ from hands_data.io.bvh import read_bvh, write_bvh  # noqa: E402
 from hands_data.io.fbx import fbx_takes, read_fbx, write_fbx  # noqa: E402
 from hands_data.io.transcripts import read_transcript  # noqa: E402
 from hands_data.motion import EndSite, Motion  # noqa: E402
-from hands_data.profile import CAPTURY69, match_profile  # noqa: E402
-from hands_data.schema import (  # noqa: E402
+from hands_data.skeleton_profile import CAPTURY69, match_profile  # noqa: E402
+from hands_data.records import (  # noqa: E402
     ACTIVITIES,
     Activity,
     Actor,
@@ -43,7 +43,7 @@ from hands_data.sync import (  # noqa: E402
     detect_motion_claps,
     synchronize,
 )
-from hands_data.take import discover  # noqa: E402
+from hands_data.discovery import discover  # noqa: E402
 
 __all__ = [
     *_errors_all,

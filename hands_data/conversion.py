@@ -24,7 +24,7 @@ from concurrent.futures import (
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from hands_data import __version__
+from hands_data._version import __version__
 from hands_data.conventions import (
     DEFAULT_ROOT_CONVENTION,
     HANDEDNESS,
@@ -36,7 +36,7 @@ from hands_data.conventions import (
 )
 from hands_data.dataset import MANIFEST_NAME, read_manifest
 from hands_data.errors import DatasetError, HandsDataError, OutputExistsError
-from hands_data.export.atomic import atomic_write_text, sha256_file
+from hands_data.atomic import atomic_write_text, sha256_file
 from hands_data.export.parquet import (
     frames_path,
     handovers_table,
@@ -46,9 +46,10 @@ from hands_data.export.parquet import (
     write_frames,
     write_table,
 )
-from hands_data.schema import DatasetManifest, FailedTake, OutputFile, SourceFile, TakeEntry
+from hands_data.records import DatasetManifest, FailedTake, OutputFile, SourceFile, TakeEntry
 from hands_data.sync import DEFAULT_CLAP_WINDOW_S
-from hands_data.take import TakeSource, assemble_take, discover
+from hands_data.assembly import assemble_take
+from hands_data.discovery import TakeSource, discover
 
 __all__ = ["ConvertOptions", "ConvertReport", "convert", "merge", "shard_of", "MANIFEST_NAME"]
 
@@ -451,7 +452,7 @@ def _copy_checked(src: Path, dst: Path, record: OutputFile) -> None:
 def write_schemas(outdir: str | Path) -> list[Path]:
     """Write every generated schema file (JSON Schemas, profile, Parquet layouts)."""
     from hands_data.export.mcap import own_schema_files
-    from hands_data.schema import write_json_schemas
+    from hands_data.records import write_json_schemas
 
     d = Path(outdir)
     if d.exists() and not d.is_dir():

@@ -25,7 +25,7 @@ from hands_data.conventions import SCHEMA_VERSION
 from hands_data.errors import DatasetError, HandsDataWarning, SchemaVersionError
 from hands_data.export.parquet import META_JOINTS
 from hands_data.io.jsonfile import read_json_object
-from hands_data.schema import DatasetManifest, Skeleton, TakeEntry
+from hands_data.records import DatasetManifest, Skeleton, TakeEntry
 
 __all__ = ["MANIFEST_NAME", "Dataset", "open_dataset", "read_manifest"]
 

@@ -34,8 +34,8 @@ from hands_data.conventions import NS_PER_S
 from hands_data.errors import SyncError
 from hands_data.io.audio import merge_spans
 from hands_data.motion import Motion
-from hands_data.profile import CAPTURY69
-from hands_data.schema import SkeletonProfile, SyncInfo
+from hands_data.skeleton_profile import CAPTURY69
+from hands_data.records import SkeletonProfile, SyncInfo
 
 __all__ = [
     "Verdict",
@@ -158,7 +158,7 @@ def motion_to_audio_time(
 ) -> NDArray[np.float64]:
     """``offset + (1 + drift) * t``: motion-clock seconds to audio-clock seconds.
 
-    ``sync`` is a :class:`SyncResult`, a stored :class:`~hands_data.schema.SyncInfo`, or a
+    ``sync`` is a :class:`SyncResult`, a stored :class:`~hands_data.records.SyncInfo`, or a
     tuple ``(offset_s, drift)`` with ``drift`` a ratio (not ppm).
     """
     offset, drift = _clock(sync)

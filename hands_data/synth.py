@@ -40,8 +40,8 @@ from hands_data.errors import ExportError, OutputExistsError
 from hands_data.kinematics.fk import fk
 from hands_data.kinematics.rotations import axis_angle_rotmat
 from hands_data.motion import Motion
-from hands_data.profile import CAPTURY69
-from hands_data.schema import ACTIVITIES, Activity, SkeletonProfile, activity_by_id
+from hands_data.skeleton_profile import CAPTURY69
+from hands_data.records import ACTIVITIES, Activity, SkeletonProfile, activity_by_id
 
 __all__ = [
     "SYNTH_VERSION",
@@ -1446,7 +1446,7 @@ def generate_session(
                     progress(len(infos), total)
     takes = tuple(infos[(j.pair_index, j.activity_index)] for j in jobs)
 
-    from hands_data import __version__
+    from hands_data._version import __version__
 
     session = {
         "generator": GENERATOR_NAME,

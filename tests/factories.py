@@ -9,7 +9,7 @@ import numpy as np
 from hands_data.conventions import CAPTURY_FRAME_PERIOD_NS
 from hands_data.kinematics.rotations import euler_to_rotmat
 from hands_data.motion import Motion
-from hands_data.profile import CAPTURY69
+from hands_data.skeleton_profile import CAPTURY69
 
 
 def captury_motion(n_frames: int = 50, *, seed: int = 0, scale: float = 1.0, x: float = 0.0) -> Motion:

@@ -22,7 +22,7 @@ import pytest
 from hands_data.errors import FbxParseError
 from hands_data.io.fbx import fbx_axis_matrix, fbx_takes, read_fbx
 from hands_data.motion import Motion
-from hands_data.profile import CAPTURY69, match_profile
+from hands_data.skeleton_profile import CAPTURY69, match_profile
 
 from .conftest import corpus_files, require_corpus
 from .ufbx_oracle import SKIP_REASON, run_oracle, run_oracle_batch, ufbx_available

@@ -26,8 +26,8 @@ import pytest
 
 from hands_data.errors import FbxParseError
 from hands_data.io.fbx import read_fbx
-from hands_data.io.fbx_curves import KTIME_PER_SECOND
-from hands_data.io.fbx_writer import _F64, _I32, _I64, _MAGIC, _Encoder, _Node
+from hands_data.io.fbx.curves import KTIME_PER_SECOND
+from hands_data.io.fbx.writer import _F64, _I32, _I64, _MAGIC, _Encoder, _Node
 
 from .test_fbx_scenes import Anim, Curve, Layer, SceneModel, ascii61_scene
 

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hands_data.io.fbx_curves import KTIME_PER_SECOND
-from hands_data.io.fbx_writer import _F64, _I32, _I64, _MAGIC, _Encoder, _Node, _p
+from hands_data.io.fbx.curves import KTIME_PER_SECOND
+from hands_data.io.fbx.writer import _F64, _I32, _I64, _MAGIC, _Encoder, _Node, _p
 
 FPS = 24
 TICK = KTIME_PER_SECOND // FPS

@@ -19,7 +19,7 @@ from hands_data.handovers import (
 )
 from hands_data.io.annotations import read_annotations_csv
 from hands_data.kinematics.rotations import euler_to_rotmat
-from hands_data.schema import Handover, HandoverKind
+from hands_data.records import Handover, HandoverKind
 
 
 @pytest.fixture(scope="module")

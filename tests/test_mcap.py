@@ -34,7 +34,7 @@ from hands_data.export.mcap import (
     write_take_mcap,
 )
 from hands_data.kinematics.rotations import unitquat_to_rotmat
-from hands_data.schema import Actor, Handover, SyncInfo, Take, Utterance
+from hands_data.records import Actor, Handover, SyncInfo, Take, Utterance
 from hands_data.takedata import ActorFrames, TakeData, skeleton_from_motion
 
 from .conftest import REPO
@@ -280,7 +280,7 @@ def test_hips_rotation_below_a_root_composes_the_chain(take):
     actor = take.actors[0]
     root = actor.skeleton.model_copy(deep=True)
     # put an extra root above Hips (as Captury's "Root > Hips"): its rotation must be composed
-    from hands_data.schema import Joint
+    from hands_data.records import Joint
 
     joints = [Joint(name="Root", parent=-1, offset=(0, 0, 0))] + [
         j.model_copy(update={"parent": j.parent + 1}) for j in root.joints

@@ -9,8 +9,8 @@ import pytest
 from pydantic import ValidationError
 
 from hands_data.conversion import write_schemas
-from hands_data.profile import CAPTURY69, match_profile
-from hands_data.schema import (
+from hands_data.skeleton_profile import CAPTURY69, match_profile
+from hands_data.records import (
     ACTIVITIES,
     DatasetManifest,
     Handover,

@@ -14,8 +14,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from hands_data.conventions import QUATERNION_LAYOUT, SCHEMA_VERSION
-from hands_data.export.atomic import atomic_path
-from hands_data.schema import Handover, Take, Utterance
+from hands_data.atomic import atomic_path
+from hands_data.records import Handover, Take, Utterance
 from hands_data.takedata import ActorFrames, TakeData
 
 __all__ = [
@@ -142,7 +142,7 @@ UTTERANCES_SCHEMA = pa.schema([
 
 
 def takes_table(takes: Sequence[Take]) -> pa.Table:
-    from hands_data.schema import activity_by_id
+    from hands_data.records import activity_by_id
 
     rows = []
     for t in takes:

@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 
 from hands_data.conventions import NS_PER_S
 from hands_data.errors import AnnotationError, MissingSourceError
-from hands_data.schema import Handover, HandoverKind
+from hands_data.records import Handover, HandoverKind
 
 __all__ = [
     "HANDOVER_KINDS",

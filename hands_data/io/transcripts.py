@@ -25,7 +25,7 @@ import numpy as np
 
 from hands_data.conventions import NS_PER_S
 from hands_data.errors import MissingSourceError, TranscriptError
-from hands_data.schema import SyncInfo, Utterance
+from hands_data.records import SyncInfo, Utterance
 from hands_data.sync import SyncResult, audio_to_motion_time
 
 __all__ = [

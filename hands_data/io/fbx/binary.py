@@ -1,4 +1,4 @@
-"""Binary FBX parser: bytes to an :class:`~hands_data.io.fbx_tree.FbxNode` tree.
+"""Binary FBX parser: bytes to an :class:`~hands_data.io.fbx.tree.FbxNode` tree.
 
 Layout (Kaydara FBX Binary, versions 6100..7700): a 27-byte header (magic, ``0x1A 0x00``,
 ``uint32`` version), then node records. A record is ``end_offset, n_values, values_bytes``
@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from hands_data.errors import FbxParseError
-from hands_data.io.fbx_tree import MAX_NODE_DEPTH, FbxDocument, FbxNode
+from hands_data.io.fbx.tree import MAX_NODE_DEPTH, FbxDocument, FbxNode
 
 __all__ = ["BINARY_MAGIC", "parse_binary", "MIN_VERSION"]
 

@@ -1,6 +1,6 @@
 """The FBX object graph: objects, properties with templates, connections, animation.
 
-Built from an :class:`~hands_data.io.fbx_tree.FbxDocument` of either format and version:
+Built from an :class:`~hands_data.io.fbx.tree.FbxDocument` of either format and version:
 
 * 7.x: ``Objects`` children carry a 64-bit id, ``"Name\\x00\\x01Class"`` (binary) or
   ``"Class::Name"`` (ASCII) and a sub-class; ``Connections`` are ``C: "OO"|"OP", src, dst[,
@@ -14,7 +14,7 @@ Built from an :class:`~hands_data.io.fbx_tree.FbxDocument` of either format and 
 Both are turned into the same :class:`FbxScene`: models, their parent, their properties
 (own, then the ``Definitions`` template, then FBX defaults), and stacks of layers of animated
 properties whose curves carry ufbx/FBX-SDK-compatible cubic tangents (see
-:mod:`hands_data.io.fbx_curves`).
+:mod:`hands_data.io.fbx.curves`).
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hands_data.io.fbx_curves import (
+from hands_data.io.fbx.curves import (
     KTIME_PER_SECOND,
     AnimCurve,
     checked_float,
@@ -33,7 +33,7 @@ from hands_data.io.fbx_curves import (
     curve_from_7x,
     ktime_to_seconds,
 )
-from hands_data.io.fbx_tree import FbxDocument, FbxNode, split_object_name
+from hands_data.io.fbx.tree import FbxDocument, FbxNode, split_object_name
 
 __all__ = [
     "KTIME_PER_SECOND",

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from hands_data.conventions import NS_PER_S, UNIT_TO_METRES
-from hands_data.io.fbx_curves import KTIME_PER_SECOND
+from hands_data.io.fbx.curves import KTIME_PER_SECOND
 from hands_data.kinematics.rotations import rotmat_to_euler
 from hands_data.motion import Motion
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from hands_data.schema import JointProfile, SkeletonProfile
+from hands_data.records import JointProfile, SkeletonProfile
 
 __all__ = ["CAPTURY69", "captury69_profile", "match_profile", "ProfileMatch"]
 

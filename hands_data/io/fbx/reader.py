@@ -1,9 +1,9 @@
-"""FBX reader and writer: Captury (and other) FBX skeletal animation as :class:`Motion`.
+"""FBX reader: Captury (and other) FBX skeletal animation as :class:`Motion`.
 
 ``read_fbx`` parses binary FBX 6.1 and 7.x (32- and 64-bit records, zlib arrays) and ASCII
 FBX 6.1 and 7.x, builds the object graph, evaluates every animated transform property on the
 file's frame grid and returns one :class:`~hands_data.motion.Motion` per actor (namespace),
-in metres, Y up. ``write_fbx`` writes binary FBX 7.4. ``docs/fbx.md`` is the reference: what
+in metres, Y up (the writer is :mod:`hands_data.io.fbx.writer`). ``docs/fbx.md`` is the reference: what
 is supported, the transform stack, units and axes, the actor and end-bone rules, and how the
 reader is checked against ufbx.
 """
@@ -19,10 +19,10 @@ from numpy.typing import NDArray
 
 from hands_data.conventions import UNIT_TO_METRES, frame_period_ns_from_seconds
 from hands_data.errors import FbxParseError
-from hands_data.io.fbx_ascii import looks_like_ascii_fbx, parse_ascii
-from hands_data.io.fbx_binary import BINARY_MAGIC, MIN_VERSION, parse_binary
-from hands_data.io.fbx_eval import WorldTransforms, evaluate_hierarchy
-from hands_data.io.fbx_scene import (
+from hands_data.io.fbx.ascii import looks_like_ascii_fbx, parse_ascii
+from hands_data.io.fbx.binary import BINARY_MAGIC, MIN_VERSION, parse_binary
+from hands_data.io.fbx.evaluate import WorldTransforms, evaluate_hierarchy
+from hands_data.io.fbx.scene import (
     ARMATURE_CLASSES,
     SKELETON_CLASSES,
     AnimStack,
@@ -30,11 +30,10 @@ from hands_data.io.fbx_scene import (
     FbxScene,
     build_scene,
 )
-from hands_data.io.fbx_tree import FbxDocument
-from hands_data.io.fbx_writer import write_fbx
+from hands_data.io.fbx.tree import FbxDocument
 from hands_data.motion import EndSite, Motion
 
-__all__ = ["read_fbx", "write_fbx", "fbx_takes", "fbx_axis_matrix", "parse_fbx"]
+__all__ = ["read_fbx", "fbx_takes", "fbx_axis_matrix", "parse_fbx"]
 
 #: The most frames one stack may be sampled to (bounds every allocation by a sane size).
 MAX_FRAMES = 2_000_000

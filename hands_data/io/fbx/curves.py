@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hands_data.io.fbx_tree import FbxDocument, FbxNode
+from hands_data.io.fbx.tree import FbxDocument, FbxNode
 
 __all__ = [
     "CONST_NEXT",

@@ -1,6 +1,6 @@
 """Vectorised FBX evaluation: animated properties over a frame grid, and the transform stack.
 
-Curves are evaluated by :mod:`hands_data.io.fbx_curves`; layers are combined as ufbx does
+Curves are evaluated by :mod:`hands_data.io.fbx.curves`; layers are combined as ufbx does
 (the first layer sets a property, later ones add, override or blend with their weight).
 The local transform of a model is composed as the FBX SDK does,
 ``T * Roff * Rp * Rpre * R * Rpost^-1 * Rp^-1 * Soff * Sp * S * Sp^-1``, where ``R`` is the
@@ -16,8 +16,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from hands_data.io.fbx_curves import AnimCurve, evaluate_curve
-from hands_data.io.fbx_scene import (
+from hands_data.io.fbx.curves import AnimCurve, evaluate_curve
+from hands_data.io.fbx.scene import (
     ANIMATED_TRANSFORM_PROPS,
     AnimLayer,
     AnimStack,

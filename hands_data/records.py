@@ -1,7 +1,7 @@
 """Typed records of the 3HANDS data model (pydantic v2).
 
 Bulk arrays (positions, rotations, samples) stay numpy and never live inside these models;
-the models describe what the arrays mean. ``python -m hands_data.schema OUTDIR`` writes the
+the models describe what the arrays mean. ``python -m hands_data.records OUTDIR`` writes the
 JSON Schemas committed under ``schemas/`` (a test fails when they are stale).
 """
 
@@ -440,7 +440,7 @@ def json_schemas() -> dict[str, str]:
 
 def write_json_schemas(outdir: str | Path) -> list[Path]:
     """Write every model's JSON Schema (and the Captury-69 profile) into ``outdir``."""
-    from hands_data.profile import CAPTURY69
+    from hands_data.skeleton_profile import CAPTURY69
 
     d = Path(outdir)
     d.mkdir(parents=True, exist_ok=True)

@@ -1,4 +1,4 @@
-"""ASCII FBX parser (6.1 and 7.x): text to an :class:`~hands_data.io.fbx_tree.FbxNode` tree.
+"""ASCII FBX parser (6.1 and 7.x): text to an :class:`~hands_data.io.fbx.tree.FbxNode` tree.
 
 The grammar is the one the FBX SDK writes::
 
@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from hands_data.errors import FbxParseError
-from hands_data.io.fbx_tree import MAX_NODE_DEPTH, FbxDocument, FbxNode
+from hands_data.io.fbx.tree import MAX_NODE_DEPTH, FbxDocument, FbxNode
 
 __all__ = ["parse_ascii", "looks_like_ascii_fbx"]
 

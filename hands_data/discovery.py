@@ -1,0 +1,289 @@
+"""Take discovery: an export folder (documented layout or index file) or a single motion
+file turned into `TakeSource` records (ids and validated paths). See ``docs/export-layout.md``.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from hands_data.errors import HandsDataError, IndexFileError, InputError, MissingSourceError
+from hands_data.io.jsonfile import read_json_object
+from hands_data.records import activity_by_id
+
+__all__ = ["MotionSource", "TakeSource", "discover", "MOTION_SUFFIXES", "INDEX_NAMES"]
+
+MOTION_SUFFIXES = (".bvh", ".fbx")
+INDEX_NAMES = ("index.csv", "index.json")
+INDEX_COLUMNS = (
+    "take_id", "pair", "primary_participant", "robot_participant", "activity_id",
+    "primary_motion", "robot_motion", "primary_actor", "robot_actor",
+    "audio", "annotations", "holder", "transcript",
+)
+_ID = re.compile(r"^[A-Za-z0-9_.\-]+$")
+_PAIR = re.compile(r"^([A-Za-z0-9_.]+)-([A-Za-z0-9_.]+)$")
+_TAKE_DIR = re.compile(r"^(?P<act>[a-z0-9-]+?)(?:-(?P<rep>\d+))?$")
+_MAX_INDEX_BYTES = 16 << 20
+
+
+@dataclass(frozen=True)
+class MotionSource:
+    """One motion file and which of its actors play which role."""
+
+    path: Path
+    rel: str
+    # role -> actor name inside the file (None: the file's only actor)
+    roles: tuple[tuple[str, str | None], ...]
+
+
+@dataclass
+class TakeSource:
+    """Everything needed to convert one take: ids and absolute paths (validated)."""
+
+    take_id: str
+    pair: str
+    root: Path
+    motions: list[MotionSource]
+    primary_participant: str | None = None
+    robot_participant: str | None = None
+    activity_id: str | None = None
+    repetition: int | None = None
+    audio: Path | None = None
+    annotations: Path | None = None
+    holder: Path | None = None
+    transcript: Path | None = None
+    overrides: dict[str, object] = field(default_factory=dict)
+    #: A problem found while discovering this take: converting it reports this as its failure.
+    problem: HandsDataError | None = None
+
+    def rel(self, p: Path | None) -> str | None:
+        if p is None:
+            return None
+        try:
+            return p.relative_to(self.root).as_posix()
+        except ValueError:
+            return p.name
+
+    def source_paths(self) -> list[Path]:
+        """Every input file of this take, motion files first (the order hashes are listed in)."""
+        out = [m.path for m in self.motions]
+        out += [p for p in (self.audio, self.annotations, self.holder, self.transcript) if p]
+        seen: set[Path] = set()
+        return [p for p in out if not (p in seen or seen.add(p))]
+
+
+# -----------------------------------------------------------------------------
+def discover(src: str | Path) -> list[TakeSource]:
+    """Find the takes in ``src``: a motion file, an index file's folder, or the documented layout.
+
+    Raises ``MissingSourceError`` when ``src`` does not exist and ``InputError`` when a folder
+    holds no take in any known layout.
+    """
+    src = Path(src)
+    if not src.exists():
+        raise MissingSourceError(f"{src}: no such file or folder", path=src)
+    if src.is_file():
+        return [_single_file(src)]
+    for name in INDEX_NAMES:
+        if (src / name).is_file():
+            return _from_index(src, src / name)
+    takes = _from_layout(src)
+    if not takes:
+        raise InputError(
+            f"{src}: no takes found; expected <pair>/<activity>/primary.bvh and robot.bvh "
+            f"(or take.fbx), or an index.csv / index.json (see docs/export-layout.md)",
+            path=src,
+        )
+    return takes
+
+
+def _safe_id(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.\-]+", "_", text).strip("_") or "take"
+
+
+def _single_file(path: Path) -> TakeSource:
+    if path.suffix.lower() not in MOTION_SUFFIXES:
+        raise InputError(f"{path}: expected a .bvh or .fbx file or an export folder", path=path)
+    root = path.parent
+    return TakeSource(
+        take_id=_safe_id(path.stem), pair="single", root=root,
+        motions=[MotionSource(path=path, rel=path.name, roles=())],
+    )
+
+
+def _first(folder: Path, stem: str, suffixes: tuple[str, ...]) -> Path | None:
+    for s in suffixes:
+        p = folder / f"{stem}{s}"
+        if p.is_file():
+            return p
+    return None
+
+
+def _from_layout(src: Path) -> list[TakeSource]:
+    takes: list[TakeSource] = []
+    for pair_dir in sorted(p for p in src.iterdir() if p.is_dir() and not p.name.startswith(".")):
+        m = _PAIR.match(pair_dir.name)
+        if not m:
+            continue
+        for take_dir in sorted(p for p in pair_dir.iterdir() if p.is_dir()):
+            primary = _first(take_dir, "primary", MOTION_SUFFIXES)
+            robot = _first(take_dir, "robot", MOTION_SUFFIXES)
+            both = _first(take_dir, "take", (".fbx",))
+            if not (primary or robot or both):
+                continue
+            motions: list[MotionSource] = []
+            problem: HandsDataError | None = None
+            try:
+                overrides = _read_take_json(take_dir / "take.json")
+            except HandsDataError as e:
+                overrides, problem = {}, e
+            if both is not None and not (primary or robot):
+                actors = overrides.get("actors", {"primary": "primary", "robot": "robot"})
+                if not isinstance(actors, dict):
+                    problem = InputError(f"{take_dir / 'take.json'}: 'actors' must map role to namespace")
+                    actors = {}
+                motions.append(MotionSource(
+                    both, both.relative_to(src).as_posix(),
+                    tuple((str(r), str(a)) for r, a in sorted(actors.items())),
+                ))
+            else:
+                for role, path in (("primary", primary), ("robot", robot)):
+                    if path is None:
+                        problem = problem or MissingSourceError(
+                            f"{take_dir}: no {role}.bvh or {role}.fbx beside the other actor's file",
+                            path=take_dir,
+                        )
+                    else:
+                        motions.append(MotionSource(path, path.relative_to(src).as_posix(), ((role, None),)))
+            tm = _TAKE_DIR.match(take_dir.name)
+            activity, rep = None, None
+            if tm:
+                try:
+                    activity = activity_by_id(tm.group("act")).activity_id
+                    rep = int(tm.group("rep")) if tm.group("rep") else None
+                except KeyError:
+                    activity = None
+            activity = overrides.get("activity_id", activity)  # type: ignore[assignment]
+            take_id = str(overrides.get("take_id", f"{pair_dir.name}_{take_dir.name}"))
+            takes.append(TakeSource(
+                take_id=take_id, pair=pair_dir.name, root=src, motions=motions,
+                primary_participant=m.group(1), robot_participant=m.group(2),
+                activity_id=activity, repetition=rep,
+                audio=_first(take_dir, "audio", (".wav", ".flac", ".ogg")),
+                annotations=_first(take_dir, "annotations", (".csv", ".eaf")),
+                holder=_first(take_dir, "holder", (".csv",)),
+                transcript=_first(take_dir, "transcript", (".srt", ".vtt", ".csv")),
+                overrides=overrides, problem=problem,
+            ))
+    _check_unique(takes, src)
+    return takes
+
+
+def _read_take_json(path: Path) -> dict[str, object]:
+    if not path.is_file():
+        return {}
+    return read_json_object(path, InputError, max_bytes=_MAX_INDEX_BYTES)
+
+
+def _check_unique(takes: list[TakeSource], where: Path) -> None:
+    seen: dict[str, TakeSource] = {}
+    for t in takes:
+        if not _ID.match(t.take_id):
+            raise InputError(f"{where}: take id {t.take_id!r} has characters other than A-Z a-z 0-9 _ . -")
+        if t.take_id in seen:
+            raise InputError(f"{where}: take id {t.take_id!r} appears twice")
+        seen[t.take_id] = t
+
+
+def _inside(root: Path, rel: str, index: Path, entry: int | str, column: str) -> Path:
+    """Resolve an index path and make sure it stays inside the export folder."""
+    if not rel:
+        raise IndexFileError(index, entry, f"column {column!r} is empty")
+    p = Path(rel)
+    if p.is_absolute() or ".." in p.parts or "\0" in rel:
+        raise IndexFileError(index, entry, f"{column} {rel!r} must be a relative path inside {root}")
+    full = (root / p).resolve()
+    if not full.is_relative_to(root.resolve()):
+        raise IndexFileError(index, entry, f"{column} {rel!r} leaves the export folder {root}")
+    if not full.is_file():
+        raise MissingSourceError(f"{index}, entry {entry}: {column} {rel!r} does not exist", path=root / p)
+    return full
+
+
+def _from_index(src: Path, index: Path) -> list[TakeSource]:
+    if index.stat().st_size > _MAX_INDEX_BYTES:
+        raise IndexFileError(index, None, f"larger than {_MAX_INDEX_BYTES} bytes")
+    try:
+        text = index.read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise IndexFileError(index, None, f"not UTF-8 (byte {e.start})") from None
+    rows: list[dict[str, object]]
+    if index.suffix == ".json":
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as e:
+            raise IndexFileError(index, f"line {e.lineno}", f"invalid JSON: {e.msg}") from None
+        except RecursionError:
+            raise IndexFileError(index, None, "invalid JSON: nested too deeply") from None
+        if not isinstance(data, list) or not all(isinstance(r, dict) for r in data):
+            raise IndexFileError(index, None, "expected a JSON list of objects")
+        rows = data
+    else:
+        reader = csv.DictReader(io.StringIO(text))
+        try:
+            unknown = set(reader.fieldnames or []) - set(INDEX_COLUMNS)
+            if unknown:
+                raise IndexFileError(index, "header", f"unknown columns {sorted(unknown)}; known: {', '.join(INDEX_COLUMNS)}")
+            rows = list(reader)
+        except csv.Error as e:  # a field over csv's limit (128 kB), a NUL
+            raise IndexFileError(index, None, f"not a readable CSV row after line {reader.line_num} ({e})") from None
+    takes = []
+    root = src.resolve()
+    for i, row in enumerate(rows, start=1):
+        entry = f"row {i}" if index.suffix == ".csv" else f"item {i}"
+        r = {k: ("" if v is None else str(v)).strip() for k, v in row.items()}
+        unknown = set(r) - set(INDEX_COLUMNS)
+        if unknown:
+            raise IndexFileError(index, entry, f"unknown keys {sorted(unknown)}")
+        take_id = r.get("take_id", "")
+        if not take_id or not _ID.match(take_id):
+            raise IndexFileError(index, entry, f"take_id {take_id!r} must be non-empty, of A-Z a-z 0-9 _ . -")
+        prim = _inside(root, r.get("primary_motion", ""), index, entry, "primary_motion")
+        motions: list[MotionSource]
+        if r.get("robot_motion"):
+            rob = _inside(root, r["robot_motion"], index, entry, "robot_motion")
+            motions = [
+                MotionSource(prim, r["primary_motion"], (("primary", r.get("primary_actor") or None),)),
+                MotionSource(rob, r["robot_motion"], (("robot", r.get("robot_actor") or None),)),
+            ]
+        else:
+            roles: tuple[tuple[str, str | None], ...] = ()
+            if r.get("primary_actor") or r.get("robot_actor"):
+                roles = tuple((role, r.get(f"{role}_actor") or None) for role in ("primary", "robot"))
+            motions = [MotionSource(prim, r["primary_motion"], roles)]
+        act = r.get("activity_id") or None
+        if act is not None:
+            try:
+                activity_by_id(act)
+            except KeyError as e:
+                raise IndexFileError(index, entry, str(e.args[0])) from None
+
+        def opt(col: str, entry: str = entry, r: dict[str, str] = r) -> Path | None:
+            return _inside(root, r[col], index, entry, col) if r.get(col) else None
+
+        pp, rp = r.get("primary_participant") or None, r.get("robot_participant") or None
+        pair = r.get("pair") or (f"{pp}-{rp}" if pp and rp else "unknown")
+        takes.append(TakeSource(
+            take_id=take_id, pair=_safe_id(pair), root=root, motions=motions,
+            primary_participant=pp, robot_participant=rp, activity_id=act,
+            audio=opt("audio"), annotations=opt("annotations"), holder=opt("holder"),
+            transcript=opt("transcript"),
+        ))
+    _check_unique(takes, index)
+    if not takes:
+        raise IndexFileError(index, None, "lists no takes")
+    return takes
