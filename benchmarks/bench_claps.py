@@ -36,8 +36,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from hands_data.errors import SyncError  # noqa: E402
-from hands_data.io.audio import SENSITIVE_CLAP_PARAMS, detect_audio_claps  # noqa: E402
-from hands_data.sync import clap_windows, synchronize  # noqa: E402
+from hands_data.sync import SENSITIVE_CLAP_PARAMS, clap_windows, detect_audio_claps, synchronize  # noqa: E402  # noqa: E402
 from tests.test_audio import RATE, corpus_claps, corpus_track, match  # noqa: E402
 from tests.test_sync import real_take  # noqa: E402
 

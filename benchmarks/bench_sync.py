@@ -59,17 +59,17 @@ def main() -> None:
 
     from hands_data import sync as sync_mod
     from hands_data import synth
-    from hands_data.conversion import convert
     from hands_data.atomic import sha256_file
-    from hands_data.io.audio import (
-        audio_info,
-        detect_audio_claps,
-        find_claps,
-        read_audio,
-        read_audio_windows,
-    )
+    from hands_data.conversion import convert
+    from hands_data.io.audio import audio_info, read_audio, read_audio_windows
     from hands_data.io.bvh import read_bvh
-    from hands_data.sync import clap_windows, detect_motion_claps, synchronize
+    from hands_data.sync import (
+        clap_windows,
+        detect_audio_claps,
+        detect_motion_claps,
+        find_claps,
+        synchronize,
+    )
 
     t0 = time.perf_counter()
     take = synth.generate_long_take(args.seconds, seed=1)

@@ -30,7 +30,7 @@ from scipy import ndimage
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from hands_data.io.audio import _band_edges, _band_powers  # noqa: E402
+from hands_data.sync.audio_claps import _band_edges, _band_powers  # noqa: E402
 from tests.test_audio import RATE, corpus_claps, place, speech_like  # noqa: E402
 
 HOP = round(0.0025 * RATE)

@@ -11,9 +11,9 @@ from rich.markup import escape
 from rich.measure import Measurement
 from rich.table import Table
 
+from hands_data.atomic import atomic_write_text
 from hands_data.dataset import open_dataset
 from hands_data.errors import OutputExistsError
-from hands_data.atomic import atomic_write_text
 from hands_data.reports import sync_report
 
 from .app import app, handle_errors

@@ -10,21 +10,14 @@ __version__ = "0.1.0"
 
 from hands_data.conversion import convert, merge  # noqa: E402
 from hands_data.dataset import Dataset, open_dataset  # noqa: E402
+from hands_data.discovery import discover  # noqa: E402
 from hands_data.handovers import derive_handovers, transfer_region  # noqa: E402
 from hands_data.io.annotations import read_annotations  # noqa: E402
-from hands_data.io.audio import (  # noqa: E402
-    SENSITIVE_CLAP_PARAMS,
-    ClapParams,
-    detect_audio_claps,
-    find_claps,
-    read_audio,
-    read_audio_windows,
-)
+from hands_data.io.audio import read_audio, read_audio_windows
 from hands_data.io.bvh import read_bvh, write_bvh  # noqa: E402
 from hands_data.io.fbx import fbx_takes, read_fbx, write_fbx  # noqa: E402
 from hands_data.io.transcripts import read_transcript  # noqa: E402
 from hands_data.motion import EndSite, Motion  # noqa: E402
-from hands_data.skeleton_profile import CAPTURY69, match_profile  # noqa: E402
 from hands_data.records import (  # noqa: E402
     ACTIVITIES,
     Activity,
@@ -37,13 +30,17 @@ from hands_data.records import (  # noqa: E402
     Utterance,
     activity_by_id,
 )
+from hands_data.skeleton_profile import CAPTURY69, match_profile  # noqa: E402
 from hands_data.sync import (  # noqa: E402
+    SENSITIVE_CLAP_PARAMS,
+    ClapParams,
     SyncResult,
     clap_windows,
+    detect_audio_claps,
     detect_motion_claps,
+    find_claps,
     synchronize,
 )
-from hands_data.discovery import discover  # noqa: E402
 
 __all__ = [
     *_errors_all,

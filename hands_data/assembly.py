@@ -24,13 +24,7 @@ from hands_data.errors import (
 )
 from hands_data.handovers import annotate_frames, derive_handovers
 from hands_data.io.annotations import Annotations, read_annotations
-from hands_data.io.audio import (
-    AudioWindows,
-    audio_info,
-    find_claps,
-    read_audio,
-    read_audio_windows,
-)
+from hands_data.io.audio import AudioWindows, audio_info, read_audio, read_audio_windows
 from hands_data.io.transcripts import read_transcript
 from hands_data.motion import Motion
 from hands_data.records import ACTOR_NAME_RE, Actor, Take
@@ -39,6 +33,7 @@ from hands_data.sync import (
     SyncResult,
     clap_windows,
     detect_motion_claps,
+    find_claps,
     synchronize,
 )
 from hands_data.takedata import ActorFrames, TakeData, skeleton_from_motion

@@ -25,6 +25,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from hands_data._version import __version__
+from hands_data.assembly import assemble_take
+from hands_data.atomic import atomic_write_text, sha256_file
 from hands_data.conventions import (
     DEFAULT_ROOT_CONVENTION,
     HANDEDNESS,
@@ -35,8 +37,8 @@ from hands_data.conventions import (
     UP_AXIS,
 )
 from hands_data.dataset import MANIFEST_NAME, read_manifest
+from hands_data.discovery import TakeSource, discover
 from hands_data.errors import DatasetError, HandsDataError, OutputExistsError
-from hands_data.atomic import atomic_write_text, sha256_file
 from hands_data.export.parquet import (
     frames_path,
     handovers_table,
@@ -48,8 +50,6 @@ from hands_data.export.parquet import (
 )
 from hands_data.records import DatasetManifest, FailedTake, OutputFile, SourceFile, TakeEntry
 from hands_data.sync import DEFAULT_CLAP_WINDOW_S
-from hands_data.assembly import assemble_take
-from hands_data.discovery import TakeSource, discover
 
 __all__ = ["ConvertOptions", "ConvertReport", "convert", "merge", "shard_of", "MANIFEST_NAME"]
 

@@ -21,8 +21,8 @@ from numpy.typing import NDArray
 from hands_data.errors import SkeletonError
 from hands_data.io.annotations import _GIVER, holder_transfer_frame
 from hands_data.motion import Motion
-from hands_data.skeleton_profile import CAPTURY69
 from hands_data.records import Handover, SkeletonProfile
+from hands_data.skeleton_profile import CAPTURY69
 
 __all__ = [
     "PHASES",

@@ -16,7 +16,8 @@ from typing import Annotated, Literal
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from hands_data.conventions import SCHEMA_VERSION
+from hands_data.clock import ClockMap
+from hands_data.conventions import NS_PER_S, SCHEMA_VERSION
 
 __all__ = [
     "Record",
@@ -330,6 +331,11 @@ class SyncInfo(Record):
     n_claps: int = 0
     verdict: Literal["good", "fair", "offset-only", "poor"]
     notes: list[str] = Field(default_factory=list)
+
+    @property
+    def clock(self) -> ClockMap:
+        """The audio <-> motion clock map (no drift when none was measured)."""
+        return ClockMap(self.offset_ns / NS_PER_S, (self.drift_ppm or 0.0) * 1e-6)
 
 
 class Take(Record):

@@ -40,8 +40,8 @@ from hands_data.errors import ExportError, OutputExistsError
 from hands_data.kinematics.fk import fk
 from hands_data.kinematics.rotations import axis_angle_rotmat
 from hands_data.motion import Motion
-from hands_data.skeleton_profile import CAPTURY69
 from hands_data.records import ACTIVITIES, Activity, SkeletonProfile, activity_by_id
+from hands_data.skeleton_profile import CAPTURY69
 
 __all__ = [
     "SYNTH_VERSION",

@@ -13,8 +13,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hands_data.motion import Motion
-from hands_data.skeleton_profile import CAPTURY69, match_profile
 from hands_data.records import EndSiteRecord, Handover, Joint, Skeleton, Take, Utterance
+from hands_data.skeleton_profile import CAPTURY69, match_profile
 
 __all__ = ["ActorFrames", "TakeData", "skeleton_from_motion", "skeleton_id"]
 

@@ -15,8 +15,8 @@ def test_all_names_exist() -> None:
 
 
 def test_sync_api_at_top_level() -> None:
-    assert hands_data.detect_audio_claps is audio.detect_audio_claps
-    assert hands_data.find_claps is audio.find_claps
+    assert hands_data.detect_audio_claps is sync.detect_audio_claps
+    assert hands_data.find_claps is sync.find_claps
     assert hands_data.read_audio is audio.read_audio
     assert hands_data.detect_motion_claps is sync.detect_motion_claps
     assert hands_data.synchronize is sync.synchronize

@@ -28,18 +28,20 @@ from scipy.io import wavfile
 
 from hands_data.errors import AudioError, HandsDataError, MissingSourceError
 from hands_data.io.audio import (
-    SENSITIVE_CLAP_PARAMS,
     AudioWindows,
-    ClapParams,
     audio_info,
-    detect_audio_claps,
-    detect_audio_claps_windows,
-    find_claps,
     mix_to_mono,
-    onset_strength,
     read_audio,
     read_audio_windows,
     sample_spans,
+)
+from hands_data.sync import (
+    SENSITIVE_CLAP_PARAMS,
+    ClapParams,
+    detect_audio_claps,
+    detect_audio_claps_windows,
+    find_claps,
+    onset_strength,
 )
 from tests.conftest import require_corpus
 

@@ -9,7 +9,6 @@ import pytest
 from pydantic import ValidationError
 
 from hands_data.conversion import write_schemas
-from hands_data.skeleton_profile import CAPTURY69, match_profile
 from hands_data.records import (
     ACTIVITIES,
     DatasetManifest,
@@ -18,6 +17,7 @@ from hands_data.records import (
     Take,
     activity_by_id,
 )
+from hands_data.skeleton_profile import CAPTURY69, match_profile
 
 from .conftest import REPO
 

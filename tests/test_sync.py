@@ -16,14 +16,7 @@ import pytest
 
 from hands_data import synth
 from hands_data.errors import HandsDataError, SyncError
-from hands_data.io.audio import (
-    audio_info,
-    detect_audio_claps,
-    detect_audio_claps_windows,
-    find_claps,
-    read_audio,
-    read_audio_windows,
-)
+from hands_data.io.audio import audio_info, read_audio, read_audio_windows
 from hands_data.records import SyncInfo
 from hands_data.sync import (
     DEFAULT_CLAP_WINDOW_S,
@@ -31,7 +24,10 @@ from hands_data.sync import (
     audio_to_motion_time,
     clap_minima,
     clap_windows,
+    detect_audio_claps,
+    detect_audio_claps_windows,
     detect_motion_claps,
+    find_claps,
     find_triplets,
     merge_clap_times,
     motion_to_audio_time,

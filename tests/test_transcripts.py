@@ -10,7 +10,7 @@ import pytest
 
 from hands_data import synth
 from hands_data.errors import HandsDataError, MissingSourceError, TranscriptError
-from hands_data.io.audio import detect_audio_claps, read_audio
+from hands_data.io.audio import read_audio
 from hands_data.io.transcripts import (
     parse_srt,
     parse_transcript_csv,
@@ -19,7 +19,7 @@ from hands_data.io.transcripts import (
     read_transcript,
     split_speaker,
 )
-from hands_data.sync import detect_motion_claps, synchronize
+from hands_data.sync import detect_audio_claps, detect_motion_claps, synchronize
 
 SRT = """1
 00:00:01,500 --> 00:00:02,250

@@ -20,8 +20,8 @@ import numpy as np
 import trimesh
 from numpy.typing import ArrayLike, NDArray
 
-from hands_data.errors import ExportError, OutputExistsError
 from hands_data.atomic import atomic_write_bytes
+from hands_data.errors import ExportError, OutputExistsError
 from hands_data.export.mcap import hand_joints
 from hands_data.records import Handover, Skeleton
 from hands_data.takedata import TakeData

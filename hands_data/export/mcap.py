@@ -36,14 +36,14 @@ from mcap.writer import CompressionType, IndexType, Writer
 from numpy.typing import NDArray
 
 from hands_data._version import __version__
+from hands_data.atomic import atomic_path
 from hands_data.conventions import NS_PER_S
 from hands_data.dataset import Dataset, frames_array, open_dataset
 from hands_data.errors import DatasetError, ExportError, HandsDataError, OutputExistsError
-from hands_data.atomic import atomic_path
 from hands_data.io.audio import read_audio
 from hands_data.kinematics.rotations import unitquat_multiply
-from hands_data.skeleton_profile import CAPTURY69
 from hands_data.records import Skeleton, SyncInfo, TakeEntry, activity_by_id
+from hands_data.skeleton_profile import CAPTURY69
 from hands_data.takedata import ActorFrames, TakeData
 
 __all__ = [

@@ -13,8 +13,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from hands_data.conventions import QUATERNION_LAYOUT, SCHEMA_VERSION
 from hands_data.atomic import atomic_path
+from hands_data.conventions import QUATERNION_LAYOUT, SCHEMA_VERSION
 from hands_data.records import Handover, Take, Utterance
 from hands_data.takedata import ActorFrames, TakeData
 

@@ -23,10 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
+from hands_data.clock import ClockMap, HasClock, audio_to_motion_time
 from hands_data.conventions import NS_PER_S
 from hands_data.errors import MissingSourceError, TranscriptError
-from hands_data.records import SyncInfo, Utterance
-from hands_data.sync import SyncResult, audio_to_motion_time
+from hands_data.records import Utterance
 
 __all__ = [
     "TRANSCRIPT_SUFFIXES",
@@ -253,13 +253,13 @@ def read_cues(path: str | os.PathLike[str]) -> list[Cue]:
 
 
 def cues_to_utterances(
-    cues: list[Cue], sync: SyncResult | SyncInfo | tuple[float, float] | None, *, take_id: str,
+    cues: list[Cue], sync: ClockMap | HasClock | tuple[float, float] | None, *, take_id: str,
     path: str | os.PathLike[str] | None = None,
 ) -> list[Utterance]:
     """Map cues to ``Utterance`` records on the motion clock (integer ns, rounded).
 
-    ``sync``: the take's sync (a :class:`~hands_data.sync.SyncResult`, a stored ``SyncInfo`` or
-    ``(offset_s, drift)``); ``None`` means the cue times are on the motion clock already.
+    ``sync``: the take's clock map (a :class:`~hands_data.clock.ClockMap`, anything with a
+    ``clock`` such as a ``SyncResult`` or a stored ``SyncInfo``, or ``(offset_s, drift)``); ``None`` means the cue times are on the motion clock already.
     Raises ``TranscriptError`` (``path``, the cue's line and number) where a motion-clock time
     is not finite or not below :data:`MAX_TIME_S` in absolute value (a broken sync, say).
     """
@@ -287,7 +287,7 @@ def cues_to_utterances(
 
 
 def read_transcript(
-    path: str | os.PathLike[str], sync: SyncResult | SyncInfo | tuple[float, float] | None, *,
+    path: str | os.PathLike[str], sync: ClockMap | HasClock | tuple[float, float] | None, *,
     take_id: str,
 ) -> list[Utterance]:
     """Read a transcript on the audio clock and return it on the motion clock.

@@ -1,15 +1,15 @@
-"""Clap synchronisation of a take's audio with its motion.
+"""Matching audio clap triplets with motion clap triplets, and the clock fit.
 
 The protocol: the primary claps three times at the start and three times at the end of every
-take. ``detect_audio_claps`` (in :mod:`hands_data.io.audio`) finds the claps on the audio
-clock, :func:`detect_motion_claps` on the motion clock (minima of the distance between one
-actor's two palms), and :func:`synchronize` matches the triplets and fits
+take. :func:`~hands_data.sync.audio_claps.detect_audio_claps` finds the claps on the audio
+clock, :func:`~hands_data.sync.motion_claps.detect_motion_claps` on the motion clock, and
+:func:`synchronize` matches the triplets and fits
 
     ``audio_t = offset_s + (1 + drift) * motion_t``          (seconds, both clocks)
 
-by least squares over the matched claps. The motion clock is the master clock; audio times
-map onto it with :func:`audio_to_motion_time`. ``docs/sync.md`` explains the method, the
-thresholds, the verdicts and what the residuals mean.
+by least squares over the matched claps (a :class:`~hands_data.clock.ClockMap`). The motion
+clock is the master clock. ``docs/sync.md`` explains the method, the thresholds, the verdicts
+and what the residuals mean.
 
 The protocol puts the claps at the start and the end of the recording, so the audio needs to
 be searched only there: :func:`clap_windows` chooses those spans (``clap_window_s``; ``None``
@@ -28,26 +28,19 @@ from typing import Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import signal
 
+from hands_data.clock import ClockMap
 from hands_data.conventions import NS_PER_S
 from hands_data.errors import SyncError
-from hands_data.io.audio import merge_spans
-from hands_data.motion import Motion
-from hands_data.skeleton_profile import CAPTURY69
-from hands_data.records import SkeletonProfile, SyncInfo
+from hands_data.intervals import merge_spans
+from hands_data.records import SyncInfo
 
 __all__ = [
     "Verdict",
     "SyncResult",
-    "palm_distance",
-    "clap_minima",
-    "detect_motion_claps",
     "find_triplets",
     "clap_windows",
     "synchronize",
-    "motion_to_audio_time",
-    "audio_to_motion_time",
     "merge_clap_times",
     "GOOD_RESIDUAL_S",
     "FAIR_RESIDUAL_S",
@@ -122,13 +115,18 @@ class SyncResult:
     def rms_residual_s(self) -> float:
         return float(np.sqrt(np.mean(self.residuals_s**2))) if self.residuals_s.size else 0.0
 
+    @property
+    def clock(self) -> ClockMap:
+        """The audio <-> motion clock map this sync measured."""
+        return ClockMap(self.offset_s, self.drift)
+
     def motion_to_audio(self, t_motion_s: ArrayLike) -> NDArray[np.float64]:
         """Motion-clock seconds -> audio-clock seconds (any shape)."""
-        return motion_to_audio_time(t_motion_s, self)
+        return self.clock.motion_to_audio(t_motion_s)
 
     def audio_to_motion(self, t_audio_s: ArrayLike) -> NDArray[np.float64]:
         """Audio-clock seconds -> motion-clock seconds (any shape)."""
-        return audio_to_motion_time(t_audio_s, self)
+        return self.clock.audio_to_motion(t_audio_s)
 
     def to_info(self) -> SyncInfo:
         """The record stored with the take (integer ns offset, ppm drift, ms residuals)."""
@@ -141,112 +139,6 @@ class SyncResult:
             verdict=self.verdict,
             notes=list(self.notes),
         )
-
-
-def _clock(sync: SyncResult | SyncInfo | tuple[float, float]) -> tuple[float, float]:
-    """(offset_s, drift ratio) of any of the accepted sync descriptions."""
-    if isinstance(sync, SyncResult):
-        return sync.offset_s, sync.drift
-    if isinstance(sync, SyncInfo):
-        return sync.offset_ns / NS_PER_S, (sync.drift_ppm or 0.0) * 1e-6
-    offset_s, drift = sync
-    return float(offset_s), float(drift)
-
-
-def motion_to_audio_time(
-    t_motion_s: ArrayLike, sync: SyncResult | SyncInfo | tuple[float, float]
-) -> NDArray[np.float64]:
-    """``offset + (1 + drift) * t``: motion-clock seconds to audio-clock seconds.
-
-    ``sync`` is a :class:`SyncResult`, a stored :class:`~hands_data.records.SyncInfo`, or a
-    tuple ``(offset_s, drift)`` with ``drift`` a ratio (not ppm).
-    """
-    offset, drift = _clock(sync)
-    return offset + (1.0 + drift) * np.asarray(t_motion_s, dtype=np.float64)
-
-
-def audio_to_motion_time(
-    t_audio_s: ArrayLike, sync: SyncResult | SyncInfo | tuple[float, float]
-) -> NDArray[np.float64]:
-    """``(t - offset) / (1 + drift)``: audio-clock seconds to motion-clock seconds."""
-    offset, drift = _clock(sync)
-    return (np.asarray(t_audio_s, dtype=np.float64) - offset) / (1.0 + drift)
-
-
-# ---------------------------------------------------------------------------------------------
-# claps in the motion
-# ---------------------------------------------------------------------------------------------
-def palm_distance(motion: Motion, *, profile: SkeletonProfile = CAPTURY69) -> NDArray[np.float64]:
-    """``(F,)`` distance in metres between the actor's left and right palm points.
-
-    A palm point is the mean of the profile's ``left_palm`` / ``right_palm`` role joints (for
-    Captury-69: ``Hand``, ``HandIndex1``, ``HandPinky1``). Raises ``SkeletonError`` when the
-    motion lacks one of those joints.
-    """
-    pos = motion.world_positions()
-    left = [motion.joint_index(n) for n in profile.roles["left_palm"]]
-    right = [motion.joint_index(n) for n in profile.roles["right_palm"]]
-    return np.linalg.norm(pos[:, left].mean(axis=1) - pos[:, right].mean(axis=1), axis=-1)
-
-
-def clap_minima(
-    distance_m: ArrayLike,
-    frame_period_s: float,
-    *,
-    max_distance_m: float = 0.10,
-    min_opening_m: float = 0.05,
-    min_gap_s: float = 0.15,
-) -> NDArray[np.float64]:
-    """Sub-frame times (seconds from frame 0, ascending) of the palm-distance minima that are
-    claps.
-
-    ``distance_m``: ``(F,)`` palm distance in metres (NaN where the capture lost a hand; such
-    frames are never a clap). A frame is a clap when its distance is a local minimum below
-    ``max_distance_m``, with a prominence (how far the palms open on both sides before closing
-    further) of at least ``min_opening_m``; of minima closer than ``min_gap_s`` only the
-    deepest is kept. Its time is refined by a parabola through the minimum and its two
-    neighbours (``t = (f + delta) * frame_period_s`` with ``|delta| <= 0.5``).
-    """
-    d = np.asarray(distance_m, dtype=np.float64)
-    if d.ndim != 1:
-        raise ValueError(f"distance_m must be (F,), got shape {d.shape}")
-    if not frame_period_s > 0:
-        raise ValueError(f"frame_period_s must be positive, got {frame_period_s}")
-    if d.shape[0] < 3:
-        return np.zeros(0)
-    neg = np.where(np.isfinite(d), -d, -np.inf)
-    peaks, _ = signal.find_peaks(
-        neg, height=-max_distance_m, prominence=min_opening_m,
-        distance=max(1, int(round(min_gap_s / frame_period_s))),
-    )
-    peaks = peaks[(peaks > 0) & (peaks < d.shape[0] - 1)]
-    if peaks.size == 0:
-        return np.zeros(0)
-    a, b, c = d[peaks - 1], d[peaks], d[peaks + 1]
-    curv = a - 2.0 * b + c
-    ok = np.isfinite(a) & np.isfinite(c) & (curv > 0)
-    delta = np.where(ok, 0.5 * (a - c) / np.where(ok, curv, 1.0), 0.0)
-    return (peaks + np.clip(delta, -0.5, 0.5)) * frame_period_s
-
-
-def detect_motion_claps(
-    motion: Motion,
-    *,
-    profile: SkeletonProfile = CAPTURY69,
-    max_distance_m: float = 0.10,
-    min_opening_m: float = 0.05,
-    min_gap_s: float = 0.15,
-) -> NDArray[np.float64]:
-    """Clap times of one actor on the motion clock (seconds from frame 0, float64, sub-frame).
-
-    A clap is a minimum of the distance between the actor's two palm points (see
-    :func:`palm_distance` and :func:`clap_minima` for the thresholds). In 3HANDS the primary
-    claps; pass ``motions["primary"]``.
-    """
-    return clap_minima(
-        palm_distance(motion, profile=profile), motion.frame_period_ns / NS_PER_S,
-        max_distance_m=max_distance_m, min_opening_m=min_opening_m, min_gap_s=min_gap_s,
-    )
 
 
 # ---------------------------------------------------------------------------------------------
