@@ -35,6 +35,7 @@ from mcap.writer import CompressionType, Writer
 
 from hands_data.export import mcap as mc
 from hands_data.records import Actor, Handover, SyncInfo, Take, Utterance
+from hands_data.skeleton_profile import hand_joints
 from hands_data.takedata import ActorFrames, TakeData, skeleton_from_motion
 
 PERIOD = 40_000_000
@@ -143,7 +144,7 @@ def bench_skeleton(data: TakeData) -> None:
     n = data.n_frames
     t_ns = data.t_ns()
     style = mc._STYLES[0]
-    hands = mc.hand_joints(actor.skeleton)
+    hands = hand_joints(actor.skeleton)
     print(f"skeleton: one actor, {n} frames, zstd, {mc.DEFAULT_CHUNK_SIZE >> 20} MiB chunks")
     print(f"  {'variant':34s} {'encode s':>8s} {'raw MB':>7s} {'file MB':>7s}")
 

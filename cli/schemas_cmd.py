@@ -9,7 +9,7 @@ from pathlib import Path
 import typer
 from rich.markup import escape
 
-from hands_data.conversion import write_schemas
+from hands_data.schema_files import write_schemas
 
 from .app import EXIT_ERROR, app, console, handle_errors
 

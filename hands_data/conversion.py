@@ -12,7 +12,6 @@ import hashlib
 import json
 import logging
 import os
-import shutil
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import (
     Executor,
@@ -26,35 +25,43 @@ from pathlib import Path
 
 from hands_data._version import __version__
 from hands_data.assembly import assemble_take
-from hands_data.atomic import atomic_write_text, sha256_file
+from hands_data.atomic import atomic_copy, atomic_write_text, sha256_file
 from hands_data.conventions import (
     DEFAULT_ROOT_CONVENTION,
     HANDEDNESS,
     OUTPUT_UNIT,
     QUATERNION_LAYOUT,
     ROT6D_LAYOUT,
-    SCHEMA_VERSION,
     UP_AXIS,
 )
-from hands_data.dataset import MANIFEST_NAME, read_manifest
+from hands_data.dataset import read_manifest
 from hands_data.discovery import TakeSource, discover
 from hands_data.errors import DatasetError, HandsDataError, OutputExistsError
+from hands_data.export.card import dataset_card
 from hands_data.export.parquet import (
-    frames_path,
     handovers_table,
-    table_layouts,
     takes_table,
     utterances_table,
     write_frames,
     write_table,
 )
+from hands_data.layout import (
+    CARD_NAME,
+    HANDOVERS_TABLE,
+    MANIFEST_NAME,
+    TABLES,
+    TAKES_TABLE,
+    UTTERANCES_TABLE,
+    frames_path,
+    mcap_path,
+    skeleton_path,
+)
 from hands_data.records import DatasetManifest, FailedTake, OutputFile, SourceFile, TakeEntry
 from hands_data.sync import DEFAULT_CLAP_WINDOW_S
 
-__all__ = ["ConvertOptions", "ConvertReport", "convert", "merge", "shard_of", "MANIFEST_NAME"]
+__all__ = ["ConvertOptions", "ConvertReport", "convert", "merge", "shard_of"]
 
 log = logging.getLogger(__name__)
-TABLES = ("takes.parquet", "handovers.parquet", "utterances.parquet")
 
 Progress = Callable[[str, str], None]  # (event: "start"|"done"|"skipped"|"failed", take_id)
 
@@ -111,7 +118,7 @@ def _outputs_intact(out: Path, entry: TakeEntry) -> bool:
         p = out / o.path
         if not p.is_file() or p.stat().st_size != o.size:
             return False
-    return all((out / "skeletons" / f"{a.skeleton_id}.json").is_file() for a in entry.take.actors)
+    return all((out / skeleton_path(a.skeleton_id)).is_file() for a in entry.take.actors)
 
 
 def _convert_one(
@@ -139,13 +146,13 @@ def _convert_one(
             list(writers.map(lambda a, rel: write_frames(data, a, str(out / rel)), data.actors, rels))
         for actor, rel in zip(data.actors, rels, strict=True):
             outputs.append(_output(out, rel))
-            skel_rel = f"skeletons/{actor.skeleton.skeleton_id}.json"
+            skel_rel = skeleton_path(actor.skeleton.skeleton_id)
             if not (out / skel_rel).is_file():
                 atomic_write_text(out / skel_rel, actor.skeleton.model_dump_json(indent=2) + "\n")
         if options.mcap:
             from hands_data.export.mcap import write_take_mcap
 
-            rel = f"mcap/{data.take.take_id}.mcap"
+            rel = mcap_path(data.take.take_id)
             attachments = {
                 source.rel(p) or p.name: p.read_bytes()
                 for p in (source.annotations, source.transcript) if p is not None
@@ -290,7 +297,7 @@ def convert(
         for o in e.outputs:
             if o.path not in keep_paths:
                 (out / o.path).unlink(missing_ok=True)
-    used = {f"skeletons/{a.skeleton_id}.json" for e in entries.values() for a in e.take.actors}
+    used = {skeleton_path(a.skeleton_id) for e in entries.values() for a in e.take.actors}
     for sk in previous.skeletons if previous else ():
         if sk.path not in used:
             (out / sk.path).unlink(missing_ok=True)
@@ -311,11 +318,11 @@ def _finalize(
     takes = [e.take for e in entries]
     handovers = [h for e in entries for h in e.handovers]
     utterances = [u for e in entries for u in e.utterances]
-    write_table(takes_table(takes), str(out / "takes.parquet"))
-    write_table(handovers_table(handovers, takes), str(out / "handovers.parquet"))
-    write_table(utterances_table(utterances), str(out / "utterances.parquet"))
+    write_table(takes_table(takes), str(out / TAKES_TABLE))
+    write_table(handovers_table(handovers, takes), str(out / HANDOVERS_TABLE))
+    write_table(utterances_table(utterances), str(out / UTTERANCES_TABLE))
     skeleton_ids = sorted({a.skeleton_id for t in takes for a in t.actors})
-    atomic_write_text(out / "README.md", dataset_card(takes, len(handovers), len(utterances)))
+    atomic_write_text(out / CARD_NAME, dataset_card(takes, len(handovers), len(utterances)))
     manifest = DatasetManifest(
         tool_version=__version__, conventions=_conventions(), source_root=source_root,
         options=options,
@@ -326,53 +333,12 @@ def _finalize(
             "skeletons": len(skeleton_ids),
         },
         takes=list(entries), failed=list(failed),
-        skeletons=[_output(out, f"skeletons/{s}.json") for s in skeleton_ids],
-        tables=[_output(out, t) for t in (*TABLES, "README.md")],
+        skeletons=[_output(out, skeleton_path(s)) for s in skeleton_ids],
+        tables=[_output(out, t) for t in (*TABLES, CARD_NAME)],
         shard=shard,
     )
     atomic_write_text(out / MANIFEST_NAME, manifest.model_dump_json(indent=2, exclude={"shard"} if shard is None else None) + "\n")
     return manifest
-
-
-def dataset_card(takes: Sequence, n_handovers: int, n_utterances: int) -> str:
-    """A Hugging Face dataset card: YAML configs for each table so no split is guessed.
-
-    Tables without rows get no config: `datasets` cannot load an empty Parquet file.
-    """
-    frames = sum(t.n_frames * len(t.actors) for t in takes)
-    pairs = sorted({t.pair for t in takes})
-    tables = [("frames", '"frames/*/*.parquet"', frames), ("takes", "takes.parquet", len(takes)),
-              ("handovers", "handovers.parquet", n_handovers),
-              ("utterances", "utterances.parquet", n_utterances)]
-    lines = [
-        f"- config_name: {name}\n  data_files:\n  - split: full\n    path: {path}"
-        for name, path, rows in tables if rows > 0
-    ]
-    configs = ("\n" + "\n".join(lines)) if lines else " []"
-    empty = [name for name, _, rows in tables if rows == 0]
-    note = (f"\nTables without rows, and so without a config: {', '.join(empty)}.\n" if empty else "")
-    return f"""---
-license: other
-pretty_name: 3HANDS (converted by hands-data {__version__})
-configs:{configs}
----
-
-# 3HANDS, converted
-
-Converted by hands-data {__version__} (schema {SCHEMA_VERSION}): {len(takes)} takes,
-{frames} actor-frames, {n_handovers} handovers, {n_utterances} utterances,
-pairings: {", ".join(pairs) or "none"}.
-
-* `frames/pair=<pair>/part-<take>.<actor>.parquet`: one row per frame; `positions` are
-  J*3 float32 world positions in metres (Y up), `rotations` J*4 float32 local unit quaternions
-  (x, y, z, w); joint names in the file's schema metadata (`hands_data.joint_names`).
-* `takes.parquet`, `handovers.parquet`, `utterances.parquet`: one row per take / handover /
-  utterance.
-* `dataset.json`: the manifest with the sha256 of every source and output.
-
-Every config has one split named `full`: split by participant pair with `hands-data split`,
-never by row.
-{note}"""
 
 
 def merge(shards: Iterable[str | Path], out: str | Path, *, force: bool = False) -> DatasetManifest:
@@ -443,26 +409,4 @@ def _copy_checked(src: Path, dst: Path, record: OutputFile) -> None:
         raise DatasetError(f"{src}: listed in the shard's manifest but missing", path=src)
     if sha256_file(src) != record.sha256:
         raise DatasetError(f"{src}: sha256 differs from the shard's manifest", path=src)
-    dst.parent.mkdir(parents=True, exist_ok=True)
-    tmp = dst.with_name(f".{dst.name}.tmp")
-    shutil.copyfile(src, tmp)
-    os.replace(tmp, dst)
-
-
-def write_schemas(outdir: str | Path) -> list[Path]:
-    """Write every generated schema file (JSON Schemas, profile, Parquet layouts)."""
-    from hands_data.export.mcap import own_schema_files
-    from hands_data.records import write_json_schemas
-
-    d = Path(outdir)
-    if d.exists() and not d.is_dir():
-        raise OutputExistsError(f"{d}: exists and is not a folder", path=d)
-    written = write_json_schemas(d)
-    for name, text in table_layouts().items():
-        (d / name).write_text(text, encoding="utf-8")
-        written.append(d / name)
-    (d / "mcap").mkdir(exist_ok=True)
-    for name, text in own_schema_files().items():
-        (d / "mcap" / name).write_text(text, encoding="utf-8")
-        written.append(d / "mcap" / name)
-    return written
+    atomic_copy(src, dst)

@@ -23,17 +23,25 @@ from numpy.typing import NDArray
 
 from hands_data.conventions import SCHEMA_VERSION
 from hands_data.errors import DatasetError, HandsDataWarning, SchemaVersionError
-from hands_data.export.parquet import META_JOINTS
 from hands_data.io.jsonfile import read_json_object
+from hands_data.layout import (
+    FRAME_META_COLUMNS,
+    FRAMES_DIR,
+    HANDOVERS_TABLE,
+    MANIFEST_NAME,
+    META_JOINTS,
+    TAKES_TABLE,
+    UTTERANCES_TABLE,
+    skeleton_path,
+)
 from hands_data.records import DatasetManifest, Skeleton, TakeEntry
 
 __all__ = ["MANIFEST_NAME", "Dataset", "open_dataset", "read_manifest"]
 
-_META_COLS = ("pair", "take_id", "actor", "frame", "t_ns", "phase", "handover_id", "holder")
+_META_COLS = FRAME_META_COLUMNS
 _AXES = ("x", "y", "z")
 
 
-MANIFEST_NAME = "dataset.json"
 # A manifest is about 10 kB per take; this is far above any dataset and below any harm.
 _MAX_MANIFEST_BYTES = 512 << 20
 
@@ -101,15 +109,15 @@ class Dataset:
 
     def takes(self) -> pd.DataFrame:
         """One row per take (ids, pair, roles, activity and its attributes, sync columns)."""
-        return self._table("takes.parquet")
+        return self._table(TAKES_TABLE)
 
     def handovers(self) -> pd.DataFrame:
         """One row per handover (kind, frames, duration, region of transfer)."""
-        return self._table("handovers.parquet")
+        return self._table(HANDOVERS_TABLE)
 
     def utterances(self) -> pd.DataFrame:
         """Transcripts on the motion clock."""
-        return self._table("utterances.parquet")
+        return self._table(UTTERANCES_TABLE)
 
     @cached_property
     def _entries(self) -> dict[str, TakeEntry]:
@@ -131,7 +139,7 @@ class Dataset:
     def _frames_file(self, take: str, actor: str) -> Path:
         e = self._entry(take)
         for o in e.outputs:
-            if o.path.startswith("frames/") and o.path.endswith(f".{actor}.parquet"):
+            if o.path.startswith(FRAMES_DIR + "/") and o.path.endswith(f".{actor}.parquet"):
                 return self.root / o.path
         raise DatasetError(f"{self.root}: take {take!r} has no actor {actor!r}; actors: {self.actors(take)}")
 
@@ -150,7 +158,7 @@ class Dataset:
     def _skeleton(self, skeleton_id: str) -> Skeleton:
         if skeleton_id in self._skeletons:
             return self._skeletons[skeleton_id]
-        p = self.root / "skeletons" / f"{skeleton_id}.json"
+        p = self.root / skeleton_path(skeleton_id)
         try:
             sk = self._skeletons[skeleton_id] = Skeleton.model_validate_json(p.read_bytes())
             return sk

@@ -7,11 +7,8 @@ JSON Schemas committed under ``schemas/`` (a test fails when they are stale).
 
 from __future__ import annotations
 
-import json
 import re
-import sys
 from enum import StrEnum
-from pathlib import Path
 from typing import Annotated, Literal
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator, model_validator
@@ -44,7 +41,6 @@ __all__ = [
     "TakeEntry",
     "FailedTake",
     "DatasetManifest",
-    "write_json_schemas",
 ]
 
 Vec3 = tuple[float, float, float]
@@ -422,44 +418,3 @@ class DatasetManifest(Record):
     tables: list[OutputFile] = Field(default_factory=list)
     shard: str | None = Field(default=None, pattern=r"^\d{1,6}/\d{1,6}$",
                               description="'i/n' for a shard of a sharded run")
-
-
-_MODELS: tuple[type[BaseModel], ...] = (
-    SkeletonProfile, Skeleton, Activity, Participant, Actor, Handover, Utterance, SyncInfo,
-    Take, DatasetManifest,
-)
-
-
-def _snake(name: str) -> str:
-    return re.sub(r"(?<!^)(?=[A-Z])", "_", name).lower()
-
-
-def json_schemas() -> dict[str, str]:
-    """File name -> JSON text of every model's JSON Schema (deterministic)."""
-    out = {}
-    for model in _MODELS:
-        schema = model.model_json_schema()
-        schema["$id"] = f"https://hands-data.invalid/schemas/{_snake(model.__name__)}.schema.json"
-        out[f"{_snake(model.__name__)}.schema.json"] = json.dumps(schema, indent=2, sort_keys=True) + "\n"
-    return out
-
-
-def write_json_schemas(outdir: str | Path) -> list[Path]:
-    """Write every model's JSON Schema (and the Captury-69 profile) into ``outdir``."""
-    from hands_data.skeleton_profile import CAPTURY69
-
-    d = Path(outdir)
-    d.mkdir(parents=True, exist_ok=True)
-    files = dict(json_schemas())
-    files["captury69.profile.json"] = CAPTURY69.model_dump_json(indent=2) + "\n"
-    written = []
-    for name, text in files.items():
-        p = d / name
-        p.write_text(text, encoding="utf-8")
-        written.append(p)
-    return written
-
-
-if __name__ == "__main__":  # pragma: no cover - exercised through `hands-data schemas`
-    for p in write_json_schemas(sys.argv[1] if len(sys.argv) > 1 else "schemas"):
-        print(p)

@@ -13,11 +13,11 @@ The generated JSON lives in ``schemas/captury69.json`` (and inside the package).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 
-from hands_data.records import JointProfile, SkeletonProfile
+from hands_data.records import JointProfile, Skeleton, SkeletonProfile
 
-__all__ = ["CAPTURY69", "captury69_profile", "match_profile", "ProfileMatch"]
+__all__ = ["CAPTURY69", "captury69_profile", "match_profile", "ProfileMatch", "hand_joints"]
 
 _FINGERS = ("Thumb", "Index", "Middle", "Ring", "Pinky")
 
@@ -174,3 +174,29 @@ class ProfileMatch:
 def match_profile(joint_names: Sequence[str], profile: SkeletonProfile = CAPTURY69) -> ProfileMatch:
     """Compare joint names with a profile; see :class:`ProfileMatch`."""
     return ProfileMatch(profile, joint_names)
+
+
+def _descendants(parents: Sequence[int], roots: Iterable[int]) -> set[int]:
+    """``roots`` and every joint below them (any storage order)."""
+    children: dict[int, list[int]] = {}
+    for j, p in enumerate(parents):
+        children.setdefault(p, []).append(j)
+    out, todo = set(), list(roots)
+    while todo:
+        j = todo.pop()
+        if j not in out:
+            out.add(j)
+            todo += children.get(j, [])
+    return out
+
+
+def hand_joints(skeleton: Skeleton, profile: SkeletonProfile | None = None) -> set[int]:
+    """Indices of the hand joints: the wrists of the profile's wrist roles and all below them.
+
+    Joints are found by exact name from the profile's roles (``left_wrist``, ``right_wrist``;
+    default Captury-69), never by substring; a skeleton without those names has no hand joints.
+    """
+    roles = (profile or CAPTURY69).roles
+    names = skeleton.joint_names
+    wrists = [names.index(n) for r in ("left_wrist", "right_wrist") for n in roles[r] if n in names]
+    return _descendants([j.parent for j in skeleton.joints], wrists)

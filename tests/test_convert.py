@@ -489,7 +489,7 @@ def test_output_that_is_a_file_is_an_error(export, tmp_path, what):
         with pytest.raises(OutputExistsError, match="afile: exists and is not a folder"):
             merge([tmp_path / "s0", tmp_path / "s1"], target, force=True)
     else:
-        from hands_data.conversion import write_schemas
+        from hands_data.schema_files import write_schemas
 
         with pytest.raises(OutputExistsError, match="afile: exists and is not a folder"):
             write_schemas(target)

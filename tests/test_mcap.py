@@ -35,6 +35,7 @@ from hands_data.export.mcap import (
 )
 from hands_data.kinematics.rotations import unitquat_to_rotmat
 from hands_data.records import Actor, Handover, SyncInfo, Take, Utterance
+from hands_data.skeleton_profile import hand_joints
 from hands_data.takedata import ActorFrames, TakeData, skeleton_from_motion
 
 from .conftest import REPO
@@ -231,7 +232,7 @@ def test_joint_spheres_and_bones_are_the_frames(written, take):
     msgs = written[2].messages
     for actor in take.actors:
         parents = [j.parent for j in actor.skeleton.joints]
-        hands = mc.hand_joints(actor.skeleton)
+        hands = hand_joints(actor.skeleton)
         assert {actor.skeleton.joint_names[k] for k in hands} >= {"LeftHand", "RightHandPinky3", "RightHandEE"}
         assert "RightForeArm" not in {actor.skeleton.joint_names[k] for k in hands}
         items = msgs[f"/{actor.actor}/skeleton"]

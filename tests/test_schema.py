@@ -8,7 +8,6 @@ import json
 import pytest
 from pydantic import ValidationError
 
-from hands_data.conversion import write_schemas
 from hands_data.records import (
     ACTIVITIES,
     DatasetManifest,
@@ -17,6 +16,7 @@ from hands_data.records import (
     Take,
     activity_by_id,
 )
+from hands_data.schema_files import write_schemas
 from hands_data.skeleton_profile import CAPTURY69, match_profile
 
 from .conftest import REPO

@@ -22,8 +22,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from hands_data.atomic import atomic_write_bytes
 from hands_data.errors import ExportError, OutputExistsError
-from hands_data.export.mcap import hand_joints
 from hands_data.records import Handover, Skeleton
+from hands_data.skeleton_profile import hand_joints
 from hands_data.takedata import TakeData
 
 __all__ = [

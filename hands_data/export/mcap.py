@@ -24,7 +24,7 @@ import json
 import logging
 import math
 import time
-from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from operator import itemgetter
 from pathlib import Path
@@ -42,8 +42,9 @@ from hands_data.dataset import Dataset, frames_array, open_dataset
 from hands_data.errors import DatasetError, ExportError, HandsDataError, OutputExistsError
 from hands_data.io.audio import read_audio
 from hands_data.kinematics.rotations import unitquat_multiply
+from hands_data.layout import mcap_path
 from hands_data.records import Skeleton, SyncInfo, TakeEntry, activity_by_id
-from hands_data.skeleton_profile import CAPTURY69
+from hands_data.skeleton_profile import CAPTURY69, hand_joints
 from hands_data.takedata import ActorFrames, TakeData
 
 __all__ = [
@@ -78,8 +79,6 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 #: Path template of a take's MCAP file inside a converted dataset.
-MCAP_PATH = "mcap/{take_id}.mcap"
-
 #: Frame of reference of every position (the dataset's world: Y up, metres).
 WORLD_FRAME = "world"
 #: Parent of ``world`` on ``/tf``, rotated +90 degrees about X so that world +Y is its +Z.
@@ -201,11 +200,6 @@ def hips_frame(actor: str) -> str:
     return f"{actor}/hips"
 
 
-def mcap_path(take_id: str) -> str:
-    """Path of a take's MCAP file relative to a dataset folder."""
-    return MCAP_PATH.format(take_id=take_id)
-
-
 # --- results --------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class McapSummary:
@@ -226,31 +220,6 @@ class McapSummary:
 
 
 # --- skeleton maths -------------------------------------------------------------------------
-def _descendants(parents: Sequence[int], roots: Iterable[int]) -> set[int]:
-    """``roots`` and every joint below them (any storage order)."""
-    children: dict[int, list[int]] = {}
-    for j, p in enumerate(parents):
-        children.setdefault(p, []).append(j)
-    out, todo = set(), list(roots)
-    while todo:
-        j = todo.pop()
-        if j not in out:
-            out.add(j)
-            todo += children.get(j, [])
-    return out
-
-
-def hand_joints(skeleton: Skeleton) -> set[int]:
-    """Indices of the hand joints: the wrists of the profile's wrist roles and all below them.
-
-    Joints are found by exact name from ``CAPTURY69.roles`` (``left_wrist``, ``right_wrist``),
-    never by substring; a skeleton without those names has no hand joints.
-    """
-    names = skeleton.joint_names
-    wrists = [names.index(n) for r in ("left_wrist", "right_wrist") for n in CAPTURY69.roles[r] if n in names]
-    return _descendants([j.parent for j in skeleton.joints], wrists)
-
-
 def _hips_index(skeleton: Skeleton) -> int:
     names = skeleton.joint_names
     if "Hips" in names:

@@ -1,7 +1,7 @@
 """Parquet tables of a converted dataset: frames shards and the per-dataset tables.
 
-Layouts are module constants (``FRAMES_COLUMNS`` …) and are exported as JSON into
-``schemas/parquet-*.json``. Joint names live in each frames file's schema metadata.
+The layouts (paths, metadata keys, Arrow schemas) are :mod:`hands_data.layout`'s; this module
+builds the tables and writes them. Joint names live in each frames file's schema metadata.
 """
 
 from __future__ import annotations
@@ -15,52 +15,30 @@ import pyarrow.parquet as pq
 
 from hands_data.atomic import atomic_path
 from hands_data.conventions import QUATERNION_LAYOUT, SCHEMA_VERSION
+from hands_data.layout import (
+    HANDOVERS_SCHEMA,
+    META_JOINTS,
+    META_SKELETON,
+    META_VERSION,
+    TAKES_SCHEMA,
+    UTTERANCES_SCHEMA,
+    frames_schema,
+)
 from hands_data.records import Handover, Take, Utterance
 from hands_data.takedata import ActorFrames, TakeData
 
 __all__ = [
-    "FRAMES_PATH",
-    "frames_path",
     "frames_table",
     "write_frames",
     "takes_table",
     "handovers_table",
     "utterances_table",
     "write_table",
-    "table_layouts",
-    "META_JOINTS",
 ]
 
-FRAMES_PATH = "frames/pair={pair}/part-{take_id}.{actor}.parquet"
-META_JOINTS = b"hands_data.joint_names"
-META_SKELETON = b"hands_data.skeleton_id"
-META_VERSION = b"hands_data.schema_version"
 #: Rows per row group: ~1 minute of one actor at 25 Hz, so a reader can seek by frame range.
 ROW_GROUP_ROWS = 1500
 _WRITE_OPTS = dict(compression="zstd", compression_level=3, use_dictionary=["pair", "take_id", "actor", "phase", "holder", "handover_id"], write_statistics=True)
-
-
-def frames_path(pair: str, take_id: str, actor: str) -> str:
-    return FRAMES_PATH.format(pair=pair, take_id=take_id, actor=actor)
-
-
-def frames_schema(n_joints: int, metadata: dict[bytes, bytes] | None = None) -> pa.Schema:
-    return pa.schema(
-        [
-            pa.field("pair", pa.string(), nullable=False),
-            pa.field("take_id", pa.string(), nullable=False),
-            pa.field("actor", pa.string(), nullable=False),
-            pa.field("frame", pa.int32(), nullable=False),
-            pa.field("t_ns", pa.int64(), nullable=False),
-            pa.field("phase", pa.string()),
-            pa.field("handover_id", pa.string()),
-            pa.field("holder", pa.string()),
-            pa.field("positions", pa.list_(pa.float32(), n_joints * 3), nullable=False),
-            pa.field("rotations", pa.list_(pa.float32(), n_joints * 4), nullable=False),
-        ],
-        metadata=metadata,
-    )
-
 
 def _fixed_list(values: np.ndarray, width: int) -> pa.FixedSizeListArray:
     flat = pa.array(np.ascontiguousarray(values, dtype=np.float32).reshape(-1), type=pa.float32())
@@ -106,39 +84,6 @@ def write_table(table: pa.Table, path: str, *, row_group_size: int | None = None
 
 def write_frames(data: TakeData, actor: ActorFrames, path: str) -> None:
     write_table(frames_table(data, actor), path, row_group_size=ROW_GROUP_ROWS)
-
-
-# --- dataset tables ------------------------------------------------------------------------
-TAKES_SCHEMA = pa.schema([
-    ("take_id", pa.string()), ("pair", pa.string()),
-    ("primary_participant", pa.string()), ("robot_participant", pa.string()),
-    ("activity_id", pa.string()), ("activity", pa.string()), ("height", pa.string()),
-    ("distance", pa.string()), ("motion_range", pa.string()), ("object_diameter_m", pa.float64()),
-    ("repetition", pa.int32()), ("frame_period_ns", pa.int64()), ("n_frames", pa.int64()),
-    ("duration_s", pa.float64()), ("actors", pa.list_(pa.string())),
-    ("skeleton_ids", pa.list_(pa.string())), ("source_formats", pa.list_(pa.string())),
-    ("has_audio", pa.bool_()), ("has_annotations", pa.bool_()), ("has_transcript", pa.bool_()),
-    ("sync_offset_ns", pa.int64()), ("sync_drift_ppm", pa.float64()),
-    ("sync_max_residual_ms", pa.float64()), ("sync_residuals_ms", pa.list_(pa.float64())),
-    ("sync_verdict", pa.string()), ("sync_n_claps", pa.int32()),
-    ("sync_notes", pa.list_(pa.string())), ("sync_status", pa.string()), ("sync_error", pa.string()),
-    ("n_handovers", pa.int32()), ("notes", pa.list_(pa.string())),
-])
-
-HANDOVERS_SCHEMA = pa.schema([
-    ("handover_id", pa.string()), ("take_id", pa.string()), ("pair", pa.string()),
-    ("activity_id", pa.string()), ("kind", pa.string()), ("repetition", pa.int32()),
-    ("start_frame", pa.int64()), ("end_frame", pa.int64()), ("transfer_frame", pa.int64()),
-    ("transfer_source", pa.string()), ("duration_s", pa.float64()), ("duration_ns", pa.int64()),
-    ("giver", pa.string()), ("receiver", pa.string()),
-    ("rot_world", pa.list_(pa.float64(), 3)), ("rot_direction_world", pa.list_(pa.float64(), 3)),
-    ("rot_hip", pa.list_(pa.float64(), 3)), ("rot_direction_hip", pa.list_(pa.float64(), 3)),
-])
-
-UTTERANCES_SCHEMA = pa.schema([
-    ("take_id", pa.string()), ("index", pa.int32()), ("start_ns", pa.int64()),
-    ("end_ns", pa.int64()), ("speaker", pa.string()), ("text", pa.string()),
-])
 
 
 def takes_table(takes: Sequence[Take]) -> pa.Table:
@@ -194,21 +139,3 @@ def utterances_table(utterances: Sequence[Utterance]) -> pa.Table:
     return pa.Table.from_pylist([u.model_dump() for u in utterances], schema=UTTERANCES_SCHEMA)
 
 
-def _layout(schema: pa.Schema) -> list[dict[str, object]]:
-    return [{"name": f.name, "type": str(f.type), "nullable": f.nullable} for f in schema]
-
-
-def table_layouts() -> dict[str, str]:
-    """File name -> JSON text describing each Parquet table's columns (for ``schemas/``)."""
-    layouts = {
-        "parquet-frames.json": {
-            "path": FRAMES_PATH, "columns": _layout(frames_schema(69)),
-            "notes": "positions/rotations widths are J*3 and J*4 for the file's J joints (69 for "
-            "Captury-69); joint names in the schema metadata key 'hands_data.joint_names'; rows "
-            "sorted by frame; one file per (take, actor)",
-        },
-        "parquet-takes.json": {"path": "takes.parquet", "columns": _layout(TAKES_SCHEMA)},
-        "parquet-handovers.json": {"path": "handovers.parquet", "columns": _layout(HANDOVERS_SCHEMA)},
-        "parquet-utterances.json": {"path": "utterances.parquet", "columns": _layout(UTTERANCES_SCHEMA)},
-    }
-    return {k: json.dumps(v, indent=2) + "\n" for k, v in layouts.items()}

@@ -15,7 +15,6 @@ import io
 import math
 import os
 import re
-import tempfile
 import warnings
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -26,6 +25,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from hands_data.atomic import atomic_write_text
 from hands_data.conventions import (
     NS_PER_S,
     UNIT_TO_METRES,
@@ -894,7 +894,7 @@ def write_bvh(
     buf.write("\n")
     if n_frames:
         np.savetxt(buf, data, fmt=f"%.{precision}f", delimiter=" ", newline="\n")
-    _write_atomic(Path(path), buf.getvalue())
+    atomic_write_text(Path(path), buf.getvalue(), fsync=True)
 
 
 def _emit_hierarchy(
@@ -935,21 +935,3 @@ def _emit_hierarchy(
         stack.append((j, depth, True))
         for c in reversed(kids[j]):
             stack.append((c, depth + 1, False))
-
-
-def _write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same folder."""
-    folder = path.parent if str(path.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise

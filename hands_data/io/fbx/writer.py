@@ -16,13 +16,13 @@ from __future__ import annotations
 
 import os
 import struct
-import tempfile
 import zlib
 from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 
+from hands_data.atomic import atomic_write_bytes
 from hands_data.conventions import NS_PER_S, UNIT_TO_METRES
 from hands_data.io.fbx.curves import KTIME_PER_SECOND
 from hands_data.kinematics.rotations import rotmat_to_euler
@@ -280,7 +280,7 @@ def write_fbx(motions: Mapping[str, Motion], path: str | os.PathLike[str], *,
     for node in root:
         enc.node(node)
     data = enc.finish(FBX_WRITE_VERSION)
-    _atomic_write(Path(path), data)
+    atomic_write_bytes(Path(path), data)
 
 
 def _add_limb(objects: _Node, conns: _Node, mid: int, aid: int, name: str,
@@ -383,18 +383,3 @@ def _takes(take: str, stop: int) -> _Node:
     tk.add("LocalTime", _I64(0), _I64(stop))
     tk.add("ReferenceTime", _I64(0), _I64(stop))
     return t
-
-
-def _atomic_write(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise

@@ -1,0 +1,137 @@
+"""The on-disk layout of a converted dataset: every path, metadata key and Arrow schema.
+
+Writers (``hands_data.export``, ``hands_data.conversion``) and the read side
+(``hands_data.dataset``) both take them from here, so the layout is spelled once.
+``docs/dataset.md`` describes it; ``schemas/parquet-*.json`` are generated from it.
+
+```
+OUT/
+  dataset.json                    MANIFEST_NAME
+  README.md                       CARD_NAME (the dataset card)
+  skeletons/<id>.json             SKELETON_PATH
+  takes.parquet  handovers.parquet  utterances.parquet                     TABLES
+  frames/pair=<pair>/part-<take>.<actor>.parquet                          FRAMES_PATH
+  mcap/<take_id>.mcap             MCAP_PATH
+```
+"""
+
+from __future__ import annotations
+
+import json
+
+import pyarrow as pa
+
+__all__ = [
+    "MANIFEST_NAME", "CARD_NAME", "TAKES_TABLE", "HANDOVERS_TABLE", "UTTERANCES_TABLE", "TABLES",
+    "FRAMES_DIR", "FRAMES_PATH", "frames_path", "SKELETONS_DIR", "SKELETON_PATH", "skeleton_path",
+    "MCAP_DIR", "MCAP_PATH", "mcap_path", "META_JOINTS", "META_SKELETON", "META_VERSION",
+    "FRAME_META_COLUMNS", "frames_schema", "TAKES_SCHEMA", "HANDOVERS_SCHEMA",
+    "UTTERANCES_SCHEMA", "table_layouts",
+]
+
+MANIFEST_NAME = "dataset.json"
+CARD_NAME = "README.md"
+TAKES_TABLE = "takes.parquet"
+HANDOVERS_TABLE = "handovers.parquet"
+UTTERANCES_TABLE = "utterances.parquet"
+TABLES = (TAKES_TABLE, HANDOVERS_TABLE, UTTERANCES_TABLE)
+
+FRAMES_DIR = "frames"
+FRAMES_PATH = FRAMES_DIR + "/pair={pair}/part-{take_id}.{actor}.parquet"
+SKELETONS_DIR = "skeletons"
+SKELETON_PATH = SKELETONS_DIR + "/{skeleton_id}.json"
+MCAP_DIR = "mcap"
+MCAP_PATH = MCAP_DIR + "/{take_id}.mcap"
+
+#: Frames files' schema metadata: the joint names (JSON list), skeleton id, layout version.
+META_JOINTS = b"hands_data.joint_names"
+META_SKELETON = b"hands_data.skeleton_id"
+META_VERSION = b"hands_data.schema_version"
+
+#: The per-frame columns of a frames file beside ``positions`` and ``rotations``.
+FRAME_META_COLUMNS = ("pair", "take_id", "actor", "frame", "t_ns", "phase", "handover_id", "holder")
+
+
+def frames_path(pair: str, take_id: str, actor: str) -> str:
+    """The frames file of one (take, actor), relative to the dataset folder."""
+    return FRAMES_PATH.format(pair=pair, take_id=take_id, actor=actor)
+
+
+def skeleton_path(skeleton_id: str) -> str:
+    """A skeleton's JSON file, relative to the dataset folder."""
+    return SKELETON_PATH.format(skeleton_id=skeleton_id)
+
+
+def mcap_path(take_id: str) -> str:
+    """A take's MCAP log, relative to the dataset folder."""
+    return MCAP_PATH.format(take_id=take_id)
+
+
+def frames_schema(n_joints: int, metadata: dict[bytes, bytes] | None = None) -> pa.Schema:
+    return pa.schema(
+        [
+            pa.field("pair", pa.string(), nullable=False),
+            pa.field("take_id", pa.string(), nullable=False),
+            pa.field("actor", pa.string(), nullable=False),
+            pa.field("frame", pa.int32(), nullable=False),
+            pa.field("t_ns", pa.int64(), nullable=False),
+            pa.field("phase", pa.string()),
+            pa.field("handover_id", pa.string()),
+            pa.field("holder", pa.string()),
+            pa.field("positions", pa.list_(pa.float32(), n_joints * 3), nullable=False),
+            pa.field("rotations", pa.list_(pa.float32(), n_joints * 4), nullable=False),
+        ],
+        metadata=metadata,
+    )
+
+
+TAKES_SCHEMA = pa.schema([
+    ("take_id", pa.string()), ("pair", pa.string()),
+    ("primary_participant", pa.string()), ("robot_participant", pa.string()),
+    ("activity_id", pa.string()), ("activity", pa.string()), ("height", pa.string()),
+    ("distance", pa.string()), ("motion_range", pa.string()), ("object_diameter_m", pa.float64()),
+    ("repetition", pa.int32()), ("frame_period_ns", pa.int64()), ("n_frames", pa.int64()),
+    ("duration_s", pa.float64()), ("actors", pa.list_(pa.string())),
+    ("skeleton_ids", pa.list_(pa.string())), ("source_formats", pa.list_(pa.string())),
+    ("has_audio", pa.bool_()), ("has_annotations", pa.bool_()), ("has_transcript", pa.bool_()),
+    ("sync_offset_ns", pa.int64()), ("sync_drift_ppm", pa.float64()),
+    ("sync_max_residual_ms", pa.float64()), ("sync_residuals_ms", pa.list_(pa.float64())),
+    ("sync_verdict", pa.string()), ("sync_n_claps", pa.int32()),
+    ("sync_notes", pa.list_(pa.string())), ("sync_status", pa.string()), ("sync_error", pa.string()),
+    ("n_handovers", pa.int32()), ("notes", pa.list_(pa.string())),
+])
+
+HANDOVERS_SCHEMA = pa.schema([
+    ("handover_id", pa.string()), ("take_id", pa.string()), ("pair", pa.string()),
+    ("activity_id", pa.string()), ("kind", pa.string()), ("repetition", pa.int32()),
+    ("start_frame", pa.int64()), ("end_frame", pa.int64()), ("transfer_frame", pa.int64()),
+    ("transfer_source", pa.string()), ("duration_s", pa.float64()), ("duration_ns", pa.int64()),
+    ("giver", pa.string()), ("receiver", pa.string()),
+    ("rot_world", pa.list_(pa.float64(), 3)), ("rot_direction_world", pa.list_(pa.float64(), 3)),
+    ("rot_hip", pa.list_(pa.float64(), 3)), ("rot_direction_hip", pa.list_(pa.float64(), 3)),
+])
+
+UTTERANCES_SCHEMA = pa.schema([
+    ("take_id", pa.string()), ("index", pa.int32()), ("start_ns", pa.int64()),
+    ("end_ns", pa.int64()), ("speaker", pa.string()), ("text", pa.string()),
+])
+
+
+def _layout(schema: pa.Schema) -> list[dict[str, object]]:
+    return [{"name": f.name, "type": str(f.type), "nullable": f.nullable} for f in schema]
+
+
+def table_layouts() -> dict[str, str]:
+    """File name -> JSON text describing each Parquet table's columns (for ``schemas/``)."""
+    layouts = {
+        "parquet-frames.json": {
+            "path": FRAMES_PATH, "columns": _layout(frames_schema(69)),
+            "notes": "positions/rotations widths are J*3 and J*4 for the file's J joints (69 for "
+            "Captury-69); joint names in the schema metadata key 'hands_data.joint_names'; rows "
+            "sorted by frame; one file per (take, actor)",
+        },
+        "parquet-takes.json": {"path": TAKES_TABLE, "columns": _layout(TAKES_SCHEMA)},
+        "parquet-handovers.json": {"path": HANDOVERS_TABLE, "columns": _layout(HANDOVERS_SCHEMA)},
+        "parquet-utterances.json": {"path": UTTERANCES_TABLE, "columns": _layout(UTTERANCES_SCHEMA)},
+    }
+    return {k: json.dumps(v, indent=2) + "\n" for k, v in layouts.items()}
