@@ -38,18 +38,33 @@ EXIT_PARTIAL = 1
 EXIT_ERROR = 2
 
 
-def handle_errors(fn: F) -> F:
-    """Turn a HandsDataError into one red line and exit code 2, never a traceback."""
+#: The CLI's hint for each library ``remedy`` (see ``hands_data.errors.Remedy``).
+REMEDY_HINTS = {"force": "pass --force to go ahead", "lenient": "--lenient accepts this"}
 
-    @functools.wraps(fn)
-    def wrapper(*args: Any, **kwargs: Any) -> Any:
-        try:
-            return fn(*args, **kwargs)
-        except HandsDataError as e:
-            console.print(f"[bold red]error:[/] {escape(str(e))}", markup=True, highlight=False, soft_wrap=True)
-            raise typer.Exit(EXIT_ERROR) from None
 
-    return wrapper  # type: ignore[return-value]
+def error_line(e: HandsDataError, hints: dict[str, str] | None = None) -> str:
+    """The message of a library error, with the CLI's hint for its remedy (if any)."""
+    hint = {**REMEDY_HINTS, **(hints or {})}.get(e.remedy or "")
+    return f"{e} ({hint})" if hint else str(e)
+
+
+def handle_errors(fn: F | None = None, *, hints: dict[str, str] | None = None) -> Any:
+    """Turn a HandsDataError into one red line (with the hint for its remedy, ``hints``
+    overriding :data:`REMEDY_HINTS`) and exit code 2, never a traceback."""
+
+    def wrap(fn: F) -> F:
+        @functools.wraps(fn)
+        def wrapper(*args: Any, **kwargs: Any) -> Any:
+            try:
+                return fn(*args, **kwargs)
+            except HandsDataError as e:
+                console.print(f"[bold red]error:[/] {escape(error_line(e, hints))}", markup=True,
+                              highlight=False, soft_wrap=True)
+                raise typer.Exit(EXIT_ERROR) from None
+
+        return wrapper  # type: ignore[return-value]
+
+    return wrap(fn) if fn is not None else wrap
 
 
 @app.callback()

@@ -8,8 +8,7 @@ from pathlib import Path
 import typer
 from rich.markup import escape
 
-from hands_data.conversion import convert, merge
-from hands_data.sync import DEFAULT_CLAP_WINDOW_S
+from hands_data.conventions import CLAP_WINDOW_S
 
 from .app import EXIT_PARTIAL, app, console, handle_errors, progress_bar
 
@@ -36,12 +35,14 @@ def convert_command(
     lenient: bool = typer.Option(False, help="Accept recoverable problems (recorded in the notes)."),
     mcap: bool = typer.Option(False, "--mcap", help="Also write mcap/<take>.mcap for Foxglove."),
     clap_window: float = typer.Option(
-        DEFAULT_CLAP_WINDOW_S, min=0, help="Seconds at each end of the audio searched for claps (0: the whole track)."
+        CLAP_WINDOW_S, min=0, help="Seconds at each end of the audio searched for claps (0: the whole track)."
     ),
     shard: str | None = typer.Option(None, help="Convert only shard i of n (i/n), for cluster array jobs."),
     force: bool = typer.Option(False, help="Write into a non-empty folder or replace another dataset."),
 ) -> None:
     """Convert Captury exports into typed Parquet (+ manifest, skeletons, dataset card)."""
+    from hands_data.conversion import convert
+
     if unit not in ("auto", "m", "cm", "mm"):
         raise typer.BadParameter(f"unit must be auto, m, cm or mm, got {unit!r}")
     t0 = time.perf_counter()
@@ -81,5 +82,7 @@ def merge_command(
     force: bool = typer.Option(False, help="Merge into a non-empty folder."),
 ) -> None:
     """Merge sharded conversions into one dataset (equal to one unsharded run)."""
+    from hands_data.conversion import merge
+
     m = merge(shards, out, force=force)
     console.print(f"merged {len(shards)} shards: {m.counts['takes']} takes -> {escape(str(out))}")

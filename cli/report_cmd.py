@@ -12,9 +12,7 @@ from rich.measure import Measurement
 from rich.table import Table
 
 from hands_data.atomic import atomic_write_text
-from hands_data.dataset import open_dataset
 from hands_data.errors import OutputExistsError
-from hands_data.reports import sync_report
 
 from .app import app, handle_errors
 
@@ -31,6 +29,9 @@ def sync_report_command(
     force: bool = typer.Option(False, "--force", help="Replace an existing --csv file."),
 ) -> None:
     """List every take's sync: status, verdict, offset, drift, residual; worst first."""
+    from hands_data.dataset import open_dataset
+    from hands_data.reports import sync_report
+
     df = sync_report(open_dataset(out))
     if csv is not None:
         if csv.exists() and not force:

@@ -9,8 +9,6 @@ from pathlib import Path
 import typer
 from rich.markup import escape
 
-from hands_data.schema_files import write_schemas
-
 from .app import EXIT_ERROR, app, console, handle_errors
 
 
@@ -21,6 +19,8 @@ def schemas_command(
     check: bool = typer.Option(False, help="Only check that OUTDIR is up to date."),
 ) -> None:
     """Write JSON Schemas of the data model, the Captury-69 profile and the Parquet layouts."""
+    from hands_data.schema_files import write_schemas
+
     if not check:
         for p in write_schemas(outdir):
             console.print(escape(str(p)))

@@ -11,7 +11,7 @@ from .app import app, console, handle_errors, progress_bar
 
 
 @app.command("synth")
-@handle_errors
+@handle_errors(hints={"force": "pass --overwrite to write into it"})
 def synth_command(
     out: Path = typer.Argument(..., help="Export folder to create."),
     pairings: int = typer.Option(12, min=1, help="Participant pairings (6 couples x 2 role orders = 12)."),

@@ -1,86 +1,122 @@
 """hands-data: typed, fast data tooling for the 3HANDS handover dataset.
 
-The public API is re-exported here; see ``__all__``.
+The public API is ``__all__``. Importing the package is cheap: the errors and the version
+are loaded at once, every other name when it is first used (PEP 562), so ``import
+hands_data`` loads no pandas, pyarrow or scipy until a function that needs them is called.
 """
 
+from __future__ import annotations
+
+import importlib
+import warnings
+from typing import TYPE_CHECKING, Any
+
+from hands_data._version import __version__
 from hands_data.errors import *  # noqa: F403
 from hands_data.errors import __all__ as _errors_all
 
-__version__ = "0.1.0"
+#: public name -> the module that defines it (loaded on first use)
+_LAZY: dict[str, str] = {
+    "convert": "hands_data.conversion",
+    "merge": "hands_data.conversion",
+    "Dataset": "hands_data.dataset",
+    "open_dataset": "hands_data.dataset",
+    "discover": "hands_data.discovery",
+    "derive_handovers": "hands_data.handovers",
+    "transfer_region": "hands_data.handovers",
+    "read_annotations": "hands_data.io.annotations",
+    "read_audio": "hands_data.io.audio",
+    "read_audio_windows": "hands_data.io.audio",
+    "read_bvh": "hands_data.io.bvh",
+    "write_bvh": "hands_data.io.bvh",
+    "fbx_stacks": "hands_data.io.fbx",
+    "read_fbx": "hands_data.io.fbx",
+    "write_fbx": "hands_data.io.fbx",
+    "read_transcript": "hands_data.io.transcripts",
+    "EndSite": "hands_data.motion",
+    "Motion": "hands_data.motion",
+    "ACTIVITIES": "hands_data.records",
+    "Activity": "hands_data.records",
+    "Actor": "hands_data.records",
+    "DatasetManifest": "hands_data.records",
+    "Handover": "hands_data.records",
+    "HandoverKind": "hands_data.records",
+    "Skeleton": "hands_data.records",
+    "SyncInfo": "hands_data.records",
+    "Take": "hands_data.records",
+    "Utterance": "hands_data.records",
+    "activity_by_id": "hands_data.records",
+    "CAPTURY69": "hands_data.skeleton_profile",
+    "match_profile": "hands_data.skeleton_profile",
+    "SENSITIVE_CLAP_PARAMS": "hands_data.sync",
+    "ClapParams": "hands_data.sync",
+    "SyncResult": "hands_data.sync",
+    "clap_windows": "hands_data.sync",
+    "detect_audio_claps": "hands_data.sync",
+    "detect_motion_claps": "hands_data.sync",
+    "find_claps": "hands_data.sync",
+    "synchronize": "hands_data.sync",
+    "ClockMap": "hands_data.clock",
+}
+#: deprecated name -> (module, current name); kept for one release
+_DEPRECATED: dict[str, tuple[str, str]] = {
+    "fbx_takes": ("hands_data.io.fbx", "fbx_stacks"),
+}
 
-from hands_data.conversion import convert, merge  # noqa: E402
-from hands_data.dataset import Dataset, open_dataset  # noqa: E402
-from hands_data.discovery import discover  # noqa: E402
-from hands_data.handovers import derive_handovers, transfer_region  # noqa: E402
-from hands_data.io.annotations import read_annotations  # noqa: E402
-from hands_data.io.audio import read_audio, read_audio_windows
-from hands_data.io.bvh import read_bvh, write_bvh  # noqa: E402
-from hands_data.io.fbx import fbx_takes, read_fbx, write_fbx  # noqa: E402
-from hands_data.io.transcripts import read_transcript  # noqa: E402
-from hands_data.motion import EndSite, Motion  # noqa: E402
-from hands_data.records import (  # noqa: E402
-    ACTIVITIES,
-    Activity,
-    Actor,
-    DatasetManifest,
-    Handover,
-    Skeleton,
-    SyncInfo,
-    Take,
-    Utterance,
-    activity_by_id,
-)
-from hands_data.skeleton_profile import CAPTURY69, match_profile  # noqa: E402
-from hands_data.sync import (  # noqa: E402
-    SENSITIVE_CLAP_PARAMS,
-    ClapParams,
-    SyncResult,
-    clap_windows,
-    detect_audio_claps,
-    detect_motion_claps,
-    find_claps,
-    synchronize,
-)
+__all__ = [*_errors_all, "__version__", *sorted(_LAZY), *sorted(_DEPRECATED)]
 
-__all__ = [
-    *_errors_all,
-    "ACTIVITIES",
-    "Activity",
-    "Actor",
-    "CAPTURY69",
-    "ClapParams",
-    "Dataset",
-    "DatasetManifest",
-    "EndSite",
-    "Handover",
-    "Motion",
-    "SENSITIVE_CLAP_PARAMS",
-    "Skeleton",
-    "SyncInfo",
-    "SyncResult",
-    "Take",
-    "Utterance",
-    "__version__",
-    "activity_by_id",
-    "clap_windows",
-    "convert",
-    "derive_handovers",
-    "detect_audio_claps",
-    "detect_motion_claps",
-    "discover",
-    "fbx_takes",
-    "find_claps",
-    "match_profile",
-    "merge",
-    "open_dataset",
-    "read_annotations",
-    "read_audio",
-    "read_audio_windows",
-    "read_bvh",
-    "read_fbx",
-    "read_transcript",
-    "synchronize",
-    "transfer_region",
-    "write_bvh",
-    "write_fbx",
-]
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+    elif name in _DEPRECATED:
+        module, new = _DEPRECATED[name]
+        warnings.warn(f"hands_data.{name} is deprecated; use hands_data.{new}",
+                      DeprecationWarning, stacklevel=2)
+        return getattr(importlib.import_module(module), new)
+    else:
+        raise AttributeError(f"module 'hands_data' has no attribute {name!r}")
+    globals()[name] = value  # later lookups skip __getattr__
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
+
+
+if TYPE_CHECKING:  # for type checkers and IDEs: the same names, eagerly
+    from hands_data.clock import ClockMap  # noqa: F401
+    from hands_data.conversion import convert, merge  # noqa: F401
+    from hands_data.dataset import Dataset, open_dataset  # noqa: F401
+    from hands_data.discovery import discover  # noqa: F401
+    from hands_data.handovers import derive_handovers, transfer_region  # noqa: F401
+    from hands_data.io.annotations import read_annotations  # noqa: F401
+    from hands_data.io.audio import read_audio, read_audio_windows  # noqa: F401
+    from hands_data.io.bvh import read_bvh, write_bvh  # noqa: F401
+    from hands_data.io.fbx import fbx_stacks, read_fbx, write_fbx  # noqa: F401
+    from hands_data.io.transcripts import read_transcript  # noqa: F401
+    from hands_data.motion import EndSite, Motion  # noqa: F401
+    from hands_data.records import (  # noqa: F401
+        ACTIVITIES,
+        Activity,
+        Actor,
+        DatasetManifest,
+        Handover,
+        HandoverKind,
+        Skeleton,
+        SyncInfo,
+        Take,
+        Utterance,
+        activity_by_id,
+    )
+    from hands_data.skeleton_profile import CAPTURY69, match_profile  # noqa: F401
+    from hands_data.sync import (  # noqa: F401
+        SENSITIVE_CLAP_PARAMS,
+        ClapParams,
+        SyncResult,
+        clap_windows,
+        detect_audio_claps,
+        detect_motion_claps,
+        find_claps,
+        synchronize,
+    )

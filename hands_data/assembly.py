@@ -14,6 +14,7 @@ from typing import TypeVar
 
 import numpy as np
 
+from hands_data.conventions import Role, SourceUnit
 from hands_data.discovery import MotionSource, TakeSource
 from hands_data.errors import (
     AudioError,
@@ -44,7 +45,7 @@ T = TypeVar("T")
 
 
 # --- reading -------------------------------------------------------------------------------
-def read_motion_file(path: Path, *, unit: str = "auto", lenient: bool = False) -> dict[str, Motion]:
+def read_motion_file(path: Path, *, unit: SourceUnit = "auto", lenient: bool = False) -> dict[str, Motion]:
     """Read a BVH (one actor) or FBX (one actor per namespace) into ``actor name -> Motion``."""
     suffix = path.suffix.lower()
     if suffix == ".bvh":
@@ -59,7 +60,7 @@ def read_motion_file(path: Path, *, unit: str = "auto", lenient: bool = False) -
     raise InputError(f"{path}: unknown motion format {suffix!r}; expected .bvh or .fbx", path=path)
 
 
-def _pick(motions: Mapping[str, Motion], actor: str | None, path: Path, role: str) -> Motion:
+def _pick(motions: Mapping[str, Motion], actor: str | None, path: Path, role: Role) -> Motion:
     if actor is None:
         if len(motions) != 1:
             raise SkeletonError(
@@ -72,7 +73,7 @@ def _pick(motions: Mapping[str, Motion], actor: str | None, path: Path, role: st
     return motions[actor]
 
 
-def read_take_motions(source: TakeSource, *, unit: str = "auto", lenient: bool = False) -> dict[str, tuple[str, Motion, MotionSource]]:
+def read_take_motions(source: TakeSource, *, unit: SourceUnit = "auto", lenient: bool = False) -> dict[str, tuple[str, Motion, MotionSource]]:
     """Read a take's motion files: ``actor -> (role, Motion, MotionSource)`` in role order."""
     out: dict[str, tuple[str, Motion, MotionSource]] = {}
     # one thread per file: the parsers spend their time in numpy and pandas, outside the GIL
@@ -104,7 +105,7 @@ def _align_frames(source: TakeSource, actors: dict[str, tuple[str, Motion, Motio
         if not lenient:
             raise InputError(
                 f"take {source.take_id}: actors have different frame counts {counts}; "
-                f"use --lenient to cut every actor to {n} frames"
+                f"a lenient conversion cuts every actor to {n} frames", remedy="lenient",
             )
         notes.append(f"actors had frame counts {counts}; cut to {n}")
     return n, next(iter(periods.values())), notes
@@ -181,7 +182,7 @@ def _synchronise(
 
 
 def assemble_take(
-    source: TakeSource, *, unit: str = "auto", lenient: bool = False, keep_audio: bool = False,
+    source: TakeSource, *, unit: SourceUnit = "auto", lenient: bool = False, keep_audio: bool = False,
     clap_window_s: float | None = DEFAULT_CLAP_WINDOW_S,
 ) -> TakeData:
     """Read every source of one take and build its `TakeData` (positions by FK, float32).

@@ -5,14 +5,17 @@
 
 from __future__ import annotations
 
-from typing import Final, Literal
+from typing import Final, Literal, get_args
 
 #: Version of the on-disk layout of a converted dataset (``dataset.json``'s ``schema_version``).
 SCHEMA_VERSION: Final = "1.0"
 
 #: Output length unit: every position and offset hands-data writes is in metres.
 OUTPUT_UNIT: Final = "m"
+#: A length unit of a source file.
 LengthUnit = Literal["m", "cm", "mm"]
+#: A reader's ``unit`` option: a unit, or ``"auto"`` (what the file says, else its default).
+SourceUnit = LengthUnit | Literal["auto"]
 UNIT_TO_METRES: Final[dict[str, float]] = {"m": 1.0, "cm": 0.01, "mm": 0.001}
 
 #: Axes of every output: right-handed, Y up (as BVH).
@@ -24,6 +27,11 @@ NS_PER_S: Final = 1_000_000_000
 #: Captury's capture rate in 3HANDS.
 CAPTURY_FPS: Final = 25
 CAPTURY_FRAME_PERIOD_NS: Final = NS_PER_S // CAPTURY_FPS
+
+#: The clap protocol: three claps at the start and three at the end of every take; the sync
+#: searches this many seconds at each end of the audio for them (widened around the motion's
+#: clap triplets, see ``hands_data.sync.clap_windows``).
+CLAP_WINDOW_S: Final = 15.0
 
 #: Quaternions are unit quaternions stored as (x, y, z, w).
 QUATERNION_LAYOUT: Final = "xyzw"
@@ -39,8 +47,14 @@ BVH_EULER_INTRINSIC: Final = True
 RootConvention = Literal["channels", "channels+offset"]
 DEFAULT_ROOT_CONVENTION: Final[RootConvention] = "channels"
 
-#: Actor roles in a 3HANDS take.
-ROLES: Final = ("primary", "robot")
+#: Actor roles in a 3HANDS take: the primary does the activity, the robot participant enacts
+#: the hip-mounted third arm.
+Role = Literal["primary", "robot"]
+ROLES: Final[tuple[Role, ...]] = get_args(Role)
+#: An actor's role as recorded: a single file of unnamed roles gives ``"unknown"``.
+ActorRole = Literal["primary", "robot", "unknown"]
+#: A body side (palms, wrists).
+Side = Literal["left", "right"]
 
 
 def seconds_to_ns(seconds: float) -> int:

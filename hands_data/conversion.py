@@ -33,6 +33,7 @@ from hands_data.conventions import (
     QUATERNION_LAYOUT,
     ROT6D_LAYOUT,
     UP_AXIS,
+    SourceUnit,
 )
 from hands_data.dataset import read_manifest
 from hands_data.discovery import TakeSource, discover
@@ -70,7 +71,7 @@ Progress = Callable[[str, str], None]  # (event: "start"|"done"|"skipped"|"faile
 class ConvertOptions:
     """Per-take conversion settings (picklable: sent to worker processes)."""
 
-    unit: str = "auto"
+    unit: SourceUnit = "auto"
     lenient: bool = False
     mcap: bool = False
     clap_window_s: float | None = DEFAULT_CLAP_WINDOW_S
@@ -200,13 +201,13 @@ def _prepare_out(out: Path, source_root: str, force: bool) -> DatasetManifest | 
         if any(out.iterdir()) and not force:
             raise OutputExistsError(
                 f"{out}: folder is not empty and holds no {MANIFEST_NAME}; choose an empty "
-                f"folder or pass --force to write into it", path=out,
+                f"folder, or ask to write into it anyway", path=out, remedy="force",
             )
         return None
     if previous.source_root != source_root and not force:
         raise OutputExistsError(
             f"{out}: holds a dataset converted from {previous.source_root}, not {source_root}; "
-            f"pass --force to replace it", path=out,
+            f"replacing it was not asked for", path=out, remedy="force",
         )
     return previous
 
@@ -217,7 +218,7 @@ def convert(
     *,
     workers: int | None = None,
     executor: Executor | None = None,
-    unit: str = "auto",
+    unit: SourceUnit = "auto",
     lenient: bool = False,
     mcap: bool = False,
     clap_window_s: float | None = DEFAULT_CLAP_WINDOW_S,
@@ -367,7 +368,7 @@ def merge(shards: Iterable[str | Path], out: str | Path, *, force: bool = False)
     shard_ids = []
     for d, m in zip(dirs, manifests, strict=True):
         if m.shard is None:
-            raise DatasetError(f"{d}: not a shard (converted without --shard)", path=d)
+            raise DatasetError(f"{d}: not a shard (converted without a shard=(i, n))", path=d)
         shard_ids.append(m.shard)
         for e in m.takes:
             if e.take.take_id in seen:
@@ -387,7 +388,8 @@ def merge(shards: Iterable[str | Path], out: str | Path, *, force: bool = False)
         raise OutputExistsError(f"{out}: exists and is not a folder", path=out)
     if out.exists() and any(out.iterdir()):
         if not force:
-            raise OutputExistsError(f"{out}: not empty; pass --force to merge into it", path=out)
+            raise OutputExistsError(f"{out}: not empty; merging into it was not asked for", path=out,
+                                   remedy="force")
     out.mkdir(parents=True, exist_ok=True)
     entries: list[TakeEntry] = []
     failed: list[FailedTake] = []

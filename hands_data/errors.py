@@ -9,9 +9,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Literal
 
 __all__ = [
     "HandsDataError",
+    "Remedy",
     "InputError",
     "BvhParseError",
     "FbxParseError",
@@ -38,12 +40,24 @@ def _where(path: str | Path | None, **place: object) -> str:
     return ", ".join(parts)
 
 
-class HandsDataError(Exception):
-    """Root of every error hands-data raises on purpose."""
+#: What would let the operation go ahead: ``"force"`` (replacing existing outputs) or
+#: ``"lenient"`` (a lenient reading). Front ends turn it into their own hint (the CLI names
+#: its flag); library messages say what is wrong in library terms only.
+Remedy = Literal["force", "lenient"]
 
-    def __init__(self, message: str, *, path: str | Path | None = None) -> None:
+
+class HandsDataError(Exception):
+    """Root of every error hands-data raises on purpose.
+
+    ``path``: the file or folder concerned; ``remedy``: see :data:`Remedy` (``None`` when
+    the input itself must change).
+    """
+
+    def __init__(self, message: str, *, path: str | Path | None = None,
+                 remedy: Remedy | None = None) -> None:
         super().__init__(message)
         self.path = Path(path) if path is not None else None
+        self.remedy = remedy
 
     def __reduce__(self) -> tuple[object, ...]:
         # Subclasses take their data as arguments; pickle message and attributes instead, so
@@ -79,6 +93,7 @@ class BvhParseError(InputError):
         column: int | None = None,
         frame: int | None = None,
         joint: str | None = None,
+        remedy: Remedy | None = None,
     ) -> None:
         self.line = line
         self.column = column
@@ -87,7 +102,7 @@ class BvhParseError(InputError):
         self.expected = expected
         self.found = found
         where = _where(path, line=line, column=column, frame=frame, joint=joint)
-        super().__init__(f"{where}: expected {expected}, found {found}", path=path)
+        super().__init__(f"{where}: expected {expected}, found {found}", path=path, remedy=remedy)
 
 
 class FbxParseError(InputError):

@@ -18,10 +18,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from hands_data.conventions import Side
 from hands_data.errors import SkeletonError
-from hands_data.io.annotations import _GIVER, holder_transfer_frame
+from hands_data.io.annotations import holder_transfer_frame
 from hands_data.motion import Motion
-from hands_data.records import Handover, SkeletonProfile
+from hands_data.records import GIVER_RECEIVER, Handover, SkeletonProfile
 from hands_data.skeleton_profile import CAPTURY69
 
 __all__ = [
@@ -55,7 +56,7 @@ class TransferRegion:
     distance_m: float
 
 
-def palm_point(motion: Motion, frame: int, side: str = "right", *,
+def palm_point(motion: Motion, frame: int, side: Side = "right", *,
                profile: SkeletonProfile = CAPTURY69) -> NDArray[np.float64]:
     """``(3,)`` world palm point of ``motion`` at ``frame``: mean of the ``{side}_palm`` joints."""
     idx = [motion.joint_index(n) for n in profile.roles[f"{side}_palm"]]
@@ -115,7 +116,7 @@ def derive_handovers(
     h_arr = np.asarray(holder) if holder is not None else None
     roles = motions if motions is not None and {"primary", "robot"} <= motions.keys() else None
     for h in handovers:
-        giver, receiver = _GIVER[h.kind.value]
+        giver, receiver = GIVER_RECEIVER[h.kind]
         upd: dict[str, object] = {"giver": giver, "receiver": receiver}
         tf = h.transfer_frame
         if tf is None and h_arr is not None:

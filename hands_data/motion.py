@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from hands_data.conventions import NS_PER_S
+from hands_data.conventions import NS_PER_S, LengthUnit, RootConvention
 from hands_data.errors import SkeletonError
 from hands_data.kinematics.fk import fk, topological_order
 from hands_data.kinematics.rotations import rotmat_to_unitquat
@@ -67,9 +67,9 @@ class Motion:
     end_sites: tuple[EndSite, ...] = ()
     actor: str | None = None
     source: Path | None = None
-    source_unit: str = "m"
+    source_unit: LengthUnit = "m"
     unit_detected: bool = False
-    root_convention: str = "channels"
+    root_convention: RootConvention = "channels"
     up_axis: str = "Y"
     notes: list[str] = field(default_factory=list)
 

@@ -14,7 +14,7 @@ from typing import Annotated, Literal
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from hands_data.clock import ClockMap
-from hands_data.conventions import NS_PER_S, SCHEMA_VERSION
+from hands_data.conventions import NS_PER_S, SCHEMA_VERSION, ActorRole, Role
 
 __all__ = [
     "Record",
@@ -32,6 +32,7 @@ __all__ = [
     "activity_by_id",
     "Actor",
     "HandoverKind",
+    "GIVER_RECEIVER",
     "Handover",
     "Utterance",
     "SyncInfo",
@@ -256,7 +257,7 @@ class Actor(Record):
 
     name: str = Field(pattern=f"^{ACTOR_NAME_RE.pattern}$",
                       description="actor name as stored in frames (the role, or the namespace)")
-    role: Literal["primary", "robot", "unknown"]
+    role: ActorRole
     participant_id: str | None = None
     skeleton_id: str = Field(pattern=r"^[0-9a-f]{16}$", description="names skeletons/<id>.json")
     source: InsidePath = Field(description="motion source, relative to the export folder")
@@ -265,9 +266,18 @@ class Actor(Record):
     n_frames: int = Field(ge=0)
 
 
+# A handover's direction: hand-over (robot participant to primary) or take-back. (No
+# docstring: it would enter the committed JSON Schemas.)
 class HandoverKind(StrEnum):
     hand_over = "hand-over"
     take_back = "take-back"
+
+
+#: Who gives and who receives the object in each kind of handover: ``(giver, receiver)``.
+GIVER_RECEIVER: dict[HandoverKind, tuple[Role, Role]] = {
+    HandoverKind.hand_over: ("robot", "primary"),
+    HandoverKind.take_back: ("primary", "robot"),
+}
 
 
 class Handover(Record):
@@ -282,8 +292,8 @@ class Handover(Record):
     transfer_frame: int | None = Field(default=None, ge=0)
     transfer_source: Literal["annotated", "holder-change", "none"] = "none"
     duration_ns: int = Field(ge=0)
-    giver: Literal["primary", "robot"] | None = None
-    receiver: Literal["primary", "robot"] | None = None
+    giver: Role | None = None
+    receiver: Role | None = None
     rot_world: Vec3 | None = Field(default=None, description="palm midpoint at transfer, world, m")
     rot_direction_world: Vec3 | None = Field(default=None, description="unit giver->receiver, world")
     rot_hip: Vec3 | None = Field(default=None, description="palm midpoint in the primary's hip frame")

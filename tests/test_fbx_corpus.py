@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from hands_data.errors import FbxParseError
-from hands_data.io.fbx import fbx_axis_matrix, fbx_takes, read_fbx
+from hands_data.io.fbx import fbx_axis_matrix, fbx_stacks, read_fbx
 from hands_data.motion import Motion
 from hands_data.skeleton_profile import CAPTURY69, match_profile
 
@@ -72,7 +72,7 @@ def positions_by_name(motions: dict) -> tuple[dict[str, np.ndarray], set[str]]:
 
 def compare_with_oracle(path: Path, oracle: dict, stack: str | None, key: str) -> float:
     """Max error of hands-data vs ufbx, relative to the skeleton size; asserts coverage."""
-    motions = read_fbx(path, take=stack, axes="file")
+    motions = read_fbx(path, stack=stack, axes="file")
     mine, ends = positions_by_name(motions)
     names = [str(n) for n in oracle["names"]]
     counts = {n: names.count(n) for n in names}
@@ -111,7 +111,7 @@ def test_corpus_present() -> None:
 def test_matches_ufbx_every_stack_every_frame(path: Path, corpus_oracle: dict) -> None:
     oracle = corpus_oracle[str(path)]
     stacks = [str(s) for s in oracle["stack_names"]]
-    assert fbx_takes(path) == stacks
+    assert fbx_stacks(path) == stacks
     if not stacks:
         rel = compare_with_oracle(path, oracle, None, "rest_composed")
         assert rel <= REL_TOL, f"rest pose differs from ufbx by {rel:.2e} of the skeleton size"
@@ -120,7 +120,7 @@ def test_matches_ufbx_every_stack_every_frame(path: Path, corpus_oracle: dict) -
         assert rel2 <= REL_TOL
         return
     for k, stack in enumerate(stacks):
-        motions = read_fbx(path, take=stack, axes="file")
+        motions = read_fbx(path, stack=stack, axes="file")
         m = next(iter(motions.values()))
         assert m.n_frames == oracle[f"pos_{k}"].shape[0]
         assert abs(m.fps - float(oracle["fps"])) < 1e-6 * float(oracle["fps"])
@@ -221,7 +221,7 @@ def test_unknown_take_is_an_error() -> None:
     if not path.exists():
         pytest.skip(f"{path.name} not in the corpus")
     with pytest.raises(FbxParseError, match="no animation stack named 'nope'"):
-        read_fbx(path, take="nope")
+        read_fbx(path, stack="nope")
 
 
 def test_blender_end_bones_become_end_sites() -> None:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from hands_data.errors import FbxParseError
-from hands_data.io.fbx import fbx_takes, parse_fbx, read_fbx, write_fbx
+from hands_data.io.fbx import fbx_stacks, parse_fbx, read_fbx, write_fbx
 from hands_data.kinematics.rotations import euler_to_rotmat
 from hands_data.motion import EndSite, Motion
 from hands_data.skeleton_profile import CAPTURY69
@@ -65,7 +65,7 @@ def test_written_file_structure(pair: tuple[dict[str, Motion], Path]) -> None:
     _, path = pair
     doc = parse_fbx(path)
     assert doc.binary and doc.version == 7400
-    assert fbx_takes(path) == ["Take 001"]
+    assert fbx_stacks(path) == ["Take 001"]
     gs = doc.root.first("GlobalSettings").first("Properties70")
     props = {p.values[0]: p.values[4:] for p in gs.children}
     assert props["UnitScaleFactor"] == [0.1]
@@ -140,7 +140,7 @@ def test_reader_rejects_bad_arguments(pair: tuple[dict[str, Motion], Path]) -> N
     with pytest.raises(ValueError, match="axes"):
         read_fbx(path, axes="z_up")  # type: ignore[arg-type]
     with pytest.raises(FbxParseError, match="no animation stack"):
-        read_fbx(path, take="Take 002")
+        read_fbx(path, stack="Take 002")
 
 
 def test_ufbx_reads_what_the_writer_writes(pair: tuple[dict[str, Motion], Path]) -> None:

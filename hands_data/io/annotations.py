@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 
 from hands_data.conventions import NS_PER_S
 from hands_data.errors import AnnotationError, MissingSourceError
-from hands_data.records import Handover, HandoverKind
+from hands_data.records import GIVER_RECEIVER, Handover, HandoverKind
 
 __all__ = [
     "HANDOVER_KINDS",
@@ -53,7 +53,7 @@ __all__ = [
 ]
 
 #: Segment kinds, as written in the files.
-HANDOVER_KINDS = ("hand-over", "take-back")
+HANDOVER_KINDS = tuple(k.value for k in HandoverKind)
 #: Holder values of ``holder.csv`` and of an ELAN holder tier.
 HOLDERS = ("primary", "robot", "none")
 #: Default ELAN tier names (matched case-insensitively).
@@ -64,7 +64,6 @@ TRANSFER_TIER = "transfer"
 MAX_TIME_S = 1e6
 
 #: kind -> (giver, receiver)
-_GIVER = {"hand-over": ("robot", "primary"), "take-back": ("primary", "robot")}
 _KIND_ALIASES = {"hand-over": "hand-over", "handover": "hand-over",
                  "take-back": "take-back", "takeback": "take-back"}
 _MAX_BYTES = 64 << 20
@@ -119,7 +118,7 @@ def holder_transfer_frame(holder: NDArray[np.str_], segment: Handover) -> int | 
     the holder becomes the segment's receiver (it did not hold the frame before); ``None``
     when there is none."""
     h = np.asarray(holder)
-    receiver = segment.receiver or _GIVER[segment.kind.value][1]
+    receiver = segment.receiver or GIVER_RECEIVER[segment.kind][1]
     a, b = max(segment.start_frame, 1), min(segment.end_frame, h.shape[0] - 1)
     if a > b:
         return None
@@ -168,7 +167,7 @@ def _build(take_id: str, frame_period_ns: int, rows: Sequence[dict[str, object]]
         rep = int(r["repetition"]) if r["repetition"] is not None else counts[kind]  # type: ignore[call-overload]
         start, end = int(r["start"]), int(r["end"])  # type: ignore[call-overload]
         tf = r["transfer"]
-        giver, receiver = _GIVER[kind]
+        giver, receiver = GIVER_RECEIVER[HandoverKind(kind)]
         out.append(Handover(
             handover_id=handover_id(take_id, seg), take_id=take_id, kind=HandoverKind(kind),
             repetition=rep, start_frame=start, end_frame=end,

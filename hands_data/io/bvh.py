@@ -29,6 +29,9 @@ from hands_data.atomic import atomic_write_text
 from hands_data.conventions import (
     NS_PER_S,
     UNIT_TO_METRES,
+    LengthUnit,
+    RootConvention,
+    SourceUnit,
     frame_period_ns_from_seconds,
 )
 from hands_data.errors import (
@@ -174,7 +177,8 @@ def _parse_hierarchy(tok: _Tokens, *, lenient: bool) -> _Hierarchy:
     t, n = tok.next("'ROOT'")
     if t.lower() == "joint":
         if not lenient:
-            raise BvhParseError(path, n, "'ROOT' (the first joint; lenient=True reads JOINT as ROOT)", "'JOINT'")
+            raise BvhParseError(path, n, "'ROOT' (the first joint; a lenient read takes JOINT as ROOT)", "'JOINT'",
+                                 remedy="lenient")
         msg = f"line {n}: first joint written as JOINT, read as ROOT"
         h.notes.append(msg)
         warnings.warn(f"{path}: {msg}", HandsDataWarning, stacklevel=3)
@@ -481,9 +485,9 @@ def _default_threads() -> int:
 def read_bvh(
     path: str | os.PathLike[str],
     *,
-    unit: str = "auto",
+    unit: SourceUnit = "auto",
     lenient: bool = False,
-    root_convention: str = "channels",
+    root_convention: RootConvention = "channels",
     threads: int | None = None,
 ) -> Motion:
     """Read a BVH file into a :class:`Motion` (metres, local rotation matrices).
@@ -532,8 +536,8 @@ def read_bvh(
         col = e.start - _find_line_start(head, e.start) + 1
         if not lenient:
             raise BvhParseError(
-                p, line, "UTF-8 text (lenient=True reads latin-1 names)",
-                f"byte 0x{head[e.start]:02x}", column=col,
+                p, line, "UTF-8 text (a lenient read takes latin-1 names)",
+                f"byte 0x{head[e.start]:02x}", column=col, remedy="lenient",
             ) from None
         head_text = head.decode("latin-1")
         lenient_note(f"line {line}: not UTF-8, hierarchy read as latin-1")
@@ -646,8 +650,8 @@ def read_bvh(
         if n_frames != frames_declared:
             if not lenient:
                 raise BvhParseError(
-                    p, fline, f"{frames_declared} frame lines as 'Frames:' says (lenient=True reads the data)",
-                    f"{n_frames}",
+                    p, fline, f"{frames_declared} frame lines as 'Frames:' says (a lenient read takes the data)",
+                    f"{n_frames}", remedy="lenient",
                 )
             lenient_note(f"Frames: said {frames_declared}, data has {n_frames}; read {n_frames}")
 
@@ -803,7 +807,7 @@ def write_bvh(
     motion: Motion,
     path: str | os.PathLike[str],
     *,
-    unit: str = "mm",
+    unit: LengthUnit = "mm",
     euler_order: str = "ZXY",
     precision: int = 6,
 ) -> None:

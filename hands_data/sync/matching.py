@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hands_data.clock import ClockMap
-from hands_data.conventions import NS_PER_S
+from hands_data.conventions import CLAP_WINDOW_S, NS_PER_S
 from hands_data.errors import SyncError
 from hands_data.intervals import merge_spans
 from hands_data.records import SyncInfo
@@ -56,7 +56,7 @@ GOOD_RESIDUAL_S = 0.010
 #: Largest clap residual of a ``fair`` sync: half a 25 Hz frame. Above it: ``poor``.
 FAIR_RESIDUAL_S = 0.020
 #: Audio searched for claps at each end of the track (s), see :func:`clap_windows`.
-DEFAULT_CLAP_WINDOW_S = 15.0
+DEFAULT_CLAP_WINDOW_S = CLAP_WINDOW_S
 #: Largest audio-motion clock offset (s) the clap windows allow for around motion triplets.
 DEFAULT_MAX_OFFSET_S = 10.0
 #: How far (s) each gap of a guided audio triplet may be from its motion triplet's gap.

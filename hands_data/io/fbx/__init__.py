@@ -6,7 +6,7 @@ animation; ``reader`` is the public reader (``read_fbx``), ``writer`` the binary
 ``docs/fbx.md`` is the reference.
 """
 
-from hands_data.io.fbx.reader import fbx_axis_matrix, fbx_takes, parse_fbx, read_fbx
+from hands_data.io.fbx.reader import fbx_axis_matrix, fbx_stacks, fbx_takes, parse_fbx, read_fbx
 from hands_data.io.fbx.writer import write_fbx
 
-__all__ = ["read_fbx", "write_fbx", "fbx_takes", "fbx_axis_matrix", "parse_fbx"]
+__all__ = ["read_fbx", "write_fbx", "fbx_stacks", "fbx_takes", "fbx_axis_matrix", "parse_fbx"]

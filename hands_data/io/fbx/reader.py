@@ -11,13 +11,18 @@ reader is checked against ufbx.
 from __future__ import annotations
 
 import os
+import warnings
 from pathlib import Path
 from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
-from hands_data.conventions import UNIT_TO_METRES, frame_period_ns_from_seconds
+from hands_data.conventions import (
+    UNIT_TO_METRES,
+    SourceUnit,
+    frame_period_ns_from_seconds,
+)
 from hands_data.errors import FbxParseError
 from hands_data.io.fbx.ascii import looks_like_ascii_fbx, parse_ascii
 from hands_data.io.fbx.binary import BINARY_MAGIC, MIN_VERSION, parse_binary
@@ -33,7 +38,7 @@ from hands_data.io.fbx.scene import (
 from hands_data.io.fbx.tree import FbxDocument
 from hands_data.motion import EndSite, Motion
 
-__all__ = ["read_fbx", "fbx_takes", "fbx_axis_matrix", "parse_fbx"]
+__all__ = ["read_fbx", "fbx_stacks", "fbx_takes", "fbx_axis_matrix", "parse_fbx"]
 
 #: The most frames one stack may be sampled to (bounds every allocation by a sane size).
 MAX_FRAMES = 2_000_000
@@ -77,9 +82,16 @@ def parse_fbx(path: str | os.PathLike[str]) -> FbxDocument:
     return doc
 
 
-def fbx_takes(path: str | os.PathLike[str]) -> list[str]:
-    """Names of the animation stacks (takes) in ``path``, in file order."""
+def fbx_stacks(path: str | os.PathLike[str]) -> list[str]:
+    """Names of the animation stacks in ``path`` (FBX calls them takes), in file order."""
     return [s.name for s in build_scene(parse_fbx(path)).stacks]
+
+
+def fbx_takes(path: str | os.PathLike[str]) -> list[str]:
+    """Deprecated name of :func:`fbx_stacks` (an FBX "take" is an animation stack, not a
+    3HANDS take); removed in the next release."""
+    warnings.warn("fbx_takes is deprecated; use fbx_stacks", DeprecationWarning, stacklevel=2)
+    return fbx_stacks(path)
 
 
 def fbx_axis_matrix(up: tuple[int, int], right: tuple[int, int], front: tuple[int, int]
@@ -239,16 +251,18 @@ def _file_order(models: list[FbxModel], parent_of: dict[int, int]) -> list[FbxMo
 def read_fbx(
     path: str | os.PathLike[str],
     *,
-    unit: str = "auto",
-    take: str | None = None,
+    unit: SourceUnit = "auto",
+    stack: str | None = None,
     axes: Literal["y_up", "file"] = "y_up",
     strict: bool = False,
+    take: str | None = None,
 ) -> dict[str, Motion]:
     """Read an FBX file into one :class:`Motion` per actor, keyed by actor name.
 
     ``unit``: ``"auto"`` (the file's ``UnitScaleFactor``: centimetres when absent) or
     ``"m" | "cm" | "mm"`` to override; lengths are returned in metres either way.
-    ``take``: the animation stack to sample (default: the longest, the first of equals).
+    ``stack``: the animation stack to sample (default: the longest, the first of equals);
+    ``take`` is its deprecated former name.
     ``axes``: ``"y_up"`` (default) converts a non-Y-up file to Y up (see
     :func:`fbx_axis_matrix`); ``"file"`` keeps the file's own axes.
     ``strict``: also reject a stack that animates nothing and any connection to a missing
@@ -264,9 +278,12 @@ def read_fbx(
         raise ValueError(f"axes must be 'y_up' or 'file', got {axes!r}")
     if unit != "auto" and unit not in UNIT_TO_METRES:
         raise ValueError(f"unit must be 'auto' or one of {sorted(UNIT_TO_METRES)}, got {unit!r}")
+    if take is not None:
+        warnings.warn("read_fbx(take=...) is deprecated; use stack=", DeprecationWarning, stacklevel=2)
+        stack = take if stack is None else stack
     p = Path(path)
     try:
-        return _read(p, unit, take, axes, strict)
+        return _read(p, unit, stack, axes, strict)
     except FbxParseError:
         raise
     except (ValueError, TypeError, IndexError, KeyError, OverflowError, ZeroDivisionError,

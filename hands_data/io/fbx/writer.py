@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from hands_data.atomic import atomic_write_bytes
-from hands_data.conventions import NS_PER_S, UNIT_TO_METRES
+from hands_data.conventions import NS_PER_S, UNIT_TO_METRES, LengthUnit
 from hands_data.io.fbx.curves import KTIME_PER_SECOND
 from hands_data.kinematics.rotations import rotmat_to_euler
 from hands_data.motion import Motion
@@ -171,7 +171,7 @@ def _curve(enc_times: np.ndarray, values: np.ndarray, cid: int) -> _Node:
 
 
 def write_fbx(motions: Mapping[str, Motion], path: str | os.PathLike[str], *,
-              unit: str = "mm", take: str = "Take 001") -> None:
+              unit: LengthUnit = "mm", take: str = "Take 001") -> None:
     """Write ``motions`` (actor name -> Motion, all on the same frame grid) as binary FBX 7.4.
 
     Joint ``J`` of actor ``A`` becomes the ``LimbNode`` model ``"A:J"`` (no prefix when ``A``
