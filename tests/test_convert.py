@@ -9,11 +9,11 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
-from hands_data.cli import commands  # noqa: F401
-from hands_data.cli.app import app
 from typer.testing import CliRunner
 
 from hands_data import open_dataset
+from hands_data.cli import commands  # noqa: F401
+from hands_data.cli.app import app
 from hands_data.conversion import convert, merge
 from hands_data.errors import DatasetError, IndexFileError, OutputExistsError
 from hands_data.kinematics.fk import fk_naive

@@ -7,11 +7,11 @@ import shutil
 
 import numpy as np
 import pytest
-from hands_data.cli import commands  # noqa: F401
-from hands_data.cli.app import app
 from typer.testing import CliRunner
 
 from hands_data import open_dataset
+from hands_data.cli import commands  # noqa: F401
+from hands_data.cli.app import app
 from hands_data.conversion import convert
 from hands_data.reports import sync_report
 from hands_data.synth import generate_session

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import trimesh
-from hands_data.cli import commands  # noqa: F401
-from hands_data.cli.app import app
 from typer.testing import CliRunner
 
+from hands_data.cli import commands  # noqa: F401
+from hands_data.cli.app import app
 from hands_data.errors import ExportError, OutputExistsError
 from hands_data.export.glb import (
     KIND_COLORS,

@@ -11,12 +11,12 @@ from pathlib import Path
 import jsonschema
 import numpy as np
 import pytest
-from hands_data.cli import commands  # noqa: F401
-from hands_data.cli.app import app
 from mcap.reader import make_reader
 from mcap.summary import Summary
 from typer.testing import CliRunner
 
+from hands_data.cli import commands  # noqa: F401
+from hands_data.cli.app import app
 from hands_data.errors import ExportError, HandsDataError, OutputExistsError
 from hands_data.export import mcap as mc
 from hands_data.export.mcap import (
