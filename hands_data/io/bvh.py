@@ -16,7 +16,7 @@ import math
 import os
 import re
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -482,6 +482,303 @@ def _default_threads() -> int:
     return max(1, min(n, _MAX_THREADS))
 
 
+@dataclass
+class _MotionHeader:
+    """The ``MOTION`` section's header and where its frame lines start."""
+
+    frames_declared: int
+    frames_line: int
+    frame_time_s: float
+    block: bytes  # the frame lines
+    first_data_line: int
+
+
+@dataclass
+class _ChannelLayout:
+    """Where each joint's channels are in a frame line: column per (joint, axis), -1 if none."""
+
+    rot_cols: NDArray[np.intp]  # (J, 3), in the joint's channel order
+    pos_cols: NDArray[np.intp]  # (J, 3), x y z
+    orders: list[str]  # the joint's rotation order, e.g. "ZXY"
+    n_cols: int
+
+
+def _read_bytes(p: Path) -> bytes:
+    try:
+        return p.read_bytes()
+    except FileNotFoundError:
+        raise MissingSourceError(f"{p}: BVH file not found", path=p) from None
+    except IsADirectoryError:
+        raise MissingSourceError(f"{p}: is a folder, not a BVH file", path=p) from None
+
+
+def _read_hierarchy(
+    raw: bytes, p: Path, lenient: bool, note: Callable[[str], None], notes: list[str]
+) -> tuple[_Hierarchy, re.Match[bytes], int]:
+    """Decode and parse ``HIERARCHY`` up to ``MOTION``: ``(hierarchy, MOTION match, its line)``."""
+    bom = 3 if raw.startswith(b"\xef\xbb\xbf") else 0
+    m = _MOTION_RE.search(raw, bom)
+    head_end = m.start() if m else len(raw)
+    head = raw[bom:head_end]
+    try:
+        head_text = head.decode("utf-8")
+    except UnicodeDecodeError as e:
+        line = _line_number(head, e.start)
+        col = e.start - _find_line_start(head, e.start) + 1
+        if not lenient:
+            raise BvhParseError(
+                p, line, "UTF-8 text (a lenient read takes latin-1 names)",
+                f"byte 0x{head[e.start]:02x}", column=col, remedy="lenient",
+            ) from None
+        head_text = head.decode("latin-1")
+        note(f"line {line}: not UTF-8, hierarchy read as latin-1")
+    head_lines = head_text.split("\n")
+    if head_lines and head_lines[-1] == "":
+        head_lines.pop()  # the line break ending the last line does not start a new one
+    motion_line = _line_number(raw, m.start()) if m else None
+    tok = _Tokens(head_lines, p, eof="'MOTION'" if m else _EOF, eof_line=motion_line)
+    h = _parse_hierarchy(tok, lenient=lenient)
+    notes.extend(h.notes)
+    if tok.peek() is not None:
+        t, n = tok.next("'MOTION'")
+        if t.lower() == "root":
+            raise BvhParseError(p, n, "'MOTION' after the root joint (a BVH file holds one ROOT)", "a second 'ROOT'")
+        raise BvhParseError(p, n, "'MOTION'", repr(t))
+    if m is None or motion_line is None:
+        raise BvhParseError(p, tok.last_line, "'MOTION'", _EOF)
+    return h, m, motion_line
+
+
+def _read_motion_header(raw: bytes, m: re.Match[bytes], motion_line: int, p: Path) -> _MotionHeader:
+    """The ``Frames:`` and ``Frame Time:`` lines after ``MOTION`` (blank lines skipped)."""
+    pos = raw.find(b"\n", m.end())
+    pos = len(raw) if pos < 0 else pos + 1
+    line_no = motion_line + 1
+    header: list[tuple[str, int]] = []
+    while len(header) < 2:
+        if pos >= len(raw):
+            want = "'Frames: <count>'" if not header else "'Frame Time: <seconds>'"
+            total_lines = raw.count(b"\n") + (0 if raw.endswith(b"\n") else 1)
+            raise BvhParseError(p, min(line_no, total_lines), want, _EOF)
+        end = raw.find(b"\n", pos)
+        end = len(raw) if end < 0 else end
+        text = raw[pos:end].decode("utf-8", "replace").strip()
+        if text:
+            header.append((text, line_no))
+        pos = end + 1
+        line_no += 1
+    (ftext, fline), (ttext, tline) = header
+    fm = _FRAMES_RE.match(ftext)
+    if not fm:
+        raise BvhParseError(p, fline, "'Frames: <count>'", repr(ftext[:40]))
+    if not (fm.group(1).isascii() and fm.group(1).isdigit() and len(fm.group(1)) <= 18):
+        raise BvhParseError(p, fline, "a whole number of frames", repr(fm.group(1)[:40]))
+    tm = _FRAME_TIME_RE.match(ttext)
+    if not tm:
+        raise BvhParseError(p, tline, "'Frame Time: <seconds>'", repr(ttext[:40]))
+    ft_text = tm.group(1)
+    frame_time = (float(ft_text) if _NUMBER_RE.fullmatch(ft_text.encode("ascii", "replace"))
+                  else math.nan)  # float() alone also takes '0_033', 'inf', '１'
+    if not (math.isfinite(frame_time) and frame_time > 0):
+        raise BvhParseError(p, tline, "a positive frame time in seconds", repr(ft_text[:40]))
+    if not _MIN_FRAME_TIME_S <= frame_time <= _MAX_FRAME_TIME_S:
+        raise BvhParseError(p, tline, f"a frame time from {_MIN_FRAME_TIME_S:g} to "
+                                      f"{_MAX_FRAME_TIME_S:g} s", repr(ft_text[:40]))
+    return _MotionHeader(
+        frames_declared=int(fm.group(1)), frames_line=fline, frame_time_s=frame_time,
+        block=raw[pos:] if pos < len(raw) else b"", first_data_line=line_no,
+    )
+
+
+def _channel_layout(joints: Sequence[_Joint]) -> _ChannelLayout:
+    col = 0
+    rot_cols = np.full((len(joints), 3), -1, dtype=np.intp)
+    pos_cols = np.full((len(joints), 3), -1, dtype=np.intp)
+    orders: list[str] = []
+    for j, jt in enumerate(joints):
+        axes = ""
+        for c in jt.channels:
+            is_pos, axis = _CHANNEL_KIND[c.lower()]
+            if is_pos:
+                pos_cols[j, axis] = col
+            else:
+                rot_cols[j, len(axes)] = col
+                axes += "XYZ"[axis]
+            col += 1
+        orders.append(axes + "".join(a for a in "XYZ" if a not in axes))
+    return _ChannelLayout(rot_cols, pos_cols, orders, col)
+
+
+def _read_frames(
+    hd: _MotionHeader, n_cols: int, p: Path, lenient: bool, note: Callable[[str], None],
+    threads: int | None,
+) -> NDArray[np.float64]:
+    """The ``(F, C)`` channel values of the frame lines (checked against ``Frames:``)."""
+    block, first = hd.block, hd.first_data_line
+    if n_cols == 0:
+        extra = None if not block or block.isspace() else _scan_block(block, 0, first)
+        if extra is not None:
+            raise BvhParseError(p, extra.line, "no values (the skeleton has no channels)", extra.found, frame=extra.frame)
+        n_frames = hd.frames_declared
+        bound = block.count(b"\n") + 1
+        if n_frames > bound:
+            if not lenient:
+                raise BvhParseError(p, hd.frames_line, f"at most {bound} frames (one empty line each: the skeleton has no channels)", f"Frames: {hd.frames_declared}")
+            note(f"Frames: said {hd.frames_declared}, the file has room for {bound}")
+            n_frames = bound
+        return np.empty((n_frames, 0))
+    vals = _parse_block(block, n_cols, threads or _default_threads())
+    if vals is not None and not np.isfinite(vals).all():
+        vals = None
+    if vals is None:
+        bad = _scan_block(block, n_cols, first)
+        if bad is None:  # the bulk parser refused something the scan accepts
+            raise BvhParseError(p, first, f"{n_cols} numbers per frame line", "unparseable data")
+        rest = block[bad.start:]
+        nl = rest.find(b"\n")
+        is_last = nl < 0 or not rest[nl + 1:].strip()
+        if lenient and bad.short and is_last:
+            note(f"line {bad.line}: last frame line truncated ({bad.found.split()[0]} of {n_cols} values), dropped")
+            vals = _parse_block(block[:bad.start], n_cols, 1)
+            if vals is None:  # pragma: no cover - the scan found nothing before
+                raise BvhParseError(p, bad.line, bad.expected, bad.found, frame=bad.frame)
+        else:
+            raise BvhParseError(p, bad.line, bad.expected, bad.found, frame=bad.frame)
+    if vals.shape[0] != hd.frames_declared:
+        if not lenient:
+            raise BvhParseError(
+                p, hd.frames_line, f"{hd.frames_declared} frame lines as 'Frames:' says (a lenient read takes the data)",
+                f"{vals.shape[0]}", remedy="lenient",
+            )
+        note(f"Frames: said {hd.frames_declared}, data has {vals.shape[0]}; read {vals.shape[0]}")
+    return vals
+
+
+def _check_allocation(p: Path, hd: _MotionHeader, n_frames: int, n_joints: int, n_bytes: int) -> None:
+    """Bound the arrays by the input: frames and joints are each bounded by the file's size,
+    their product is not (many CHANNELS 0 joints over many short frame lines)."""
+    need = n_frames * n_joints * (9 + 3) * 8
+    if need > _ALLOC_BASE + _ALLOC_PER_BYTE * n_bytes:
+        raise BvhParseError(
+            p, hd.frames_line, f"a motion whose arrays fit {_ALLOC_PER_BYTE}x the file's size "
+            f"({n_bytes} bytes) plus {_ALLOC_BASE >> 20} MiB",
+            f"{n_frames} frames x {n_joints} joints ({need >> 20} MiB)",
+        )
+
+
+def _joint_names(joints: Sequence[_Joint], p: Path) -> tuple[str | None, list[str]]:
+    """The actor (namespace) and the joint names without it; names must be unique."""
+    actor, names = _split_actor([jt.name for jt in joints])
+    seen: dict[str, int] = {}
+    for jt, nm in zip(joints, names, strict=True):
+        if nm in seen:
+            raise BvhParseError(p, jt.line, f"a unique joint name ({nm!r} is also at line {seen[nm]})", repr(jt.name))
+        seen[nm] = jt.line
+    return actor, names
+
+
+def _source_unit(
+    unit: SourceUnit, p: Path, extent: float, parents: NDArray[np.intp], offsets: NDArray[np.float64],
+    h: _Hierarchy, layout: _ChannelLayout, vals: NDArray[np.float64], notes: list[str],
+) -> LengthUnit:
+    """The file's length unit: ``unit``, or detected from the rest pose's size."""
+    if unit != "auto":
+        return unit
+    pos_cols = layout.pos_cols
+    if extent == 0.0 and vals.shape[0] and np.any(pos_cols[1:] >= 0):
+        # zero offsets with the translations in the channels: size the first frame instead
+        first = offsets.copy()
+        for j in range(1, offsets.shape[0]):
+            for a in range(3):
+                if pos_cols[j, a] >= 0:
+                    first[j, a] = vals[0, pos_cols[j, a]]
+        site_par, site_off = _site_arrays(h)
+        extent = float(np.max(np.ptp(_rest_points(parents, first, site_par, site_off), axis=0)))
+    try:
+        src_unit = detect_unit(extent)
+    except UnitError as e:
+        raise UnitError(f"{p}: {e}", path=p) from None
+    size_m = extent * UNIT_TO_METRES[src_unit]
+    if not _HUMAN_EXTENT_M[0] <= size_m <= _HUMAN_EXTENT_M[1]:
+        notes.append(
+            f"unit detected as {src_unit!r} from a rest pose {extent:g} {src_unit} across "
+            f"({size_m:.3g} m, not a whole human body): ambiguous, pass unit= to be sure"
+        )
+    return src_unit
+
+
+def _site_arrays(h: _Hierarchy) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
+    return (np.array([s.parent for s in h.sites], dtype=np.intp),
+            np.array([s.offset for s in h.sites], dtype=np.float64).reshape(-1, 3))
+
+
+def _local_transforms(
+    vals: NDArray[np.float64], layout: _ChannelLayout, offsets: NDArray[np.float64],
+    parents: NDArray[np.intp], scale: float, root_convention: RootConvention,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Joint-major local rotations ``(J, F, 3, 3)`` and translations ``(J, F, 3)`` (metres)."""
+    n_joints, n_frames = offsets.shape[0], vals.shape[0]
+    rot_cols, pos_cols = layout.rot_cols, layout.pos_cols
+    vt = vals.T  # (C, F)
+    groups: dict[str, list[int]] = {}
+    for j in range(n_joints):
+        groups.setdefault(layout.orders[j] if rot_cols[j, 0] >= 0 else "", []).append(j)
+    if len(groups) == 1 and "" not in groups:  # one order on every joint: no copy
+        rot_jm = _euler_channels_to_rotmat(vt, rot_cols, next(iter(groups)))
+    else:
+        rot_jm = np.empty((n_joints, n_frames, 3, 3))
+        for order, js_list in groups.items():
+            js = np.asarray(js_list, dtype=np.intp)
+            rot_jm[js] = np.eye(3) if order == "" else _euler_channels_to_rotmat(vt, rot_cols[js], order)
+
+    trans_jm = np.empty((n_joints, n_frames, 3))
+    trans_jm[:] = (offsets * scale)[:, None, :]
+    root_add = root_convention == "channels+offset"
+    for a in range(3):
+        js = np.flatnonzero(pos_cols[:, a] >= 0)
+        if js.size == 0:
+            continue
+        trans_jm[js, :, a] = vt[pos_cols[js, a]] * scale
+        if root_add:
+            roots = js[parents[js] < 0]
+            trans_jm[roots, :, a] += offsets[roots, a][:, None] * scale
+    return rot_jm, trans_jm
+
+
+def _up_axis(
+    parents: NDArray[np.intp], rot_jm: NDArray[np.float64], trans_jm: NDArray[np.float64],
+    rest: NDArray[np.float64], offsets: NDArray[np.float64], layout: _ChannelLayout,
+    extent: float, scale: float, notes: list[str],
+) -> str:
+    """The up axis of the posed body (the world the motion lives in), else of the rest pose."""
+    n_joints, n_frames = rot_jm.shape[0], rot_jm.shape[1]
+    n_kids = np.bincount(parents[parents >= 0], minlength=n_joints)
+    hub_kids = next((int(k) for k in n_kids if k >= 2), 0)
+    if not 2 <= hub_kids <= 4:
+        notes.append(
+            f"the skeleton's first branching joint has {hub_kids} children, not a pelvis' 2-4 "
+            "(legs and spine; a hand-only skeleton?): up axis not detected, Y assumed"
+        )
+        return "Y"
+    if n_frames:
+        sample = np.unique(np.array([0, n_frames // 2, n_frames - 1]))
+        posed = fk(parents, rot_jm[:, sample].transpose(1, 0, 2, 3),
+                   trans_jm[:, sample].transpose(1, 0, 2))[1]
+    else:
+        posed = rest[None, :n_joints] * scale
+    found = detect_up_axis(posed, parents)
+    up = found or "Y"
+    if found is None:
+        notes.append("up axis not clear from the pose, Y assumed")
+    rest_up = _rest_frame_up(parents, offsets, layout.pos_cols, extent)
+    if rest_up is not None and rest_up != up and n_frames:
+        notes.append(
+            f"the rest pose is {rest_up}-up (root-to-pelvis offset along {rest_up}) but the "
+            f"root's rotation channels pose the body {up}-up: up_axis records {up!r}"
+        )
+    return up
+
+
 def read_bvh(
     path: str | os.PathLike[str],
     *,
@@ -512,249 +809,29 @@ def read_bvh(
         raise ValueError(f"unit must be 'auto' or one of {sorted(UNIT_TO_METRES)}, got {unit!r}")
     if root_convention not in ("channels", "channels+offset"):
         raise ValueError(f"root_convention must be 'channels' or 'channels+offset', got {root_convention!r}")
-    try:
-        raw = p.read_bytes()
-    except FileNotFoundError:
-        raise MissingSourceError(f"{p}: BVH file not found", path=p) from None
-    except IsADirectoryError:
-        raise MissingSourceError(f"{p}: is a folder, not a BVH file", path=p) from None
+    raw = _read_bytes(p)
     notes: list[str] = []
 
-    def lenient_note(msg: str) -> None:
+    def note(msg: str) -> None:  # what a lenient read accepted
         notes.append(msg)
         warnings.warn(f"{p}: {msg}", HandsDataWarning, stacklevel=3)
 
-    # -- split HIERARCHY / MOTION and decode the (small) hierarchy ---------------------------
-    bom = 3 if raw.startswith(b"\xef\xbb\xbf") else 0
-    m = _MOTION_RE.search(raw, bom)
-    head_end = m.start() if m else len(raw)
-    head = raw[bom:head_end]
-    try:
-        head_text = head.decode("utf-8")
-    except UnicodeDecodeError as e:
-        line = _line_number(head, e.start)
-        col = e.start - _find_line_start(head, e.start) + 1
-        if not lenient:
-            raise BvhParseError(
-                p, line, "UTF-8 text (a lenient read takes latin-1 names)",
-                f"byte 0x{head[e.start]:02x}", column=col, remedy="lenient",
-            ) from None
-        head_text = head.decode("latin-1")
-        lenient_note(f"line {line}: not UTF-8, hierarchy read as latin-1")
-    head_lines = head_text.split("\n")
-    if head_lines and head_lines[-1] == "":
-        head_lines.pop()  # the line break ending the last line does not start a new one
-    motion_line = _line_number(raw, m.start()) if m else None
-    tok = _Tokens(head_lines, p, eof="'MOTION'" if m else _EOF, eof_line=motion_line)
-    h = _parse_hierarchy(tok, lenient=lenient)
-    for msg in h.notes:
-        notes.append(msg)
-    if tok.peek() is not None:
-        t, n = tok.next("'MOTION'")
-        if t.lower() == "root":
-            raise BvhParseError(p, n, "'MOTION' after the root joint (a BVH file holds one ROOT)", "a second 'ROOT'")
-        raise BvhParseError(p, n, "'MOTION'", repr(t))
-    if m is None or motion_line is None:
-        raise BvhParseError(p, tok.last_line, "'MOTION'", _EOF)
-
-    # -- MOTION header: Frames, Frame Time --------------------------------------------------
-    pos = raw.find(b"\n", m.end())
-    pos = len(raw) if pos < 0 else pos + 1
-    line_no = motion_line + 1
-    header: list[tuple[str, int]] = []
-    while len(header) < 2:
-        if pos >= len(raw):
-            want = "'Frames: <count>'" if not header else "'Frame Time: <seconds>'"
-            total_lines = raw.count(b"\n") + (0 if raw.endswith(b"\n") else 1)
-            raise BvhParseError(p, min(line_no, total_lines), want, _EOF)
-        end = raw.find(b"\n", pos)
-        end = len(raw) if end < 0 else end
-        text = raw[pos:end].decode("utf-8", "replace").strip()
-        if text:
-            header.append((text, line_no))
-        pos = end + 1
-        line_no += 1
-    (ftext, fline), (ttext, tline) = header
-    fm = _FRAMES_RE.match(ftext)
-    if not fm:
-        raise BvhParseError(p, fline, "'Frames: <count>'", repr(ftext[:40]))
-    if not (fm.group(1).isascii() and fm.group(1).isdigit() and len(fm.group(1)) <= 18):
-        raise BvhParseError(p, fline, "a whole number of frames", repr(fm.group(1)[:40]))
-    frames_declared = int(fm.group(1))
-    tm = _FRAME_TIME_RE.match(ttext)
-    if not tm:
-        raise BvhParseError(p, tline, "'Frame Time: <seconds>'", repr(ttext[:40]))
-    ft_text = tm.group(1)
-    frame_time = (float(ft_text) if _NUMBER_RE.fullmatch(ft_text.encode("ascii", "replace"))
-                  else math.nan)  # float() alone also takes '0_033', 'inf', '１'
-    if not (math.isfinite(frame_time) and frame_time > 0):
-        raise BvhParseError(p, tline, "a positive frame time in seconds", repr(ft_text[:40]))
-    if not _MIN_FRAME_TIME_S <= frame_time <= _MAX_FRAME_TIME_S:
-        raise BvhParseError(p, tline, f"a frame time from {_MIN_FRAME_TIME_S:g} to "
-                                      f"{_MAX_FRAME_TIME_S:g} s", repr(ft_text[:40]))
-    block = raw[pos:] if pos < len(raw) else b""
-    first_data_line = line_no
-
-    # -- channel layout -----------------------------------------------------------------------
+    h, m, motion_line = _read_hierarchy(raw, p, lenient, note, notes)
+    hd = _read_motion_header(raw, m, motion_line, p)
     joints = h.joints
-    n_joints = len(joints)
-    col = 0
-    rot_cols = np.full((n_joints, 3), -1, dtype=np.intp)
-    pos_cols = np.full((n_joints, 3), -1, dtype=np.intp)
-    orders: list[str] = []
-    for j, jt in enumerate(joints):
-        axes = ""
-        for c in jt.channels:
-            is_pos, axis = _CHANNEL_KIND[c.lower()]
-            if is_pos:
-                pos_cols[j, axis] = col
-            else:
-                rot_cols[j, len(axes)] = col
-                axes += "XYZ"[axis]
-            col += 1
-        orders.append(axes + "".join(a for a in "XYZ" if a not in axes))
-    n_cols = col
+    layout = _channel_layout(joints)
+    vals = _read_frames(hd, layout.n_cols, p, lenient, note, threads)
+    _check_allocation(p, hd, vals.shape[0], len(joints), len(raw))
+    actor, names = _joint_names(joints, p)
 
-    # -- MOTION data --------------------------------------------------------------------------
-    if n_cols == 0:
-        extra = None if not block or block.isspace() else _scan_block(block, 0, first_data_line)
-        if extra is not None:
-            raise BvhParseError(p, extra.line, "no values (the skeleton has no channels)", extra.found, frame=extra.frame)
-        n_frames = frames_declared
-        bound = block.count(b"\n") + 1
-        if n_frames > bound:
-            if not lenient:
-                raise BvhParseError(p, fline, f"at most {bound} frames (one empty line each: the skeleton has no channels)", f"Frames: {frames_declared}")
-            lenient_note(f"Frames: said {frames_declared}, the file has room for {bound}")
-            n_frames = bound
-        vals = np.empty((n_frames, 0))
-    else:
-        vals = _parse_block(block, n_cols, threads or _default_threads())
-        if vals is not None and not np.isfinite(vals).all():
-            vals = None
-        if vals is None:
-            bad = _scan_block(block, n_cols, first_data_line)
-            if bad is None:  # the bulk parser refused something the scan accepts
-                raise BvhParseError(p, first_data_line, f"{n_cols} numbers per frame line", "unparseable data")
-            rest = block[bad.start:]
-            nl = rest.find(b"\n")
-            is_last = nl < 0 or not rest[nl + 1:].strip()
-            if lenient and bad.short and is_last:
-                lenient_note(f"line {bad.line}: last frame line truncated ({bad.found.split()[0]} of {n_cols} values), dropped")
-                vals = _parse_block(block[:bad.start], n_cols, 1)
-                if vals is None:  # pragma: no cover - the scan found nothing before
-                    raise BvhParseError(p, bad.line, bad.expected, bad.found, frame=bad.frame)
-            else:
-                raise BvhParseError(p, bad.line, bad.expected, bad.found, frame=bad.frame)
-        n_frames = vals.shape[0]
-        if n_frames != frames_declared:
-            if not lenient:
-                raise BvhParseError(
-                    p, fline, f"{frames_declared} frame lines as 'Frames:' says (a lenient read takes the data)",
-                    f"{n_frames}", remedy="lenient",
-                )
-            lenient_note(f"Frames: said {frames_declared}, data has {n_frames}; read {n_frames}")
-
-    # -- bound the arrays by the input: frames and joints are each bounded by the file's size,
-    # their product is not (many CHANNELS 0 joints over many short frame lines)
-    need = n_frames * n_joints * (9 + 3) * 8
-    if need > _ALLOC_BASE + _ALLOC_PER_BYTE * len(raw):
-        raise BvhParseError(
-            p, fline, f"a motion whose arrays fit {_ALLOC_PER_BYTE}x the file's size "
-            f"({len(raw)} bytes) plus {_ALLOC_BASE >> 20} MiB",
-            f"{n_frames} frames x {n_joints} joints ({need >> 20} MiB)",
-        )
-
-    # -- names, actor -------------------------------------------------------------------------
-    actor, names = _split_actor([jt.name for jt in joints])
-    seen: dict[str, int] = {}
-    for jt, nm in zip(joints, names, strict=True):
-        if nm in seen:
-            raise BvhParseError(p, jt.line, f"a unique joint name ({nm!r} is also at line {seen[nm]})", repr(jt.name))
-        seen[nm] = jt.line
-
-    # -- units, rest pose, up axis ------------------------------------------------------------
     parents = np.array([jt.parent for jt in joints], dtype=np.intp)
-    offsets = np.array([jt.offset for jt in joints], dtype=np.float64).reshape(n_joints, 3)
-    site_par = np.array([s.parent for s in h.sites], dtype=np.intp)
-    site_off = np.array([s.offset for s in h.sites], dtype=np.float64).reshape(-1, 3)
-    rest = _rest_points(parents, offsets, site_par, site_off)
+    offsets = np.array([jt.offset for jt in joints], dtype=np.float64).reshape(len(joints), 3)
+    rest = _rest_points(parents, offsets, *_site_arrays(h))
     extent = float(np.max(np.ptp(rest, axis=0))) if rest.size else 0.0
-    if unit == "auto":
-        if extent == 0.0 and n_frames and np.any(pos_cols[1:] >= 0):
-            # zero offsets with the translations in the channels: size the first frame instead
-            first = offsets.copy()
-            for j in range(1, n_joints):
-                for a in range(3):
-                    if pos_cols[j, a] >= 0:
-                        first[j, a] = vals[0, pos_cols[j, a]]
-            extent = float(np.max(np.ptp(_rest_points(parents, first, site_par, site_off), axis=0)))
-        try:
-            src_unit = detect_unit(extent)
-        except UnitError as e:
-            raise UnitError(f"{p}: {e}", path=p) from None
-        size_m = extent * UNIT_TO_METRES[src_unit]
-        if not _HUMAN_EXTENT_M[0] <= size_m <= _HUMAN_EXTENT_M[1]:
-            notes.append(
-                f"unit detected as {src_unit!r} from a rest pose {extent:g} {src_unit} across "
-                f"({size_m:.3g} m, not a whole human body): ambiguous, pass unit= to be sure"
-            )
-    else:
-        src_unit = unit
+    src_unit = _source_unit(unit, p, extent, parents, offsets, h, layout, vals, notes)
     scale = UNIT_TO_METRES[src_unit]
-
-    # -- arrays (joint-major buffers, returned as (F, J, ...) views) --------------------------
-    vt = vals.T  # (C, F)
-    groups: dict[str, list[int]] = {}
-    for j in range(n_joints):
-        groups.setdefault(orders[j] if rot_cols[j, 0] >= 0 else "", []).append(j)
-    if len(groups) == 1 and "" not in groups:  # one order on every joint: no copy
-        rot_jm = _euler_channels_to_rotmat(vt, rot_cols, next(iter(groups)))
-    else:
-        rot_jm = np.empty((n_joints, n_frames, 3, 3))
-        for order, js_list in groups.items():
-            js = np.asarray(js_list, dtype=np.intp)
-            rot_jm[js] = np.eye(3) if order == "" else _euler_channels_to_rotmat(vt, rot_cols[js], order)
-
-    trans_jm = np.empty((n_joints, n_frames, 3))
-    trans_jm[:] = (offsets * scale)[:, None, :]
-    root_add = root_convention == "channels+offset"
-    for a in range(3):
-        js = np.flatnonzero(pos_cols[:, a] >= 0)
-        if js.size == 0:
-            continue
-        trans_jm[js, :, a] = vt[pos_cols[js, a]] * scale
-        if root_add:
-            roots = js[parents[js] < 0]
-            trans_jm[roots, :, a] += offsets[roots, a][:, None] * scale
-
-    # up axis: of the posed body (the world the motion lives in), else of the rest pose
-    n_kids = np.bincount(parents[parents >= 0], minlength=n_joints)
-    hub_kids = next((int(k) for k in n_kids if k >= 2), 0)
-    if not 2 <= hub_kids <= 4:
-        up = "Y"
-        notes.append(
-            f"the skeleton's first branching joint has {hub_kids} children, not a pelvis' 2-4 "
-            "(legs and spine; a hand-only skeleton?): up axis not detected, Y assumed"
-        )
-    else:
-        if n_frames:
-            sample = np.unique(np.array([0, n_frames // 2, n_frames - 1]))
-            posed = fk(parents, rot_jm[:, sample].transpose(1, 0, 2, 3),
-                       trans_jm[:, sample].transpose(1, 0, 2))[1]
-        else:
-            posed = rest[None, :n_joints] * scale
-        found = detect_up_axis(posed, parents)
-        up = found or "Y"
-        if found is None:
-            notes.append("up axis not clear from the pose, Y assumed")
-        rest_up = _rest_frame_up(parents, offsets, pos_cols, extent)
-        if rest_up is not None and rest_up != up and n_frames:
-            notes.append(
-                f"the rest pose is {rest_up}-up (root-to-pelvis offset along {rest_up}) but the "
-                f"root's rotation channels pose the body {up}-up: up_axis records {up!r}"
-            )
-
+    rot_jm, trans_jm = _local_transforms(vals, layout, offsets, parents, scale, root_convention)
+    up = _up_axis(parents, rot_jm, trans_jm, rest, offsets, layout, extent, scale, notes)
     end_sites = tuple(
         EndSite(parent=s.parent, offset=(s.offset[0] * scale, s.offset[1] * scale, s.offset[2] * scale), name=s.name)
         for s in h.sites
@@ -765,7 +842,7 @@ def read_bvh(
         offsets=offsets * scale,
         local_rotations=rot_jm.transpose(1, 0, 2, 3),
         local_translations=trans_jm.transpose(1, 0, 2),
-        frame_period_ns=frame_period_ns_from_seconds(frame_time),
+        frame_period_ns=frame_period_ns_from_seconds(hd.frame_time_s),
         channels=tuple(jt.channels for jt in joints),
         end_sites=end_sites,
         actor=actor,

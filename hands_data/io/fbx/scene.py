@@ -305,22 +305,34 @@ class _Ids:
         return split_object_name(v)
 
 
-def build_scene(doc: FbxDocument, *, strict: bool = False) -> FbxScene:
-    """Build the :class:`FbxScene` of a parsed file; raises :class:`FbxParseError`.
+@dataclass
+class _Objects:
+    """The ``Objects`` section by kind, keyed by object id (7.x) or name (6.1)."""
 
-    A connection naming a missing object is an error when it touches a model or the
-    animation (or, with ``strict``, always); others are ignored, as ufbx does.
-    """
-    modern = doc.version >= 7000
-    ids = _Ids(modern, doc)
-    objects_node = doc.root.first("Objects")
-    if objects_node is None:
-        raise doc.error("file has no Objects section", doc.root)
-    templates = _templates(doc)
+    models: list[FbxModel] = field(default_factory=list)
+    by_key: dict[object, tuple[str, FbxNode, object]] = field(default_factory=dict)
+    model_by_key: dict[object, FbxModel] = field(default_factory=dict)
+    curve_nodes: dict[object, FbxNode] = field(default_factory=dict)
+    curves: dict[object, FbxNode] = field(default_factory=dict)
+    layers: dict[object, FbxNode] = field(default_factory=dict)
+    stacks: dict[object, FbxNode] = field(default_factory=dict)
+
+
+@dataclass
+class _Links:
+    """The resolved connections: model parents, object-object children, object-property links."""
+
+    model_parent: dict[int, list[FbxModel]] = field(default_factory=dict)
+    oo_children: dict[object, list[object]] = field(default_factory=dict)
+    op_links: list[tuple[object, object, str, FbxNode]] = field(default_factory=list)
+
+
+def _scene_settings(
+    doc: FbxDocument, objects_node: FbxNode, notes: list[str]
+) -> tuple[float, float, float, tuple[tuple[int, int], tuple[int, int], tuple[int, int]]]:
+    """``GlobalSettings``: ``(UnitScaleFactor, metres per unit, fps, (coord, up, front) axes)``."""
     gs_node = _settings_node(doc)
     settings = _props(gs_node) if gs_node is not None else {}
-    notes: list[str] = []
-
     usf_v = settings.get("UnitScaleFactor")
     try:
         usf = _num(usf_v[0]) if usf_v else 1.0
@@ -351,24 +363,24 @@ def build_scene(doc: FbxDocument, *, strict: bool = False) -> FbxScene:
             )
     axes = (_axis(settings, "CoordAxis", 0, doc, gs_node), _axis(settings, "UpAxis", 1, doc, gs_node),
             _axis(settings, "FrontAxis", 2, doc, gs_node))
-    creator = ""
+    return usf, unit_meters, fps, axes
+
+
+def _creator(doc: FbxDocument) -> str:
     cr = doc.root.first("Creator")
     if cr is not None and cr.values and isinstance(cr.values[0], str):
-        creator = cr.values[0]
+        return cr.values[0]
+    return ""
 
-    # -- objects ------------------------------------------------------------------------------
-    models: list[FbxModel] = []
-    by_key: dict[object, tuple[str, FbxNode, object]] = {}
-    model_by_key: dict[object, FbxModel] = {}
-    curve_nodes: dict[object, FbxNode] = {}
-    curves: dict[object, FbxNode] = {}
-    layers: dict[object, FbxNode] = {}
-    stacks: dict[object, FbxNode] = {}
+
+def _collect_objects(doc: FbxDocument, ids: _Ids, objects_node: FbxNode,
+                     templates: dict[str, dict[str, list]]) -> _Objects:
+    objs = _Objects()
     for obj in objects_node.children:
         if obj.name == "GlobalSettings":
             continue
         vals = obj.values
-        if modern:
+        if ids.modern:
             if len(vals) < 2:
                 continue
             key = ids.key(vals[0], obj, f"the id of {obj.name}")
@@ -383,71 +395,76 @@ def build_scene(doc: FbxDocument, *, strict: bool = False) -> FbxScene:
         name, _ = split_object_name(name_raw)
         if cls.startswith("Fbx") and len(cls) > 3:
             cls = cls[3:]
-        if key in by_key and by_key[key][0] == obj.name:
+        if key in objs.by_key and objs.by_key[key][0] == obj.name:
             raise doc.error(f"object id {key!r} is defined twice", obj)
-        by_key[key] = (obj.name, obj, cls)
+        objs.by_key[key] = (obj.name, obj, cls)
         if obj.name == "Model":
-            m = FbxModel(key, name, cls, _props(obj), templates.get("Model", {}), obj, len(models))
-            models.append(m)
-            model_by_key[key] = m
+            m = FbxModel(key, name, cls, _props(obj), templates.get("Model", {}), obj, len(objs.models))
+            objs.models.append(m)
+            objs.model_by_key[key] = m
         elif obj.name == "AnimationCurveNode":
-            curve_nodes[key] = obj
+            objs.curve_nodes[key] = obj
         elif obj.name == "AnimationCurve":
-            curves[key] = obj
+            objs.curves[key] = obj
         elif obj.name == "AnimationLayer":
-            layers[key] = obj
+            objs.layers[key] = obj
         elif obj.name == "AnimationStack":
-            stacks[key] = obj
+            objs.stacks[key] = obj
+    return objs
 
-    root_keys: set[object] = {0, ("Scene", "Model"), ("", "")} if modern else {
-        ("Scene", "Model")}
 
-    # -- connections ------------------------------------------------------------------------------
+def _connections(doc: FbxDocument, ids: _Ids, objs: _Objects, root_keys: set[object],
+                 strict: bool) -> _Links:
+    """Resolve ``Connections``; one naming a missing object is an error when it touches a
+    model or the animation (or, with ``strict``, always)."""
+    links = _Links()
     conns = doc.root.first("Connections")
-    model_parent: dict[int, list[FbxModel]] = {}
-    oo_children: dict[object, list[object]] = {}
-    op_links: list[tuple[object, object, str, FbxNode]] = []
-    if conns is not None:
-        for c in conns.children:
-            if c.name not in ("C", "Connect") or len(c.values) < 3:
-                continue
-            ctype = c.values[0]
-            src = ids.key(c.values[1], c, "the source of a connection")
-            dst = ids.key(c.values[2], c, "the destination of a connection")
-            if ctype == "OO":
-                prop = None
-            elif ctype == "OP":
-                prop = c.values[3] if len(c.values) > 3 and isinstance(c.values[3], str) else ""
-            else:
-                continue
-            src_known = src in by_key
-            dst_known = dst in by_key or dst in root_keys
-            if not (src_known and dst_known):
-                # connections that touch the transform hierarchy or its animation must resolve
-                relevant = (src in model_by_key or dst in model_by_key or src in curve_nodes
-                            or src in curves or dst in curve_nodes or src in layers
-                            or dst in layers or dst in stacks)
-                if strict or relevant or (not src_known and not dst_known):
-                    missing = src if not src_known else dst
-                    raise doc.error(
-                        f"connection {ctype} {c.values[1]!r} -> {c.values[2]!r} names an object "
-                        f"that does not exist ({missing!r})", c,
-                    )
-                continue
-            if prop is None:
-                oo_children.setdefault(dst, []).append(src)
-                child = model_by_key.get(src)
-                parent = model_by_key.get(dst)
-                if child is not None and (parent is not None or dst in root_keys):
-                    model_parent.setdefault(id(child), [])
-                    if parent is not None:
-                        model_parent[id(child)].append(parent)
-            else:
-                op_links.append((src, dst, prop, c))
+    if conns is None:
+        return links
+    for c in conns.children:
+        if c.name not in ("C", "Connect") or len(c.values) < 3:
+            continue
+        ctype = c.values[0]
+        src = ids.key(c.values[1], c, "the source of a connection")
+        dst = ids.key(c.values[2], c, "the destination of a connection")
+        if ctype == "OO":
+            prop = None
+        elif ctype == "OP":
+            prop = c.values[3] if len(c.values) > 3 and isinstance(c.values[3], str) else ""
+        else:
+            continue
+        src_known = src in objs.by_key
+        dst_known = dst in objs.by_key or dst in root_keys
+        if not (src_known and dst_known):
+            # connections that touch the transform hierarchy or its animation must resolve
+            relevant = (src in objs.model_by_key or dst in objs.model_by_key
+                        or src in objs.curve_nodes or src in objs.curves
+                        or dst in objs.curve_nodes or src in objs.layers
+                        or dst in objs.layers or dst in objs.stacks)
+            if strict or relevant or (not src_known and not dst_known):
+                missing = src if not src_known else dst
+                raise doc.error(
+                    f"connection {ctype} {c.values[1]!r} -> {c.values[2]!r} names an object "
+                    f"that does not exist ({missing!r})", c,
+                )
+            continue
+        if prop is None:
+            links.oo_children.setdefault(dst, []).append(src)
+            child = objs.model_by_key.get(src)
+            parent = objs.model_by_key.get(dst)
+            if child is not None and (parent is not None or dst in root_keys):
+                links.model_parent.setdefault(id(child), [])
+                if parent is not None:
+                    links.model_parent[id(child)].append(parent)
+        else:
+            links.op_links.append((src, dst, prop, c))
+    return links
 
-    # -- hierarchy ---------------------------------------------------------------------------
+
+def _link_hierarchy(doc: FbxDocument, models: list[FbxModel], links: _Links, notes: list[str]) -> None:
+    """Set each model's parent and children; refuse a cyclic parent chain."""
     for m in models:
-        parents = model_parent.get(id(m), [])
+        parents = links.model_parent.get(id(m), [])
         if parents:
             if len(parents) > 1:
                 notes.append(f"model {m.name!r} has {len(parents)} parents; the first is used")
@@ -463,86 +480,116 @@ def build_scene(doc: FbxDocument, *, strict: bool = False) -> FbxScene:
             if steps > len(models):
                 raise doc.error(f"the parent chain of model {m.name!r} is cyclic", m.node)
 
-    # -- animation: 7.x stacks/layers/curve nodes/curves ---------------------------------------
-    anim_stacks: list[AnimStack] = []
-    takes_time = _takes_times(doc)
-    if modern:
-        parsed_curves: dict[object, AnimCurve] = {}
-        cn_curves: dict[object, dict[str, object]] = {}
-        cn_targets: dict[object, list[tuple[FbxModel, str]]] = {}
-        for src, dst, prop, _c in op_links:
-            if src in curves and dst in curve_nodes:
-                cn_curves.setdefault(dst, {})[prop] = src
-            elif src in curve_nodes and dst in model_by_key:
-                cn_targets.setdefault(src, []).append((model_by_key[dst], prop))
-        for skey, snode in stacks.items():
-            sprops = _props(snode)
-            sname = split_object_name(snode.values[1])[0] if len(snode.values) > 1 else ""
-            stack_layers: list[AnimLayer] = []
-            for lkey in oo_children.get(skey, []):
-                lnode = layers.get(lkey)
-                if lnode is None:
-                    continue
-                lprops = _props(lnode)
-                lt = templates.get("AnimationLayer", {})
-                layer = AnimLayer(split_object_name(lnode.values[1])[0] if len(lnode.values) > 1
-                                  else "", [])
-                what = f"animation layer {layer.name!r}"
-                lp = lt | {k: v for k, v in lprops.items() if v}  # own, then the template
-                lprop = lp.get
-                blend = _int_prop(lprop("BlendMode"), 0, doc, lnode, "BlendMode", what)
-                layer.additive = blend == 0
-                layer.blended = blend in (0, 2)
-                w = _float_prop(lprop("Weight"), 100.0, doc, lnode, "Weight", what)
-                layer.weight = min(max(w / 100.0, 0.0), 1.0)
-                if layer.weight > 0.99999:
-                    layer.weight = 1.0
-                ram = _int_prop(lprop("RotationAccumulationMode"), 0, doc, lnode,
-                                "RotationAccumulationMode", what)
-                sam = _int_prop(lprop("ScaleAccumulationMode"), 0, doc, lnode,
-                                "ScaleAccumulationMode", what)
-                layer.compose_rotation = ram == 0
-                layer.compose_scale = sam == 0
-                for ckey in oo_children.get(lkey, []):
-                    cnode = curve_nodes.get(ckey)
-                    if cnode is None:
-                        continue
-                    targets = cn_targets.get(ckey, [])
-                    if not targets:
-                        continue
-                    cprops = _props(cnode)
-                    ctempl = templates.get("AnimationCurveNode", {})
-                    default = []
-                    for comp in ("X", "Y", "Z"):
-                        v = cprops.get("d|" + comp) or cprops.get(comp) or ctempl.get("d|" + comp)
-                        default.append(checked_float(
-                            v[0], doc, _prop_node(cnode, "d|" + comp),
-                            f"curve node default d|{comp}") if v else 0.0)
-                    comp_curves: list[AnimCurve | None] = [None, None, None]
-                    for pname, crv_key in cn_curves.get(ckey, {}).items():
-                        idx = {"d|X": 0, "X": 0, "d|Y": 1, "Y": 1, "d|Z": 2, "Z": 2}.get(pname)
-                        if idx is None:
-                            idx = 0
-                        if crv_key not in parsed_curves:
-                            parsed_curves[crv_key] = curve_from_7x(curves[crv_key], doc)
-                        comp_curves[idx] = parsed_curves[crv_key]
-                        pv = cprops.get(pname)
-                        if pv:
-                            default[idx] = checked_float(pv[0], doc, _prop_node(cnode, pname),
-                                                         f"curve node default {pname}")
-                    for model, prop in targets:
-                        layer.values.append(AnimValue(model, prop, list(default), comp_curves))
-                stack_layers.append(layer)
-            t0, t1, tnote = _stack_time(sprops, templates.get("AnimationStack", {}),
-                                        takes_time.get(sname))
-            st = AnimStack(sname, t0, t1, stack_layers, snode)
-            if tnote:
-                st.notes.append(tnote)
-            anim_stacks.append(st)
-    else:
-        anim_stacks = _takes_6x(doc, model_by_key, ids)
 
-    return FbxScene(doc, models, anim_stacks, usf, unit_meters, fps, axes, creator, notes)
+def _layer_7x(doc: FbxDocument, lnode: FbxNode, lkey: object, objs: _Objects, links: _Links,
+              templates: dict[str, dict[str, list]], cn_curves: dict[object, dict[str, object]],
+              cn_targets: dict[object, list[tuple[FbxModel, str]]],
+              parsed_curves: dict[object, AnimCurve]) -> AnimLayer:
+    """One 7.x animation layer: its blending settings and every animated property's curves."""
+    lprops = _props(lnode)
+    lt = templates.get("AnimationLayer", {})
+    layer = AnimLayer(split_object_name(lnode.values[1])[0] if len(lnode.values) > 1 else "", [])
+    what = f"animation layer {layer.name!r}"
+    lp = lt | {k: v for k, v in lprops.items() if v}  # own, then the template
+    lprop = lp.get
+    blend = _int_prop(lprop("BlendMode"), 0, doc, lnode, "BlendMode", what)
+    layer.additive = blend == 0
+    layer.blended = blend in (0, 2)
+    w = _float_prop(lprop("Weight"), 100.0, doc, lnode, "Weight", what)
+    layer.weight = min(max(w / 100.0, 0.0), 1.0)
+    if layer.weight > 0.99999:
+        layer.weight = 1.0
+    ram = _int_prop(lprop("RotationAccumulationMode"), 0, doc, lnode,
+                    "RotationAccumulationMode", what)
+    sam = _int_prop(lprop("ScaleAccumulationMode"), 0, doc, lnode,
+                    "ScaleAccumulationMode", what)
+    layer.compose_rotation = ram == 0
+    layer.compose_scale = sam == 0
+    ctempl = templates.get("AnimationCurveNode", {})
+    for ckey in links.oo_children.get(lkey, []):
+        cnode = objs.curve_nodes.get(ckey)
+        if cnode is None:
+            continue
+        targets = cn_targets.get(ckey, [])
+        if not targets:
+            continue
+        cprops = _props(cnode)
+        default = []
+        for comp in ("X", "Y", "Z"):
+            v = cprops.get("d|" + comp) or cprops.get(comp) or ctempl.get("d|" + comp)
+            default.append(checked_float(
+                v[0], doc, _prop_node(cnode, "d|" + comp),
+                f"curve node default d|{comp}") if v else 0.0)
+        comp_curves: list[AnimCurve | None] = [None, None, None]
+        for pname, crv_key in cn_curves.get(ckey, {}).items():
+            idx = {"d|X": 0, "X": 0, "d|Y": 1, "Y": 1, "d|Z": 2, "Z": 2}.get(pname)
+            if idx is None:
+                idx = 0
+            if crv_key not in parsed_curves:
+                parsed_curves[crv_key] = curve_from_7x(objs.curves[crv_key], doc)
+            comp_curves[idx] = parsed_curves[crv_key]
+            pv = cprops.get(pname)
+            if pv:
+                default[idx] = checked_float(pv[0], doc, _prop_node(cnode, pname),
+                                             f"curve node default {pname}")
+        for model, prop in targets:
+            layer.values.append(AnimValue(model, prop, list(default), comp_curves))
+    return layer
+
+
+def _stacks_7x(doc: FbxDocument, objs: _Objects, links: _Links,
+               templates: dict[str, dict[str, list]]) -> list[AnimStack]:
+    """7.x animation: stacks of layers of curve nodes of curves."""
+    takes_time = _takes_times(doc)
+    parsed_curves: dict[object, AnimCurve] = {}
+    cn_curves: dict[object, dict[str, object]] = {}
+    cn_targets: dict[object, list[tuple[FbxModel, str]]] = {}
+    for src, dst, prop, _c in links.op_links:
+        if src in objs.curves and dst in objs.curve_nodes:
+            cn_curves.setdefault(dst, {})[prop] = src
+        elif src in objs.curve_nodes and dst in objs.model_by_key:
+            cn_targets.setdefault(src, []).append((objs.model_by_key[dst], prop))
+    anim_stacks: list[AnimStack] = []
+    for skey, snode in objs.stacks.items():
+        sprops = _props(snode)
+        sname = split_object_name(snode.values[1])[0] if len(snode.values) > 1 else ""
+        stack_layers = [
+            _layer_7x(doc, objs.layers[lkey], lkey, objs, links, templates, cn_curves,
+                      cn_targets, parsed_curves)
+            for lkey in links.oo_children.get(skey, []) if lkey in objs.layers
+        ]
+        t0, t1, tnote = _stack_time(sprops, templates.get("AnimationStack", {}),
+                                    takes_time.get(sname))
+        st = AnimStack(sname, t0, t1, stack_layers, snode)
+        if tnote:
+            st.notes.append(tnote)
+        anim_stacks.append(st)
+    return anim_stacks
+
+
+def build_scene(doc: FbxDocument, *, strict: bool = False) -> FbxScene:
+    """Build the :class:`FbxScene` of a parsed file; raises :class:`FbxParseError`.
+
+    A connection naming a missing object is an error when it touches a model or the
+    animation (or, with ``strict``, always); others are ignored, as ufbx does.
+    """
+    modern = doc.version >= 7000
+    ids = _Ids(modern, doc)
+    objects_node = doc.root.first("Objects")
+    if objects_node is None:
+        raise doc.error("file has no Objects section", doc.root)
+    templates = _templates(doc)
+    notes: list[str] = []
+    usf, unit_meters, fps, axes = _scene_settings(doc, objects_node, notes)
+    objs = _collect_objects(doc, ids, objects_node, templates)
+    root_keys: set[object] = {0, ("Scene", "Model"), ("", "")} if modern else {("Scene", "Model")}
+    links = _connections(doc, ids, objs, root_keys, strict)
+    _link_hierarchy(doc, objs.models, links, notes)
+    if modern:
+        anim_stacks = _stacks_7x(doc, objs, links, templates)
+    else:
+        anim_stacks = _takes_6x(doc, objs.model_by_key, ids)
+    return FbxScene(doc, objs.models, anim_stacks, usf, unit_meters, fps, axes, _creator(doc), notes)
 
 
 def _takes_times(doc: FbxDocument) -> dict[str, dict[str, int]]:
