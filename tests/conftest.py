@@ -34,3 +34,62 @@ def require_corpus(kind: str) -> Path:
             f"{_DEFAULT_CORPUS}"
         )
     return d / kind
+
+
+# ---------------------------------------------------------------------------------------------
+# synthetic sessions: one session-scoped factory, each session generated (and converted) once
+# ---------------------------------------------------------------------------------------------
+#: The small session most tests share: 2 pairings (one couple, both role orders) x 2
+#: activities, 2 repetitions of short activities, 16 kHz audio.
+STANDARD_SESSION: dict[str, object] = dict(
+    pairings=2, activities=2, seed=11, repetitions=2, activity_duration_s=(1.0, 2.0),
+    pause_s=(0.3, 0.6), audio_rate=16000,
+)
+
+
+class SyntheticSessions:
+    """Synthetic export folders and their conversions, made once per test session.
+
+    ``session(**params)`` is ``hands_data.synth.generate_session``'s folder for those
+    parameters (default: :data:`STANDARD_SESSION`); ``converted(**params)`` is that folder
+    converted (``hands_data.open_dataset`` of it). Both are shared: tests that change files
+    copy them first.
+    """
+
+    def __init__(self, base: Path) -> None:
+        self._base = base
+        self._sessions: dict[str, Path] = {}
+        self._datasets: dict[str, Path] = {}
+
+    @staticmethod
+    def _key(params: dict[str, object]) -> str:
+        return repr(sorted(params.items()))
+
+    def session(self, **params: object) -> Path:
+        from hands_data.synth import generate_session
+
+        params = params or dict(STANDARD_SESSION)
+        key = self._key(params)
+        if key not in self._sessions:
+            out = self._base / f"session-{len(self._sessions)}"
+            generate_session(out, workers=1, **params)  # type: ignore[arg-type]
+            self._sessions[key] = out
+        return self._sessions[key]
+
+    def converted(self, **params: object):  # noqa: ANN201 - hands_data.Dataset
+        from hands_data.conversion import convert
+        from hands_data.dataset import open_dataset
+
+        params = params or dict(STANDARD_SESSION)
+        key = self._key(params)
+        if key not in self._datasets:
+            out = self._base / f"dataset-{len(self._datasets)}"
+            report = convert(self.session(**params), out, workers=1)
+            assert report.ok, report.failed
+            self._datasets[key] = out
+        return open_dataset(self._datasets[key])
+
+
+@pytest.fixture(scope="session")
+def synthetic(tmp_path_factory: pytest.TempPathFactory) -> SyntheticSessions:
+    return SyntheticSessions(tmp_path_factory.mktemp("synthetic"))

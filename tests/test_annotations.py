@@ -8,7 +8,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hands_data import synth
 from hands_data.errors import AnnotationError, HandsDataError, MissingSourceError
 from hands_data.io.annotations import (
     handover_id,
@@ -422,12 +421,9 @@ def test_elan_entities_are_refused(tmp_path: Path) -> None:
 # ---------------------------------------------------------------------------------------------
 # synthetic sessions: every segment and transfer frame exact
 # ---------------------------------------------------------------------------------------------
-@pytest.fixture(scope="module")
-def session(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("ann") / "session"
-    synth.generate_session(out, pairings=2, activities=2, seed=11, workers=1, repetitions=2,
-                           activity_duration_s=(1.0, 2.0), pause_s=(0.3, 0.6), audio_rate=16000)
-    return out
+@pytest.fixture
+def session(synthetic) -> Path:
+    return synthetic.session()
 
 
 def test_synthetic_session_annotations_exact(session: Path) -> None:

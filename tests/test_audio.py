@@ -333,7 +333,6 @@ def test_read_wav_nan_samples(tmp_path: Path) -> None:
 
 
 def test_read_other_format_needs_soundfile(tmp_path: Path) -> None:
-    pytest.importorskip("numpy")
     try:
         import soundfile  # noqa: F401
     except ImportError:
@@ -435,6 +434,7 @@ CONDITIONS = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("noise", "snr_db", "gain_db", "clip", "quantize"), CONDITIONS)
 def test_corpus_claps_in_noise(noise: str, snr_db: float, gain_db: float, clip: bool,
                                quantize: bool) -> None:
@@ -451,6 +451,7 @@ def test_corpus_claps_in_noise(noise: str, snr_db: float, gain_db: float, clip: 
 
 # measured on these 4 tracks: 9 dB 129/131 found (98.5 %), 0 false; 6 dB 127/143 (88.8 %), 0
 # false (20 tracks, benchmarks/bench_claps.py: 99.3 % / 0 and 92.4 % / 1)
+@pytest.mark.slow
 @pytest.mark.parametrize(("snr_db", "min_found", "max_false"), [(9, 0.98, 0), (6, 0.88, 1)])
 def test_corpus_claps_in_loud_speech_characterised(snr_db: float, min_found: float,
                                                    max_false: int) -> None:

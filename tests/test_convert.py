@@ -20,6 +20,9 @@ from hands_data.kinematics.fk import fk_naive
 
 from .factories import write_export
 
+# End to end: conversions of written export folders.
+pytestmark = pytest.mark.slow
+
 TAKES = {"P01-P02": ["mount-mic", "hammer-nail"], "P02-P01": ["neutral"], "P03-P04": ["clean-window"]}
 
 

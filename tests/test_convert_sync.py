@@ -14,22 +14,19 @@ from hands_data.cli import commands  # noqa: F401
 from hands_data.cli.app import app
 from hands_data.conversion import convert
 from hands_data.reports import sync_report
-from hands_data.synth import generate_session
+
+# End to end: a synthetic session converted, synced and read back.
+pytestmark = pytest.mark.slow
 
 
-@pytest.fixture(scope="module")
-def session(tmp_path_factory):
-    root = tmp_path_factory.mktemp("session") / "s"
-    generate_session(root, pairings=1, activities=2, seed=7, audio_rate=16000, workers=1)
-    return root
+@pytest.fixture
+def session(synthetic):
+    return synthetic.session()
 
 
-@pytest.fixture(scope="module")
-def converted(session, tmp_path_factory):
-    out = tmp_path_factory.mktemp("ds") / "out"
-    report = convert(session, out, workers=1)
-    assert report.ok, report.failed
-    return open_dataset(out)
+@pytest.fixture
+def converted(synthetic):
+    return synthetic.converted()
 
 
 def _truths(session):

@@ -49,6 +49,7 @@ def takes() -> list[synth.TakeResult]:
             for seed, act in enumerate(("mount-mic", "hammer-nail", "paint-wall-high", "neutral"))]
 
 
+@pytest.mark.slow
 def test_synthetic_takes_recover_offset_and_drift(takes: list[synth.TakeResult]) -> None:
     for r in takes:
         tr = r.truth
@@ -76,6 +77,7 @@ def session(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
+@pytest.mark.slow
 def test_written_session_recovers_truth(session: Path) -> None:
     read_bvh = pytest.importorskip("hands_data.io.bvh").read_bvh
     folders = sorted(p.parent for p in session.rglob("truth.json"))
@@ -451,6 +453,7 @@ def real_take(rng: np.random.Generator, *, offset: float, drift_ppm: float, dura
                     np.asarray(placed))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("snr_db", [20, 12])
 def test_real_claps_sync(snr_db: float) -> None:
     rng = np.random.default_rng([21, int(snr_db)])
@@ -473,6 +476,7 @@ def test_real_claps_missing_clap_never_wrong() -> None:
         assert abs(s.offset_s - 2.2) <= OFFSET_TOL_S
 
 
+@pytest.mark.slow
 def test_real_claps_in_loud_speech_guided_sync() -> None:
     """Protocol takes in speech-like noise at 6 dB, synchronised as ``convert`` does (clap
     windows, claps and candidates): every result is right or refused and uses true claps only,
@@ -586,6 +590,7 @@ def session_takes(session: Path) -> list:
     return discover(session)
 
 
+@pytest.mark.slow
 def test_windows_find_the_whole_tracks_claps_on_a_session(session: Path) -> None:
     """On the written synthetic takes (40-55 s) the default windows are a start and an end
     window; they give exactly the whole track's claps and sync."""
@@ -611,6 +616,7 @@ def test_windows_find_the_whole_tracks_claps_on_a_session(session: Path) -> None
         assert s.drift == pytest.approx(ref.drift, abs=1e-9)
 
 
+@pytest.mark.slow
 def test_assemble_take_syncs_the_same_with_and_without_the_whole_audio(session_takes) -> None:
     from hands_data.assembly import assemble_take
 

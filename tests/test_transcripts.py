@@ -8,7 +8,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hands_data import synth
 from hands_data.errors import HandsDataError, MissingSourceError, TranscriptError
 from hands_data.io.audio import read_audio
 from hands_data.io.transcripts import (
@@ -195,11 +194,10 @@ def test_other_errors(tmp_path: Path) -> None:
 # ---------------------------------------------------------------------------------------------
 # synthetic session: the transcript on the motion clock
 # ---------------------------------------------------------------------------------------------
-def test_synthetic_transcript_on_motion_clock(tmp_path: Path) -> None:
-    read_bvh = pytest.importorskip("hands_data.io.bvh").read_bvh
-    out = tmp_path / "s"
-    synth.generate_session(out, pairings=1, activities=1, seed=2, workers=1, repetitions=2)
-    d = next(out.rglob("truth.json")).parent
+def test_synthetic_transcript_on_motion_clock(synthetic) -> None:
+    from hands_data.io.bvh import read_bvh
+
+    d = next(synthetic.session().rglob("truth.json")).parent
     truth = json.loads((d / "truth.json").read_text())
     x, rate = read_audio(d / "audio.wav")
     s = synchronize(detect_audio_claps(x, rate), detect_motion_claps(read_bvh(d / "primary.bvh")))
