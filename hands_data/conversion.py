@@ -452,11 +452,15 @@ def write_schemas(outdir: str | Path) -> list[Path]:
     """Write every generated schema file (JSON Schemas, profile, Parquet layouts)."""
     from hands_data.export.mcap import own_schema_files
     from hands_data.schema import write_json_schemas
+    from hands_data.split.manifest import json_schemas as split_json_schemas
 
     d = Path(outdir)
     if d.exists() and not d.is_dir():
         raise OutputExistsError(f"{d}: exists and is not a folder", path=d)
     written = write_json_schemas(d)
+    for name, text in split_json_schemas().items():
+        (d / name).write_text(text, encoding="utf-8")
+        written.append(d / name)
     for name, text in table_layouts().items():
         (d / name).write_text(text, encoding="utf-8")
         written.append(d / name)

@@ -27,6 +27,8 @@ __all__ = [
     "OutputExistsError",
     "ExportError",
     "SplitLeakageError",
+    "SplitError",
+    "StaleSplitError",
     "SchemaVersionError",
     "HandsDataWarning",
 ]
@@ -189,10 +191,44 @@ class ExportError(HandsDataError):
 
 
 class SplitLeakageError(HandsDataError):
-    """A participant would appear on more than one side of a split."""
+    """A participant (or a take, or a window) would appear on more than one side of a split."""
 
-    def __init__(self, participants: Sequence[str]) -> None:
+    def __init__(
+        self, participants: Sequence[str], *, takes: Sequence[str] = (),
+        windows: Sequence[tuple[str, int]] = (),
+    ) -> None:
         self.participants = tuple(participants)
+        self.takes = tuple(takes)
+        self.windows = tuple(windows)
+        parts = []
+        if self.participants:
+            parts.append("participants " + ", ".join(self.participants))
+        if self.takes:
+            parts.append("takes " + ", ".join(self.takes[:8]) + ("…" if len(self.takes) > 8 else ""))
+        if self.windows:
+            shown = ", ".join(f"{t}@{f}" for t, f in self.windows[:5])
+            parts.append(f"{len(self.windows)} windows ({shown}{'…' if len(self.windows) > 5 else ''})")
+        super().__init__("on more than one side of the split: " + "; ".join(parts or ["?"]))
+
+
+class SplitError(HandsDataError):
+    """A split cannot be made or read as asked (bad option, too few couples, missing labels)."""
+
+    def __init__(self, problem: str, *, path: str | Path | None = None, line: int | None = None) -> None:
+        self.problem = problem
+        self.line = line
+        where = _where(path, line=line) + ": " if path is not None else ""
+        super().__init__(f"{where}{problem}", path=path)
+
+
+class StaleSplitError(SplitError):
+    """A split was made from a dataset whose ``dataset.json`` has changed since."""
+
+    def __init__(self, path: str | Path, expected_sha256: str, found_sha256: str) -> None:
+        self.expected_sha256 = expected_sha256
+        self.found_sha256 = found_sha256
         super().__init__(
-            "participants on more than one side of the split: " + ", ".join(self.participants)
+            f"made from a dataset.json with sha256 {expected_sha256[:12]}…, which is now "
+            f"{found_sha256[:12]}…; the dataset changed since the split was made",
+            path=path,
         )

@@ -1,0 +1,230 @@
+"""The JSON files of a split: ``split.json``, ``norm.json`` and ``arrays/columns.json``.
+
+Pydantic models; their JSON Schemas are generated into ``schemas/`` with the others
+(``hands-data schemas``).
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from hands_data.errors import HandsDataWarning, SchemaVersionError, SplitError
+from hands_data.io.jsonfile import read_json_object
+from hands_data.schema import InsidePath, Record
+
+__all__ = [
+    "SPLIT_SCHEMA_VERSION",
+    "TASKS",
+    "Task",
+    "SplitTake",
+    "SplitSide",
+    "ExcludedSide",
+    "SplitOptions",
+    "DatasetRef",
+    "SplitFile",
+    "SplitFold",
+    "SplitManifest",
+    "NormGroup",
+    "NormFile",
+    "Column",
+    "ArraySpec",
+    "ColumnMap",
+    "json_schemas",
+    "read_split_manifest",
+]
+
+#: Version of the on-disk layout of a split (``split.json``'s ``schema_version``).
+SPLIT_SCHEMA_VERSION = "1.0"
+
+Task = Literal["trajectory", "rot", "timing"]
+#: The three reference models' tasks, in this order everywhere.
+TASKS: tuple[Task, ...] = ("trajectory", "rot", "timing")
+Side = Literal["train", "test"]
+
+
+class SplitTake(Record):
+    """One take on a side, and where its frames are in the side's per-frame arrays."""
+
+    take_id: str
+    pair: str
+    activity_id: str | None
+    primary_participant: str
+    robot_participant: str
+    n_frames: int = Field(ge=0)
+    row_start: int = Field(ge=0, description="row of the take's frame 0 in the side's per-frame arrays")
+
+
+class SplitSide(Record):
+    """Who and what is on one side of the split."""
+
+    participants: list[str]
+    couples: list[list[str]]
+    pairings: list[str]
+    takes: list[SplitTake]
+    n_frames: int = Field(ge=0, description="rows of the side's per-frame arrays")
+    windows: dict[str, int] = Field(description="windows per task")
+    events: int = Field(ge=0, description="handover events")
+
+
+class ExcludedSide(Record):
+    """Takes used on neither side (the ``paper`` scheme's reversed pairings)."""
+
+    pairings: list[str] = Field(default_factory=list)
+    takes: list[str] = Field(default_factory=list)
+
+
+class SplitOptions(Record):
+    """The options a split was made with; a re-run with other options is a different split."""
+
+    tasks: list[Task]
+    joint_set: str = Field(description="body, all, file:<name> or list")
+    joints: list[str] = Field(description="the J primary-user joints, in feature order")
+    window: int = Field(ge=1, description="T: frames of history (and of future, trajectory)")
+    stride: int = Field(ge=1, description="frames between consecutive windows")
+    rollout: int = Field(ge=1, description="l: autoregressive steps a trajectory window must support")
+    test_couples: int | None = None
+    test_participants: list[str] | None = None
+    materialize: bool
+    std_floor: float = Field(ge=0, description="a training std below it is stored as 1 (not scaled)")
+    up_axis: Literal["Y"] = "Y"
+    canonical: Literal["heading_last_observed"] = "heading_last_observed"
+    rot6d_layout: Literal["cols01_colmajor"] = "cols01_colmajor"
+    ee_joint: str = "RightHand"
+    pelvis_joint: str = "Hips"
+    palm: str = "midpoint of {side}Hand and {side}Middle1"
+
+
+class DatasetRef(Record):
+    """The converted dataset a split was made from."""
+
+    manifest_sha256: str = Field(pattern=r"^[0-9a-f]{64}$", description="sha256 of its dataset.json")
+    schema_version: str
+    takes: int = Field(ge=0)
+
+
+class SplitFile(Record):
+    path: InsidePath = Field(description="relative to the split folder")
+    sha256: str = Field(pattern=r"^[0-9a-f]{64}$")
+    size: int = Field(ge=0)
+
+
+class SplitFold(Record):
+    index: int = Field(ge=0)
+    count: int = Field(ge=2)
+
+
+class SplitManifest(Record):
+    """``split.json``: which participants, couples, pairings and takes are on each side, how
+    the windows were made, and the dataset they came from. Written last."""
+
+    model_config = ConfigDict(extra="ignore", validate_assignment=True)
+
+    schema_version: str = SPLIT_SCHEMA_VERSION
+    tool: str = "hands-data"
+    tool_version: str
+    name: str
+    scheme: Literal["couple", "paper", "explicit"]
+    seed: int
+    fold: SplitFold | None = None
+    dataset: DatasetRef
+    options: SplitOptions
+    train: SplitSide
+    test: SplitSide
+    excluded: ExcludedSide
+    files: list[SplitFile] = Field(default_factory=list)
+    notes: list[str] = Field(default_factory=list)
+
+    def side(self, side: str) -> SplitSide:
+        if side not in ("train", "test"):
+            raise ValueError(f"side must be 'train' or 'test', got {side!r}")
+        return self.train if side == "train" else self.test
+
+
+class NormGroup(Record):
+    """Per-feature z-score statistics of one group (population std, ``ddof = 0``)."""
+
+    shape: list[int] = Field(description="[J, 9] for human features, [3] for points")
+    count: int = Field(ge=0, description="frames (or samples) pooled")
+    mean: list[float] | list[list[float]]
+    std: list[float] | list[list[float]] = Field(description="std < std_floor is stored as 1")
+    frames: str = Field(description="which frames of which training windows were pooled")
+
+
+class NormFile(Record):
+    """``norm.json``: z-score statistics from the training windows only, after
+    canonicalisation, one group per model input (``docs/split.md``)."""
+
+    schema_version: str = SPLIT_SCHEMA_VERSION
+    side: Literal["train"] = "train"
+    ddof: Literal[0] = 0
+    std_floor: float = Field(ge=0, description="a std below it is stored as 1")
+    joints: list[str]
+    features: list[str] = Field(description="the 9 per-joint features of human groups")
+    groups: dict[str, NormGroup]
+
+
+class Column(Record):
+    """One named feature of an array's last axes (flattened index ``index``)."""
+
+    index: int = Field(ge=0)
+    joint: str | None = None
+    quantity: str
+    axis: str
+
+
+class ArraySpec(Record):
+    """One ``.npy`` file: dtype, shape (``"rows"`` = the first axis) and what each axis holds."""
+
+    path: InsidePath
+    dtype: str
+    shape: list[int | str]
+    frame: Literal["world", "canonical", "none"]
+    description: str
+    columns: list[Column] = Field(default_factory=list)
+
+
+class ColumnMap(Record):
+    """``arrays/columns.json``: every array of the split and every feature in it."""
+
+    schema_version: str = SPLIT_SCHEMA_VERSION
+    arrays: list[ArraySpec]
+
+
+_MODELS: tuple[tuple[str, type[BaseModel]], ...] = (
+    ("split_manifest", SplitManifest), ("split_norm", NormFile), ("split_columns", ColumnMap),
+)
+
+
+def json_schemas() -> dict[str, str]:
+    """File name -> JSON text of the split files' JSON Schemas (deterministic)."""
+    out = {}
+    for stem, model in _MODELS:
+        schema = model.model_json_schema()
+        schema["$id"] = f"https://hands-data.invalid/schemas/{stem}.schema.json"
+        out[f"{stem}.schema.json"] = json.dumps(schema, indent=2, sort_keys=True) + "\n"
+    return out
+
+
+_MAX_JSON = 256 << 20
+
+
+def read_split_manifest(path: Path) -> SplitManifest:
+    """A ``split.json``; ``SplitError`` when unreadable or invalid, ``SchemaVersionError`` for
+    another major version; unknown keys are ignored with a warning."""
+    raw = read_json_object(path, SplitError, max_bytes=_MAX_JSON)
+    version = str(raw.get("schema_version", "?"))
+    if version.split(".")[0] != SPLIT_SCHEMA_VERSION.split(".")[0]:
+        raise SchemaVersionError(f"{path}: split schema version {version}; this hands-data reads "
+                                 f"{SPLIT_SCHEMA_VERSION}", path=path)
+    unknown = sorted(set(raw) - set(SplitManifest.model_fields))
+    if unknown:
+        warnings.warn(f"{path}: ignoring unknown keys {unknown}", HandsDataWarning, stacklevel=3)
+    try:
+        return SplitManifest.model_validate(raw)
+    except ValueError as e:
+        raise SplitError(f"not a valid split manifest: {e}", path=path) from None
