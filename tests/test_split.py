@@ -433,6 +433,7 @@ def _nothing_left(root: Path, name: str) -> None:
     ({"window": 5000}, SplitError, r"a trajectory window needs 10009 frames .* the longest take has \d+"),
     ({"window": 800, "tasks": ["timing"]}, SplitError, r"a timing window needs 800 frames"),
     ({"tasks": ["timing", "pose"]}, SplitError, r"unknown tasks \['pose'\]"),
+    ({"tasks": "timing,pose"}, SplitError, r"unknown tasks \['pose'\]"),
     ({"stride": 0}, SplitError, "stride must be a positive number of frames"),
     ({"folds": 7}, SplitError, r"folds must be 2\.\.3"),
 ])

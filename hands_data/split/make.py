@@ -129,6 +129,8 @@ def _request(
         sch = Scheme(scheme)
     except ValueError:
         raise SplitError(f"unknown scheme {scheme!r}; schemes: {', '.join(s.value for s in Scheme)}") from None
+    if isinstance(tasks, str):
+        tasks = tasks.split(",")
     tasks = list(dict.fromkeys(tasks))
     bad = [t for t in tasks if t not in TASKS]
     if bad or not tasks:
