@@ -28,6 +28,10 @@ __all__ = [
     "ExportError",
     "SplitLeakageError",
     "SchemaVersionError",
+    "MissingExtraError",
+    "ModelConfigError",
+    "CheckpointError",
+    "CheckpointLayoutError",
     "HandsDataWarning",
 ]
 
@@ -195,4 +199,42 @@ class SplitLeakageError(HandsDataError):
         self.participants = tuple(participants)
         super().__init__(
             "participants on more than one side of the split: " + ", ".join(self.participants)
+        )
+
+
+class MissingExtraError(HandsDataError):
+    """An optional part of hands-data was used without the extra it needs installed."""
+
+    def __init__(self, extra: str, missing: str, hint: str) -> None:
+        self.extra = extra
+        self.missing = missing
+        self.hint = hint
+        super().__init__(f"the {extra!r} extra is not installed ({missing} is missing): {hint}")
+
+
+class ModelConfigError(HandsDataError):
+    """A model configuration file or preset is unreadable, or a key or value is not allowed."""
+
+    def __init__(self, path: str | Path | None, key: str | None, problem: str) -> None:
+        self.key = key
+        self.problem = problem
+        super().__init__(f"{_where(path, key=key)}: {problem}", path=path)
+
+
+class CheckpointError(HandsDataError):
+    """A file is not a hands-data safetensors checkpoint, or does not fit the run."""
+
+    def __init__(self, path: str | Path | None, problem: str) -> None:
+        self.problem = problem
+        super().__init__(f"{_where(path)}: {problem}", path=path)
+
+
+class CheckpointLayoutError(CheckpointError):
+    """A checkpoint was written for another feature layout (joints, window) or split."""
+
+    def __init__(self, path: str | Path | None, differences: Sequence[str]) -> None:
+        self.differences = tuple(differences)
+        super().__init__(
+            path,
+            "checkpoint was written for another feature layout: " + "; ".join(self.differences),
         )

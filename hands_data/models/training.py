@@ -1,0 +1,477 @@
+"""Training steps and resumable epoch loops for the SVAE + LC, the ROT CVAE and the timing model.
+
+The loops read batches from the protocols in ``sources`` and know nothing of files. Every
+random draw (data order, scheduled-sampling Bernoulli, reparameterisation noise) comes from
+the run's ``torch.Generator``, seeded once, so a run is deterministic on the CPU. After each
+epoch the whole state (weights, optimiser, generator, progress, log) is written to one
+safetensors checkpoint; a resumed run continues from it and ends with the same weights as an
+uninterrupted run.
+
+SVAE stage 1 (spec §2.6): per batch of start indices, ``l`` rollout steps with an optimiser step
+at each; after a step, one Bernoulli(p) per batch (``sampling: per_sample``: per sample) picks
+the detached prediction or the ground truth as the next robot history frame, mapped back to the
+world by the source. Stage 2: the encoder and decoder are frozen (no gradients, unchanged), the
+LC is trained on ``KL(q_enc || p_lc)`` alone (teacher-forced, one step per start) for ``kl_only``
+epochs, then on ``KL + rec`` over rollouts with ``z ~ p_lc`` and feed-back probability
+``sampling_p``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from hands_data.errors import CheckpointError, ModelConfigError, OutputExistsError
+from hands_data.models.checkpoint import (
+    check_checkpoint,
+    optimizer_from_tensors,
+    optimizer_tensors,
+    read_checkpoint,
+    write_checkpoint,
+)
+from hands_data.models.config import ModelsConfig
+from hands_data.models.layout import FeatureLayout, flat_window, pack_frames
+from hands_data.models.rot import RotCVAE, rot_loss
+from hands_data.models.schedules import beta_at, lr_at, sampling_p_at
+from hands_data.models.sources import Batch, TrajectorySource, WindowSource
+from hands_data.models.svae import (
+    SVAE,
+    LatentController,
+    kl_normal_normal,
+    kl_standard_normal,
+    reparameterise,
+)
+from hands_data.models.timing import TimingClassifier, timing_loss
+
+__all__ = [
+    "EpochLog",
+    "RunSpec",
+    "StepLosses",
+    "apply_threads",
+    "build_rot",
+    "build_timing",
+    "build_trajectory",
+    "epoch_batches",
+    "freeze",
+    "lc_step",
+    "rollout_train",
+    "rot_step",
+    "svae_step",
+    "timing_step",
+    "train_rot",
+    "train_timing",
+    "train_trajectory",
+]
+
+
+@dataclass
+class StepLosses:
+    """Losses of one optimiser step (floats)."""
+
+    loss: float
+    rec: float | None = None
+    kl: float | None = None
+
+
+@dataclass
+class EpochLog:
+    """One epoch of one model: schedule values and mean losses over its optimiser steps."""
+
+    model: str
+    stage: int
+    epoch: int
+    lr: float
+    beta: float | None
+    p: float | None
+    loss: float
+    rec: float | None
+    kl: float | None
+    steps: int
+    seconds: float
+
+
+@dataclass
+class RunSpec:
+    """What a training run records and where it checkpoints.
+
+    ``checkpoint``: the file rewritten after every epoch (``None``: no checkpoints). ``resume``:
+    continue from it (it must exist and fit config, layout and split). Without ``resume`` an
+    existing file is only replaced with ``force``.
+    """
+
+    config: ModelsConfig
+    layout: FeatureLayout
+    seed: int = 0
+    split_hash: str | None = None
+    checkpoint: Path | None = None
+    resume: bool = False
+    force: bool = False
+    device: str = "cpu"
+    extra_tensors: dict[str, Tensor] = field(default_factory=dict)
+
+
+def apply_threads(config: ModelsConfig) -> None:
+    """``torch.set_num_threads`` from ``common.threads`` (``auto`` leaves torch's choice)."""
+    if config.common.threads != "auto":
+        torch.set_num_threads(int(config.common.threads))
+
+
+def build_trajectory(layout: FeatureLayout, config: ModelsConfig, seed: int) -> tuple[SVAE, LatentController]:
+    """The SVAE and LC with weights initialised from ``seed``."""
+    torch.manual_seed(seed)
+    return SVAE(layout, config.svae), LatentController(layout, config.svae.Z, config.svae.lc)
+
+
+def build_rot(layout: FeatureLayout, config: ModelsConfig, seed: int) -> RotCVAE:
+    torch.manual_seed(seed)
+    return RotCVAE(layout, config.rot)
+
+
+def build_timing(layout: FeatureLayout, config: ModelsConfig, seed: int) -> TimingClassifier:
+    torch.manual_seed(seed)
+    return TimingClassifier(layout, config.timing)
+
+
+def freeze(module: nn.Module) -> None:
+    """No gradients (stale ones dropped) and eval mode for every parameter of ``module``."""
+    for p in module.parameters():
+        p.grad = None
+    module.requires_grad_(False)
+    module.eval()
+
+
+def epoch_batches(n: int, batch: int, generator: torch.Generator) -> list[Tensor]:
+    """A random permutation of ``0..n-1`` cut into batches of ``batch``, the rest dropped."""
+    perm = torch.randperm(n, generator=generator)
+    return [perm[i : i + batch] for i in range(0, n - batch + 1, batch)]
+
+
+def _to(batch: Batch, device: str) -> Batch:
+    return {k: v.to(device) for k, v in batch.items()}
+
+
+def _svae_inputs(b: Batch) -> tuple[Tensor, Tensor, Tensor]:
+    """``(e, x, c)``: encoder window, target (future) window, decoder condition."""
+    c = flat_window(b["past_human"], b["past_robot"])
+    x = flat_window(b["future_human"], b["future_robot"])
+    return torch.cat([c, x], dim=-1), x, c
+
+
+def _optimise(opt: torch.optim.Optimizer, loss: Tensor) -> None:
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    opt.step()
+
+
+def svae_step(
+    svae: SVAE, opt: torch.optim.Optimizer | None, b: Batch, beta: float, generator: torch.Generator
+) -> tuple[Tensor, StepLosses]:
+    """One stage-1 step on a batch: ``L_rec + beta L_KL``; returns the detached output ``(B, 3)``."""
+    e, x, c = _svae_inputs(b)
+    out, mu, logvar = svae(e, x, c, generator)
+    rec = F.mse_loss(out, b["target"])
+    kl = kl_standard_normal(mu, logvar)
+    loss = rec + beta * kl
+    if opt is not None:
+        _optimise(opt, loss)
+    return out.detach(), StepLosses(loss.item(), rec.item(), kl.item())
+
+
+def lc_step(
+    svae: SVAE, lc: LatentController, opt: torch.optim.Optimizer | None, b: Batch, *,
+    with_rec: bool, generator: torch.Generator,
+) -> tuple[Tensor | None, StepLosses]:
+    """One stage-2 step: ``KL(q_enc || p_lc)`` (+ ``L_rec`` with ``z ~ p_lc`` through the frozen
+    decoder); returns the detached output ``(B, 3)`` when decoding."""
+    e, x, c = _svae_inputs(b)
+    with torch.no_grad():
+        mu_q, logvar_q = svae.encoder(e, x)
+    mu_p, logvar_p = lc(pack_frames(b["past_human"], b["past_robot"]), b["state"])
+    align = kl_normal_normal(mu_q, logvar_q, mu_p, logvar_p)
+    out = None
+    rec = None
+    loss = align
+    if with_rec:
+        out = svae.decode(reparameterise(mu_p, logvar_p, generator), c)
+        rec = F.mse_loss(out, b["target"])
+        loss = align + rec
+    if opt is not None:
+        _optimise(opt, loss)
+    return (None if out is None else out.detach()), StepLosses(
+        loss.item(), None if rec is None else rec.item(), align.item()
+    )
+
+
+def rollout_train(
+    source: TrajectorySource,
+    idx: Tensor,
+    steps: int,
+    p: float,
+    generator: torch.Generator,
+    step: Callable[[Batch], tuple[Tensor, StepLosses]],
+    *,
+    per_sample: bool = False,
+    device: str = "cpu",
+) -> tuple[list[StepLosses], Tensor]:
+    """``steps`` rollout steps from the ground-truth seed history, ``step`` (which optimises)
+    at each; returns the step losses and the final robot history ``(B, T, 3)``, world metres.
+
+    After each step one ``torch.rand(1)`` (``per_sample``: ``torch.rand(B)``) from ``generator``
+    is drawn; where it is below ``p`` the next history frame is the detached prediction,
+    otherwise the ground truth ``r_t``.
+    """
+    hist = source.seed_history(idx)
+    losses = []
+    for k in range(steps):
+        b = source.batch(idx, k, hist)
+        out, sl = step(_to(b, device))
+        losses.append(sl)
+        draw = torch.rand(len(idx) if per_sample else 1, generator=generator)
+        student = (draw < p).expand(len(idx))
+        pred = source.to_world(idx, k, out.detach().cpu())
+        true = source.to_world(idx, k, b["target"])
+        nxt = torch.where(student[:, None], pred, true)
+        hist = torch.cat([hist[:, 1:], nxt[:, None, :]], dim=1)
+    return losses, hist
+
+
+def rot_step(model: RotCVAE, opt: torch.optim.Optimizer | None, b: Batch, beta: float, generator: torch.Generator) -> StepLosses:
+    """One ROT step: ``0.5 (|p_hat - p|^2 + |q_hat - q|^2) + beta KL``."""
+    y_hat, mu, logvar = model(flat_window(b["human"], b["robot"]), b["target"], generator)
+    loss, rec, kl = rot_loss(y_hat, b["target"], mu, logvar, beta)
+    if opt is not None:
+        _optimise(opt, loss)
+    return StepLosses(loss.item(), rec.item(), kl.item())
+
+
+def timing_step(model: TimingClassifier, opt: torch.optim.Optimizer | None, b: Batch) -> StepLosses:
+    """One timing step: BCE on logits."""
+    loss = timing_loss(model(flat_window(b["human"])), b["label"], model.config.pos_weight)
+    if opt is not None:
+        _optimise(opt, loss)
+    return StepLosses(loss.item())
+
+
+def _mean(values: Sequence[float | None]) -> float | None:
+    vals = [v for v in values if v is not None]
+    return sum(vals) / len(vals) if vals else None
+
+
+def _set_lr(opt: torch.optim.Optimizer, lr: float) -> None:
+    for g in opt.param_groups:
+        g["lr"] = lr
+
+
+class _Run:
+    """State shared by the three loops: generator, progress, log, checkpoints, resume."""
+
+    def __init__(self, kind: str, spec: RunSpec, modules: dict[str, nn.Module], n_samples: int) -> None:
+        self.kind = kind
+        self.spec = spec
+        self.modules = modules
+        self.generator = torch.Generator().manual_seed(spec.seed)
+        self.stage, self.epoch, self.steps = 1, 0, 0
+        self.log: list[EpochLog] = []
+        batch = spec.config.common.batch
+        if n_samples < batch:
+            raise ModelConfigError(
+                None, "common.batch", f"batch {batch} is larger than the {n_samples} training samples"
+            )
+        for m in modules.values():
+            m.to(spec.device)
+        ck = spec.checkpoint
+        if ck is not None and not spec.resume and ck.exists() and not spec.force:
+            raise OutputExistsError(f"{ck}: a checkpoint exists; resume from it or replace it", path=ck)
+        if spec.resume and (ck is None or not ck.exists()):
+            raise CheckpointError(ck, "no checkpoint to resume from")
+
+    def meta(self, optim: dict[str, Any]) -> dict[str, Any]:
+        return {
+            "kind": self.kind,
+            "config": self.spec.config.model_dump(mode="json"),
+            "layout": self.spec.layout.to_dict(),
+            "split_hash": self.spec.split_hash,
+            "seed": self.spec.seed,
+            "progress": {"stage": self.stage, "epoch": self.epoch, "steps": self.steps},
+            "optim": optim,
+            "log": [asdict(r) for r in self.log],
+        }
+
+    def save(self, optimizers: dict[str, torch.optim.Optimizer]) -> None:
+        if self.spec.checkpoint is None:
+            return
+        tensors = {f"extra/{k}": v for k, v in self.spec.extra_tensors.items()}
+        groups = {}
+        for name, opt in optimizers.items():
+            t, g = optimizer_tensors(name, opt)
+            tensors.update(t)
+            groups[name] = g
+        tensors["rng/run"] = self.generator.get_state()
+        tensors["rng/torch"] = torch.get_rng_state()
+        write_checkpoint(self.spec.checkpoint, self.modules, self.meta(groups), tensors=tensors)
+
+    def restore(self, optimizers: Callable[[int], dict[str, torch.optim.Optimizer]]) -> dict[str, torch.optim.Optimizer]:
+        """Load the checkpoint; ``optimizers(stage)`` builds the optimisers to fill."""
+        path = self.spec.checkpoint
+        assert path is not None
+        check_checkpoint(path, self.spec.layout, kind=self.kind, split_hash=self.spec.split_hash)
+        ckpt = read_checkpoint(path)
+        meta = ckpt.meta
+        if meta.get("config") != self.spec.config.model_dump(mode="json"):
+            raise CheckpointError(path, "checkpoint was written with another config; resume needs the same config")
+        if meta.get("seed") != self.spec.seed:
+            raise CheckpointError(path, f"checkpoint was written with seed {meta.get('seed')}, not {self.spec.seed}")
+        for name, module in self.modules.items():
+            try:
+                module.load_state_dict(ckpt.module_state(name), strict=True)
+            except RuntimeError as e:
+                raise CheckpointError(path, f"weights of {name!r} do not fit the model ({e})") from None
+        prog = meta["progress"]
+        self.stage, self.epoch, self.steps = int(prog["stage"]), int(prog["epoch"]), int(prog["steps"])
+        opts = optimizers(self.stage)
+        for name, opt in opts.items():
+            optimizer_from_tensors(ckpt, name, opt)
+        self.generator.set_state(ckpt.tensors["rng/run"])
+        torch.set_rng_state(ckpt.tensors["rng/torch"])
+        self.log = [EpochLog(**r) for r in meta.get("log", [])]
+        return opts
+
+    def finish_epoch(
+        self, model: str, lr: float, beta: float | None, p: float | None, losses: list[StepLosses],
+        t0: float, optimizers: dict[str, torch.optim.Optimizer], on_epoch: Callable[[EpochLog], None] | None,
+    ) -> None:
+        self.steps += len(losses)
+        rec = EpochLog(
+            model=model, stage=self.stage, epoch=self.epoch, lr=lr, beta=beta, p=p,
+            loss=_mean([s.loss for s in losses]) or 0.0, rec=_mean([s.rec for s in losses]),
+            kl=_mean([s.kl for s in losses]), steps=len(losses), seconds=time.perf_counter() - t0,
+        )
+        self.log.append(rec)
+        self.save(optimizers)
+        if on_epoch is not None:
+            on_epoch(rec)
+
+
+def _adam(module: nn.Module, lr: float) -> torch.optim.Optimizer:
+    return torch.optim.Adam([p for p in module.parameters() if p.requires_grad], lr=lr)
+
+
+def train_trajectory(
+    svae: SVAE, lc: LatentController, source: TrajectorySource, spec: RunSpec,
+    on_epoch: Callable[[EpochLog], None] | None = None,
+) -> list[EpochLog]:
+    """Stage 1 (SVAE) then stage 2 (LC, SVAE frozen); returns the log of every epoch."""
+    cfg = spec.config.svae
+    s1, s2 = cfg.stage1, cfg.stage2
+    B = spec.config.common.batch
+    run = _Run("trajectory", spec, {"svae": svae, "lc": lc}, len(source))
+
+    def make(stage: int) -> dict[str, torch.optim.Optimizer]:
+        if stage == 1:
+            return {"stage1": _adam(svae, s1.lr[0])}
+        freeze(svae)
+        return {"stage2": _adam(lc, s2.lr[0])}
+
+    opts = run.restore(make) if spec.resume else make(1)
+    if run.stage == 1 and run.epoch == s1.epochs:
+        run.stage, run.epoch = 2, 0
+        opts = make(2)
+
+    if run.stage == 1:
+        svae.train()
+        opt = opts["stage1"]
+        while run.epoch < s1.epochs:
+            run.epoch += 1
+            t0 = time.perf_counter()
+            lr = lr_at(run.epoch, s1.epochs, s1.lr, s1.lr_decay_start)
+            beta = beta_at(run.epoch, s1.recon_only, s1.beta)
+            p = sampling_p_at(run.epoch, s1.ramp)
+            _set_lr(opt, lr)
+            losses: list[StepLosses] = []
+            for idx in epoch_batches(len(source), B, run.generator):
+                step_losses, _ = rollout_train(
+                    source, idx, cfg.l, p, run.generator,
+                    lambda b: svae_step(svae, opt, b, beta, run.generator),  # noqa: B023
+                    per_sample=cfg.sampling == "per_sample", device=spec.device,
+                )
+                losses += step_losses
+            run.finish_epoch("svae", lr, beta, p, losses, t0, opts, on_epoch)
+        run.stage, run.epoch = 2, 0
+        opts = make(2)
+
+    opt = opts["stage2"]
+    lc.train()
+
+    def decode_step(b: Batch) -> tuple[Tensor, StepLosses]:
+        out, sl = lc_step(svae, lc, opt, b, with_rec=True, generator=run.generator)
+        assert out is not None
+        return out, sl
+
+    while run.epoch < s2.epochs:
+        run.epoch += 1
+        t0 = time.perf_counter()
+        lr = lr_at(run.epoch, s2.epochs, s2.lr, s2.lr_decay_start)
+        _set_lr(opt, lr)
+        kl_only = run.epoch <= s2.kl_only
+        losses = []
+        for idx in epoch_batches(len(source), B, run.generator):
+            if kl_only:
+                b = _to(source.batch(idx, 0, None), spec.device)
+                losses.append(lc_step(svae, lc, opt, b, with_rec=False, generator=run.generator)[1])
+            else:
+                step_losses, _ = rollout_train(
+                    source, idx, cfg.l, s2.sampling_p, run.generator, decode_step,
+                    per_sample=cfg.sampling == "per_sample", device=spec.device,
+                )
+                losses += step_losses
+        run.finish_epoch("lc", lr, None, None if kl_only else s2.sampling_p, losses, t0, opts, on_epoch)
+    return run.log
+
+
+def _train_windows(
+    kind: str, model: nn.Module, source: WindowSource, spec: RunSpec, epochs: int, lr: float,
+    step: Callable[[Batch, torch.optim.Optimizer, torch.Generator], StepLosses], beta: float | None,
+    on_epoch: Callable[[EpochLog], None] | None,
+) -> list[EpochLog]:
+    run = _Run(kind, spec, {kind: model}, len(source))
+
+    def make(stage: int) -> dict[str, torch.optim.Optimizer]:
+        return {kind: _adam(model, lr)}
+
+    opts = run.restore(make) if spec.resume else make(1)
+    model.train()
+    while run.epoch < epochs:
+        run.epoch += 1
+        t0 = time.perf_counter()
+        losses = [
+            step(_to(source.batch(idx), spec.device), opts[kind], run.generator)
+            for idx in epoch_batches(len(source), spec.config.common.batch, run.generator)
+        ]
+        run.finish_epoch(kind, lr, beta, None, losses, t0, opts, on_epoch)
+    return run.log
+
+
+def train_rot(model: RotCVAE, source: WindowSource, spec: RunSpec, on_epoch: Callable[[EpochLog], None] | None = None) -> list[EpochLog]:
+    """The ROT CVAE at constant learning rate ``rot.lr`` for ``rot.epochs``."""
+    cfg = spec.config.rot
+    return _train_windows(
+        "rot", model, source, spec, cfg.epochs, cfg.lr,
+        lambda b, opt, g: rot_step(model, opt, b, cfg.beta, g), cfg.beta, on_epoch,
+    )
+
+
+def train_timing(model: TimingClassifier, source: WindowSource, spec: RunSpec, on_epoch: Callable[[EpochLog], None] | None = None) -> list[EpochLog]:
+    """The timing classifier at constant learning rate ``timing.lr`` for ``timing.epochs``."""
+    cfg = spec.config.timing
+    return _train_windows(
+        "timing", model, source, spec, cfg.epochs, cfg.lr,
+        lambda b, opt, g: timing_step(model, opt, b), None, on_epoch,
+    )
+

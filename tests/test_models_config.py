@@ -1,0 +1,152 @@
+"""Model run configuration: presets as the spec writes them, files, refusal of unknown keys."""
+
+from __future__ import annotations
+
+import json
+import pickle
+import re
+import sys
+from pathlib import Path
+
+import pytest
+
+torch = pytest.importorskip("torch", reason="the models extra (torch) is not installed")
+
+from hands_data.errors import ModelConfigError  # noqa: E402
+from hands_data.models.config import (  # noqa: E402
+    ModelsConfig,
+    config_json,
+    load_config,
+    preset,
+    resolve_config,
+)
+
+# The spec's §10 default config, verbatim.
+SPEC_10 = """\
+common:  {fps: 25, T: 25, joints: body29, up_axis: y, canonical: heading_last_observed,
+          split: {test_pairs: auto_last2, seed: 0}, batch: 64, threads: auto}
+svae:    {Z: 32, hidden: 256, experts: 6, gate_hidden: 64, blend: output, init: linear_per_expert,
+          predict_delta: false, l: 10,
+          stage1: {epochs: 140, recon_only: 10, beta: 0.1, ramp: [1, 50], lr: [1e-4, 1e-7], lr_decay_start: 50},
+          stage2: {epochs: 250, kl_only: 50, kl: q_given_future||p_lc, freeze: [encoder, decoder],
+                   sampling_p: 1.0, lr: [1e-4, 1e-7], lr_decay_start: 50},
+          lc: {d_model: 128, heads: 4, mlp: [256, 256]},
+          eval: {latent: lc_mean, frames: events, ar: per_event_from_onset, mae: l2_cm}}
+rot:     {Z: 16, hidden: [256, 256], beta: 0.1, epochs: 250, lr: 1e-4, anchor: approach, test_z: zero}
+timing:  {hidden: [128, 128], epochs: 500, lr: 1e-3, threshold: 0.6, label: approach, tol_frames: 12, debounce: 1}
+importance: {inputs: normalised, output: prob, svae_through_lc: true}
+baseline: {kf: {sigma_a: 2.0, sigma_m: 0.005, q_model: discrete_white_noise}, k_pred: 5,
+           region: {radius: 0.20, centre: train_mean_palm_at_transfer, k_enter: 3},
+           stop_distance: 0.12, v_max: 0.6}
+"""
+
+
+def test_paper_preset_is_the_spec_default_config(tmp_path: Path) -> None:
+    pytest.importorskip("yaml", reason="PyYAML is not installed (it comes with the dev extra)")
+    f = tmp_path / "paper.yaml"
+    f.write_text(SPEC_10)
+    assert load_config(f) == preset("paper")
+    p = preset("paper")
+    assert (p.common.T, p.common.batch, p.svae.Z, p.svae.experts, p.svae.l) == (25, 64, 32, 6, 10)
+    assert (p.svae.stage1.epochs, p.svae.stage1.lr, p.svae.stage2.epochs) == (140, (1e-4, 1e-7), 250)
+    assert (p.rot.Z, p.timing.threshold, p.timing.tol_frames) == (16, 0.6, 12)
+
+
+def test_smoke_preset_values_of_spec_8_2() -> None:
+    s = preset("smoke")
+    assert (s.common.T, s.common.batch, s.common.threads) == (5, 16, 1)
+    sv = s.svae
+    assert (sv.Z, sv.hidden, sv.experts, sv.gate_hidden, sv.l) == (4, 32, 3, 8, 3)
+    assert (sv.stage1.epochs, sv.stage1.recon_only, sv.stage1.ramp, sv.stage1.lr_decay_start) == (6, 1, (1, 3), 3)
+    assert (sv.stage2.epochs, sv.stage2.kl_only, sv.stage2.sampling_p) == (4, 2, 1.0)
+    assert (sv.lc.d_model, sv.lc.heads) == (16, 2)
+    assert (s.rot.Z, s.rot.hidden, s.rot.epochs) == (4, (32, 32), 3)
+    assert (s.timing.hidden, s.timing.epochs, s.timing.tol_frames) == ((128, 128), 5, 3)
+
+
+def test_json_file_with_preset_overrides(tmp_path: Path) -> None:
+    f = tmp_path / "c.json"
+    f.write_text(json.dumps({"preset": "smoke", "svae": {"Z": 8, "stage1": {"epochs": 7}}}))
+    c = load_config(f)
+    assert c.svae.Z == 8 and c.svae.stage1.epochs == 7
+    assert c.svae.stage1.recon_only == 1 and c.common.T == 5  # the rest is the smoke preset
+    assert resolve_config(f) == c
+    assert resolve_config("smoke") == preset("smoke")
+    # canonical JSON round-trips
+    assert ModelsConfig.model_validate(json.loads(config_json(c))) == c
+
+
+@pytest.mark.parametrize(
+    ("data", "key"),
+    [
+        ({"svae": {"stage1": {"epoch": 3}}}, "svae.stage1.epoch"),
+        ({"comon": {}}, "comon"),
+        ({"timing": {"tol": 3}}, "timing.tol"),
+        ({"baseline": {"kf": {"sigma": 1}}}, "baseline.kf.sigma"),
+    ],
+)
+def test_unknown_key_is_refused_naming_it(tmp_path: Path, data: dict, key: str) -> None:
+    f = tmp_path / "c.json"
+    f.write_text(json.dumps(data))
+    with pytest.raises(ModelConfigError, match=r"c\.json, key " + re.escape(key) + ": unknown key") as e:
+        load_config(f)
+    assert e.value.key == key
+    assert pickle.loads(pickle.dumps(e.value)).key == key
+
+
+def test_unknown_key_in_yaml_lists_the_allowed_ones(tmp_path: Path) -> None:
+    pytest.importorskip("yaml", reason="PyYAML is not installed (it comes with the dev extra)")
+    f = tmp_path / "c.yaml"
+    f.write_text("preset: smoke\nrot: {Z: 4, hiden: [8]}\n")
+    with pytest.raises(ModelConfigError, match=r"key rot\.hiden: unknown key \(allowed here: .*hidden"):
+        load_config(f)
+
+
+@pytest.mark.parametrize(
+    ("data", "key", "message"),
+    [
+        ({"svae": {"Z": 0}}, "svae.Z", "greater than or equal to 1"),
+        ({"svae": {"lc": {"d_model": 10, "heads": 4}}}, "svae.lc", "not a multiple of heads"),
+        ({"svae": {"stage1": {"epochs": 40}}}, "svae.stage1", "lr_decay_start .50. must be below epochs .40."),
+        ({"svae": {"stage2": {"freeze": ["encoder"]}}}, "svae.stage2", "only .encoder, decoder."),
+        ({"timing": {"threshold": 1.5}}, "timing.threshold", "less than 1"),
+        ({"svae": {"blend": "fancy"}}, "svae.blend", "'output' or 'weight'"),
+        ({"preset": "huge"}, "preset", "unknown preset 'huge'"),
+    ],
+)
+def test_bad_values_name_the_key(tmp_path: Path, data: dict, key: str, message: str) -> None:
+    f = tmp_path / "c.json"
+    f.write_text(json.dumps(data))
+    with pytest.raises(ModelConfigError, match=message) as e:
+        load_config(f)
+    assert e.value.key == key
+
+
+@pytest.mark.parametrize(
+    ("name", "content", "message"),
+    [
+        ("c.json", "{", "line 1: invalid JSON"),
+        ("c.json", "[1, 2]", "expected a mapping at the top, found list"),
+        ("c.toml", "a = 1", r"expected a \.json, \.yaml or \.yml config file"),
+        ("missing.json", None, "cannot be read"),
+    ],
+)
+def test_unreadable_files(tmp_path: Path, name: str, content: str | None, message: str) -> None:
+    f = tmp_path / name
+    if content is not None:
+        f.write_text(content)
+    with pytest.raises(ModelConfigError, match=message):
+        load_config(f)
+
+
+def test_yaml_without_pyyaml_asks_for_json(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "yaml", None)  # import yaml now raises ImportError
+    f = tmp_path / "c.yaml"
+    f.write_text("preset: smoke\n")
+    with pytest.raises(ModelConfigError, match="PyYAML, which is not installed; write the config as JSON"):
+        load_config(f)
+
+
+def test_unknown_preset_name() -> None:
+    with pytest.raises(ModelConfigError, match="unknown preset 'tiny'"):
+        preset("tiny")
