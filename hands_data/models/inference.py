@@ -5,6 +5,7 @@ Everything runs without gradients in eval mode and returns CPU tensors.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Literal
 
 import torch
@@ -16,7 +17,7 @@ from hands_data.models.sources import Batch, TrajectorySource, WindowSource
 from hands_data.models.svae import SVAE, LatentController
 from hands_data.models.timing import TimingClassifier
 
-__all__ = ["Latent", "predict_rot", "predict_timing", "predict_trajectory", "svae_latent"]
+__all__ = ["Latent", "predict_events", "predict_rot", "predict_timing", "predict_trajectory", "svae_latent"]
 
 Latent = Literal["lc_mean", "posterior_mean", "zero"]
 
@@ -65,6 +66,32 @@ def predict_trajectory(
         if hist is not None:
             hist = torch.cat([hist[:, 1:], world[:, None, :]], dim=1)
     return torch.stack(preds, dim=1)
+
+
+def predict_events(
+    svae: SVAE,
+    lc: LatentController,
+    source: TrajectorySource,
+    lengths: Sequence[int],
+    *,
+    autoregressive: bool = True,
+    latent: Latent = "lc_mean",
+    device: str = "cpu",
+) -> list[Tensor]:
+    """One rollout per start index ``i`` of ``source`` over ``lengths[i]`` frames (world metres,
+    ``(lengths[i], 3)`` each): the per-event AR protocol when the starts are the events' onsets
+    (and the source pads future windows). Starts of equal length share a batch."""
+    if len(lengths) != len(source):
+        raise ValueError(f"{len(lengths)} lengths for {len(source)} starts")
+    if any(n < 1 for n in lengths):
+        raise ValueError("every rollout needs at least one frame")
+    out: list[Tensor | None] = [None] * len(lengths)
+    for steps in sorted(set(lengths)):
+        idx = torch.tensor([i for i, n in enumerate(lengths) if n == steps], dtype=torch.int64)
+        preds = predict_trajectory(svae, lc, source, idx, steps, autoregressive=autoregressive, latent=latent, device=device)
+        for row, i in enumerate(idx.tolist()):
+            out[i] = preds[row]
+    return [t for t in out if t is not None]
 
 
 def _all(source: WindowSource, batch: int) -> list[Tensor]:
