@@ -112,6 +112,9 @@ def test_unknown_key_in_yaml_lists_the_allowed_ones(tmp_path: Path) -> None:
         ({"timing": {"threshold": 1.5}}, "timing.threshold", "less than 1"),
         ({"svae": {"blend": "fancy"}}, "svae.blend", "'output' or 'weight'"),
         ({"preset": "huge"}, "preset", "unknown preset 'huge'"),
+        ({"preset": ["smoke"]}, "preset", r"unknown preset \['smoke'\]"),
+        ({"svae": {"lc": {"mlp": list(range(-1, 5000))}}}, "svae.lc.mlp.0", r"found -1\)"),
+        ({"svae": {"Z": list(range(5000))}}, "svae.Z", r"found \[0, 1, 2, .{40,80}\.\.\.\)$"),
     ],
 )
 def test_bad_values_name_the_key(tmp_path: Path, data: dict, key: str, message: str) -> None:

@@ -12,6 +12,8 @@ torch = pytest.importorskip("torch", reason="the models extra (torch) is not ins
 import numpy as np  # noqa: E402
 
 from hands_data.kinematics.rotations import axis_angle_rotmat  # noqa: E402
+from hands_data.models.config import preset  # noqa: E402
+from hands_data.models.inference import predict_trajectory  # noqa: E402
 from hands_data.models.sources import (  # noqa: E402
     ArrayWindowSource,
     NormStats,
@@ -19,6 +21,7 @@ from hands_data.models.sources import (  # noqa: E402
     TrajectorySource,
     WindowSource,
 )
+from hands_data.models.training import build_trajectory  # noqa: E402
 
 from .models_toy import fitted_stats, layout, toy_take, unit_stats  # noqa: E402
 
@@ -76,6 +79,15 @@ def test_canonical_frame_removes_global_yaw_and_offset() -> None:
     wa, wb = sa.to_world(idx, 1, pred).double().numpy(), sb.to_world(idx, 1, pred).double().numpy()
     ga, gb = axis_angle_rotmat("Y", 0.3), axis_angle_rotmat("Y", -2.1)
     np.testing.assert_allclose((wa - [1.0, 0, -0.5]) @ ga, (wb - [-1.7, 0, 1.2]) @ gb, atol=1e-5)
+    # and so are a model's autoregressive errors against each take's own ground truth
+    svae, lc = build_trajectory(lay, preset("smoke"), 0)
+    starts = torch.tensor([0, 7, 20])
+    errs = []
+    for src, tk in ((sa, a), (sb, b)):
+        pred = predict_trajectory(svae, lc, src, starts, 3, autoregressive=True).double().numpy()
+        t = src.starts[starts.numpy(), 1][:, None] + np.arange(3)
+        errs.append(np.linalg.norm(pred - tk.robot[t], axis=-1))
+    np.testing.assert_allclose(errs[0], errs[1], atol=1e-5)
 
 
 def test_robot_history_is_the_one_given() -> None:

@@ -293,7 +293,8 @@ def _validate(data: Mapping[str, Any], path: Path | None) -> ModelsConfig:
             allowed = _allowed_keys(loc)
             problem = "unknown key" + (f" (allowed here: {', '.join(allowed)})" if allowed else "")
         else:
-            problem = f"{err['msg']} (found {err.get('input')!r})"
+            found = repr(err.get("input"))
+            problem = f"{err['msg']} (found {found[:80] + '...' if len(found) > 80 else found})"
         more = e.error_count() - 1
         if more:
             problem += f"; and {more} more problem{'s' if more > 1 else ''}"
@@ -350,7 +351,7 @@ def load_config(path: str | Path) -> ModelsConfig:
     data = _read_mapping(path)
     base_name = data.pop("preset", None)
     if base_name is not None:
-        if base_name not in PRESETS:
+        if not isinstance(base_name, str) or base_name not in PRESETS:
             raise ModelConfigError(
                 path, "preset", f"unknown preset {base_name!r}; expected one of {sorted(PRESETS)}"
             )
