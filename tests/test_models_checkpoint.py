@@ -168,3 +168,14 @@ def test_write_is_atomic(tmp_path: Path) -> None:
         write_checkpoint(path, {"m": torch.nn.Linear(2, 2)}, {"not json": object()})
     assert path.read_bytes() == b"old"
     assert [p.name for p in tmp_path.iterdir()] == ["m.safetensors"]
+
+
+def test_resume_refuses_an_incomplete_training_state(tmp_path: Path, trained) -> None:
+    ck, _ = trained
+    full = read_checkpoint(ck)
+    broken = tmp_path / "broken.safetensors"
+    write_checkpoint(broken, {}, full.meta, tensors={k: v for k, v in full.tensors.items() if k != "rng/run"})
+    src = toy_source(2, n=40, rollout=SMOKE.svae.l)
+    svae, lc = build_trajectory(src.layout, SMOKE, 0)
+    with pytest.raises(CheckpointError, match="incomplete training state in the checkpoint .KeyError: 'rng/run'"):
+        train_trajectory(svae, lc, src, RunSpec(SMOKE, src.layout, checkpoint=str(broken), resume=True, split_hash="abc123"))

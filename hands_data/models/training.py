@@ -117,6 +117,10 @@ class RunSpec:
     device: str = "cpu"
     extra_tensors: dict[str, Tensor] = field(default_factory=dict)
 
+    def __post_init__(self) -> None:
+        if self.checkpoint is not None:
+            self.checkpoint = Path(self.checkpoint)
+
 
 def apply_threads(config: ModelsConfig) -> None:
     """``torch.set_num_threads`` from ``common.threads`` (``auto`` leaves torch's choice)."""
@@ -334,14 +338,20 @@ class _Run:
                 module.load_state_dict(ckpt.module_state(name), strict=True)
             except RuntimeError as e:
                 raise CheckpointError(path, f"weights of {name!r} do not fit the model ({e})") from None
-        prog = meta["progress"]
-        self.stage, self.epoch, self.steps = int(prog["stage"]), int(prog["epoch"]), int(prog["steps"])
-        opts = optimizers(self.stage)
-        for name, opt in opts.items():
-            optimizer_from_tensors(ckpt, name, opt)
-        self.generator.set_state(ckpt.tensors["rng/run"])
-        torch.set_rng_state(ckpt.tensors["rng/torch"])
-        self.log = [EpochLog(**r) for r in meta.get("log", [])]
+        try:
+            prog = meta["progress"]
+            self.stage, self.epoch, self.steps = int(prog["stage"]), int(prog["epoch"]), int(prog["steps"])
+            log = [EpochLog(**r) for r in meta.get("log", [])]
+            opts = optimizers(self.stage)
+            for name, opt in opts.items():
+                optimizer_from_tensors(ckpt, name, opt)
+            self.generator.set_state(ckpt.tensors["rng/run"])
+            torch.set_rng_state(ckpt.tensors["rng/torch"])
+        except CheckpointError:
+            raise
+        except (KeyError, TypeError, ValueError, RuntimeError) as e:
+            raise CheckpointError(path, f"incomplete training state in the checkpoint ({type(e).__name__}: {e})") from None
+        self.log = log
         return opts
 
     def finish_epoch(
