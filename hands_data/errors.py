@@ -36,6 +36,7 @@ __all__ = [
     "ModelConfigError",
     "CheckpointError",
     "CheckpointLayoutError",
+    "RunError",
     "HandsDataWarning",
 ]
 
@@ -289,3 +290,13 @@ class CheckpointLayoutError(CheckpointError):
             path,
             "checkpoint was written for another feature layout: " + "; ".join(self.differences),
         )
+
+
+class RunError(HandsDataError):
+    """A run folder (train-reference, evaluate) is missing, incomplete or does not fit what was
+    asked (another split, config or seed; a device that is not there)."""
+
+    def __init__(self, problem: str, *, path: str | Path | None = None, remedy: Remedy | None = None) -> None:
+        self.problem = problem
+        where = f"{path}: " if path is not None and not problem.startswith(f"{path}:") else ""
+        super().__init__(f"{where}{problem}", path=path, remedy=remedy)

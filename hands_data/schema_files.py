@@ -51,6 +51,7 @@ def json_schemas() -> dict[str, str]:
 def schema_files() -> dict[str, str]:
     """Relative path -> text of every generated schema file."""
     from hands_data.export.mcap import own_schema_files
+    from hands_data.runs import json_schemas as run_json_schemas
     from hands_data.split.manifest import json_schemas as split_json_schemas
 
     files = dict(json_schemas())
@@ -58,6 +59,7 @@ def schema_files() -> dict[str, str]:
     files.update(table_layouts())
     files.update({f"mcap/{name}": text for name, text in own_schema_files().items()})
     files.update(split_json_schemas())
+    files.update(run_json_schemas())
     return files
 
 

@@ -1,0 +1,93 @@
+"""`hands-data train-reference` and `hands-data evaluate`: the paper's reference models."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import typer
+from rich.markup import escape
+
+from .app import app, console, handle_errors, progress_bar
+
+_TASKS = ("trajectory", "rot", "timing", "all")
+_HINTS = {"force": "pass --resume to continue it, or --force to replace it"}
+
+
+@app.command("train-reference")
+@handle_errors(hints=_HINTS)
+def train_reference_command(
+    task: str = typer.Argument(..., help="trajectory (SVAE + latent controller), rot, timing or all."),
+    split: Path = typer.Option(..., "--split", help="Split folder (OUT/splits/NAME, from hands-data split)."),
+    config: str = typer.Option("smoke", "--config", help="smoke, paper or a .json/.yaml config file."),
+    out: Path = typer.Option(..., "--out", "-o", help="Run folder to write (RUNS/NAME)."),
+    device: str = typer.Option("cpu", help="cpu or cuda[:N]."),
+    seed: int | None = typer.Option(None, help="Seed of weights and data order (default: the config's common.seed)."),
+    resume: bool = typer.Option(False, "--resume", help="Continue the run in --out from its checkpoints."),
+    force: bool = typer.Option(False, "--force", help="Replace the run in --out."),
+) -> None:
+    """Train the 3HANDS reference models on the training side of a split (the models extra)."""
+    if task not in _TASKS:
+        raise typer.BadParameter(f"task must be one of {', '.join(_TASKS)}, got {task!r}")
+    from hands_data.models.run import train_reference
+
+    t0 = time.perf_counter()
+    with progress_bar("train") as bar:
+        ids: dict[str, object] = {}
+
+        def on_task(name: str, done: int, total: int) -> None:
+            what = f"{name}: resumed at epoch {done}" if done else name
+            ids[name] = bar.add_task(escape(what), total=total, completed=done)
+
+        def on_epoch(name: str, rec: object, done: int, total: int) -> None:
+            r = rec  # EpochLog
+            stage = f" stage {r.stage}" if name == "trajectory" else ""  # type: ignore[attr-defined]
+            bar.update(ids[name], completed=done,  # type: ignore[arg-type]
+                       description=escape(f"{name}{stage} ({r.model}) epoch {r.epoch} loss {r.loss:.4g}"))  # type: ignore[attr-defined]
+
+        result = train_reference(task, split, config, out, device=device, seed=seed, resume=resume,
+                                 force=force, on_epoch=on_epoch, on_task=on_task)
+    dt = time.perf_counter() - t0
+    resumed = [t for t, r in result.resumed.items() if r]
+    console.print(f"{', '.join(result.tasks)} trained in {dt:.1f} s -> {escape(str(result.path))}"
+                  + (f" (resumed: {', '.join(resumed)})" if resumed else ""), highlight=False, soft_wrap=True)
+    if not result.plotted:
+        console.print("loss curves: not drawn (install matplotlib, the plots extra)")
+    console.print(f"next: hands-data evaluate {escape(str(result.path))}", highlight=False, soft_wrap=True)
+
+
+@app.command("evaluate")
+@handle_errors
+def evaluate_command(
+    run: Path = typer.Argument(..., help="Run folder written by train-reference."),
+    split: Path | None = typer.Option(None, "--split", help="Split to evaluate on (default: the run's own); "
+                                                             "it must have the same split.json."),
+    dataset: Path | None = typer.Option(None, "--dataset", help="Converted dataset of the split, for the Kalman "
+                                                                 "baseline's palm track (default: the one it sits in)."),
+    device: str = typer.Option("cpu", help="cpu or cuda[:N]."),
+) -> None:
+    """Evaluate a trained run on its split's test side: metrics.json and report.md, no retraining."""
+    from hands_data.models.evaluate import evaluate_run
+
+    t0 = time.perf_counter()
+    with progress_bar("evaluate") as bar:
+        task = bar.add_task("", total=None)
+        metrics = evaluate_run(run, split, dataset=dataset, device=device,
+                               progress=lambda msg: bar.update(task, description=escape(msg)))
+    dt = time.perf_counter() - t0
+    parts = []
+    if metrics.trajectory is not None:
+        t = metrics.trajectory
+        parts.append(f"trajectory MAE non-AR {t.non_ar['lc_mean'].mae_cm.overall_micro:.2f} cm "
+                     f"(copy-last {t.non_ar['copy_last'].mae_cm.overall_micro:.2f}), AR "
+                     f"{t.ar['lc_mean'].mae_cm.overall_micro:.2f} cm")
+    if metrics.rot is not None:
+        r = metrics.rot
+        parts.append(f"ROT MAE {r.model.mae_cm.overall_micro:.2f} cm (train mean {r.train_mean.mae_cm.overall_micro:.2f})")
+    if metrics.timing is not None:
+        parts.append(f"timing event acc {metrics.timing.model.overall_micro.event_acc_kn} "
+                     f"(majority {metrics.timing.majority.overall_micro.event_acc_kn})")
+    for p in parts:
+        console.print(p, highlight=False, soft_wrap=True)
+    console.print(f"evaluated in {dt:.1f} s -> {escape(str(run / 'metrics.json'))}, "
+                  f"{escape(str(run / 'report.md'))}", highlight=False, soft_wrap=True)

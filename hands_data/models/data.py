@@ -1,0 +1,278 @@
+"""Batch sources over a split (``hands-data split``): the protocols of ``sources`` served from
+``open_split(...)``'s per-frame arrays (memory maps when materialised) through ``Split.batch``.
+
+Nothing copies the whole set: a batch reads its windows' rows and canonicalises them when it
+is asked for (``docs/split.md``, "The batch function").
+
+- ``SplitTrajectorySource``: the SVAE's training rollouts over a side's trajectory windows
+  (start ``t0 = t_o + 1`` of each window; step ``k`` is ``Split.batch(..., rollout=k)``, in the
+  canonical frame of ``t0 + k - 1``); a robot history given in world metres is put into that
+  frame and z-scored with ``trajectory.robot``; ``to_world`` maps a z-scored canonical
+  prediction back with the same frame.
+- ``SplitEventSource``: the same protocol for evaluation rollouts from arbitrary start rows
+  (the per-event protocol: ``t0 = t_on``); built with ``Split.batch_at``; future windows that
+  would run past the take's end repeat its last frame (only the posterior latent reads them).
+- ``SplitWindowSource``: ROT (``target = [z-scored p, q]``) and timing windows.
+
+``split_layout``, ``split_hash`` and ``check_split_for`` tie a split to a run configuration and
+refuse a split or config that cannot train a task, before any training starts.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import torch
+from numpy.typing import ArrayLike, NDArray
+from torch import Tensor
+
+from hands_data.atomic import sha256_file
+from hands_data.errors import ModelConfigError, SplitError
+from hands_data.models.config import ModelsConfig
+from hands_data.models.layout import FeatureLayout
+from hands_data.models.sources import Batch
+from hands_data.split import Split
+from hands_data.split.features import canonicalize_human, to_canonical_points, to_world_points
+
+__all__ = [
+    "SplitEventSource",
+    "SplitTrajectorySource",
+    "SplitWindowSource",
+    "Task",
+    "check_split_for",
+    "split_hash",
+    "split_layout",
+]
+
+Task = Literal["trajectory", "rot", "timing"]
+Side = Literal["train", "test"]
+
+
+def split_layout(split: Split) -> FeatureLayout:
+    """The feature layout of a split's windows: its joints (feature order) and ``T``."""
+    o = split.manifest.options
+    return FeatureLayout(tuple(o.joints), o.window)
+
+
+def split_hash(split: Split) -> str:
+    """sha256 of the split's ``split.json`` (which lists every other file's sha256)."""
+    return sha256_file(split.path / "split.json")
+
+
+_JOINT_SETS = {"body29": "body", "all": "all"}
+
+
+def check_split_for(split: Split, task: Task, config: ModelsConfig, *, side: Side = "train",
+                    config_path: str | Path | None = None) -> None:
+    """Refuse, before training or evaluating ``task``, a split without its windows or a config
+    that does not fit the split (window ``T``, rollout ``l``, joint set, up axis, batch).
+
+    Raises ``SplitError`` (the split lacks the task or its windows) or ``ModelConfigError``
+    (the config asks for something the split was not made with; ``config_path`` names the file).
+    """
+    where = config_path
+    o = split.manifest.options
+    if task not in o.tasks:
+        raise SplitError(f"has no {task} windows (its tasks: {', '.join(o.tasks)}); make a split with "
+                         f"the {task} task", path=split.path)
+    s = split.manifest.side(side)
+    n = s.windows.get(task, 0)
+    if side == "train" and n < config.common.batch:
+        raise SplitError(f"has {n} {task} training windows, fewer than one batch of {config.common.batch}",
+                         path=split.path)
+    if side == "test" and (n == 0 or s.events == 0):
+        raise SplitError(f"has no {task} test windows or events to evaluate on", path=split.path)
+    c = config.common
+    if c.T != o.window:
+        raise ModelConfigError(where, "common.T", f"the config has T = {c.T}, the split's windows T = {o.window} "
+                                                 f"({split.path}); make the split with that window or set common.T")
+    if task == "trajectory" and config.svae.l > o.rollout:
+        raise ModelConfigError(where, "svae.l", f"rollout l = {config.svae.l}, but the split's trajectory windows "
+                                               f"support {o.rollout} steps ({split.path})")
+    if c.up_axis.upper() != o.up_axis:
+        raise ModelConfigError(where, "common.up_axis", f"{c.up_axis!r}, but the split is {o.up_axis} up")
+    joints = c.joints
+    if isinstance(joints, str):
+        if _JOINT_SETS[joints] != o.joint_set:
+            raise ModelConfigError(where, "common.joints", f"{joints!r}, but the split was made with the joint set "
+                                                          f"{o.joint_set!r} ({len(o.joints)} joints)")
+    elif list(joints) != list(o.joints):
+        raise ModelConfigError(where, "common.joints", f"the config lists {len(joints)} joints, the split "
+                                                      f"{len(o.joints)} (or another order)")
+
+
+def _f32(a: ArrayLike) -> Tensor:
+    return torch.from_numpy(np.ascontiguousarray(a, dtype=np.float32))
+
+
+def _indices(idx: Tensor) -> NDArray[np.int64]:
+    return idx.detach().cpu().numpy().astype(np.int64).reshape(-1)
+
+
+class _RobotFrames:
+    """Robot history in and predictions out of a window's canonical frame (shared code)."""
+
+    split: Split
+    side: Side
+    layout: FeatureLayout
+
+    def _setup(self) -> None:
+        self._arr = self.split.arrays(self.side)
+        self._rmean, self._rstd = self.split.stats("trajectory.robot")
+
+    def _canon(self, rows: NDArray[np.int64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        c = np.asarray(self._arr.canon[rows], dtype=np.float64)
+        return c[:, :3], c[:, 3]
+
+    def _history(self, rows_o: NDArray[np.int64]) -> Tensor:
+        """World robot ``r[t_o-T+1 : t_o+1]`` ``(B, T, 3)``."""
+        frames = rows_o[:, None] + np.arange(1 - self.layout.T, 1)
+        return _f32(self._arr.robot[frames])
+
+    def _robot_in(self, hist: Tensor, rows_o: NDArray[np.int64]) -> NDArray[np.float64]:
+        h = hist.detach().cpu().numpy().astype(np.float64)
+        if h.shape != (len(rows_o), self.layout.T, 3):
+            raise ValueError(f"robot_history has shape {h.shape}, expected {(len(rows_o), self.layout.T, 3)}")
+        o, yaw = self._canon(rows_o)
+        return (to_canonical_points(h, o[:, None], yaw[:, None]) - self._rmean) / self._rstd
+
+    def _world(self, robot: Tensor, rows_o: NDArray[np.int64]) -> Tensor:
+        o, yaw = self._canon(rows_o)
+        p = robot.detach().cpu().numpy().astype(np.float64) * self._rstd + self._rmean
+        return _f32(to_world_points(p, o, yaw))
+
+
+def _torch_trajectory(b: dict[str, NDArray], robot: NDArray | None) -> Batch:
+    return {
+        "past_human": _f32(b["past_human"]),
+        "past_robot": _f32(b["past_robot"] if robot is None else robot),
+        "future_human": _f32(b["future_human"]),
+        "future_robot": _f32(b["future_robot"]),
+        "state": torch.from_numpy(np.asarray(b["state"], dtype=np.int64)),
+        "target": _f32(b["target"]),
+    }
+
+
+class SplitTrajectorySource(_RobotFrames):
+    """``TrajectorySource`` over the trajectory windows of one side of a split.
+
+    Start index ``i`` is trajectory window ``i`` (``Split.windows(side, "trajectory")`` row
+    ``i``): ``t0 = t_o + 1``; every window supports the split's rollout ``l``.
+    """
+
+    def __init__(self, split: Split, side: Side = "train") -> None:
+        self.split, self.side = split, side
+        self.layout = split_layout(split)
+        self._rows0 = split.task_rows("trajectory", side)
+        self._setup()
+
+    def __len__(self) -> int:
+        return len(self._rows0)
+
+    def _rows(self, idx: Tensor, step_k: int) -> NDArray[np.int64]:
+        """Last observed row ``t0 + k - 1`` of each start."""
+        return np.asarray(self._rows0[_indices(idx)], dtype=np.int64) + step_k
+
+    def seed_history(self, idx: Tensor) -> Tensor:
+        return self._history(self._rows(idx, 0))
+
+    def batch(self, idx: Tensor, step_k: int, robot_history: Tensor | None) -> Batch:
+        b = self.split.batch("trajectory", self.side, _indices(idx), rollout=step_k)
+        robot = None if robot_history is None else self._robot_in(robot_history, self._rows(idx, step_k))
+        return _torch_trajectory(b, robot)
+
+    def to_world(self, idx: Tensor, step_k: int, robot: Tensor) -> Tensor:
+        return self._world(robot, self._rows(idx, step_k))
+
+
+class SplitEventSource(_RobotFrames):
+    """``TrajectorySource`` for evaluation rollouts: start ``i`` predicts frames
+    ``t0_i, t0_i + 1, ...`` of its take, where ``rows[i]`` is the row of ``t0_i - 1`` (for the
+    per-event protocol, ``row_on - 1``: the rollout starts at ``t_on``).
+
+    The past window ``[t - T, t)`` must lie in the take (``SplitError`` otherwise); future
+    windows past the take's end repeat its last frame.
+    """
+
+    def __init__(self, split: Split, side: Side, rows: ArrayLike) -> None:
+        self.split, self.side = split, side
+        self.layout = split_layout(split)
+        self._setup()
+        self._rows0 = np.asarray(rows, dtype=np.int64).reshape(-1)
+        ranges = np.asarray(self._arr.ranges)
+        k = np.searchsorted(ranges[:, 0], self._rows0, side="right") - 1
+        if len(self._rows0) and ((k < 0).any() or (self._rows0 - self.layout.T + 1 < ranges[np.maximum(k, 0), 0]).any()):
+            bad = self._rows0[(k < 0) | (self._rows0 - self.layout.T + 1 < ranges[np.maximum(k, 0), 0])][0]
+            raise SplitError(f"a rollout from row {int(bad) + 1} has no full history of {self.layout.T} frames in its take",
+                             path=split.path)
+        self._stop = ranges[k, 1]  # one past each start's take
+
+    def __len__(self) -> int:
+        return len(self._rows0)
+
+    def _rows(self, idx: Tensor, step_k: int) -> NDArray[np.int64]:
+        i = _indices(idx)
+        rows = self._rows0[i] + step_k
+        if (rows + 1 >= self._stop[i]).any():
+            raise ValueError(f"rollout step {step_k} runs past the end of a take")
+        return rows
+
+    def seed_history(self, idx: Tensor) -> Tensor:
+        return self._history(self._rows(idx, 0))
+
+    def batch(self, idx: Tensor, step_k: int, robot_history: Tensor | None) -> Batch:
+        i = _indices(idx)
+        rows = self._rows(idx, step_k)
+        T = self.layout.T
+        if (rows + T < self._stop[i]).all():
+            b = self.split.batch_at("trajectory", self.side, rows)
+        else:
+            b = self._padded(rows, self._stop[i])
+        robot = None if robot_history is None else self._robot_in(robot_history, rows)
+        return _torch_trajectory(b, robot)
+
+    def _padded(self, rows: NDArray[np.int64], stop: NDArray[np.int64]) -> dict[str, NDArray]:
+        """``Split.batch_at``'s trajectory keys, future frames clamped to the take's last frame."""
+        T = self.layout.T
+        frames = np.minimum(rows[:, None] + np.arange(1 - T, T + 1), stop[:, None] - 1)
+        o, yaw = self._canon(rows)
+        human = canonicalize_human(np.asarray(self._arr.human[frames]), o[:, None], yaw[:, None])
+        human = self.split.normalize("trajectory.human", human)
+        robot = to_canonical_points(np.asarray(self._arr.robot[frames], dtype=np.float64), o[:, None], yaw[:, None])
+        robot = self.split.normalize("trajectory.robot", robot)
+        return {
+            "past_human": human[:, :T], "past_robot": robot[:, :T], "future_human": human[:, T:],
+            "future_robot": robot[:, T:], "target": robot[:, T],
+            "state": np.asarray(self._arr.state[rows + 1], dtype=np.int64),
+        }
+
+    def to_world(self, idx: Tensor, step_k: int, robot: Tensor) -> Tensor:
+        return self._world(robot, self._rows(idx, step_k))
+
+
+class SplitWindowSource:
+    """``WindowSource`` over the ROT or timing windows of one side of a split.
+
+    ROT: ``human``, ``robot`` ``(B, T, ·)`` and ``target (B, 6)`` = ``[z-scored p (rot.p),
+    unit q]``; timing: ``human`` and ``label (B,)``.
+    """
+
+    def __init__(self, split: Split, side: Side, task: Literal["rot", "timing"]) -> None:
+        if task not in ("rot", "timing"):
+            raise ValueError(f"a window source serves rot or timing, not {task!r}")
+        self.split, self.side, self.task = split, side, task
+        self.layout = split_layout(split)
+        self._n = len(split.task_rows(task, side))
+
+    def __len__(self) -> int:
+        return self._n
+
+    def batch(self, idx: Tensor) -> Batch:
+        b = self.split.batch(self.task, self.side, _indices(idx))
+        if self.task == "rot":
+            return {"human": _f32(b["human"]), "robot": _f32(b["robot"]),
+                    "target": _f32(np.concatenate([b["p"], b["q"]], axis=-1))}
+        return {"human": _f32(b["human"]), "label": _f32(b["label"])}
+

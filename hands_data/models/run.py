@@ -1,0 +1,250 @@
+"""``hands-data train-reference``: train the reference models on a split into a run folder.
+
+``train_reference(task, split, config, out)`` checks everything it can before the first epoch
+(the split has the task's windows and fits the config; an existing run or checkpoint fits the
+split, config, seed and feature layout; the device exists), writes ``config.json`` and
+``run.json``, then trains each task with the resumable loops of ``training``: the checkpoint is
+rewritten after every epoch, ``log.csv`` too, and ``loss.png`` is drawn at the end when
+matplotlib is installed. ``resume=True`` continues every task from its checkpoint (a task
+without one starts from scratch); the final weights equal an uninterrupted run's.
+The run folder's layout is in ``hands_data.runs``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from hands_data._version import __version__
+from hands_data.atomic import atomic_write_text
+from hands_data.errors import RunError
+from hands_data.models.checkpoint import check_checkpoint, read_checkpoint_meta
+from hands_data.models.config import PRESETS, ModelsConfig, config_json, resolve_config
+from hands_data.models.data import (
+    SplitTrajectorySource,
+    SplitWindowSource,
+    Task,
+    check_split_for,
+    split_hash,
+    split_layout,
+)
+from hands_data.models.training import (
+    EpochLog,
+    RunSpec,
+    apply_threads,
+    build_rot,
+    build_timing,
+    build_trajectory,
+    train_rot,
+    train_timing,
+    train_trajectory,
+)
+from hands_data.runs import (
+    CHECKPOINTS,
+    CONFIG_JSON,
+    LOG_CSV,
+    LOSS_PNG,
+    METRICS_JSON,
+    REPORT_MD,
+    RUN_JSON,
+    TASKS,
+    RunManifest,
+    SplitRef,
+    plot_losses,
+    read_run_manifest,
+    write_log,
+)
+from hands_data.split import Split, open_split
+
+__all__ = ["NORM_GROUPS", "TrainedRun", "check_device", "resolve_tasks", "task_epochs", "train_reference"]
+
+#: The split's normalisation groups each task's checkpoint stores (``extra/norm/<group>/mean|std``).
+NORM_GROUPS: dict[str, tuple[str, ...]] = {
+    "trajectory": ("trajectory.human", "trajectory.robot"),
+    "rot": ("rot.human", "rot.robot", "rot.p"),
+    "timing": ("timing.human",),
+}
+
+#: Files of a run folder that ``force`` replaces (nothing else in the folder is touched).
+_RUN_FILES = (RUN_JSON, CONFIG_JSON, LOG_CSV, LOSS_PNG, METRICS_JSON, REPORT_MD, *CHECKPOINTS.values())
+
+
+@dataclass
+class TrainedRun:
+    """What ``train_reference`` did: the run folder, the tasks, the whole log (one dict per
+    epoch, ``log.csv``'s columns), which tasks were resumed, whether ``loss.png`` was drawn."""
+
+    path: Path
+    tasks: tuple[str, ...]
+    log: list[dict[str, Any]]
+    resumed: dict[str, bool] = field(default_factory=dict)
+    plotted: bool = False
+
+
+def resolve_tasks(task: str) -> tuple[Task, ...]:
+    """``trajectory``, ``rot``, ``timing`` or ``all`` (the three)."""
+    if task == "all":
+        return TASKS  # type: ignore[return-value]
+    if task not in TASKS:
+        raise RunError(f"unknown task {task!r}; expected one of {', '.join(TASKS)} or all")
+    return (task,)  # type: ignore[return-value]
+
+
+def task_epochs(task: str, config: ModelsConfig) -> int:
+    """Epochs of a task's whole schedule (both SVAE stages for ``trajectory``)."""
+    if task == "trajectory":
+        return config.svae.stage1.epochs + config.svae.stage2.epochs
+    return config.rot.epochs if task == "rot" else config.timing.epochs
+
+
+def check_device(device: str) -> str:
+    """``cpu`` or ``cuda[:N]``, refused (``RunError``) when this torch has no such device."""
+    if device == "cpu":
+        return device
+    if device == "cuda" or device.startswith("cuda:"):
+        if not torch.cuda.is_available():
+            raise RunError(f"device {device!r}: this torch build ({torch.__version__}) sees no CUDA device")
+        return device
+    raise RunError(f"unknown device {device!r}; expected cpu or cuda[:N]")
+
+
+def _norm_tensors(split: Split, task: str) -> dict[str, torch.Tensor]:
+    out = {}
+    for g in NORM_GROUPS[task]:
+        mean, std = split.stats(g)
+        out[f"norm/{g}/mean"] = torch.from_numpy(mean)
+        out[f"norm/{g}/std"] = torch.from_numpy(std)
+    return out
+
+
+def _check_existing(out: Path, split: Split, shash: str, config: ModelsConfig, seed: int,
+                    tasks: Sequence[str], resume: bool, force: bool) -> RunManifest | None:
+    """Refuse an existing run that cannot be continued as asked; returns its manifest when resuming."""
+    has_run = (out / RUN_JSON).is_file()
+    if out.exists() and not out.is_dir():
+        raise RunError("exists and is not a folder", path=out)
+    if force or not out.exists():
+        return None
+    if not has_run:
+        if any(out.iterdir()):
+            raise RunError("is not empty and holds no run (no run.json); give an empty or new folder",
+                           path=out, remedy="force")
+        return None
+    if not resume:
+        raise RunError("holds a run already; resume it or replace it", path=out, remedy="force")
+    m = read_run_manifest(out)
+    if m.split.sha256 != shash:
+        raise RunError(f"was trained on another split ({m.split.path}, split.json sha256 {m.split.sha256[:12]}, "
+                       f"this one {shash[:12]}); resume needs the same split", path=out)
+    if m.seed != seed:
+        raise RunError(f"was trained with seed {m.seed}, not {seed}; resume needs the same seed", path=out)
+    cfg_file = out / CONFIG_JSON
+    if not cfg_file.is_file() or cfg_file.read_text(encoding="utf-8").strip() != config_json(config):
+        raise RunError("was trained with another configuration (config.json differs); resume needs the same one",
+                       path=out)
+    layout = split_layout(split)
+    for t in tasks:
+        ck = out / CHECKPOINTS[t]
+        if ck.exists():
+            meta = check_checkpoint(ck, layout, kind=t, split_hash=shash)
+            if meta.get("config") != config.model_dump(mode="json") or meta.get("seed") != seed:
+                raise RunError(f"{ck.name} was written with another configuration or seed than this run's", path=out)
+    return m
+
+
+def train_reference(
+    task: str,
+    split: str | Path | Split,
+    config: str | Path | ModelsConfig,
+    out: str | Path,
+    *,
+    device: str = "cpu",
+    seed: int | None = None,
+    resume: bool = False,
+    force: bool = False,
+    on_epoch: Callable[[str, EpochLog, int, int], None] | None = None,
+    on_task: Callable[[str, int, int], None] | None = None,
+) -> TrainedRun:
+    """Train ``task`` (``trajectory``, ``rot``, ``timing`` or ``all``) on the training side of
+    ``split`` with ``config`` (a preset name, a file or a ``ModelsConfig``) into ``out``.
+
+    ``seed`` defaults to ``common.seed``. ``on_task(task, done, total)`` is called when a task
+    starts (epochs already done, e.g. after a resume) and ``on_epoch(task, record, done, total)``
+    after each epoch. Raises, before any training: ``SplitError`` (the split lacks a task's
+    windows), ``ModelConfigError`` (the config does not fit the split, unknown keys),
+    ``CheckpointError`` / ``CheckpointLayoutError`` (a checkpoint that is not one, or of another
+    layout or split), ``RunError`` (an existing run without ``resume`` or ``force``, a run of
+    another split, config or seed, a missing device).
+    """
+    tasks = resolve_tasks(task)
+    cfg = config if isinstance(config, ModelsConfig) else resolve_config(config)
+    cfg_path = None if isinstance(config, ModelsConfig) or (isinstance(config, str) and config in PRESETS) else Path(config)
+    seed = cfg.common.seed if seed is None else int(seed)
+    device = check_device(device)
+    sp = split if isinstance(split, Split) else open_split(split)
+    for t in tasks:
+        check_split_for(sp, t, cfg, side="train", config_path=cfg_path)
+    shash = split_hash(sp)
+    layout = split_layout(sp)
+    out = Path(out)
+    previous = _check_existing(out, sp, shash, cfg, seed, tasks, resume, force)
+    if force and out.is_dir():
+        for name in _RUN_FILES:
+            (out / name).unlink(missing_ok=True)
+    out.mkdir(parents=True, exist_ok=True)
+
+    all_tasks = list(dict.fromkeys([*(previous.tasks if previous else []), *tasks]))
+    manifest = RunManifest(
+        tool_version=__version__, torch_version=torch.__version__, tasks=[t for t in TASKS if t in all_tasks],
+        split=SplitRef(path=str(sp.path.resolve()), name=sp.manifest.name, sha256=shash,
+                       test_participants=list(sp.manifest.test.participants)),
+        seed=seed, device=device, joints=list(layout.joint_names), T=layout.T,
+        checkpoints={t: CHECKPOINTS[t] for t in TASKS if t in all_tasks},
+    )
+    atomic_write_text(out / CONFIG_JSON, config_json(cfg) + "\n")
+    atomic_write_text(out / RUN_JSON, manifest.model_dump_json(indent=2) + "\n")
+
+    # the log of every task of the run: restored from checkpoints, then extended epoch by epoch
+    rows: dict[str, list[dict[str, Any]]] = {}
+    resumed: dict[str, bool] = {}
+    for t in TASKS:
+        ck = out / CHECKPOINTS[t]
+        if ck.exists() and (t not in tasks or resume):
+            rows[t] = [{"task": t, **r} for r in read_checkpoint_meta(ck).get("log", [])]
+    apply_threads(cfg)
+
+    def record(t: str) -> Callable[[EpochLog], None]:
+        def cb(rec: EpochLog) -> None:
+            rows.setdefault(t, []).append({"task": t, **dataclasses.asdict(rec)})
+            write_log(out / LOG_CSV, [r for k in TASKS for r in rows.get(k, [])])
+            if on_epoch is not None:
+                on_epoch(t, rec, len(rows[t]), task_epochs(t, cfg))
+        return cb
+
+    for t in tasks:
+        ck = out / CHECKPOINTS[t]
+        resumed[t] = bool(resume and ck.exists())
+        if not resumed[t]:
+            rows.pop(t, None)
+        spec = RunSpec(cfg, layout, seed=seed, split_hash=shash, checkpoint=ck, resume=resumed[t], force=force,
+                       device=device, extra_tensors=_norm_tensors(sp, t))
+        if on_task is not None:
+            on_task(t, len(rows.get(t, [])), task_epochs(t, cfg))
+        if t == "trajectory":
+            svae, lc = build_trajectory(layout, cfg, seed)
+            train_trajectory(svae, lc, SplitTrajectorySource(sp, "train"), spec, record(t))
+        elif t == "rot":
+            train_rot(build_rot(layout, cfg, seed), SplitWindowSource(sp, "train", "rot"), spec, record(t))
+        else:
+            train_timing(build_timing(layout, cfg, seed), SplitWindowSource(sp, "train", "timing"), spec, record(t))
+    log = [r for k in TASKS for r in rows.get(k, [])]
+    if log:
+        write_log(out / LOG_CSV, log)
+    plotted = bool(log) and plot_losses(out / LOG_CSV, out / LOSS_PNG)
+    return TrainedRun(out, tasks, log, resumed, plotted)
+
