@@ -299,6 +299,7 @@ def plot_losses(log_csv: str | Path, png: str | Path) -> bool:
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
+        from matplotlib.ticker import MaxNLocator
     except ImportError:
         return False
     import pandas as pd
@@ -311,11 +312,12 @@ def plot_losses(log_csv: str | Path, png: str | Path) -> bool:
     fig, axes = plt.subplots(1, len(models), figsize=(4.2 * len(models), 3.4), squeeze=False)
     for ax, m in zip(axes[0], models, strict=True):
         d = df[df["model"] == m]
-        for col, style in (("loss", "-"), ("rec", "--"), ("kl", ":")):
+        for col, style in (("loss", "-"), ("rec", "--"), ("kl", ":")):  # kl: KL(q || p_LC) for the LC
             if d[col].notna().any() and not (col == "rec" and m == "timing"):
                 ax.plot(d["epoch"], d[col], style, marker="o", markersize=3, label=col)
         ax.set_title(titles[m])
         ax.set_xlabel("epoch")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.set_yscale("log" if (d["loss"] > 0).all() else "linear")
         ax.grid(alpha=0.3)
         ax.legend()
