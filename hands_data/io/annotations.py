@@ -10,6 +10,8 @@ value.
 
 * :func:`read_annotations`: one call for a take (``.csv`` or ``.eaf``, optional ``holder.csv``).
 * :func:`read_annotations_csv`, :func:`read_eaf`, :func:`read_holder_csv`: the single formats.
+* :func:`write_annotations_csv`, :func:`write_holder_csv`: the CSV files, as the readers read
+  them (atomically).
 """
 
 from __future__ import annotations
@@ -17,17 +19,20 @@ from __future__ import annotations
 import csv
 import io
 import math
+import operator
 import os
 import re
 from bisect import bisect_right
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 from defusedxml import ElementTree as DET  # no entity expansion, no external entities
 from numpy.typing import NDArray
 
+from hands_data.atomic import atomic_write_text
 from hands_data.conventions import NS_PER_S
 from hands_data.errors import AnnotationError, MissingSourceError
 from hands_data.records import GIVER_RECEIVER, Handover, HandoverKind
@@ -50,6 +55,12 @@ __all__ = [
     "holder_changes",
     "holder_transfer_frame",
     "validate",
+    "SegmentLike",
+    "ANNOTATION_CSV_COLUMNS",
+    "format_annotations_csv",
+    "write_annotations_csv",
+    "format_holder_csv",
+    "write_holder_csv",
 ]
 
 #: Segment kinds, as written in the files.
@@ -620,3 +631,106 @@ def read_annotations(
         return Annotations(handovers=tuple(hs), holder=holder)
     raise AnnotationError(p, f"unknown annotation format {suffix or '(no suffix)'}; expected .csv or .eaf")
 
+
+
+# ---------------------------------------------------------------------------------------------
+# writing
+# ---------------------------------------------------------------------------------------------
+#: The columns :func:`write_annotations_csv` writes, in order.
+ANNOTATION_CSV_COLUMNS = ("segment", "kind", "repetition", "start_frame", "end_frame",
+                          "transfer_frame")
+
+
+class SegmentLike(Protocol):
+    """What :func:`write_annotations_csv` needs of a segment (a :class:`Handover` has it)."""
+
+    @property
+    def kind(self) -> str: ...
+    @property
+    def repetition(self) -> int | None: ...
+    @property
+    def start_frame(self) -> int: ...
+    @property
+    def end_frame(self) -> int: ...
+    @property
+    def transfer_frame(self) -> int | None: ...
+
+
+def _whole(k: int, name: str, value: object, *, optional: bool = False) -> str:
+    """A CSV cell for a frame-like number: a non-negative integer (``""`` for ``None`` when
+    ``optional``); anything else is a ``ValueError`` naming segment ``k``."""
+    if value is None and optional:
+        return ""
+    try:
+        v = operator.index(value)  # type: ignore[call-overload]
+    except TypeError:
+        raise ValueError(f"segment {k}: {name} {value!r} is not a whole number") from None
+    if v < 0:
+        raise ValueError(f"segment {k}: {name} {v} is negative")
+    return str(v)
+
+
+def format_annotations_csv(segments: Sequence[SegmentLike]) -> str:
+    """``annotations.csv`` text: the header :data:`ANNOTATION_CSV_COLUMNS`, one row per segment
+    in the given order, an empty cell for a ``None`` repetition or transfer frame.
+
+    The segment number is the item's ``segment`` attribute where it has one, else its place
+    (1, 2, ...), which is what :func:`read_annotations_csv` numbers :class:`Handover` records
+    by. Raises ``ValueError`` for a row the reader would refuse: an unknown kind, a frame that
+    is not a non-negative integer, an end not after the start, a transfer outside the segment,
+    two segments sharing a frame or a number.
+    """
+    rows = [",".join(ANNOTATION_CSV_COLUMNS)]
+    spans: list[tuple[int, int, int]] = []
+    numbers: set[str] = set()
+    for k, s in enumerate(segments, start=1):
+        kind = str(s.kind)
+        if kind not in HANDOVER_KINDS:
+            raise ValueError(f"segment {k}: kind {s.kind!r} is not one of {', '.join(HANDOVER_KINDS)}")
+        seg = _whole(k, "segment", getattr(s, "segment", k))
+        cells = [seg, kind, _whole(k, "repetition", s.repetition, optional=True),
+                 _whole(k, "start_frame", s.start_frame), _whole(k, "end_frame", s.end_frame),
+                 _whole(k, "transfer_frame", s.transfer_frame, optional=True)]
+        start, end = int(cells[3]), int(cells[4])
+        if end <= start:
+            raise ValueError(f"segment {k}: ends (frame {end}) before or where it starts (frame {start})")
+        if cells[5] and not start <= int(cells[5]) <= end:
+            raise ValueError(f"segment {k}: transfer frame {cells[5]} outside the segment {start}-{end}")
+        if seg in numbers:
+            raise ValueError(f"segment {k}: segment number {seg} is given twice")
+        numbers.add(seg)
+        spans.append((start, end, k))
+        rows.append(",".join(cells))
+    spans.sort()
+    for (_, end0, k0), (start1, _, k1) in zip(spans, spans[1:], strict=False):
+        if start1 <= end0:
+            raise ValueError(f"segments {k0} and {k1} share frames")
+    return "\n".join(rows) + "\n"
+
+
+def write_annotations_csv(path: str | os.PathLike[str], segments: Sequence[SegmentLike]) -> None:
+    """Write ``annotations.csv`` (:func:`format_annotations_csv`) to ``path`` atomically; an
+    existing file is replaced. Raises ``ValueError`` like :func:`format_annotations_csv`
+    (nothing is written), ``ExportError`` when the file cannot be written."""
+    atomic_write_text(path, format_annotations_csv(segments))
+
+
+def format_holder_csv(holder: Sequence[str] | NDArray[np.str_]) -> str:
+    """``holder.csv`` text: the header ``frame,holder``, then ``f,holder[f]`` for every frame.
+    Raises ``ValueError`` for a value that is not one of :data:`HOLDERS` (naming the frame)."""
+    a = np.asarray(holder)
+    if a.ndim != 1:
+        raise ValueError(f"holder must be one value per frame, shape (F,), got shape {a.shape}")
+    values = a.tolist()
+    for f, h in enumerate(values):
+        if not isinstance(h, str) or h not in HOLDERS:
+            raise ValueError(f"frame {f}: holder {h!r} is not one of {', '.join(HOLDERS)}")
+    return "frame,holder\n" + "".join(f"{i},{h}\n" for i, h in enumerate(values))
+
+
+def write_holder_csv(path: str | os.PathLike[str], holder: Sequence[str] | NDArray[np.str_]) -> None:
+    """Write ``holder.csv`` (:func:`format_holder_csv`; ``holder``: ``(F,)`` str, one of
+    :data:`HOLDERS` per frame) to ``path`` atomically; an existing file is replaced. Raises
+    ``ValueError`` like :func:`format_holder_csv` (nothing is written), ``ExportError`` when the
+    file cannot be written."""
+    atomic_write_text(path, format_holder_csv(holder))

@@ -5,7 +5,8 @@ integer rate in Hz. WAV (PCM 8/16/24/32-bit, 32/64-bit float, any channel count 
 read with ``scipy.io.wavfile``; other formats go through the optional ``soundfile`` package.
 ``read_audio_windows`` reads only some spans of a file (memory-mapped WAV: only those spans
 are converted to floats), ``audio_info`` only the header. The clap detector that analyses
-what these return is :mod:`hands_data.sync.audio_claps`.
+what these return is :mod:`hands_data.sync.audio_claps`. ``write_wav`` writes 16-bit PCM WAV
+(atomically), which ``read_audio`` reads back.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.io import wavfile
 
+from hands_data.atomic import atomic_path
 from hands_data.errors import AudioError, MissingSourceError
 from hands_data.intervals import merge_spans
 
@@ -35,6 +37,7 @@ __all__ = [
     "sample_spans",
     "mix_to_mono",
     "check_finite_samples",
+    "write_wav",
 ]
 
 #: Suffixes read with scipy (anything else needs ``soundfile``).
@@ -375,3 +378,26 @@ def mix_to_mono(samples: ArrayLike) -> NDArray[np.float32]:
     if x.shape[1] > 1:
         out *= np.float32(1.0 / x.shape[1])
     return out
+
+
+# ---------------------------------------------------------------------------------------------
+# writing
+# ---------------------------------------------------------------------------------------------
+def write_wav(path: str | os.PathLike[str], samples: ArrayLike, rate: int) -> None:
+    """Write 16-bit PCM samples to ``path`` as a WAV file (``scipy.io.wavfile``), atomically;
+    an existing file is replaced.
+
+    ``samples``: ``(n,)`` (mono) or ``(n, channels)`` int16; ``rate``: Hz. The file is the
+    canonical 44-byte-header PCM WAV (``fmt`` and ``data`` chunks only). Raises ``ValueError``
+    for samples that are not int16, of another shape or empty, or a rate that is not a positive
+    integer below 2**32 (nothing is written); ``ExportError`` when the file cannot be written.
+    """
+    x = np.asarray(samples)
+    if x.dtype.kind != "i" or x.dtype.itemsize != 2:
+        raise ValueError(f"samples must be int16 PCM, got {x.dtype}")
+    if x.ndim not in (1, 2) or x.shape[0] == 0 or (x.ndim == 2 and x.shape[1] == 0):
+        raise ValueError(f"samples must be (n,) or (n, channels) with n, channels > 0, got shape {x.shape}")
+    if isinstance(rate, bool) or not isinstance(rate, int | np.integer) or not 0 < int(rate) < 1 << 32:
+        raise ValueError(f"rate must be a positive whole number of Hz below 2**32, got {rate!r}")
+    with atomic_path(path) as tmp:
+        wavfile.write(tmp, int(rate), x)

@@ -9,6 +9,9 @@ the cue (1-based, in file order). ``docs/annotations.md`` describes the formats.
 Times on the file's clock must lie in ``[0, MAX_TIME_S)`` (a million seconds, eleven and a half
 days), and so must their motion-clock images (in absolute value): longer is no recording this
 reader knows, and the nanoseconds must fit an ``int64``.
+
+``write_srt(path, cues)`` writes cues (:class:`Cue` records, or anything with ``start_s``,
+``end_s``, ``speaker`` and ``text``) as SubRip, which :func:`read_cues` reads back.
 """
 
 from __future__ import annotations
@@ -18,11 +21,14 @@ import io
 import math
 import os
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
+from hands_data.atomic import atomic_write_text
 from hands_data.clock import ClockMap, HasClock, audio_to_motion_time
 from hands_data.conventions import NS_PER_S
 from hands_data.errors import MissingSourceError, TranscriptError
@@ -39,6 +45,9 @@ __all__ = [
     "read_transcript",
     "cues_to_utterances",
     "split_speaker",
+    "CueLike",
+    "format_srt",
+    "write_srt",
 ]
 
 TRANSCRIPT_SUFFIXES = (".srt", ".vtt", ".csv")
@@ -298,3 +307,69 @@ def read_transcript(
     text.
     """
     return cues_to_utterances(read_cues(path), sync, take_id=take_id, path=path)
+
+
+# ---------------------------------------------------------------------------------------------
+# writing
+# ---------------------------------------------------------------------------------------------
+class CueLike(Protocol):
+    """What the writers need of a cue: seconds on the file's clock, an optional speaker."""
+
+    @property
+    def start_s(self) -> float: ...
+    @property
+    def end_s(self) -> float: ...
+    @property
+    def speaker(self) -> str | None: ...
+    @property
+    def text(self) -> str: ...
+
+
+def _srt_stamp(t_s: float) -> str:
+    """Seconds -> ``HH:MM:SS,mmm`` (rounded to the millisecond)."""
+    ms = int(round(t_s * 1000))
+    h, rem = divmod(ms, 3_600_000)
+    m, rem = divmod(rem, 60_000)
+    sec, ms = divmod(rem, 1000)
+    return f"{h:02d}:{m:02d}:{sec:02d},{ms:03d}"
+
+
+def _check_cue(k: int, cue: CueLike) -> None:
+    """Refuse a cue that the readers would not give back as it is (``ValueError``)."""
+    for name in ("start_s", "end_s"):
+        t = float(getattr(cue, name))
+        if not (math.isfinite(t) and t >= 0.0 and round(t * 1000) < MAX_TIME_S * 1000):
+            raise ValueError(f"cue {k}: {name} {t!r} is not a time in [0, {MAX_TIME_S:g}) s")
+    if round(cue.end_s * 1000) < round(cue.start_s * 1000):
+        raise ValueError(f"cue {k}: ends ({cue.end_s!r} s) before it starts ({cue.start_s!r} s)")
+    if cue.speaker is not None and not re.fullmatch(r"[A-Za-z0-9_\-]+", cue.speaker):
+        raise ValueError(f"cue {k}: speaker {cue.speaker!r} is not one word of letters, digits, "
+                         f"'_' or '-'")
+    if not cue.text.strip():
+        raise ValueError(f"cue {k}: text is empty")
+    if any(not ln.strip() for ln in cue.text.split("\n")):
+        raise ValueError(f"cue {k}: text {_clip(cue.text)!r} holds an empty line, which ends a cue")
+    if cue.speaker is None and split_speaker(cue.text)[0] is not None:
+        raise ValueError(f"cue {k}: text {_clip(cue.text)!r} starts like a speaker prefix but the "
+                         f"cue has no speaker")
+
+
+def format_srt(cues: Sequence[CueLike]) -> str:
+    """SubRip text of ``cues`` in the given order: numbered from 1, times rounded to the
+    millisecond, ``speaker: text`` where there is a speaker; blocks separated by one empty
+    line (no cues: an empty text). Raises ``ValueError`` for a cue :func:`parse_srt` would not
+    read back as it is (a time outside ``[0, MAX_TIME_S)``, an end before the start, a speaker
+    that is not one word, an empty text or an empty line in it)."""
+    blocks = []
+    for k, c in enumerate(cues, start=1):
+        _check_cue(k, c)
+        body = c.text if c.speaker is None else f"{c.speaker}: {c.text}"
+        blocks.append(f"{k}\n{_srt_stamp(c.start_s)} --> {_srt_stamp(c.end_s)}\n{body}\n")
+    return "\n".join(blocks)
+
+
+def write_srt(path: str | os.PathLike[str], cues: Sequence[CueLike]) -> None:
+    """Write ``cues`` (file clock, seconds) to ``path`` as SubRip (:func:`format_srt`), UTF-8,
+    atomically; an existing file is replaced. Raises ``ValueError`` like :func:`format_srt`
+    (nothing is written), ``ExportError`` when the file cannot be written."""
+    atomic_write_text(path, format_srt(cues))
