@@ -23,11 +23,11 @@ from hands_data.records import Handover, HandoverKind
 
 
 @pytest.fixture(scope="module")
-def take() -> synth.TakeResult:
+def take() -> synth.GeneratedTake:
     return synth.generate_take("hammer-nail", seed=4, audio=False)
 
 
-def _annotations(tmp: Path, r: synth.TakeResult, transfer: bool = True) -> list[Handover]:
+def _annotations(tmp: Path, r: synth.GeneratedTake, transfer: bool = True) -> list[Handover]:
     rows = ["segment,kind,repetition,start_frame,end_frame,transfer_frame"]
     rows += [f"{s.segment},{s.kind},{s.repetition},{s.start_frame},{s.end_frame},"
              f"{s.transfer_frame if transfer else ''}" for s in r.truth.segments]
@@ -37,7 +37,7 @@ def _annotations(tmp: Path, r: synth.TakeResult, transfer: bool = True) -> list[
                                 n_frames=r.truth.n_frames, holder=r.holder)
 
 
-def test_region_of_transfer_matches_truth(tmp_path: Path, take: synth.TakeResult) -> None:
+def test_region_of_transfer_matches_truth(tmp_path: Path, take: synth.GeneratedTake) -> None:
     hs = derive_handovers(_annotations(tmp_path, take), take.motions, take.holder)
     assert len(hs) == len(take.truth.segments) == 6
     for h, s in zip(hs, take.truth.segments, strict=True):
@@ -55,7 +55,7 @@ def test_region_of_transfer_matches_truth(tmp_path: Path, take: synth.TakeResult
         assert (h.giver, h.receiver) == (("robot", "primary") if s.kind == "hand-over" else ("primary", "robot"))
 
 
-def test_hip_frame_is_rotation_transpose(take: synth.TakeResult) -> None:
+def test_hip_frame_is_rotation_transpose(take: synth.GeneratedTake) -> None:
     prim, rob = take.motions["primary"], take.motions["robot"]
     f = take.truth.segments[0].transfer_frame
     reg = transfer_region(rob, prim, prim, f)
@@ -67,7 +67,7 @@ def test_hip_frame_is_rotation_transpose(take: synth.TakeResult) -> None:
     assert reg.distance_m == pytest.approx(np.linalg.norm(palm_point(prim, f) - palm_point(rob, f)))
 
 
-def test_hip_frame_of_a_turned_actor(take: synth.TakeResult) -> None:
+def test_hip_frame_of_a_turned_actor(take: synth.GeneratedTake) -> None:
     """Turn and move the primary's root: world results change, hip-frame results do not."""
     prim, rob = take.motions["primary"], take.motions["robot"]
     f = take.truth.segments[1].transfer_frame
@@ -90,7 +90,7 @@ def test_hip_frame_of_a_turned_actor(take: synth.TakeResult) -> None:
     np.testing.assert_allclose(reg.point_world, turn @ ref.point_world + move, atol=1e-9)
 
 
-def test_transfer_from_holder_and_none(tmp_path: Path, take: synth.TakeResult) -> None:
+def test_transfer_from_holder_and_none(tmp_path: Path, take: synth.GeneratedTake) -> None:
     hs = _annotations(tmp_path, take, transfer=False)
     assert all(h.transfer_source == "holder-change" for h in hs)  # the reader took the holder
     bare = [Handover(**{**h.model_dump(), "transfer_frame": None, "transfer_source": "none"}) for h in hs]
@@ -102,7 +102,7 @@ def test_transfer_from_holder_and_none(tmp_path: Path, take: synth.TakeResult) -
     assert none[0].giver == "robot"
 
 
-def test_missing_actor_keeps_timing(tmp_path: Path, take: synth.TakeResult) -> None:
+def test_missing_actor_keeps_timing(tmp_path: Path, take: synth.GeneratedTake) -> None:
     """A take without the robot's motion (lenient assembly): no region of transfer, no KeyError."""
     hs = _annotations(tmp_path, take)
     for motions in ({"primary": take.motions["primary"]}, {"robot": take.motions["robot"]}, {}):
@@ -114,7 +114,7 @@ def test_missing_actor_keeps_timing(tmp_path: Path, take: synth.TakeResult) -> N
             (h.start_frame, h.end_frame, h.giver) for h in hs]
 
 
-def test_region_errors(take: synth.TakeResult) -> None:
+def test_region_errors(take: synth.GeneratedTake) -> None:
     prim, rob = take.motions["primary"], take.motions["robot"]
     with pytest.raises(SkeletonError, match="outside the motion"):
         transfer_region(rob, prim, prim, prim.n_frames)

@@ -44,13 +44,13 @@ DRIFT_TOL_PPM = 20.0
 # synthetic takes (truth.json)
 # ---------------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
-def takes() -> list[synth.TakeResult]:
+def takes() -> list[synth.GeneratedTake]:
     return [synth.generate_take(act, seed=seed)
             for seed, act in enumerate(("mount-mic", "hammer-nail", "paint-wall-high", "neutral"))]
 
 
 @pytest.mark.slow
-def test_synthetic_takes_recover_offset_and_drift(takes: list[synth.TakeResult]) -> None:
+def test_synthetic_takes_recover_offset_and_drift(takes: list[synth.GeneratedTake]) -> None:
     for r in takes:
         tr = r.truth
         audio = r.audio.astype(np.float32) / 32768.0
@@ -95,7 +95,7 @@ def test_written_session_recovers_truth(session: Path) -> None:
         np.testing.assert_allclose(s.motion_claps_s, truth["claps_motion_s"], atol=0.002)
 
 
-def test_palm_distance_closes_at_claps(takes: list[synth.TakeResult]) -> None:
+def test_palm_distance_closes_at_claps(takes: list[synth.GeneratedTake]) -> None:
     r = takes[0]
     d = palm_distance(r.motions["primary"])
     assert d.shape == (r.motions["primary"].n_frames,)
@@ -628,7 +628,7 @@ def test_assemble_take_syncs_the_same_with_and_without_the_whole_audio(session_t
         assert windowed.audio is None and full.audio is not None
 
 
-def _padded(r: synth.TakeResult, before_s: float, after_s: float, seed: int) -> np.ndarray:
+def _padded(r: synth.GeneratedTake, before_s: float, after_s: float, seed: int) -> np.ndarray:
     """The take's audio (float32) with quiet noise added before and after it: the audio clock
     offset grows by ``before_s``."""
     rng = np.random.default_rng(seed)
@@ -645,7 +645,7 @@ def _windowed_sync(x: np.ndarray, rate: int, motion: np.ndarray, take: str) -> S
                        clap_windows_s=w, audio_duration_s=x.shape[0] / rate)
 
 
-def test_claps_outside_the_windows_are_refused_naming_them(takes: list[synth.TakeResult]) -> None:
+def test_claps_outside_the_windows_are_refused_naming_them(takes: list[synth.GeneratedTake]) -> None:
     r = takes[0]
     rate = r.truth.audio_rate
     x = _padded(r, 60.0, 60.0, seed=1)  # offset ~61 s; 60 s of noise after the end claps
@@ -659,7 +659,7 @@ def test_claps_outside_the_windows_are_refused_naming_them(takes: list[synth.Tak
     assert s.verdict == "good" and abs(s.offset_s - (r.truth.offset_s + 60.0)) <= OFFSET_TOL_S
 
 
-def test_windowed_sync_is_right_or_refuses(takes: list[synth.TakeResult]) -> None:
+def test_windowed_sync_is_right_or_refuses(takes: list[synth.GeneratedTake]) -> None:
     """Audio started up to 40 s before the motion: within the windows' +-10 s of offset the
     sync is the whole track's; beyond, it is right (offset-only on the end claps) or raises."""
     outcomes = []

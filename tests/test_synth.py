@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import re
 import sys
 import wave
@@ -23,6 +24,7 @@ from hands_data.kinematics.rotations import rotmat_to_euler
 from hands_data.motion import Motion
 from hands_data.records import ACTIVITIES
 from hands_data.skeleton_profile import CAPTURY69
+from hands_data.synth.session import _pair_members
 
 SMALL = dict(pairings=1, activities=2, repetitions=1, activity_duration_s=(1.5, 2.5),
              pause_s=(0.3, 0.6), audio_rate=16000)
@@ -137,7 +139,7 @@ def test_layout_is_the_documented_one(session):
 def test_pairings_are_couples_in_both_orders():
     people = synth.participants_for(4, seed=0)
     assert [p.participant_id for p in people] == ["P01", "P02", "P03", "P04"]
-    assert [synth._pair_members(i) for i in range(4)] == [(0, 1), (1, 0), (2, 3), (3, 2)]
+    assert [_pair_members(i) for i in range(4)] == [(0, 1), (1, 0), (2, 3), (3, 2)]
     assert synth.participants_for(4, seed=0) == people
     assert synth.participants_for(4, seed=1) != people
 
@@ -401,3 +403,76 @@ def test_long_take_has_the_asked_duration():
     assert len(res.truth.segments) >= 10
     assert res.truth.claps_motion_s[-1] < 120.0
     assert res.audio is None and res.truth.audio_samples > 120 * 48000
+
+
+# ---- the package face and its layering -------------------------------------------------------------
+@pytest.mark.parametrize(("old", "new"), [("TakePlan", "Timeline"), ("TakeResult", "GeneratedTake"),
+                                          ("TakeInfo", "SessionTake")])
+def test_old_class_names_are_deprecated_aliases(old, new):
+    with pytest.warns(DeprecationWarning, match=f"synth.{old} is deprecated.*synth.{new}"):
+        cls = getattr(synth, old)
+    assert cls is getattr(synth, new)
+    assert old not in synth.__all__ and new in synth.__all__
+    with pytest.raises(AttributeError, match="no_such_name"):
+        synth.no_such_name  # noqa: B018
+
+
+def test_every_public_name_is_there():
+    for name in synth.__all__:
+        assert getattr(synth, name) is not None, name
+
+
+_ALLOWED_BELOW = {"errors", "conventions", "_version", "atomic", "kinematics", "records",
+                  "skeleton_profile", "motion", "io", "synth"}
+
+
+def test_synth_imports_only_from_below_it():
+    import ast
+
+    root = Path(synth.__file__).parent
+    found: dict[str, set[str]] = {}
+    for f in sorted(root.glob("*.py")):
+        for node in ast.walk(ast.parse(f.read_text(), filename=str(f))):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                     else [node.module or ""] if isinstance(node, ast.ImportFrom) and node.level == 0
+                     else [])
+            for n in names:
+                parts = n.split(".")
+                if parts[0] == "hands_data":
+                    found.setdefault(f.name, set()).add(parts[1] if len(parts) > 1 else "")
+                assert parts[0] not in ("typer", "rich", "torch"), (f.name, n)
+            assert not (isinstance(node, ast.ImportFrom) and node.level), f"{f.name}: relative import"
+    assert found, "no imports seen: the walk is broken"
+    bad = {f: mods - _ALLOWED_BELOW for f, mods in found.items() if mods - _ALLOWED_BELOW}
+    assert bad == {}
+
+
+def test_write_take_writes_every_file_atomically(tmp_path, monkeypatch):
+    import hands_data.atomic as atomic
+
+    replaced: list[Path] = []
+    real = os.replace
+
+    def spy(src: str | Path, dst: str | Path) -> None:
+        replaced.append(Path(dst))
+        real(src, dst)
+
+    monkeypatch.setattr(atomic.os, "replace", spy)
+    res = synth.generate_take("neutral", seed=2, repetitions=1, pause_s=(0.3, 0.4),
+                              activity_duration_s=(1.0, 1.5), audio_rate=8000)
+    files = synth.write_take(res, tmp_path / "t", format="both")
+    assert {p.name for p in files} == TAKE_FILES | {"take.fbx"}
+    assert sorted(replaced) == sorted(files)
+    assert sorted(p.name for p in (tmp_path / "t").iterdir()) == sorted(p.name for p in files)
+    mask = os.umask(0)
+    os.umask(mask)
+    assert {p.stat().st_mode & 0o777 for p in files} == {0o666 & ~mask}
+
+
+def test_a_non_empty_folder_is_refused_in_library_terms(tmp_path):
+    (tmp_path / "x").write_text("")
+    with pytest.raises(OutputExistsError) as e:
+        synth.generate_session(tmp_path, **SMALL)
+    msg = str(e.value)
+    assert str(tmp_path) in msg and "not empty" in msg
+    assert "--" not in msg and "pass " not in msg and "=True" not in msg

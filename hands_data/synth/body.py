@@ -1,0 +1,300 @@
+"""Both actors' motions for a timeline: the standing primary (placements, the activity's
+oscillation, the claps, arm IK, gaze, fingers) and the seated robot participant who reaches
+for each handover."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hands_data.conventions import NS_PER_S
+from hands_data.motion import Motion
+from hands_data.records import Activity
+from hands_data.synth.ik import arm_ik
+from hands_data.synth.maths import keyed, rot_deg, unit, window
+from hands_data.synth.poses import (
+    seated_legs,
+    set_fingers,
+    set_look,
+    slow_noise,
+    standing_legs,
+    yaw_pitch_deg,
+)
+from hands_data.synth.records import ParticipantSpec, Timeline
+from hands_data.synth.skeleton import fk_frames, make_motion, scaled_skeleton
+
+__all__ = ["Motions", "make_motions"]
+
+_CLAP_OPEN_M = 0.22  # palm distance between claps
+_CLAP_CLOSED_M = 0.03  # palm distance at a clap (two palm joint centres through the hands)
+
+# motion range amplitudes (half the peak-to-peak extent of the main stroke), metres
+_AMPLITUDE_M = {"small": 0.03, "medium": 0.10, "large": 0.25}
+# per activity: main stroke axis, secondary axis (0.35 x amplitude) in the primary's body frame
+# (x left, y up, z forward), stroke frequency in Hz
+_STROKES: dict[str, tuple[tuple[float, float, float], tuple[float, float, float], float]] = {
+    "mount-mic": ((0, 1, 0), (1, 0, 0), 1.2),
+    "sunscreen-face": ((1, 0, 0), (0, 1, 0), 1.5),
+    "lotion-chest": ((1, 0, 0), (0, 1, 0), 0.9),
+    "shampoo-hair": ((1, 0, 0), (0, 1, 0), 1.8),
+    "wash-torso": ((0, 1, 0), (1, 0, 0), 0.6),
+    "blow-dry-hair": ((0, 1, 0), (1, 0, 0), 0.5),
+    "picture-low": ((0, 1, 0), (1, 0, 0), 0.6),
+    "picture-high": ((0, 1, 0), (1, 0, 0), 0.6),
+    "hammer-nail": ((0, 1, 0), (0, 0, 1), 2.0),
+    "clean-window": ((1, 0, 0), (0, 1, 0), 0.8),
+    "paint-wall-low": ((0, 1, 0), (1, 0, 0), 0.5),
+    "paint-wall-high": ((0, 1, 0), (1, 0, 0), 0.5),
+}
+_DEFAULT_STROKE_HZ = {"small": 1.2, "medium": 0.9, "large": 0.5}
+
+
+def _identity(n_frames: int, n_joints: int) -> NDArray[np.float64]:
+    return np.broadcast_to(np.eye(3), (n_frames, n_joints, 3, 3)).copy()
+
+
+@dataclass
+class Motions:
+    """Both actors' motions, and each planned segment's transfer point (world, metres)."""
+
+    primary: Motion
+    robot: Motion
+    transfer_points: list[tuple[float, float, float]]
+
+
+def make_motions(plan: Timeline, act: Activity, primary: ParticipantSpec, robot: ParticipantSpec,
+                 rng: np.random.Generator) -> Motions:
+    """Both actors' motions for a timeline; everything is built in the primary's body frame
+    (x left, y up, z forward, floor at y = 0) and placed in the world at the end."""
+    period = plan.frame_period_ns / NS_PER_S
+    f = plan.n_frames
+    t = np.arange(f) * period
+    sp, sr = scaled_skeleton(primary.scale), scaled_skeleton(robot.scale)
+    jp, jr = len(sp.names), len(sr.names)
+    up = np.array([0.0, 1.0, 0.0])
+    ex = np.array([1.0, 0.0, 0.0])
+
+    # ---- placement in the world (applied to both roots at the end)
+    yaw0 = rng.uniform(-5.0, 5.0)
+    place_rot = rot_deg("Y", yaw0)
+    place_pos = np.array([rng.uniform(-0.05, 0.05), 0.0, rng.uniform(-0.05, 0.05)])
+
+    # ---- primary: standing, breathing, swaying (spine), feet on the floor
+    rp = _identity(f, jp)
+    standing_legs(rp, sp)
+    sway_x = slow_noise(rng, t, 1.2, (0.08, 0.25))
+    sway_z = slow_noise(rng, t, 0.8, (0.08, 0.25))
+    breath = 0.5 * np.sin(2 * np.pi * rng.uniform(0.2, 0.3) * t + rng.uniform(0, 2 * np.pi))
+    for k, name in enumerate(("Spine", "Spine1", "Spine2", "Spine3", "Spine4")):
+        bx = sway_x / 5 + (breath if 1 <= k <= 3 else 0.0)
+        rp[:, sp.i(name)] = rot_deg("X", bx) @ rot_deg("Z", sway_z / 5)
+    feet = fk_frames(sp, rp[:1], np.zeros((1, 3)))[1][0]
+    root_y = -0.5 * (feet[sp.i("LeftToeBase"), 1] + feet[sp.i("RightToeBase"), 1])
+    p_root = np.broadcast_to(np.array([0.0, root_y, 0.0]), (f, 3)).copy()
+    rest_p = fk_frames(sp, rp[:1], p_root[:1])[1][0]  # places are taken from the frame-0 pose
+
+    # ---- primary's places (body frame)
+    sc = primary.scale
+    sh_r, sh_l = rest_p[sp.i("RightArm")], rest_p[sp.i("LeftArm")]
+    side_r = sh_r + np.array([-0.035, -0.555, 0.05]) * sc
+    side_l = sh_l + np.array([0.035, -0.555, 0.05]) * sc
+    chest = rest_p[sp.i("Spine3")]
+    head = rest_p[sp.i("Head")]
+    clap_c = chest + np.array([0.0, -0.02, 0.30]) * sc
+    half_open = _CLAP_OPEN_M * sc / 2
+    if act.height is None:
+        act_c, act_n = side_r, ex
+    else:
+        base = chest if act.height.value == "torso" else head + np.array([0.0, 0.03, 0.0]) * sc
+        if act.distance is not None and act.distance.value == "on-body":
+            surface = 0.11 if act.height.value == "torso" else 0.10
+            act_c = np.array([-0.05 * sc, base[1], base[2] + (surface + rng.uniform(0.05, 0.10)) * sc])
+            act_n = np.array([0.0, 0.0, -1.0])
+        else:
+            lift = -0.08 * sc if act.height.value == "head" else 0.0  # top of a large stroke ~ head top
+            act_c = np.array([-0.15 * sc, base[1] + lift, rng.uniform(0.36, 0.46) * sc])
+            act_n = np.array([0.0, 0.0, 1.0])
+    hip_r = rest_p[sp.i("RightUpLeg")]
+    hip_c = rest_p[sp.i("Hips")]
+
+    # ---- robot: seated behind-right; its right shoulder at the primary's hip height, ~20 cm to
+    # the right of the primary's right hip joint, pelvis turned out, chest turned back forward
+    sc_r = robot.scale
+    yaw_pelvis = rng.uniform(-61.0, -49.0)
+    yaw_chest = rng.uniform(4.0, 16.0)
+    lean = rng.uniform(2.0, 6.0)
+    shoulder_target = np.array([
+        hip_r[0] - 0.20 - rng.uniform(-0.02, 0.02),
+        hip_c[1] + rng.uniform(-0.015, 0.015),
+        hip_c[2] - 0.23 + rng.uniform(-0.02, 0.02),
+    ])
+    rr = _identity(f, jr)
+    rr[:, 0] = rot_deg("Y", yaw_pelvis)
+    twist = (yaw_chest - yaw_pelvis) / 5
+    r_breath = 0.5 * np.sin(2 * np.pi * rng.uniform(0.2, 0.3) * t + rng.uniform(0, 2 * np.pi))
+    r_sway = slow_noise(rng, t, 1.0, (0.05, 0.2))
+    # lean in a little while reaching
+    reach_w = np.zeros(f)
+    for h in plan.handovers:
+        reach_w = np.maximum(reach_w, window(t, h.start, h.end, 0.5 * (h.end - h.start)))
+    for k, name in enumerate(("Spine", "Spine1", "Spine2", "Spine3", "Spine4")):
+        bx = (lean if k < 2 else 0.0) + (r_breath if 1 <= k <= 3 else 0.0) + 1.5 * reach_w + r_sway / 5
+        rr[:, sr.i(name)] = rot_deg("X", bx) @ rot_deg("Y", np.full(f, twist))
+    base_r = fk_frames(sr, rr[:1], np.zeros((1, 3)))[1][0]
+    r_root0 = shoulder_target - base_r[sr.i("RightArm")]
+    hip_joint_y = r_root0[1] + (rr[0, 0] @ sr.offsets[sr.i("RightUpLeg")])[1]
+    seated_legs(rr, sr, hip_joint_y)
+    r_root = np.broadcast_to(r_root0, (f, 3)).copy()
+    rest_r = fk_frames(sr, rr[:1], r_root[:1])[1][0]
+    chest_rot_r = rot_deg("Y", yaw_chest)
+    r_left = chest_rot_r @ ex
+    r_rest_palm = {}
+    for side, along in (("Left", 0.35), ("Right", 0.6)):
+        # right hand on the right thigh; left hand on the left thigh near the hip (the pelvis is
+        # turned away from the chest, so further forward would cross the body)
+        hj, kn = rest_r[sr.i(f"{side}UpLeg")], rest_r[sr.i(f"{side}Leg")]
+        r_rest_palm[side] = hj + along * (kn - hj) + up * 0.085 * sc_r
+    inward_r = r_left  # for the robot's right hand, inward is the robot's left
+    n_rest_r = unit(-up + 0.4 * inward_r)
+    n_meet_r = unit(up + 0.4 * inward_r)
+
+    # ---- meeting points (body frame), kept within both people's reach
+    reach_p = (np.linalg.norm(sp.offsets[sp.i("RightForeArm")]) + np.linalg.norm(sp.offsets[sp.i("RightHand")])
+               + np.linalg.norm(sp.palm_local("Right")))
+    reach_r = (np.linalg.norm(sr.offsets[sr.i("RightForeArm")]) + np.linalg.norm(sr.offsets[sr.i("RightHand")])
+               + np.linalg.norm(sr.palm_local("Right")))
+    r_sh = rest_r[sr.i("RightArm")]
+    off = act.object_diameter_m / 2 + 0.01
+    meets_p, meets_r, transfer_points = [], [], []
+    head_level = act.height is not None and act.height.value == "head"
+    mid_air = act.distance is not None and act.distance.value == "mid-air"
+    for h in plan.handovers:
+        m = hip_r + np.array([-0.12 * sc, (0.10 + (0.08 if head_level else 0.0)) * sc,
+                              (0.24 + (0.04 if mid_air else 0.0)) * sc]) + np.array(h.meet_jitter)
+        for _ in range(3):
+            d = (m - off * up) - r_sh
+            if np.linalg.norm(d) > 0.86 * reach_r:
+                m = m - unit(d) * (np.linalg.norm(d) - 0.86 * reach_r)
+            d = (m + off * up) - sh_r
+            if np.linalg.norm(d) > 0.9 * reach_p:
+                m = m - unit(d) * (np.linalg.norm(d) - 0.9 * reach_p)
+        meets_p.append(m + off * up)
+        meets_r.append(m - off * up)
+        transfer_points.append(tuple(float(x) for x in place_rot @ m + place_pos))
+
+    # ---- primary palm targets
+    def place(name: str, right: bool) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        if name == "side":
+            return (side_r, ex) if right else (side_l, -ex)
+        if name == "preclap":
+            return (clap_c - half_open * ex, ex) if right else (clap_c + half_open * ex, -ex)
+        if name == "act":
+            return act_c, act_n
+        k = int(name.split(":")[1])
+        return meets_p[k], -up
+
+    def keyed_places(keys: Sequence[tuple[float, str]], right: bool
+                     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        kt = [k[0] for k in keys]
+        pv = [place(k[1], right) for k in keys]
+        pos = keyed(t, kt, np.array([p for p, _ in pv]))
+        nrm = unit(keyed(t, kt, np.array([n for _, n in pv])))
+        return pos, nrm
+
+    pr_pos, pr_n = keyed_places(plan.right_keys, True)
+    pl_pos, pl_n = keyed_places(plan.left_keys, False)
+    # the activity itself: an oscillation about the activity centre
+    rng_act = _AMPLITUDE_M[act.motion_range.value] if act.motion_range is not None else 0.0
+    main, second, hz = _STROKES.get(
+        act.activity_id,
+        ((0, 1, 0), (1, 0, 0), _DEFAULT_STROKE_HZ.get(act.motion_range.value if act.motion_range else "small", 1.0)))
+    for a0, a1 in plan.activity:
+        w = window(t, a0, a1, 0.5)
+        ph = rng.uniform(0, 2 * np.pi, size=2)
+        hz_k = hz * rng.uniform(0.85, 1.15)
+        osc = (np.sin(2 * np.pi * hz_k * (t - a0) + ph[0])[:, None] * np.array(main, float)
+               + 0.35 * np.sin(2 * np.pi * 0.5 * hz_k * (t - a0) + ph[1])[:, None] * np.array(second, float))
+        pr_pos = pr_pos + (rng_act * w)[:, None] * osc
+    # claps: the palms close along the body's x axis to _CLAP_CLOSED_M at each clap instant,
+    # symmetric about it (cos^2 bump), so that the minimum of the palm distance is exact
+    close = np.zeros(f)
+    for c, hw in zip(plan.claps, plan.clap_half_widths, strict=True):
+        u = np.clip((t - c) / hw, -1.0, 1.0)
+        close += np.cos(0.5 * np.pi * u) ** 2
+    delta = (_CLAP_OPEN_M - _CLAP_CLOSED_M) * sc / 2 * close
+    pr_pos = pr_pos + delta[:, None] * ex
+    pl_pos = pl_pos - delta[:, None] * ex
+    wobble = np.stack([slow_noise(rng, t, 0.004, (0.1, 0.4)) for _ in range(3)], axis=-1)
+    pr_pos, pl_pos = pr_pos + wobble, pl_pos + wobble
+
+    # ---- primary IK
+    w_rot, w_pos = fk_frames(sp, rp, p_root)
+    for side, pos, nrm, s in (("Right", pr_pos, pr_n, -1.0), ("Left", pl_pos, pl_n, 1.0)):
+        # elbow down and out; further out for hands above the shoulder (less humeral rotation)
+        high = np.clip((pos[:, 1] - w_pos[:, sp.i(f"{side}Arm"), 1]) / (0.25 * sc) + 0.3, 0.0, 1.0)
+        hint = unit(np.array([s, -0.8, -0.3])[None] + high[:, None] * np.array([0.0, 0.6, 0.1])[None])
+        a, fa, hd = arm_ik(sp, side, w_pos[:, sp.i(f"{side}Arm")], w_rot[:, sp.i(f"{side}Shoulder")],
+                           pos, nrm, hint)
+        rp[:, sp.i(f"{side}Arm")], rp[:, sp.i(f"{side}ForeArm")], rp[:, sp.i(f"{side}Hand")] = a, fa, hd
+    # gaze: ahead, towards the meeting point around each transfer, at the hand in mid-air work
+    gaze_w = np.zeros(f)
+    for h in plan.handovers:
+        gaze_w = np.maximum(gaze_w, 0.8 * window(t, h.transfer - 1.0, h.transfer + 0.5, 0.4))
+    if mid_air:
+        for a0, a1 in plan.activity:
+            gaze_w = np.maximum(gaze_w, 0.7 * window(t, a0, a1, 0.5))
+    ahead = head + np.array([0.0, -0.1, 2.0])
+    target = ahead[None] + gaze_w[:, None] * (pr_pos - ahead[None])
+    yaw, pitch = yaw_pitch_deg(target - head[None])
+    set_look(rp, sp, yaw + slow_noise(rng, t, 4.0), pitch + slow_noise(rng, t, 3.0))
+    p_curl = keyed(t, [k[0] for k in plan.primary_curl_keys], [k[1] for k in plan.primary_curl_keys])
+    l_curl = keyed(t, [k[0] for k in plan.left_keys],
+                   [0.05 if k[1] == "preclap" else 0.2 for k in plan.left_keys])
+    set_fingers(rp, sp, "Right", p_curl)
+    set_fingers(rp, sp, "Left", l_curl)
+
+    # ---- robot palm targets and IK
+    rk_t: list[float] = [0.0]
+    rk_p: list[NDArray[np.float64]] = [r_rest_palm["Right"]]
+    rk_n: list[NDArray[np.float64]] = [n_rest_r]
+    for k, h in enumerate(plan.handovers):
+        rk_t += [h.start, h.transfer - h.dwell / 2, h.transfer + h.dwell / 2, h.end]
+        rk_p += [r_rest_palm["Right"], meets_r[k], meets_r[k], r_rest_palm["Right"]]
+        rk_n += [n_rest_r, n_meet_r, n_meet_r, n_rest_r]
+    rk_t.append(plan.t_end)
+    rk_p.append(r_rest_palm["Right"])
+    rk_n.append(n_rest_r)
+    rr_pos = keyed(t, rk_t, np.array(rk_p))
+    rr_n = unit(keyed(t, rk_t, np.array(rk_n)))
+    rl_pos = np.broadcast_to(r_rest_palm["Left"], (f, 3)) + np.stack(
+        [slow_noise(rng, t, 0.003, (0.1, 0.3)) for _ in range(3)], axis=-1)
+    rl_n = np.broadcast_to(unit(-up - 0.4 * r_left), (f, 3))
+    w_rot_r, w_pos_r = fk_frames(sr, rr, r_root)
+    for side, pos, nrm, hint in (("Right", rr_pos, rr_n, np.array([-0.6, -1.0, -0.3])),
+                                 ("Left", rl_pos, rl_n, np.array([0.6, -1.0, -0.3]))):
+        hint_w = chest_rot_r @ unit(hint)
+        a, fa, hd = arm_ik(sr, side, w_pos_r[:, sr.i(f"{side}Arm")], w_rot_r[:, sr.i(f"{side}Shoulder")],
+                           pos, nrm, np.broadcast_to(hint_w, (f, 3)))
+        rr[:, sr.i(f"{side}Arm")], rr[:, sr.i(f"{side}ForeArm")], rr[:, sr.i(f"{side}Hand")] = a, fa, hd
+    # the robot participant watches the primary's working hand
+    head_r = rest_r[sr.i("Head")]
+    look = np.einsum("ab,fb->fa", chest_rot_r.T, pr_pos - head_r[None])
+    yaw_r, pitch_r = yaw_pitch_deg(look)
+    set_look(rr, sr, yaw_r + slow_noise(rng, t, 3.0), pitch_r + slow_noise(rng, t, 2.0))
+    r_curl = keyed(t, [k[0] for k in plan.robot_curl_keys], [k[1] for k in plan.robot_curl_keys])
+    set_fingers(rr, sr, "Right", r_curl)
+    set_fingers(rr, sr, "Left", np.full(f, 0.25))
+
+    # ---- into the world
+    rp[:, 0] = place_rot @ rp[:, 0]
+    rr[:, 0] = place_rot @ rr[:, 0]
+    p_root = p_root @ place_rot.T + place_pos
+    r_root = r_root @ place_rot.T + place_pos
+    return Motions(
+        primary=make_motion(sp, rp, p_root, plan.frame_period_ns, "primary"),
+        robot=make_motion(sr, rr, r_root, plan.frame_period_ns, "robot"),
+        transfer_points=transfer_points,
+    )
