@@ -476,3 +476,4 @@ def test_a_non_empty_folder_is_refused_in_library_terms(tmp_path):
     msg = str(e.value)
     assert str(tmp_path) in msg and "not empty" in msg
     assert "--" not in msg and "pass " not in msg and "=True" not in msg
+    assert e.value.remedy == "force" and e.value.path == tmp_path

@@ -88,7 +88,8 @@ def _prepare_out(out: Path, overwrite: bool) -> None:
     if out.is_dir() and any(out.iterdir()):
         if not overwrite:
             raise OutputExistsError(
-                f"{out}: folder is not empty and overwriting was not asked for", path=out)
+                f"{out}: folder is not empty and writing into it was not asked for", path=out,
+                remedy="force")
         # remove what an earlier synthetic session wrote (and only that), so no stale take stays
         old = out / "session.json"
         if old.is_file():
@@ -134,8 +135,9 @@ def generate_session(
     ``hands_data.io.fbx.write_fbx`` and raises ``ExportError`` before anything is written when it
     is missing. ``progress(done, total)`` is called after every take; ``workers`` processes
     (default: the CPU count, 1 = in this process) generate the takes. The result does not depend
-    on ``workers``. Raises ``OutputExistsError`` when ``out`` is not empty and not ``overwrite``
-    (with ``overwrite``, the takes a previous ``session.json`` there lists are removed first).
+    on ``workers``. Raises ``OutputExistsError`` (``remedy="force"``) when ``out`` is not empty
+    and not ``overwrite`` (with ``overwrite``, the takes a previous ``session.json`` there lists
+    are removed first).
     """
     if not 1 <= pairings <= 98:
         raise ValueError(f"pairings must be in 1..98, got {pairings}")
