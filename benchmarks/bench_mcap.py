@@ -34,6 +34,8 @@ from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
 from hands_data.export import mcap as mc
+from hands_data.export.mcap import templates as tp
+from hands_data.export.mcap.topics import FrameTopic, skeleton_frame_topic
 from hands_data.records import Actor, Handover, SyncInfo, Take, Utterance
 from hands_data.skeleton_profile import hand_joints
 from hands_data.takedata import ActorFrames, TakeData, skeleton_from_motion
@@ -121,29 +123,29 @@ def _write_topic(messages: list[bytes]) -> int:
     return len(buf.getvalue())
 
 
-def _dict_message(actor: ActorFrames, f: int, hands: set[int], style: mc._Style) -> dict:
+def _dict_message(actor: ActorFrames, f: int, hands: set[int], style: tp.Style) -> dict:
     p = actor.positions[f].tolist()
     parents = [j.parent for j in actor.skeleton.joints]
-    spheres = [mc._sphere(mc._vec(*p[k]), style.hand_joint_diameter if k in hands else style.joint_diameter,
-                          style.hand if k in hands else style.body) for k in range(len(p))]
+    spheres = [tp.sphere(tp.vec(*p[k]), style.hand_joint_diameter if k in hands else style.joint_diameter,
+                         style.hand if k in hands else style.body) for k in range(len(p))]
     lines = []
     for is_hand in (False, True):
         bones = [(q, j) for j, q in enumerate(parents) if q >= 0 and (q in hands) == is_hand]
         pts = sorted({k for b in bones for k in b})
         local = {k: i for i, k in enumerate(pts)}
-        lines.append({"type": 2, "pose": {"position": mc._vec(0, 0, 0), "orientation": mc._IDENTITY},
-                      "thickness": 0.01, "scale_invariant": False, "points": [mc._vec(*p[k]) for k in pts],
-                      "color": mc._rgba(style.hand if is_hand else style.body), "colors": [],
+        lines.append({"type": 2, "pose": {"position": tp.vec(0, 0, 0), "orientation": tp.IDENTITY},
+                      "thickness": 0.01, "scale_invariant": False, "points": [tp.vec(*p[k]) for k in pts],
+                      "color": tp.rgba(style.hand if is_hand else style.body), "colors": [],
                       "indices": [local[k] for b in bones for k in b]})
-    ts = mc._time_json(f * PERIOD)
-    return {"deletions": [], "entities": [mc._entity("primary/skeleton", ts, spheres=spheres, lines=lines)]}
+    ts = tp.time_json(f * PERIOD)
+    return {"deletions": [], "entities": [tp.entity("primary/skeleton", ts, spheres=spheres, lines=lines)]}
 
 
 def bench_skeleton(data: TakeData) -> None:
     actor = data.actors[0]
     n = data.n_frames
     t_ns = data.t_ns()
-    style = mc._STYLES[0]
+    style = tp.STYLES[0]
     hands = hand_joints(actor.skeleton)
     print(f"skeleton: one actor, {n} frames, zstd, {mc.DEFAULT_CHUNK_SIZE >> 20} MiB chunks")
     print(f"  {'variant':34s} {'encode s':>8s} {'raw MB':>7s} {'file MB':>7s}")
@@ -154,21 +156,21 @@ def bench_skeleton(data: TakeData) -> None:
         dt = time.perf_counter() - t0
         print(f"  {label:34s} {dt:8.2f} {sum(map(len, msgs)) / 1e6:7.1f} {_write_topic(msgs) / 1e6:7.1f}")
 
-    def from_topic(ft: mc._FrameTopic) -> list[bytes]:
+    def from_topic(ft: FrameTopic) -> list[bytes]:
         out = []
         for a in range(0, n, 1024):
             b = min(n, a + 1024)
             out += [(ft.template % tuple(v)).encode() for v in ft.values(a, b).tolist()]
         return out
 
-    run("template: spheres + 2 line lists", lambda: from_topic(mc._skeleton_topic(actor, style, t_ns)))
+    run("template: spheres + 2 line lists", lambda: from_topic(skeleton_frame_topic(actor, style, t_ns)))
     run("json.dumps of dicts (same message)", lambda: [
         json.dumps(_dict_message(actor, f, hands, style), separators=(",", ":")).encode() for f in range(n)])
 
     def per_joint() -> list[bytes]:
-        ents = [mc._entity(f"primary/{name}", mc._TIME_PH, spheres=[mc._sphere(mc._vec(mc._F, mc._F, mc._F), 0.03, style.body)])
+        ents = [tp.entity(f"primary/{name}", tp.TIME, spheres=[tp.sphere(tp.vec(tp.NUM, tp.NUM, tp.NUM), 0.03, style.body)])
                 for name in actor.skeleton.joint_names]
-        tmpl = mc._template({"deletions": [], "entities": ents})
+        tmpl = tp.template({"deletions": [], "entities": ents})
         sec, nsec = np.divmod(t_ns, 10**9)
         out = []
         for f in range(n):
@@ -180,13 +182,13 @@ def bench_skeleton(data: TakeData) -> None:
 
     run("one entity per joint (spheres only)", per_joint)
 
-    run("line lists only (no spheres)", lambda: from_topic(mc._skeleton_topic(actor, style, t_ns, joints=False)))
-    number = mc._NUMBER
-    mc._NUMBER = "%.4f"
+    run("line lists only (no spheres)", lambda: from_topic(skeleton_frame_topic(actor, style, t_ns, joints=False)))
+    number = tp.NUMBER_FORMAT
+    tp.NUMBER_FORMAT = "%.4f"
     try:
-        run("template, numbers %.4f (0.1 mm)", lambda: from_topic(mc._skeleton_topic(actor, style, t_ns)))
+        run("template, numbers %.4f (0.1 mm)", lambda: from_topic(skeleton_frame_topic(actor, style, t_ns)))
     finally:
-        mc._NUMBER = number
+        tp.NUMBER_FORMAT = number
 
 
 def main() -> None:

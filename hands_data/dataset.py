@@ -4,6 +4,7 @@
 >>> ds.takes()                                   # one row per take
 >>> ds.frames(take="P01-P02_mount-mic", actor="robot", joints=["RightHand"])   # wide
 >>> ds.positions("P01-P02_mount-mic", "robot")   # (F, J, 3) float32, no copy of other columns
+>>> ds.take_data("P01-P02_mount-mic")            # the typed TakeData (records + arrays)
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ from hands_data.layout import (
     skeleton_path,
 )
 from hands_data.records import DatasetManifest, Skeleton, TakeEntry
+from hands_data.takedata import ActorFrames, TakeData
 
 __all__ = ["MANIFEST_NAME", "Dataset", "open_dataset", "read_manifest"]
 
@@ -259,6 +261,47 @@ class Dataset:
     def arrow_frames(self, take: str, actor: str, columns: Sequence[str] | None = None) -> pa.Table:
         """The raw Arrow table of one actor's frames (``columns``, default all; memory-mapped)."""
         return _read_parquet(self._frames_file(take, actor), columns=columns)
+
+    # --- the typed model -------------------------------------------------------------------
+    def take_data(self, take: str) -> TakeData:
+        """The `TakeData` of one take, rebuilt from the dataset (no audio: it is not stored).
+
+        Positions and rotations (``(F, J, 3)`` / ``(F, J, 4)`` float32, read-only views) and
+        the per-frame phase / handover id / holder come from the frames files (each read
+        once), the take, handovers and utterances from the manifest, skeletons from their
+        JSON. Raises ``DatasetError`` for an unknown take, an unreadable file or frames that
+        disagree with the manifest.
+        """
+        entry = self._entry(take)
+        rec = entry.take
+        actors = []
+        per_frame: dict[str, NDArray[np.object_] | None] = dict.fromkeys(("phase", "handover_id", "holder"))
+        for i, a in enumerate(rec.actors):  # one read of each frames file
+            table = self.arrow_frames(take, a.name, ["positions", "rotations", *(per_frame if i == 0 else ())])
+            pos = frames_array(table, "positions", 3)
+            if pos.shape[0] != rec.n_frames:
+                raise DatasetError(
+                    f"{self.root}: take {take}, actor {a.name}: {pos.shape[0]} frames stored, "
+                    f"manifest says {rec.n_frames}", path=self.root,
+                )
+            actors.append(ActorFrames(
+                actor=a.name, skeleton=self._skeleton(a.skeleton_id), positions=pos,
+                rotations=frames_array(table, "rotations", 4),
+            ))
+            if i == 0:  # the per-frame labels are the same in every actor's file
+                for name in per_frame:
+                    per_frame[name] = _object_column(table.column(name).to_pylist())
+        return TakeData(
+            take=rec, actors=actors, handovers=list(entry.handovers),
+            utterances=list(entry.utterances), **per_frame,
+        )
+
+
+def _object_column(values: list[object]) -> NDArray[np.object_] | None:
+    """A per-frame label column as an object array, or None when no frame has a label."""
+    if all(v is None for v in values):
+        return None
+    return np.array(values, dtype=object)
 
 
 def frames_array(table: pa.Table, column: str, width: int) -> NDArray[np.float32]:

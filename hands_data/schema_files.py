@@ -50,7 +50,7 @@ def json_schemas() -> dict[str, str]:
 
 def schema_files() -> dict[str, str]:
     """Relative path -> text of every generated schema file."""
-    from hands_data.export.mcap import own_schema_files
+    from hands_data.export.mcap.schemas import own_schema_files
     from hands_data.split.manifest import json_schemas as split_json_schemas
 
     files = dict(json_schemas())

@@ -131,17 +131,69 @@ def test_snapshot_cli_from_converted_dataset(tmp_path):
     assert r.exit_code == 2 and "no handover has a region of transfer" in r.output
 
 
-def test_rot_cloud_from_a_dataset_handovers_table(tmp_path):
-    from hands_data.export.parquet import handovers_table
+@pytest.fixture(scope="module")
+def synth_dataset(tmp_path_factory):
+    """A small synthetic session (annotated handovers with regions of transfer), converted."""
+    from hands_data.conversion import convert
+    from hands_data.synth import generate_session
 
-    data = make_take(50)
+    root = tmp_path_factory.mktemp("rot")
+    generate_session(root / "src", pairings=1, activities=1, repetitions=2, seed=2, audio_rate=8000,
+                     workers=1, activity_duration_s=(2.0, 3.0), pause_s=(0.5, 1.0))
+    assert convert(root / "src", root / "out", workers=1).ok
+    return root / "out"
 
-    class Tables:  # the one method of Dataset that write_rot_cloud reads
-        def handovers(self):
-            return handovers_table(data.handovers, [data.take]).to_pandas()
 
-    assert write_rot_cloud(Tables(), tmp_path / "rot.ply") == 2
-    np.testing.assert_allclose(
-        np.sort(trimesh.load(tmp_path / "rot.ply").vertices, axis=0),
-        np.sort(np.array([h.rot_world for h in data.handovers]), axis=0), atol=1e-6,
-    )
+def test_rot_cloud_of_a_converted_dataset(synth_dataset, tmp_path):
+    from hands_data import open_dataset
+    from hands_data.dataset_exports import write_dataset_rot_cloud
+
+    ds = open_dataset(synth_dataset)
+    table = ds.handovers()  # the handovers table, read apart from the manifest the writer reads
+    assert len(table) == 4
+    assert write_dataset_rot_cloud(synth_dataset, tmp_path / "rot.ply") == len(table)
+    cloud = trimesh.load(tmp_path / "rot.ply")
+    np.testing.assert_allclose(cloud.vertices, np.stack(table["rot_world"].to_list()), atol=1e-6)
+    assert [tuple(c) for c in np.asarray(cloud.colors)] == [KIND_COLORS[k] for k in table["kind"]]
+    with pytest.raises(OutputExistsError, match="exists; replacing it was not asked for") as e:
+        write_dataset_rot_cloud(ds, tmp_path / "rot.ply")
+    assert e.value.remedy == "force"
+    r = CliRunner().invoke(app, ["snapshot", str(synth_dataset), "--rot", "-o", str(tmp_path / "rot.ply")])
+    assert r.exit_code == 2 and "pass --force" in r.output
+
+
+def test_rot_cloud_wants_typed_handovers(tmp_path):
+    with pytest.raises(TypeError, match="write_dataset_rot_cloud"):
+        write_rot_cloud(object(), tmp_path / "rot.ply")  # type: ignore[arg-type]
+    assert not any(tmp_path.iterdir())
+
+
+def test_dataset_actors_feed_the_snapshot(synth_dataset, tmp_path):
+    from hands_data import open_dataset
+    from hands_data.dataset_exports import dataset_actors
+
+    ds = open_dataset(synth_dataset)
+    take_id = ds.take_ids[0]
+    actors = dataset_actors(synth_dataset, take_id)
+    assert list(actors) == ds.actors(take_id)
+    for name, (pos, skel) in actors.items():
+        assert pos.shape == (ds.takes().set_index("take_id").loc[take_id, "n_frames"], len(skel.joints), 3)
+        assert skel.joint_names == ds.joint_names(take_id, name)
+    write_snapshot_glb(actors, tmp_path / "a.glb", 3, take_id=take_id)
+    write_snapshot_glb(ds.take_data(take_id), tmp_path / "b.glb", 3)
+    assert (tmp_path / "a.glb").read_bytes() == (tmp_path / "b.glb").read_bytes()
+
+
+def test_take_data_labels_equal_the_frames_view(synth_dataset):
+    import pandas as pd
+
+    from hands_data import open_dataset
+
+    ds = open_dataset(synth_dataset)
+    take_id = ds.take_ids[0]
+    data = ds.take_data(take_id)
+    df = ds.frames(take=take_id, actor="robot", joints=[])  # the labels, read through pandas
+    for name in ("phase", "handover_id", "holder"):
+        want = [None if pd.isna(v) else v for v in df[(name, "")]]
+        assert any(want) and list(getattr(data, name)) == want
+    assert {h.handover_id for h in data.handovers} == set(filter(None, data.handover_id))

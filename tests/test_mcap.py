@@ -17,7 +17,8 @@ from typer.testing import CliRunner
 
 from hands_data.cli import commands  # noqa: F401
 from hands_data.cli.app import app
-from hands_data.errors import ExportError, HandsDataError, OutputExistsError
+from hands_data.dataset_exports import export_dataset_mcap, load_take
+from hands_data.errors import DatasetError, ExportError, HandsDataError, OutputExistsError
 from hands_data.export import mcap as mc
 from hands_data.export.mcap import (
     FOXGLOVE_SCHEMA_DIR,
@@ -27,12 +28,11 @@ from hands_data.export.mcap import (
     TOPIC_ROT,
     TOPIC_TF,
     TOPIC_TRANSCRIPT,
-    export_dataset_mcap,
     hips_world_rotations,
-    load_take,
     own_schema_files,
     write_take_mcap,
 )
+from hands_data.export.mcap import writer as mcap_writer
 from hands_data.kinematics.rotations import unitquat_to_rotmat
 from hands_data.records import Actor, Handover, SyncInfo, Take, Utterance
 from hands_data.skeleton_profile import hand_joints
@@ -468,8 +468,9 @@ def test_positions_of_the_wrong_shape(tmp_path):
 def test_existing_output_is_kept_unless_overwrite(tmp_path):
     path = tmp_path / "i.mcap"
     path.write_bytes(b"precious")
-    with pytest.raises(OutputExistsError, match="exists; pass overwrite=True"):
+    with pytest.raises(OutputExistsError, match="exists; replacing it was not asked for") as e:
         write_take_mcap(make_take(5), path)
+    assert e.value.remedy == "force" and "--force" not in str(e.value)
     assert path.read_bytes() == b"precious"
     write_take_mcap(make_take(5), path, overwrite=True)
     assert path.read_bytes()[:8] == b"\x89MCAP0\r\n"
@@ -482,7 +483,7 @@ def test_failure_midway_leaves_no_file(tmp_path, monkeypatch):
     def boom(*args, **kwargs):
         raise ExportError("disk on fire")
 
-    monkeypatch.setattr(mc.Writer, "add_metadata", boom)
+    monkeypatch.setattr(mcap_writer.Writer, "add_metadata", boom)
     with pytest.raises(ExportError, match="disk on fire"):
         write_take_mcap(make_take(8), path, overwrite=True)
     assert path.read_bytes() == b"old" and _leftovers(tmp_path) == ["j.mcap"]
@@ -540,17 +541,51 @@ def test_load_take_rebuilds_the_take(converted):
     from hands_data import open_dataset
 
     ds = open_dataset(converted)
-    inp = load_take(ds, "P01-P02_mount-mic")
-    assert inp.data.take.take_id == "P01-P02_mount-mic" and inp.data.n_frames == 30
-    assert [a.actor for a in inp.data.actors] == ["primary", "robot"]
-    assert inp.data.audio is None and inp.attachments == {}
+    data = load_take(ds, "P01-P02_mount-mic")
+    assert data.take.take_id == "P01-P02_mount-mic" and data.n_frames == 30
+    assert [a.actor for a in data.actors] == ["primary", "robot"]
+    assert data.audio is None  # the export has no audio
     with pytest.raises(HandsDataError, match="no take 'nope'"):
         load_take(ds, "nope")
 
 
+def test_take_data_equals_the_read_side_views(converted):
+    """Dataset.take_data against the pandas and numpy views of the same take, read apart."""
+    from hands_data import open_dataset
+
+    ds = open_dataset(converted)
+    take_id = "P01-P02_mount-mic"
+    data = ds.take_data(take_id)
+    entry = next(e for e in ds.manifest.takes if e.take.take_id == take_id)
+    assert data.take == entry.take and data.handovers == entry.handovers and data.utterances == entry.utterances
+    assert data.audio is None and data.motions == {}
+    for a in data.actors:
+        np.testing.assert_array_equal(a.positions, ds.positions(take_id, a.actor))
+        np.testing.assert_array_equal(a.rotations, ds.rotations(take_id, a.actor))
+        assert a.skeleton == ds.skeleton(take_id, a.actor)
+        assert a.skeleton.joint_names == ds.joint_names(take_id, a.actor)
+    assert data.phase is None and data.handover_id is None and data.holder is None  # unannotated
+
+
+def test_take_data_rejects_frames_that_disagree_with_the_manifest(converted, tmp_path):
+    import shutil
+
+    from hands_data import open_dataset
+
+    d = tmp_path / "copy"
+    shutil.copytree(converted, d)
+    manifest = json.loads((d / "dataset.json").read_text())
+    manifest["takes"][0]["take"]["n_frames"] = 31
+    (d / "dataset.json").write_text(json.dumps(manifest))
+    take_id = manifest["takes"][0]["take"]["take_id"]
+    with pytest.raises(DatasetError, match=rf"take {take_id}, actor primary: 30 frames stored, manifest says 31"):
+        open_dataset(d).take_data(take_id)
+
+
 def test_export_dataset_mcap_and_cli(converted):
-    with pytest.raises(OutputExistsError, match="2 MCAP files exist"):
+    with pytest.raises(OutputExistsError, match="2 MCAP files exist") as e:
         export_dataset_mcap(converted)
+    assert e.value.remedy == "force" and "--force" not in str(e.value)
     in_worker = (converted / "mcap" / "P03-P04_hammer-nail.mcap").read_bytes()
     report = export_dataset_mcap(converted, ["P03-P04_hammer-nail"], overwrite=True)
     assert report.ok and [s.take_id for s in report.written] == ["P03-P04_hammer-nail"]
@@ -604,14 +639,17 @@ def test_load_take_reads_audio_and_attaches_annotations(converted, tmp_path):
     (src / rel / "annotations-test.csv").write_text("segment,kind,start_frame,end_frame\n")
     try:
         ds = open_dataset(out)
-        inp = load_take(ds, "P01-P02_mount-mic")
-        samples, rate = inp.data.audio
+        samples, rate = load_take(ds, "P01-P02_mount-mic").audio
         assert rate == RATE and samples.shape == (RATE * 2, 1)
-        assert inp.attachments == {f"{rel}/annotations-test.csv": b"segment,kind,start_frame,end_frame\n"}
+        np.testing.assert_allclose(samples[:, 0], wav / 32768.0, atol=1e-6)
+        assert load_take(ds, "P01-P02_mount-mic", audio=False).audio is None
+        assert load_take(ds, "P03-P04_hammer-nail").audio is None  # missing.wav: a warning, no error
         report = export_dataset_mcap(ds, overwrite=True)
         assert report.ok
         log = read_all(out / "mcap" / "P01-P02_mount-mic.mcap")
-        assert TOPIC_AUDIO in log.messages and [a.name for a in log.attachments] == [f"{rel}/annotations-test.csv"]
+        assert TOPIC_AUDIO in log.messages
+        assert [(a.name, a.data) for a in log.attachments] == [
+            (f"{rel}/annotations-test.csv", b"segment,kind,start_frame,end_frame\n")]
         log = read_all(out / "mcap" / "P03-P04_hammer-nail.mcap")
         take_md = log.metadata["take"]
         assert TOPIC_AUDIO not in log.messages and "no audio samples" in take_md["audio"]
@@ -645,7 +683,6 @@ def test_damaged_dataset_gives_errors_and_the_other_takes_export(converted, tmp_
     import shutil
 
     from hands_data import open_dataset
-    from hands_data.errors import DatasetError
 
     d = tmp_path / "copy"
     shutil.copytree(converted, d)

@@ -9,8 +9,9 @@ import typer
 from rich.markup import escape
 
 from hands_data.dataset import open_dataset
-from hands_data.export.glb import dataset_actors, write_rot_cloud, write_snapshot_glb
-from hands_data.export.mcap import McapSummary, export_dataset_mcap
+from hands_data.dataset_exports import dataset_actors, export_dataset_mcap, write_dataset_rot_cloud
+from hands_data.export.glb import write_snapshot_glb
+from hands_data.export.mcap import McapSummary
 
 from .app import EXIT_PARTIAL, app, console, handle_errors, progress_bar
 
@@ -68,7 +69,7 @@ def snapshot_command(
     if rot:
         if take is not None:
             raise typer.BadParameter("give either TAKE (skeleton snapshot) or --rot, not both")
-        n = write_rot_cloud(ds, output, overwrite=force)
+        n = write_dataset_rot_cloud(ds, output, overwrite=force)
         console.print(f"{n} regions of transfer -> {escape(str(output))}")
         return
     if take is None:

@@ -6,15 +6,17 @@ per bone (a cylinder from parent to child, named ``<actor>/<parent>-<child>``). 
 cylinders share one mesh per colour; each node's matrix places, orients and scales it, so the
 node's translation is the joint's world position. glTF is Y up and in metres, as hands-data.
 
-``write_rot_cloud(dataset, "rot.glb" | "rot.ply")`` writes the regions of transfer of every
-handover of a dataset as a coloured point cloud (colour by handover kind).
+``write_rot_cloud(handovers, "rot.glb" | "rot.ply")`` writes the regions of transfer of
+handovers as a coloured point cloud (colour by handover kind).
+
+Both read only the typed model (`TakeData`, `Handover` records, arrays and skeletons);
+``hands_data.dataset_exports`` builds these inputs from a converted dataset.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import trimesh
@@ -29,7 +31,6 @@ from hands_data.takedata import TakeData
 __all__ = [
     "write_snapshot_glb",
     "write_rot_cloud",
-    "dataset_actors",
     "snapshot_scene",
     "joint_node",
     "bone_node",
@@ -61,17 +62,9 @@ def bone_node(actor: str, parent: str, child: str) -> str:
     return f"{actor}/{parent}-{child}"
 
 
-def dataset_actors(dataset: Any, take_id: str) -> dict[str, ActorInput]:
-    """``actor -> (positions (F, J, 3), skeleton)`` of one take of a converted dataset."""
-    return {
-        a: (dataset.positions(take_id, a), dataset.skeleton(take_id, a))
-        for a in dataset.actors(take_id)
-    }
-
-
 def _check_out(path: Path, overwrite: bool) -> None:
     if path.exists() and not overwrite:
-        raise OutputExistsError(f"{path}: exists; pass overwrite=True (--force) to replace it", path=path)
+        raise OutputExistsError(f"{path}: exists; replacing it was not asked for", path=path, remedy="force")
 
 
 def _colored(mesh: trimesh.Trimesh, rgba: tuple[int, int, int, int]) -> trimesh.Trimesh:
@@ -189,27 +182,28 @@ def write_snapshot_glb(
     return path
 
 
-def _rot_points(source: Any) -> tuple[NDArray[np.float64], list[str]]:
+def _rot_points(source: TakeData | Iterable[Handover]) -> tuple[NDArray[np.float64], list[str]]:
     if isinstance(source, TakeData):
         source = source.handovers
-    if isinstance(source, Iterable):
-        rows = [(h.rot_world, h.kind.value) for h in source if isinstance(h, Handover) and h.rot_world is not None]
-    else:
-        df = source.handovers()
-        rows = [
-            (tuple(r), k) for r, k in zip(df["rot_world"], df["kind"], strict=True)
-            if r is not None and not (isinstance(r, float) and np.isnan(r))
-        ]
+    if not isinstance(source, Iterable):
+        raise TypeError(
+            f"source must be a TakeData or Handover records, got {type(source).__name__}; for a "
+            "converted dataset use hands_data.dataset_exports.write_dataset_rot_cloud"
+        )
+    rows = [(h.rot_world, h.kind.value) for h in source if isinstance(h, Handover) and h.rot_world is not None]
     if not rows:
         return np.zeros((0, 3)), []
     pts = np.array([r for r, _ in rows], dtype=np.float64)
     return pts, [k for _, k in rows]
 
 
-def write_rot_cloud(source: Any, path: str | Path, *, overwrite: bool = False) -> int:
-    """Write the regions of transfer of a dataset as a coloured point cloud; return the count.
+def write_rot_cloud(
+    source: TakeData | Iterable[Handover], path: str | Path, *, overwrite: bool = False
+) -> int:
+    """Write regions of transfer as a coloured point cloud; return the number of points.
 
-    ``source``: a `Dataset` (``open_dataset(OUT)``), a `TakeData` or an iterable of `Handover`. The format
+    ``source``: a `TakeData` or an iterable of `Handover` (those without ``rot_world`` are
+    left out; a converted dataset's: ``dataset_exports.write_dataset_rot_cloud``). The format
     follows the suffix: ``.glb`` (one point cloud node per handover kind, named ``rot/<kind>``)
     or ``.ply`` (one cloud, per-vertex colours). Colours: ``KIND_COLORS``. Written atomically.
     Raises ``ExportError`` for another suffix or when no handover has a region of transfer.
