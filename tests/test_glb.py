@@ -109,7 +109,6 @@ def test_rot_cloud_bad_input(tmp_path):
 
 
 def test_snapshot_cli_from_converted_dataset(tmp_path):
-    pytest.importorskip("hands_data.io.bvh", reason="the BVH reader is needed to convert")
     from hands_data import open_dataset
     from hands_data.conversion import convert
 

@@ -510,7 +510,6 @@ def test_layout_names_the_topics_we_write(written):
 # --- from a converted dataset ----------------------------------------------------------------
 @pytest.fixture(scope="module")
 def converted(tmp_path_factory):
-    pytest.importorskip("hands_data.io.bvh", reason="the BVH reader is needed to convert")
     from hands_data.conversion import convert
 
     root = tmp_path_factory.mktemp("conv")

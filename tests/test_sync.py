@@ -79,7 +79,7 @@ def session(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.mark.slow
 def test_written_session_recovers_truth(session: Path) -> None:
-    read_bvh = pytest.importorskip("hands_data.io.bvh").read_bvh
+    from hands_data.io.bvh import read_bvh
     folders = sorted(p.parent for p in session.rglob("truth.json"))
     assert len(folders) == 2
     for d in folders:
@@ -594,7 +594,7 @@ def session_takes(session: Path) -> list:
 def test_windows_find_the_whole_tracks_claps_on_a_session(session: Path) -> None:
     """On the written synthetic takes (40-55 s) the default windows are a start and an end
     window; they give exactly the whole track's claps and sync."""
-    read_bvh = pytest.importorskip("hands_data.io.bvh").read_bvh
+    from hands_data.io.bvh import read_bvh
     for d in sorted(p.parent for p in session.rglob("truth.json")):
         wav = d / "audio.wav"
         samples, rate = read_audio(wav)

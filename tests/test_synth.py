@@ -109,8 +109,7 @@ def test_fbx_format_fails_before_writing_when_the_writer_is_missing(tmp_path, mo
         synth.generate_session(tmp_path / "g", format="obj", **SMALL)  # type: ignore[arg-type]
 
 
-def test_fbx_format_writes_one_take_fbx_when_available(tmp_path):
-    pytest.importorskip("hands_data.io.fbx").write_fbx  # noqa: B018
+def test_fbx_format_writes_one_take_fbx(tmp_path):
     res = synth.generate_take("neutral", seed=1, repetitions=1, pause_s=(0.3, 0.4),
                               activity_duration_s=(1.0, 1.5), audio=False)
     files = {p.name for p in synth.write_take(res, tmp_path, format="fbx")}

@@ -4,16 +4,15 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 from rich.markup import escape
 
-from hands_data.dataset import open_dataset
-from hands_data.dataset_exports import dataset_actors, export_dataset_mcap, write_dataset_rot_cloud
-from hands_data.export.glb import write_snapshot_glb
-from hands_data.export.mcap import McapSummary
-
 from .app import EXIT_PARTIAL, app, console, handle_errors, progress_bar
+
+if TYPE_CHECKING:
+    from hands_data.export.mcap import McapSummary
 
 
 @app.command("export-mcap")
@@ -26,6 +25,8 @@ def export_mcap_command(
     compression: str = typer.Option("zstd", help="Chunk compression: zstd, lz4 or none."),
 ) -> None:
     """Write OUT/mcap/<take_id>.mcap for Foxglove (skeletons, /tf, handovers, transcript, audio)."""
+    from hands_data.dataset_exports import export_dataset_mcap
+
     if compression not in ("zstd", "lz4", "none"):
         raise typer.BadParameter(f"compression must be zstd, lz4 or none, got {compression!r}")
     t0 = time.perf_counter()
@@ -65,6 +66,10 @@ def snapshot_command(
     force: bool = typer.Option(False, help="Replace an existing file."),
 ) -> None:
     """Write a GLB of both skeletons at a frame, or (--rot) the dataset's regions of transfer."""
+    from hands_data.dataset import open_dataset
+    from hands_data.dataset_exports import dataset_actors, write_dataset_rot_cloud
+    from hands_data.export.glb import write_snapshot_glb
+
     ds = open_dataset(out)
     if rot:
         if take is not None:
