@@ -32,6 +32,7 @@ __all__ = [
     "SplitError",
     "StaleSplitError",
     "SchemaVersionError",
+    "NoHandoversError",
     "MissingExtraError",
     "ModelConfigError",
     "CheckpointError",
@@ -199,6 +200,18 @@ class DatasetError(HandsDataError):
 
 class SchemaVersionError(DatasetError):
     """A converted dataset was written with an incompatible schema version."""
+
+
+class NoHandoversError(DatasetError):
+    """A converted dataset has no handovers, so handover analyses have nothing to describe."""
+
+    def __init__(self, path: str | Path | None, n_takes: int) -> None:
+        self.n_takes = n_takes
+        super().__init__(
+            f"{_where(path)}: no handovers in {n_takes} take(s) (handovers.parquet is empty); "
+            "expected a dataset converted with handover annotations",
+            path=path,
+        )
 
 
 class OutputExistsError(HandsDataError):

@@ -52,12 +52,14 @@ def schema_files() -> dict[str, str]:
     """Relative path -> text of every generated schema file."""
     from hands_data.export.mcap.schemas import own_schema_files
     from hands_data.split.manifest import json_schemas as split_json_schemas
+    from hands_data.stats.record import json_schemas as stats_json_schemas
 
     files = dict(json_schemas())
     files["captury69.profile.json"] = CAPTURY69.model_dump_json(indent=2) + "\n"
     files.update(table_layouts())
     files.update({f"mcap/{name}": text for name, text in own_schema_files().items()})
     files.update(split_json_schemas())
+    files.update(stats_json_schemas())
     return files
 
 

@@ -1,0 +1,77 @@
+"""`hands-data stats`: the paper's dataset analyses and a mocap quality check."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from rich import box
+from rich.console import Console
+from rich.markup import escape
+from rich.measure import Measurement
+from rich.table import Table
+
+from .app import app, console, handle_errors, progress_bar
+
+
+def _num(v: object, fmt: str) -> str:
+    return "" if v is None or v != v else format(v, fmt)
+
+
+@app.command("stats")
+@handle_errors
+def stats_command(
+    out: Path = typer.Argument(..., help="A converted dataset folder."),
+    report: Path | None = typer.Option(
+        None, "--report", help="Write report.md, report.html, stats.json and figures/ here."),
+    figures: bool = typer.Option(True, "--figures/--no-figures", help="Draw the figures (needs the plots extra)."),
+    force: bool = typer.Option(False, "--force", help="Replace an existing report in --report."),
+) -> None:
+    """Counts, durations, regions of transfer, palm coverage, sync and mocap quality, beside
+    the paper's published figures."""
+    from hands_data.dataset import open_dataset
+    from hands_data.stats.analysis import analyse
+    from hands_data.stats.figures import PLOTS_HINT, matplotlib_available
+    from hands_data.stats.report import write_report
+
+    ds = open_dataset(out)
+    with progress_bar("stats") as bar:
+        task = bar.add_task("", total=len(ds.take_ids))
+        result = analyse(ds, progress=lambda done, total: bar.update(task, completed=done))
+    cmp = result.comparison
+    table = Table(title=f"{result.n_takes} takes; the paper's column is its published figures",
+                  box=box.SIMPLE_HEAD)
+    for col, just in (("quantity", "left"), ("this dataset", "right"), ("paper (published)", "right"),
+                      ("unit", "left")):
+        table.add_column(col, justify=just, no_wrap=True)
+    for r in cmp.itertuples(index=False):
+        fmt = ".0f" if r.unit == "" and r.quantity != "share of transfers on the right" else ".3f"
+        table.add_row(r.quantity, _num(r.ours, fmt), _num(r.paper, fmt), r.unit)
+    q = result.quality
+    verdicts = result.sync["verdict"].fillna(result.sync["status"]).value_counts()
+    stdout = Console()
+    # never narrower than the table (a pipe is 80 columns): numbers are cut otherwise
+    need = Measurement.get(stdout, stdout.options.update(width=10_000), table).maximum
+    stdout.width = max(stdout.width, need)
+    stdout.print(table)
+    stdout.print("sync: " + ", ".join(f"{v} {k}" for k, v in verdicts.items()))
+    n_flagged = q.findings["take_id"].nunique()
+    stdout.print(f"mocap quality: {len(q.findings)} findings in {n_flagged} of {result.n_takes} takes"
+                 + (" (see the report)" if n_flagged and report is not None else ""))
+    for take, lines in list(_by_take(q.findings).items())[:10]:
+        stdout.print(f"  [bold]{escape(take)}[/]: {escape(lines[0])}" + (f" (+{len(lines) - 1})" if len(lines) > 1 else ""),
+                     soft_wrap=True, highlight=False)
+    if report is None:
+        return
+    draw = figures and matplotlib_available()
+    # figures=None: drawn when matplotlib is there; else the report says how to get them
+    files = write_report(result, report, figures=None if figures else False, force=force)
+    console.print(f"report -> {escape(str(report))}: {', '.join(escape(p.name) for p in files.paths)}")
+    if figures and not draw:
+        console.print(f"[yellow]no figures[/]: {escape(PLOTS_HINT)}", highlight=False)
+
+
+def _by_take(findings) -> dict[str, list[str]]:  # noqa: ANN001 - a DataFrame, imported lazily
+    from hands_data.stats.quality import findings_by_take
+
+    return findings_by_take(findings)

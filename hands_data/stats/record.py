@@ -1,0 +1,223 @@
+"""The record of ``stats.json`` (written by ``hands-data stats --report``), as pydantic models;
+its JSON Schema is ``schemas/stats_report.schema.json`` (:func:`json_schemas`). Missing
+statistics (a group without handovers, the sd of one value) are ``null``.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+__all__ = ["STATS_VERSION", "StatsReport", "json_schemas"]
+
+#: Version of the ``stats.json`` layout.
+STATS_VERSION = "1.0"
+
+Num = float | None
+
+
+class _Row(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class DatasetInfo(_Row):
+    path: str = Field(description="the dataset folder as given")
+    schema_version: str
+    tool_version: str = Field(description="hands-data version that converted it")
+    takes: int = Field(ge=0)
+    failed_takes: int = Field(ge=0)
+
+
+class PaperRow(_Row):
+    quantity: str
+    value: float
+    unit: str
+    source: str
+
+
+class ComparisonRow(_Row):
+    quantity: str
+    ours: Num
+    paper: Num = Field(description="the paper's published figure; null where it gives none")
+    unit: str
+
+
+class CountRow(_Row):
+    level: Literal["all", "activity", "pairing", "couple"]
+    key: str
+    takes: int = Field(ge=0)
+    handovers: int = Field(ge=0)
+    hand_over: int = Field(ge=0)
+    take_back: int = Field(ge=0)
+
+
+class RepetitionRow(_Row):
+    take_id: str
+    pair: str
+    activity_id: str | None
+    handovers: int = Field(ge=0)
+    hand_over: int = Field(ge=0)
+    take_back: int = Field(ge=0)
+    repetitions: int = Field(ge=0)
+
+
+class DurationRow(_Row):
+    level: Literal["all", "kind", "activity", "height", "distance", "motion_range"]
+    key: str
+    n: int = Field(ge=0)
+    mean_s: Num
+    sd_s: Num
+    min_s: Num
+    median_s: Num
+    max_s: Num
+
+
+class TransferPointRow(_Row):
+    handover_id: str
+    take_id: str
+    activity_id: str | None
+    kind: str
+    transfer_frame: int
+    front: float = Field(description="metres, primary's hip frame")
+    right: float
+    up: float
+    x: float = Field(description="world metres (Y up)")
+    y: float
+    z: float
+
+
+class RegionRow(_Row):
+    level: Literal["all", "height", "activity"]
+    key: str
+    n: int = Field(ge=0)
+    front_min: Num
+    front_mean: Num
+    front_max: Num
+    right_min: Num
+    right_mean: Num
+    right_max: Num
+    up_min: Num
+    up_mean: Num
+    up_max: Num
+    right_share: Num = Field(description="share of transfers right of the primary's midline")
+
+
+class PalmRow(_Row):
+    level: Literal["all", "height", "activity"]
+    key: str
+    hand: Literal["left", "right"]
+    frames: int = Field(ge=0)
+    front_q01: Num
+    front_q50: Num
+    front_q99: Num
+    right_q01: Num
+    right_q50: Num
+    right_q99: Num
+    up_q01: Num
+    up_q50: Num
+    up_q99: Num
+    right_share: Num
+
+
+class SyncRow(_Row):
+    take_id: str
+    pair: str
+    status: Literal["synced", "no-audio", "failed"]
+    verdict: Literal["good", "fair", "offset-only", "poor"] | None
+    offset_s: Num
+    drift_ppm: Num
+    max_residual_ms: Num
+    n_claps: int = Field(ge=0, description="claps the fit used")
+    reason: str
+    residuals_ms: list[float]
+
+
+class DofRow(_Row):
+    role: str
+    joint: str
+    dof: str = Field(description="BVH-style channel: Xrotation ... or Xposition ...")
+    unit: Literal["deg", "m"]
+    takes: int = Field(ge=0)
+    moving_takes: int = Field(ge=0)
+    moving_share: Num
+    median_range: Num
+    max_range: Num
+
+
+class TakeQualityRow(_Row):
+    take_id: str
+    actor: str
+    role: str
+    frames: int = Field(ge=0)
+    dof: int = Field(ge=0, description="profile DoF present in the skeleton")
+    moving_dof: int = Field(ge=0)
+    constant_joints: int = Field(ge=0)
+    frozen_joints: int = Field(ge=0)
+    worst_bone: str
+    bone_range_m: Num
+    stretched_bones: int = Field(ge=0)
+    max_speed_m_s: float
+    max_speed_joint: str
+    jump_frames: int = Field(ge=0)
+    min_core_distance_m: Num
+    close_frames: int = Field(ge=0)
+
+
+class FindingRow(_Row):
+    take_id: str
+    check: Literal["sync", "frozen-joint", "bone-length", "jump", "interpenetration"]
+    actor: str
+    subject: str
+    value: Num
+    unit: str
+    threshold: Num
+    frames: int = Field(ge=0)
+    first_frame: int | None
+    message: str
+
+
+class FigureRow(_Row):
+    name: str
+    file: str = Field(description="path relative to the report folder")
+    title: str
+    width_px: int = Field(gt=0)
+    height_px: int = Field(gt=0)
+
+
+class StatsReport(_Row):
+    """``stats.json``: every number of a stats report."""
+
+    format: Literal["hands-data-stats"] = "hands-data-stats"
+    stats_version: str = STATS_VERSION
+    tool_version: str = Field(description="hands-data version that wrote the report")
+    dataset: DatasetInfo
+    thresholds: dict[str, float] = Field(description="the quality thresholds used")
+    paper: list[PaperRow]
+    comparison: list[ComparisonRow]
+    counts: list[CountRow]
+    repetitions: list[RepetitionRow]
+    durations: list[DurationRow]
+    transfer_points: list[TransferPointRow]
+    transfer_regions: list[RegionRow]
+    palm_coverage: list[PalmRow]
+    sync: list[SyncRow]
+    dof_motion: list[DofRow]
+    take_quality: list[TakeQualityRow]
+    findings: list[FindingRow]
+    figures: list[FigureRow]
+    notes: list[str] = Field(default_factory=list)
+
+
+_MODELS: tuple[tuple[str, type[BaseModel]], ...] = (("stats_report", StatsReport),)
+
+
+def json_schemas() -> dict[str, str]:
+    """File name -> JSON text of the stats files' JSON Schemas (deterministic)."""
+    out = {}
+    for stem, model in _MODELS:
+        schema = model.model_json_schema()
+        schema["$id"] = f"https://hands-data.invalid/schemas/{stem}.schema.json"
+        out[f"{stem}.schema.json"] = json.dumps(schema, indent=2, sort_keys=True) + "\n"
+    return out
