@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 torch = pytest.importorskip("torch", reason="the models extra (torch) is not installed")
+pytest.importorskip("safetensors", reason="the models extra (safetensors) is not installed")
 
 from hands_data.errors import ModelConfigError  # noqa: E402
 from hands_data.models.config import (  # noqa: E402

@@ -7,6 +7,7 @@ import math
 import pytest
 
 torch = pytest.importorskip("torch", reason="the models extra (torch) is not installed")
+pytest.importorskip("safetensors", reason="the models extra (safetensors) is not installed")
 
 import numpy as np  # noqa: E402
 

@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 torch = pytest.importorskip("torch", reason="the models extra (torch) is not installed")
+pytest.importorskip("safetensors", reason="the models extra (safetensors) is not installed")
 
 import numpy as np  # noqa: E402
 
