@@ -10,7 +10,6 @@
 from __future__ import annotations
 
 import json
-import warnings
 from collections.abc import Sequence
 from functools import cached_property
 from pathlib import Path
@@ -23,7 +22,7 @@ import pyarrow.parquet as pq
 from numpy.typing import NDArray
 
 from hands_data.conventions import SCHEMA_VERSION
-from hands_data.errors import DatasetError, HandsDataWarning, SchemaVersionError
+from hands_data.errors import DatasetError
 from hands_data.io.jsonfile import read_json_object
 from hands_data.layout import (
     FRAME_META_COLUMNS,
@@ -35,7 +34,7 @@ from hands_data.layout import (
     UTTERANCES_TABLE,
     skeleton_path,
 )
-from hands_data.records import DatasetManifest, Skeleton, TakeEntry
+from hands_data.records import DatasetManifest, Skeleton, TakeEntry, validate_versioned
 from hands_data.takedata import ActorFrames, TakeData
 
 __all__ = ["MANIFEST_NAME", "Dataset", "open_dataset", "read_manifest"]
@@ -72,18 +71,8 @@ def read_manifest(root: Path) -> DatasetManifest | None:
     if not mpath.is_file():
         return None
     raw = read_json_object(mpath, DatasetError, max_bytes=_MAX_MANIFEST_BYTES)
-    version = str(raw.get("schema_version", "?"))
-    if version.split(".")[0] != SCHEMA_VERSION.split(".")[0]:
-        raise SchemaVersionError(
-            f"{mpath}: schema version {version}; this hands-data reads {SCHEMA_VERSION}", path=mpath
-        )
-    unknown = sorted(set(raw) - set(DatasetManifest.model_fields))
-    if unknown:
-        warnings.warn(f"{mpath}: ignoring unknown keys {unknown}", HandsDataWarning, stacklevel=3)
-    try:
-        return DatasetManifest.model_validate(raw)
-    except ValueError as e:
-        raise DatasetError(f"{mpath}: invalid manifest: {e}", path=mpath) from None
+    return validate_versioned(raw, DatasetManifest, mpath, reads=SCHEMA_VERSION,
+                              what="manifest", error=DatasetError)
 
 
 def open_dataset(path: str | Path) -> Dataset:

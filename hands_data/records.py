@@ -8,13 +8,16 @@ JSON Schemas committed under ``schemas/`` (a test fails when they are stale).
 from __future__ import annotations
 
 import re
+import warnings
 from enum import StrEnum
-from typing import Annotated, Literal
+from pathlib import Path
+from typing import Annotated, Literal, TypeVar
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from hands_data.clock import ClockMap
 from hands_data.conventions import NS_PER_S, SCHEMA_VERSION, ActorRole, Role
+from hands_data.errors import HandsDataError, HandsDataWarning, SchemaVersionError
 
 __all__ = [
     "Record",
@@ -42,6 +45,7 @@ __all__ = [
     "TakeEntry",
     "FailedTake",
     "DatasetManifest",
+    "validate_versioned",
 ]
 
 Vec3 = tuple[float, float, float]
@@ -51,6 +55,30 @@ class Record(BaseModel):
     """Base of every record: strict about unknown fields, validated on assignment."""
 
     model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False)
+
+
+R = TypeVar("R", bound=BaseModel)
+
+
+def validate_versioned(
+    raw: dict[str, object], model: type[R], path: Path, *, reads: str, what: str,
+    error: type[HandsDataError],
+) -> R:
+    """``model`` validated from the JSON object ``raw`` read from ``path``, which carries a
+    ``schema_version``: another major version than ``reads`` raises ``SchemaVersionError``,
+    unknown keys are ignored with a warning (a newer minor version may add some), an invalid
+    record raises ``error`` naming the file and ``what`` it should have been."""
+    version = str(raw.get("schema_version", "?"))
+    if version.split(".")[0] != reads.split(".")[0]:
+        raise SchemaVersionError(
+            f"{path}: {what} schema version {version}; this hands-data reads {reads}", path=path)
+    unknown = sorted(set(raw) - set(model.model_fields))
+    if unknown:
+        warnings.warn(f"{path}: ignoring unknown keys {unknown}", HandsDataWarning, stacklevel=3)
+    try:
+        return model.model_validate(raw)
+    except ValueError as e:  # pydantic's ValidationError
+        raise error(f"{path}: invalid {what}: {e}", path=path) from None
 
 
 def inside_path(v: str) -> str:

@@ -28,38 +28,39 @@ from hands_data.skeleton_profile import CAPTURY69
 
 __all__ = ["json_schemas", "schema_files", "write_schemas"]
 
-_MODELS: tuple[type[BaseModel], ...] = (
-    SkeletonProfile, Skeleton, Activity, Participant, Actor, Handover, Utterance, SyncInfo,
-    Take, DatasetManifest,
+#: (file stem, record) of every record that has a JSON Schema in schemas/
+_MODELS: tuple[tuple[str, type[BaseModel]], ...] = tuple(
+    (re.sub(r"(?<!^)(?=[A-Z])", "_", m.__name__).lower(), m)
+    for m in (SkeletonProfile, Skeleton, Activity, Participant, Actor, Handover, Utterance,
+              SyncInfo, Take, DatasetManifest)
 )
 
 
-def _snake(name: str) -> str:
-    return re.sub(r"(?<!^)(?=[A-Z])", "_", name).lower()
+def _schema_text(stem: str, model: type[BaseModel]) -> str:
+    schema = model.model_json_schema()
+    schema["$id"] = f"https://hands-data.invalid/schemas/{stem}.schema.json"
+    return json.dumps(schema, indent=2, sort_keys=True) + "\n"
 
 
 def json_schemas() -> dict[str, str]:
-    """File name -> JSON text of every record's JSON Schema (deterministic)."""
-    out = {}
-    for model in _MODELS:
-        schema = model.model_json_schema()
-        schema["$id"] = f"https://hands-data.invalid/schemas/{_snake(model.__name__)}.schema.json"
-        out[f"{_snake(model.__name__)}.schema.json"] = json.dumps(schema, indent=2, sort_keys=True) + "\n"
-    return out
+    """File name -> JSON text of every record's JSON Schema (deterministic): the dataset's
+    records, the split's files (``split.json``, ``norm.json``, ``columns.json``) and
+    ``stats.json``."""
+    from hands_data.split.manifest import SCHEMA_MODELS as SPLIT_MODELS
+    from hands_data.stats.record import SCHEMA_MODELS as STATS_MODELS
+
+    return {f"{stem}.schema.json": _schema_text(stem, model)
+            for stem, model in (*_MODELS, *SPLIT_MODELS, *STATS_MODELS)}
 
 
 def schema_files() -> dict[str, str]:
     """Relative path -> text of every generated schema file."""
     from hands_data.export.mcap.schemas import own_schema_files
-    from hands_data.split.manifest import json_schemas as split_json_schemas
-    from hands_data.stats.record import json_schemas as stats_json_schemas
 
     files = dict(json_schemas())
     files["captury69.profile.json"] = CAPTURY69.model_dump_json(indent=2) + "\n"
     files.update(table_layouts())
     files.update({f"mcap/{name}": text for name, text in own_schema_files().items()})
-    files.update(split_json_schemas())
-    files.update(stats_json_schemas())
     return files
 
 

@@ -6,16 +6,14 @@ Pydantic models; their JSON Schemas are generated into ``schemas/`` with the oth
 
 from __future__ import annotations
 
-import json
-import warnings
 from pathlib import Path
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from hands_data.errors import HandsDataWarning, SchemaVersionError, SplitError
+from hands_data.errors import SplitError
 from hands_data.io.jsonfile import read_json_object
-from hands_data.records import InsidePath, Record
+from hands_data.records import InsidePath, Record, validate_versioned
 
 __all__ = [
     "SPLIT_SCHEMA_VERSION",
@@ -34,7 +32,7 @@ __all__ = [
     "Column",
     "ArraySpec",
     "ColumnMap",
-    "json_schemas",
+    "SCHEMA_MODELS",
     "read_split_manifest",
 ]
 
@@ -195,19 +193,10 @@ class ColumnMap(Record):
     arrays: list[ArraySpec]
 
 
-_MODELS: tuple[tuple[str, type[BaseModel]], ...] = (
+#: (file stem, record) of the JSON Schemas in schemas/ (written by hands_data.schema_files)
+SCHEMA_MODELS: tuple[tuple[str, type[BaseModel]], ...] = (
     ("split_manifest", SplitManifest), ("split_norm", NormFile), ("split_columns", ColumnMap),
 )
-
-
-def json_schemas() -> dict[str, str]:
-    """File name -> JSON text of the split files' JSON Schemas (deterministic)."""
-    out = {}
-    for stem, model in _MODELS:
-        schema = model.model_json_schema()
-        schema["$id"] = f"https://hands-data.invalid/schemas/{stem}.schema.json"
-        out[f"{stem}.schema.json"] = json.dumps(schema, indent=2, sort_keys=True) + "\n"
-    return out
 
 
 _MAX_JSON = 256 << 20
@@ -217,14 +206,5 @@ def read_split_manifest(path: Path) -> SplitManifest:
     """A ``split.json``; ``SplitError`` when unreadable or invalid, ``SchemaVersionError`` for
     another major version; unknown keys are ignored with a warning."""
     raw = read_json_object(path, SplitError, max_bytes=_MAX_JSON)
-    version = str(raw.get("schema_version", "?"))
-    if version.split(".")[0] != SPLIT_SCHEMA_VERSION.split(".")[0]:
-        raise SchemaVersionError(f"{path}: split schema version {version}; this hands-data reads "
-                                 f"{SPLIT_SCHEMA_VERSION}", path=path)
-    unknown = sorted(set(raw) - set(SplitManifest.model_fields))
-    if unknown:
-        warnings.warn(f"{path}: ignoring unknown keys {unknown}", HandsDataWarning, stacklevel=3)
-    try:
-        return SplitManifest.model_validate(raw)
-    except ValueError as e:
-        raise SplitError(f"not a valid split manifest: {e}", path=path) from None
+    return validate_versioned(raw, SplitManifest, path, reads=SPLIT_SCHEMA_VERSION,
+                              what="split manifest", error=SplitError)

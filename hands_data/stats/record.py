@@ -1,16 +1,15 @@
 """The record of ``stats.json`` (written by ``hands-data stats --report``), as pydantic models;
-its JSON Schema is ``schemas/stats_report.schema.json`` (:func:`json_schemas`). Missing
+its JSON Schema is ``schemas/stats_report.schema.json`` (written by ``hands_data.schema_files``). Missing
 statistics (a group without handovers, the sd of one value) are ``null``.
 """
 
 from __future__ import annotations
 
-import json
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-__all__ = ["STATS_VERSION", "StatsReport", "json_schemas"]
+__all__ = ["STATS_VERSION", "StatsReport", "SCHEMA_MODELS"]
 
 #: Version of the ``stats.json`` layout.
 STATS_VERSION = "1.0"
@@ -210,14 +209,5 @@ class StatsReport(_Row):
     notes: list[str] = Field(default_factory=list)
 
 
-_MODELS: tuple[tuple[str, type[BaseModel]], ...] = (("stats_report", StatsReport),)
-
-
-def json_schemas() -> dict[str, str]:
-    """File name -> JSON text of the stats files' JSON Schemas (deterministic)."""
-    out = {}
-    for stem, model in _MODELS:
-        schema = model.model_json_schema()
-        schema["$id"] = f"https://hands-data.invalid/schemas/{stem}.schema.json"
-        out[f"{stem}.schema.json"] = json.dumps(schema, indent=2, sort_keys=True) + "\n"
-    return out
+#: (file stem, record) of the JSON Schemas in schemas/ (written by hands_data.schema_files)
+SCHEMA_MODELS: tuple[tuple[str, type[BaseModel]], ...] = (("stats_report", StatsReport),)
