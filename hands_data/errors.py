@@ -31,6 +31,8 @@ __all__ = [
     "SplitLeakageError",
     "SplitError",
     "StaleSplitError",
+    "SplitMismatchError",
+    "MissingJointsError",
     "SchemaVersionError",
     "NoHandoversError",
     "MissingExtraError",
@@ -262,6 +264,39 @@ class StaleSplitError(SplitError):
         super().__init__(
             f"made from a dataset.json with sha256 {expected_sha256[:12]}…, which is now "
             f"{found_sha256[:12]}…; the dataset changed since the split was made",
+            path=path,
+        )
+
+
+class SplitMismatchError(SplitError):
+    """A split was made from another dataset than the one it is used with (the sha256 of the
+    ``dataset.json`` it records is not this dataset's)."""
+
+    def __init__(self, path: str | Path, dataset: str | Path, expected_sha256: str,
+                 found_sha256: str) -> None:
+        self.dataset = Path(dataset)
+        self.expected_sha256 = expected_sha256
+        self.found_sha256 = found_sha256
+        super().__init__(
+            f"made from a dataset.json with sha256 {expected_sha256[:12]}…, but {self.dataset} has "
+            f"{found_sha256[:12]}…; the split belongs to another dataset (or this one changed since "
+            "the split was made)",
+            path=path,
+        )
+
+
+class MissingJointsError(DatasetError):
+    """An actor of a take lacks joints that were asked for."""
+
+    def __init__(self, path: str | Path | None, take: str, actor: str, missing: Sequence[str],
+                 *, wanted_for: str = "the export") -> None:
+        self.take = take
+        self.actor = actor
+        self.missing = tuple(missing)
+        shown = ", ".join(self.missing[:8]) + ("…" if len(self.missing) > 8 else "")
+        super().__init__(
+            f"{_where(path, take=take, actor=actor)}: has no joint{'s' if len(self.missing) > 1 else ''} "
+            f"{shown}; {wanted_for} needs {'them' if len(self.missing) > 1 else 'it'}",
             path=path,
         )
 

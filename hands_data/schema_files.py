@@ -45,12 +45,13 @@ def _schema_text(stem: str, model: type[BaseModel]) -> str:
 def json_schemas() -> dict[str, str]:
     """File name -> JSON text of every record's JSON Schema (deterministic): the dataset's
     records, the split's files (``split.json``, ``norm.json``, ``columns.json``) and
-    ``stats.json``."""
+    ``stats.json`` and a LeRobot export's ``meta/info.json`` and ``meta/stats.json``."""
+    from hands_data.lerobot.manifest import SCHEMA_MODELS as LEROBOT_MODELS
     from hands_data.split.manifest import SCHEMA_MODELS as SPLIT_MODELS
     from hands_data.stats.record import SCHEMA_MODELS as STATS_MODELS
 
     return {f"{stem}.schema.json": _schema_text(stem, model)
-            for stem, model in (*_MODELS, *SPLIT_MODELS, *STATS_MODELS)}
+            for stem, model in (*_MODELS, *SPLIT_MODELS, *STATS_MODELS, *LEROBOT_MODELS)}
 
 
 def schema_files() -> dict[str, str]:

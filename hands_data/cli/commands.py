@@ -1,3 +1,12 @@
 """Imports every command module so that each registers itself on the app."""
 
-from . import convert_cmd, export_cmd, report_cmd, schemas_cmd, split_cmd, stats_cmd, synth_cmd  # noqa: F401
+from . import (  # noqa: F401
+    convert_cmd,
+    export_cmd,
+    lerobot_cmd,
+    report_cmd,
+    schemas_cmd,
+    split_cmd,
+    stats_cmd,
+    synth_cmd,
+)
