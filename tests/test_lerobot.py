@@ -318,6 +318,19 @@ def test_a_split_of_another_dataset_is_refused(data, other, tmp_path) -> None:
         export_lerobot(dspath, out, split="nope")
 
 
+def test_a_fold_is_named_by_its_folder(data, tmp_path) -> None:
+    _, dspath = data
+    made = make_split(dspath, "cv", folds=3, window=6, rollout=3, tasks=["timing"])
+    with pytest.raises(SplitError, match="holds 3 folds"):
+        export_lerobot(dspath, tmp_path / "lr", split="cv")
+    lr = export_lerobot(dspath, tmp_path / "lr", split="cv/fold-1")
+    info = validate(lr.path)["info"]
+    assert info["hands_data"]["split"]["fold"] == 1 and info["hands_data"]["split"]["name"] == "cv"
+    test = made.manifests[1].test
+    assert info["splits"]["test"] == f"{info['total_episodes'] - len(test.takes)}:{info['total_episodes']}"
+    assert export_lerobot(dspath, tmp_path / "lr2", split=made.splits[2]).info.hands_data.split.fold == 2
+
+
 def test_an_existing_output_is_replaced_only_when_asked(data, tmp_path) -> None:
     _, dspath = data
     out = tmp_path / "lr"

@@ -152,12 +152,14 @@ def _find_split(ds: Dataset, split: str | Path | Split) -> Split:
     if isinstance(split, Split):
         sp = split
     else:
-        p = Path(split)
-        if isinstance(split, str) and len(p.parts) == 1 and (ds.root / _SPLITS_DIR / split).exists():
-            p = ds.root / _SPLITS_DIR / split
-        if not p.exists():
-            raise SplitError(f"no split {str(split)!r}: neither {ds.root / _SPLITS_DIR / p.name} nor {p} exists",
-                             path=p)
+        given = Path(split)
+        named = ds.root / _SPLITS_DIR / given
+        if isinstance(split, str) and not given.is_absolute() and named.exists():
+            p = named  # a name (or NAME/fold-<i>) under the dataset's splits/ comes first
+        elif given.exists():
+            p = given
+        else:
+            raise SplitError(f"no split {str(split)!r}: neither {named} nor {given} exists", path=given)
         sp = open_split(p, dataset=ds, check_dataset=False)
     found = sha256_file(ds.root / MANIFEST_NAME)
     if sp.manifest.dataset.manifest_sha256 != found:
