@@ -136,6 +136,18 @@ def test_structure_with_a_split(data, exported) -> None:
     assert exported.stat().st_mode & 0o777 == 0o777 & ~_umask()
 
 
+def test_info_and_stats_follow_their_json_schemas(exported) -> None:
+    jsonschema = pytest.importorskip("jsonschema")
+    schemas = Path(__file__).resolve().parents[1] / "schemas"
+    for name, schema in (("info.json", "lerobot_info"), ("stats.json", "lerobot_stats")):
+        doc = json.loads((exported / "meta" / name).read_text())
+        jsonschema.validate(doc, json.loads((schemas / f"{schema}.schema.json").read_text()))
+    bad = json.loads((exported / "meta/stats.json").read_text())
+    bad["action"]["count"] = [1, 2]
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(bad, json.loads((schemas / "lerobot_stats.schema.json").read_text()))
+
+
 def _umask() -> int:
     m = os.umask(0)
     os.umask(m)
