@@ -4,6 +4,7 @@ figure-less path and the `hands-data stats` command."""
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import re
 import struct
@@ -25,6 +26,9 @@ from hands_data.stats import figures as fg
 from .stats_data import DAMAGED, sparse_dataset, stats_dataset
 
 REPO = Path(__file__).resolve().parents[1]
+#: the figures need the plots extra; without it the tables are still written (tested below)
+plots = pytest.mark.skipif(importlib.util.find_spec("matplotlib") is None,
+                           reason="the plots extra (matplotlib) is not installed")
 FIGURES = ("transfer_locations", "palm_coverage", "durations", "sync_residuals")
 
 
@@ -50,6 +54,7 @@ def _png_size(path: Path) -> tuple[int, int]:
     return struct.unpack(">II", b[16:24])
 
 
+@plots
 def test_report_files_and_figure_sizes(report):
     out, files = report
     assert files.figures == FIGURES
@@ -63,6 +68,7 @@ def test_report_files_and_figure_sizes(report):
     assert not list(out.glob(".*.tmp")) and not list((out / "figures").glob(".*.tmp"))
 
 
+@plots
 def test_stats_json_validates_against_its_schema(report, data):
     out, _ = report
     schema = json.loads((REPO / "schemas" / "stats_report.schema.json").read_text())
@@ -78,6 +84,7 @@ def test_stats_json_validates_against_its_schema(report, data):
         jsonschema.validate(bad, schema)
 
 
+@plots
 def test_report_html_is_self_contained(report):
     out, _ = report
     html = (out / "report.html").read_text()
@@ -88,6 +95,7 @@ def test_report_html_is_self_contained(report):
     assert "paper" in html and "2.244" in html
 
 
+@plots
 def test_report_shows_the_findings_and_the_paper(report):
     out, _ = report
     md = (out / "report.md").read_text()
@@ -97,6 +105,7 @@ def test_report_shows_the_findings_and_the_paper(report):
     assert "nan" not in md.lower().replace("nano", "")
 
 
+@plots
 def test_figure_data_transfer_locations(result, data):
     """The plotted points are the stored rot_hip (x left, y up, z front: the synthetic pelvis
     turns about Y only) of every handover, read here with pyarrow."""
@@ -110,6 +119,7 @@ def test_figure_data_transfer_locations(result, data):
     assert list(f.data["activity_id"]) == list(ho.loc[f.data["handover_id"], "activity_id"])
 
 
+@plots
 def test_figure_data_palms(result, data):
     """Every k-th frame is drawn; a drawn point is the palm (mean of Hand, Index1, Pinky1) in
     the Hips' heading frame, recomputed here from the Parquet row with scipy."""
@@ -135,6 +145,7 @@ def test_figure_data_palms(result, data):
             np.testing.assert_allclose(pts[k], [local[2], -local[0], local[1]], atol=1e-5)
 
 
+@plots
 def test_figure_data_durations(result, data):
     """Per activity, the plotted durations are (end - start) frames x 40 ms of every handover
     of that activity, from handovers.parquet and takes.parquet read here."""
@@ -147,6 +158,7 @@ def test_figure_data_durations(result, data):
     assert "hammer-nail" in set(f.data["activity_id"])
 
 
+@plots
 def test_figure_data_sync_residuals(result, data):
     f = fg.sync_residual_figure(result.sync)
     manifest = json.loads((data.out / "dataset.json").read_text())
@@ -157,6 +169,7 @@ def test_figure_data_sync_residuals(result, data):
     assert f.data["unsynced"] == []
 
 
+@plots
 def test_an_existing_report_needs_force(result, report):
     out, _ = report
     before = (out / "stats.json").read_bytes()
@@ -181,6 +194,7 @@ def test_without_matplotlib_the_tables_are_written(result, tmp_path, monkeypatch
     assert not (tmp_path / "r2").exists()
 
 
+@plots
 def test_empty_activity_in_the_report(tmp_path_factory, tmp_path):
     ds = open_dataset(sparse_dataset(tmp_path_factory))
     r = analyse(ds)
@@ -197,6 +211,7 @@ def test_empty_activity_in_the_report(tmp_path_factory, tmp_path):
     assert [v.size for v in f.data["durations_s"]] == [2, 0]
 
 
+@plots
 def test_cli_stats(data, tmp_path):
     runner = CliRunner()
     res = runner.invoke(app, ["stats", str(data.out), "--report", str(tmp_path / "rep")])
