@@ -11,11 +11,23 @@ REPO = Path(__file__).resolve().parents[1]
 _DEFAULT_CORPUS = REPO.parent / "shared" / "corpus"
 
 
-def corpus_dir() -> Path | None:
-    """The corpus folder: ``$HANDS_DATA_CORPUS`` or ``../shared/corpus`` beside the repo."""
+def corpus_root() -> Path:
+    """The folder the corpus is looked for in: ``$HANDS_DATA_CORPUS``, else ``../shared/corpus``
+    beside the repo (whether or not it exists)."""
     env = os.environ.get("HANDS_DATA_CORPUS")
-    p = Path(env) if env else _DEFAULT_CORPUS
+    return Path(env) if env else _DEFAULT_CORPUS
+
+
+def corpus_dir() -> Path | None:
+    """The corpus folder (:func:`corpus_root`) when it exists."""
+    p = corpus_root()
     return p if p.is_dir() else None
+
+
+def corpus_skip_reason(kind: str) -> str:
+    """The one wording of every skip for a missing corpus: it names the folder looked in."""
+    return (f"real-file corpus not found: no {kind}/ in {corpus_root()} (set HANDS_DATA_CORPUS "
+            f"to the corpus folder)")
 
 
 def corpus_files(kind: str, suffix: str) -> list[Path]:
@@ -25,14 +37,20 @@ def corpus_files(kind: str, suffix: str) -> list[Path]:
     return sorted((d / kind).glob(f"*{suffix}"))
 
 
+def corpus_params(kind: str, suffix: str) -> list:
+    """The corpus files to parametrize a test with, or one skipped placeholder (id
+    ``no-corpus``) that gives :func:`corpus_skip_reason`, so the reason is the corpus, not an
+    empty parameter list."""
+    return corpus_files(kind, suffix) or [
+        pytest.param(None, id="no-corpus", marks=pytest.mark.skip(reason=corpus_skip_reason(kind)))
+    ]
+
+
 def require_corpus(kind: str) -> Path:
-    """Skip the calling test with a clear reason when the corpus folder is absent."""
+    """Skip the calling test with :func:`corpus_skip_reason` when the corpus folder is absent."""
     d = corpus_dir()
     if d is None or not (d / kind).is_dir():
-        pytest.skip(
-            f"real-file corpus not found ({kind}/): set HANDS_DATA_CORPUS or place it at "
-            f"{_DEFAULT_CORPUS}"
-        )
+        pytest.skip(corpus_skip_reason(kind))
     return d / kind
 
 

@@ -15,14 +15,10 @@ from hands_data.errors import BvhParseError
 from hands_data.io.bvh import read_bvh, write_bvh
 from hands_data.motion import Motion
 
-from .conftest import corpus_dir, corpus_files, require_corpus
+from .conftest import corpus_dir, corpus_files, corpus_params, require_corpus
 
 BVH_FILES = corpus_files("bvh", ".bvh")
-#: one skipped placeholder when the corpus is absent, so the reason is the corpus, not "empty"
-BVH_PARAMS = BVH_FILES or [
-    pytest.param(None, id="no-corpus", marks=pytest.mark.skip(
-        reason="real-file corpus not found (bvh/): set HANDS_DATA_CORPUS or place it at ../shared/corpus"))
-]
+BVH_PARAMS = corpus_params("bvh", ".bvh")
 
 #: files whose ``Frames:`` line disagrees with their data (strict mode refuses them)
 FRAMES_MISMATCH = {"assimp_Boxing_Toes.bvh": (3069, 3070)}

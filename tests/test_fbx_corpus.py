@@ -24,14 +24,12 @@ from hands_data.io.fbx import fbx_axis_matrix, fbx_stacks, read_fbx
 from hands_data.motion import Motion
 from hands_data.skeleton_profile import CAPTURY69, match_profile
 
-from .conftest import corpus_files, require_corpus
+from .conftest import corpus_files, corpus_params, require_corpus
 from .ufbx_oracle import SKIP_REASON, run_oracle, run_oracle_batch, ufbx_available
 
 FBX_FILES = corpus_files("fbx", ".fbx")
 #: One parameter per corpus file, or a single skipped one that says why there are none.
-FILE_PARAMS = FBX_FILES or [pytest.param(None, marks=pytest.mark.skip(
-    reason="real-file corpus not found (fbx/): set HANDS_DATA_CORPUS or place it at "
-           "../shared/corpus beside the repo"))]
+FILE_PARAMS = corpus_params("fbx", ".fbx")
 #: Tolerance: world positions agree to this fraction of the skeleton's size.
 REL_TOL = 1e-6
 

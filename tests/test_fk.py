@@ -14,14 +14,10 @@ from hands_data.errors import SkeletonError
 from hands_data.io.bvh import read_bvh
 from hands_data.kinematics.fk import fk, fk_naive, topological_order
 
-from .conftest import corpus_files, require_corpus
+from .conftest import corpus_files, corpus_params, require_corpus
 
 BVH_FILES = corpus_files("bvh", ".bvh")
-#: one skipped placeholder when the corpus is absent, so the reason is the corpus, not "empty"
-BVH_PARAMS = BVH_FILES or [
-    pytest.param(None, id="no-corpus", marks=pytest.mark.skip(
-        reason="real-file corpus not found (bvh/): set HANDS_DATA_CORPUS or place it at ../shared/corpus"))
-]
+BVH_PARAMS = corpus_params("bvh", ".bvh")
 #: frames of each file compared with bvhio (its per-frame Python FK is slow)
 BVHIO_FRAMES = 8
 
