@@ -23,7 +23,7 @@ from hands_data.conventions import (
     SourceUnit,
     frame_period_ns_from_seconds,
 )
-from hands_data.errors import FbxParseError
+from hands_data.errors import FbxParseError, MissingSourceError
 from hands_data.io.fbx.ascii import looks_like_ascii_fbx, parse_ascii
 from hands_data.io.fbx.binary import BINARY_MAGIC, MIN_VERSION, parse_binary
 from hands_data.io.fbx.evaluate import WorldTransforms, evaluate_hierarchy
@@ -54,11 +54,16 @@ _AXIS_NAMES = "XYZ"
 def parse_fbx(path: str | os.PathLike[str]) -> FbxDocument:
     """Parse ``path`` (binary or ASCII, by content) into a node tree.
 
-    Raises :class:`FbxParseError` for anything that is not FBX 6.1 or newer.
+    Raises :class:`MissingSourceError` when the file does not exist (as ``read_bvh``) and
+    :class:`FbxParseError` for anything that is not FBX 6.1 or newer.
     """
     p = Path(path)
     try:
         data = p.read_bytes()
+    except FileNotFoundError:
+        raise MissingSourceError(f"{p}: FBX file not found", path=p) from None
+    except IsADirectoryError:
+        raise MissingSourceError(f"{p}: is a folder, not an FBX file", path=p) from None
     except OSError as exc:
         raise FbxParseError(p, f"cannot read file: {exc.strerror or exc}") from None
     if data.startswith(BINARY_MAGIC[:18]):
@@ -271,8 +276,9 @@ def read_fbx(
     Actors are the namespaces of the joint names (``Dan:Hips`` -> actor ``"Dan"``, joint
     ``"Hips"``); joints without a namespace form one actor keyed by the file stem
     (``Motion.actor`` is then ``None``). A file without an animation stack gives a 1-frame
-    rest pose. Raises :class:`FbxParseError` (file, byte offset or line, node path) for
-    anything malformed or unsupported, ``ValueError`` for a bad argument.
+    rest pose. Raises :class:`MissingSourceError` when the file does not exist,
+    :class:`FbxParseError` (file, byte offset or line, node path) for anything malformed or
+    unsupported, ``ValueError`` for a bad argument.
     """
     if axes not in ("y_up", "file"):
         raise ValueError(f"axes must be 'y_up' or 'file', got {axes!r}")
