@@ -418,6 +418,39 @@ def detect_up_axis(points: NDArray[np.float64], parents: NDArray[np.intp]) -> st
     return "XYZ"[int(np.argmax(score))]
 
 
+def _spine_over_legs_up(points: NDArray[np.float64], parents: NDArray[np.intp]) -> str | None:
+    """The up axis from the spine against the legs, or ``None`` when that is not clear.
+
+    ``points``: ``(K, J, 3)`` poses. At the first joint with several children (the pelvis) the
+    subtree of most joints is the spine (with the arms), the others are the legs; the signed
+    mean direction of the spine minus that of the legs points up whether the body stands or
+    sits (a seated body's thighs point forward as much as its shins point down, which leaves
+    :func:`detect_up_axis`, scoring every subtree by its length, undecided). "Clear": the axis
+    scores at least ``1.5`` times the next one.
+    """
+    n = parents.shape[0]
+    pts = points.reshape(-1, n, 3)
+    n_kids = np.bincount(parents[parents >= 0], minlength=n)
+    hubs = np.flatnonzero(n_kids >= 2)
+    if hubs.size == 0:
+        return None
+    hub = int(hubs[0])
+    owner = np.full(n, -1, dtype=np.intp)
+    for k, c in enumerate(np.flatnonzero(parents == hub)):
+        owner[c] = k
+    for j in range(n):  # parents precede children in file order
+        if owner[j] < 0 and parents[j] >= 0 and owner[parents[j]] >= 0:
+            owner[j] = owner[parents[j]]
+    groups = [np.flatnonzero(owner == k) for k in range(int(n_kids[hub]))]
+    dirs = np.array([(pts[:, g] - pts[:, hub : hub + 1]).mean(axis=(0, 1)) for g in groups])
+    spine = int(np.argmax([len(g) for g in groups]))
+    score = np.abs(dirs[spine] - np.delete(dirs, spine, axis=0).mean(axis=0))
+    second, best = np.sort(score)[-2:]
+    if not best > 0 or best < 1.5 * second:
+        return None
+    return "XYZ"[int(np.argmax(score))]
+
+
 def _rest_frame_up(parents: NDArray[np.intp], offsets: NDArray[np.float64],
                    pos_cols: NDArray[np.intp], extent: float) -> str | None:
     """The axis of the root-to-pelvis rest offset when it alone lifts the body (iClone's Z)."""
@@ -768,7 +801,8 @@ def _up_axis(
         posed = rest[None, :n_joints] * scale
     found = detect_up_axis(posed, parents)
     up = found or "Y"
-    if found is None:
+    # a seated body leaves the first check undecided; the spine against the legs may confirm Y
+    if found is None and _spine_over_legs_up(posed, parents) != "Y":
         notes.append("up axis not clear from the pose, Y assumed")
     rest_up = _rest_frame_up(parents, offsets, layout.pos_cols, extent)
     if rest_up is not None and rest_up != up and n_frames:
