@@ -7,6 +7,7 @@ derived handovers and the transcript on the motion clock.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable, Mapping
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -19,6 +20,7 @@ from hands_data.discovery import MotionSource, TakeSource
 from hands_data.errors import (
     AudioError,
     HandsDataError,
+    HandsDataWarning,
     InputError,
     SkeletonError,
     SyncError,
@@ -127,9 +129,17 @@ def _sidecar(
         return None
 
 
+def _try_audio(read: Callable[[Path], T], path: Path) -> tuple[T | None, str | None]:
+    """``(read(path), None)``, or ``(None, reason)`` when the audio file cannot be read."""
+    try:
+        return read(path), None
+    except HandsDataError as e:
+        return None, str(e)
+
+
 def _synchronise(
     source: TakeSource, motions: Mapping[str, Motion], audio: tuple[np.ndarray, int] | None,
-    lenient: bool, notes: list[str], *, read_windows: bool, clap_window_s: float | None,
+    audio_error: str | None, *, read_windows: bool, clap_window_s: float | None,
 ) -> tuple[SyncResult | None, str, str | None]:
     """Audio claps against the primary's claps: ``(result, status, error)``.
 
@@ -137,17 +147,19 @@ def _synchronise(
     ``clap_window_s`` at each end; ``None`` searches the whole track), for claps and for clap
     candidates (``find_claps``; the candidates serve the guided match of ``synchronize``).
     ``read_windows``: read only those windows of ``source.audio`` (memory-mapped, mixed to
-    mono; reading errors handled like any sidecar's); otherwise ``audio`` holds the whole track
-    the caller read (``None`` when it was unreadable and skipped).
+    mono); otherwise ``audio`` holds the whole track the caller read, or ``audio_error`` says
+    why it could not be read. An audio file that cannot be read fails the sync (status
+    ``failed``, the reason as the error), never the take: the motion is good.
     """
-    if source.audio is None or (audio is None and not read_windows):
+    if source.audio is None:
         return None, "no-audio", None
+    if audio_error is not None:
+        return None, "failed", audio_error
     primary = motions.get("primary")
     if primary is None:
         # a file that cannot be read is still reported, as a full read would report it
-        if read_windows and _sidecar("audio", source.audio, lenient, notes, source,
-                                     audio_info) is None:
-            return None, "no-audio", None
+        if read_windows and (err := _try_audio(audio_info, source.audio)[1]) is not None:
+            return None, "failed", err
         return None, "failed", "no primary actor to find the claps in the motion"
     motion_claps = detect_motion_claps(primary)
     if audio is not None:
@@ -162,9 +174,9 @@ def _synchronise(
                              clap_window_s=clap_window_s)
             return w, read_audio_windows(path, w, mono=True)
 
-        got = _sidecar("audio", source.audio, lenient, notes, source, read)
+        got, err = _try_audio(read, source.audio)
         if got is None:
-            return None, "no-audio", None
+            return None, "failed", err
         windows, aw = got
         duration_s = aw.duration_s
         audio_in, search = aw, None  # the windows were read
@@ -187,14 +199,20 @@ def assemble_take(
 ) -> TakeData:
     """Read every source of one take and build its `TakeData` (positions by FK, float32).
 
-    Motion problems always fail the take. Problems in the audio, annotation or transcript files
-    fail it too, unless ``lenient``, where the file is skipped and the reason recorded in the
-    take's notes. Audio that cannot be synchronised is never a failure: the take converts
-    with ``sync_status="failed"`` and the reason. ``keep_audio`` keeps the samples in the
-    result (for the MCAP export). ``clap_window_s``: seconds at each end of the audio searched
-    for claps (widened around the motion's claps, see ``docs/sync.md``); ``None``: all of it.
+    Motion problems always fail the take. Problems in the annotation or transcript files fail
+    it too, unless ``lenient``, where the file is skipped and the reason recorded in the take's
+    notes. Audio that cannot be read or synchronised is never a failure: the take converts
+    with ``sync_status="failed"`` and the reason in ``sync_error`` (``has_audio`` stays true:
+    the take has an audio file; ``"no-audio"`` is the status of takes without one). The
+    readers' warnings (what a lenient reading accepted) are not shown: each is in the notes.
+    Messages in the records name files relative to the source folder when it was given as
+    an absolute path. ``keep_audio`` keeps the samples in the result (for the MCAP export).
+    ``clap_window_s``: seconds at each end of the audio searched for claps (widened around the
+    motion's claps, see ``docs/sync.md``); ``None``: all of it.
     """
-    actors = read_take_motions(source, unit=unit, lenient=lenient)
+    with warnings.catch_warnings():  # each is also a line of the motion's notes
+        warnings.simplefilter("ignore", HandsDataWarning)
+        actors = read_take_motions(source, unit=unit, lenient=lenient)
     n_frames, period, notes = _align_frames(source, actors, lenient)
     frames: list[ActorFrames] = []
     actor_records: list[Actor] = []
@@ -229,8 +247,9 @@ def assemble_take(
         motions[name] = motion
 
     # the whole track only when it is kept (MCAP); the sync reads just its clap windows
-    audio = _sidecar("audio", source.audio, lenient, notes, source, read_audio) if keep_audio else None
-    sync, sync_status, sync_error = _synchronise(source, motions, audio, lenient, notes,
+    audio, audio_error = (_try_audio(read_audio, source.audio)
+                          if keep_audio and source.audio is not None else (None, None))
+    sync, sync_status, sync_error = _synchronise(source, motions, audio, audio_error,
                                                  read_windows=not keep_audio,
                                                  clap_window_s=clap_window_s)
     if sync is not None:
@@ -270,9 +289,11 @@ def assemble_take(
             activity_id=source.activity_id, repetition=source.repetition,
             frame_period_ns=period, n_frames=n_frames, actors=actor_records,
             audio=source.rel(source.audio), annotations=source.rel(source.annotations),
-            transcript=source.rel(source.transcript), notes=notes,
+            transcript=source.rel(source.transcript),
+            notes=[source.relative_text(n) for n in notes],
             sync=sync.to_info() if sync is not None else None, sync_status=sync_status,
-            sync_error=sync_error, n_handovers=len(handovers),
+            sync_error=source.relative_text(sync_error) if sync_error else None,
+            n_handovers=len(handovers),
         )
     except ValueError as e:
         raise HandsDataError(f"take {source.take_id}: invalid take record: {e}") from None

@@ -8,7 +8,10 @@ from __future__ import annotations
 from typing import Final, Literal, get_args
 
 #: Version of the on-disk layout of a converted dataset (``dataset.json``'s ``schema_version``).
-SCHEMA_VERSION: Final = "1.0"
+#: A reader reads every minor version of its major. 1.1: one flat ``frames/`` folder (1.0 had
+#: ``frames/pair=<pair>/``), ``source_root`` relative to the dataset folder (1.0: absolute),
+#: a failed take's ``remedy``.
+SCHEMA_VERSION: Final = "1.1"
 
 #: Output length unit: every position and offset hands-data writes is in metres.
 OUTPUT_UNIT: Final = "m"

@@ -32,10 +32,11 @@ from hands_data.conventions import (
     OUTPUT_UNIT,
     QUATERNION_LAYOUT,
     ROT6D_LAYOUT,
+    SCHEMA_VERSION,
     UP_AXIS,
     SourceUnit,
 )
-from hands_data.dataset import read_manifest
+from hands_data.dataset import read_manifest, read_take_data
 from hands_data.discovery import TakeSource, discover
 from hands_data.errors import DatasetError, HandsDataError, OutputExistsError
 from hands_data.export.card import dataset_card
@@ -55,7 +56,9 @@ from hands_data.layout import (
     UTTERANCES_TABLE,
     frames_path,
     mcap_path,
+    resolve_source_root,
     skeleton_path,
+    source_root_record,
 )
 from hands_data.records import DatasetManifest, FailedTake, OutputFile, SourceFile, TakeEntry
 from hands_data.sync import DEFAULT_CLAP_WINDOW_S
@@ -64,7 +67,7 @@ __all__ = ["ConvertOptions", "ConvertReport", "convert", "merge", "shard_of"]
 
 log = logging.getLogger(__name__)
 
-Progress = Callable[[str, str], None]  # (event: "start"|"done"|"skipped"|"failed", take_id)
+Progress = Callable[[str, str], None]  # (status: "ok"|"skipped"|"mcap"|"failed", take_id)
 
 
 @dataclass(frozen=True)
@@ -84,6 +87,8 @@ class ConvertReport:
     out: Path
     converted: list[str] = field(default_factory=list)
     skipped: list[str] = field(default_factory=list)
+    #: takes in ``skipped`` (unchanged) whose MCAP log this run added (``mcap=True``)
+    mcap_added: list[str] = field(default_factory=list)
     failed: list[FailedTake] = field(default_factory=list)
     manifest: DatasetManifest | None = None
 
@@ -135,7 +140,10 @@ def _convert_one(
             if previous is not None:
                 prev = TakeEntry.model_validate_json(previous)
                 if prev.sources == hashing.result() and _outputs_intact(out, prev):
-                    return "skipped", previous
+                    has_mcap = any(o.path == mcap_path(source.take_id) for o in prev.outputs)
+                    if not options.mcap or has_mcap:
+                        return "skipped", previous
+                    return "mcap", _add_mcap(source, out, prev).model_dump_json()
             data = assemble_take(
                 source, unit=options.unit, lenient=options.lenient, keep_audio=options.mcap,
                 clap_window_s=options.clap_window_s,
@@ -154,11 +162,7 @@ def _convert_one(
             from hands_data.export.mcap import write_take_mcap
 
             rel = mcap_path(data.take.take_id)
-            attachments = {
-                source.rel(p) or p.name: p.read_bytes()
-                for p in (source.annotations, source.transcript) if p is not None
-            }
-            write_take_mcap(data, out / rel, overwrite=True, attachments=attachments)
+            write_take_mcap(data, out / rel, overwrite=True, attachments=_attachments(source))
             outputs.append(_output(out, rel))
         entry = TakeEntry(
             take=data.take, sources=sources, outputs=outputs,
@@ -166,7 +170,7 @@ def _convert_one(
         )
         return "ok", entry.model_dump_json()
     except HandsDataError as e:
-        return "failed", _failed(source, str(e), type(e).__name__)
+        return "failed", _failed(source, str(e), type(e).__name__, e.remedy)
     except (MemoryError, OSError) as e:
         return "failed", _failed(source, f"{type(e).__name__}: {e}", type(e).__name__)
     except Exception as e:  # a bug must not take the other takes down; the trace goes to the log
@@ -176,11 +180,42 @@ def _convert_one(
         )
 
 
-def _failed(source: TakeSource, error: str, error_type: str) -> str:
+def _failed(source: TakeSource, error: str, error_type: str, remedy: str | None = None) -> str:
     return FailedTake(
         take_id=source.take_id, sources=[source.rel(p) or str(p) for p in source.source_paths()],
-        error=error, error_type=error_type,
+        error=source.relative_text(error), error_type=error_type, remedy=remedy,
     ).model_dump_json()
+
+
+def _attachments(source: TakeSource) -> dict[str, bytes]:
+    """The take's annotation and transcript files for its MCAP log (relative path -> bytes)."""
+    return {
+        source.rel(p) or p.name: p.read_bytes()
+        for p in (source.annotations, source.transcript) if p is not None
+    }
+
+
+def _add_mcap(source: TakeSource, out: Path, entry: TakeEntry) -> TakeEntry:
+    """Write the MCAP log of a take that is already converted (from its frames files, its
+    manifest entry and the source audio), as a conversion with ``mcap=True`` writes it."""
+    from hands_data.export.mcap import write_take_mcap
+    from hands_data.io.audio import read_audio
+
+    data = read_take_data(out, entry)
+    if entry.take.sync is not None and source.audio is not None:
+        data.audio = read_audio(source.audio)
+    rel = mcap_path(source.take_id)
+    write_take_mcap(data, out / rel, overwrite=True, attachments=_attachments(source))
+    return entry.model_copy(update={"outputs": [*entry.outputs, _output(out, rel)]})
+
+
+def _remove_empty_folders(removed: Path, out: Path) -> None:
+    """Remove the folders above a removed output that it left empty (a 1.0 dataset's
+    ``frames/pair=<pair>/``), up to ``out``'s own folders (``frames/``, ``mcap/``)."""
+    folder = removed.parent
+    while folder.parent != out and folder != out and folder.is_dir() and not any(folder.iterdir()):
+        folder.rmdir()
+        folder = folder.parent
 
 
 def _output(out: Path, rel: str) -> OutputFile:
@@ -188,10 +223,10 @@ def _output(out: Path, rel: str) -> OutputFile:
     return OutputFile(path=rel, sha256=sha256_file(p), size=p.stat().st_size)
 
 
-def _prepare_out(out: Path, source_root: str, force: bool) -> DatasetManifest | None:
+def _prepare_out(out: Path, src: Path, force: bool) -> DatasetManifest | None:
     """Check that ``out`` may be written; return its previous manifest (for incremental runs
-    when it was converted from ``source_root``; with ``force`` over another dataset, so that
-    its outputs are removed)."""
+    when it was converted from ``src``; with ``force`` over another dataset, so that its
+    outputs are removed)."""
     if out.exists() and not out.is_dir():
         raise OutputExistsError(f"{out}: exists and is not a folder", path=out)
     if not out.exists():
@@ -204,10 +239,10 @@ def _prepare_out(out: Path, source_root: str, force: bool) -> DatasetManifest | 
                 f"folder, or ask to write into it anyway", path=out, remedy="force",
             )
         return None
-    if previous.source_root != source_root and not force:
+    if resolve_source_root(out, previous.source_root) != src.resolve() and not force:
         raise OutputExistsError(
-            f"{out}: holds a dataset converted from {previous.source_root}, not {source_root}; "
-            f"replacing it was not asked for", path=out, remedy="force",
+            f"{out}: holds a dataset converted from {resolve_source_root(out, previous.source_root)}, "
+            f"not {src}; replacing it was not asked for", path=out, remedy="force",
         )
     return previous
 
@@ -238,20 +273,26 @@ def convert(
     """
     src, out = Path(src), Path(out)
     sources = discover(src)
-    source_root = str(src.resolve())
+    source_root = source_root_record(src, out)
     if shard is not None:
         i, n = shard
         if not (n >= 1 and 0 <= i < n):
             raise HandsDataError(f"shard {i}/{n}: expected 0 <= i < n")
         sources = [s for s in sources if shard_of(s.take_id, n) == i]
-    previous = _prepare_out(out, source_root, force)
+    previous = _prepare_out(out, src, force)
     out.mkdir(parents=True, exist_ok=True)
     options = ConvertOptions(unit=unit, lenient=lenient, mcap=mcap, clap_window_s=clap_window_s)
-    # A dataset written by another hands-data version, or with other options, is converted
-    # anew: its records may differ.
+    # A dataset written by another hands-data version or layout, or with other options, is
+    # converted anew: its records may differ. ``mcap`` changes no record: a run that asks for
+    # it adds the MCAP logs of unchanged takes without converting them again.
+    def records_options(o: dict[str, object]) -> dict[str, object]:
+        return {k: v for k, v in o.items() if k != "mcap"}
+
     reusable = (
-        previous is not None and previous.source_root == source_root
-        and previous.tool_version == __version__ and previous.options == dataclasses.asdict(options)
+        previous is not None and previous.schema_version == SCHEMA_VERSION
+        and resolve_source_root(out, previous.source_root) == src.resolve()
+        and previous.tool_version == __version__
+        and records_options(previous.options) == records_options(dataclasses.asdict(options))
     )
     prev_entries = {e.take.take_id: e for e in previous.takes} if previous else {}
     reuse = prev_entries if reusable else {}
@@ -267,7 +308,9 @@ def convert(
             log.info("take %s failed: %s", take_id, f.error)  # the report carries it; the CLI prints it
         else:
             entries[take_id] = TakeEntry.model_validate_json(payload)
-            (report.skipped if status == "skipped" else report.converted).append(take_id)
+            (report.skipped if status in ("skipped", "mcap") else report.converted).append(take_id)
+            if status == "mcap":
+                report.mcap_added.append(take_id)
         if progress:
             progress(status, take_id)
 
@@ -292,12 +335,14 @@ def convert(
                 ex.shutdown(wait=True, cancel_futures=True)
 
     failed_ids = {f.take_id for f in report.failed}
-    stale = [e for tid, e in prev_entries.items() if tid not in entries]
     keep_paths = {o.path for e in entries.values() for o in e.outputs}
-    for e in stale:  # removed from the source, failing now, or of the dataset --force replaced
+    # outputs of takes removed from the source, failing now, of the dataset --force replaced, or
+    # of an older layout (1.0's frames/pair=<pair>/)
+    for e in prev_entries.values():
         for o in e.outputs:
             if o.path not in keep_paths:
                 (out / o.path).unlink(missing_ok=True)
+                _remove_empty_folders(out / o.path, out)
     used = {skeleton_path(a.skeleton_id) for e in entries.values() for a in e.take.actors}
     for sk in previous.skeletons if previous else ():
         if sk.path not in used:
@@ -342,10 +387,14 @@ def _finalize(
     return manifest
 
 
-def merge(shards: Iterable[str | Path], out: str | Path, *, force: bool = False) -> DatasetManifest:
+def merge(
+    shards: Iterable[str | Path], out: str | Path, *, force: bool = False,
+    progress: Callable[[int, int], None] | None = None,
+) -> DatasetManifest:
     """Assemble datasets converted with ``shard=(i, n)`` into one; checks they fit together.
 
-    The result equals a single unsharded run byte for byte.
+    The result equals a single unsharded run byte for byte. ``progress(done, total)`` is
+    called after each take is copied.
     """
     out = Path(out)
     dirs = [Path(s) for s in shards]
@@ -355,9 +404,9 @@ def merge(shards: Iterable[str | Path], out: str | Path, *, force: bool = False)
         if m is None:
             raise DatasetError(f"{d}: no {MANIFEST_NAME}; not a converted dataset", path=d)
         manifests.append(m)
-    roots = {m.source_root for m in manifests}
+    roots = {resolve_source_root(d, m.source_root) for d, m in zip(dirs, manifests, strict=True)}
     if len(roots) != 1:
-        raise DatasetError(f"shards come from different sources: {sorted(roots)}")
+        raise DatasetError(f"shards come from different sources: {sorted(map(str, roots))}")
     if len({json.dumps(m.options, sort_keys=True) for m in manifests}) != 1:
         raise DatasetError("shards were converted with different options: " + "; ".join(
             f"{d}: {m.options}" for d, m in zip(dirs, manifests, strict=True)))
@@ -383,7 +432,7 @@ def merge(shards: Iterable[str | Path], out: str | Path, *, force: bool = False)
         missing = sorted(set(range(n)) - set(have))
         dup = sorted({x for x in have if have.count(x) > 1})
         raise DatasetError(f"shards do not cover 0..{n - 1} once: missing {missing}, repeated {dup}")
-    root = roots.pop()
+    root = source_root_record(roots.pop(), out)
     if out.exists() and not out.is_dir():
         raise OutputExistsError(f"{out}: exists and is not a folder", path=out)
     if out.exists() and any(out.iterdir()):
@@ -393,11 +442,14 @@ def merge(shards: Iterable[str | Path], out: str | Path, *, force: bool = False)
     out.mkdir(parents=True, exist_ok=True)
     entries: list[TakeEntry] = []
     failed: list[FailedTake] = []
+    total = sum(len(m.takes) for m in manifests)
     for d, m in zip(dirs, manifests, strict=True):
         for e in m.takes:
             for o in e.outputs:
                 _copy_checked(d / o.path, out / o.path, o)
             entries.append(e)
+            if progress:
+                progress(len(entries), total)
         for s in m.skeletons:
             _copy_checked(d / s.path, out / s.path, s)
         failed += m.failed

@@ -10,7 +10,7 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from functools import cached_property
 from pathlib import Path
 from typing import Literal
@@ -32,12 +32,13 @@ from hands_data.layout import (
     META_JOINTS,
     TAKES_TABLE,
     UTTERANCES_TABLE,
+    resolve_source_root,
     skeleton_path,
 )
 from hands_data.records import DatasetManifest, Skeleton, TakeEntry, validate_versioned
 from hands_data.takedata import ActorFrames, TakeData
 
-__all__ = ["MANIFEST_NAME", "Dataset", "open_dataset", "read_manifest"]
+__all__ = ["MANIFEST_NAME", "Dataset", "open_dataset", "read_manifest", "read_take_data"]
 
 _META_COLS = FRAME_META_COLUMNS
 _AXES = ("x", "y", "z")
@@ -94,6 +95,12 @@ class Dataset:
         c = self.manifest.counts
         return f"Dataset({str(self.root)!r}, takes={c.get('takes')}, frames={c.get('frames')})"
 
+    @property
+    def source_root(self) -> Path:
+        """The export folder the dataset was converted from (``dataset.json`` records it
+        relative to the dataset folder), resolved; it may no longer exist."""
+        return resolve_source_root(self.root, self.manifest.source_root)
+
     # --- tables ----------------------------------------------------------------------------
     def _table(self, name: str) -> pd.DataFrame:
         return _read_parquet(self.root / name).to_pandas()
@@ -128,11 +135,7 @@ class Dataset:
         return [a.name for a in self._entry(take).take.actors]
 
     def _frames_file(self, take: str, actor: str) -> Path:
-        e = self._entry(take)
-        for o in e.outputs:
-            if o.path.startswith(FRAMES_DIR + "/") and o.path.endswith(f".{actor}.parquet"):
-                return self.root / o.path
-        raise DatasetError(f"{self.root}: take {take!r} has no actor {actor!r}; actors: {self.actors(take)}")
+        return _frames_file(self.root, self._entry(take), actor)
 
     def skeleton(self, take: str, actor: str) -> Skeleton:
         """The typed skeleton of one actor of a take."""
@@ -147,16 +150,9 @@ class Dataset:
         return {}  # skeleton id -> Skeleton, read once: takes of one pairing share them
 
     def _skeleton(self, skeleton_id: str) -> Skeleton:
-        if skeleton_id in self._skeletons:
-            return self._skeletons[skeleton_id]
-        p = self.root / skeleton_path(skeleton_id)
-        try:
-            sk = self._skeletons[skeleton_id] = Skeleton.model_validate_json(p.read_bytes())
-            return sk
-        except OSError as e:
-            raise DatasetError(f"{p}: cannot be read ({e.strerror or e})", path=p) from None
-        except ValueError as e:  # pydantic's ValidationError, bad JSON
-            raise DatasetError(f"{p}: not a valid skeleton: {e}", path=p) from None
+        if skeleton_id not in self._skeletons:
+            self._skeletons[skeleton_id] = _read_skeleton(self.root, skeleton_id)
+        return self._skeletons[skeleton_id]
 
     def joint_names(self, take: str, actor: str) -> list[str]:
         """Joint names in storage order (from the frames file's schema metadata)."""
@@ -261,29 +257,58 @@ class Dataset:
         JSON. Raises ``DatasetError`` for an unknown take, an unreadable file or frames that
         disagree with the manifest.
         """
-        entry = self._entry(take)
-        rec = entry.take
-        actors = []
-        per_frame: dict[str, NDArray[np.object_] | None] = dict.fromkeys(("phase", "handover_id", "holder"))
-        for i, a in enumerate(rec.actors):  # one read of each frames file
-            table = self.arrow_frames(take, a.name, ["positions", "rotations", *(per_frame if i == 0 else ())])
-            pos = frames_array(table, "positions", 3)
-            if pos.shape[0] != rec.n_frames:
-                raise DatasetError(
-                    f"{self.root}: take {take}, actor {a.name}: {pos.shape[0]} frames stored, "
-                    f"manifest says {rec.n_frames}", path=self.root,
-                )
-            actors.append(ActorFrames(
-                actor=a.name, skeleton=self._skeleton(a.skeleton_id), positions=pos,
-                rotations=frames_array(table, "rotations", 4),
-            ))
-            if i == 0:  # the per-frame labels are the same in every actor's file
-                for name in per_frame:
-                    per_frame[name] = _object_column(table.column(name).to_pylist())
-        return TakeData(
-            take=rec, actors=actors, handovers=list(entry.handovers),
-            utterances=list(entry.utterances), **per_frame,
-        )
+        return read_take_data(self.root, self._entry(take), self._skeleton)
+
+
+def _frames_file(root: Path, entry: TakeEntry, actor: str) -> Path:
+    """One actor's frames file of a take, as its manifest entry lists it (any layout version)."""
+    for o in entry.outputs:
+        if o.path.startswith(FRAMES_DIR + "/") and o.path.endswith(f".{actor}.parquet"):
+            return root / o.path
+    actors = [a.name for a in entry.take.actors]
+    raise DatasetError(f"{root}: take {entry.take.take_id!r} has no actor {actor!r}; actors: {actors}")
+
+
+def _read_skeleton(root: Path, skeleton_id: str) -> Skeleton:
+    p = root / skeleton_path(skeleton_id)
+    try:
+        return Skeleton.model_validate_json(p.read_bytes())
+    except OSError as e:
+        raise DatasetError(f"{p}: cannot be read ({e.strerror or e})", path=p) from None
+    except ValueError as e:  # pydantic's ValidationError, bad JSON
+        raise DatasetError(f"{p}: not a valid skeleton: {e}", path=p) from None
+
+
+def read_take_data(
+    root: Path, entry: TakeEntry, skeleton: Callable[[str], Skeleton] | None = None,
+) -> TakeData:
+    """The `TakeData` of the take of a manifest ``entry`` of the dataset at ``root`` (see
+    :meth:`Dataset.take_data`); ``skeleton(id)`` reads a skeleton (default: its JSON file)."""
+    rec = entry.take
+    take = rec.take_id
+    read_skeleton = skeleton or (lambda sid: _read_skeleton(root, sid))
+    actors = []
+    per_frame: dict[str, NDArray[np.object_] | None] = dict.fromkeys(("phase", "handover_id", "holder"))
+    for i, a in enumerate(rec.actors):  # one read of each frames file
+        table = _read_parquet(_frames_file(root, entry, a.name),
+                              columns=["positions", "rotations", *(per_frame if i == 0 else ())])
+        pos = frames_array(table, "positions", 3)
+        if pos.shape[0] != rec.n_frames:
+            raise DatasetError(
+                f"{root}: take {take}, actor {a.name}: {pos.shape[0]} frames stored, "
+                f"manifest says {rec.n_frames}", path=root,
+            )
+        actors.append(ActorFrames(
+            actor=a.name, skeleton=read_skeleton(a.skeleton_id), positions=pos,
+            rotations=frames_array(table, "rotations", 4),
+        ))
+        if i == 0:  # the per-frame labels are the same in every actor's file
+            for name in per_frame:
+                per_frame[name] = _object_column(table.column(name).to_pylist())
+    return TakeData(
+        take=rec, actors=actors, handovers=list(entry.handovers),
+        utterances=list(entry.utterances), **per_frame,
+    )
 
 
 def _object_column(values: list[object]) -> NDArray[np.object_] | None:

@@ -57,7 +57,7 @@ def _source_audio(ds: Dataset, take: Take, notes: list[str]) -> tuple[NDArray[np
     and the file is readable; otherwise None, with the reason appended to ``notes``."""
     if take.sync is None or not take.audio:
         return None
-    p = Path(ds.manifest.source_root) / take.audio
+    p = ds.source_root / take.audio
     try:
         return read_audio(p)
     except (HandsDataError, OSError) as e:
@@ -69,7 +69,7 @@ def _source_audio(ds: Dataset, take: Take, notes: list[str]) -> tuple[NDArray[np
 def _source_attachments(ds: Dataset, take: Take, notes: list[str]) -> dict[str, bytes]:
     """The take's annotation and transcript source files that are still readable (relative
     path -> bytes); the others are said in ``notes``."""
-    root = Path(ds.manifest.source_root)
+    root = ds.source_root
     out = {}
     for rel in (take.annotations, take.transcript):
         if not rel:
@@ -135,9 +135,11 @@ def export_dataset_mcap(
     paths = {t: ds.root / mcap_path(t) for t in ids}
     existing = [str(p) for p in paths.values() if p.exists()]
     if existing and not overwrite:
+        files = "1 MCAP file exists" if len(existing) == 1 else f"{len(existing)} MCAP files exist"
+        them = "it" if len(existing) == 1 else "them"
         raise OutputExistsError(
-            f"{len(existing)} MCAP files exist ({', '.join(existing[:3])}{'…' if len(existing) > 3 else ''}); "
-            f"replacing them was not asked for", path=existing[0], remedy="force",
+            f"{files} ({', '.join(existing[:3])}{'…' if len(existing) > 3 else ''}); "
+            f"replacing {them} was not asked for", path=existing[0], remedy="force",
         )
     compression_type(compression)
     if on_start:

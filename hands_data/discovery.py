@@ -7,6 +7,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -67,6 +68,15 @@ class TakeSource:
             return p.relative_to(self.root).as_posix()
         except ValueError:
             return p.name
+
+    def relative_text(self, text: str) -> str:
+        """``text`` (a message) with this take's absolute source folder cut from the paths it
+        names, so that records meant to be shared name files relative to the source folder."""
+        if not self.root.is_absolute():
+            return text  # paths as the user gave them: relative, no local folder in them
+        for prefix in dict.fromkeys((str(self.root), str(self.root.resolve()))):
+            text = text.replace(prefix.rstrip("/\\") + os.sep, "")
+        return text
 
     def source_paths(self) -> list[Path]:
         """Every input file of this take, motion files first (the order hashes are listed in)."""

@@ -10,21 +10,30 @@ OUT/
   README.md                       CARD_NAME (the dataset card)
   skeletons/<id>.json             SKELETON_PATH
   takes.parquet  handovers.parquet  utterances.parquet                     TABLES
-  frames/pair=<pair>/part-<take>.<actor>.parquet                          FRAMES_PATH
+  frames/part-<take>.<actor>.parquet                                      FRAMES_PATH
   mcap/<take_id>.mcap             MCAP_PATH
 ```
+
+The frames folder is flat and ``pair`` is a column of every file, never a folder name: a
+``pair=<pair>/`` folder is a hive partition to pyarrow (so pandas), which then meets the
+column of the same name and refuses the folder (schema 1.0 had it; the read side takes paths
+from the manifest and reads both). ``source_root`` is recorded relative to the dataset folder
+(:func:`source_root_record`), never as an absolute path of the machine that converted it.
 """
 
 from __future__ import annotations
 
 import json
+import os
+from pathlib import Path
 
 import pyarrow as pa
 
 __all__ = [
     "MANIFEST_NAME", "CARD_NAME", "TAKES_TABLE", "HANDOVERS_TABLE", "UTTERANCES_TABLE", "TABLES",
     "FRAMES_DIR", "FRAMES_PATH", "frames_path", "SKELETONS_DIR", "SKELETON_PATH", "skeleton_path",
-    "MCAP_DIR", "MCAP_PATH", "mcap_path", "META_JOINTS", "META_SKELETON", "META_VERSION",
+    "MCAP_DIR", "MCAP_PATH", "mcap_path", "FRAMES_GLOB", "source_root_record",
+    "resolve_source_root", "META_JOINTS", "META_SKELETON", "META_VERSION",
     "FRAME_META_COLUMNS", "frames_schema", "TAKES_SCHEMA", "HANDOVERS_SCHEMA",
     "UTTERANCES_SCHEMA", "table_layouts",
 ]
@@ -37,7 +46,9 @@ UTTERANCES_TABLE = "utterances.parquet"
 TABLES = (TAKES_TABLE, HANDOVERS_TABLE, UTTERANCES_TABLE)
 
 FRAMES_DIR = "frames"
-FRAMES_PATH = FRAMES_DIR + "/pair={pair}/part-{take_id}.{actor}.parquet"
+FRAMES_PATH = FRAMES_DIR + "/part-{take_id}.{actor}.parquet"
+#: Every frames file of a dataset, as DuckDB, polars and Hugging Face ``datasets`` take it.
+FRAMES_GLOB = FRAMES_DIR + "/*.parquet"
 SKELETONS_DIR = "skeletons"
 SKELETON_PATH = SKELETONS_DIR + "/{skeleton_id}.json"
 MCAP_DIR = "mcap"
@@ -53,8 +64,29 @@ FRAME_META_COLUMNS = ("pair", "take_id", "actor", "frame", "t_ns", "phase", "han
 
 
 def frames_path(pair: str, take_id: str, actor: str) -> str:
-    """The frames file of one (take, actor), relative to the dataset folder."""
+    """The frames file of one (take, actor), relative to the dataset folder.
+
+    ``pair`` is stored in the file, not in its path (since schema 1.1); it is still taken so
+    that a layout may group by it again without changing callers.
+    """
     return FRAMES_PATH.format(pair=pair, take_id=take_id, actor=actor)
+
+
+def source_root_record(src: str | os.PathLike[str], out: str | os.PathLike[str]) -> str:
+    """What ``dataset.json`` records as ``source_root``: the source folder relative to the
+    dataset folder (POSIX separators), so that no absolute path of this machine is published;
+    only the folder's name when the two share no root (another drive)."""
+    src_abs, out_abs = Path(src).resolve(), Path(out).resolve()
+    try:
+        return Path(os.path.relpath(src_abs, out_abs)).as_posix()
+    except ValueError:
+        return src_abs.name
+
+
+def resolve_source_root(root: str | os.PathLike[str], recorded: str) -> Path:
+    """The source folder a dataset at ``root`` was converted from: ``recorded`` (relative to
+    ``root``; an absolute path, as schema 1.0 wrote, is taken as it is), resolved."""
+    return (Path(root) / recorded).resolve()
 
 
 def skeleton_path(skeleton_id: str) -> str:

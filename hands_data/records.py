@@ -434,6 +434,9 @@ class FailedTake(Record):
     sources: list[str]
     error: str
     error_type: str
+    remedy: Literal["force", "lenient"] | None = Field(
+        default=None, description="what would let the take convert: 'lenient' (a lenient "
+        "conversion accepts the problem); None: the source must change")
 
 
 class DatasetManifest(Record):

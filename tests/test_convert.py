@@ -43,7 +43,7 @@ def test_convert_writes_documented_layout(export, tmp_path):
     report = convert(src, out, workers=1)
     assert report.ok and sorted(report.converted) == sorted(motions)
     manifest = json.loads((out / "dataset.json").read_text())
-    assert manifest["schema_version"] == "1.0"
+    assert manifest["schema_version"] == "1.1"
     assert manifest["counts"]["takes"] == 4
     for entry in manifest["takes"]:
         for s in entry["sources"]:
@@ -54,7 +54,7 @@ def test_convert_writes_documented_layout(export, tmp_path):
     assert sorted(takes.take_id) == sorted(motions)
     row = takes.set_index("take_id").loc["P01-P02_hammer-nail"]
     assert row.activity == "Hammer a nail" and row.height == "torso" and row.primary_participant == "P01"
-    frames = pq.read_table(out / "frames/pair=P01-P02/part-P01-P02_mount-mic.robot.parquet")
+    frames = pq.read_table(out / "frames/part-P01-P02_mount-mic.robot.parquet")
     names = json.loads(frames.schema.metadata[b"hands_data.joint_names"])
     assert len(names) == 69 and names[0] == "Hips"
     assert frames.column_names[:8] == ["pair", "take_id", "actor", "frame", "t_ns", "phase", "handover_id", "holder"]
@@ -246,7 +246,7 @@ def test_frames_read_by_other_engines(export, tmp_path):
     table = pads.dataset(out / "frames", partitioning="hive").to_table()
     assert table.num_rows == n and set(table.column("pair").to_pylist()) == set(TAKES)
     duckdb = pytest.importorskip("duckdb", reason="duckdb is in the dev extra")
-    glob = str(out / "frames" / "*" / "*.parquet")
+    glob = str(out / "frames" / "*.parquet")
     rows = duckdb.sql(f"select count(*), count(distinct take_id) from '{glob}'").fetchall()[0]
     assert rows == (n, 4)
     width = duckdb.sql(f"select len(positions) from '{glob}' limit 1").fetchall()[0][0]
@@ -374,14 +374,15 @@ def test_cli_reports_a_bad_take_and_exits_1(export, tmp_path):
 
 
 def test_rerun_with_other_options_converts_anew(export, tmp_path):
+    # (mcap=True changes no record: over a converted dataset it only adds the MCAP logs,
+    # tests/test_dayone_items.py)
     out = tmp_path / "out"
     convert(export[0], out, workers=1)
-    again = convert(export[0], out, workers=1, mcap=True)
+    again = convert(export[0], out, workers=1, lenient=True)
     assert len(again.converted) == 4 and again.skipped == []
-    assert len(list((out / "mcap").glob("*.mcap"))) == 4
-    third = convert(export[0], out, workers=1, mcap=True)
+    third = convert(export[0], out, workers=1, lenient=True)
     assert third.converted == [] and len(third.skipped) == 4
-    assert json.loads((out / "dataset.json").read_text())["options"]["mcap"] is True
+    assert json.loads((out / "dataset.json").read_text())["options"]["lenient"] is True
 
 
 def test_hugging_face_datasets_reads_every_config(export, tmp_path, monkeypatch):
@@ -419,7 +420,7 @@ def test_take_removed_from_source_is_removed_from_output(export, tmp_path):
     shutil.copytree(export[0], src)
     out = tmp_path / "out"
     convert(src, out, workers=1)
-    old = out / "frames/pair=P02-P01/part-P02-P01_neutral.robot.parquet"
+    old = out / "frames/part-P02-P01_neutral.robot.parquet"
     assert old.is_file()
     shutil.rmtree(src / "P02-P01")
     report = convert(src, out, workers=1)

@@ -595,7 +595,7 @@ def test_export_dataset_mcap_and_cli(converted):
     assert r.exit_code == 2 and "pass --force" in r.output
     r = runner.invoke(app, ["export-mcap", str(converted), "--force", "--take", "P01-P02_mount-mic"])
     assert r.exit_code == 0, r.output
-    assert "1 MCAP files" in r.output
+    assert "1 MCAP file (" in r.output
     r = runner.invoke(app, ["export-mcap", str(converted), "--force", "--take", "nope"])
     assert r.exit_code == 2 and "no takes ['nope']" in r.output
 
@@ -622,7 +622,8 @@ def test_load_take_reads_audio_and_attaches_annotations(converted, tmp_path):
     out = tmp_path / "out"
     shutil.copytree(converted, out)
     manifest = json.loads((out / "dataset.json").read_text())
-    src = Path(manifest["source_root"])
+    src = (Path(converted) / manifest["source_root"]).resolve()  # recorded relative to the dataset
+    manifest["source_root"] = str(src)  # the copy elsewhere: absolute, as schema 1.0 wrote it
     rel = "P01-P02/mount-mic"
     for entry in manifest["takes"]:
         if entry["take"]["take_id"] == "P01-P02_mount-mic":

@@ -1,50 +1,165 @@
-"""`hands-data`: the Typer application; one module per command registers itself here."""
+"""`hands-data`: the Typer application; one module per command registers itself here.
+
+The house style of every command, applied here so that a new command gets it by registering
+with ``@app.command(...)``: ``-h`` and ``--help``; arguments shown by the name users type
+(``DATASET``, set with ``metavar``), never as ``{out}``; no ``<bool>`` / ``<list[Path]>``
+type column (an option that takes a value shows its metavar, e.g. ``N``); flags in one form
+(``--force``, ``--lenient``; a feature on by default is turned off with ``--no-...``);
+outputs with ``-o/--out``; replacing outputs with ``--force``. ``tests/test_dayone_cli.py``
+checks every registered command against it.
+"""
 
 from __future__ import annotations
 
 import functools
 import logging
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any, TypeVar
 
 import typer
 from rich.console import Console
 from rich.markup import escape
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
+from typer.core import TyperCommand, TyperGroup
 
+from hands_data._version import __version__
 from hands_data.errors import HandsDataError
 
-app = typer.Typer(
-    name="hands-data",
-    help="Convert, split, analyse and model the 3HANDS handover dataset.",
-    no_args_is_help=True,
-    add_completion=False,
-    pretty_exceptions_enable=False,
-)
-console = Console(stderr=True)
-
-
-def progress_bar(command: str) -> Progress:
-    """The progress bar of a long command (on stderr): its name, bar, done/total, time, and a
-    line of text per update."""
-    return Progress(
-        TextColumn(f"[bold]{command}[/]"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-        TextColumn("{task.description}"), console=console, transient=False,
-    )
 F = TypeVar("F", bound=Callable[..., Any])
 
 #: Exit codes: 0 all good; 1 some takes failed; 2 bad input or usage.
 EXIT_PARTIAL = 1
 EXIT_ERROR = 2
 
+console = Console(stderr=True)
 
+
+# --- the house style of the help --------------------------------------------------------------
+def _plain_types(params: list[Any]) -> list[Any]:
+    """Show an option's metavar (or nothing, for a flag or an argument) where newer Typer
+    versions print a ``<type>`` column (``display_type_rich``; older ones have none)."""
+    for p in params:
+        if hasattr(p, "display_type_rich") and not getattr(p, "_hands_data_style", False):
+            takes_value = p.param_type_name == "option" and not getattr(p, "is_flag", False)
+            shown = (p.metavar or p.name.upper()) if takes_value else None
+            p.display_type_rich = lambda ctx, shown=shown: shown
+            p._hands_data_style = True
+    return params
+
+
+class Command(TyperCommand):
+    """A command in the house style: usage ``[OPTIONS] DATASET [TAKE]``, no type column."""
+
+    def get_params(self, ctx: Any) -> list[Any]:
+        return _plain_types(super().get_params(ctx))
+
+    def collect_usage_pieces(self, ctx: Any) -> list[str]:
+        pieces = [self.options_metavar] if self.options_metavar else []
+        for p in self.get_params(ctx):
+            if p.param_type_name != "argument" or getattr(p, "hidden", False):
+                continue
+            name = (p.metavar or p.name.upper()) + ("..." if p.nargs != 1 else "")
+            pieces.append(name if p.required else f"[{name}]")
+        return pieces
+
+
+class Group(TyperGroup):
+    """The top-level group in the house style (no type column)."""
+
+    def get_params(self, ctx: Any) -> list[Any]:
+        return _plain_types(super().get_params(ctx))
+
+
+class _App(typer.Typer):
+    """A Typer app whose commands are :class:`Command` unless they name another class."""
+
+    def command(self, name: str | None = None, *, cls: type[TyperCommand] | None = None,
+                **kwargs: Any) -> Callable[[F], F]:
+        return super().command(name, cls=cls or Command, **kwargs)
+
+
+app = _App(
+    name="hands-data",
+    help="Tools for the 3HANDS handover dataset (CHI 2025): Captury exports in, typed Parquet "
+    "out. `hands-data COMMAND -h` shows a command's options.",
+    cls=Group,
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    context_settings={"help_option_names": ["-h", "--help"]},
+)
+
+
+# --- words --------------------------------------------------------------------------------------
+def plural(n: int, word: str, many: str | None = None) -> str:
+    """``"1 take"``, ``"3 takes"`` (``many``: the plural when it is not ``word + "s"``)."""
+    return f"{n} {word if n == 1 else many or word + 's'}"
+
+
+# --- progress -----------------------------------------------------------------------------------
+def progress_bar(command: str) -> Progress:
+    """The progress bar of a long command (on stderr): its name, bar, done/total, time elapsed
+    and remaining, and a line of text per update. Prefer :class:`Bar`, drawn only once work
+    starts."""
+    return Progress(
+        TextColumn(f"[bold]{escape(command)}[/]"), BarColumn(), MofNCompleteColumn(),
+        TimeElapsedColumn(), TextColumn("eta"), TimeRemainingColumn(),
+        TextColumn("{task.description}"), console=console, transient=False,
+    )
+
+
+class Bar:
+    """A command's progress bar (:func:`progress_bar`) drawn from its first update, so that
+    an error found before any work (a bad argument, a missing folder) draws no empty bar.
+
+    >>> with Bar("convert") as bar:
+    ...     bar.update(total=10)                  # draws it
+    ...     bar.update(advance=1, description="ok P01-P02_mount-mic")
+    """
+
+    def __init__(self, command: str) -> None:
+        self._progress = progress_bar(command)
+        self._task: Any = None
+
+    def __enter__(self) -> Bar:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._task is not None:
+            self._progress.stop()
+
+    def update(self, *, total: float | None = None, completed: float | None = None,
+               advance: float | None = None, description: str | None = None) -> None:
+        """Set the total, the count done (or ``advance`` it) and the line of text (plain text,
+        not markup)."""
+        if self._task is None:
+            self._progress.start()
+            self._task = self._progress.add_task("", total=total)
+        given = {"total": total, "completed": completed, "advance": advance,
+                 "description": escape(description) if description is not None else None}
+        self._progress.update(self._task, **{k: v for k, v in given.items() if v is not None})
+
+
+# --- errors and notes ---------------------------------------------------------------------------
 #: The CLI's hint for each library ``remedy`` (see ``hands_data.errors.Remedy``).
 REMEDY_HINTS = {"force": "pass --force to go ahead", "lenient": "--lenient accepts this"}
 
 
+def remedy_hint(remedy: str | None, hints: dict[str, str] | None = None) -> str | None:
+    """The CLI's hint for a library ``remedy`` (``hints`` overriding :data:`REMEDY_HINTS`)."""
+    return {**REMEDY_HINTS, **(hints or {})}.get(remedy or "")
+
+
 def error_line(e: HandsDataError, hints: dict[str, str] | None = None) -> str:
     """The message of a library error, with the CLI's hint for its remedy (if any)."""
-    hint = {**REMEDY_HINTS, **(hints or {})}.get(e.remedy or "")
+    hint = remedy_hint(e.remedy, hints)
     return f"{e} ({hint})" if hint else str(e)
 
 
@@ -67,8 +182,38 @@ def handle_errors(fn: F | None = None, *, hints: dict[str, str] | None = None) -
     return wrap(fn) if fn is not None else wrap
 
 
+def print_lines(label: str, style: str, lines: Iterable[tuple[str, str]], *, limit: int = 20,
+                more: str = "") -> int:
+    """Print ``label subject: text`` per line (plain text, the label styled), at most
+    ``limit`` of them, then how many more and where they are (``more``); returns the count."""
+    items: Sequence[tuple[str, str]] = list(lines)
+    for subject, text in items[:limit]:
+        console.print(f"[{style}]{label}[/] {escape(subject)}: {escape(text)}", highlight=False,
+                      soft_wrap=True)
+    if len(items) > limit:
+        console.print(f"… and {len(items) - limit} more{f' ({more})' if more else ''}", highlight=False)
+    return len(items)
+
+
+def deprecated_option(old: str, new: str) -> None:
+    """Say on stderr that option ``old`` is deprecated in favour of ``new``."""
+    console.print(f"[yellow]note:[/] {old} is deprecated and goes in the next release; use {new}",
+                  highlight=False)
+
+
+# --- the app ------------------------------------------------------------------------------------
+def _show_version(value: bool) -> None:
+    if value:
+        typer.echo(f"hands-data {__version__}")
+        raise typer.Exit()
+
+
 @app.callback()
-def _main(verbose: bool = typer.Option(False, "--verbose", "-v", help="Log details.")) -> None:
+def _main(
+    verbose: bool = typer.Option(False, "--verbose", "-v", help="Log details."),
+    version: bool = typer.Option(False, "--version", callback=_show_version, is_eager=True,
+                                 help="Show the version and exit."),
+) -> None:
     logging.basicConfig(
         level=logging.INFO if verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s"
     )

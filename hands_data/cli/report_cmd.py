@@ -14,7 +14,7 @@ from rich.table import Table
 from hands_data.atomic import atomic_write_text
 from hands_data.errors import OutputExistsError
 
-from .app import app, handle_errors
+from .app import app, handle_errors, plural
 
 _STYLE = {"failed": "bold red", "no-audio": "yellow", "poor": "red", "offset-only": "yellow",
           "fair": "yellow", "good": "green"}
@@ -23,24 +23,25 @@ _STYLE = {"failed": "bold red", "no-audio": "yellow", "poor": "red", "offset-onl
 @app.command("sync-report")
 @handle_errors
 def sync_report_command(
-    out: Path = typer.Argument(..., help="A converted dataset folder."),
-    csv: Path | None = typer.Option(None, "--csv", help="Also write the table as CSV."),
-    limit: int = typer.Option(0, help="Show only the worst N takes (0: all)."),
+    dataset: Path = typer.Argument(..., metavar="DATASET", help="A converted dataset folder."),
+    csv: Path | None = typer.Option(None, "--csv", metavar="FILE", help="Also write the table as CSV."),
+    limit: int = typer.Option(0, "--limit", metavar="N", help="Show only the worst N takes (0: all)."),
     force: bool = typer.Option(False, "--force", help="Replace an existing --csv file."),
 ) -> None:
     """List every take's sync: status, verdict, offset, drift, residual; worst first."""
     from hands_data.dataset import open_dataset
     from hands_data.reports import sync_report
 
-    df = sync_report(open_dataset(out))
+    df = sync_report(open_dataset(dataset))
     if csv is not None:
         if csv.exists() and not force:
-            raise OutputExistsError(f"{csv}: exists; pass --force to replace it", path=csv)
+            raise OutputExistsError(f"{csv}: exists; replacing it was not asked for", path=csv,
+                                    remedy="force")
         atomic_write_text(csv, df.to_csv(index=False))
     shown = df.head(limit) if limit else df
     console = Console()
     # numbers are never cut: the columns do not wrap, and the reasons (long) follow the table
-    table = Table(title=f"audio-motion sync, {len(df)} takes (worst first)",
+    table = Table(title=f"audio-motion sync, {plural(len(df), 'take')} (worst first)",
                   box=box.SIMPLE_HEAD)
     for col in ("take", "status", "verdict", "offset s", "drift ppm", "resid ms", "claps"):
         table.add_column(col, no_wrap=True, overflow="fold",
@@ -49,15 +50,22 @@ def sync_report_command(
     def num(v: object, fmt: str) -> str:
         return "" if v is None or v != v else format(v, fmt)
 
+    def text(v: object) -> str:  # a missing value is None or NaN (a column of mixed takes)
+        return v if isinstance(v, str) else ""
+
+    def styled(word: str) -> str:
+        style = _STYLE.get(word)
+        return f"[{style}]{escape(word)}[/]" if style and word else escape(word)
+
     reasons = []
     for r in shown.itertuples(index=False):
-        key = r.verdict or r.status
+        verdict, status = text(r.verdict), text(r.status)
         table.add_row(
-            r.take_id, r.status, f"[{_STYLE.get(key, '')}]{r.verdict or ''}[/]",
+            escape(r.take_id), styled(status) if not verdict else escape(status), styled(verdict),
             num(r.offset_s, ".4f"), num(r.drift_ppm, ".1f"), num(r.max_residual_ms, ".2f"),
             str(r.n_claps),
         )
-        if r.reason:
+        if text(r.reason):
             reasons.append(f"[bold]{escape(r.take_id)}[/]: {escape(r.reason)}")
     # never narrower than the table (a pipe is 80 columns): numbers are cut otherwise
     need = Measurement.get(console, console.options.update(width=10_000), table).maximum

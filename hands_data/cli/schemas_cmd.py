@@ -15,8 +15,8 @@ from .app import EXIT_ERROR, app, console, handle_errors
 @app.command("schemas")
 @handle_errors
 def schemas_command(
-    outdir: Path = typer.Argument(Path("schemas"), help="Folder to write into."),
-    check: bool = typer.Option(False, help="Only check that OUTDIR is up to date."),
+    outdir: Path = typer.Argument(Path("schemas"), metavar="FOLDER", help="Folder to write into."),
+    check: bool = typer.Option(False, "--check", help="Only check that FOLDER is up to date."),
 ) -> None:
     """Write JSON Schemas of the data model, the Captury-69 profile and the Parquet layouts."""
     from hands_data.schema_files import write_schemas

@@ -10,7 +10,7 @@ from rich.markup import escape
 
 from hands_data.errors import OutputExistsError, StaleSplitError
 
-from .app import EXIT_ERROR, app, console, handle_errors, progress_bar
+from .app import EXIT_ERROR, Bar, app, console, handle_errors
 
 
 def _list(text: str | None) -> list[str] | None:
@@ -29,20 +29,21 @@ def _size(path: Path) -> int:
 @app.command("split")
 @handle_errors
 def split_command(
-    dataset: Path = typer.Argument(..., help="Converted dataset folder; the split goes to DATASET/splits/NAME."),
-    name: str = typer.Option(..., "--name", help="Name of the split."),
-    scheme: str = typer.Option("couple", help="couple (whole couples held out), paper (one pairing per test couple, "
-                                              "the reversed one unused) or explicit (--test)."),
-    test: str | None = typer.Option(None, "--test", help="Test participants, e.g. P03,P04 (explicit scheme)."),
-    test_couples: int = typer.Option(2, help="Couples held out for test (couple and paper schemes)."),
-    folds: int | None = typer.Option(None, help="Leave-k-couples-out folds, written to NAME/fold-<i>/."),
-    seed: int = typer.Option(0, help="Seed that draws the test couples (same seed, same bytes)."),
-    tasks: str = typer.Option("trajectory,rot,timing", help="Tasks to make windows for."),
-    joints: str = typer.Option("body", help="body (29 joints), all (69) or a file with one joint name per line."),
-    window: int = typer.Option(25, help="T: frames of history (and future, for trajectory)."),
-    stride: int = typer.Option(1, help="Frames between consecutive windows."),
-    rollout: int = typer.Option(10, help="l: autoregressive steps every trajectory window must support."),
-    std_floor: float = typer.Option(1e-5, help="A training std below this is not scaled (stored as 1)."),
+    dataset: Path = typer.Argument(..., metavar="DATASET", help="Converted dataset folder; the split goes to DATASET/splits/NAME."),
+    name: str = typer.Option(..., "--name", metavar="NAME", help="Name of the split."),
+    scheme: str = typer.Option("couple", "--scheme", metavar="SCHEME",
+                               help="couple (whole couples held out), paper (one pairing per test couple, "
+                                    "the reversed one unused) or explicit (--test)."),
+    test: str | None = typer.Option(None, "--test", metavar="IDS", help="Test participants, e.g. P03,P04 (explicit scheme)."),
+    test_couples: int = typer.Option(2, "--test-couples", metavar="N", help="Couples held out for test (couple and paper schemes)."),
+    folds: int | None = typer.Option(None, "--folds", metavar="K", help="Leave-k-couples-out folds, written to NAME/fold-<i>/."),
+    seed: int = typer.Option(0, "--seed", metavar="N", help="Seed that draws the test couples (same seed, same bytes)."),
+    tasks: str = typer.Option("trajectory,rot,timing", "--tasks", metavar="TASKS", help="Tasks to make windows for."),
+    joints: str = typer.Option("body", "--joints", metavar="JOINTS", help="body (29 joints), all (69) or a file with one joint name per line."),
+    window: int = typer.Option(25, "--window", metavar="T", help="T: frames of history (and future, for trajectory)."),
+    stride: int = typer.Option(1, "--stride", metavar="N", help="Frames between consecutive windows."),
+    rollout: int = typer.Option(10, "--rollout", metavar="L", help="l: autoregressive steps every trajectory window must support."),
+    std_floor: float = typer.Option(1e-5, "--std-floor", metavar="STD", help="A training std below this is not scaled (stored as 1)."),
     materialize: bool = typer.Option(False, "--materialize", help="Also write memory-mappable float32 arrays."),
     force: bool = typer.Option(False, "--force", help="Replace an existing split of this name."),
 ) -> None:
@@ -51,11 +52,10 @@ def split_command(
 
     t0 = time.perf_counter()
     try:
-        with progress_bar("split") as bar:
-            task = bar.add_task("", total=None)
+        with Bar("split") as bar:
 
             def on_progress(done: int, total: int, what: str) -> None:
-                bar.update(task, completed=done, total=total, description=escape(what))
+                bar.update(completed=done, total=total, description=what)
 
             made = make_split(
                 dataset, name, scheme=scheme, seed=seed, test_couples=test_couples,
@@ -66,7 +66,7 @@ def split_command(
             )
     except (OutputExistsError, StaleSplitError) as e:
         console.print(f"[bold red]error:[/] {escape(str(e))}", highlight=False, soft_wrap=True)
-        console.print("use --force to replace it")
+        console.print("pass --force to replace it")
         raise typer.Exit(EXIT_ERROR) from None
     dt = time.perf_counter() - t0
     if made.reused:
