@@ -57,6 +57,7 @@ from hands_data.layout import (
     frames_path,
     mcap_path,
     resolve_source_root,
+    same_source,
     skeleton_path,
     source_root_record,
 )
@@ -239,10 +240,11 @@ def _prepare_out(out: Path, src: Path, force: bool) -> DatasetManifest | None:
                 f"folder, or ask to write into it anyway", path=out, remedy="force",
             )
         return None
-    if resolve_source_root(out, previous.source_root) != src.resolve() and not force:
+    if not same_source(out, previous.source_root, src) and not force:
+        where = resolve_source_root(out, previous.source_root) or previous.source_root
         raise OutputExistsError(
-            f"{out}: holds a dataset converted from {resolve_source_root(out, previous.source_root)}, "
-            f"not {src}; replacing it was not asked for", path=out, remedy="force",
+            f"{out}: holds a dataset converted from {where}, not {src}; replacing it was not "
+            f"asked for", path=out, remedy="force",
         )
     return previous
 
@@ -290,7 +292,7 @@ def convert(
 
     reusable = (
         previous is not None and previous.schema_version == SCHEMA_VERSION
-        and resolve_source_root(out, previous.source_root) == src.resolve()
+        and same_source(out, previous.source_root, src)
         and previous.tool_version == __version__
         and records_options(previous.options) == records_options(dataclasses.asdict(options))
     )
@@ -404,7 +406,9 @@ def merge(
         if m is None:
             raise DatasetError(f"{d}: no {MANIFEST_NAME}; not a converted dataset", path=d)
         manifests.append(m)
-    roots = {resolve_source_root(d, m.source_root) for d, m in zip(dirs, manifests, strict=True)}
+    # each shard records its source relative to itself (or by name only)
+    roots = {resolve_source_root(d, m.source_root) or m.source_root
+             for d, m in zip(dirs, manifests, strict=True)}
     if len(roots) != 1:
         raise DatasetError(f"shards come from different sources: {sorted(map(str, roots))}")
     if len({json.dumps(m.options, sort_keys=True) for m in manifests}) != 1:
@@ -432,7 +436,8 @@ def merge(
         missing = sorted(set(range(n)) - set(have))
         dup = sorted({x for x in have if have.count(x) > 1})
         raise DatasetError(f"shards do not cover 0..{n - 1} once: missing {missing}, repeated {dup}")
-    root = source_root_record(roots.pop(), out)
+    the_root = roots.pop()
+    root = source_root_record(the_root, out) if isinstance(the_root, Path) else the_root
     if out.exists() and not out.is_dir():
         raise OutputExistsError(f"{out}: exists and is not a folder", path=out)
     if out.exists() and any(out.iterdir()):

@@ -96,9 +96,10 @@ class Dataset:
         return f"Dataset({str(self.root)!r}, takes={c.get('takes')}, frames={c.get('frames')})"
 
     @property
-    def source_root(self) -> Path:
+    def source_root(self) -> Path | None:
         """The export folder the dataset was converted from (``dataset.json`` records it
-        relative to the dataset folder), resolved; it may no longer exist."""
+        relative to the dataset folder), resolved; it may no longer exist. ``None`` when only
+        its name was recorded (the two shared no folder but the file system's root)."""
         return resolve_source_root(self.root, self.manifest.source_root)
 
     # --- tables ----------------------------------------------------------------------------

@@ -47,6 +47,9 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
+#: Why a source file is not read when ``dataset.json`` names the source folder only.
+_NO_SOURCE = "the dataset records only the name of its source folder ({}), not where it is"
+
 
 def _open(dataset: Dataset | str | Path) -> Dataset:
     return dataset if isinstance(dataset, Dataset) else open_dataset(dataset)
@@ -56,6 +59,9 @@ def _source_audio(ds: Dataset, take: Take, notes: list[str]) -> tuple[NDArray[np
     """The take's source audio (``source_root`` / ``take.audio``), when it has a sync result
     and the file is readable; otherwise None, with the reason appended to ``notes``."""
     if take.sync is None or not take.audio:
+        return None
+    if ds.source_root is None:
+        notes.append(f"audio {take.audio} not read: {_NO_SOURCE.format(ds.manifest.source_root)}")
         return None
     p = ds.source_root / take.audio
     try:
@@ -70,9 +76,12 @@ def _source_attachments(ds: Dataset, take: Take, notes: list[str]) -> dict[str, 
     """The take's annotation and transcript source files that are still readable (relative
     path -> bytes); the others are said in ``notes``."""
     root = ds.source_root
-    out = {}
+    out: dict[str, bytes] = {}
     for rel in (take.annotations, take.transcript):
         if not rel:
+            continue
+        if root is None:
+            notes.append(f"source {rel} not attached: {_NO_SOURCE.format(ds.manifest.source_root)}")
             continue
         try:
             out[rel] = (root / rel).read_bytes()

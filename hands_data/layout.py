@@ -18,7 +18,7 @@ The frames folder is flat and ``pair`` is a column of every file, never a folder
 ``pair=<pair>/`` folder is a hive partition to pyarrow (so pandas), which then meets the
 column of the same name and refuses the folder (schema 1.0 had it; the read side takes paths
 from the manifest and reads both). ``source_root`` is recorded relative to the dataset folder
-(:func:`source_root_record`), never as an absolute path of the machine that converted it.
+or by name (:func:`source_root_record`), never as an absolute path of the converting machine.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ __all__ = [
     "MANIFEST_NAME", "CARD_NAME", "TAKES_TABLE", "HANDOVERS_TABLE", "UTTERANCES_TABLE", "TABLES",
     "FRAMES_DIR", "FRAMES_PATH", "frames_path", "SKELETONS_DIR", "SKELETON_PATH", "skeleton_path",
     "MCAP_DIR", "MCAP_PATH", "mcap_path", "FRAMES_GLOB", "source_root_record",
-    "resolve_source_root", "META_JOINTS", "META_SKELETON", "META_VERSION",
+    "resolve_source_root", "same_source", "META_JOINTS", "META_SKELETON", "META_VERSION",
     "FRAME_META_COLUMNS", "frames_schema", "TAKES_SCHEMA", "HANDOVERS_SCHEMA",
     "UTTERANCES_SCHEMA", "table_layouts",
 ]
@@ -73,20 +73,36 @@ def frames_path(pair: str, take_id: str, actor: str) -> str:
 
 
 def source_root_record(src: str | os.PathLike[str], out: str | os.PathLike[str]) -> str:
-    """What ``dataset.json`` records as ``source_root``: the source folder relative to the
-    dataset folder (POSIX separators), so that no absolute path of this machine is published;
-    only the folder's name when the two share no root (another drive)."""
+    """What ``dataset.json`` records as ``source_root``, so that no absolute path of this
+    machine is published: the source folder relative to the dataset folder (POSIX separators,
+    ``../session``), or only the folder's name when the two share no folder but the file
+    system's root (a relative path would spell the absolute one) or are on other drives."""
     src_abs, out_abs = Path(src).resolve(), Path(out).resolve()
     try:
-        return Path(os.path.relpath(src_abs, out_abs)).as_posix()
-    except ValueError:
+        common = Path(os.path.commonpath([src_abs, out_abs]))
+    except ValueError:  # other drives
         return src_abs.name
+    if common == Path(common.anchor):
+        return src_abs.name
+    return Path(os.path.relpath(src_abs, out_abs)).as_posix()
 
 
-def resolve_source_root(root: str | os.PathLike[str], recorded: str) -> Path:
-    """The source folder a dataset at ``root`` was converted from: ``recorded`` (relative to
-    ``root``; an absolute path, as schema 1.0 wrote, is taken as it is), resolved."""
-    return (Path(root) / recorded).resolve()
+def resolve_source_root(root: str | os.PathLike[str], recorded: str) -> Path | None:
+    """The source folder a dataset at ``root`` was converted from, resolved: ``recorded``
+    relative to ``root`` (an absolute path, as schema 1.0 wrote, as it is); ``None`` when only
+    the folder's name was recorded (:func:`source_root_record`), which says no place."""
+    p = Path(recorded)
+    if p.is_absolute() or len(p.parts) > 1 or recorded.startswith(".."):
+        return (Path(root) / p).resolve()
+    return None
+
+
+def same_source(root: str | os.PathLike[str], recorded: str, src: str | os.PathLike[str]) -> bool:
+    """Whether ``src`` is the source folder a dataset at ``root`` recorded: the same folder, or
+    (for a record of the name only) a folder of that name."""
+    where = resolve_source_root(root, recorded)
+    src_abs = Path(src).resolve()
+    return where == src_abs if where is not None else recorded == src_abs.name
 
 
 def skeleton_path(skeleton_id: str) -> str:

@@ -189,3 +189,38 @@ def test_corpus_skip_names_the_folder_it_looked_in(monkeypatch, tmp_path):
         if p.name not in ("conftest.py", Path(__file__).name):
             assert "corpus not found" not in p.read_text(), p.name
     assert os.environ["HANDS_DATA_CORPUS"].endswith("nowhere")
+
+
+def test_source_root_across_the_file_system_root_is_the_name_only(tmp_path):
+    from hands_data.layout import resolve_source_root, same_source, source_root_record
+
+    # a relative path from /elsewhere/ds to /tmp/.../session would spell the absolute path
+    src = tmp_path / "session"
+    assert source_root_record(src, "/elsewhere-hands-data/ds") == "session"
+    assert source_root_record(src, tmp_path / "ds") == "../session"
+    assert resolve_source_root("/elsewhere-hands-data/ds", "session") is None
+    assert resolve_source_root(tmp_path / "ds", "../session") == src.resolve()
+    assert resolve_source_root(tmp_path / "ds", str(src)) == src.resolve()  # 1.0: absolute
+    assert same_source("/elsewhere-hands-data/ds", "session", src)
+    assert not same_source("/elsewhere-hands-data/ds", "session", tmp_path / "other")
+    assert not same_source(tmp_path / "ds", "../session", tmp_path / "x" / "session")
+
+
+def test_a_dataset_naming_only_its_source_exports_mcap_without_it(synthetic, tmp_path):
+    from hands_data.dataset_exports import export_dataset_mcap
+
+    out = tmp_path / "ds"
+    shutil.copytree(synthetic.converted().root, out)
+    manifest = json.loads((out / "dataset.json").read_text())
+    manifest["source_root"] = "session"  # as recorded far from its source
+    (out / "dataset.json").write_text(json.dumps(manifest))
+    ds = open_dataset(out)
+    assert ds.source_root is None
+    take = ds.take_ids[0]
+    report = export_dataset_mcap(ds, [take])
+    assert report.ok
+    from mcap.reader import make_reader
+
+    with open(out / "mcap" / f"{take}.mcap", "rb") as f:
+        meta = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
+    assert "records only the name of its source folder (session)" in meta["take"]["notes"]

@@ -66,9 +66,10 @@ Converted by hands-data {__version__} (schema {SCHEMA_VERSION}): {len(takes)} ta
 {frames} actor-frames, {n_handovers} handovers, {n_utterances} utterances,
 pairings: {", ".join(pairs) or "none"}.
 
-* `{FRAMES_PATH.format(take_id="<take>", actor="<actor>")}`: one row per frame; `positions` are
-  J*3 float32 world positions in metres (Y up), `rotations` J*4 float32 local unit quaternions
-  (x, y, z, w); joint names in the file's schema metadata (`hands_data.joint_names`).
+* `{FRAMES_PATH.format(take_id="<take>", actor="<actor>")}`: one row per frame, with `pair`,
+  `take_id` and `actor` as columns; `positions` are J*3 float32 world positions in metres
+  (Y up), `rotations` J*4 float32 local unit quaternions (x, y, z, w); joint names in the
+  file's schema metadata (`hands_data.joint_names`).
 * `takes.parquet`, `handovers.parquet`, `utterances.parquet`: one row per take / handover /
   utterance.
 * `dataset.json`: the manifest with the sha256 of every source and output.
