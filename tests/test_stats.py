@@ -133,7 +133,7 @@ def _nominal(data, take: str) -> np.ndarray:
 def _naive_hip(data, take: str, frames: np.ndarray):
     """``(origin (N, 3), heading Rotation)`` of the primary's Hips at ``frames``, read here
     from the Parquet file with pyarrow and scipy (heading: the Hips' +Z on the floor)."""
-    path = next((data.out / "frames").glob(f"*/part-{take}.primary.parquet"))
+    path = next((data.out / "frames").glob(f"**/part-{take}.primary.parquet"))
     t = pq.read_table(path)
     names = json.loads(t.schema.metadata[b"hands_data.joint_names"])
     j = names.index("Hips")
@@ -212,7 +212,7 @@ def test_palm_coverage_matches_a_naive_computation(data, result):
     """The primary's palms, recomputed here from the Parquet file with scipy: palm = mean of
     Hand, Index1 and Pinky1 (docs/skeleton.md), hip frame = Hips position and heading."""
     take = "P02-P01_paint-wall-high"
-    path = next((data.out / "frames").glob(f"*/part-{take}.primary.parquet"))
+    path = next((data.out / "frames").glob(f"**/part-{take}.primary.parquet"))
     t = pq.read_table(path)
     names = json.loads(t.schema.metadata[b"hands_data.joint_names"])
     pos = np.array(t.column("positions").to_pylist(), dtype=np.float64).reshape(t.num_rows, -1, 3)

@@ -115,7 +115,7 @@ def test_dof_table_covers_the_profile_and_agrees_with_scipy(scan, data):
     for role in ("primary", "robot"):
         assert len(dof[dof["role"] == role]) == CAPTURY69.dof == 107
     take = "P01-P02_hammer-nail"
-    path = next((data.out / "frames").glob(f"*/part-{take}.robot.parquet"))
+    path = next((data.out / "frames").glob(f"**/part-{take}.robot.parquet"))
     t = pq.read_table(path)
     names = json.loads(t.schema.metadata[b"hands_data.joint_names"])
     quat = np.array(t.column("rotations").to_pylist(), dtype=np.float64).reshape(t.num_rows, -1, 4)

@@ -132,7 +132,7 @@ def test_figure_data_palms(result, data):
         n_all = int((result.palm_points["hand"] == hand).sum())
         assert len(pts) == -(-n_all // step) <= 500 and step > 1
         for k in (0, 7, len(pts) - 1):
-            path = next((data.out / "frames").glob(f"*/part-{takes[k]}.primary.parquet"))
+            path = next((data.out / "frames").glob(f"**/part-{takes[k]}.primary.parquet"))
             t = pq.read_table(path)
             names = json.loads(t.schema.metadata[b"hands_data.joint_names"])
             pos = np.array(t.column("positions")[int(frames[k])].as_py()).reshape(-1, 3)

@@ -11,7 +11,7 @@ from rich.markup import escape
 from rich.measure import Measurement
 from rich.table import Table
 
-from .app import app, console, handle_errors, progress_bar
+from .app import Bar, app, console, handle_errors
 
 
 def _num(v: object, fmt: str) -> str:
@@ -21,10 +21,10 @@ def _num(v: object, fmt: str) -> str:
 @app.command("stats")
 @handle_errors
 def stats_command(
-    out: Path = typer.Argument(..., help="A converted dataset folder."),
+    dataset: Path = typer.Argument(..., metavar="DATASET", help="A converted dataset folder."),
     report: Path | None = typer.Option(
-        None, "--report", help="Write report.md, report.html, stats.json and figures/ here."),
-    figures: bool = typer.Option(True, "--figures/--no-figures", help="Draw the figures (needs the plots extra)."),
+        None, "--report", metavar="FOLDER", help="Write report.md, report.html, stats.json and figures/ here."),
+    no_figures: bool = typer.Option(False, "--no-figures", help="Draw no figures (drawn with the plots extra)."),
     force: bool = typer.Option(False, "--force", help="Replace an existing report in --report."),
 ) -> None:
     """Counts, durations, regions of transfer, palm coverage, sync and mocap quality, beside
@@ -34,10 +34,10 @@ def stats_command(
     from hands_data.stats.figures import PLOTS_HINT, matplotlib_available
     from hands_data.stats.report import write_report
 
-    ds = open_dataset(out)
-    with progress_bar("stats") as bar:
-        task = bar.add_task("", total=len(ds.take_ids))
-        result = analyse(ds, progress=lambda done, total: bar.update(task, completed=done))
+    figures = not no_figures
+    ds = open_dataset(dataset)
+    with Bar("stats") as bar:
+        result = analyse(ds, progress=lambda done, total: bar.update(completed=done, total=total))
     cmp = result.comparison
     table = Table(title=f"{result.n_takes} takes; the paper's column is its published figures",
                   box=box.SIMPLE_HEAD)

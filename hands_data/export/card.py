@@ -27,7 +27,10 @@ __all__ = ["CARD_COMMANDS", "dataset_card"]
 #: command that reads a converted dataset adds its line here.
 CARD_COMMANDS: tuple[tuple[str, str], ...] = (
     ("hands-data sync-report OUT", "every take's audio-motion sync, worst first"),
+    ("hands-data stats OUT --report report/", "the paper's analyses and a mocap quality check"),
     ("hands-data split OUT --name NAME", "leak-free training windows, split by participant"),
+    ("hands-data export-lerobot OUT --out lr/ --split NAME", "a LeRobot v3.0 dataset, statistics "
+     "from the split's training episodes only"),
     ("hands-data export-mcap OUT", "MCAP logs for Foxglove"),
     ("hands-data snapshot OUT TAKE -o x.glb", "both skeletons of a frame as glTF"),
 )
