@@ -78,9 +78,15 @@ _ALLOC_BASE = 256 << 20
 _ALLOC_PER_BYTE = 200
 _TOKEN_RE = re.compile(r"[{}]|[^\s{}]+")
 _MOTION_RE = re.compile(rb"(?m)^[ \t]*MOTION[ \t]*\r?$", re.IGNORECASE)
-_FRAMES_RE = re.compile(r"^frames\s*:\s*(.*?)\s*$", re.IGNORECASE)
-_FRAME_TIME_RE = re.compile(r"^frame\s*time\s*:\s*(.*?)\s*$", re.IGNORECASE)
-_NUMBER_RE = re.compile(rb"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
+# The header keys, matched at the start of a stripped line (the value is the rest, stripped):
+# anchored, with no quantifier followed by another that can match the same characters, so a
+# match is linear in the line's length (``docs/bvh.md``, "Untrusted input").
+_FRAMES_RE = re.compile(r"frames\s*+:", re.IGNORECASE)
+_FRAME_TIME_RE = re.compile(r"frame\s*+time\s*+:", re.IGNORECASE)
+# A number as BVH writes it. Possessive quantifiers (no backtracking into a run of digits):
+# ``fullmatch`` is linear in the token's length (``\d+\.?\d*`` would retry every split of a
+# long run of digits followed by a stray character: quadratic).
+_NUMBER_RE = re.compile(rb"[+-]?+(?:\d++(?:\.\d*+)?+|\.\d++)(?:[eE][+-]?+\d++)?+")
 # A frame time must give a whole number of nanoseconds per frame that means something: from a
 # microsecond (1 MHz capture) to an hour per frame.
 _MIN_FRAME_TIME_S = 1e-6
@@ -115,30 +121,41 @@ class _Hierarchy:
 
 
 class _Tokens:
-    """The HIERARCHY as a token stream with line numbers (1-based)."""
+    """The HIERARCHY as a token stream with line numbers (1-based), tokenised lazily line by
+    line, so that an error is reported without reading the lines after it."""
 
     def __init__(self, lines: Sequence[str], path: Path, *, eof: str = _EOF,
                  eof_line: int | None = None) -> None:
         """``eof``/``eof_line``: what running out of tokens is reported as, and where."""
         self.path = path
+        self._src = lines
+        self._next_line = 0  # index in ``lines`` of the next line to tokenise
         self.toks: list[str] = []
         self.lines: list[int] = []
-        for n, text in enumerate(lines, start=1):
-            for t in _TOKEN_RE.findall(text):
-                self.toks.append(t)
-                self.lines.append(n)
         self.i = 0
         self.eof = eof
         self.last_line = eof_line if eof_line is not None else max(len(lines), 1)
 
+    def _fill(self) -> bool:
+        """Tokenise lines until token ``i`` exists; ``False`` when the lines run out first."""
+        while self.i >= len(self.toks):
+            if self._next_line >= len(self._src):
+                return False
+            n = self._next_line
+            self._next_line += 1
+            found = _TOKEN_RE.findall(self._src[n])
+            self.toks += found
+            self.lines += [n + 1] * len(found)
+        return True
+
     def peek(self) -> str | None:
-        return self.toks[self.i] if self.i < len(self.toks) else None
+        return self.toks[self.i] if self._fill() else None
 
     def line(self) -> int:
-        return self.lines[self.i] if self.i < len(self.toks) else self.last_line
+        return self.lines[self.i] if self._fill() else self.last_line
 
     def next(self, expected: str) -> tuple[str, int]:
-        if self.i >= len(self.toks):
+        if not self._fill():
             raise BvhParseError(self.path, self.last_line, expected, self.eof)
         t, n = self.toks[self.i], self.lines[self.i]
         self.i += 1
@@ -153,7 +170,7 @@ class _Tokens:
     def rest_of_line(self, line: int) -> list[str]:
         """Tokens left on ``line`` up to a ``{``."""
         out = []
-        while self.i < len(self.toks) and self.lines[self.i] == line and self.toks[self.i] not in "{}":
+        while self._fill() and self.lines[self.i] == line and self.toks[self.i] not in "{}":
             out.append(self.toks[self.i])
             self.i += 1
         return out
@@ -187,12 +204,20 @@ def _parse_hierarchy(tok: _Tokens, *, lenient: bool) -> _Hierarchy:
     # each stack entry: (joint index or -1 for an End Site, line it opened on, seen OFFSET,
     # seen CHANNELS); the loop is bounded by the number of tokens
     stack: list[list[int | bool]] = []
+    # name -> line: a duplicate is reported where it stands, not after the whole hierarchy
+    # (names are unique with their namespace prefix exactly when they are without it: the
+    # prefix is split off only when every joint has the same one)
+    seen: dict[str, int] = {}
 
     def open_joint(kw_line: int, parent: int) -> None:
         name_toks = tok.rest_of_line(kw_line)
         if not name_toks:
             raise BvhParseError(path, kw_line, "a joint name", repr(tok.peek()) if tok.peek() else tok.eof)
         name = " ".join(name_toks)
+        if name in seen:
+            raise BvhParseError(path, kw_line, f"a unique joint name ({name!r} is also at line "
+                                               f"{seen[name]})", repr(name))
+        seen[name] = kw_line
         h.joints.append(_Joint(name=name, parent=parent, line=kw_line))
         tok.expect("{", f"'{{' opening joint {name!r}")
         stack.append([len(h.joints) - 1, kw_line, False, False])
@@ -274,13 +299,10 @@ def _display(b: bytes, limit: int = 40) -> str:
     return repr(s + ("…" if len(b) > limit else ""))
 
 
-def _parse_chunk(chunk: bytes, n_cols: int) -> NDArray[np.float64] | None:
-    """Bulk-parse whitespace-separated rows of exactly ``n_cols`` numbers; ``None`` on any problem."""
-    if not chunk or chunk.isspace():
-        return np.empty((0, n_cols))
+def _read_csv(chunk: bytes, n_cols: int, sep: str) -> NDArray[np.float64] | None:
     try:
         df = pd.read_csv(
-            io.BytesIO(chunk), sep=r"\s+", header=None, names=range(n_cols), index_col=False,
+            io.BytesIO(chunk), sep=sep, header=None, names=range(n_cols), index_col=False,
             engine="c", dtype=np.float64, na_filter=False, quoting=csv.QUOTE_NONE,
             skip_blank_lines=True,
         )
@@ -290,6 +312,22 @@ def _parse_chunk(chunk: bytes, n_cols: int) -> NDArray[np.float64] | None:
     if vals.shape[1] != n_cols:
         return None
     return vals
+
+
+def _parse_chunk(chunk: bytes, n_cols: int) -> NDArray[np.float64] | None:
+    """Bulk-parse whitespace-separated rows of exactly ``n_cols`` numbers; ``None`` on any problem.
+
+    First with single spaces as separators (what writers write; pandas' C parser takes a
+    one-character separator about 1.4x faster than a whitespace pattern), then, for tabs,
+    doubled or leading spaces (a failure or a missing value there), with any whitespace.
+    Both use the same number conversion, so they give the same values where both parse.
+    """
+    if not chunk or chunk.isspace():
+        return np.empty((0, n_cols))
+    vals = _read_csv(chunk, n_cols, " ")
+    if vals is not None and np.isfinite(vals).all():
+        return vals
+    return _read_csv(chunk, n_cols, r"\s+")
 
 
 def _parse_block(block: bytes, n_cols: int, threads: int) -> NDArray[np.float64] | None:
@@ -571,12 +609,13 @@ def _read_motion_header(raw: bytes, m: re.Match[bytes], motion_line: int, p: Pat
     fm = _FRAMES_RE.match(ftext)
     if not fm:
         raise BvhParseError(p, fline, "'Frames: <count>'", repr(ftext[:40]))
-    if not (fm.group(1).isascii() and fm.group(1).isdigit() and len(fm.group(1)) <= 18):
-        raise BvhParseError(p, fline, "a whole number of frames", repr(fm.group(1)[:40]))
+    count = ftext[fm.end():].strip()
+    if not (count.isascii() and count.isdigit() and len(count) <= 18):
+        raise BvhParseError(p, fline, "a whole number of frames", repr(count[:40]))
     tm = _FRAME_TIME_RE.match(ttext)
     if not tm:
         raise BvhParseError(p, tline, "'Frame Time: <seconds>'", repr(ttext[:40]))
-    ft_text = tm.group(1)
+    ft_text = ttext[tm.end():].strip()
     frame_time = (float(ft_text) if _NUMBER_RE.fullmatch(ft_text.encode("ascii", "replace"))
                   else math.nan)  # float() alone also takes '0_033', 'inf', '１'
     if not (math.isfinite(frame_time) and frame_time > 0):
@@ -585,7 +624,7 @@ def _read_motion_header(raw: bytes, m: re.Match[bytes], motion_line: int, p: Pat
         raise BvhParseError(p, tline, f"a frame time from {_MIN_FRAME_TIME_S:g} to "
                                       f"{_MAX_FRAME_TIME_S:g} s", repr(ft_text[:40]))
     return _MotionHeader(
-        frames_declared=int(fm.group(1)), frames_line=fline, frame_time_s=frame_time,
+        frames_declared=int(count), frames_line=fline, frame_time_s=frame_time,
         block=raw[pos:] if pos < len(raw) else b"", first_data_line=line_no,
     )
 
@@ -664,17 +703,6 @@ def _check_allocation(p: Path, hd: _MotionHeader, n_frames: int, n_joints: int, 
             f"({n_bytes} bytes) plus {_ALLOC_BASE >> 20} MiB",
             f"{n_frames} frames x {n_joints} joints ({need >> 20} MiB)",
         )
-
-
-def _joint_names(joints: Sequence[_Joint], p: Path) -> tuple[str | None, list[str]]:
-    """The actor (namespace) and the joint names without it; names must be unique."""
-    actor, names = _split_actor([jt.name for jt in joints])
-    seen: dict[str, int] = {}
-    for jt, nm in zip(joints, names, strict=True):
-        if nm in seen:
-            raise BvhParseError(p, jt.line, f"a unique joint name ({nm!r} is also at line {seen[nm]})", repr(jt.name))
-        seen[nm] = jt.line
-    return actor, names
 
 
 def _source_unit(
@@ -822,7 +850,7 @@ def read_bvh(
     layout = _channel_layout(joints)
     vals = _read_frames(hd, layout.n_cols, p, lenient, note, threads)
     _check_allocation(p, hd, vals.shape[0], len(joints), len(raw))
-    actor, names = _joint_names(joints, p)
+    actor, names = _split_actor([jt.name for jt in joints])  # unique: checked while parsing
 
     parents = np.array([jt.parent for jt in joints], dtype=np.intp)
     offsets = np.array([jt.offset for jt in joints], dtype=np.float64).reshape(len(joints), 3)
