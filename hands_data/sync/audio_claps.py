@@ -23,6 +23,7 @@ the search to spans of the track: the protocol puts the claps at its start and e
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -118,25 +119,47 @@ def _band_edges(rate: float, n_fft: int, low_hz: float, high_hz: float, n_bands:
 def _band_powers(
     mono: NDArray[np.float32], hop: int, edges: NDArray[np.intp], block: int = 1024
 ) -> NDArray[np.float32]:
-    """``(F, B)`` Hann-windowed short-time power per band; frame ``k`` starts at ``k * hop``."""
+    """``(F, B)`` Hann-windowed short-time power per band; frame ``k`` starts at ``k * hop``.
+
+    One real FFT per frame; each band's power is the sum of ``re^2 + im^2`` over its bins
+    (``np.add.reduceat``: no BLAS call, whose worker threads cost more than the sums on a
+    busy machine).
+    """
     n_fft = 2 * hop
     if mono.shape[0] < n_fft:
         mono = np.concatenate([mono, np.zeros(n_fft - mono.shape[0], dtype=np.float32)])
     frames = np.lib.stride_tricks.sliding_window_view(mono, n_fft)[::hop]
-    window = signal.windows.hann(n_fft, sym=False).astype(np.float32)
+    window = _hann(n_fft)
     n_bands = edges.shape[0] - 1
     first, last = int(edges[0]), int(edges[-1])
-    # the spectrum's bins as (re, im) float pairs; this 0/1 matrix sums re^2 + im^2 over the
-    # bins of each band (one matrix product instead of |X|^2 and a reduceat)
-    to_bands = np.zeros((2 * (last - first), n_bands), dtype=np.float32)
-    for k in range(n_bands):
-        to_bands[2 * (int(edges[k]) - first) : 2 * (int(edges[k + 1]) - first), k] = 1.0
+    starts = (edges[:-1] - first).astype(np.intp)
     out = np.empty((frames.shape[0], n_bands), dtype=np.float32)
     for s in range(0, frames.shape[0], block):  # blocks keep the temporaries in cache
         spec = sp_fft.rfft(frames[s : s + block] * window, axis=1)[:, first:last]
-        pairs = spec.view(np.float32)
-        np.matmul(pairs * pairs, to_bands, out=out[s : s + block])
+        pairs = spec.view(np.float32)  # (re, im) float pairs
+        sq = pairs * pairs
+        np.add.reduceat(sq[:, 0::2] + sq[:, 1::2], starts, axis=1, out=out[s : s + block])
     return out
+
+
+@functools.lru_cache(maxsize=16)
+def _hann(n: int) -> NDArray[np.float32]:
+    w = signal.windows.hann(n, sym=False).astype(np.float32)
+    w.setflags(write=False)
+    return w
+
+
+def _highpass(hz: float, rate: float) -> NDArray[np.float64]:
+    """4th-order Butterworth high-pass as second-order sections (designed once per rate; a
+    copy, as ``sosfilt`` wants a writable array)."""
+    return _highpass_design(hz, rate).copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _highpass_design(hz: float, rate: float) -> NDArray[np.float64]:
+    sos = signal.butter(4, hz, btype="highpass", fs=rate, output="sos")
+    sos.setflags(write=False)
+    return sos
 
 
 def _band_rises(powers: NDArray[np.float32], width: int, gap: int) -> NDArray[np.float32]:
@@ -379,7 +402,7 @@ def _clap_onsets(
                                     p0.n_bands)
     out = []
     refined: dict[tuple, float] = {}  # (refinement, frame) -> onset, shared by the sets
-    ev_sos = signal.butter(4, _EVENT_HIGHPASS_HZ, btype="highpass", fs=rate, output="sos")
+    ev_sos = _highpass(_EVENT_HIGHPASS_HZ, rate)
     for p in kws:
         peaks = _candidates(
             level, strength, hop / rate, rise_db=p.rise_db, bump_db=p.bump_db,
@@ -398,7 +421,7 @@ def _clap_onsets(
                 raise AudioError(
                     f"refine_highpass_hz {p.refine_highpass_hz} Hz is above 0.45 x the rate {rate:g} Hz"
                 )
-            sos = signal.butter(4, p.refine_highpass_hz, btype="highpass", fs=rate, output="sos")
+            sos = _highpass(p.refine_highpass_hz, rate)
         key = (p.refine_highpass_hz, p.refine_fraction, p.refine_window_s)
         onsets = []
         for k in peaks:
