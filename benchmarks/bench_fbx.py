@@ -8,9 +8,13 @@ binding can crash: its time is ``load_file`` plus, for every frame, ``evaluate_t
 every node composed into world positions in numpy (what a Python user of ufbx has to do to get
 the same result; ufbx has no batched per-frame evaluation in the binding).
 
+The two take turns for ``--rounds`` rounds (a burst of load on a shared machine slows both);
+each round prints hands-data's best of ``--repeat`` reads, ufbx's load and their ratio, and the
+summary the minimum and the median of the ratios (wall time; CPU time beside it).
+
 Usage::
 
-    python benchmarks/bench_fbx.py [--frames 7500] [--repeat 3] [--skip-ufbx]
+    python benchmarks/bench_fbx.py [--frames 7500] [--repeat 3] [--rounds 3] [--ufbx-frames N] [--skip-ufbx]
 """
 
 from __future__ import annotations
@@ -51,10 +55,10 @@ def trs(tr):
                           [2*(x*z-y*w), 2*(y*z+x*w), 1-2*(x*x+y*y)]]) * np.array([sx, sy, sz])
     m[:3, 3] = (tx, ty, tz)
     return m
-t0 = time.perf_counter()
+t0, c0 = time.perf_counter(), time.process_time()
 scene = ufbx.load_file(sys.argv[1])
 inc(scene)
-t1 = time.perf_counter()
+t1, c1 = time.perf_counter(), time.process_time()
 nodes = elements(scene.nodes)
 stacks = elements(scene.anim_stacks)
 idx = {n.element_id: i for i, n in enumerate(nodes)}
@@ -75,7 +79,7 @@ for f in range(frames):
         world[i] = world[parents[i]] @ loc if parents[i] >= 0 else loc
     pos[f] = world[:, :3, 3]
 t2 = time.perf_counter()
-print(json.dumps({"load_s": t1 - t0, "sample_s": t2 - t1, "frames": frames,
+print(json.dumps({"load_s": t1 - t0, "load_cpu_s": c1 - c0, "sample_s": t2 - t1, "frames": frames,
                   "total_frames": n_frames, "nodes": len(nodes)}))
 sys.stdout.flush()
 os._exit(0)
@@ -117,6 +121,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=7500)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--skip-ufbx", action="store_true")
     ap.add_argument("--ufbx-frames", type=int, default=0,
                     help="sample only this many frames with ufbx and extrapolate (0: all)")
@@ -132,29 +137,43 @@ def main(argv: list[str] | None = None) -> int:
         size_mb = path.stat().st_size / 1e6
         print(f"file: 2 actors x 69 joints x {args.frames} frames @ 25 Hz, {size_mb:.1f} MB "
               f"(write_fbx {t_write:.2f} s)")
-        times = []
-        for _ in range(args.repeat):
-            t = time.perf_counter()
-            out = read_fbx(path)
-            times.append(time.perf_counter() - t)
-        assert all(m.n_frames == args.frames for m in out.values())
-        ours = statistics.median(times)
-        print(f"hands-data read_fbx (parse + sample + Motion): median {ours:.3f} s, "
-              f"best {min(times):.3f} s over {args.repeat} runs")
-        if args.skip_ufbx:
-            return 0
         frames = args.ufbx_frames or args.frames
-        res = time_ufbx(path, frames, args.timeout)
-        if res is None:
-            return 1
-        sample = res["sample_s"] * res["total_frames"] / res["frames"]
-        total = res["load_s"] + sample
-        note = "" if res["frames"] == res["total_frames"] else (
-            f" (sampled {res['frames']} frames, scaled to {res['total_frames']})")
-        print(f"ufbx 0.0.5 load_file: {res['load_s']:.3f} s; per-frame evaluate_transform of "
-              f"{res['nodes']} nodes: {sample:.3f} s{note}; total {total:.3f} s")
-        print(f"ratio ufbx / hands-data: load only {res['load_s'] / ours:.2f}x, "
-              f"load + sample {total / ours:.1f}x")
+        ratios, cpu_ratios, bests = [], [], []
+        for r in range(args.rounds):
+            times, cpu = [], []
+            for _ in range(args.repeat):
+                t, c = time.perf_counter(), time.process_time()
+                out = read_fbx(path)
+                times.append(time.perf_counter() - t)
+                cpu.append(time.process_time() - c)
+            assert all(m.n_frames == args.frames for m in out.values())
+            del out
+            ours = min(times)
+            bests.append(ours)
+            print(f"round {r + 1}: hands-data read_fbx (parse + sample every frame + Motion): best "
+                  f"{ours:.3f} s of {args.repeat} (median {statistics.median(times):.3f} s; CPU best "
+                  f"{min(cpu):.3f} s)")
+            if args.skip_ufbx:
+                continue
+            res = time_ufbx(path, frames, args.timeout)
+            if res is None:
+                return 1
+            sample = res["sample_s"] * res["total_frames"] / res["frames"]
+            note = "" if res["frames"] == res["total_frames"] else (
+                f" (sampled {res['frames']} frames, scaled to {res['total_frames']})")
+            ratios.append(ours / res["load_s"])
+            cpu_ratios.append(min(cpu) / res["load_cpu_s"])
+            print(f"round {r + 1}: ufbx 0.0.5 load_file {res['load_s']:.3f} s (CPU "
+                  f"{res['load_cpu_s']:.3f} s); per-frame evaluate_transform of {res['nodes']} nodes: "
+                  f"{sample:.3f} s{note}; read_fbx / ufbx load {ratios[-1]:.2f}x (CPU "
+                  f"{cpu_ratios[-1]:.2f}x), ufbx load + sample / read_fbx "
+                  f"{(res['load_s'] + sample) / ours:.1f}x")
+        print(f"hands-data read_fbx over {len(bests)} rounds: best {min(bests):.3f} s, median of the "
+              f"rounds' bests {statistics.median(bests):.3f} s")
+        if ratios:
+            print(f"read_fbx / ufbx native load over {len(ratios)} rounds: min {min(ratios):.2f}x, "
+                  f"median {statistics.median(ratios):.2f}x (CPU time: min {min(cpu_ratios):.2f}x, "
+                  f"median {statistics.median(cpu_ratios):.2f}x)")
     return 0
 
 

@@ -60,6 +60,11 @@ def fk(
     memory); inputs that are already views of joint-major buffers (as ``read_bvh`` returns)
     are used without a copy, and the results are ``(F, J, ...)`` views of joint-major
     buffers (``np.ascontiguousarray`` gives frame-major memory where that matters).
+
+    Each 3x3 product is numpy's ``matmul`` (BLAS, fused multiply-adds). A component-major
+    formulation (each matrix entry a vector over frames, a depth level at a time) measured
+    1.6x faster, but its sums round differently in the last bit, which changes the bytes of
+    converted datasets (``docs/bvh.md``, "Speed"), so it is not used.
     """
     rot = np.asarray(local_rotations)
     dtype = np.result_type(rot.dtype, np.float32)
