@@ -1,7 +1,9 @@
 """BVH reader on hostile sizes: header and number patterns in linear time, an early duplicate.
 
-The timing tests assert *scaling ratios* (the time at 1 MB over the time at 128 KB, minimum of
-a few runs), never a wall-clock limit: a linear pattern gives about 8, a quadratic one 64.
+The timing tests assert *scaling ratios* (the CPU time at 1 MB over the CPU time at 128 KB, the
+least of a few runs), never a time limit: a linear pattern gives about 8, a quadratic one 64. The
+patterns before this check took 5.6-39 s at 16 KB on the blanks and digit cases (ratio 17-23
+from 4 KB to 16 KB); the key-with-blanks case was already linear and stays as a guard.
 """
 
 from __future__ import annotations
@@ -35,14 +37,16 @@ MAX_RATIO = 24.0
 
 
 def _min_times(fns: dict[int, Callable[[], object]], rounds: int = 5) -> dict[int, float]:
-    """The fastest of ``rounds`` runs of each function, the functions taking turns (so that a
-    burst of load on the shared machine slows both sizes, not one)."""
+    """The least CPU time of ``rounds`` runs of each function, the functions taking turns.
+
+    CPU time of this process, not wall time: the time other processes of a shared machine
+    take the core away is not counted (that would weigh on the longer run more often)."""
     best = dict.fromkeys(fns, float("inf"))
     for _ in range(rounds):
         for key, fn in fns.items():
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             fn()
-            best[key] = min(best[key], time.perf_counter() - t0)
+            best[key] = min(best[key], time.process_time() - t0)
     return best
 
 
@@ -64,8 +68,8 @@ CASES = {
     # the key itself: blanks between its words, no colon
     "frame-time-key": (lambda n: f"Frames: 1\nFrame{' ' * n}Time 0.04\n0 0 0\n",
                        r"line 13: expected 'Frame Time: <seconds>'"),
-    # the number pattern: a frame time of digits with a stray character at the end
-    "frame-time-digits": (lambda n: f"Frames: 1\nFrame Time: 0.{'1' * n}x\n0 0 0\n",
+    # the number pattern: a frame time of digits (no point) with a stray character at the end
+    "frame-time-digits": (lambda n: f"Frames: 1\nFrame Time: {'1' * n}x\n0 0 0\n",
                           r"line 13: expected a positive frame time"),
     # the number pattern on a frame line (the scan that names the bad value)
     "frame-value-digits": (lambda n: f"Frames: 1\nFrame Time: 0.04\n0 0 {'1' * n}x\n",
