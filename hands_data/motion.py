@@ -136,8 +136,17 @@ class Motion:
         return self._fk[0]
 
     def local_unitquats(self) -> NDArray[np.float64]:
-        """``(F, J, 4)`` float64 local rotations as unit quaternions xyzw, ``w >= 0``."""
-        return rotmat_to_unitquat(self.local_rotations)
+        """``(F, J, 4)`` float64 local rotations as unit quaternions xyzw, ``w >= 0``.
+
+        When ``local_rotations`` is a view of a joint-major buffer (as the readers return), the
+        conversion runs on that buffer (no frame-major copy) and the result is a view of a
+        joint-major ``(J, F, 4)`` array; the values are the same (each rotation on its own).
+        """
+        r = self.local_rotations
+        jm = r.transpose(1, 0, 2, 3)
+        if jm.flags.c_contiguous and not r.flags.c_contiguous:
+            return rotmat_to_unitquat(jm).transpose(1, 0, 2)
+        return rotmat_to_unitquat(r)
 
     def rest_positions(self) -> NDArray[np.float64]:
         """``(J, 3)`` world positions of the rest pose (identity rotations, ``offsets``)."""

@@ -402,12 +402,15 @@ def _clap_onsets(
                                     p0.n_bands)
     out = []
     refined: dict[tuple, float] = {}  # (refinement, frame) -> onset, shared by the sets
+    features: dict[tuple[float, float], dict[str, NDArray]] = {}  # shared by the sets too
     ev_sos = _highpass(_EVENT_HIGHPASS_HZ, rate)
     for p in kws:
-        peaks = _candidates(
-            level, strength, hop / rate, rise_db=p.rise_db, bump_db=p.bump_db,
-            prominence_db=p.prominence_db, prominence_s=p.prominence_s, relative_db=p.relative_db,
-        )
+        fk = (p.rise_db, p.prominence_s)
+        if fk not in features:
+            features[fk] = _peak_features(level, strength, hop / rate, rise_db=p.rise_db,
+                                          prominence_s=p.prominence_s)
+        peaks = _candidates(features[fk], bump_db=p.bump_db, prominence_db=p.prominence_db,
+                            relative_db=p.relative_db)
         if peaks.size == 0:
             out.append(np.zeros(0))
             continue
@@ -468,12 +471,10 @@ def _peak_features(
 
 
 def _candidates(
-    level: NDArray[np.float64], strength: NDArray[np.float64], frame_s: float, *,
-    rise_db: float, bump_db: float, prominence_db: float, prominence_s: float,
-    relative_db: float,
+    f: dict[str, NDArray], *, bump_db: float, prominence_db: float, relative_db: float,
 ) -> NDArray[np.intp]:
-    """Frames that pass the spectral clap tests, ascending (see ``detect_audio_claps``)."""
-    f = _peak_features(level, strength, frame_s, rise_db=rise_db, prominence_s=prominence_s)
+    """Frames that pass the spectral clap tests, ascending (see ``detect_audio_claps``), from
+    the peaks' features (:func:`_peak_features`)."""
     keep = (f["bump"] >= bump_db) & (f["prominence"] >= prominence_db)
     peaks, peak_level = f["frame"][keep], f["level"][keep]
     if peaks.size == 0:
