@@ -61,10 +61,14 @@ def fk(
     are used without a copy, and the results are ``(F, J, ...)`` views of joint-major
     buffers (``np.ascontiguousarray`` gives frame-major memory where that matters).
 
-    Each 3x3 product is numpy's ``matmul`` (BLAS, fused multiply-adds). A component-major
-    formulation (each matrix entry a vector over frames, a depth level at a time) measured
-    1.6x faster, but its sums round differently in the last bit, which changes the bytes of
-    converted datasets (``docs/bvh.md``, "Speed"), so it is not used.
+    Each 3x3 product is numpy's ``matmul`` (BLAS, fused multiply-adds). Where a joint's local
+    rotation or translation is the same on every frame (a translation without position
+    channels, a joint that does not move), its products for all frames are one BLAS call on
+    the ``(3F, 3)`` stack of the parent's rotations: the same sums, bit for bit, in far fewer
+    calls. A component-major formulation (each matrix entry a vector over frames, a depth
+    level at a time) measured 1.6x faster than per-frame products, but its sums round
+    differently in the last bit, which changes the bytes of converted datasets
+    (``docs/bvh.md``, "Speed"), so it is not used.
     """
     rot = np.asarray(local_rotations)
     dtype = np.result_type(rot.dtype, np.float32)
@@ -91,13 +95,26 @@ def fk(
             w_pos[j] = trans_jm[j]
             continue
         pr = w_rot[pj]
-        np.matmul(pr, rot_jm[j], out=w_rot[j])
-        if constant:
-            np.matmul(pr, trans_jm[j], out=w_pos[j])
+        r_j = rot_jm[j]
+        if n_frames > 1 and _same_every_frame(r_j):
+            # one (3F, 3) @ (3, 3) product instead of F small ones: the same sums, in the same
+            # order, to the bit (K = 3 either way), at a fraction of the calls
+            np.matmul(pr.reshape(-1, 3), r_j[0], out=w_rot[j].reshape(-1, 3))
         else:
-            np.matmul(pr, trans_jm[j][:, :, None], out=w_pos[j][:, :, None])
+            np.matmul(pr, r_j, out=w_rot[j])
+        t_j = trans_jm[j]
+        if constant or (n_frames > 1 and _same_every_frame(t_j)):
+            # likewise one (3F, 3) @ (3,) product for a translation that does not move
+            np.matmul(pr.reshape(-1, 3), t_j if constant else t_j[0], out=w_pos[j].reshape(-1))
+        else:
+            np.matmul(pr, t_j[:, :, None], out=w_pos[j][:, :, None])
         w_pos[j] += w_pos[pj]
     return w_rot.transpose(1, 0, 2, 3), w_pos.transpose(1, 0, 2)
+
+
+def _same_every_frame(a: NDArray[np.floating]) -> bool:
+    """Whether every frame of ``a`` ``(F, ...)`` equals the first, exactly (NaN never does)."""
+    return bool((a == a[:1]).all())
 
 
 def fk_naive(
