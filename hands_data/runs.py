@@ -42,6 +42,7 @@ __all__ = [
     "REPORT_MD",
     "RUN_JSON",
     "RUN_SCHEMA_VERSION",
+    "SCHEMA_MODELS",
     "TASKS",
     "JointImportance",
     "Metrics",
@@ -272,10 +273,14 @@ def read_metrics(run: str | Path) -> Metrics:
     return _read_model(Path(run) / METRICS_JSON, Metrics)
 
 
+#: (file stem, model) of the run folder's JSON files, for the schema writer.
+SCHEMA_MODELS: tuple[tuple[str, type[BaseModel]], ...] = (("run_manifest", RunManifest), ("run_metrics", Metrics))
+
+
 def json_schemas() -> dict[str, str]:
     """File name -> JSON text of ``run.json``'s and ``metrics.json``'s JSON Schemas."""
     out = {}
-    for stem, model in (("run_manifest", RunManifest), ("run_metrics", Metrics)):
+    for stem, model in SCHEMA_MODELS:
         schema = model.model_json_schema()
         schema["$id"] = f"https://hands-data.invalid/schemas/{stem}.schema.json"
         out[f"{stem}.schema.json"] = json.dumps(schema, indent=2, sort_keys=True) + "\n"
