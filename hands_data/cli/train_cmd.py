@@ -17,12 +17,12 @@ _HINTS = {"force": "pass --resume to continue it, or --force to replace it"}
 @app.command("train-reference")
 @handle_errors(hints=_HINTS)
 def train_reference_command(
-    task: str = typer.Argument(..., help="trajectory (SVAE + latent controller), rot, timing or all."),
-    split: Path = typer.Option(..., "--split", help="Split folder (OUT/splits/NAME, from hands-data split)."),
-    config: str = typer.Option("smoke", "--config", help="smoke, paper or a .json/.yaml config file."),
-    out: Path = typer.Option(..., "--out", "-o", help="Run folder to write (RUNS/NAME)."),
-    device: str = typer.Option("cpu", help="cpu or cuda[:N]."),
-    seed: int | None = typer.Option(None, help="Seed of weights and data order (default: the config's common.seed)."),
+    task: str = typer.Argument(..., metavar="TASK", help="trajectory (SVAE + latent controller), rot, timing or all."),
+    split: Path = typer.Option(..., "--split", metavar="SPLIT", help="Split folder (OUT/splits/NAME, from hands-data split)."),
+    config: str = typer.Option("smoke", "--config", metavar="CONFIG", help="smoke, paper or a .json/.yaml config file."),
+    out: Path = typer.Option(..., "--out", "-o", metavar="RUN", help="Run folder to write (RUNS/NAME)."),
+    device: str = typer.Option("cpu", "--device", metavar="DEVICE", help="cpu or cuda[:N]."),
+    seed: int | None = typer.Option(None, "--seed", metavar="N", help="Seed of weights and data order (default: the config's common.seed)."),
     resume: bool = typer.Option(False, "--resume", help="Continue the run in --out from its checkpoints."),
     force: bool = typer.Option(False, "--force", help="Replace the run in --out."),
 ) -> None:
@@ -59,12 +59,12 @@ def train_reference_command(
 @app.command("evaluate")
 @handle_errors
 def evaluate_command(
-    run: Path = typer.Argument(..., help="Run folder written by train-reference."),
-    split: Path | None = typer.Option(None, "--split", help="Split to evaluate on (default: the run's own); "
+    run: Path = typer.Argument(..., metavar="RUN", help="Run folder written by train-reference."),
+    split: Path | None = typer.Option(None, "--split", metavar="SPLIT", help="Split to evaluate on (default: the run's own); "
                                                              "it must have the same split.json."),
-    dataset: Path | None = typer.Option(None, "--dataset", help="Converted dataset of the split, for the Kalman "
+    dataset: Path | None = typer.Option(None, "--dataset", metavar="DATASET", help="Converted dataset of the split, for the Kalman "
                                                                  "baseline's palm track (default: the one it sits in)."),
-    device: str = typer.Option("cpu", help="cpu or cuda[:N]."),
+    device: str = typer.Option("cpu", "--device", metavar="DEVICE", help="cpu or cuda[:N]."),
 ) -> None:
     """Evaluate a trained run on its split's test side: metrics.json and report.md, no retraining."""
     from hands_data.models.evaluate import evaluate_run
