@@ -9,4 +9,5 @@ from . import (  # noqa: F401
     split_cmd,
     stats_cmd,
     synth_cmd,
+    train_cmd,
 )
