@@ -54,9 +54,14 @@ TRANSCRIPT_SUFFIXES = (".srt", ".vtt", ".csv")
 #: Largest time a cue may have, in seconds (file clock; and, in absolute value, motion clock).
 MAX_TIME_S = 1e6
 _MAX_BYTES = 64 << 20
-_SPEAKER = re.compile(r"^([A-Za-z0-9_\-]+):\s+(.*)$", re.DOTALL)
-_VOICE = re.compile(r"^<v(?:\.[^ >]*)?\s+([^>]+)>(.*)$", re.DOTALL)
-_TAG = re.compile(r"</?[a-zA-Z][^>]*>|<\d[\d:.]*>")
+# Every pattern below runs on untrusted text in linear time: the pieces that repeat next to
+# each other match disjoint characters, or are possessive ('*+', '++'), so that a failed match
+# never tries another split of the same run (tests/test_crash_safety.py feeds each 1 MB).
+_SPEAKER = re.compile(r"([A-Za-z0-9_\-]++):\s++(.*)", re.DOTALL)
+# '<v' [.classes] blanks name '>' text; a tag name never holds blanks or '>', nor a class
+_VOICE = re.compile(r"<v(?:\.[^\s>]*+)?\s++([^>]++)>(.*)", re.DOTALL)
+# a tag ends at the first '>'; it cannot hold a '<' (which starts the next one)
+_TAG = re.compile(r"</?[a-zA-Z][^<>]*+>|<\d[\d:.]*+>")
 # hours: at most 3 digits (999 h is past MAX_TIME_S already, which _timing then names)
 _SRT_TIME = re.compile(r"^\s*(\d{1,3}):([0-5]\d):([0-5]\d)[,.](\d{1,3})\s*$")
 _VTT_TIME = re.compile(r"^\s*(?:(\d{1,3}):)?([0-5]\d):([0-5]\d)\.(\d{3})\s*$")
@@ -76,7 +81,7 @@ class Cue:
 
 def split_speaker(text: str) -> tuple[str | None, str]:
     """``"primary: thank you"`` -> ``("primary", "thank you")``; no prefix -> ``(None, text)``."""
-    m = _SPEAKER.match(text.strip())
+    m = _SPEAKER.fullmatch(text.strip())
     if m:
         return m.group(1), m.group(2).strip()
     return None, text.strip()
@@ -204,7 +209,7 @@ def parse_vtt(text: str, path: str | os.PathLike[str] | None = None) -> list[Cue
         start, end = _timing(p, lines[k], first + k, n, _VTT_TIME, "00:01:02.345 --> 00:01:03.000")  # type: ignore[arg-type]
         body = "\n".join(lines[k + 1 :]).strip()
         speaker = None
-        mv = _VOICE.match(body)
+        mv = _VOICE.fullmatch(body)
         if mv:
             speaker, body = mv.group(1).strip(), mv.group(2)
         body = _TAG.sub("", body).strip()
