@@ -25,9 +25,11 @@ INDEX_COLUMNS = (
     "primary_motion", "robot_motion", "primary_actor", "robot_actor",
     "audio", "annotations", "holder", "transcript",
 )
-_ID = re.compile(r"^[A-Za-z0-9_.\-]+$")
-_PAIR = re.compile(r"^([A-Za-z0-9_.]+)-([A-Za-z0-9_.]+)$")
-_TAKE_DIR = re.compile(r"^(?P<act>[a-z0-9-]+?)(?:-(?P<rep>\d+))?$")
+# matched with fullmatch: '$' would also match before a trailing newline
+_ID = re.compile(r"[A-Za-z0-9_.\-]+")
+_PAIR = re.compile(r"([A-Za-z0-9_.]+)-([A-Za-z0-9_.]+)")
+_TAKE_DIR = re.compile(r"(?P<act>[a-z0-9-]+?)(?:-(?P<rep>\d+))?")
+_ROLES = ("primary", "robot")
 _MAX_INDEX_BYTES = 16 << 20
 
 
@@ -133,10 +135,46 @@ def _first(folder: Path, stem: str, suffixes: tuple[str, ...]) -> Path | None:
     return None
 
 
+def _confined(path: Path | None, root: str) -> Path | None:
+    """``path`` when it (followed through any link) lies inside the folder ``root`` (a
+    resolved path), else ``None``."""
+    if path is None:
+        return None
+    full = os.path.realpath(path)
+    return path if full.startswith(root + os.sep) else None
+
+
+def _outside(paths: dict[str, Path | None], root: str, src: Path) -> tuple[dict[str, Path | None], HandsDataError | None]:
+    """The found files of a take with those that leave the export folder (through a link)
+    dropped, and the problem that names the first of them (as the index layout refuses them)."""
+    kept: dict[str, Path | None] = {}
+    problem: HandsDataError | None = None
+    for name, p in paths.items():
+        kept[name] = _confined(p, root)
+        if p is not None and kept[name] is None and problem is None:
+            problem = InputError(
+                f"{p}: leads outside the export folder {src} (to {os.path.realpath(p)}); a "
+                f"take's files must lie inside it", path=p)
+    return kept, problem
+
+
+def _read_actors(overrides: dict[str, object], path: Path) -> tuple[dict[str, str], HandsDataError | None]:
+    """take.json's ``actors`` (role -> namespace in take.fbx), checked."""
+    actors = overrides.get("actors", {"primary": "primary", "robot": "robot"})
+    if not isinstance(actors, dict) or not all(isinstance(v, str) for v in actors.values()):
+        return {}, InputError(f"{path}: 'actors' must map each role to a namespace (text)", path=path)
+    unknown = sorted(set(actors) - set(_ROLES))
+    if unknown:
+        return {}, InputError(f"{path}: 'actors' has roles {unknown}; the roles are "
+                              f"{', '.join(_ROLES)}", path=path)
+    return actors, None
+
+
 def _from_layout(src: Path) -> list[TakeSource]:
     takes: list[TakeSource] = []
+    root = os.path.realpath(src)
     for pair_dir in sorted(p for p in src.iterdir() if p.is_dir() and not p.name.startswith(".")):
-        m = _PAIR.match(pair_dir.name)
+        m = _PAIR.fullmatch(pair_dir.name)
         if not m:
             continue
         for take_dir in sorted(p for p in pair_dir.iterdir() if p.is_dir()):
@@ -145,31 +183,43 @@ def _from_layout(src: Path) -> list[TakeSource]:
             both = _first(take_dir, "take", (".fbx",))
             if not (primary or robot or both):
                 continue
+            found, problem = _outside({
+                "primary": primary, "robot": robot, "take": both,
+                "take.json": take_dir / "take.json" if (take_dir / "take.json").is_file() else None,
+                "audio": _first(take_dir, "audio", (".wav", ".flac", ".ogg")),
+                "annotations": _first(take_dir, "annotations", (".csv", ".eaf")),
+                "holder": _first(take_dir, "holder", (".csv",)),
+                "transcript": _first(take_dir, "transcript", (".srt", ".vtt", ".csv")),
+            }, root, src)
+            if problem is None:
+                primary, robot, both = found["primary"], found["robot"], found["take"]
+            else:  # the take fails; nothing outside is read, not even its motion files
+                primary = robot = both = None
+                found = dict.fromkeys(found)
             motions: list[MotionSource] = []
-            problem: HandsDataError | None = None
-            try:
-                overrides = _read_take_json(take_dir / "take.json")
-            except HandsDataError as e:
-                overrides, problem = {}, e
+            overrides: dict[str, object] = {}
+            if found["take.json"] is not None:
+                try:
+                    overrides = _read_take_json(take_dir / "take.json")
+                except HandsDataError as e:
+                    problem = problem or e
             if both is not None and not (primary or robot):
-                actors = overrides.get("actors", {"primary": "primary", "robot": "robot"})
-                if not isinstance(actors, dict):
-                    problem = InputError(f"{take_dir / 'take.json'}: 'actors' must map role to namespace")
-                    actors = {}
+                actors, bad = _read_actors(overrides, take_dir / "take.json")
+                problem = problem or bad
                 motions.append(MotionSource(
                     both, both.relative_to(src).as_posix(),
                     tuple((str(r), str(a)) for r, a in sorted(actors.items())),
                 ))
             else:
                 for role, path in (("primary", primary), ("robot", robot)):
-                    if path is None:
+                    if path is None and problem is None:
                         problem = problem or MissingSourceError(
                             f"{take_dir}: no {role}.bvh or {role}.fbx beside the other actor's file",
                             path=take_dir,
                         )
-                    else:
+                    elif path is not None:
                         motions.append(MotionSource(path, path.relative_to(src).as_posix(), ((role, None),)))
-            tm = _TAKE_DIR.match(take_dir.name)
+            tm = _TAKE_DIR.fullmatch(take_dir.name)
             activity, rep = None, None
             if tm:
                 try:
@@ -178,16 +228,23 @@ def _from_layout(src: Path) -> list[TakeSource]:
                 except KeyError:
                     activity = None
             activity = overrides.get("activity_id", activity)  # type: ignore[assignment]
+            if activity is not None:
+                try:
+                    activity = activity_by_id(activity).activity_id if isinstance(activity, str) else None
+                except KeyError as e:
+                    problem = problem or InputError(f"{take_dir / 'take.json'}: {e.args[0]}",
+                                                    path=take_dir / "take.json")
+                    activity = None
+                if activity is None:
+                    problem = problem or InputError(f"{take_dir / 'take.json'}: 'activity_id' must be "
+                                                    f"an activity id (text)", path=take_dir / "take.json")
             take_id = str(overrides.get("take_id", f"{pair_dir.name}_{take_dir.name}"))
             takes.append(TakeSource(
                 take_id=take_id, pair=pair_dir.name, root=src, motions=motions,
                 primary_participant=m.group(1), robot_participant=m.group(2),
                 activity_id=activity, repetition=rep,
-                audio=_first(take_dir, "audio", (".wav", ".flac", ".ogg")),
-                annotations=_first(take_dir, "annotations", (".csv", ".eaf")),
-                holder=_first(take_dir, "holder", (".csv",)),
-                transcript=_first(take_dir, "transcript", (".srt", ".vtt", ".csv")),
-                overrides=overrides, problem=problem,
+                audio=found["audio"], annotations=found["annotations"], holder=found["holder"],
+                transcript=found["transcript"], overrides=overrides, problem=problem,
             ))
     _check_unique(takes, src)
     return takes
@@ -202,11 +259,23 @@ def _read_take_json(path: Path) -> dict[str, object]:
 def _check_unique(takes: list[TakeSource], where: Path) -> None:
     seen: dict[str, TakeSource] = {}
     for t in takes:
-        if not _ID.match(t.take_id):
+        if not _ID.fullmatch(t.take_id):
             raise InputError(f"{where}: take id {t.take_id!r} has characters other than A-Z a-z 0-9 _ . -")
         if t.take_id in seen:
             raise InputError(f"{where}: take id {t.take_id!r} appears twice")
         seen[t.take_id] = t
+
+
+def _names(names: set[str], n: int = 8) -> str:
+    """At most ``n`` of ``names`` (sorted, each cut to 40 characters) for a message."""
+    shown = sorted(names)
+    text = f"[{', '.join(repr(x[:40]) for x in shown[:n])}]"
+    return text + (f" and {len(shown) - n} more" if len(shown) > n else "")
+
+
+def _quote(text: str, n: int = 120) -> str:
+    """``repr`` of ``text``, cut to about ``n`` characters for a message."""
+    return repr(text) if len(text) <= n else repr(text[:n]) + f"... ({len(text)} characters)"
 
 
 def _inside(root: Path, rel: str, index: Path, entry: int | str, column: str) -> Path:
@@ -215,12 +284,17 @@ def _inside(root: Path, rel: str, index: Path, entry: int | str, column: str) ->
         raise IndexFileError(index, entry, f"column {column!r} is empty")
     p = Path(rel)
     if p.is_absolute() or ".." in p.parts or "\0" in rel:
-        raise IndexFileError(index, entry, f"{column} {rel!r} must be a relative path inside {root}")
-    full = (root / p).resolve()
-    if not full.is_relative_to(root.resolve()):
-        raise IndexFileError(index, entry, f"{column} {rel!r} leaves the export folder {root}")
-    if not full.is_file():
-        raise MissingSourceError(f"{index}, entry {entry}: {column} {rel!r} does not exist", path=root / p)
+        raise IndexFileError(index, entry, f"{column} {_quote(rel)} must be a relative path inside {root}")
+    try:
+        full = (root / p).resolve()
+        if not full.is_relative_to(root.resolve()):
+            raise IndexFileError(index, entry, f"{column} {_quote(rel)} leaves the export folder {root}")
+        exists = full.is_file()
+    except OSError as e:  # a name too long for the file system, say
+        raise IndexFileError(index, entry, f"{column} {_quote(rel)}: not a usable path "
+                                           f"({e.strerror or e})") from None
+    if not exists:
+        raise MissingSourceError(f"{index}, entry {entry}: {column} {_quote(rel)} does not exist", path=root / p)
     return full
 
 
@@ -239,6 +313,8 @@ def _from_index(src: Path, index: Path) -> list[TakeSource]:
             raise IndexFileError(index, f"line {e.lineno}", f"invalid JSON: {e.msg}") from None
         except RecursionError:
             raise IndexFileError(index, None, "invalid JSON: nested too deeply") from None
+        except ValueError as e:  # an integer of more than sys.get_int_max_str_digits() digits
+            raise IndexFileError(index, None, f"invalid JSON: {str(e)[:120]}") from None
         if not isinstance(data, list) or not all(isinstance(r, dict) for r in data):
             raise IndexFileError(index, None, "expected a JSON list of objects")
         rows = data
@@ -247,7 +323,7 @@ def _from_index(src: Path, index: Path) -> list[TakeSource]:
         try:
             unknown = set(reader.fieldnames or []) - set(INDEX_COLUMNS)
             if unknown:
-                raise IndexFileError(index, "header", f"unknown columns {sorted(unknown)}; known: {', '.join(INDEX_COLUMNS)}")
+                raise IndexFileError(index, "header", f"unknown columns {_names(unknown)}; known: {', '.join(INDEX_COLUMNS)}")
             rows = list(reader)
         except csv.Error as e:  # a field over csv's limit (128 kB), a NUL
             raise IndexFileError(index, None, f"not a readable CSV row after line {reader.line_num} ({e})") from None
@@ -255,13 +331,17 @@ def _from_index(src: Path, index: Path) -> list[TakeSource]:
     root = src.resolve()
     for i, row in enumerate(rows, start=1):
         entry = f"row {i}" if index.suffix == ".csv" else f"item {i}"
+        if None in row:  # csv.DictReader puts the cells beyond the header under None
+            extra = row[None]
+            raise IndexFileError(index, entry, f"{len(extra) if isinstance(extra, list) else 1} "
+                                               f"cell(s) more than the header's columns")
         r = {k: ("" if v is None else str(v)).strip() for k, v in row.items()}
         unknown = set(r) - set(INDEX_COLUMNS)
         if unknown:
-            raise IndexFileError(index, entry, f"unknown keys {sorted(unknown)}")
+            raise IndexFileError(index, entry, f"unknown keys {_names(unknown)}")
         take_id = r.get("take_id", "")
-        if not take_id or not _ID.match(take_id):
-            raise IndexFileError(index, entry, f"take_id {take_id!r} must be non-empty, of A-Z a-z 0-9 _ . -")
+        if not take_id or not _ID.fullmatch(take_id):
+            raise IndexFileError(index, entry, f"take_id {_quote(take_id)} must be non-empty, of A-Z a-z 0-9 _ . -")
         prim = _inside(root, r.get("primary_motion", ""), index, entry, "primary_motion")
         motions: list[MotionSource]
         if r.get("robot_motion"):

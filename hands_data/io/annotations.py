@@ -319,7 +319,9 @@ def read_annotations_csv(
         raise AnnotationError(p, "empty file: expected a header line", row=1)
     unknown = [h for h in header if h not in _CSV_COLS]
     if unknown:
-        raise AnnotationError(p, f"unknown columns {unknown}; known: {', '.join(_CSV_COLS)}", row=1)
+        shown = f"[{', '.join(repr(c[:40]) for c in unknown[:8])}]"  # a message of bounded size
+        shown += f" and {len(unknown) - 8} more" if len(unknown) > 8 else ""
+        raise AnnotationError(p, f"unknown columns {shown}; known: {', '.join(_CSV_COLS)}", row=1)
     if len(set(header)) != len(header):
         raise AnnotationError(p, "a column appears twice in the header", row=1)
     has_frames = {"start_frame", "end_frame"} <= set(header)

@@ -54,7 +54,8 @@ def _to_float(data: NDArray, dtype: type[np.floating], path: Path) -> NDArray[np
     """Integer PCM (left-justified by scipy) or float samples to floats in [-1, 1]."""
     kind = data.dtype.kind
     if kind == "f":
-        return data.astype(dtype, copy=False)
+        with np.errstate(over="ignore"):  # float64 beyond float32: inf, which the caller names
+            return data.astype(dtype, copy=False)
     if kind == "u":  # 8-bit WAV is unsigned with a 128 bias
         bits = data.dtype.itemsize * 8
         mid = float(1 << (bits - 1))
@@ -344,8 +345,11 @@ def check_finite_samples(
     """Raise naming the first non-finite sample (index ``offset`` + its row)."""
     if samples.dtype.kind != "f":
         return
-    # one float32 sum finds any NaN or infinity cheaply (a sum that overflows is looked at too)
-    if np.isfinite(np.add.reduce(samples.ravel(), dtype=np.float32)):
+    # one float32 sum finds any NaN or infinity cheaply (a sum that overflows is looked at too,
+    # so the overflow is expected here and no warning of the caller's)
+    with np.errstate(over="ignore", invalid="ignore"):
+        total = np.add.reduce(samples.ravel(), dtype=np.float32)
+    if np.isfinite(total):
         return
     bad = ~np.isfinite(samples)
     if bad.any():
@@ -366,6 +370,14 @@ def mix_to_mono(samples: ArrayLike) -> NDArray[np.float32]:
         return x.astype(np.float32, copy=False)
     if x.ndim != 2:
         raise AudioError(f"samples must be (n,) or (n, channels), got shape {x.shape}")
+    try:
+        with np.errstate(over="raise"):  # costs nothing unless a sum overflows
+            return _mix(x)
+    except FloatingPointError:  # float samples near float32's limit: add them in float64
+        return x.astype(np.float64).mean(axis=1).astype(np.float32)
+
+
+def _mix(x: NDArray) -> NDArray[np.float32]:
     # a per-column sum is several times faster than x.mean(axis=1) on (n, 2) arrays
     if x.shape[1] > 1 and x.dtype == np.float32:
         out = np.add(x[:, 0], x[:, 1])  # saves the copy of the first column

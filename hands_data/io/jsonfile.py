@@ -31,6 +31,8 @@ def read_json_object(path: Path, error: type[HandsDataError], *, max_bytes: int)
         raise error(f"{path}: line {e.lineno}: invalid JSON ({e.msg})", path=path) from None
     except RecursionError:
         raise error(f"{path}: invalid JSON (nested too deeply)", path=path) from None
+    except ValueError as e:  # an integer of more than sys.get_int_max_str_digits() digits
+        raise error(f"{path}: invalid JSON ({str(e)[:120]})", path=path) from None
     if not isinstance(data, dict):
         raise error(f"{path}: expected a JSON object, found {type(data).__name__}", path=path)
     return data
