@@ -1,22 +1,34 @@
 """Atomic file writes: write to a temporary name in the same folder, then rename.
 
 A reader never sees a half-written file under its final name, and a failure leaves the
-previous file (if any) untouched.
+previous file (if any) untouched. :func:`atomic_group` does the same for several files that
+belong together (all renamed, or none); :func:`remove_temporaries` removes what a killed
+writer left; :func:`inside_folder` refuses a path that would go through a symbolic link.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import re
 import shutil
+import stat
 import tempfile
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
-from hands_data.errors import ExportError, OutputExistsError
+from hands_data.errors import ExportError, OutputExistsError, OutputLinkError
 
-__all__ = ["atomic_path", "atomic_write_bytes", "atomic_write_text", "atomic_copy", "sha256_file"]
+__all__ = [
+    "atomic_path", "atomic_write_bytes", "atomic_write_text", "atomic_copy", "atomic_group",
+    "AtomicGroup", "is_temporary", "remove_temporaries", "inside_folder", "unlink_inside",
+    "sha256_file",
+]
+
+#: The names :func:`atomic_path` gives its temporaries: ``.<final name>.<8 random>.tmp``
+#: (``tempfile.mkstemp``'s random part is 8 characters of ``a-z 0-9 _``).
+_TEMPORARY = re.compile(r"\..+\.[a-z0-9_]{8}\.tmp", re.DOTALL)
 
 
 @contextmanager
@@ -78,6 +90,101 @@ def atomic_copy(src: str | Path, final: str | Path) -> None:
     """Copy the file ``src`` to ``final`` atomically (see :func:`atomic_path`)."""
     with atomic_path(final) as tmp:
         shutil.copyfile(src, tmp)
+
+
+def is_temporary(name: str) -> bool:
+    """Whether a file name is one of :func:`atomic_path`'s temporaries."""
+    return _TEMPORARY.fullmatch(name) is not None
+
+
+def remove_temporaries(folder: str | Path) -> list[Path]:
+    """Remove every temporary of :func:`atomic_path` below ``folder`` (what a writer killed
+    before its rename left); return them. Symbolic links to folders are not entered.
+
+    Only call it while no other writer uses ``folder`` (hold its lock). Raises
+    ``ExportError`` when one cannot be removed.
+    """
+    removed: list[Path] = []
+    for top, dirs, files in os.walk(folder, followlinks=False):
+        for name in files:
+            if is_temporary(name):
+                p = Path(top) / name
+                try:
+                    p.unlink(missing_ok=True)
+                except OSError as e:
+                    raise ExportError(f"{p}: cannot be removed ({e.strerror or e})", path=p) from None
+                removed.append(p)
+        dirs[:] = [d for d in dirs if not os.path.islink(os.path.join(top, d))]
+    return removed
+
+
+def inside_folder(root: str | Path, rel: str) -> Path:
+    """``root / rel``, after checking that no folder between them is a symbolic link.
+
+    ``rel`` is '/'-separated and relative. ``root`` itself may be a link (the user chose it);
+    the folders below it must be real, so that nothing is written or deleted elsewhere through
+    them. The file itself may be a link: writing replaces a link (:func:`atomic_path` renames
+    over it) and deleting removes the link, neither follows it. Raises ``OutputLinkError``.
+    """
+    root = Path(root)
+    parts = rel.split("/")
+    cur = root
+    for part in parts[:-1]:
+        cur = cur / part
+        try:
+            st = os.lstat(cur)
+        except FileNotFoundError:
+            break  # made later as a real folder
+        except OSError:
+            break  # not a folder: the write names the problem
+        if stat.S_ISLNK(st.st_mode):
+            raise OutputLinkError(cur, os.readlink(cur))
+    return root.joinpath(*parts)
+
+
+def unlink_inside(root: str | Path, rel: str) -> bool:
+    """Remove the file ``root / rel`` (a link is removed, not followed); whether it was there.
+
+    Raises ``OutputLinkError`` (see :func:`inside_folder`), ``ExportError`` when it cannot be
+    removed (a read-only folder, say) or is a folder.
+    """
+    p = inside_folder(root, rel)
+    try:
+        p.unlink()
+    except FileNotFoundError:
+        return False
+    except OSError as e:
+        raise ExportError(f"{p}: cannot be removed ({e.strerror or e})", path=p) from None
+    return True
+
+
+class AtomicGroup:
+    """Files written under temporary names and renamed together (see :func:`atomic_group`)."""
+
+    def __init__(self, stack: ExitStack, fsync: bool) -> None:
+        self._stack = stack
+        self._fsync = fsync
+        self.finals: list[Path] = []
+
+    def path(self, final: str | Path) -> Path:
+        """A temporary path to write ``final``'s content to; renamed to ``final`` when the
+        group succeeds (raises like :func:`atomic_path`)."""
+        tmp = self._stack.enter_context(atomic_path(final, fsync=self._fsync))
+        self.finals.append(Path(final))
+        return tmp
+
+
+@contextmanager
+def atomic_group(*, fsync: bool = False) -> Iterator[AtomicGroup]:
+    """Write several files that belong together: every ``group.path(final)`` is a temporary,
+    and only when the block succeeds are they all renamed to their finals (the last asked for
+    first). On an exception every temporary is removed and every final left as it was.
+
+    A process killed during the renames can leave some finals new and some old; a caller that
+    must know (``convert``) records each group as done only after the block.
+    """
+    with ExitStack() as stack:
+        yield AtomicGroup(stack, fsync)
 
 
 def sha256_file(path: str | Path, *, chunk: int = 1 << 20, on_chunk: Callable[[int], None] | None = None) -> str:

@@ -1,8 +1,13 @@
 """`convert`: an export folder to a converted dataset; `merge`: shards into one dataset.
 
-Takes are mapped over any ``concurrent.futures.Executor`` (a process pool by default). Each
-take is written under temporary names and renamed, so a failing take never corrupts others;
-a re-run converts only takes whose sources changed (sha256 in ``dataset.json``).
+Takes are mapped over any ``concurrent.futures.Executor`` (a process pool by default). One
+writer at a time holds the dataset folder (:func:`hands_data.locking.writer_lock`). Each
+take's outputs are written under temporary names and renamed together only when the whole
+take succeeded, so a failing take never corrupts others and keeps the outputs it had; each
+done take is appended to a journal, so a run killed at any moment resumes where it stopped
+(see ``docs/dataset.md``, "Re-runs, crashes and integrity"). A re-run converts only takes
+whose sources changed (sha256 in ``dataset.json``; a source with the size and ``mtime_ns``
+recorded there is not hashed again unless ``verify``).
 """
 
 from __future__ import annotations
@@ -12,6 +17,8 @@ import hashlib
 import json
 import logging
 import os
+import threading
+import time
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import (
     Executor,
@@ -22,11 +29,20 @@ from concurrent.futures import (
 )
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from hands_data._version import __version__
-from hands_data.assembly import assemble_take
-from hands_data.atomic import atomic_copy, atomic_write_text, sha256_file
+from hands_data.atomic import (
+    atomic_copy,
+    atomic_group,
+    atomic_write_text,
+    inside_folder,
+    remove_temporaries,
+    sha256_file,
+    unlink_inside,
+)
 from hands_data.conventions import (
+    CLAP_WINDOW_S,
     DEFAULT_ROOT_CONVENTION,
     HANDEDNESS,
     OUTPUT_UNIT,
@@ -36,21 +52,32 @@ from hands_data.conventions import (
     UP_AXIS,
     SourceUnit,
 )
-from hands_data.dataset import read_manifest, read_take_data
 from hands_data.discovery import TakeSource, discover
-from hands_data.errors import DatasetError, HandsDataError, OutputExistsError
-from hands_data.export.card import dataset_card
-from hands_data.export.parquet import (
-    handovers_table,
-    takes_table,
-    utterances_table,
-    write_frames,
-    write_table,
+from hands_data.errors import (
+    DatasetError,
+    ExportError,
+    HandsDataError,
+    OutputExistsError,
+    OutputLinkError,
 )
+from hands_data.integrity import (
+    OUTPUT_DIRS,
+    FileStat,
+    check_file,
+    file_stat,
+    listed_files,
+    read_manifest,
+    read_stat_cache,
+    unlisted_files,
+    write_stat_cache,
+)
+from hands_data.journal import Journal, read_journal, remove_journal
 from hands_data.layout import (
     CARD_NAME,
+    FRAMES_DIR,
     HANDOVERS_TABLE,
     MANIFEST_NAME,
+    STATE_DIR,
     TABLES,
     TAKES_TABLE,
     UTTERANCES_TABLE,
@@ -61,14 +88,32 @@ from hands_data.layout import (
     skeleton_path,
     source_root_record,
 )
-from hands_data.records import DatasetManifest, FailedTake, OutputFile, SourceFile, TakeEntry
-from hands_data.sync import DEFAULT_CLAP_WINDOW_S
+from hands_data.locking import WriterLock, writer_lock
+from hands_data.records import (
+    DatasetManifest,
+    FailedTake,
+    JournalHeader,
+    OutputFile,
+    SourceFile,
+    TakeEntry,
+)
+
+if TYPE_CHECKING:
+    from hands_data.takedata import TakeData
 
 __all__ = ["ConvertOptions", "ConvertReport", "convert", "merge", "shard_of"]
 
 log = logging.getLogger(__name__)
 
 Progress = Callable[[str, str], None]  # (status: "ok"|"skipped"|"mcap"|"failed", take_id)
+
+#: A source whose mtime is closer than this to the moment it is hashed is "racy": a write in
+#: the same timestamp tick as the hash would keep its mtime (coarse clocks, 2 s on FAT, network
+#: file systems' skew), so it is hashed again next time. The manifest records every mtime (it
+#: stays the same for the same sources); which sources are racy is in the stat cache.
+RECENT_NS = 2_000_000_000
+#: How often a worker checks that the process that started it is still there.
+_PARENT_POLL_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -78,12 +123,18 @@ class ConvertOptions:
     unit: SourceUnit = "auto"
     lenient: bool = False
     mcap: bool = False
-    clap_window_s: float | None = DEFAULT_CLAP_WINDOW_S
+    clap_window_s: float | None = CLAP_WINDOW_S
 
 
 @dataclass
 class ConvertReport:
-    """What a run did. ``ok`` is False when any take failed."""
+    """What a run did. ``ok`` is False when any take failed.
+
+    ``unchanged_by_stat``: skipped takes whose sources had the size and ``mtime_ns`` the
+    manifest records, so were not hashed (``verify=True`` hashes them); ``resumed``: takes a
+    killed run had finished, kept (also in ``skipped``); ``temporaries_removed``: files a killed run left;
+    ``took_over``: the holder record of a dead writer whose lock this run took over.
+    """
 
     out: Path
     converted: list[str] = field(default_factory=list)
@@ -92,6 +143,10 @@ class ConvertReport:
     mcap_added: list[str] = field(default_factory=list)
     failed: list[FailedTake] = field(default_factory=list)
     manifest: DatasetManifest | None = None
+    unchanged_by_stat: list[str] = field(default_factory=list)
+    resumed: list[str] = field(default_factory=list)
+    temporaries_removed: int = 0
+    took_over: dict[str, object] | None = None
 
     @property
     def ok(self) -> bool:
@@ -112,26 +167,98 @@ def _conventions() -> dict[str, str]:
     }
 
 
-def _hash_sources(source: TakeSource) -> list[SourceFile]:
-    return [
-        SourceFile(path=source.rel(p) or p.name, sha256=sha256_file(p), size=p.stat().st_size)
-        for p in source.source_paths()
-    ]
+# --- the heavy parts, imported when a take is converted (a no-op re-run needs none) ---------
+def assemble_take(source: TakeSource, **kwargs: Any) -> TakeData:
+    """:func:`hands_data.assembly.assemble_take` (imported on first use)."""
+    from hands_data.assembly import assemble_take as assemble
+
+    return assemble(source, **kwargs)
 
 
-def _outputs_intact(out: Path, entry: TakeEntry) -> bool:
-    """Whether a take's outputs, and the skeletons its actors name, are still there."""
-    for o in entry.outputs:
-        p = out / o.path
-        if not p.is_file() or p.stat().st_size != o.size:
+def _write_frames(data: TakeData, actor: Any, path: Path) -> None:
+    from hands_data.export.parquet import write_frames
+
+    write_frames(data, actor, str(path))
+
+
+# --- sources -------------------------------------------------------------------------------
+def _hash_sources(source: TakeSource) -> tuple[list[SourceFile], list[str]]:
+    """sha256, size and mtime_ns of each source, and the paths of the racy ones (changing
+    while hashed, or too recent to be trusted by their stat next time, see :data:`RECENT_NS`)."""
+    out, racy = [], []
+    for p in source.source_paths():
+        before = os.stat(p)
+        started = time.time_ns()
+        digest = sha256_file(p)
+        after = os.stat(p)
+        rel = source.rel(p) or p.name
+        steady = (before.st_size, before.st_mtime_ns) == (after.st_size, after.st_mtime_ns)
+        if not (steady and after.st_mtime_ns < started - RECENT_NS):
+            racy.append(rel)
+        out.append(SourceFile(path=rel, sha256=digest, size=after.st_size, mtime_ns=after.st_mtime_ns))
+    return out, racy
+
+
+def _same_content(a: Sequence[SourceFile], b: Sequence[SourceFile]) -> bool:
+    return [(s.path, s.sha256, s.size) for s in a] == [(s.path, s.sha256, s.size) for s in b]
+
+
+def _unchanged_by_stat(source: TakeSource, prev: TakeEntry, racy: set[str]) -> bool:
+    """Whether every source has the path, size and mtime_ns the previous entry records, and
+    none was racy when hashed."""
+    paths = source.source_paths()
+    if len(paths) != len(prev.sources):
+        return False
+    root = str(source.root) + os.sep
+    for p, rec in zip(paths, prev.sources, strict=True):
+        text = str(p)  # source.rel(p), without pathlib's cost, for the paths below the root
+        rel = text[len(root):].replace(os.sep, "/") if text.startswith(root) else source.rel(p)
+        if rec.mtime_ns is None or rel != rec.path or rel in racy:
             return False
-    return all((out / skeleton_path(a.skeleton_id)).is_file() for a in entry.take.actors)
+        try:
+            st = os.stat(p)
+        except OSError:
+            return False
+        if st.st_size != rec.size or st.st_mtime_ns != rec.mtime_ns:
+            return False
+    return True
+
+
+# --- outputs -------------------------------------------------------------------------------
+def _outputs_intact(
+    out: Path, entry: TakeEntry, cached: dict[str, FileStat], *, hash_changed: bool,
+) -> dict[str, FileStat] | None:
+    """The stats of a take's outputs when they are the files its entry records, and the
+    skeletons its actors name are there; else ``None``. A file whose stat differs from
+    ``cached`` is hashed when ``hash_changed``, else counts as not intact."""
+    stats: dict[str, FileStat] = {}
+    for o in entry.outputs:
+        c = cached.get(o.path)
+        if not hash_changed:
+            now = file_stat(out / o.path)
+            if c is None or now != tuple(c) or now[0] != o.size:
+                return None
+            stats[o.path] = now
+            continue
+        what, now = check_file(out, o, c)
+        if what is not None or now is None:
+            return None
+        stats[o.path] = now
+    for a in entry.take.actors:
+        if file_stat(out / skeleton_path(a.skeleton_id)) is None:
+            return None
+    return stats
+
+
+Outcome = tuple[str, str, dict[str, FileStat], list[str]]
 
 
 def _convert_one(
-    source: TakeSource, out: Path, options: ConvertOptions, previous: str | None
-) -> tuple[str, str]:
-    """Worker: convert one take. Returns ``(status, json)`` with status ok|skipped|failed."""
+    source: TakeSource, out: Path, options: ConvertOptions, previous: str | None,
+    cached: dict[str, FileStat], verify: bool,
+) -> Outcome:
+    """Worker: convert one take. Returns ``(status, json, output stats, racy sources)`` with
+    status ok|skipped|failed (json: a ``TakeEntry``, or a ``FailedTake``)."""
     try:
         if source.problem is not None:
             raise source.problem
@@ -140,45 +267,67 @@ def _convert_one(
             hashing = hasher.submit(_hash_sources, source)
             if previous is not None:
                 prev = TakeEntry.model_validate_json(previous)
-                if prev.sources == hashing.result() and _outputs_intact(out, prev):
-                    has_mcap = any(o.path == mcap_path(source.take_id) for o in prev.outputs)
-                    if not options.mcap or has_mcap:
-                        return "skipped", previous
-                    return "mcap", _add_mcap(source, out, prev).model_dump_json()
+                sources, racy = hashing.result()
+                if _same_content(prev.sources, sources):
+                    stats = _outputs_intact(out, prev, cached, hash_changed=True)
+                    if stats is not None:
+                        prev.sources = sources  # the mtimes seen now
+                        if not options.mcap or _has_mcap(prev):
+                            return "skipped", prev.model_dump_json(), stats, racy
+                        entry, mcap_stat = _add_mcap(source, out, prev)
+                        return "mcap", entry.model_dump_json(), {**stats, **mcap_stat}, racy
             data = assemble_take(
                 source, unit=options.unit, lenient=options.lenient, keep_audio=options.mcap,
                 clap_window_s=options.clap_window_s,
             )
-            sources = hashing.result()
-        outputs: list[OutputFile] = []
-        rels = [frames_path(data.take.pair, data.take.take_id, a.actor) for a in data.actors]
-        with ThreadPoolExecutor(max_workers=max(1, len(rels))) as writers:  # pyarrow frees the GIL
-            list(writers.map(lambda a, rel: write_frames(data, a, str(out / rel)), data.actors, rels))
-        for actor, rel in zip(data.actors, rels, strict=True):
-            outputs.append(_output(out, rel))
-            skel_rel = skeleton_path(actor.skeleton.skeleton_id)
-            if not (out / skel_rel).is_file():
-                atomic_write_text(out / skel_rel, actor.skeleton.model_dump_json(indent=2) + "\n")
-        if options.mcap:
-            from hands_data.export.mcap import write_take_mcap
-
-            rel = mcap_path(data.take.take_id)
-            write_take_mcap(data, out / rel, overwrite=True, attachments=_attachments(source))
-            outputs.append(_output(out, rel))
-        entry = TakeEntry(
-            take=data.take, sources=sources, outputs=outputs,
-            handovers=data.handovers, utterances=data.utterances,
-        )
-        return "ok", entry.model_dump_json()
+            sources, racy = hashing.result()
+        return "ok", *_write_take(source, data, out, options, sources), racy
     except HandsDataError as e:
-        return "failed", _failed(source, str(e), type(e).__name__, e.remedy)
+        return "failed", _failed(source, str(e), type(e).__name__, e.remedy), {}, []
     except (MemoryError, OSError) as e:
-        return "failed", _failed(source, f"{type(e).__name__}: {e}", type(e).__name__)
+        return "failed", _failed(source, f"{type(e).__name__}: {e}", type(e).__name__), {}, []
     except Exception as e:  # a bug must not take the other takes down; the trace goes to the log
         log.exception("take %s: internal error", source.take_id)
         return "failed", _failed(
             source, f"internal error ({type(e).__name__}: {e}); please report it", "InternalError"
-        )
+        ), {}, []
+
+
+def _write_take(
+    source: TakeSource, data: TakeData, out: Path, options: ConvertOptions,
+    sources: list[SourceFile],
+) -> tuple[str, dict[str, FileStat]]:
+    """Write a take's outputs under temporary names, rename them together; its entry's JSON
+    and the stats of its outputs."""
+    rels = [frames_path(data.take.pair, data.take.take_id, a.actor) for a in data.actors]
+    records: list[OutputFile] = []
+    with atomic_group() as group:
+        tmps = [group.path(inside_folder(out, rel)) for rel in rels]
+        with ThreadPoolExecutor(max_workers=max(1, len(rels))) as writers:  # pyarrow frees the GIL
+            list(writers.map(lambda a, tmp: _write_frames(data, a, tmp), data.actors, tmps))
+        for rel, tmp in zip(rels, tmps, strict=True):
+            records.append(OutputFile(path=rel, sha256=sha256_file(tmp), size=tmp.stat().st_size))
+        for skel_rel, actor in {skeleton_path(a.skeleton.skeleton_id): a for a in data.actors}.items():
+            if file_stat(inside_folder(out, skel_rel)) is None:
+                text = actor.skeleton.model_dump_json(indent=2) + "\n"
+                group.path(inside_folder(out, skel_rel)).write_text(text, encoding="utf-8")
+        if options.mcap:
+            from hands_data.export.mcap import write_take_mcap
+
+            rel = mcap_path(data.take.take_id)
+            tmp = group.path(inside_folder(out, rel))
+            write_take_mcap(data, tmp, overwrite=True, attachments=_attachments(source))
+            records.append(OutputFile(path=rel, sha256=sha256_file(tmp), size=tmp.stat().st_size))
+    stats = {}
+    for o in records:
+        st = file_stat(out / o.path)
+        if st is not None:
+            stats[o.path] = st
+    entry = TakeEntry(
+        take=data.take, sources=sources, outputs=records,
+        handovers=data.handovers, utterances=data.utterances,
+    )
+    return entry.model_dump_json(), stats
 
 
 def _failed(source: TakeSource, error: str, error_type: str, remedy: str | None = None) -> str:
@@ -196,9 +345,15 @@ def _attachments(source: TakeSource) -> dict[str, bytes]:
     }
 
 
-def _add_mcap(source: TakeSource, out: Path, entry: TakeEntry) -> TakeEntry:
+def _has_mcap(entry: TakeEntry) -> bool:
+    return any(o.path == mcap_path(entry.take.take_id) for o in entry.outputs)
+
+
+def _add_mcap(source: TakeSource, out: Path, entry: TakeEntry) -> tuple[TakeEntry, dict[str, FileStat]]:
     """Write the MCAP log of a take that is already converted (from its frames files, its
-    manifest entry and the source audio), as a conversion with ``mcap=True`` writes it."""
+    manifest entry and the source audio), as a conversion with ``mcap=True`` writes it; the
+    entry with it, and its stat."""
+    from hands_data.dataset import read_take_data
     from hands_data.export.mcap import write_take_mcap
     from hands_data.io.audio import read_audio
 
@@ -206,8 +361,112 @@ def _add_mcap(source: TakeSource, out: Path, entry: TakeEntry) -> TakeEntry:
     if entry.take.sync is not None and source.audio is not None:
         data.audio = read_audio(source.audio)
     rel = mcap_path(source.take_id)
-    write_take_mcap(data, out / rel, overwrite=True, attachments=_attachments(source))
-    return entry.model_copy(update={"outputs": [*entry.outputs, _output(out, rel)]})
+    with atomic_group() as group:
+        tmp = group.path(inside_folder(out, rel))
+        write_take_mcap(data, tmp, overwrite=True, attachments=_attachments(source))
+        record = OutputFile(path=rel, sha256=sha256_file(tmp), size=tmp.stat().st_size)
+    st = file_stat(out / rel)
+    return (entry.model_copy(update={"outputs": [*entry.outputs, record]}),
+            {rel: st} if st is not None else {})
+
+
+def _watch_parent() -> None:
+    """Worker initializer: exit when the process that started this worker is gone (killed,
+    say), instead of waiting for work that will never come."""
+    parent = os.getppid()
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(_PARENT_POLL_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="hands-data-parent-watch", daemon=True).start()
+
+
+# --- the output folder ---------------------------------------------------------------------
+def _check_out_path(out: Path) -> None:
+    if out.exists() and not out.is_dir():
+        raise OutputExistsError(f"{out}: exists and is not a folder", path=out)
+
+
+def _has_content(out: Path) -> bool:
+    """Whether ``out`` holds anything but the writer's state folder."""
+    try:
+        return any(p.name != STATE_DIR for p in out.iterdir())
+    except FileNotFoundError:
+        return False
+
+
+def _journal_header(out: Path) -> JournalHeader | None:
+    header, _ = read_journal(out)
+    return header
+
+
+def _prepare_out(
+    out: Path, src: Path, force: bool, known: tuple[FileStat | None, DatasetManifest | None] | None = None,
+) -> tuple[FileStat | None, DatasetManifest | None]:
+    """Check that ``out`` may be written; return the stat of its manifest and the manifest
+    (for incremental runs when it was converted from ``src``; with ``force`` over another
+    dataset, so that its outputs are removed). A folder holding only an unfinished
+    conversion of the same source (a killed first run) is resumed. ``known``: an earlier
+    answer, re-used when the manifest's stat is still the same."""
+    _check_out_path(out)
+    if not out.exists():
+        return None, None
+    st = file_stat(out / MANIFEST_NAME)
+    if known is not None and st is not None and known[0] == st:
+        previous = known[1]
+    else:
+        previous = read_manifest(out)
+    if previous is None:
+        if not _has_content(out) or force:
+            return st, None
+        header = _journal_header(out)
+        if header is not None and header.operation == "convert":
+            if same_source(out, header.source_root, src):
+                return st, None
+            where = resolve_source_root(out, header.source_root) or header.source_root
+            raise OutputExistsError(
+                f"{out}: holds an unfinished conversion of {where}, not {src}; replacing it "
+                f"was not asked for", path=out, remedy="force",
+            )
+        raise OutputExistsError(
+            f"{out}: folder is not empty and holds no {MANIFEST_NAME}; choose an empty "
+            f"folder, or ask to write into it anyway", path=out, remedy="force",
+        )
+    if not same_source(out, previous.source_root, src) and not force:
+        where = resolve_source_root(out, previous.source_root) or previous.source_root
+        raise OutputExistsError(
+            f"{out}: holds a dataset converted from {where}, not {src}; replacing it was not "
+            f"asked for", path=out, remedy="force",
+        )
+    return st, previous
+
+
+def _refuse_links(out: Path) -> None:
+    """Raise ``OutputLinkError`` for a symbolic link where the dataset has folders (the state
+    folder, frames/, its pair folders, skeletons/, mcap/): nothing is written through one."""
+    for d in (STATE_DIR, *OUTPUT_DIRS):
+        p = out / d
+        if os.path.islink(p):
+            raise OutputLinkError(p, os.readlink(p))
+    frames = out / FRAMES_DIR
+    if frames.is_dir():
+        for p in frames.iterdir():  # a 1.0 dataset's pair=<pair>/ folders
+            if p.is_symlink() and p.is_dir():
+                raise OutputLinkError(p, os.readlink(p))
+
+
+def _sweep(out: Path, listed: Iterable[str]) -> list[str]:
+    """Remove the files under frames/, skeletons/ and mcap/ that the manifest will not list
+    and that a writer of hands-data makes (``.parquet``, ``.json``, ``.mcap``); return them."""
+    removed = []
+    for rel in unlisted_files(out, listed):
+        if rel.endswith((".parquet", ".json", ".mcap")) and file_stat(out / rel) is not None:
+            unlink_inside(out, rel)
+            _remove_empty_folders(out / rel, out)
+            removed.append(rel)
+    return removed
 
 
 def _remove_empty_folders(removed: Path, out: Path) -> None:
@@ -219,34 +478,16 @@ def _remove_empty_folders(removed: Path, out: Path) -> None:
         folder = folder.parent
 
 
-def _output(out: Path, rel: str) -> OutputFile:
-    p = out / rel
-    return OutputFile(path=rel, sha256=sha256_file(p), size=p.stat().st_size)
+def _same_run(a: JournalHeader, b: JournalHeader) -> bool:
+    """Whether two journal headers ask for the same conversions (the shard only picks takes)."""
+    return a.model_dump(exclude={"shard"}) == b.model_dump(exclude={"shard"})
 
 
-def _prepare_out(out: Path, src: Path, force: bool) -> DatasetManifest | None:
-    """Check that ``out`` may be written; return its previous manifest (for incremental runs
-    when it was converted from ``src``; with ``force`` over another dataset, so that its
-    outputs are removed)."""
-    if out.exists() and not out.is_dir():
-        raise OutputExistsError(f"{out}: exists and is not a folder", path=out)
-    if not out.exists():
-        return None
-    previous = read_manifest(out)
-    if previous is None:
-        if any(out.iterdir()) and not force:
-            raise OutputExistsError(
-                f"{out}: folder is not empty and holds no {MANIFEST_NAME}; choose an empty "
-                f"folder, or ask to write into it anyway", path=out, remedy="force",
-            )
-        return None
-    if not same_source(out, previous.source_root, src) and not force:
-        where = resolve_source_root(out, previous.source_root) or previous.source_root
-        raise OutputExistsError(
-            f"{out}: holds a dataset converted from {where}, not {src}; replacing it was not "
-            f"asked for", path=out, remedy="force",
-        )
-    return previous
+def _header(source_root: str, options: ConvertOptions, shard: tuple[int, int] | None) -> JournalHeader:
+    return JournalHeader(
+        operation="convert", source_root=source_root, tool_version=__version__,
+        options=dataclasses.asdict(options), shard=f"{shard[0]}/{shard[1]}" if shard else None,
+    )
 
 
 def convert(
@@ -258,9 +499,10 @@ def convert(
     unit: SourceUnit = "auto",
     lenient: bool = False,
     mcap: bool = False,
-    clap_window_s: float | None = DEFAULT_CLAP_WINDOW_S,
+    clap_window_s: float | None = CLAP_WINDOW_S,
     shard: tuple[int, int] | None = None,
     force: bool = False,
+    verify: bool = False,
     progress: Progress | None = None,
     on_discovered: Callable[[int], None] | None = None,
 ) -> ConvertReport:
@@ -270,8 +512,12 @@ def convert(
     ``executor``: any ``concurrent.futures.Executor`` to use instead (e.g. a Dask client's).
     ``shard=(i, n)``: convert only the takes with ``shard_of(take_id, n) == i``.
     ``clap_window_s``: seconds at each end of the audio searched for claps (``None``: all).
-    Raises ``HandsDataError`` for problems with ``src`` or ``out`` as a whole; a failing take
-    is reported in ``ConvertReport.failed`` and the others are still written.
+    ``verify``: hash every source and every output of an earlier run, trusting no size and
+    mtime (a re-run otherwise skips the hash of a file whose stat is what it was).
+    Raises ``HandsDataError`` for problems with ``src`` or ``out`` as a whole
+    (``DatasetLockedError`` while another process writes ``out``; ``OutputLinkError`` for a
+    symbolic link among its folders); a failing take is reported in ``ConvertReport.failed``
+    and the others are still written.
     """
     src, out = Path(src), Path(out)
     sources = discover(src)
@@ -281,9 +527,33 @@ def convert(
         if not (n >= 1 and 0 <= i < n):
             raise HandsDataError(f"shard {i}/{n}: expected 0 <= i < n")
         sources = [s for s in sources if shard_of(s.take_id, n) == i]
-    previous = _prepare_out(out, src, force)
-    out.mkdir(parents=True, exist_ok=True)
-    options = ConvertOptions(unit=unit, lenient=lenient, mcap=mcap, clap_window_s=clap_window_s)
+    known = _prepare_out(out, src, force)  # before the lock makes anything in a foreign folder
+    if out.exists():
+        _refuse_links(out)
+    with writer_lock(out, "convert") as lock:
+        return _convert_locked(
+            sources, out, lock, known, src=src, source_root=source_root, workers=workers, executor=executor,
+            options=ConvertOptions(unit=unit, lenient=lenient, mcap=mcap, clap_window_s=clap_window_s),
+            shard=shard, force=force, verify=verify, progress=progress, on_discovered=on_discovered,
+        )
+
+
+def _convert_locked(
+    sources: list[TakeSource], out: Path, lock: WriterLock,
+    known: tuple[FileStat | None, DatasetManifest | None], *, src: Path, source_root: str,
+    workers: int | None, executor: Executor | None, options: ConvertOptions,
+    shard: tuple[int, int] | None, force: bool, verify: bool, progress: Progress | None,
+    on_discovered: Callable[[int], None] | None,
+) -> ConvertReport:
+    report = ConvertReport(out=out, took_over=lock.took_over)
+    _refuse_links(out)
+    report.temporaries_removed = len(remove_temporaries(out))
+    _, previous = _prepare_out(out, src, force, known)  # again: the folder is ours only now
+    header = _header(source_root, options, shard)
+    old_header, records = read_journal(out)
+    resume = old_header is not None and _same_run(old_header, header)
+    cache = read_stat_cache(out)
+    cached, racy_before = dict(cache.files), set(cache.racy_sources) if cache.found else None
     # A dataset written by another hands-data version or layout, or with other options, is
     # converted anew: its records may differ. ``mcap`` changes no record: a run that asks for
     # it adds the MCAP logs of unchanged takes without converting them again.
@@ -296,97 +566,215 @@ def convert(
         and previous.tool_version == __version__
         and records_options(previous.options) == records_options(dataclasses.asdict(options))
     )
-    prev_entries = {e.take.take_id: e for e in previous.takes} if previous else {}
-    reuse = prev_entries if reusable else {}
+    reuse = {e.take.take_id: e for e in previous.takes} if previous and reusable else {}
+    if resume:
+        for done in records:
+            reuse[done.take.take.take_id] = done.take
+            report.resumed.append(done.take.take.take_id)
+            cached.update(done.stat)
+            if racy_before is not None:
+                racy_before.update(done.racy)
     if on_discovered:
         on_discovered(len(sources))
-    report = ConvertReport(out=out)
+    # skeletons of the earlier run that are not what it wrote: removed, so their takes rewrite them
+    if previous is not None:
+        for sk in previous.skeletons:
+            what, _ = check_file(out, sk, None if verify else cached.get(sk.path))
+            if what is not None and what != "missing":
+                log.warning("%s: %s; written again", out / sk.path, what)
+                unlink_inside(out, sk.path)
     entries: dict[str, TakeEntry] = {}
+    stats: dict[str, FileStat] = {}
+    hashed: set[str] = set()  # sources hashed in this run
+    racy: set[str] = set()  # of those, the racy ones
+    journal = Journal(out, header, keep=resume)
 
-    def handle(status: str, payload: str, take_id: str) -> None:
+    def handle(status: str, payload: str, take_stats: dict[str, FileStat], take_racy: list[str],
+               take_id: str) -> None:
         if status == "failed":
             f = FailedTake.model_validate_json(payload)
+            prev = reuse.get(take_id)
+            kept = None if prev is None else _outputs_intact(out, prev, cached, hash_changed=True)
+            if prev is not None and kept is not None:
+                entries[take_id] = prev
+                stats.update(kept)
+                f.previous_kept = True
             report.failed.append(f)
             log.info("take %s failed: %s", take_id, f.error)  # the report carries it; the CLI prints it
         else:
             entries[take_id] = TakeEntry.model_validate_json(payload)
+            stats.update(take_stats)
+            hashed.update(s.path for s in entries[take_id].sources)
+            racy.update(take_racy)
+            if status in ("ok", "mcap"):  # new outputs in place
+                journal.append(entries[take_id], take_stats, take_racy)
             (report.skipped if status in ("skipped", "mcap") else report.converted).append(take_id)
             if status == "mcap":
                 report.mcap_added.append(take_id)
         if progress:
             progress(status, take_id)
 
-    jobs = [(s, reuse[s.take_id].model_dump_json() if s.take_id in reuse else None) for s in sources]
+    jobs = []
+    for s in sources:
+        prev = reuse.get(s.take_id)
+        if (prev is not None and s.problem is None and not verify and racy_before is not None
+                and (not options.mcap or _has_mcap(prev)) and _unchanged_by_stat(s, prev, racy_before)):
+            intact = _outputs_intact(out, prev, cached, hash_changed=False)
+            if intact is not None:
+                report.unchanged_by_stat.append(s.take_id)
+                entries[s.take_id] = prev
+                stats.update(intact)
+                report.skipped.append(s.take_id)
+                if progress:
+                    progress("skipped", s.take_id)
+                continue
+        prev_json = prev.model_dump_json() if prev is not None else None
+        own = {o.path: cached[o.path] for o in prev.outputs if o.path in cached} if prev and not verify else {}
+        jobs.append((s, prev_json, own))
+    if jobs:
+        journal.start()  # a run killed before its first take is done is still resumed
+    try:
+        _run_jobs(jobs, out, options, verify, workers, executor, handle)
+    finally:
+        journal.close()
+
+    report.failed.sort(key=lambda f: f.take_id)
+    kept = set(report.skipped)
+    report.resumed = [t for t in report.resumed if t in kept]  # the rest were converted again
+    ordered = [entries[k] for k in sorted(entries)]
+    # racy sources: those found so now, and the earlier ones not hashed again (a kept take's)
+    still_racy = racy | ((racy_before or set()) - hashed)
+    try:
+        manifest, _ = _finalize(
+            out, ordered, report.failed, source_root, previous=previous, cached={**cached, **stats},
+            shard=header.shard, options=dataclasses.asdict(options), verify=verify,
+            racy=still_racy, old_racy=racy_before,
+        )
+    except OSError as e:  # a full disk, say: the journal keeps what was done for the next run
+        raise ExportError(
+            f"{out}: the tables and the manifest cannot be written ({e.strerror or e}); the "
+            f"dataset is as the previous run left it, and a re-run keeps the takes converted "
+            f"now", path=out,
+        ) from None
+    report.manifest = manifest
+    remove_journal(out)
+    return report
+
+
+def _run_jobs(
+    jobs: list[tuple[TakeSource, str | None, dict[str, FileStat]]], out: Path,
+    options: ConvertOptions, verify: bool, workers: int | None, executor: Executor | None,
+    handle: Callable[[str, str, dict[str, FileStat], list[str], str], None],
+) -> None:
+    if not jobs:
+        return
     n_workers = workers if workers is not None else (os.cpu_count() or 1)
     if executor is None and (n_workers <= 1 or len(jobs) <= 1):
-        for s, prev in jobs:
-            status, payload = _convert_one(s, out, options, prev)
-            handle(status, payload, s.take_id)
-    else:
-        own = executor is None
-        ex = executor or ProcessPoolExecutor(max_workers=min(n_workers, len(jobs)))
-        try:
-            futures: dict[Future[tuple[str, str]], str] = {
-                ex.submit(_convert_one, s, out, options, prev): s.take_id for s, prev in jobs
-            }
-            for fut in as_completed(futures):
-                status, payload = fut.result()
-                handle(status, payload, futures[fut])
-        finally:
-            if own:
-                ex.shutdown(wait=True, cancel_futures=True)
+        for s, prev, own in jobs:
+            handle(*_convert_one(s, out, options, prev, own, verify), s.take_id)
+        return
+    owned = executor is None
+    ex = executor or ProcessPoolExecutor(max_workers=min(n_workers, len(jobs)), initializer=_watch_parent)
+    try:
+        futures: dict[Future[Outcome], str] = {
+            ex.submit(_convert_one, s, out, options, prev, own, verify): s.take_id
+            for s, prev, own in jobs
+        }
+        for fut in as_completed(futures):
+            handle(*fut.result(), futures[fut])
+    finally:
+        if owned:
+            ex.shutdown(wait=True, cancel_futures=True)
 
-    failed_ids = {f.take_id for f in report.failed}
-    keep_paths = {o.path for e in entries.values() for o in e.outputs}
-    # outputs of takes removed from the source, failing now, of the dataset --force replaced, or
-    # of an older layout (1.0's frames/pair=<pair>/)
-    for e in prev_entries.values():
-        for o in e.outputs:
-            if o.path not in keep_paths:
-                (out / o.path).unlink(missing_ok=True)
-                _remove_empty_folders(out / o.path, out)
-    used = {skeleton_path(a.skeleton_id) for e in entries.values() for a in e.take.actors}
-    for sk in previous.skeletons if previous else ():
-        if sk.path not in used:
-            (out / sk.path).unlink(missing_ok=True)
-    report.failed.sort(key=lambda f: f.take_id)
-    report.manifest = _finalize(
-        out, [entries[k] for k in sorted(entries)], report.failed, source_root,
-        shard=f"{shard[0]}/{shard[1]}" if shard else None, options=dataclasses.asdict(options),
-    )
-    assert not (failed_ids & set(entries))
-    return report
+
+def _record(
+    out: Path, rel: str, previous: dict[str, OutputFile], cached: dict[str, FileStat], verify: bool,
+) -> tuple[OutputFile, FileStat | None]:
+    """The manifest record of a written file: the earlier one when the stat cache vouches for
+    it (and not ``verify``), else hashed now."""
+    prev = previous.get(rel)
+    st = file_stat(out / rel)
+    if prev is not None and not verify and st is not None and cached.get(rel) == st and st[0] == prev.size:
+        return prev, st
+    p = inside_folder(out, rel)
+    return OutputFile(path=rel, sha256=sha256_file(p), size=p.stat().st_size), file_stat(p)
 
 
 def _finalize(
     out: Path, entries: Sequence[TakeEntry], failed: Sequence[FailedTake], source_root: str,
-    *, shard: str | None, options: dict[str, object],
-) -> DatasetManifest:
-    """Write the dataset tables, the dataset card and the manifest (last), atomically."""
+    *, previous: DatasetManifest | None, cached: dict[str, FileStat], shard: str | None,
+    options: dict[str, object], verify: bool = False, racy: set[str] | None = None,
+    old_racy: set[str] | None = None,
+) -> tuple[DatasetManifest, bool]:
+    """Write the dataset tables, the dataset card and the manifest (last), atomically, and
+    remove files under the output folders it does not list. Nothing is written when the
+    manifest would be the earlier one and its tables are intact (a no-op re-run). Returns
+    ``(manifest, whether anything was written)``."""
     takes = [e.take for e in entries]
     handovers = [h for e in entries for h in e.handovers]
     utterances = [u for e in entries for u in e.utterances]
-    write_table(takes_table(takes), str(out / TAKES_TABLE))
-    write_table(handovers_table(handovers, takes), str(out / HANDOVERS_TABLE))
-    write_table(utterances_table(utterances), str(out / UTTERANCES_TABLE))
     skeleton_ids = sorted({a.skeleton_id for t in takes for a in t.actors})
-    atomic_write_text(out / CARD_NAME, dataset_card(takes, len(handovers), len(utterances)))
+    old = listed_files(previous) if previous is not None else {}
+    stats: dict[str, FileStat] = {}
+    skeletons = []
+    for s in skeleton_ids:
+        rec, st = _record(out, skeleton_path(s), old, cached, verify)
+        skeletons.append(rec)
+        if st is not None:
+            stats[rec.path] = st
+    outputs = {o.path for e in entries for o in e.outputs}
+    listed = outputs | {s.path for s in skeletons}
+    removed = _sweep(out, listed)
+    for e in entries:
+        for o in e.outputs:
+            st = cached.get(o.path)
+            if st is not None:
+                stats[o.path] = st
+    counts = {
+        "takes": len(takes), "failed": len(failed),
+        "frames": sum(t.n_frames * len(t.actors) for t in takes),
+        "handovers": len(handovers), "utterances": len(utterances), "skeletons": len(skeleton_ids),
+    }
     manifest = DatasetManifest(
         tool_version=__version__, conventions=_conventions(), source_root=source_root,
-        options=options,
-        counts={
-            "takes": len(takes), "failed": len(failed),
-            "frames": sum(t.n_frames * len(t.actors) for t in takes),
-            "handovers": len(handovers), "utterances": len(utterances),
-            "skeletons": len(skeleton_ids),
-        },
-        takes=list(entries), failed=list(failed),
-        skeletons=[_output(out, skeleton_path(s)) for s in skeleton_ids],
-        tables=[_output(out, t) for t in (*TABLES, CARD_NAME)],
-        shard=shard,
+        options=options, counts=counts, takes=list(entries), failed=list(failed),
+        skeletons=skeletons, tables=previous.tables if previous is not None else [], shard=shard,
     )
-    atomic_write_text(out / MANIFEST_NAME, manifest.model_dump_json(indent=2, exclude={"shard"} if shard is None else None) + "\n")
-    return manifest
+    if previous is not None and not removed and manifest == previous:
+        tables_ok = True
+        for t in previous.tables:
+            what, st = check_file(out, t, None if verify else cached.get(t.path))
+            if what is not None or st is None:
+                tables_ok = False
+                break
+            stats[t.path] = st
+        if tables_ok:
+            if stats != {k: cached.get(k) for k in stats} or (racy or set()) != old_racy:
+                write_stat_cache(out, stats, racy or set())
+            return manifest, False
+    from hands_data.export.card import dataset_card
+    from hands_data.export.parquet import (
+        handovers_table,
+        takes_table,
+        utterances_table,
+        write_table,
+    )
+
+    write_table(takes_table(takes), str(inside_folder(out, TAKES_TABLE)))
+    write_table(handovers_table(handovers, takes), str(inside_folder(out, HANDOVERS_TABLE)))
+    write_table(utterances_table(utterances), str(inside_folder(out, UTTERANCES_TABLE)))
+    atomic_write_text(inside_folder(out, CARD_NAME), dataset_card(takes, len(handovers), len(utterances)))
+    tables = []
+    for t in (*TABLES, CARD_NAME):
+        rec, st = _record(out, t, {}, {}, True)
+        tables.append(rec)
+        if st is not None:
+            stats[t] = st
+    manifest.tables = tables
+    text = manifest.model_dump_json(indent=2, exclude={"shard"} if shard is None else None) + "\n"
+    atomic_write_text(inside_folder(out, MANIFEST_NAME), text)
+    write_stat_cache(out, stats, racy or set())
+    return manifest, True
 
 
 def merge(
@@ -396,7 +784,8 @@ def merge(
     """Assemble datasets converted with ``shard=(i, n)`` into one; checks they fit together.
 
     The result equals a single unsharded run byte for byte. ``progress(done, total)`` is
-    called after each take is copied.
+    called after each take is copied. ``out`` is locked like ``convert``'s; a merge killed
+    before its end is run again into the same folder without ``force``.
     """
     out = Path(out)
     dirs = [Path(s) for s in shards]
@@ -438,34 +827,64 @@ def merge(
         raise DatasetError(f"shards do not cover 0..{n - 1} once: missing {missing}, repeated {dup}")
     the_root = roots.pop()
     root = source_root_record(the_root, out) if isinstance(the_root, Path) else the_root
-    if out.exists() and not out.is_dir():
-        raise OutputExistsError(f"{out}: exists and is not a folder", path=out)
-    if out.exists() and any(out.iterdir()):
-        if not force:
+    header = JournalHeader(operation="merge", source_root=root,
+                           shards=sorted(str(d.resolve()) for d in dirs))
+    _check_merge_out(out, header, force)
+    if out.exists():
+        _refuse_links(out)
+    with writer_lock(out, "merge"):
+        _refuse_links(out)
+        remove_temporaries(out)
+        _check_merge_out(out, header, force)
+        previous = read_manifest(out)
+        journal = Journal(out, header)
+        journal.start()  # marks the folder as this merge's until its end
+        journal.close()
+        entries: list[TakeEntry] = []
+        failed: list[FailedTake] = []
+        total = sum(len(m.takes) for m in manifests)
+        for d, m in zip(dirs, manifests, strict=True):
+            for e in m.takes:
+                for o in e.outputs:
+                    _copy_checked(d / o.path, out, o)
+                entries.append(e)
+                if progress:
+                    progress(len(entries), total)
+            for s in m.skeletons:
+                _copy_checked(d / s.path, out, s)
+            failed += m.failed
+        entries.sort(key=lambda e: e.take.take_id)
+        failed.sort(key=lambda f: f.take_id)
+        racy: set[str] = set()  # the shards' racy sources stay racy (all of a shard without cache)
+        for d, m in zip(dirs, manifests, strict=True):
+            cache = read_stat_cache(d)
+            racy |= set(cache.racy_sources) if cache.found else {s.path for e in m.takes for s in e.sources}
+        try:
+            manifest, _ = _finalize(out, entries, failed, root, previous=previous, cached={},
+                                    shard=None, options=manifests[0].options, verify=True, racy=racy)
+        except OSError as e:
+            raise ExportError(f"{out}: the merged dataset cannot be written ({e.strerror or e})",
+                              path=out) from None
+        remove_journal(out)
+        return manifest
+
+
+def _check_merge_out(out: Path, header: JournalHeader, force: bool) -> None:
+    _check_out_path(out)
+    if out.exists() and _has_content(out) and not force:
+        h = _journal_header(out)
+        if h is None or not _same_run(h, header):
             raise OutputExistsError(f"{out}: not empty; merging into it was not asked for", path=out,
-                                   remedy="force")
-    out.mkdir(parents=True, exist_ok=True)
-    entries: list[TakeEntry] = []
-    failed: list[FailedTake] = []
-    total = sum(len(m.takes) for m in manifests)
-    for d, m in zip(dirs, manifests, strict=True):
-        for e in m.takes:
-            for o in e.outputs:
-                _copy_checked(d / o.path, out / o.path, o)
-            entries.append(e)
-            if progress:
-                progress(len(entries), total)
-        for s in m.skeletons:
-            _copy_checked(d / s.path, out / s.path, s)
-        failed += m.failed
-    entries.sort(key=lambda e: e.take.take_id)
-    failed.sort(key=lambda f: f.take_id)
-    return _finalize(out, entries, failed, root, shard=None, options=manifests[0].options)
+                                    remedy="force")
 
 
-def _copy_checked(src: Path, dst: Path, record: OutputFile) -> None:
+def _copy_checked(src: Path, out: Path, record: OutputFile) -> None:
     if not src.is_file():
         raise DatasetError(f"{src}: listed in the shard's manifest but missing", path=src)
     if sha256_file(src) != record.sha256:
         raise DatasetError(f"{src}: sha256 differs from the shard's manifest", path=src)
-    atomic_copy(src, dst)
+    try:
+        atomic_copy(src, inside_folder(out, record.path))
+    except OSError as e:
+        raise ExportError(f"{out / record.path}: cannot be written ({e.strerror or e})",
+                          path=out / record.path) from None

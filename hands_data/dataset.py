@@ -21,9 +21,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from numpy.typing import NDArray
 
-from hands_data.conventions import SCHEMA_VERSION
-from hands_data.errors import DatasetError
-from hands_data.io.jsonfile import read_json_object
+from hands_data.errors import DatasetError, DatasetIntegrityError, DatasetLockedError
+from hands_data.integrity import read_manifest, verify_dataset
 from hands_data.layout import (
     FRAME_META_COLUMNS,
     FRAMES_DIR,
@@ -35,17 +34,14 @@ from hands_data.layout import (
     resolve_source_root,
     skeleton_path,
 )
-from hands_data.records import DatasetManifest, Skeleton, TakeEntry, validate_versioned
+from hands_data.locking import lock_is_held, read_holder
+from hands_data.records import Skeleton, TakeEntry
 from hands_data.takedata import ActorFrames, TakeData
 
 __all__ = ["MANIFEST_NAME", "Dataset", "open_dataset", "read_manifest", "read_take_data"]
 
 _META_COLS = FRAME_META_COLUMNS
 _AXES = ("x", "y", "z")
-
-
-# A manifest is about 10 kB per take; this is far above any dataset and below any harm.
-_MAX_MANIFEST_BYTES = 512 << 20
 
 
 def _read_parquet(path: Path, *, columns: Sequence[str] | None = None,
@@ -62,23 +58,23 @@ def _read_parquet(path: Path, *, columns: Sequence[str] | None = None,
         raise DatasetError(f"{path}: not a readable Parquet file ({e})", path=path) from None
 
 
-def read_manifest(root: Path) -> DatasetManifest | None:
-    """The manifest of a dataset folder, or ``None`` when it has none.
+def open_dataset(path: str | Path, *, verify: bool = False) -> Dataset:
+    """Open a folder written by ``hands-data convert``; raises ``DatasetError`` if it is not one.
 
-    Unknown keys are ignored with a warning; a different major schema version raises
-    ``SchemaVersionError``; an unreadable or invalid manifest raises ``DatasetError``.
+    ``verify``: first hash every file the manifest lists (and look for unlisted files and
+    temporaries, see :func:`hands_data.integrity.verify_dataset`); raises
+    ``DatasetIntegrityError`` naming each file that differs, ``DatasetLockedError`` while a
+    writer changes the dataset. Without it, files are trusted as they are (reading a changed
+    file gives its values without a word).
     """
-    mpath = root / MANIFEST_NAME
-    if not mpath.is_file():
-        return None
-    raw = read_json_object(mpath, DatasetError, max_bytes=_MAX_MANIFEST_BYTES)
-    return validate_versioned(raw, DatasetManifest, mpath, reads=SCHEMA_VERSION,
-                              what="manifest", error=DatasetError)
-
-
-def open_dataset(path: str | Path) -> Dataset:
-    """Open a folder written by ``hands-data convert``; raises ``DatasetError`` if it is not one."""
-    return Dataset(Path(path))
+    ds = Dataset(Path(path))
+    if verify:
+        if lock_is_held(ds.root):  # its files are changing: differences would mean nothing
+            raise DatasetLockedError(ds.root, read_holder(ds.root))
+        problems = verify_dataset(ds.root, ds.manifest)
+        if problems:
+            raise DatasetIntegrityError(ds.root, problems)
+    return ds
 
 
 class Dataset:

@@ -27,6 +27,9 @@ __all__ = [
     "SyncError",
     "DatasetError",
     "OutputExistsError",
+    "OutputLinkError",
+    "DatasetLockedError",
+    "DatasetIntegrityError",
     "ExportError",
     "SplitLeakageError",
     "SplitError",
@@ -223,6 +226,52 @@ class OutputExistsError(HandsDataError):
 
 class ExportError(HandsDataError):
     """An export (MCAP, GLB) cannot be written from the given data."""
+
+
+class OutputLinkError(ExportError):
+    """A folder inside a dataset folder is a symbolic link: hands-data writes and deletes
+    only through real folders, never through a link to somewhere else."""
+
+    def __init__(self, path: str | Path, target: str) -> None:
+        self.target = target
+        super().__init__(
+            f"{path}: is a symbolic link (to {target}); a dataset folder's subfolders must be "
+            f"real folders, so nothing is written or deleted through it", path=path,
+        )
+
+
+class DatasetLockedError(HandsDataError):
+    """Another process is writing the dataset folder (it holds the folder's lock).
+
+    ``holder``: what the holder wrote about itself (``pid``, ``host``, ``started``,
+    ``command``; empty when it has not written it yet)."""
+
+    def __init__(self, path: str | Path, holder: dict[str, object]) -> None:
+        self.holder = dict(holder)
+        if holder:
+            who = (f"pid {holder.get('pid', '?')} on {holder.get('host', '?')}, "
+                   f"running {holder.get('command', '?')!s:.200} since {holder.get('started', '?')}")
+        else:
+            who = "a process that has not yet said who it is"
+        super().__init__(
+            f"{path}: another hands-data process is writing this dataset ({who}); wait for it "
+            f"to finish, one writer at a time", path=path,
+        )
+
+
+class DatasetIntegrityError(DatasetError):
+    """Files of a converted dataset differ from what its manifest records.
+
+    ``problems``: one ``(relative path, what differs)`` pair per file."""
+
+    def __init__(self, path: str | Path, problems: Sequence[tuple[str, str]]) -> None:
+        self.problems = tuple(problems)
+        shown = "; ".join(f"{p}: {what}" for p, what in self.problems[:10])
+        more = f"; and {len(self.problems) - 10} more" if len(self.problems) > 10 else ""
+        super().__init__(
+            f"{path}: {len(self.problems)} file(s) differ from the manifest: {shown}{more}",
+            path=path,
+        )
 
 
 class SplitLeakageError(HandsDataError):

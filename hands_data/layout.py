@@ -12,6 +12,7 @@ OUT/
   takes.parquet  handovers.parquet  utterances.parquet                     TABLES
   frames/part-<take>.<actor>.parquet                                      FRAMES_PATH
   mcap/<take_id>.mcap             MCAP_PATH
+  .hands-data/                    STATE_DIR: the writer's lock, holder, journal, stat cache
 ```
 
 The frames folder is flat and ``pair`` is a column of every file, never a folder name: a
@@ -26,8 +27,10 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
-import pyarrow as pa
+if TYPE_CHECKING:
+    import pyarrow as pa
 
 __all__ = [
     "MANIFEST_NAME", "CARD_NAME", "TAKES_TABLE", "HANDOVERS_TABLE", "UTTERANCES_TABLE", "TABLES",
@@ -35,7 +38,8 @@ __all__ = [
     "MCAP_DIR", "MCAP_PATH", "mcap_path", "FRAMES_GLOB", "source_root_record",
     "resolve_source_root", "same_source", "META_JOINTS", "META_SKELETON", "META_VERSION",
     "FRAME_META_COLUMNS", "frames_schema", "TAKES_SCHEMA", "HANDOVERS_SCHEMA",
-    "UTTERANCES_SCHEMA", "table_layouts",
+    "UTTERANCES_SCHEMA", "table_layouts", "STATE_DIR", "LOCK_PATH", "HOLDER_PATH",
+    "JOURNAL_PATH", "STAT_CACHE_PATH",
 ]
 
 MANIFEST_NAME = "dataset.json"
@@ -53,6 +57,14 @@ SKELETONS_DIR = "skeletons"
 SKELETON_PATH = SKELETONS_DIR + "/{skeleton_id}.json"
 MCAP_DIR = "mcap"
 MCAP_PATH = MCAP_DIR + "/{take_id}.mcap"
+
+#: The writer's private state, not part of the dataset (never listed in the manifest): the
+#: lock, the holder record, the journal of a run in progress, the outputs' stat cache.
+STATE_DIR = ".hands-data"
+LOCK_PATH = STATE_DIR + "/lock"
+HOLDER_PATH = STATE_DIR + "/holder.json"
+JOURNAL_PATH = STATE_DIR + "/journal.jsonl"
+STAT_CACHE_PATH = STATE_DIR + "/stat-cache.json"
 
 #: Frames files' schema metadata: the joint names (JSON list), skeleton id, layout version.
 META_JOINTS = b"hands_data.joint_names"
@@ -116,6 +128,8 @@ def mcap_path(take_id: str) -> str:
 
 
 def frames_schema(n_joints: int, metadata: dict[bytes, bytes] | None = None) -> pa.Schema:
+    import pyarrow as pa
+
     return pa.schema(
         [
             pa.field("pair", pa.string(), nullable=False),
@@ -133,36 +147,57 @@ def frames_schema(n_joints: int, metadata: dict[bytes, bytes] | None = None) -> 
     )
 
 
-TAKES_SCHEMA = pa.schema([
-    ("take_id", pa.string()), ("pair", pa.string()),
-    ("primary_participant", pa.string()), ("robot_participant", pa.string()),
-    ("activity_id", pa.string()), ("activity", pa.string()), ("height", pa.string()),
-    ("distance", pa.string()), ("motion_range", pa.string()), ("object_diameter_m", pa.float64()),
-    ("repetition", pa.int32()), ("frame_period_ns", pa.int64()), ("n_frames", pa.int64()),
-    ("duration_s", pa.float64()), ("actors", pa.list_(pa.string())),
-    ("skeleton_ids", pa.list_(pa.string())), ("source_formats", pa.list_(pa.string())),
-    ("has_audio", pa.bool_()), ("has_annotations", pa.bool_()), ("has_transcript", pa.bool_()),
-    ("sync_offset_ns", pa.int64()), ("sync_drift_ppm", pa.float64()),
-    ("sync_max_residual_ms", pa.float64()), ("sync_residuals_ms", pa.list_(pa.float64())),
-    ("sync_verdict", pa.string()), ("sync_n_claps", pa.int32()),
-    ("sync_notes", pa.list_(pa.string())), ("sync_status", pa.string()), ("sync_error", pa.string()),
-    ("n_handovers", pa.int32()), ("notes", pa.list_(pa.string())),
-])
+def _table_schemas() -> dict[str, pa.Schema]:
+    """The tables' Arrow schemas (built on first use: the paths above need no pyarrow)."""
+    import pyarrow as pa
 
-HANDOVERS_SCHEMA = pa.schema([
-    ("handover_id", pa.string()), ("take_id", pa.string()), ("pair", pa.string()),
-    ("activity_id", pa.string()), ("kind", pa.string()), ("repetition", pa.int32()),
-    ("start_frame", pa.int64()), ("end_frame", pa.int64()), ("transfer_frame", pa.int64()),
-    ("transfer_source", pa.string()), ("duration_s", pa.float64()), ("duration_ns", pa.int64()),
-    ("giver", pa.string()), ("receiver", pa.string()),
-    ("rot_world", pa.list_(pa.float64(), 3)), ("rot_direction_world", pa.list_(pa.float64(), 3)),
-    ("rot_hip", pa.list_(pa.float64(), 3)), ("rot_direction_hip", pa.list_(pa.float64(), 3)),
-])
+    TAKES_SCHEMA = pa.schema([
+        ("take_id", pa.string()), ("pair", pa.string()),
+        ("primary_participant", pa.string()), ("robot_participant", pa.string()),
+        ("activity_id", pa.string()), ("activity", pa.string()), ("height", pa.string()),
+        ("distance", pa.string()), ("motion_range", pa.string()), ("object_diameter_m", pa.float64()),
+        ("repetition", pa.int32()), ("frame_period_ns", pa.int64()), ("n_frames", pa.int64()),
+        ("duration_s", pa.float64()), ("actors", pa.list_(pa.string())),
+        ("skeleton_ids", pa.list_(pa.string())), ("source_formats", pa.list_(pa.string())),
+        ("has_audio", pa.bool_()), ("has_annotations", pa.bool_()), ("has_transcript", pa.bool_()),
+        ("sync_offset_ns", pa.int64()), ("sync_drift_ppm", pa.float64()),
+        ("sync_max_residual_ms", pa.float64()), ("sync_residuals_ms", pa.list_(pa.float64())),
+        ("sync_verdict", pa.string()), ("sync_n_claps", pa.int32()),
+        ("sync_notes", pa.list_(pa.string())), ("sync_status", pa.string()), ("sync_error", pa.string()),
+        ("n_handovers", pa.int32()), ("notes", pa.list_(pa.string())),
+    ])
 
-UTTERANCES_SCHEMA = pa.schema([
-    ("take_id", pa.string()), ("index", pa.int32()), ("start_ns", pa.int64()),
-    ("end_ns", pa.int64()), ("speaker", pa.string()), ("text", pa.string()),
-])
+    HANDOVERS_SCHEMA = pa.schema([
+        ("handover_id", pa.string()), ("take_id", pa.string()), ("pair", pa.string()),
+        ("activity_id", pa.string()), ("kind", pa.string()), ("repetition", pa.int32()),
+        ("start_frame", pa.int64()), ("end_frame", pa.int64()), ("transfer_frame", pa.int64()),
+        ("transfer_source", pa.string()), ("duration_s", pa.float64()), ("duration_ns", pa.int64()),
+        ("giver", pa.string()), ("receiver", pa.string()),
+        ("rot_world", pa.list_(pa.float64(), 3)), ("rot_direction_world", pa.list_(pa.float64(), 3)),
+        ("rot_hip", pa.list_(pa.float64(), 3)), ("rot_direction_hip", pa.list_(pa.float64(), 3)),
+    ])
+
+    UTTERANCES_SCHEMA = pa.schema([
+        ("take_id", pa.string()), ("index", pa.int32()), ("start_ns", pa.int64()),
+        ("end_ns", pa.int64()), ("speaker", pa.string()), ("text", pa.string()),
+    ])
+    return {"TAKES_SCHEMA": TAKES_SCHEMA, "HANDOVERS_SCHEMA": HANDOVERS_SCHEMA,
+            "UTTERANCES_SCHEMA": UTTERANCES_SCHEMA}
+
+
+#: The tables' Arrow schemas (module attributes built on first use, see ``__getattr__``).
+TAKES_SCHEMA: pa.Schema
+HANDOVERS_SCHEMA: pa.Schema
+UTTERANCES_SCHEMA: pa.Schema
+_SCHEMAS: dict[str, pa.Schema] = {}
+
+
+def __getattr__(name: str) -> Any:
+    if name in ("TAKES_SCHEMA", "HANDOVERS_SCHEMA", "UTTERANCES_SCHEMA"):
+        if not _SCHEMAS:
+            _SCHEMAS.update(_table_schemas())
+        return _SCHEMAS[name]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _layout(schema: pa.Schema) -> list[dict[str, object]]:
@@ -178,8 +213,8 @@ def table_layouts() -> dict[str, str]:
             "Captury-69); joint names in the schema metadata key 'hands_data.joint_names'; rows "
             "sorted by frame; one file per (take, actor)",
         },
-        "parquet-takes.json": {"path": TAKES_TABLE, "columns": _layout(TAKES_SCHEMA)},
-        "parquet-handovers.json": {"path": HANDOVERS_TABLE, "columns": _layout(HANDOVERS_SCHEMA)},
-        "parquet-utterances.json": {"path": UTTERANCES_TABLE, "columns": _layout(UTTERANCES_SCHEMA)},
+        "parquet-takes.json": {"path": TAKES_TABLE, "columns": _layout(__getattr__("TAKES_SCHEMA"))},
+        "parquet-handovers.json": {"path": HANDOVERS_TABLE, "columns": _layout(__getattr__("HANDOVERS_SCHEMA"))},
+        "parquet-utterances.json": {"path": UTTERANCES_TABLE, "columns": _layout(__getattr__("UTTERANCES_SCHEMA"))},
     }
     return {k: json.dumps(v, indent=2) + "\n" for k, v in layouts.items()}

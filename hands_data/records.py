@@ -46,6 +46,10 @@ __all__ = [
     "FailedTake",
     "DatasetManifest",
     "validate_versioned",
+    "WriterHolder",
+    "StatCache",
+    "JournalHeader",
+    "JournalTake",
 ]
 
 Vec3 = tuple[float, float, float]
@@ -411,6 +415,11 @@ class SourceFile(Record):
     path: InsidePath = Field(description="relative to the export folder (or the file name for one file)")
     sha256: str = Field(pattern=r"^[0-9a-f]{64}$")
     size: int = Field(ge=0)
+    mtime_ns: int | None = Field(
+        default=None, description="modification time when hashed (ns since the epoch); a re-run "
+        "that finds the same size and mtime_ns trusts the sha256 without hashing again (convert "
+        "--verify hashes anyway), unless the writer's stat cache marks the file racy (modified "
+        "too shortly before it was hashed)")
 
 
 class OutputFile(Record):
@@ -437,6 +446,9 @@ class FailedTake(Record):
     remedy: Literal["force", "lenient"] | None = Field(
         default=None, description="what would let the take convert: 'lenient' (a lenient "
         "conversion accepts the problem); None: the source must change")
+    previous_kept: bool = Field(
+        default=False, description="the take's outputs of an earlier run were kept (and it is "
+        "listed in takes with them): they are from its sources as they were then")
 
 
 class DatasetManifest(Record):
@@ -459,3 +471,55 @@ class DatasetManifest(Record):
     tables: list[OutputFile] = Field(default_factory=list)
     shard: str | None = Field(default=None, pattern=r"^\d{1,6}/\d{1,6}$",
                               description="'i/n' for a shard of a sharded run")
+
+
+# --- the writer's private state (OUT/.hands-data/, not part of the dataset) ----------------
+#: (size, mtime_ns, ctime_ns, inode) of a regular file.
+FileStatList = tuple[int, int, int, int]
+
+
+class WriterHolder(Record):
+    """``.hands-data/holder.json``: who holds a dataset folder's writer lock."""
+
+    model_config = ConfigDict(extra="ignore")
+
+    pid: int
+    host: str
+    started: str = Field(description="ISO 8601, UTC")
+    operation: str = Field(description="convert, merge, ...")
+    command: str = Field(description="the holder's command line (cut to 1000 characters)")
+
+
+class StatCache(Record):
+    """``.hands-data/stat-cache.json``: each output's stat when it was last written or checked
+    (a re-run hashes a file only when its stat differs)."""
+
+    version: Literal[1] = 1
+    files: dict[str, FileStatList] = Field(
+        default_factory=dict, description="path relative to the dataset folder -> "
+        "[size, mtime_ns, ctime_ns, inode]")
+    racy_sources: list[str] = Field(
+        default_factory=list, description="sources (relative to the export folder) whose mtime "
+        "was too close to their hashing to be trusted: hashed again next time")
+
+
+class JournalHeader(Record):
+    """The first line of ``.hands-data/journal.jsonl``: what the run was asked."""
+
+    model_config = ConfigDict(extra="ignore")
+
+    journal: Literal[1] = 1
+    operation: str
+    source_root: str
+    tool_version: str | None = None
+    options: dict[str, str | float | bool | None] | None = None
+    shard: str | None = None
+    shards: list[str] | None = None
+
+
+class JournalTake(Record):
+    """A later line of ``.hands-data/journal.jsonl``: a take whose outputs are in place."""
+
+    take: TakeEntry
+    stat: dict[str, FileStatList] = Field(default_factory=dict)
+    racy: list[str] = Field(default_factory=list, description="its racy sources (see StatCache)")

@@ -17,12 +17,16 @@ from hands_data.records import (
     Actor,
     DatasetManifest,
     Handover,
+    JournalHeader,
+    JournalTake,
     Participant,
     Skeleton,
     SkeletonProfile,
+    StatCache,
     SyncInfo,
     Take,
     Utterance,
+    WriterHolder,
 )
 from hands_data.skeleton_profile import CAPTURY69
 
@@ -32,7 +36,8 @@ __all__ = ["json_schemas", "schema_files", "write_schemas"]
 _MODELS: tuple[tuple[str, type[BaseModel]], ...] = tuple(
     (re.sub(r"(?<!^)(?=[A-Z])", "_", m.__name__).lower(), m)
     for m in (SkeletonProfile, Skeleton, Activity, Participant, Actor, Handover, Utterance,
-              SyncInfo, Take, DatasetManifest)
+              SyncInfo, Take, DatasetManifest, WriterHolder, StatCache, JournalHeader,
+              JournalTake)
 )
 
 

@@ -34,7 +34,9 @@ def export(tmp_path_factory):
 
 
 def _tree_bytes(root):
-    return {p.relative_to(root).as_posix(): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+    """Every file of a dataset folder but the writer's private state (lock, stat cache)."""
+    return {p.relative_to(root).as_posix(): p.read_bytes() for p in sorted(root.rglob("*"))
+            if p.is_file() and p.relative_to(root).parts[0] != ".hands-data"}
 
 
 def test_convert_writes_documented_layout(export, tmp_path):

@@ -10,4 +10,5 @@ from . import (  # noqa: F401
     stats_cmd,
     synth_cmd,
     train_cmd,
+    verify_cmd,
 )

@@ -32,6 +32,14 @@ def _parse_shard(text: str | None) -> tuple[int, int] | None:
 def _print_outcome(report: ConvertReport, out: Path, seconds: float) -> None:
     """The notes of the takes this run converted, the summary line, then the failed takes."""
     m = report.manifest
+    if report.took_over:
+        h = report.took_over
+        console.print(f"took over the lock of a writer that is gone (pid {h.get('pid')} on "
+                      f"{escape(str(h.get('host')))}, since {h.get('started')})", highlight=False)
+    if report.resumed or report.temporaries_removed:
+        console.print(f"resumed a killed run: {plural(len(report.resumed), 'take')} it had finished "
+                      f"kept, {plural(report.temporaries_removed, 'unfinished file')} removed",
+                      highlight=False)
     done = set(report.converted)
     takes = [e.take for e in m.takes if e.take.take_id in done] if m else []
     n_noted = print_lines("note", "yellow", [(t.take_id, n) for t in takes for n in t.notes],
@@ -52,10 +60,14 @@ def _print_outcome(report: ConvertReport, out: Path, seconds: float) -> None:
         f"{len(report.failed)} failed in {seconds:.1f} s -> {escape(str(out))} ({frames})"
         + "".join(f"; {escape(x)}" for x in extra), highlight=False, soft_wrap=True,
     )
+    if report.unchanged_by_stat:
+        console.print(f"{len(report.unchanged_by_stat)} unchanged by size and mtime, not hashed "
+                      f"(--verify hashes them)", highlight=False)
     for f in report.failed:
         hint = remedy_hint(f.remedy)
         error = f"{f.error} ({hint})" if hint else f.error
-        console.print(f"[red]failed[/] {escape(f.take_id)}: {escape(error)}", highlight=False,
+        kept = " (its earlier outputs are kept)" if f.previous_kept else ""
+        console.print(f"[red]failed[/] {escape(f.take_id)}: {escape(error)}{kept}", highlight=False,
                       soft_wrap=True)
 
 
@@ -75,8 +87,15 @@ def convert_command(
     ),
     shard: str | None = typer.Option(None, "--shard", metavar="I/N", help="Convert only shard i of n, for cluster array jobs."),
     force: bool = typer.Option(False, "--force", help="Write into a non-empty folder or replace another dataset."),
+    verify: bool = typer.Option(
+        False, "--verify", help="Hash every source and earlier output again, trusting no size and mtime."
+    ),
 ) -> None:
-    """Convert Captury exports into typed Parquet (+ manifest, skeletons, dataset card)."""
+    """Convert Captury exports into typed Parquet (+ manifest, skeletons, dataset card).
+
+    A re-run converts only takes whose sources changed; a source with the size and mtime
+    recorded in dataset.json is not hashed again (--verify hashes everything). A run that was
+    killed resumes: run the same command again."""
     from hands_data.conversion import convert
 
     if unit not in ("auto", "m", "cm", "mm"):
@@ -94,7 +113,7 @@ def convert_command(
         report = convert(
             src, out, workers=workers or None, unit=unit, lenient=lenient, mcap=mcap,  # type: ignore[arg-type]
             clap_window_s=clap_window or None,
-            shard=shard_, force=force, progress=on_progress,
+            shard=shard_, force=force, verify=verify, progress=on_progress,
             on_discovered=on_discovered,
         )
     _print_outcome(report, out, time.perf_counter() - t0)
