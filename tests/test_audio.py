@@ -17,6 +17,7 @@ bursts (-15 dB, 1 ms attack) and sibilants (-10 dB, above 2.5 kHz) and a room fl
 from __future__ import annotations
 
 import struct
+import warnings
 from functools import lru_cache
 from math import gcd
 from pathlib import Path
@@ -635,6 +636,23 @@ def test_read_windows_through_soundfile(tmp_path: Path, monkeypatch: pytest.Monk
     aw = read_audio_windows(p, [(4.0, 9.0), (0.0, 1.0)], mono=True)
     assert aw.starts == (0, 4000)
     np.testing.assert_allclose(aw.segments[1], _FakeSoundFile.data[4000:].mean(axis=1), atol=1e-6)
+
+
+@pytest.mark.parametrize("scale", [1e19, 1e30, 3e37, 1e-30, 1e-40])
+def test_detect_at_the_ends_of_the_float_range(scale: float) -> None:
+    """A float track may hold any finite values: scaled by 1e19 (its band powers beyond
+    float32) or by 1e-30 (below float32's smallest normal), the claps are those of the
+    unscaled track, with no NumPy warning."""
+    rng = np.random.default_rng(5)
+    x = 3e-3 * rng.standard_normal(5 * RATE)
+    for t in (1.0, 1.6, 3.3):
+        place(x, *noise_clap(rng, RATE), t, RATE)
+    ref = detect_audio_claps(x.astype(np.float32), RATE)
+    assert ref.size == 3
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        found = detect_audio_claps((x * scale).astype(np.float32), RATE)
+    np.testing.assert_allclose(found, ref, atol=2e-5)
 
 
 def _clap_track(rng: np.random.Generator, onsets: list[float], duration_s: float,

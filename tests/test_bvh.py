@@ -454,6 +454,17 @@ def test_too_many_values(tmp_path: Path) -> None:
         read_bvh(p)
 
 
+@pytest.mark.parametrize("sep", [" ", "\t"])
+def test_one_value_too_many_in_every_row(tmp_path: Path, sep: str) -> None:
+    """Every row one value too many: pandas would drop the extra column of each row (taking
+    its field count from the first row, with a ParserWarning); it is refused at frame 0."""
+    p = write(tmp_path, with_frames([sep.join([ZERO_FRAME.replace(" ", sep), "1"])] * 3))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(BvhParseError, match=r"line 42, frame 0: expected 18 values \(one per channel\), found 19 \(too many\)"):
+            read_bvh(p)
+
+
 @pytest.mark.parametrize("token", ["abc", "1,5", "0x10", "1_0", "--1", '"1"', "1e"])
 def test_non_numeric_value(tmp_path: Path, token: str) -> None:
     bad = " ".join(["0"] * 5 + [token] + ["0"] * 12)

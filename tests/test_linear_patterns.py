@@ -176,8 +176,6 @@ def test_fbx_ascii_tokens_are_linear(name: str, line: Callable[[int], str]) -> N
 # ---------------------------------------------------------------------------------------------
 _BVH = ("HIERARCHY\nROOT Hips\n{\n\tOFFSET 0 0 0\n\tCHANNELS 3 Zrotation Xrotation Yrotation\n"
         "\tEnd Site\n\t{\n\t\tOFFSET 0 10 0\n\t}\n}\n")
-_OPTIMISED_ELSEWHERE = ("quadratic in io/bvh.py, which is being optimised in another change; "
-                        "the pattern is named in docs/fuzzing.md")
 
 
 def _bvh(tmp_path: Path, text: Callable[[int], str]) -> Callable[[int], Callable[[], object]]:
@@ -195,18 +193,14 @@ def test_bvh_motion_keyword_search_is_linear(tmp_path: Path) -> None:
     assert_linear(_bvh(tmp_path, lambda n: "HIERARCHY\nROOT a\n{\n" + " " * n + "MOTIONx\n"))
 
 
-@pytest.mark.xfail(strict=True, reason="_FRAMES_RE '^frames\\s*:\\s*(.*?)\\s*$' is " + _OPTIMISED_ELSEWHERE)
 def test_bvh_frames_line_is_linear(tmp_path: Path) -> None:
     assert_linear(_bvh(tmp_path, lambda n: _BVH + "MOTION\nFrames: 1" + " " * n + "x\nFrame Time: 0.04\n0 0 0\n"))
 
 
-@pytest.mark.xfail(strict=True, reason="_FRAME_TIME_RE '^frame\\s*time\\s*:\\s*(.*?)\\s*$' is " + _OPTIMISED_ELSEWHERE)
 def test_bvh_frame_time_line_is_linear(tmp_path: Path) -> None:
     assert_linear(_bvh(tmp_path, lambda n: _BVH + "MOTION\nFrames: 1\nFrame Time: 0.04" + " " * n + "x\n0 0 0\n"))
 
 
-@pytest.mark.xfail(strict=True, reason="_NUMBER_RE '[+-]?(?:\\d+\\.?\\d*|\\.\\d+)...' (two digit runs "
-                                       "without a separator) is " + _OPTIMISED_ELSEWHERE)
 @pytest.mark.parametrize("where", ["frame time", "frame value", "offset"])
 def test_bvh_number_pattern_is_linear(tmp_path: Path, where: str) -> None:
     text = {

@@ -6,7 +6,11 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import shutil
+import signal
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +20,13 @@ from typer.testing import CliRunner
 
 from hands_data.conversion import convert
 from hands_data.dataset import open_dataset
-from hands_data.errors import OutputExistsError, SplitError, SplitLeakageError, StaleSplitError
+from hands_data.errors import (
+    DatasetLockedError,
+    OutputExistsError,
+    SplitError,
+    SplitLeakageError,
+    StaleSplitError,
+)
 from hands_data.kinematics import fk_naive, unitquat_to_rotmat
 from hands_data.split import check_split, make_split, open_folds, open_split
 from hands_data.synth import generate_session
@@ -503,6 +513,53 @@ def test_failure_midway_leaves_nothing_and_keeps_the_old_split(data, tmp_path, m
     with pytest.raises(OSError, match="disk on fire"):
         make_split(data[1], "new", root=tmp_path, window=T, rollout=L)
     _nothing_left(tmp_path, "new")
+
+
+_HOLD = ("import sys, time\nfrom hands_data.locking import writer_lock\n"
+         "with writer_lock(sys.argv[1], 'convert'):\n    print('locked', flush=True)\n    time.sleep(120)\n")
+
+
+def test_a_split_waits_for_no_writer(data, tmp_path) -> None:
+    """While a convert holds the dataset, a split is refused naming it: written into the
+    dataset (it takes the dataset's writer lock) or elsewhere (the frames it would read are
+    changing); the half-made folder a killed split left in the dataset is removed."""
+    ds = tmp_path / "ds"
+    shutil.copytree(data[1], ds)
+    leftover = ds / "splits" / ".s.partial-x1y2"
+    (leftover / "arrays").mkdir(parents=True)
+    proc = subprocess.Popen([sys.executable, "-c", _HOLD, str(ds)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, start_new_session=True)
+    try:
+        assert proc.stdout is not None and proc.stdout.readline() == b"locked\n", proc.stderr.read()
+        with pytest.raises(DatasetLockedError, match=f"pid {proc.pid}"):
+            make_split(ds, "s", window=T, rollout=L, tasks=["timing"])
+        with pytest.raises(DatasetLockedError, match=f"pid {proc.pid}"):
+            make_split(ds, "s", root=tmp_path / "elsewhere", window=T, rollout=L, tasks=["timing"])
+        assert leftover.is_dir() and not (ds / "splits" / "s").exists()
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    made = make_split(ds, "s", window=T, rollout=L, tasks=["timing"])  # the dead holder's lock
+    assert made.path == ds / "splits" / "s" and (made.path / "split.json").is_file()
+    assert not leftover.exists()
+    assert not (ds / ".hands-data" / "holder.json").exists()  # released
+
+
+def test_a_dataset_changed_while_splitting_elsewhere_is_refused(data, tmp_path, monkeypatch) -> None:
+    from hands_data.split import make as make_mod
+
+    ds = tmp_path / "ds"
+    shutil.copytree(data[1], ds)
+    real = make_mod._read_take
+
+    def and_reconvert(*a, **k):  # noqa: ANN002, ANN003, ANN202 - a convert that ran meanwhile
+        (ds / "dataset.json").write_text((ds / "dataset.json").read_text().replace('"takes"', '"takes" ', 1))
+        return real(*a, **k)
+
+    monkeypatch.setattr(make_mod, "_read_take", and_reconvert)
+    with pytest.raises(StaleSplitError, match="the dataset changed"):
+        make_split(ds, "s", root=tmp_path / "elsewhere", window=T, rollout=L, tasks=["timing"])
+    assert not (tmp_path / "elsewhere" / "s").exists()
 
 
 # --- CLI ------------------------------------------------------------------------------------

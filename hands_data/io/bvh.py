@@ -86,6 +86,7 @@ _FRAME_TIME_RE = re.compile(r"frame\s*+time\s*+:", re.IGNORECASE)
 # A number as BVH writes it. Possessive quantifiers (no backtracking into a run of digits):
 # ``fullmatch`` is linear in the token's length (``\d+\.?\d*`` would retry every split of a
 # long run of digits followed by a stray character: quadratic).
+_NON_BLANK_RE = re.compile(rb"\S")
 _NUMBER_RE = re.compile(rb"[+-]?+(?:\d++(?:\.\d*+)?+|\.\d++)(?:[eE][+-]?+\d++)?+")
 # A frame time must give a whole number of nanoseconds per frame that means something: from a
 # microsecond (1 MHz capture) to an hour per frame.
@@ -299,7 +300,20 @@ def _display(b: bytes, limit: int = 40) -> str:
     return repr(s + ("…" if len(b) > limit else ""))
 
 
+def _first_row_fields(chunk: bytes) -> int:
+    """How many whitespace-separated fields the chunk's first non-blank line holds."""
+    m = _NON_BLANK_RE.search(chunk)
+    if m is None:
+        return 0
+    end = chunk.find(b"\n", m.start())
+    return len(chunk[m.start():end if end >= 0 else len(chunk)].split())
+
+
 def _read_csv(chunk: bytes, n_cols: int, sep: str) -> NDArray[np.float64] | None:
+    # pandas takes its field count from the first row: with more fields there than names, it
+    # drops the extra ones of every row (with a ParserWarning) instead of failing
+    if _first_row_fields(chunk) != n_cols:
+        return None
     try:
         df = pd.read_csv(
             io.BytesIO(chunk), sep=sep, header=None, names=range(n_cols), index_col=False,

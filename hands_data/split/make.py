@@ -21,7 +21,8 @@ import os
 import re
 import shutil
 import tempfile
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from importlib.metadata import version as _dist_version
 from pathlib import Path
@@ -32,7 +33,14 @@ import pyarrow.parquet as pq
 
 from hands_data.atomic import atomic_write_text, sha256_file
 from hands_data.dataset import MANIFEST_NAME, Dataset, frames_array, open_dataset
-from hands_data.errors import DatasetError, OutputExistsError, SplitError, StaleSplitError
+from hands_data.errors import (
+    DatasetError,
+    DatasetLockedError,
+    OutputExistsError,
+    SplitError,
+    StaleSplitError,
+)
+from hands_data.locking import lock_is_held, read_holder, writer_lock
 from hands_data.records import Take
 from hands_data.split.features import HUMAN_FEATURES, TakeFeatures, resolve_joints, take_features
 from hands_data.split.manifest import (
@@ -699,6 +707,46 @@ def make_split(
                                 test_participants=test_participants)]
     splits_root = Path(root) if root is not None else ds.root / SPLITS_DIR
     target = splits_root / name
+    with _dataset_held(ds.root, splits_root):
+        return _make(ds, name, req, assigns, takes_df, test_couples, splits_root, target, force, progress)
+
+
+@contextmanager
+def _dataset_held(dataset_root: Path, splits_root: Path) -> Iterator[None]:
+    """A split written into its dataset's folder holds the dataset's writer lock (no convert or
+    merge changes the frames it reads, and no two splits write at once); one written
+    elsewhere is refused while a writer holds the dataset."""
+    if _inside(splits_root, dataset_root):
+        with writer_lock(dataset_root, "split"):
+            _remove_leftovers(splits_root)
+            yield
+        return
+    if lock_is_held(dataset_root):
+        raise DatasetLockedError(dataset_root, read_holder(dataset_root))
+    yield
+
+
+def _remove_leftovers(splits_root: Path) -> None:
+    """The half-made and replaced folders a killed split left (the lock is held: no split is
+    being written now)."""
+    if not splits_root.is_dir():
+        return
+    for p in splits_root.iterdir():
+        if p.name.startswith(".") and (".partial-" in p.name or ".old-" in p.name) \
+                and p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p, ignore_errors=True)
+
+
+def _inside(path: Path, folder: Path) -> bool:
+    try:
+        path.resolve().relative_to(folder.resolve())
+    except ValueError:
+        return False
+    return True
+
+
+def _make(ds: Dataset, name: str, req: _Request, assigns: list, takes_df, test_couples: int,  # noqa: ANN001
+          splits_root: Path, target: Path, force: bool, progress: Progress | None) -> MadeSplit:
     sha = dataset_sha256(ds.root)
     found = _check_reuse(target, req, sha, force)
     if found is not None:
@@ -719,6 +767,9 @@ def make_split(
             manifests.append(_build_one(ds, takes_df, handovers, a, req, name, i if req.folds else None,
                                         tmp / sub if sub else tmp, sha, progress, done, total, cache))
             rel.append(sub)
+        now = dataset_sha256(ds.root)
+        if now != sha:  # written elsewhere, and a convert ran meanwhile
+            raise StaleSplitError(target / SPLIT_JSON, sha, now)
         _install(tmp, target)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -76,6 +76,10 @@ _QUIET_RUN_S = 0.0005
 _SMOOTH_S = 0.001
 # The refinement high-passes from this long before its window, so the filter has settled.
 _SETTLE_S = 0.02
+# a track whose peak is outside [2**-60, 2**20] (float files may hold any value) is scaled by a
+# power of two, exactly, to a peak in [0.5, 1): beyond these the float32 band powers overflow
+# or underflow; inside them nothing is scaled, so that ordinary tracks give the same bits
+_PEAK_LIMITS = (2.0**-60, 2.0**20)
 
 def _check_array(samples: ArrayLike, rate: float) -> NDArray:
     if not (np.isfinite(rate) and rate > 0):
@@ -95,7 +99,16 @@ def _validate(samples: ArrayLike, rate: float) -> tuple[NDArray[np.float32], flo
     # that overflows is looked at too, and passes)
     if x.dtype.kind == "f" and not np.isfinite(np.add.reduce(mono, dtype=np.float32)):
         check_finite_samples(x if x.ndim == 2 else x[:, None], max(1, int(rate)), None)
-    return mono, float(rate)
+    return _in_range(mono), float(rate)
+
+
+def _in_range(mono: NDArray[np.float32]) -> NDArray[np.float32]:
+    """``mono`` scaled by a power of two to a peak in [0.5, 1) when its peak is outside
+    ``_PEAK_LIMITS`` (the detector's tests are relative: only the float range changes)."""
+    peak = float(np.max(np.abs(mono)))
+    if peak == 0.0 or _PEAK_LIMITS[0] <= peak <= _PEAK_LIMITS[1]:
+        return mono
+    return np.ldexp(mono, -np.frexp(peak)[1]).astype(np.float32, copy=False)
 
 
 def _band_edges(rate: float, n_fft: int, low_hz: float, high_hz: float, n_bands: int) -> NDArray[np.intp]:
