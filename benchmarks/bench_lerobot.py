@@ -1,6 +1,6 @@
 """`hands-data export-lerobot` on the full synthetic dataset: time, peak memory, size on disk.
 
-    python benchmarks/bench_lerobot.py                                # /work/data/ds-full, 3 runs
+    python benchmarks/bench_lerobot.py                                # data/ds-full, 3 runs
     python benchmarks/bench_lerobot.py --repeat 5 --state positions,rot6d,robot-arm --joints all
 
 Makes a split (`couple` scheme, seed 0; not timed) in a temporary folder of symbolic links to
@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 
 
-def _farm(dataset: Path, tmp: Path) -> Path:
+def _linked_copy(dataset: Path, tmp: Path) -> Path:
     """A folder that reads as ``dataset`` (links to its files) with its own ``splits/``."""
     d = tmp / "ds"
     d.mkdir()
@@ -57,7 +57,7 @@ def _sizes(root: Path) -> dict[str, int]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--dataset", type=Path, default=Path("/work/data/ds-full"))
+    ap.add_argument("--dataset", type=Path, default=Path("data/ds-full"))
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--joints", default="body")
     ap.add_argument("--state", default="positions,robot-arm")
@@ -66,7 +66,7 @@ def main() -> None:
 
     exe = [str(Path(sys.executable).parent / "hands-data")]
     with tempfile.TemporaryDirectory() as tmp:
-        ds = _farm(args.dataset, Path(tmp))
+        ds = _linked_copy(args.dataset, Path(tmp))
         make_split(ds, "bench", tasks=["timing"])
         out = Path(tmp) / "lr"
         base = [*exe, "export-lerobot", str(ds), "--out", str(out), "--force", "--joints", args.joints,

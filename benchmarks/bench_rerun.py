@@ -1,7 +1,7 @@
 """The no-op re-run of ``hands-data convert`` (issue 13): a converted dataset whose sources
 did not change, converted again.
 
-Converts ``--src`` (default ``/work/data/session-full``, 156 takes) once into a scratch
+Converts ``--src`` (default ``data/session-full``, 156 takes) once into a scratch
 folder (nothing big is copied: the sources are read where they are), then times, as separate
 processes (wall time, imports included, as a user sees it):
 
@@ -42,7 +42,7 @@ def run(args: list[str]) -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--src", type=Path, default=Path("/work/data/session-full"))
+    ap.add_argument("--src", type=Path, default=Path("data/session-full"))
     ap.add_argument("--scratch", type=Path, default=None, help="dataset folder (default: a temporary one)")
     ap.add_argument("--runs", type=int, default=7)
     ap.add_argument("--workers", type=int, default=2)

@@ -1,6 +1,6 @@
 """`hands-data split` on the full synthetic dataset: time, peak memory and output sizes.
 
-    python benchmarks/bench_split.py                           # /work/data/ds-full, 3 runs
+    python benchmarks/bench_split.py                           # data/ds-full, 3 runs
     python benchmarks/bench_split.py --dataset OUT --repeat 5 --joints all
 
 Runs the CLI (with its progress bar) as a child process, all tasks, --materialize, and reads
@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 
 
-def _farm(dataset: Path, tmp: Path) -> Path:
+def _linked_copy(dataset: Path, tmp: Path) -> Path:
     """A folder that reads as ``dataset`` (links to its files) and has its own ``splits/``."""
     d = tmp / "ds"
     d.mkdir()
@@ -59,13 +59,13 @@ def _sizes(split: Path) -> dict[str, int]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--dataset", type=Path, default=Path("/work/data/ds-full"))
+    ap.add_argument("--dataset", type=Path, default=Path("data/ds-full"))
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--joints", default="body")
     args = ap.parse_args()
     exe = [str(Path(sys.executable).parent / "hands-data")]
     with tempfile.TemporaryDirectory() as tmp:
-        ds = _farm(args.dataset, Path(tmp))
+        ds = _linked_copy(args.dataset, Path(tmp))
         cmd = [*exe, "split", str(ds), "--name", "bench", "--materialize", "--force", "--joints", args.joints]
         times, peaks = [], []
         for _ in range(args.repeat):

@@ -18,8 +18,8 @@ canonicalised and z-scored per batch), so the figures include the data path.
 
 Usage (the splits are made once into ``--root`` and reused):
 
-    .venv/bin/python benchmarks/bench_train.py --dataset /work/data/ds-full \\
-        --root /work/data/splits-full [--repeat 3] [--updates 20] [--threads 1]
+    .venv/bin/python benchmarks/bench_train.py --dataset data/ds-full \\
+        --root data/splits-full [--repeat 3] [--updates 20] [--threads 1]
 """
 
 from __future__ import annotations

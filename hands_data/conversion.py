@@ -7,7 +7,7 @@ take succeeded, so a failing take never corrupts others and keeps the outputs it
 done take is appended to a journal, so a run killed at any moment resumes where it stopped
 (see ``docs/dataset.md``, "Re-runs, crashes and integrity"). A re-run converts only takes
 whose sources changed (sha256 in ``dataset.json``; a source with the size and ``mtime_ns``
-recorded there is not hashed again unless ``verify``).
+the writer's stat cache recorded when it hashed it is not hashed again unless ``verify``).
 """
 
 from __future__ import annotations
@@ -63,6 +63,7 @@ from hands_data.errors import (
 from hands_data.integrity import (
     OUTPUT_DIRS,
     FileStat,
+    SourceStat,
     check_file,
     file_stat,
     listed_files,
@@ -109,8 +110,8 @@ Progress = Callable[[str, str], None]  # (status: "ok"|"skipped"|"mcap"|"failed"
 
 #: A source whose mtime is closer than this to the moment it is hashed is "racy": a write in
 #: the same timestamp tick as the hash would keep its mtime (coarse clocks, 2 s on FAT, network
-#: file systems' skew), so it is hashed again next time. The manifest records every mtime (it
-#: stays the same for the same sources); which sources are racy is in the stat cache.
+#: file systems' skew), so its stat is not recorded in the stat cache and it is hashed again
+#: next time. The manifest holds no stat at all: it is the same for the same source bytes.
 RECENT_NS = 2_000_000_000
 #: How often a worker checks that the process that started it is still there.
 _PARENT_POLL_S = 0.5
@@ -131,7 +132,7 @@ class ConvertReport:
     """What a run did. ``ok`` is False when any take failed.
 
     ``unchanged_by_stat``: skipped takes whose sources had the size and ``mtime_ns`` the
-    manifest records, so were not hashed (``verify=True`` hashes them); ``resumed``: takes a
+    writer's stat cache records, so were not hashed (``verify=True`` hashes them); ``resumed``: takes a
     killed run had finished, kept (also in ``skipped``); ``temporaries_removed``: files a killed run left;
     ``took_over``: the holder record of a dead writer whose lock this run took over.
     """
@@ -182,10 +183,11 @@ def _write_frames(data: TakeData, actor: Any, path: Path) -> None:
 
 
 # --- sources -------------------------------------------------------------------------------
-def _hash_sources(source: TakeSource) -> tuple[list[SourceFile], list[str]]:
-    """sha256, size and mtime_ns of each source, and the paths of the racy ones (changing
-    while hashed, or too recent to be trusted by their stat next time, see :data:`RECENT_NS`)."""
-    out, racy = [], []
+def _hash_sources(source: TakeSource) -> tuple[list[SourceFile], dict[str, SourceStat]]:
+    """sha256 and size of each source, and ``(size, mtime_ns)`` of those whose stat may be
+    trusted next time (not changing while hashed, nor too recent, see :data:`RECENT_NS`)."""
+    out: list[SourceFile] = []
+    trusted: dict[str, SourceStat] = {}
     for p in source.source_paths():
         before = os.stat(p)
         started = time.time_ns()
@@ -193,19 +195,19 @@ def _hash_sources(source: TakeSource) -> tuple[list[SourceFile], list[str]]:
         after = os.stat(p)
         rel = source.rel(p) or p.name
         steady = (before.st_size, before.st_mtime_ns) == (after.st_size, after.st_mtime_ns)
-        if not (steady and after.st_mtime_ns < started - RECENT_NS):
-            racy.append(rel)
-        out.append(SourceFile(path=rel, sha256=digest, size=after.st_size, mtime_ns=after.st_mtime_ns))
-    return out, racy
+        if steady and after.st_mtime_ns < started - RECENT_NS:
+            trusted[rel] = (after.st_size, after.st_mtime_ns)
+        out.append(SourceFile(path=rel, sha256=digest, size=after.st_size))
+    return out, trusted
 
 
 def _same_content(a: Sequence[SourceFile], b: Sequence[SourceFile]) -> bool:
     return [(s.path, s.sha256, s.size) for s in a] == [(s.path, s.sha256, s.size) for s in b]
 
 
-def _unchanged_by_stat(source: TakeSource, prev: TakeEntry, racy: set[str]) -> bool:
-    """Whether every source has the path, size and mtime_ns the previous entry records, and
-    none was racy when hashed."""
+def _unchanged_by_stat(source: TakeSource, prev: TakeEntry, known: dict[str, SourceStat]) -> bool:
+    """Whether every source has the path and size the previous entry records, and the size
+    and mtime_ns the stat cache trusts."""
     paths = source.source_paths()
     if len(paths) != len(prev.sources):
         return False
@@ -213,13 +215,14 @@ def _unchanged_by_stat(source: TakeSource, prev: TakeEntry, racy: set[str]) -> b
     for p, rec in zip(paths, prev.sources, strict=True):
         text = str(p)  # source.rel(p), without pathlib's cost, for the paths below the root
         rel = text[len(root):].replace(os.sep, "/") if text.startswith(root) else source.rel(p)
-        if rec.mtime_ns is None or rel != rec.path or rel in racy:
+        seen = known.get(rel)
+        if seen is None or rel != rec.path:
             return False
         try:
             st = os.stat(p)
         except OSError:
             return False
-        if st.st_size != rec.size or st.st_mtime_ns != rec.mtime_ns:
+        if st.st_size != rec.size or (st.st_size, st.st_mtime_ns) != tuple(seen):
             return False
     return True
 
@@ -250,14 +253,14 @@ def _outputs_intact(
     return stats
 
 
-Outcome = tuple[str, str, dict[str, FileStat], list[str]]
+Outcome = tuple[str, str, dict[str, FileStat], dict[str, SourceStat]]
 
 
 def _convert_one(
     source: TakeSource, out: Path, options: ConvertOptions, previous: str | None,
     cached: dict[str, FileStat], verify: bool,
 ) -> Outcome:
-    """Worker: convert one take. Returns ``(status, json, output stats, racy sources)`` with
+    """Worker: convert one take. Returns ``(status, json, output stats, trusted source stats)`` with
     status ok|skipped|failed (json: a ``TakeEntry``, or a ``FailedTake``)."""
     try:
         if source.problem is not None:
@@ -267,30 +270,29 @@ def _convert_one(
             hashing = hasher.submit(_hash_sources, source)
             if previous is not None:
                 prev = TakeEntry.model_validate_json(previous)
-                sources, racy = hashing.result()
+                sources, trusted = hashing.result()
                 if _same_content(prev.sources, sources):
                     stats = _outputs_intact(out, prev, cached, hash_changed=True)
                     if stats is not None:
-                        prev.sources = sources  # the mtimes seen now
                         if not options.mcap or _has_mcap(prev):
-                            return "skipped", prev.model_dump_json(), stats, racy
+                            return "skipped", prev.model_dump_json(), stats, trusted
                         entry, mcap_stat = _add_mcap(source, out, prev)
-                        return "mcap", entry.model_dump_json(), {**stats, **mcap_stat}, racy
+                        return "mcap", entry.model_dump_json(), {**stats, **mcap_stat}, trusted
             data = assemble_take(
                 source, unit=options.unit, lenient=options.lenient, keep_audio=options.mcap,
                 clap_window_s=options.clap_window_s,
             )
-            sources, racy = hashing.result()
-        return "ok", *_write_take(source, data, out, options, sources), racy
+            sources, trusted = hashing.result()
+        return "ok", *_write_take(source, data, out, options, sources), trusted
     except HandsDataError as e:
-        return "failed", _failed(source, str(e), type(e).__name__, e.remedy), {}, []
+        return "failed", _failed(source, str(e), type(e).__name__, e.remedy), {}, {}
     except (MemoryError, OSError) as e:
-        return "failed", _failed(source, f"{type(e).__name__}: {e}", type(e).__name__), {}, []
+        return "failed", _failed(source, f"{type(e).__name__}: {e}", type(e).__name__), {}, {}
     except Exception as e:  # a bug must not take the other takes down; the trace goes to the log
         log.exception("take %s: internal error", source.take_id)
         return "failed", _failed(
             source, f"internal error ({type(e).__name__}: {e}); please report it", "InternalError"
-        ), {}, []
+        ), {}, {}
 
 
 def _write_take(
@@ -553,7 +555,8 @@ def _convert_locked(
     old_header, records = read_journal(out)
     resume = old_header is not None and _same_run(old_header, header)
     cache = read_stat_cache(out)
-    cached, racy_before = dict(cache.files), set(cache.racy_sources) if cache.found else None
+    cached = dict(cache.files)
+    known = dict(cache.sources)  # sources whose stat is trusted (none without a cache)
     # A dataset written by another hands-data version or layout, or with other options, is
     # converted anew: its records may differ. ``mcap`` changes no record: a run that asks for
     # it adds the MCAP logs of unchanged takes without converting them again.
@@ -572,8 +575,7 @@ def _convert_locked(
             reuse[done.take.take.take_id] = done.take
             report.resumed.append(done.take.take.take_id)
             cached.update(done.stat)
-            if racy_before is not None:
-                racy_before.update(done.racy)
+            known.update(done.sources)
     if on_discovered:
         on_discovered(len(sources))
     # skeletons of the earlier run that are not what it wrote: removed, so their takes rewrite them
@@ -585,12 +587,11 @@ def _convert_locked(
                 unlink_inside(out, sk.path)
     entries: dict[str, TakeEntry] = {}
     stats: dict[str, FileStat] = {}
-    hashed: set[str] = set()  # sources hashed in this run
-    racy: set[str] = set()  # of those, the racy ones
+    hashed: dict[str, SourceStat | None] = {}  # sources hashed in this run: trusted stat or None
     journal = Journal(out, header, keep=resume)
 
-    def handle(status: str, payload: str, take_stats: dict[str, FileStat], take_racy: list[str],
-               take_id: str) -> None:
+    def handle(status: str, payload: str, take_stats: dict[str, FileStat],
+               take_sources: dict[str, SourceStat], take_id: str) -> None:
         if status == "failed":
             f = FailedTake.model_validate_json(payload)
             prev = reuse.get(take_id)
@@ -604,10 +605,9 @@ def _convert_locked(
         else:
             entries[take_id] = TakeEntry.model_validate_json(payload)
             stats.update(take_stats)
-            hashed.update(s.path for s in entries[take_id].sources)
-            racy.update(take_racy)
+            hashed.update({s.path: take_sources.get(s.path) for s in entries[take_id].sources})
             if status in ("ok", "mcap"):  # new outputs in place
-                journal.append(entries[take_id], take_stats, take_racy)
+                journal.append(entries[take_id], take_stats, take_sources)
             (report.skipped if status in ("skipped", "mcap") else report.converted).append(take_id)
             if status == "mcap":
                 report.mcap_added.append(take_id)
@@ -617,8 +617,8 @@ def _convert_locked(
     jobs = []
     for s in sources:
         prev = reuse.get(s.take_id)
-        if (prev is not None and s.problem is None and not verify and racy_before is not None
-                and (not options.mcap or _has_mcap(prev)) and _unchanged_by_stat(s, prev, racy_before)):
+        if (prev is not None and s.problem is None and not verify
+                and (not options.mcap or _has_mcap(prev)) and _unchanged_by_stat(s, prev, known)):
             intact = _outputs_intact(out, prev, cached, hash_changed=False)
             if intact is not None:
                 report.unchanged_by_stat.append(s.take_id)
@@ -642,13 +642,15 @@ def _convert_locked(
     kept = set(report.skipped)
     report.resumed = [t for t in report.resumed if t in kept]  # the rest were converted again
     ordered = [entries[k] for k in sorted(entries)]
-    # racy sources: those found so now, and the earlier ones not hashed again (a kept take's)
-    still_racy = racy | ((racy_before or set()) - hashed)
+    # the trusted source stats: this run's where it hashed, the earlier ones for the rest,
+    # of the sources the manifest lists
+    merged = {**known, **hashed}
+    source_stats = {s.path: merged[s.path] for e in ordered for s in e.sources if merged.get(s.path) is not None}
     try:
         manifest, _ = _finalize(
             out, ordered, report.failed, source_root, previous=previous, cached={**cached, **stats},
             shard=header.shard, options=dataclasses.asdict(options), verify=verify,
-            racy=still_racy, old_racy=racy_before,
+            sources=source_stats, old_sources=cache.sources if cache.found else None,
         )
     except OSError as e:  # a full disk, say: the journal keeps what was done for the next run
         raise ExportError(
@@ -703,8 +705,8 @@ def _record(
 def _finalize(
     out: Path, entries: Sequence[TakeEntry], failed: Sequence[FailedTake], source_root: str,
     *, previous: DatasetManifest | None, cached: dict[str, FileStat], shard: str | None,
-    options: dict[str, object], verify: bool = False, racy: set[str] | None = None,
-    old_racy: set[str] | None = None,
+    options: dict[str, object], verify: bool = False, sources: dict[str, SourceStat] | None = None,
+    old_sources: dict[str, SourceStat] | None = None,
 ) -> tuple[DatasetManifest, bool]:
     """Write the dataset tables, the dataset card and the manifest (last), atomically, and
     remove files under the output folders it does not list. Nothing is written when the
@@ -749,8 +751,8 @@ def _finalize(
                 break
             stats[t.path] = st
         if tables_ok:
-            if stats != {k: cached.get(k) for k in stats} or (racy or set()) != old_racy:
-                write_stat_cache(out, stats, racy or set())
+            if stats != {k: cached.get(k) for k in stats} or (sources or {}) != old_sources:
+                write_stat_cache(out, stats, sources)
             return manifest, False
     from hands_data.export.card import dataset_card
     from hands_data.export.parquet import (
@@ -773,7 +775,7 @@ def _finalize(
     manifest.tables = tables
     text = manifest.model_dump_json(indent=2, exclude={"shard"} if shard is None else None) + "\n"
     atomic_write_text(inside_folder(out, MANIFEST_NAME), text)
-    write_stat_cache(out, stats, racy or set())
+    write_stat_cache(out, stats, sources)
     return manifest, True
 
 
@@ -855,13 +857,14 @@ def merge(
             failed += m.failed
         entries.sort(key=lambda e: e.take.take_id)
         failed.sort(key=lambda f: f.take_id)
-        racy: set[str] = set()  # the shards' racy sources stay racy (all of a shard without cache)
-        for d, m in zip(dirs, manifests, strict=True):
-            cache = read_stat_cache(d)
-            racy |= set(cache.racy_sources) if cache.found else {s.path for e in m.takes for s in e.sources}
+        known: dict[str, SourceStat] = {}  # the shards' trusted source stats (none without a cache)
+        for d in dirs:
+            known.update(read_stat_cache(d).sources)
+        listed = {s.path for e in entries for s in e.sources}
+        known = {k: v for k, v in known.items() if k in listed}
         try:
             manifest, _ = _finalize(out, entries, failed, root, previous=previous, cached={},
-                                    shard=None, options=manifests[0].options, verify=True, racy=racy)
+                                    shard=None, options=manifests[0].options, verify=True, sources=known)
         except OSError as e:
             raise ExportError(f"{out}: the merged dataset cannot be written ({e.strerror or e})",
                               path=out) from None

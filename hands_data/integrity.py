@@ -35,12 +35,14 @@ from hands_data.layout import (
 from hands_data.records import DatasetManifest, OutputFile, StatCache, validate_versioned
 
 __all__ = [
-    "FileStat", "file_stat", "read_manifest", "listed_files", "check_file", "unlisted_files",
+    "FileStat", "SourceStat", "file_stat", "read_manifest", "listed_files", "check_file", "unlisted_files",
     "read_stat_cache", "write_stat_cache", "StatCacheView", "verify_dataset", "OUTPUT_DIRS",
 ]
 
 #: (size, mtime_ns, ctime_ns, inode) of a regular file.
 FileStat = tuple[int, int, int, int]
+#: (size, mtime_ns) of a source when it was hashed.
+SourceStat = tuple[int, int]
 
 #: The folders whose files a manifest lists one by one (anything else there is unlisted).
 OUTPUT_DIRS = (FRAMES_DIR, SKELETONS_DIR, MCAP_DIR)
@@ -144,12 +146,12 @@ def unlisted_files(root: Path, listed: Iterable[str]) -> list[str]:
 
 @dataclass(frozen=True)
 class StatCacheView:
-    """What a stat cache holds: ``files`` (rel path -> stat), ``racy_sources`` (sources that
-    must be hashed next time whatever their stat), ``found`` (False: no readable cache, so
-    no stat may be trusted)."""
+    """What a stat cache holds: ``files`` (output path -> stat), ``sources`` (source path ->
+    ``(size, mtime_ns)`` when hashed, for the sources whose stat may be trusted), ``found``
+    (False: no readable cache, so no stat may be trusted)."""
 
     files: dict[str, FileStat]
-    racy_sources: frozenset[str]
+    sources: dict[str, SourceStat]
     found: bool
 
 
@@ -159,16 +161,17 @@ def read_stat_cache(root: Path) -> StatCacheView:
     p = root / STAT_CACHE_PATH
     try:
         if os.path.islink(p) or p.stat().st_size > _MAX_CACHE_BYTES:
-            return StatCacheView({}, frozenset(), False)
+            return StatCacheView({}, {}, False)
         cache = StatCache.model_validate_json(p.read_bytes())
     except (OSError, ValueError):
-        return StatCacheView({}, frozenset(), False)
-    return StatCacheView(dict(cache.files), frozenset(cache.racy_sources), True)
+        return StatCacheView({}, {}, False)
+    return StatCacheView(dict(cache.files), dict(cache.sources), True)
 
 
-def write_stat_cache(root: Path, stats: Mapping[str, FileStat], racy_sources: Iterable[str] = ()) -> None:
+def write_stat_cache(root: Path, stats: Mapping[str, FileStat],
+                     sources: Mapping[str, SourceStat] | None = None) -> None:
     """Write the stat cache (atomically; it lives in the state folder, outside the dataset)."""
-    cache = StatCache(files=dict(sorted(stats.items())), racy_sources=sorted(racy_sources))
+    cache = StatCache(files=dict(sorted(stats.items())), sources=dict(sorted((sources or {}).items())))
     atomic_write_text(inside_folder(root, STAT_CACHE_PATH), cache.model_dump_json())
 
 

@@ -95,12 +95,12 @@ class Journal:
             self._sync()
 
     def append(self, entry: TakeEntry, stats: dict[str, tuple[int, int, int, int]],
-               racy: list[str]) -> None:
-        """Record one done take (its entry, its outputs' stats, its racy sources), on disk on
-        return."""
+               sources: dict[str, tuple[int, int]]) -> None:
+        """Record one done take (its entry, its outputs' stats, its sources' trusted stats), on
+        disk on return."""
         self.start()
         assert self._fh is not None
-        line = JournalTake(take=entry, stat=stats, racy=racy).model_dump_json().encode() + b"\n"
+        line = JournalTake(take=entry, stat=stats, sources=sources).model_dump_json().encode() + b"\n"
         try:
             self._fh.write(line)
         except OSError as e:

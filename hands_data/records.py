@@ -415,11 +415,6 @@ class SourceFile(Record):
     path: InsidePath = Field(description="relative to the export folder (or the file name for one file)")
     sha256: str = Field(pattern=r"^[0-9a-f]{64}$")
     size: int = Field(ge=0)
-    mtime_ns: int | None = Field(
-        default=None, description="modification time when hashed (ns since the epoch); a re-run "
-        "that finds the same size and mtime_ns trusts the sha256 without hashing again (convert "
-        "--verify hashes anyway), unless the writer's stat cache marks the file racy (modified "
-        "too shortly before it was hashed)")
 
 
 class OutputFile(Record):
@@ -476,6 +471,14 @@ class DatasetManifest(Record):
 # --- the writer's private state (OUT/.hands-data/, not part of the dataset) ----------------
 #: (size, mtime_ns, ctime_ns, inode) of a regular file.
 FileStatList = tuple[int, int, int, int]
+#: (size, mtime_ns) of a source when it was hashed.
+SourceStatList = tuple[int, int]
+_SOURCES_DESCRIPTION = (
+    "source path (relative to the export folder) -> [size, mtime_ns] when it was hashed, for "
+    "the sources whose mtime was old enough then to be trusted: a re-run that finds the same "
+    "size and mtime_ns trusts the manifest's sha256 without hashing (convert --verify hashes "
+    "anyway); a source not listed (changed while hashed, or modified too shortly before) is "
+    "hashed again")
 
 
 class WriterHolder(Record):
@@ -498,9 +501,7 @@ class StatCache(Record):
     files: dict[str, FileStatList] = Field(
         default_factory=dict, description="path relative to the dataset folder -> "
         "[size, mtime_ns, ctime_ns, inode]")
-    racy_sources: list[str] = Field(
-        default_factory=list, description="sources (relative to the export folder) whose mtime "
-        "was too close to their hashing to be trusted: hashed again next time")
+    sources: dict[str, SourceStatList] = Field(default_factory=dict, description=_SOURCES_DESCRIPTION)
 
 
 class JournalHeader(Record):
@@ -522,4 +523,5 @@ class JournalTake(Record):
 
     take: TakeEntry
     stat: dict[str, FileStatList] = Field(default_factory=dict)
-    racy: list[str] = Field(default_factory=list, description="its racy sources (see StatCache)")
+    sources: dict[str, SourceStatList] = Field(
+        default_factory=dict, description="its sources' stats, as in StatCache.sources")

@@ -49,7 +49,7 @@ OLD = 1_600_000_000  # a fixed mtime (s) long past: sources are old enough for t
 
 
 def _age(root: Path, when: int = OLD) -> None:
-    """Give every file below ``root`` the mtime ``when`` (deterministic manifests)."""
+    """Give every file below ``root`` the mtime ``when`` (old enough for the stat shortcut)."""
     for p in root.rglob("*"):
         if p.is_file():
             os.utime(p, (when, when))
@@ -500,7 +500,10 @@ def test_a_source_changed_with_size_and_mtime_kept_is_caught_by_verify_only(src:
     out = tmp_path / "out"
     assert convert(src, out, workers=1).ok
     m = json.loads((out / "dataset.json").read_text())
-    assert all(s["mtime_ns"] == OLD * 10**9 for e in m["takes"] for s in e["sources"])
+    assert all(set(s) == {"path", "sha256", "size"} for e in m["takes"] for s in e["sources"])
+    cache = json.loads((out / ".hands-data/stat-cache.json").read_text())
+    assert cache["sources"] and all(v[1] == OLD * 10**9 for v in cache["sources"].values())
+    assert set(cache["sources"]) == {s["path"] for e in m["takes"] for s in e["sources"]}
     bvh = src / "P02-P01/neutral/robot.bvh"
     text = bvh.read_text()
     i = text.index("MOTION") + 200  # a digit in the first frame
@@ -531,25 +534,28 @@ def test_a_source_edited_in_place_with_the_same_size_is_caught(src: Path, tmp_pa
 
 def test_a_recent_source_is_hashed_next_time_and_the_manifest_stays_the_same(src: Path, tmp_path: Path) -> None:
     """A source modified just before it was hashed is "racy" (a write in the same timestamp
-    tick would keep its mtime): the next run hashes it again. Which sources are racy is in the
-    writer's stat cache, so dataset.json does not depend on when the run happened."""
+    tick would keep its mtime): its stat is not recorded, the next run hashes it again. The
+    stats are in the writer's stat cache only, so dataset.json does not depend on when the
+    run happened or on the sources' times."""
     now = time.time()
     bvh = src / "P03-P04/clean-window/robot.bvh"
     os.utime(bvh, (now, now))
     out = tmp_path / "out"
     assert convert(src, out, workers=1).ok
     m = json.loads((out / "dataset.json").read_text())
-    by_path = {s["path"]: s["mtime_ns"] for e in m["takes"] for s in e["sources"]}
-    assert by_path["P03-P04/clean-window/robot.bvh"] == bvh.stat().st_mtime_ns
+    listed = {s["path"] for e in m["takes"] for s in e["sources"]}
     cache = json.loads((out / ".hands-data/stat-cache.json").read_text())
-    assert cache["racy_sources"] == ["P03-P04/clean-window/robot.bvh"]
+    assert set(cache["sources"]) == listed - {"P03-P04/clean-window/robot.bvh"}
     again = convert(src, out, workers=1)
     assert "P03-P04_clean-window" not in again.unchanged_by_stat and len(again.unchanged_by_stat) == 3
     time.sleep(2.1)  # the same sources converted when they are no longer recent:
     later = tmp_path / "later"
     assert convert(src, later, workers=1).ok
-    assert json.loads((later / ".hands-data/stat-cache.json").read_text())["racy_sources"] == []
+    assert set(json.loads((later / ".hands-data/stat-cache.json").read_text())["sources"]) == listed
     assert (later / "dataset.json").read_bytes() == (out / "dataset.json").read_bytes()
+    _age(src, OLD - 86_400)  # the sources' times changed (a copy, say): the same dataset.json
+    assert convert(src, tmp_path / "retimed", workers=1).ok
+    assert (tmp_path / "retimed" / "dataset.json").read_bytes() == (out / "dataset.json").read_bytes()
 
 
 def test_without_a_stat_cache_every_source_is_hashed(src: Path, tmp_path: Path) -> None:
