@@ -46,6 +46,10 @@ __all__ = [
     "FailedTake",
     "DatasetManifest",
     "validate_versioned",
+    "WriterHolder",
+    "StatCache",
+    "JournalHeader",
+    "JournalTake",
 ]
 
 Vec3 = tuple[float, float, float]
@@ -437,6 +441,9 @@ class FailedTake(Record):
     remedy: Literal["force", "lenient"] | None = Field(
         default=None, description="what would let the take convert: 'lenient' (a lenient "
         "conversion accepts the problem); None: the source must change")
+    previous_kept: bool = Field(
+        default=False, description="the take's outputs of an earlier run were kept (and it is "
+        "listed in takes with them): they are from its sources as they were then")
 
 
 class DatasetManifest(Record):
@@ -459,3 +466,62 @@ class DatasetManifest(Record):
     tables: list[OutputFile] = Field(default_factory=list)
     shard: str | None = Field(default=None, pattern=r"^\d{1,6}/\d{1,6}$",
                               description="'i/n' for a shard of a sharded run")
+
+
+# --- the writer's private state (OUT/.hands-data/, not part of the dataset) ----------------
+#: (size, mtime_ns, ctime_ns, inode) of a regular file.
+FileStatList = tuple[int, int, int, int]
+#: (size, mtime_ns) of a source when it was hashed.
+SourceStatList = tuple[int, int]
+_SOURCES_DESCRIPTION = (
+    "source path (relative to the export folder) -> [size, mtime_ns] when it was hashed, for "
+    "the sources whose mtime was old enough then to be trusted: a re-run that finds the same "
+    "size and mtime_ns trusts the manifest's sha256 without hashing (convert --verify hashes "
+    "anyway); a source not listed (changed while hashed, or modified too shortly before) is "
+    "hashed again")
+
+
+class WriterHolder(Record):
+    """``.hands-data/holder.json``: who holds a dataset folder's writer lock."""
+
+    model_config = ConfigDict(extra="ignore")
+
+    pid: int
+    host: str
+    started: str = Field(description="ISO 8601, UTC")
+    operation: str = Field(description="convert, merge, ...")
+    command: str = Field(description="the holder's command line (cut to 1000 characters)")
+
+
+class StatCache(Record):
+    """``.hands-data/stat-cache.json``: each output's stat when it was last written or checked
+    (a re-run hashes a file only when its stat differs)."""
+
+    version: Literal[1] = 1
+    files: dict[str, FileStatList] = Field(
+        default_factory=dict, description="path relative to the dataset folder -> "
+        "[size, mtime_ns, ctime_ns, inode]")
+    sources: dict[str, SourceStatList] = Field(default_factory=dict, description=_SOURCES_DESCRIPTION)
+
+
+class JournalHeader(Record):
+    """The first line of ``.hands-data/journal.jsonl``: what the run was asked."""
+
+    model_config = ConfigDict(extra="ignore")
+
+    journal: Literal[1] = 1
+    operation: str
+    source_root: str
+    tool_version: str | None = None
+    options: dict[str, str | float | bool | None] | None = None
+    shard: str | None = None
+    shards: list[str] | None = None
+
+
+class JournalTake(Record):
+    """A later line of ``.hands-data/journal.jsonl``: a take whose outputs are in place."""
+
+    take: TakeEntry
+    stat: dict[str, FileStatList] = Field(default_factory=dict)
+    sources: dict[str, SourceStatList] = Field(
+        default_factory=dict, description="its sources' stats, as in StatCache.sources")
