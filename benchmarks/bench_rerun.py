@@ -8,10 +8,15 @@ processes (wall time, imports included, as a user sees it):
 * ``hands-data convert SRC --out SCRATCH``: the shortcut (sizes and mtimes; no hashing);
 * ``hands-data convert SRC --out SCRATCH --verify``: every source and output hashed;
 
-``--runs`` times each, alternating, and prints min and median and the ratio verify / plain.
-The first re-run after the conversion records the stat cache; it is run once before timing.
+* with ``--peer PYTHON``: the same re-run by the ``hands-data`` installed beside another
+  interpreter (say, a checkout of an earlier version), on its own scratch dataset.
+
+``--runs`` times each, alternating, and prints min and median and the ratios against the plain
+re-run. The first re-run after the conversion records the stat cache; it is run once before
+timing. The default ``--src`` is made with ``hands-data synth data/session-full``.
 
     python benchmarks/bench_rerun.py [--src DIR] [--scratch DIR] [--runs 7] [--keep]
+                                     [--peer OTHER/.venv/bin/python]
 """
 
 from __future__ import annotations
@@ -26,12 +31,12 @@ import tempfile
 import time
 from pathlib import Path
 
-CLI = [sys.executable, "-c", "from hands_data.cli.app import main; main()"]
+CLI = [str(Path(sys.executable).with_name("hands-data"))]
 
 
-def run(args: list[str]) -> float:
+def run(args: list[str], cli: list[str] = CLI) -> float:
     t0 = time.perf_counter()
-    r = subprocess.run(CLI + args, capture_output=True, text=True)
+    r = subprocess.run(cli + args, capture_output=True, text=True)
     dt = time.perf_counter() - t0
     if r.returncode != 0:
         raise SystemExit(f"{' '.join(args)} failed ({r.returncode}):\n{r.stderr[-2000:]}")
@@ -47,32 +52,48 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=7)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--keep", action="store_true", help="keep the scratch dataset")
+    ap.add_argument("--peer", type=Path, default=None,
+                    help="the python of another install: its hands-data re-runs beside this one")
     args = ap.parse_args()
-    scratch = args.scratch or Path(tempfile.mkdtemp(prefix="bench-rerun-")) / "ds"
+    base = Path(tempfile.mkdtemp(prefix="bench-rerun-"))
+    scratch = args.scratch or base / "ds"
+    peer_cli = [str(args.peer.with_name("hands-data"))] if args.peer else None
     print(f"sources {args.src}; dataset {scratch}; {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.1f}")
-    try:
-        if not (scratch / "dataset.json").is_file():
+
+    def converted(cli: list[str], out: Path) -> list[str]:
+        """The convert arguments for ``out``, converted first when it holds no dataset."""
+        conv = ["convert", str(args.src), "--out", str(out), "-j", str(args.workers)]
+        if not (out / "dataset.json").is_file():
             t0 = time.perf_counter()
-            r = subprocess.run(CLI + ["convert", str(args.src), "--out", str(scratch), "-j", str(args.workers)],
-                               capture_output=True, text=True)
+            r = subprocess.run(cli + conv, capture_output=True, text=True)
             if r.returncode != 0:
                 raise SystemExit(r.stderr[-2000:])
-            print(f"first conversion: {time.perf_counter() - t0:.1f} s")
-        plain_args = ["convert", str(args.src), "--out", str(scratch), "-j", str(args.workers)]
-        run(plain_args)  # records the stat cache (and the sources' mtimes) if not there yet
-        plain: list[float] = []
-        verify: list[float] = []
+            print(f"first conversion ({cli[0]}): {time.perf_counter() - t0:.1f} s")
+        run(conv, cli)  # records the stat cache if not there yet
+        return conv
+
+    try:
+        plain_args = converted(CLI, scratch)
+        peer_args = converted(peer_cli, base / "peer") if peer_cli else None
+        times: dict[str, list[float]] = {"re-run (size + mtime)": [], "re-run --verify (sha256)": []}
+        if peer_args:
+            times["peer re-run"] = []
         for _ in range(args.runs):
-            plain.append(run(plain_args))
-            verify.append(run([*plain_args, "--verify"]))
-        for name, ts in (("re-run (size + mtime)", plain), ("re-run --verify (sha256)", verify)):
+            times["re-run (size + mtime)"].append(run(plain_args))
+            times["re-run --verify (sha256)"].append(run([*plain_args, "--verify"]))
+            if peer_args and peer_cli:
+                times["peer re-run"].append(run(peer_args, peer_cli))
+        for name, ts in times.items():
             print(f"{name:26s} min {min(ts):.3f} s  median {statistics.median(ts):.3f} s  "
                   f"runs {' '.join(f'{t:.2f}' for t in ts)}")
-        print(f"ratio verify / plain (medians): {statistics.median(verify) / statistics.median(plain):.1f}x")
+        plain = statistics.median(times["re-run (size + mtime)"])
+        for name, ts in times.items():
+            if name != "re-run (size + mtime)":
+                print(f"ratio {name} / plain re-run (medians): {statistics.median(ts) / plain:.1f}x")
         print(f"load after: {os.getloadavg()[0]:.1f}")
     finally:
-        if not args.keep and args.scratch is None:
-            shutil.rmtree(scratch.parent, ignore_errors=True)
+        if not args.keep:
+            shutil.rmtree(base, ignore_errors=True)
 
 
 if __name__ == "__main__":
