@@ -15,34 +15,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import statistics
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
-
-def _linked_copy(dataset: Path, tmp: Path) -> Path:
-    """A folder that reads as ``dataset`` (links to its files) with its own ``splits/``."""
-    d = tmp / "ds"
-    d.mkdir()
-    for p in dataset.iterdir():
-        if p.name != "splits":
-            (d / p.name).symlink_to(p.resolve())
-    return d
-
-
-def _run(cmd: list[str]) -> tuple[float, int]:
-    t0 = time.perf_counter()
-    proc = subprocess.Popen(cmd)
-    _, status, usage = os.wait4(proc.pid, 0)
-    dt = time.perf_counter() - t0
-    code = os.waitstatus_to_exitcode(status)
-    if code != 0:
-        sys.exit(f"export-lerobot failed with exit code {code}")
-    return dt, usage.ru_maxrss * 1024  # Linux: kilobytes
+from _children import linked_copy, run_child
 
 
 def _sizes(root: Path) -> dict[str, int]:
@@ -66,20 +44,20 @@ def main() -> None:
 
     exe = [str(Path(sys.executable).parent / "hands-data")]
     with tempfile.TemporaryDirectory() as tmp:
-        ds = _linked_copy(args.dataset, Path(tmp))
+        ds = linked_copy(args.dataset, Path(tmp))
         make_split(ds, "bench", tasks=["timing"])
         out = Path(tmp) / "lr"
         base = [*exe, "export-lerobot", str(ds), "--out", str(out), "--force", "--joints", args.joints,
                 "--state", args.state]
         times, peaks = [], []
         for _ in range(args.repeat):
-            dt, peak = _run([*base, "--split", "bench"])
+            dt, peak = run_child([*base, "--split", "bench"], "export-lerobot")
             times.append(dt)
             peaks.append(peak)
         info = json.loads((out / "meta" / "info.json").read_text())
         sizes = _sizes(out)
         files = len(list((out / "data").glob("*/*.parquet")))
-        t_nosplit, p_nosplit = _run(base)
+        t_nosplit, p_nosplit = run_child(base, "export-lerobot")
         d = info["features"]["observation.state"]["shape"][0]
         print(f"\nhands-data export-lerobot {args.dataset} --split bench --joints {args.joints} --state {args.state} "
               f"(state {d} floats), {args.repeat} runs, machine shared with other work:")

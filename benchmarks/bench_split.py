@@ -14,34 +14,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import statistics
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
-
-def _linked_copy(dataset: Path, tmp: Path) -> Path:
-    """A folder that reads as ``dataset`` (links to its files) and has its own ``splits/``."""
-    d = tmp / "ds"
-    d.mkdir()
-    for p in dataset.iterdir():
-        if p.name != "splits":
-            (d / p.name).symlink_to(p.resolve())
-    return d
-
-
-def _run(cmd: list[str]) -> tuple[float, int]:
-    t0 = time.perf_counter()
-    proc = subprocess.Popen(cmd)
-    _, status, usage = os.wait4(proc.pid, 0)
-    dt = time.perf_counter() - t0
-    proc.returncode = os.waitstatus_to_exitcode(status)
-    if proc.returncode != 0:
-        sys.exit(f"split failed with exit code {proc.returncode}")
-    return dt, usage.ru_maxrss * 1024  # Linux: kilobytes
+from _children import linked_copy, run_child
 
 
 def _sizes(split: Path) -> dict[str, int]:
@@ -65,11 +43,11 @@ def main() -> None:
     args = ap.parse_args()
     exe = [str(Path(sys.executable).parent / "hands-data")]
     with tempfile.TemporaryDirectory() as tmp:
-        ds = _linked_copy(args.dataset, Path(tmp))
+        ds = linked_copy(args.dataset, Path(tmp))
         cmd = [*exe, "split", str(ds), "--name", "bench", "--materialize", "--force", "--joints", args.joints]
         times, peaks = [], []
         for _ in range(args.repeat):
-            dt, peak = _run(cmd)
+            dt, peak = run_child(cmd, "split")
             times.append(dt)
             peaks.append(peak)
         split = ds / "splits" / "bench"

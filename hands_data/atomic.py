@@ -21,8 +21,8 @@ from pathlib import Path
 from hands_data.errors import ExportError, OutputExistsError, OutputLinkError
 
 __all__ = [
-    "atomic_path", "atomic_write_bytes", "atomic_write_text", "atomic_copy", "atomic_group",
-    "AtomicGroup", "is_temporary", "remove_temporaries", "inside_folder", "unlink_inside",
+    "atomic_path", "atomic_write_bytes", "atomic_write_text", "atomic_copy", "replace_folder",
+    "atomic_group", "AtomicGroup", "is_temporary", "remove_temporaries", "inside_folder", "unlink_inside",
     "sha256_file",
 ]
 
@@ -90,6 +90,25 @@ def atomic_copy(src: str | Path, final: str | Path) -> None:
     """Copy the file ``src`` to ``final`` atomically (see :func:`atomic_path`)."""
     with atomic_path(final) as tmp:
         shutil.copyfile(src, tmp)
+
+
+def replace_folder(tmp: str | Path, target: str | Path) -> None:
+    """Move the finished folder ``tmp`` to ``target`` (on the same file system), replacing
+    what was there: the old folder is renamed aside first and put back if the move fails."""
+    tmp, target = Path(tmp), Path(target)
+    old = None
+    if target.exists():
+        old = Path(tempfile.mkdtemp(prefix=f".{target.name}.old-", dir=target.parent))
+        os.rmdir(old)
+        os.replace(target, old)
+    try:
+        os.replace(tmp, target)
+    except BaseException:
+        if old is not None:
+            os.replace(old, target)
+        raise
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
 
 
 def is_temporary(name: str) -> bool:

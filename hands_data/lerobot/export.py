@@ -24,7 +24,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from hands_data.atomic import atomic_write_text, sha256_file
+from hands_data.atomic import atomic_write_text, replace_folder, sha256_file
 from hands_data.dataset import MANIFEST_NAME, Dataset, frames_array, open_dataset
 from hands_data.errors import (
     DatasetError,
@@ -229,23 +229,6 @@ def _check_out(out: Path, ds: Dataset, force: bool) -> None:
                                 path=out, remedy="force")
 
 
-def _install(tmp: Path, target: Path) -> None:
-    """Move the finished ``tmp`` folder to ``target``, replacing what was there."""
-    old = None
-    if target.exists():
-        old = Path(tempfile.mkdtemp(prefix=f".{target.name}.old-", dir=target.parent))
-        os.rmdir(old)
-        os.replace(target, old)
-    try:
-        os.replace(tmp, target)
-    except BaseException:
-        if old is not None:
-            os.replace(old, target)
-        raise
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
-
-
 # --- one episode ---------------------------------------------------------------------------
 def _activity(row: pd.Series) -> str:
     for key in ("activity", "activity_id"):
@@ -366,7 +349,7 @@ def export_lerobot(
         os.chmod(tmp, 0o777 & ~_UMASK)  # mkdtemp makes 0700; the export is shared data
         result = _write(ds, tmp, episodes, sp, joint_set, joint_list, parts, action, names, schema, fps,
                         float(data_files_size_in_mb), chunks_size, progress)
-        _install(tmp, out)
+        replace_folder(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -17,7 +17,6 @@ temporary name beside it and renamed into place, so a failure leaves nothing hal
 from __future__ import annotations
 
 import json
-import os
 import re
 import shutil
 import tempfile
@@ -31,7 +30,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from hands_data.atomic import atomic_write_text, sha256_file
+from hands_data.atomic import atomic_write_text, replace_folder, sha256_file
 from hands_data.dataset import MANIFEST_NAME, Dataset, frames_array, open_dataset
 from hands_data.errors import (
     DatasetError,
@@ -616,23 +615,6 @@ def _check_reuse(target: Path, req: _Request, sha: str, force: bool) -> list[tup
     return found
 
 
-def _install(tmp: Path, target: Path) -> None:
-    """Move the finished ``tmp`` folder to ``target``, replacing what was there."""
-    old = None
-    if target.exists():
-        old = Path(tempfile.mkdtemp(prefix=f".{target.name}.old-", dir=target.parent))
-        os.rmdir(old)
-        os.replace(target, old)
-    try:
-        os.replace(tmp, target)
-    except BaseException:
-        if old is not None:
-            os.replace(old, target)
-        raise
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
-
-
 # --- public --------------------------------------------------------------------------------
 def make_split(
     dataset: str | Path | Dataset,
@@ -770,7 +752,7 @@ def _make(ds: Dataset, name: str, req: _Request, assigns: list, takes_df, test_c
         now = dataset_sha256(ds.root)
         if now != sha:  # written elsewhere, and a convert ran meanwhile
             raise StaleSplitError(target / SPLIT_JSON, sha, now)
-        _install(tmp, target)
+        replace_folder(tmp, target)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
