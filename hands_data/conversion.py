@@ -19,7 +19,7 @@ import logging
 import os
 import threading
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Container, Iterable, Sequence
 from concurrent.futures import (
     Executor,
     Future,
@@ -66,6 +66,7 @@ from hands_data.integrity import (
     SourceStat,
     check_file,
     file_stat,
+    is_exported_mcap,
     listed_files,
     read_manifest,
     read_stat_cache,
@@ -459,11 +460,15 @@ def _refuse_links(out: Path) -> None:
                 raise OutputLinkError(p, os.readlink(p))
 
 
-def _sweep(out: Path, listed: Iterable[str]) -> list[str]:
+def _sweep(out: Path, listed: Iterable[str], owned: Container[str]) -> list[str]:
     """Remove the files under frames/, skeletons/ and mcap/ that the manifest will not list
-    and that a writer of hands-data makes (``.parquet``, ``.json``, ``.mcap``); return them."""
+    and that a writer of hands-data makes (``.parquet``, ``.json``, ``.mcap``); return them.
+    An MCAP log of ``export-mcap`` stays unless the earlier manifest listed it (``owned``:
+    ``convert --mcap`` wrote it)."""
     removed = []
     for rel in unlisted_files(out, listed):
+        if is_exported_mcap(rel) and rel not in owned:
+            continue
         if rel.endswith((".parquet", ".json", ".mcap")) and file_stat(out / rel) is not None:
             unlink_inside(out, rel)
             _remove_empty_folders(out / rel, out)
@@ -726,7 +731,7 @@ def _finalize(
             stats[rec.path] = st
     outputs = {o.path for e in entries for o in e.outputs}
     listed = outputs | {s.path for s in skeletons}
-    removed = _sweep(out, listed)
+    removed = _sweep(out, listed, old)
     for e in entries:
         for o in e.outputs:
             st = cached.get(o.path)

@@ -36,7 +36,7 @@ from hands_data.records import DatasetManifest, OutputFile, StatCache, validate_
 
 __all__ = [
     "FileStat", "SourceStat", "file_stat", "read_manifest", "listed_files", "check_file", "unlisted_files",
-    "read_stat_cache", "write_stat_cache", "StatCacheView", "verify_dataset", "OUTPUT_DIRS",
+    "read_stat_cache", "write_stat_cache", "is_exported_mcap", "StatCacheView", "verify_dataset", "OUTPUT_DIRS",
 ]
 
 #: (size, mtime_ns, ctime_ns, inode) of a regular file.
@@ -175,6 +175,15 @@ def write_stat_cache(root: Path, stats: Mapping[str, FileStat],
     atomic_write_text(inside_folder(root, STAT_CACHE_PATH), cache.model_dump_json())
 
 
+def is_exported_mcap(rel: str) -> bool:
+    """Whether ``rel`` (relative to the dataset folder) is where ``export-mcap`` writes a
+    take's log (``mcap/<take>.mcap``). Such a file the manifest does not list was written on
+    request after the conversion: it is the user's, neither removed by ``convert`` nor a
+    problem for ``verify`` (``convert --mcap`` lists the logs it writes)."""
+    head, _, name = rel.partition("/")
+    return head == MCAP_DIR and name.endswith(".mcap") and "/" not in name
+
+
 def verify_dataset(
     root: str | Path, manifest: DatasetManifest | None = None, *, threads: int = 2,
     on_file: Callable[[str, int], None] | None = None,
@@ -183,7 +192,8 @@ def verify_dataset(
 
     Returns ``(relative path, what differs)`` pairs, sorted (empty: the dataset is what its
     manifest says): a listed file missing, a link, of another size or sha256; an unlisted
-    file under frames/, skeletons/ or mcap/; a temporary of an unfinished write anywhere.
+    file under frames/, skeletons/ or mcap/ (but an MCAP log of ``export-mcap``, see
+    :func:`is_exported_mcap`); a temporary of an unfinished write anywhere.
     ``on_file(path, size)`` is called after each listed file (progress). Raises
     ``DatasetError`` when ``root`` holds no readable manifest.
     """
@@ -203,7 +213,8 @@ def verify_dataset(
     with ThreadPoolExecutor(max_workers=max(1, threads)) as pool:  # hashlib frees the GIL
         results = list(pool.map(one, listed.values()))
     problems = [(p, what) for p, what in results if what is not None]
-    problems += [(p, "not listed in the manifest") for p in unlisted_files(root, listed)]
+    problems += [(p, "not listed in the manifest") for p in unlisted_files(root, listed)
+                 if not is_exported_mcap(p)]
     for cur, dirs, files in os.walk(root, followlinks=False):
         rel_dir = Path(cur).relative_to(root).as_posix()
         for name in files:

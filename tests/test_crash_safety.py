@@ -442,6 +442,29 @@ def test_unlisted_frames_files_are_removed(src: Path, tmp_path: Path) -> None:
     assert not old_layout.parent.exists()  # emptied, so removed
 
 
+def test_an_exported_mcap_log_is_the_users(src: Path, tmp_path: Path) -> None:
+    """export-mcap writes mcap/<take>.mcap after the conversion, unlisted: a re-run keeps it
+    and verify does not call it a problem. A log that convert --mcap wrote (listed) and a
+    re-conversion without --mcap no longer lists is removed like any stale output."""
+    from hands_data.dataset_exports import export_dataset_mcap
+
+    out = tmp_path / "out"
+    assert convert(src, out, workers=1).ok
+    assert export_dataset_mcap(out, ["P01-P02_mount-mic"], audio=False).ok
+    log = out / "mcap/P01-P02_mount-mic.mcap"
+    before = log.read_bytes()
+    assert verify_dataset(out) == []
+    assert convert(src, out, workers=1).ok and convert(src, out, workers=1, verify=True).ok
+    assert log.read_bytes() == before and verify_dataset(out) == []
+    assert convert(src, out, workers=1, mcap=True).ok  # now convert's own, listed
+    bvh = src / "P02-P01/neutral/robot.bvh"
+    bvh.write_bytes(bvh.read_bytes().replace(b"0.04", b"0.0400", 1))  # the take changes
+    report = convert(src, out, workers=1)
+    assert report.converted == ["P02-P01_neutral"]
+    assert not (out / "mcap/P02-P01_neutral.mcap").exists()  # stale, and convert's: removed
+    assert (out / "mcap/P01-P02_mount-mic.mcap").exists() and verify_dataset(out) == []
+
+
 # ---------------------------------------------------------------------------------------------
 # integrity: verify, open_dataset(verify=True), re-runs look past the size
 # ---------------------------------------------------------------------------------------------
