@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import base64
 import html
-import importlib.metadata
 import json
 import math
 import re
@@ -18,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from hands_data._version import __version__
 from hands_data.atomic import atomic_write_bytes
 from hands_data.errors import OutputExistsError
 from hands_data.records import ACTIVITIES
@@ -304,20 +304,13 @@ def render_html(secs: Sequence[_Section], figures: dict[str, tuple[str, bytes]],
 
 
 # --- stats.json ---------------------------------------------------------------------------------
-def _tool_version() -> str:
-    try:
-        return importlib.metadata.version("hands-data")
-    except importlib.metadata.PackageNotFoundError:  # a source checkout that is not installed
-        return "unknown"
-
-
 def build_stats_json(r: StatsResult, figures: Sequence[object] = (), notes: Sequence[str] = ()) -> StatsReport:
     """The validated ``stats.json`` record of a result (``figures``: the :class:`FigureData`
     written, for their names and sizes)."""
     q = r.quality
     tp = r.transfer_points
     return StatsReport(
-        tool_version=_tool_version(),
+        tool_version=__version__,
         dataset={"path": str(r.root), "schema_version": r.schema_version, "tool_version": r.tool_version,
                  "takes": r.n_takes, "failed_takes": r.n_failed},
         thresholds={k: float(v) for k, v in asdict(q.thresholds).items()},

@@ -105,7 +105,7 @@ def _validate(samples: ArrayLike, rate: float) -> tuple[NDArray[np.float32], flo
 def _in_range(mono: NDArray[np.float32]) -> NDArray[np.float32]:
     """``mono`` scaled by a power of two to a peak in [0.5, 1) when its peak is outside
     ``_PEAK_LIMITS`` (the detector's tests are relative: only the float range changes)."""
-    peak = float(np.max(np.abs(mono)))
+    peak = max(float(mono.max()), -float(mono.min()))  # no |x| temporary
     if peak == 0.0 or _PEAK_LIMITS[0] <= peak <= _PEAK_LIMITS[1]:
         return mono
     return np.ldexp(mono, -np.frexp(peak)[1]).astype(np.float32, copy=False)
