@@ -21,7 +21,7 @@ from pathlib import Path
 from hands_data.errors import ExportError, OutputExistsError, OutputLinkError
 
 __all__ = [
-    "atomic_path", "atomic_write_bytes", "atomic_write_text", "atomic_copy", "replace_folder",
+    "atomic_path", "atomic_write_bytes", "atomic_write_text", "atomic_copy", "temp_folder", "replace_folder",
     "atomic_group", "AtomicGroup", "is_temporary", "remove_temporaries", "inside_folder", "unlink_inside",
     "sha256_file",
 ]
@@ -90,6 +90,17 @@ def atomic_copy(src: str | Path, final: str | Path) -> None:
     """Copy the file ``src`` to ``final`` atomically (see :func:`atomic_path`)."""
     with atomic_path(final) as tmp:
         shutil.copyfile(src, tmp)
+
+
+def temp_folder(parent: str | Path, prefix: str) -> Path:
+    """A new empty folder in ``parent`` (made when missing) named ``<prefix><random>``, with
+    the mode a folder gets from the umask (``mkdtemp`` alone makes 0700: outputs are shared
+    data). Built in place, then moved with :func:`replace_folder`."""
+    parent = Path(parent)
+    parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=prefix, dir=parent))
+    os.chmod(tmp, 0o777 & ~_UMASK)
+    return tmp
 
 
 def replace_folder(tmp: str | Path, target: str | Path) -> None:

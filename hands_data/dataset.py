@@ -21,6 +21,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from numpy.typing import NDArray
 
+from hands_data import layout
 from hands_data.errors import DatasetError, DatasetIntegrityError, DatasetLockedError
 from hands_data.integrity import read_manifest, verify_dataset
 from hands_data.layout import (
@@ -56,6 +57,11 @@ def _read_parquet(path: Path, *, columns: Sequence[str] | None = None,
         raise DatasetError(f"{path}: missing", path=path) from None
     except (OSError, pa.ArrowException) as e:
         raise DatasetError(f"{path}: not a readable Parquet file ({e})", path=path) from None
+
+
+#: The name in ``layout`` of each table's Arrow schema.
+_TABLE_SCHEMAS = {TAKES_TABLE: "TAKES_SCHEMA", HANDOVERS_TABLE: "HANDOVERS_SCHEMA",
+                  UTTERANCES_TABLE: "UTTERANCES_SCHEMA"}
 
 
 def open_dataset(path: str | Path, *, verify: bool = False) -> Dataset:
@@ -100,7 +106,16 @@ class Dataset:
 
     # --- tables ----------------------------------------------------------------------------
     def _table(self, name: str) -> pd.DataFrame:
-        return _read_parquet(self.root / name).to_pandas()
+        """A dataset table, ``DatasetError`` when it lacks a column of its layout schema."""
+        path = self.root / name
+        table = _read_parquet(path)
+        expected = getattr(layout, _TABLE_SCHEMAS[name]).names
+        missing = [c for c in expected if c not in table.schema.names]
+        if missing:
+            raise DatasetError(f"{path}: no column {', '.join(missing[:8])}"
+                               f"{f' (and {len(missing) - 8} more)' if len(missing) > 8 else ''}; "
+                               f"expected the columns of schemas/parquet-{name.split('.')[0]}.json", path=path)
+        return table.to_pandas()
 
     def takes(self) -> pd.DataFrame:
         """One row per take (ids, pair, roles, activity and its attributes, sync columns)."""

@@ -302,6 +302,8 @@ class SplitError(HandsDataError):
         self.problem = problem
         self.line = line
         where = _where(path, line=line) + ": " if path is not None else ""
+        if line is None and path is not None and problem.startswith(f"{path}: "):
+            where = ""  # a message that names the file already (validate_versioned's)
         super().__init__(f"{where}{problem}", path=path)
 
 

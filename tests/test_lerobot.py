@@ -442,3 +442,18 @@ def test_quantiles_are_numpys_linear_quantiles() -> None:
                 np.testing.assert_allclose(s[key], want[k], rtol=1e-13, atol=0)
             np.testing.assert_allclose(s["std"], x.astype(np.float64).std(axis=0), rtol=1e-12, atol=1e-12)
             assert s["count"] == [n]
+
+
+def test_a_split_with_a_take_on_both_sides_is_refused(data, tmp_path) -> None:
+    """The export's statistics come from the training episodes only: a split.json edited to put
+    a training take on the test side too is refused before anything is written."""
+    from hands_data.errors import SplitLeakageError
+
+    sp = tmp_path / "leaky"
+    shutil.copytree(data[1] / "splits" / "s", sp)
+    m = json.loads((sp / "split.json").read_text())
+    m["test"]["takes"].append(m["train"]["takes"][0])
+    (sp / "split.json").write_text(json.dumps(m))
+    with pytest.raises(SplitLeakageError):
+        export_lerobot(data[1], tmp_path / "lr", split=sp)
+    assert not (tmp_path / "lr").exists()

@@ -5,6 +5,7 @@ determinism, reuse and bad input."""
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 import os
 import shutil
@@ -421,8 +422,15 @@ def test_check_split_catches_a_tampered_split(made, tmp_path) -> None:
     tr = pd.read_parquet(bad / "windows-train.parquet")
     te = pd.read_parquet(bad / "windows-test.parquet")
     pd.concat([te, tr.iloc[:1]]).to_parquet(bad / "windows-test.parquet")
+    with pytest.raises(SplitError, match=r"windows-test.parquet: \d+ bytes, split.json records \d+"):
+        open_split(bad)  # the file is not the one split.json lists
+    m = json.loads((bad / "split.json").read_text())  # a tampering that keeps split.json true
+    rec = next(f for f in m["files"] if f["path"] == "windows-test.parquet")
+    rec["size"] = (bad / "windows-test.parquet").stat().st_size
+    rec["sha256"] = hashlib.sha256((bad / "windows-test.parquet").read_bytes()).hexdigest()
+    (bad / "split.json").write_text(json.dumps(m))
     with pytest.raises(SplitError, match="windows of takes not on the test side"):
-        check_split(open_split(bad))
+        check_split(open_split(bad, verify=True))
     with pytest.raises(SplitLeakageError) as e:
         check_split(tr, pd.concat([te, tr.iloc[:1]]))
     assert e.value.windows == ((tr["take_id"].iloc[0], int(tr["frame"].iloc[0])),)
@@ -513,6 +521,97 @@ def test_failure_midway_leaves_nothing_and_keeps_the_old_split(data, tmp_path, m
     with pytest.raises(OSError, match="disk on fire"):
         make_split(data[1], "new", root=tmp_path, window=T, rollout=L)
     _nothing_left(tmp_path, "new")
+
+
+def _rewrite_handovers(ds: Path, change) -> None:  # noqa: ANN001
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    (ds / "handovers.parquet").chmod(0o644)
+    df = pq.read_table(ds / "handovers.parquet").to_pandas()
+    table = change(df)
+    pq.write_table(table if isinstance(table, pa.Table) else pa.Table.from_pandas(table, preserve_index=False),
+                   ds / "handovers.parquet")
+
+
+@pytest.mark.parametrize(("change", "match"), [
+    (lambda df: df.assign(transfer_frame=df["transfer_frame"].where(df.index != 0, 10**6)),
+     r"handovers.parquet: handover \S+ of take \S+ has its transfer at frame 1000000, outside its frames"),
+    (lambda df: df.assign(start_frame=df["start_frame"].where(df.index != 0, -5)),
+     r"spans frames -5\.\.\d+, outside the take's"),
+    (lambda df: df.assign(kind=df["kind"].where(df.index != 0, "hand-off")), r"has kind 'hand-off'"),
+    (lambda df: df.drop(columns=["kind"]), r"handovers.parquet: no column kind; expected the columns of "
+                                            r"schemas/parquet-handovers.json"),
+])
+def test_a_damaged_handovers_table_is_named(data, tmp_path, change, match) -> None:
+    """The split and the LeRobot export read handovers.parquet through the same checks."""
+    from hands_data.errors import DatasetError
+    from hands_data.lerobot import export_lerobot
+
+    ds = tmp_path / "ds"
+    shutil.copytree(data[1], ds)
+    _rewrite_handovers(ds, change)
+    with pytest.raises(DatasetError, match=match):
+        make_split(ds, "s", root=tmp_path / "splits", window=T, rollout=L, tasks=["timing"])
+    with pytest.raises(DatasetError, match=match):
+        export_lerobot(ds, tmp_path / "lr")
+
+
+def test_a_damaged_split_is_named_and_made_again(data, made, tmp_path) -> None:
+    bad = tmp_path / "bad"
+    shutil.copytree(made, bad)
+    human = next((bad / "arrays").glob("human-train.npy"))
+    human.write_bytes(b"\x93NUMPY" + b"\0" * (human.stat().st_size - 6))  # same size, not an array
+    sp = open_split(bad)
+    with pytest.raises(SplitError, match=r"human-train.npy: not a readable .npy array"):
+        sp.batch("timing", "train", [0])
+    with pytest.raises(SplitError, match=r"human-train.npy: another sha256 than split.json records"):
+        open_split(bad, verify=True)
+    with pytest.raises(SplitError, match="side must be 'train' or 'test'"):
+        sp.windows("val")
+    (bad / "windows-train.parquet").unlink()
+    with pytest.raises(SplitError, match=r"windows-train.parquet: missing .*the split is incomplete"):
+        open_split(bad)
+    # a re-run with the same options makes a damaged split again instead of calling it up to date
+    again = make_split(data[1], "bad", root=tmp_path, window=T, rollout=L, materialize=True, seed=1)
+    ours, clean = _snapshot(again.path), _snapshot(made)
+    assert not again.reused and set(ours) == set(clean)
+    assert all(ours[k] == clean[k] for k in ours if k != "split.json")  # split.json names the split
+    assert make_split(data[1], "bad", root=tmp_path, window=T, rollout=L, materialize=True, seed=1).reused
+    assert again.path.stat().st_mode & 0o777 == 0o777 & ~_umask()  # not mkdtemp's 0700
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+@pytest.mark.parametrize(("edit", "match"), [
+    (lambda n: n["groups"]["timing.human"].update(mean=[0.0, 1.0]), r"(?s)timing.human.*mean has shape \[2\]"),
+    (lambda n: n["groups"]["timing.human"].update(std=[[0.0] * 9] * len(n["joints"])), "std positive"),
+    (lambda n: n.update(schema_version="9.0"), "schema version 9.0"),
+])
+def test_a_bad_norm_json_is_refused(made, tmp_path, edit, match) -> None:
+    from hands_data.errors import HandsDataError
+
+    bad = tmp_path / "bad"
+    shutil.copytree(made, bad)
+    norm = json.loads((bad / "norm.json").read_text())
+    edit(norm)
+    (bad / "norm.json").write_text(json.dumps(norm))
+    m = json.loads((bad / "split.json").read_text())  # split.json made to agree: norm.json itself is checked
+    rec = next(f for f in m["files"] if f["path"] == "norm.json")
+    rec["size"] = (bad / "norm.json").stat().st_size
+    (bad / "split.json").write_text(json.dumps(m))
+    with pytest.raises(HandsDataError, match=match):
+        open_split(bad)
+
+
+def test_open_folds_skips_folders_that_are_not_folds(data, tmp_path) -> None:
+    made = make_split(data[1], "cv", root=tmp_path, window=T, rollout=L, folds=3, tasks=["timing"])
+    shutil.copytree(made.splits[0], made.path / "fold-a")  # not fold-<i>
+    assert [sp.path.name for sp in open_folds(made.path)] == ["fold-0", "fold-1", "fold-2"]
 
 
 _HOLD = ("import sys, time\nfrom hands_data.locking import writer_lock\n"

@@ -135,7 +135,7 @@ def test_couples_are_connected_groups() -> None:
 
 @pytest.mark.parametrize(("kwargs", "match"), [
     ({"scheme": "couple", "test_couples": 3}, r"needs at least 4 couples; the takes have 3"),
-    ({"scheme": "paper", "test_couples": 0}, r"needs at least 1 couples"),
+    ({"scheme": "paper", "test_couples": 0}, r"needs at least 1 test couple, got 0"),
     ({"scheme": "explicit", "test_participants": ["P01", "P02", "P99"]}, r"unknown participants \['P99'\]"),
     ({"scheme": "explicit", "test_participants": ["P01", "P02", "P03", "P04", "P05", "P06"]},
      "nothing is left to train on"),

@@ -11,12 +11,9 @@ failed replacement leaves the previous export as it was. ``docs/lerobot.md`` des
 from __future__ import annotations
 
 import json
-import os
 import shutil
-import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from importlib.metadata import version as _dist_version
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +21,8 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from hands_data.atomic import atomic_write_text, replace_folder, sha256_file
+from hands_data._version import __version__
+from hands_data.atomic import atomic_write_text, replace_folder, sha256_file, temp_folder
 from hands_data.dataset import MANIFEST_NAME, Dataset, frames_array, open_dataset
 from hands_data.errors import (
     DatasetError,
@@ -85,13 +83,6 @@ ROBOT_TYPE = "3hands_third_arm"
 #: progress(done, total, what), after every take
 Progress = Callable[[int, int, str], None]
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-_UMASK = _umask()  # read once: os.umask is process-wide
 _STATE_KEY = "observation.state"
 _HANDOVER_KEY = "observation.handover_state"
 _ACTION_KEY = "action"
@@ -130,10 +121,6 @@ class _Episode:
 
 
 # --- options and inputs --------------------------------------------------------------------
-def _tool_version() -> str:
-    return _dist_version("hands-data")
-
-
 def _fps(ds: Dataset, takes: Sequence[Take]) -> int:
     periods = sorted({t.frame_period_ns for t in takes})
     if len(periods) != 1:
@@ -164,6 +151,7 @@ def _find_split(ds: Dataset, split: str | Path | Split) -> Split:
     found = sha256_file(ds.root / MANIFEST_NAME)
     if sp.manifest.dataset.manifest_sha256 != found:
         raise SplitMismatchError(sp.path / _SPLIT_JSON, ds.root, sp.manifest.dataset.manifest_sha256, found)
+    sp.check()  # no take on both sides: the statistics come from the training episodes only
     return sp
 
 
@@ -343,10 +331,8 @@ def export_lerobot(
         _ACTION_KEY: action_names(action),
     }
     schema = _schema({k: len(v) for k, v in names.items()})
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+    tmp = temp_folder(out.parent, f".{out.name}.partial-")
     try:
-        os.chmod(tmp, 0o777 & ~_UMASK)  # mkdtemp makes 0700; the export is shared data
         result = _write(ds, tmp, episodes, sp, joint_set, joint_list, parts, action, names, schema, fps,
                         float(data_files_size_in_mb), chunks_size, progress)
         replace_folder(tmp, out)
@@ -502,7 +488,7 @@ def _info(
                                  "with a split for statistics of its training episodes only")
     mds = ds.manifest
     hd = HandsDataInfo(
-        tool_version=_tool_version(),
+        tool_version=__version__,
         dataset=DatasetSource(manifest_sha256=sha256_file(ds.root / MANIFEST_NAME),
                               schema_version=mds.schema_version, takes=len(mds.takes)),
         split=split_src, stats=stats,

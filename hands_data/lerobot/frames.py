@@ -26,10 +26,9 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from hands_data.errors import DatasetError
 from hands_data.kinematics import rotmat_to_rot6d
 from hands_data.split.features import EE_JOINT, HUMAN_FEATURES, global_rotations
-from hands_data.split.windows import KIND_STATE, STATES
+from hands_data.split.windows import KIND_STATE, STATES, checked_handovers
 
 __all__ = [
     "STATE_PARTS", "DEFAULT_STATE", "ACTION_KINDS", "ROBOT_ARM_JOINTS", "ROT6D_AXES",
@@ -87,24 +86,14 @@ def frame_state(take_id: str, n_frames: int, handovers: pd.DataFrame) -> tuple[N
     """``(state, kinds, ends)``: the handover state of every frame ``(F,)`` int8 (0 idle,
     1 handing in during a hand-over, 2 taking away during a take-back, on each segment's
     ``start_frame … end_frame``, inclusive), and the segments' kinds and end frames in order.
-    ``handovers``: the take's rows of ``handovers.parquet``. Raises ``DatasetError`` for an
-    unknown kind, a segment outside the take, or overlapping segments."""
-    h = handovers.sort_values("start_frame", kind="stable")
+    ``handovers``: the take's rows of ``handovers.parquet``. Raises ``DatasetError`` for rows
+    that :func:`hands_data.split.windows.checked_handovers` refuses."""
+    h = checked_handovers(take_id, n_frames, handovers)
     kinds = [str(k) for k in h["kind"]]
-    ids = [str(i) for i in h["handover_id"]]
     start = h["start_frame"].to_numpy(dtype=np.int64)
     end = h["end_frame"].to_numpy(dtype=np.int64)
     state = np.zeros(n_frames, dtype=np.int8)
     for k, kind in enumerate(kinds):
-        if kind not in KIND_STATE:
-            raise DatasetError(f"handovers.parquet: handover {ids[k]} of take {take_id} has kind {kind!r}; "
-                               f"expected {' or '.join(KIND_STATE)}")
-        if not 0 <= start[k] <= end[k] < n_frames:
-            raise DatasetError(f"handovers.parquet: handover {ids[k]} spans frames {start[k]}..{end[k]}, "
-                               f"outside take {take_id}'s 0..{n_frames - 1}")
-        if k and start[k] <= end[k - 1]:
-            raise DatasetError(f"handovers.parquet: handovers {ids[k - 1]} and {ids[k]} of take {take_id} "
-                               "overlap; a frame has one handover state")
         state[start[k]:end[k] + 1] = KIND_STATE[kind]
     return state, kinds, end
 

@@ -17,20 +17,20 @@ temporary name beside it and renamed into place, so a failure leaves nothing hal
 from __future__ import annotations
 
 import json
+import logging
 import re
 import shutil
-import tempfile
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from importlib.metadata import version as _dist_version
 from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from hands_data.atomic import atomic_write_text, replace_folder, sha256_file
+from hands_data._version import __version__
+from hands_data.atomic import atomic_write_text, replace_folder, sha256_file, temp_folder
 from hands_data.dataset import MANIFEST_NAME, Dataset, frames_array, open_dataset
 from hands_data.errors import (
     DatasetError,
@@ -57,6 +57,7 @@ from hands_data.split.manifest import (
     SplitOptions,
     SplitSide,
     SplitTake,
+    check_split_files,
     read_split_manifest,
 )
 from hands_data.split.norm import Moments, WindowMoments, sample_moments
@@ -76,6 +77,8 @@ from hands_data.split.windows import (
 )
 
 __all__ = ["DEFAULT_STD_FLOOR", "SPLITS_DIR", "MadeSplit", "SideArrays", "make_split", "dataset_sha256", "read_side_arrays"]
+
+log = logging.getLogger(__name__)
 
 #: Splits live in this folder of the dataset.
 SPLITS_DIR = "splits"
@@ -110,10 +113,6 @@ class MadeSplit:
 def dataset_sha256(root: Path) -> str:
     """sha256 of a dataset folder's ``dataset.json``."""
     return sha256_file(root / MANIFEST_NAME)
-
-
-def _tool_version() -> str:
-    return _dist_version("hands-data")
 
 
 # --- request -------------------------------------------------------------------------------
@@ -506,7 +505,7 @@ def _json(model: object) -> str:
 
 
 # --- one split -----------------------------------------------------------------------------
-def _side_record(takes_df, ids: Sequence[str], start: bool = True) -> tuple[SplitSide, list[SplitTake]]:  # noqa: ANN001
+def _side_record(takes_df, ids: Sequence[str]) -> tuple[SplitSide, list[SplitTake]]:  # noqa: ANN001
     rows = takes_df.set_index("take_id").loc[list(ids)] if len(ids) else takes_df.iloc[:0].set_index("take_id")
     takes, r = [], 0
     for tid, t in rows.iterrows():
@@ -568,7 +567,7 @@ def _build_one(
             files.append(SplitFile(path=p.relative_to(out).as_posix(), sha256=sha256_file(p), size=p.stat().st_size))
     excl_pairs = sorted(set(takes_df.loc[takes_df["take_id"].isin(list(assign.excluded)), "pair"]))
     manifest = SplitManifest(
-        tool_version=_tool_version(), name=name, scheme=req.scheme.value, seed=req.seed,
+        tool_version=__version__, name=name, scheme=req.scheme.value, seed=req.seed,
         fold=SplitFold(index=fold, count=req.folds) if fold is not None and req.folds else None,
         dataset=DatasetRef(manifest_sha256=sha, schema_version=ds.manifest.schema_version,
                            takes=len(ds.manifest.takes)),
@@ -612,6 +611,12 @@ def _check_reuse(target: Path, req: _Request, sha: str, force: bool) -> list[tup
     for p, m in found:
         if m.dataset.manifest_sha256 != sha:
             raise StaleSplitError(p / SPLIT_JSON, m.dataset.manifest_sha256, sha)
+    for p, m in found:
+        try:
+            check_split_files(p, m)
+        except SplitError as e:  # ours, same options, same dataset: made again, the same bytes
+            log.warning("the split there is damaged (%s); making it again", e)
+            return None
     return found
 
 
@@ -690,7 +695,7 @@ def make_split(
     splits_root = Path(root) if root is not None else ds.root / SPLITS_DIR
     target = splits_root / name
     with _dataset_held(ds.root, splits_root):
-        return _make(ds, name, req, assigns, takes_df, test_couples, splits_root, target, force, progress)
+        return _make(ds, name, req, assigns, takes_df, splits_root, target, force, progress)
 
 
 @contextmanager
@@ -727,15 +732,14 @@ def _inside(path: Path, folder: Path) -> bool:
     return True
 
 
-def _make(ds: Dataset, name: str, req: _Request, assigns: list, takes_df, test_couples: int,  # noqa: ANN001
+def _make(ds: Dataset, name: str, req: _Request, assigns: list, takes_df,  # noqa: ANN001
           splits_root: Path, target: Path, force: bool, progress: Progress | None) -> MadeSplit:
     sha = dataset_sha256(ds.root)
     found = _check_reuse(target, req, sha, force)
     if found is not None:
         return MadeSplit(path=target, splits=[p for p, _ in found], reused=True, manifests=[m for _, m in found])
     try:
-        splits_root.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{name}.partial-", dir=splits_root))
+        tmp = temp_folder(splits_root, f".{name}.partial-")
     except OSError as e:
         raise OutputExistsError(f"{splits_root}: cannot be written ({e.strerror or e})", path=splits_root) from None
     handovers = ds.handovers()

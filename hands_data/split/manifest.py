@@ -9,14 +9,18 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from hands_data.atomic import sha256_file
 from hands_data.errors import SplitError
 from hands_data.io.jsonfile import read_json_object
 from hands_data.records import InsidePath, Record, validate_versioned
 
 __all__ = [
     "SPLIT_SCHEMA_VERSION",
+    "read_norm_file",
+    "check_split_files",
     "TASKS",
     "Task",
     "SplitTake",
@@ -152,6 +156,16 @@ class NormGroup(Record):
     std: list[float] | list[list[float]] = Field(description="std < std_floor is stored as 1")
     frames: str = Field(description="which frames of which training windows were pooled")
 
+    @model_validator(mode="after")
+    def _fits_shape(self) -> NormGroup:
+        for what, v in (("mean", self.mean), ("std", self.std)):
+            got = list(np.shape(v))
+            if got != self.shape:
+                raise ValueError(f"{what} has shape {got}, the group's shape is {self.shape}")
+        if not (np.isfinite(self.mean).all() and np.all(np.asarray(self.std) > 0)):
+            raise ValueError("mean must be finite and std positive")
+        return self
+
 
 class NormFile(Record):
     """``norm.json``: z-score statistics from the training windows only, after
@@ -200,6 +214,28 @@ SCHEMA_MODELS: tuple[tuple[str, type[BaseModel]], ...] = (
 
 
 _MAX_JSON = 256 << 20
+
+
+def check_split_files(path: Path, manifest: SplitManifest, *, verify: bool = False) -> None:
+    """Every file ``split.json`` lists is there, a regular file of the recorded size (and, with
+    ``verify``, sha256): else ``SplitError`` naming it."""
+    for f in manifest.files:
+        p = path / f.path
+        if p.is_symlink() or not p.is_file():
+            raise SplitError("missing (or not a regular file); the split is incomplete: make it again "
+                             "with --force", path=p)
+        size = p.stat().st_size
+        if size != f.size or (verify and sha256_file(p) != f.sha256):
+            what = f"{size} bytes, split.json records {f.size}" if size != f.size else "another sha256 than split.json records"
+            raise SplitError(f"{what}: changed since the split was made; make it again with --force", path=p)
+
+
+def read_norm_file(path: Path) -> NormFile:
+    """A ``norm.json``; ``SplitError`` when unreadable or invalid (a group whose mean or std
+    does not have its shape, say), ``SchemaVersionError`` for another major version."""
+    raw = read_json_object(path, SplitError, max_bytes=_MAX_JSON)
+    return validate_versioned(raw, NormFile, path, reads=SPLIT_SCHEMA_VERSION,
+                              what="split normalisation file", error=SplitError)
 
 
 def read_split_manifest(path: Path) -> SplitManifest:

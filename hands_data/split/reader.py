@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -20,25 +21,30 @@ from numpy.typing import ArrayLike, NDArray
 from hands_data.atomic import sha256_file
 from hands_data.dataset import MANIFEST_NAME, Dataset, open_dataset
 from hands_data.errors import SplitError, StaleSplitError
-from hands_data.io.jsonfile import read_json_object
 from hands_data.split.features import canonicalize_human, to_canonical_points, to_canonical_vectors
 from hands_data.split.make import SideArrays, read_side_arrays
-from hands_data.split.manifest import NormFile, SplitManifest, read_split_manifest
+from hands_data.split.manifest import (
+    NormFile,
+    SplitManifest,
+    check_split_files,
+    read_norm_file,
+    read_split_manifest,
+)
 
 __all__ = ["Split", "open_split", "open_folds"]
 
 _SPLIT_JSON = "split.json"
 _NORM_JSON = "norm.json"
-_MAX_JSON = 256 << 20
 _SIDES = ("train", "test")
+_FOLD = re.compile(r"fold-(\d{1,6})")
 
 
-def _read_norm(path: Path) -> NormFile:
-    raw = read_json_object(path, SplitError, max_bytes=_MAX_JSON)
+def _load_npy(path: Path) -> NDArray:
+    """A split's ``.npy`` array, memory-mapped; ``SplitError`` naming it when it is not one."""
     try:
-        return NormFile.model_validate(raw)
-    except ValueError as e:
-        raise SplitError(f"not a valid norm.json: {e}", path=path) from None
+        return np.load(path, mmap_mode="r", allow_pickle=False)
+    except (OSError, ValueError) as e:
+        raise SplitError(f"not a readable .npy array ({e}); make the split again with --force", path=path) from None
 
 
 def _find_dataset(split_dir: Path, manifest: SplitManifest) -> Path | None:
@@ -66,10 +72,9 @@ class Split:
                 f"windows train={m.train.windows} test={m.test.windows})")
 
     # --- tables ----------------------------------------------------------------------------
-    @staticmethod
-    def _side(side: str) -> str:
+    def _side(self, side: str) -> str:
         if side not in _SIDES:
-            raise ValueError(f"side must be 'train' or 'test', got {side!r}")
+            raise SplitError(f"side must be 'train' or 'test', got {side!r}", path=self.path)
         return side
 
     def _task(self, task: str) -> str:
@@ -110,7 +115,7 @@ class Split:
         if key not in self._rows:
             p = self.path / "arrays" / f"{task}-{side}-index.npy"
             if p.is_file():
-                self._rows[key] = np.load(p, mmap_mode="r")
+                self._rows[key] = _load_npy(p)
             else:
                 self._rows[key] = self.windows(side, task)["row"].to_numpy(dtype=np.int64)
         return self._rows[key]
@@ -124,8 +129,7 @@ class Split:
         if side not in self._arrays:
             d = self.path / "arrays"
             if (d / f"human-{side}.npy").is_file():
-                load = {k: np.load(d / f"{k}-{side}.npy", mmap_mode="r")
-                        for k in ("human", "robot", "canon", "state", "ranges")}
+                load = {k: _load_npy(d / f"{k}-{side}.npy") for k in ("human", "robot", "canon", "state", "ranges")}
                 self._arrays[side] = SideArrays(**load)
             else:
                 self._arrays[side] = self._build_arrays(side)
@@ -291,8 +295,11 @@ class Split:
 
 
 def open_split(path: str | Path, *, dataset: str | Path | Dataset | None = None,
-               check_dataset: bool = True) -> Split:
+               check_dataset: bool = True, verify: bool = False) -> Split:
     """Open a split folder (the one holding ``split.json``).
+
+    Every file ``split.json`` lists must be there with its recorded size (``verify``: its
+    sha256 too), else ``SplitError`` naming it.
 
     The dataset is ``dataset`` or, when the split sits in one (``<dataset>/splits/<name>``), that
     one. If it is found and its ``dataset.json`` no longer has the sha256 the split was made
@@ -308,7 +315,8 @@ def open_split(path: str | Path, *, dataset: str | Path | Dataset | None = None,
                              path=p)
         raise SplitError(f"no {_SPLIT_JSON}; not a split (or an incomplete one)", path=p)
     m = read_split_manifest(mpath)
-    norm = _read_norm(p / _NORM_JSON)
+    check_split_files(p, m, verify=verify)
+    norm = read_norm_file(p / _NORM_JSON)
     if isinstance(dataset, Dataset):
         ds_path: Path | None = dataset.root
     elif dataset is not None:
@@ -327,7 +335,8 @@ def open_split(path: str | Path, *, dataset: str | Path | Dataset | None = None,
 def open_folds(path: str | Path, **kwargs: object) -> list[Split]:
     """Every ``fold-<i>`` of a split made with folds, in order (arguments as :func:`open_split`)."""
     p = Path(path)
-    folds = sorted(p.glob(f"fold-*/{_SPLIT_JSON}"), key=lambda f: int(f.parent.name.split("-")[1]))
+    found = [(_FOLD.fullmatch(f.parent.name), f) for f in p.glob(f"fold-*/{_SPLIT_JSON}")]
+    folds = [f for _, f in sorted((int(m.group(1)), f) for m, f in found if m is not None)]
     if not folds:
         raise SplitError("holds no fold-<i>/split.json", path=p)
     return [open_split(f.parent, **kwargs) for f in folds]  # type: ignore[arg-type]

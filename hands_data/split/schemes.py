@@ -172,7 +172,9 @@ def assign_sides(
         return _couple_split(t, chosen, Scheme.couple, rng)
     if test_participants:
         raise SplitError(f"test participants are given only with the explicit scheme, not {scheme.value}")
-    if not 1 <= test_couples < len(couples):
+    if test_couples < 1:
+        raise SplitError(f"the {scheme.value} scheme needs at least 1 test couple, got {test_couples}")
+    if test_couples >= len(couples):
         raise SplitError(
             f"the {scheme.value} scheme with {test_couples} test couple(s) needs at least "
             f"{test_couples + 1} couples; the takes have {len(couples)}: "
