@@ -14,7 +14,7 @@ import re
 import shutil
 import stat
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
@@ -127,15 +127,20 @@ def is_temporary(name: str) -> bool:
     return _TEMPORARY.fullmatch(name) is not None
 
 
-def remove_temporaries(folder: str | Path) -> list[Path]:
+def remove_temporaries(folder: str | Path, *, into: Iterable[str] | None = None) -> list[Path]:
     """Remove every temporary of :func:`atomic_path` below ``folder`` (what a writer killed
-    before its rename left); return them. Symbolic links to folders are not entered.
+    before its rename left); return them. Symbolic links to folders are not entered; with
+    ``into``, only ``folder`` itself and those of its subfolders (the places the writer
+    writes: nothing of the user's elsewhere is touched).
 
     Only call it while no other writer uses ``folder`` (hold its lock). Raises
     ``ExportError`` when one cannot be removed.
     """
     removed: list[Path] = []
+    keep = None if into is None else set(into)
     for top, dirs, files in os.walk(folder, followlinks=False):
+        if keep is not None and Path(top) == Path(folder):
+            dirs[:] = [d for d in dirs if d in keep]
         for name in files:
             if is_temporary(name):
                 p = Path(top) / name

@@ -62,6 +62,7 @@ from hands_data.errors import (
 )
 from hands_data.integrity import (
     OUTPUT_DIRS,
+    WRITER_DIRS,
     FileStat,
     SourceStat,
     check_file,
@@ -554,7 +555,7 @@ def _convert_locked(
 ) -> ConvertReport:
     report = ConvertReport(out=out, took_over=lock.took_over)
     _refuse_links(out)
-    report.temporaries_removed = len(remove_temporaries(out))
+    report.temporaries_removed = len(remove_temporaries(out, into=WRITER_DIRS))
     _, previous = _prepare_out(out, src, force, known)  # again: the folder is ours only now
     header = _header(source_root, options, shard)
     old_header, records = read_journal(out)
@@ -841,7 +842,7 @@ def merge(
         _refuse_links(out)
     with writer_lock(out, "merge"):
         _refuse_links(out)
-        remove_temporaries(out)
+        remove_temporaries(out, into=WRITER_DIRS)
         _check_merge_out(out, header, force)
         previous = read_manifest(out)
         journal = Journal(out, header)

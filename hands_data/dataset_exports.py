@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from hands_data.atomic import inside_folder
 from hands_data.dataset import Dataset, open_dataset
 from hands_data.errors import DatasetError, HandsDataError, OutputExistsError
 from hands_data.export.glb import ActorInput, write_rot_cloud
@@ -34,6 +35,7 @@ from hands_data.export.mcap import (
 )
 from hands_data.io.audio import read_audio
 from hands_data.layout import mcap_path
+from hands_data.locking import writer_lock
 from hands_data.records import Take
 from hands_data.takedata import TakeData
 
@@ -134,14 +136,26 @@ def export_dataset_mcap(
     what could not be read goes into the file's notes. Checks every take id and every output
     before writing anything: an unknown take raises ``DatasetError``, existing outputs without
     ``overwrite`` raise ``OutputExistsError`` (listing them). A take that cannot be exported
-    (``HandsDataError``) is reported in ``failed`` and the others are still written.
+    (``HandsDataError``) is reported in ``failed`` and the others are still written. Holds the
+    dataset's writer lock (``DatasetLockedError`` while another writer runs); writes nothing
+    through a symbolic link inside the dataset (``OutputLinkError``).
     """
     ds = _open(dataset)
     ids = list(dict.fromkeys(takes)) if takes else ds.take_ids  # a take named twice: once
     unknown = [t for t in ids if t not in ds.take_ids]
     if unknown:
         raise DatasetError(f"{ds.root}: no takes {unknown}; takes are {ds.take_ids[:8]}…", path=ds.root)
-    paths = {t: ds.root / mcap_path(t) for t in ids}
+    with writer_lock(ds.root, "export-mcap"):
+        return _export_mcap(ds, ids, overwrite=overwrite, audio=audio, compression=compression,
+                            chunk_size=chunk_size, on_start=on_start, on_take=on_take)
+
+
+def _export_mcap(
+    ds: Dataset, ids: list[str], *, overwrite: bool, audio: bool, compression: Compression,
+    chunk_size: int, on_start: Callable[[int], None] | None,
+    on_take: Callable[[str, McapSummary | None], None] | None,
+) -> McapExportReport:
+    paths = {t: inside_folder(ds.root, mcap_path(t)) for t in ids}
     existing = [str(p) for p in paths.values() if p.exists()]
     if existing and not overwrite:
         files = "1 MCAP file exists" if len(existing) == 1 else f"{len(existing)} MCAP files exist"

@@ -25,18 +25,20 @@ from hands_data.conventions import SCHEMA_VERSION
 from hands_data.errors import DatasetError, OutputLinkError
 from hands_data.io.jsonfile import read_json_object
 from hands_data.layout import (
+    CARD_NAME,
     FRAMES_DIR,
     MANIFEST_NAME,
     MCAP_DIR,
     SKELETONS_DIR,
     STAT_CACHE_PATH,
     STATE_DIR,
+    TABLES,
 )
 from hands_data.records import DatasetManifest, OutputFile, StatCache, validate_versioned
 
 __all__ = [
     "FileStat", "SourceStat", "file_stat", "read_manifest", "listed_files", "check_file", "unlisted_files",
-    "read_stat_cache", "write_stat_cache", "is_exported_mcap", "StatCacheView", "verify_dataset", "OUTPUT_DIRS",
+    "read_stat_cache", "write_stat_cache", "is_exported_mcap", "WRITER_DIRS", "StatCacheView", "verify_dataset", "OUTPUT_DIRS",
 ]
 
 #: (size, mtime_ns, ctime_ns, inode) of a regular file.
@@ -46,6 +48,8 @@ SourceStat = tuple[int, int]
 
 #: The folders whose files a manifest lists one by one (anything else there is unlisted).
 OUTPUT_DIRS = (FRAMES_DIR, SKELETONS_DIR, MCAP_DIR)
+#: Where a writer writes: the output folders and its state folder (and the dataset folder's top).
+WRITER_DIRS = (*OUTPUT_DIRS, STATE_DIR)
 
 # A manifest is about 10 kB per take; this is far above any dataset and below any harm.
 _MAX_MANIFEST_BYTES = 512 << 20
@@ -73,8 +77,32 @@ def read_manifest(root: Path) -> DatasetManifest | None:
     if not mpath.is_file():
         return None
     raw = read_json_object(mpath, DatasetError, max_bytes=_MAX_MANIFEST_BYTES)
-    return validate_versioned(raw, DatasetManifest, mpath, reads=SCHEMA_VERSION,
-                              what="manifest", error=DatasetError)
+    manifest = validate_versioned(raw, DatasetManifest, mpath, reads=SCHEMA_VERSION,
+                                  what="manifest", error=DatasetError)
+    _check_listed_places(mpath, manifest)
+    return manifest
+
+
+def _check_listed_places(mpath: Path, manifest: DatasetManifest) -> None:
+    """Every file a manifest lists lies where a writer of hands-data puts it (a take's outputs
+    under frames/ or mcap/, skeletons in skeletons/, the tables and card at the top): a writer
+    replaces and removes listed files, so a manifest naming any other file is refused."""
+    def bad(rel: str, where: str) -> DatasetError:
+        return DatasetError(f"{mpath}: lists {rel!r} as {where}; a dataset's files are only there",
+                            path=mpath)
+
+    for e in manifest.takes:
+        for o in e.outputs:
+            head, _, rest = o.path.partition("/")
+            if not ((head == FRAMES_DIR and rest.endswith(".parquet")) or is_exported_mcap(o.path)):
+                raise bad(o.path, f"an output of take {e.take.take_id} (frames/*.parquet or mcap/<take>.mcap)")
+    for o in manifest.skeletons:
+        head, _, name = o.path.partition("/")
+        if head != SKELETONS_DIR or "/" in name or not name.endswith(".json"):
+            raise bad(o.path, "a skeleton (skeletons/<id>.json)")
+    for o in manifest.tables:
+        if o.path not in (*TABLES, CARD_NAME):
+            raise bad(o.path, f"a table (one of {', '.join((*TABLES, CARD_NAME))})")
 
 
 def listed_files(manifest: DatasetManifest) -> dict[str, OutputFile]:
@@ -217,9 +245,11 @@ def verify_dataset(
                  if not is_exported_mcap(p)]
     for cur, dirs, files in os.walk(root, followlinks=False):
         rel_dir = Path(cur).relative_to(root).as_posix()
+        if rel_dir == ".":  # the writer's places only: a temporary of the user's elsewhere is theirs
+            dirs[:] = [d for d in dirs if d in OUTPUT_DIRS]
         for name in files:
             if is_temporary(name):
                 rel = name if rel_dir == "." else f"{rel_dir}/{name}"
                 problems.append((rel, "temporary file of an unfinished write"))
-        dirs[:] = [d for d in dirs if d != STATE_DIR and not os.path.islink(os.path.join(cur, d))]
+        dirs[:] = [d for d in dirs if not os.path.islink(os.path.join(cur, d))]
     return sorted(set(problems))

@@ -654,6 +654,58 @@ def test_a_symlinked_subfolder_of_out_is_refused(src: Path, tmp_path: Path, link
     assert after == before
 
 
+def test_export_mcap_takes_the_lock_and_follows_no_link(src: Path, tmp_path: Path) -> None:
+    from hands_data.dataset_exports import export_dataset_mcap
+
+    out = tmp_path / "out"
+    assert convert(src, out, workers=1).ok
+    proc = _hold_lock(out, tmp_path)
+    try:
+        with pytest.raises(DatasetLockedError, match=f"pid {proc.pid}"):
+            export_dataset_mcap(out, ["P01-P02_mount-mic"], audio=False)
+    finally:
+        _kill_group(proc)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (out / "mcap").symlink_to(elsewhere, target_is_directory=True)
+    with pytest.raises(OutputLinkError, match="mcap: is a symbolic link"):
+        export_dataset_mcap(out, ["P01-P02_mount-mic"], audio=False)
+    assert list(elsewhere.iterdir()) == []
+
+
+def test_a_manifest_naming_a_file_elsewhere_is_refused(src: Path, tmp_path: Path) -> None:
+    """A writer replaces and removes the files its manifest lists: a dataset.json that lists a
+    file outside the writer's places (edited by hand, say) is refused, nothing is deleted."""
+    from hands_data.errors import DatasetError
+
+    out = tmp_path / "out"
+    assert convert(src, out, workers=1).ok
+    mine = out / "splits/mine/split.json"
+    mine.parent.mkdir(parents=True)
+    mine.write_text("the user's")
+    m = json.loads((out / "dataset.json").read_text())
+    m["skeletons"].append({"path": "splits/mine/split.json", "sha256": "0" * 64, "size": 1})
+    (out / "dataset.json").write_text(json.dumps(m))
+    with pytest.raises(DatasetError, match=r"lists 'splits/mine/split.json' as a skeleton"):
+        convert(src, out, workers=1)
+    with pytest.raises(DatasetError, match="as a skeleton"):
+        open_dataset(out)
+    assert mine.read_text() == "the user's"
+
+
+def test_temporaries_outside_the_writers_places_are_the_users(src: Path, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    assert convert(src, out, workers=1).ok
+    mine = out / "notes/.draft.ab12cd34.tmp"  # a name like atomic_path's, in a folder of the user's
+    mine.parent.mkdir()
+    mine.write_text("draft")
+    stale = out / "frames/.part-x.robot.parquet.ab12cd34.tmp"  # a killed writer's
+    stale.write_bytes(b"PAR1")
+    assert verify_dataset(out) == [("frames/.part-x.robot.parquet.ab12cd34.tmp", "temporary file of an unfinished write")]
+    report = convert(src, out, workers=1)
+    assert report.temporaries_removed == 1 and not stale.exists() and mine.read_text() == "draft"
+
+
 # ---------------------------------------------------------------------------------------------
 # errors that were not HandsDataErrors (issue 15, item 8)
 # ---------------------------------------------------------------------------------------------

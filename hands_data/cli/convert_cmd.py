@@ -94,8 +94,8 @@ def convert_command(
     """Convert Captury exports into typed Parquet (+ manifest, skeletons, dataset card).
 
     A re-run converts only takes whose sources changed; a source with the size and mtime
-    recorded in dataset.json is not hashed again (--verify hashes everything). A run that was
-    killed resumes: run the same command again."""
+    recorded when it was last hashed (OUT/.hands-data/stat-cache.json) is not hashed again
+    (--verify hashes everything). A run that was killed resumes: run the same command again."""
     from hands_data.conversion import convert
 
     if unit not in ("auto", "m", "cm", "mm"):
