@@ -178,5 +178,5 @@ def test_resume_refuses_an_incomplete_training_state(tmp_path: Path, trained) ->
     write_checkpoint(broken, {}, full.meta, tensors={k: v for k, v in full.tensors.items() if k != "rng/run"})
     src = toy_source(2, n=40, rollout=SMOKE.svae.l)
     svae, lc = build_trajectory(src.layout, SMOKE, 0)
-    with pytest.raises(CheckpointError, match="incomplete training state in the checkpoint .KeyError: 'rng/run'"):
+    with pytest.raises(CheckpointError, match=r"incomplete training state in the checkpoint \(no rng/run\)"):
         train_trajectory(svae, lc, src, RunSpec(SMOKE, src.layout, checkpoint=str(broken), resume=True, split_hash="abc123"))

@@ -274,3 +274,45 @@ def test_cli_help_and_schemas_work_without_torch(data, tmp_path) -> None:
     p = _without_torch("from hands_data.cli.app import main; sys.argv[0] = 'hands-data'; main()",
                        "train-reference", "all", "--split", str(split), "--out", str(tmp_path / "x"))
     assert p.returncode == 2 and "torch==2.13.0" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_every_resume_check_comes_before_any_training(data, reference, tmp_path) -> None:
+    """A damaged checkpoint of a later task is refused before an earlier task trains (here the
+    trajectory model, whose checkpoint is gone, would train first)."""
+    _, split = data
+    run = tmp_path / "run"
+    shutil.copytree(reference, run)
+    (run / "trajectory.safetensors").unlink()
+    ck = run / "rot.safetensors"
+    ck.write_bytes(ck.read_bytes()[:-100])
+    r = _cli("train-reference", "all", "--split", split, "--config", "smoke", "--out", run, "--resume")
+    assert r.exit_code == 2 and "rot.safetensors" in r.output and "damaged safetensors file" in r.output
+    assert not (run / "trajectory.safetensors").exists()  # nothing trained
+
+
+def test_bad_run_requests_are_refused_before_anything_is_written(data, reference, tmp_path) -> None:
+    ds, split = data
+    run = tmp_path / "run"
+    shutil.copytree(reference, run)
+    before = {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()}
+    r = _cli("train-reference", "timing", "--split", split, "--config", "smoke", "--out", run, "--resume", "--force")
+    assert r.exit_code == 2 and "ask for one of them" in r.output
+    assert {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()} == before  # nothing deleted
+    fresh = tmp_path / "fresh"
+    r = _cli("train-reference", "timing", "--split", split, "--config", "smoke", "--out", fresh, "--seed", str(2**70))
+    assert r.exit_code == 2 and "expected 0.." in r.output and not fresh.exists()
+    (tmp_path / "file").write_text("x")
+    r = _cli("train-reference", "timing", "--split", split, "--config", "smoke", "--out", tmp_path / "file" / "run")
+    assert r.exit_code == 2 and "cannot be made or written" in r.output and "Traceback" not in r.output
+    cfg = tmp_path / "inf.json"
+    cfg.write_text(json.dumps({"rot": {"lr": float("inf")}}))
+    r = _cli("train-reference", "rot", "--split", split, "--config", cfg, "--out", tmp_path / "inf")
+    assert r.exit_code == 2 and "rot.lr" in r.output and not (tmp_path / "inf").exists()
+    # evaluate with a dataset the split was not made from: its palm tracks would be another take's
+    other = tmp_path / "other"
+    shutil.copytree(ds, other)
+    m = json.loads((other / "dataset.json").read_text())
+    m["counts"]["utterances"] += 1  # any change: another dataset.json
+    (other / "dataset.json").write_text(json.dumps(m))
+    r = _cli("evaluate", reference, "--dataset", other)
+    assert r.exit_code == 2 and "belongs to another dataset" in r.output

@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from safetensors import SafetensorError
+from safetensors import SafetensorError, safe_open
 from safetensors.torch import load_file, save_file
 from torch import Tensor, nn
 
@@ -159,6 +159,18 @@ def read_checkpoint(path: str | Path) -> Checkpoint:
     except (SafetensorError, OSError, ValueError, RuntimeError) as e:
         raise CheckpointError(path, f"damaged safetensors file ({e})") from None
     return Checkpoint(tensors, meta, path)
+
+
+def checkpoint_keys(path: str | Path) -> set[str]:
+    """The tensor names of a checkpoint, reading its header only; ``CheckpointError`` when the
+    file is not a whole safetensors file (safetensors checks that the header covers it)."""
+    path = Path(path)
+    _header(path)
+    try:
+        with safe_open(str(path), "pt") as f:
+            return set(f.keys())
+    except (SafetensorError, OSError, ValueError, RuntimeError) as e:
+        raise CheckpointError(path, f"damaged safetensors file ({e})") from None
 
 
 def check_checkpoint(

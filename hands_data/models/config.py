@@ -45,6 +45,9 @@ __all__ = [
 MAX_CONFIG_BYTES = 1 << 20
 
 PosInt = Annotated[int, Field(ge=1)]
+#: The largest seed torch's generators take (a signed 64-bit integer).
+MAX_SEED = 2**63 - 1
+Seed = Annotated[int, Field(ge=0, le=MAX_SEED)]
 NonNegInt = Annotated[int, Field(ge=0)]
 PosFloat = Annotated[float, Field(gt=0)]
 NonNegFloat = Annotated[float, Field(ge=0)]
@@ -52,14 +55,14 @@ Prob = Annotated[float, Field(ge=0, le=1)]
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class SplitConfig(_Strict):
     """Which pairs are held out (the split itself is made by ``hands-data split``)."""
 
     test_pairs: Literal["auto_last2"] | tuple[str, ...] = "auto_last2"
-    seed: int = 0
+    seed: Seed = 0
 
 
 class CommonConfig(_Strict):
@@ -72,8 +75,8 @@ class CommonConfig(_Strict):
     canonical: Literal["heading_last_observed"] = "heading_last_observed"
     split: SplitConfig = SplitConfig()
     batch: PosInt = 64
-    threads: PosInt | Literal["auto"] = "auto"
-    seed: int = 0
+    threads: Annotated[int, Field(ge=1, le=1024)] | Literal["auto"] = "auto"
+    seed: Seed = 0
 
 
 def _check_lr(epochs: int, decay_start: int, where: str) -> None:

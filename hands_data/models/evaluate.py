@@ -26,9 +26,9 @@ import numpy as np
 import torch
 
 from hands_data._version import __version__
-from hands_data.atomic import atomic_write_text
-from hands_data.dataset import Dataset, open_dataset
-from hands_data.errors import RunError
+from hands_data.atomic import atomic_write_text, sha256_file
+from hands_data.dataset import MANIFEST_NAME, Dataset, open_dataset
+from hands_data.errors import RunError, SplitMismatchError
 from hands_data.models import baseline as bl
 from hands_data.models.checkpoint import check_checkpoint, read_checkpoint
 from hands_data.models.config import ModelsConfig
@@ -51,7 +51,13 @@ from hands_data.models.metrics import (
 )
 from hands_data.models.paper import PAPER, paper_column
 from hands_data.models.run import check_device, task_epochs
-from hands_data.models.training import apply_threads, build_rot, build_timing, build_trajectory
+from hands_data.models.training import (
+    apply_threads,
+    build_rot,
+    build_timing,
+    build_trajectory,
+    training_state,
+)
 from hands_data.runs import (
     CHECKPOINTS,
     METRICS_JSON,
@@ -82,11 +88,12 @@ def _load(task: str, path: Path, split: Split, shash: str) -> tuple[ModelsConfig
     layout = split_layout(split)
     check_checkpoint(path, layout, kind=task, split_hash=shash)
     ck = read_checkpoint(path)
+    training_state(path, ck.meta)  # progress, log and seed of the right types
     try:
         cfg = ModelsConfig.model_validate(ck.meta["config"])
     except (KeyError, ValueError) as e:
         raise RunError(f"checkpoint has no valid config ({type(e).__name__})", path=path) from None
-    seed = int(ck.meta.get("seed", 0))
+    seed = int(ck.meta["seed"])
     if task == "trajectory":
         svae, lc = build_trajectory(layout, cfg, seed)
         modules: dict[str, torch.nn.Module] = {"svae": svae, "lc": lc}
@@ -104,10 +111,9 @@ def _load(task: str, path: Path, split: Split, shash: str) -> tuple[ModelsConfig
 
 
 def _progress(task: str, meta: dict[str, Any], cfg: ModelsConfig) -> dict[str, Any]:
-    prog = meta.get("progress", {})
-    done, total = len(meta.get("log", [])), task_epochs(task, cfg)
-    return {"stage": int(prog.get("stage", 1)), "epoch": int(prog.get("epoch", 0)), "epochs": total,
-            "done": done, "complete": done >= total}
+    (stage, epoch, _), log = training_state(Path(), meta)  # checked in _load
+    done, total = len(log), task_epochs(task, cfg)
+    return {"stage": stage, "epoch": epoch, "epochs": total, "done": done, "complete": done >= total}
 
 
 def _palm_tracks(split: Split, takes: list[str], dataset: Dataset | None) -> tuple[dict[str, np.ndarray], str]:
@@ -338,6 +344,10 @@ def evaluate_run(
         ds = open_dataset(dataset)
     else:
         ds = open_dataset(sp.dataset_path) if sp.dataset_path is not None else None
+    if ds is not None:
+        found = sha256_file(ds.root / MANIFEST_NAME)
+        if found != sp.manifest.dataset.manifest_sha256:  # its palm tracks would be another take's
+            raise SplitMismatchError(sp.path / "split.json", ds.root, sp.manifest.dataset.manifest_sha256, found)
     loaded = {}
     for t in tasks:  # every check before any evaluation
         cfg, modules, meta = _load(t, run / CHECKPOINTS[t], sp, shash)

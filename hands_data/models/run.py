@@ -23,8 +23,8 @@ import torch
 from hands_data._version import __version__
 from hands_data.atomic import atomic_write_text
 from hands_data.errors import RunError
-from hands_data.models.checkpoint import check_checkpoint, read_checkpoint_meta
-from hands_data.models.config import PRESETS, ModelsConfig, config_json, resolve_config
+from hands_data.models.checkpoint import read_checkpoint_meta
+from hands_data.models.config import MAX_SEED, PRESETS, ModelsConfig, config_json, resolve_config
 from hands_data.models.data import (
     SplitTrajectorySource,
     SplitWindowSource,
@@ -40,9 +40,11 @@ from hands_data.models.training import (
     build_rot,
     build_timing,
     build_trajectory,
+    check_resumable,
     train_rot,
     train_timing,
     train_trajectory,
+    training_state,
 )
 from hands_data.runs import (
     CHECKPOINTS,
@@ -148,12 +150,13 @@ def _check_existing(out: Path, split: Split, shash: str, config: ModelsConfig, s
         raise RunError("was trained with another configuration (config.json differs); resume needs the same one",
                        path=out)
     layout = split_layout(split)
-    for t in tasks:
+    for t in TASKS:  # the tasks resumed, and the others whose logs the run keeps
         ck = out / CHECKPOINTS[t]
         if ck.exists():
-            meta = check_checkpoint(ck, layout, kind=t, split_hash=shash)
-            if meta.get("config") != config.model_dump(mode="json") or meta.get("seed") != seed:
-                raise RunError(f"{ck.name} was written with another configuration or seed than this run's", path=out)
+            if t in tasks:
+                check_resumable(ck, layout, kind=t, split_hash=shash, config=config, seed=seed)
+            else:
+                training_state(ck, read_checkpoint_meta(ck))
     return m
 
 
@@ -182,6 +185,10 @@ def train_reference(
     another split, config or seed, a missing device).
     """
     tasks = resolve_tasks(task)
+    if resume and force:
+        raise RunError("resume continues a run and force replaces it; ask for one of them")
+    if seed is not None and not 0 <= int(seed) <= MAX_SEED:
+        raise RunError(f"seed {seed}: expected 0..{MAX_SEED} (a 64-bit generator seed)")
     cfg = config if isinstance(config, ModelsConfig) else resolve_config(config)
     cfg_path = None if isinstance(config, ModelsConfig) or (isinstance(config, str) and config in PRESETS) else Path(config)
     seed = cfg.common.seed if seed is None else int(seed)
@@ -193,10 +200,13 @@ def train_reference(
     layout = split_layout(sp)
     out = Path(out)
     previous = _check_existing(out, sp, shash, cfg, seed, tasks, resume, force)
-    if force and out.is_dir():
-        for name in _RUN_FILES:
-            (out / name).unlink(missing_ok=True)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        if force and out.is_dir():
+            for name in _RUN_FILES:
+                (out / name).unlink(missing_ok=True)
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise RunError(f"cannot be made or written ({e.strerror or e})", path=out) from None
 
     all_tasks = list(dict.fromkeys([*(previous.tasks if previous else []), *tasks]))
     manifest = RunManifest(
@@ -215,7 +225,7 @@ def train_reference(
     for t in TASKS:
         ck = out / CHECKPOINTS[t]
         if ck.exists() and (t not in tasks or resume):
-            rows[t] = [{"task": t, **r} for r in read_checkpoint_meta(ck).get("log", [])]
+            rows[t] = [{"task": t, **dataclasses.asdict(r)} for r in training_state(ck, read_checkpoint_meta(ck))[1]]
     apply_threads(cfg)
 
     def record(t: str) -> Callable[[EpochLog], None]:

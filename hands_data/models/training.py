@@ -31,6 +31,7 @@ from torch import Tensor, nn
 from hands_data.errors import CheckpointError, ModelConfigError, OutputExistsError
 from hands_data.models.checkpoint import (
     check_checkpoint,
+    checkpoint_keys,
     optimizer_from_tensors,
     optimizer_tensors,
     read_checkpoint,
@@ -59,7 +60,9 @@ __all__ = [
     "build_rot",
     "build_timing",
     "build_trajectory",
+    "check_resumable",
     "epoch_batches",
+    "training_state",
     "freeze",
     "lc_step",
     "rollout_train",
@@ -70,6 +73,45 @@ __all__ = [
     "train_timing",
     "train_trajectory",
 ]
+
+
+#: The modules each kind of checkpoint holds (``model/<name>/...``).
+MODULES = {"trajectory": ("svae", "lc"), "rot": ("rot",), "timing": ("timing",)}
+
+
+def training_state(path: Path, meta: dict[str, Any]) -> tuple[tuple[int, int, int], list[EpochLog]]:
+    """``((stage, epoch, steps), log)`` of a training checkpoint's metadata; ``CheckpointError``
+    when they are missing or of the wrong types."""
+    try:
+        prog = meta["progress"]
+        progress = (int(prog["stage"]), int(prog["epoch"]), int(prog["steps"]))
+        log = [EpochLog(**r) for r in meta.get("log", [])]
+        int(meta["seed"])
+        if not isinstance(meta.get("optim", {}), dict):
+            raise TypeError("optim is not an object")
+    except (KeyError, TypeError, ValueError) as e:
+        raise CheckpointError(path, f"incomplete training state in the checkpoint ({type(e).__name__}: {e})") from None
+    return progress, log
+
+
+def check_resumable(path: Path, layout: FeatureLayout, *, kind: str, split_hash: str,
+                    config: ModelsConfig, seed: int) -> dict[str, Any]:
+    """Everything a resume from ``path`` needs, checked from its header (no tensor is read):
+    kind, feature layout, split, config, seed, the training state's types, the whole file
+    there, every module's weights and the generator states. Returns the metadata; raises
+    ``CheckpointError`` / ``CheckpointLayoutError``."""
+    meta = check_checkpoint(path, layout, kind=kind, split_hash=split_hash)
+    if meta.get("config") != config.model_dump(mode="json"):
+        raise CheckpointError(path, "checkpoint was written with another config; resume needs the same config")
+    if meta.get("seed") != seed:
+        raise CheckpointError(path, f"checkpoint was written with seed {meta.get('seed')}, not {seed}")
+    training_state(path, meta)
+    keys = checkpoint_keys(path)
+    missing = [k for k in ("rng/run", "rng/torch") if k not in keys]
+    missing += [f"model/{m}/" for m in MODULES[kind] if not any(k.startswith(f"model/{m}/") for k in keys)]
+    if missing:
+        raise CheckpointError(path, f"incomplete training state in the checkpoint (no {', '.join(missing)})")
+    return meta
 
 
 @dataclass
@@ -326,22 +368,16 @@ class _Run:
         """Load the checkpoint; ``optimizers(stage)`` builds the optimisers to fill."""
         path = self.spec.checkpoint
         assert path is not None
-        check_checkpoint(path, self.spec.layout, kind=self.kind, split_hash=self.spec.split_hash)
+        check_resumable(path, self.spec.layout, kind=self.kind, split_hash=self.spec.split_hash,
+                        config=self.spec.config, seed=self.spec.seed)
         ckpt = read_checkpoint(path)
-        meta = ckpt.meta
-        if meta.get("config") != self.spec.config.model_dump(mode="json"):
-            raise CheckpointError(path, "checkpoint was written with another config; resume needs the same config")
-        if meta.get("seed") != self.spec.seed:
-            raise CheckpointError(path, f"checkpoint was written with seed {meta.get('seed')}, not {self.spec.seed}")
+        (self.stage, self.epoch, self.steps), log = training_state(path, ckpt.meta)
         for name, module in self.modules.items():
             try:
                 module.load_state_dict(ckpt.module_state(name), strict=True)
             except RuntimeError as e:
                 raise CheckpointError(path, f"weights of {name!r} do not fit the model ({e})") from None
         try:
-            prog = meta["progress"]
-            self.stage, self.epoch, self.steps = int(prog["stage"]), int(prog["epoch"]), int(prog["steps"])
-            log = [EpochLog(**r) for r in meta.get("log", [])]
             opts = optimizers(self.stage)
             for name, opt in opts.items():
                 optimizer_from_tensors(ckpt, name, opt)
