@@ -27,11 +27,12 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field
 
 from hands_data.atomic import atomic_path, atomic_write_text
 from hands_data.errors import RunError
 from hands_data.io.jsonfile import read_json_object
+from hands_data.records import validate_versioned
 
 __all__ = [
     "CHECKPOINTS",
@@ -107,12 +108,7 @@ def _read_model(path: Path, model: type[BaseModel]) -> Any:
         raise RunError(f"no {path.name}; not a run folder of train-reference (or an incomplete one)",
                        path=path.parent)
     raw = read_json_object(path, RunError, max_bytes=64 << 20)
-    try:
-        return model.model_validate(raw)
-    except ValidationError as e:
-        err = e.errors()[0]
-        raise RunError(f"not a valid {path.name}: {err['msg']} at {'.'.join(str(p) for p in err['loc'])}",
-                       path=path) from None
+    return validate_versioned(raw, model, path, reads=RUN_SCHEMA_VERSION, what=path.name, error=RunError)
 
 
 def read_run_manifest(run: str | Path) -> RunManifest:

@@ -316,3 +316,13 @@ def test_bad_run_requests_are_refused_before_anything_is_written(data, reference
     (other / "dataset.json").write_text(json.dumps(m))
     r = _cli("evaluate", reference, "--dataset", other)
     assert r.exit_code == 2 and "belongs to another dataset" in r.output
+
+
+def test_a_run_json_of_another_major_version_is_refused(reference, tmp_path) -> None:
+    run = tmp_path / "run"
+    shutil.copytree(reference, run)
+    m = json.loads((run / "run.json").read_text())
+    m["schema_version"] = "9.0"
+    (run / "run.json").write_text(json.dumps(m))
+    r = _cli("evaluate", run)
+    assert r.exit_code == 2 and "run.json schema version 9.0" in r.output
