@@ -146,7 +146,8 @@ class Dataset:
     def actors(self, take: str) -> list[str]:
         return [a.name for a in self._entry(take).take.actors]
 
-    def _frames_file(self, take: str, actor: str) -> Path:
+    def frames_file(self, take: str, actor: str) -> Path:
+        """The path of one actor's frames file of a take (as the manifest lists it)."""
         return _frames_file(self.root, self._entry(take), actor)
 
     def skeleton(self, take: str, actor: str) -> Skeleton:
@@ -168,13 +169,14 @@ class Dataset:
 
     def joint_names(self, take: str, actor: str) -> list[str]:
         """Joint names in storage order (from the frames file's schema metadata)."""
-        path = self._frames_file(take, actor)
+        path = self.frames_file(take, actor)
         schema = _read_parquet(path, schema_only=True)
         return json.loads(schema.metadata[META_JOINTS])
 
     # --- arrays ----------------------------------------------------------------------------
     def _column_array(self, take: str, actor: str, column: str, width: int) -> NDArray[np.float32]:
-        return frames_array(self.arrow_frames(take, actor, [column]), column, width)
+        return frames_array(self.arrow_frames(take, actor, [column]), column, width,
+                            path=self.frames_file(take, actor))
 
     def positions(self, take: str, actor: str) -> NDArray[np.float32]:
         """``(F, J, 3)`` float32 world positions in metres (read-only view of the column)."""
@@ -216,7 +218,7 @@ class Dataset:
     def _one_frames(
         self, take: str, actor: str, joints: Sequence[str] | None, layout: str, with_rot: bool
     ) -> pd.DataFrame:
-        path = self._frames_file(take, actor)
+        path = self.frames_file(take, actor)
         cols = [*_META_COLS, "positions", *(["rotations"] if with_rot else [])]
         table = _read_parquet(path, columns=cols)
         names = json.loads(table.schema.metadata[META_JOINTS])
@@ -257,7 +259,7 @@ class Dataset:
 
     def arrow_frames(self, take: str, actor: str, columns: Sequence[str] | None = None) -> pa.Table:
         """The raw Arrow table of one actor's frames (``columns``, default all; memory-mapped)."""
-        return _read_parquet(self._frames_file(take, actor), columns=columns)
+        return _read_parquet(self.frames_file(take, actor), columns=columns)
 
     # --- the typed model -------------------------------------------------------------------
     def take_data(self, take: str) -> TakeData:
@@ -302,9 +304,9 @@ def read_take_data(
     actors = []
     per_frame: dict[str, NDArray[np.object_] | None] = dict.fromkeys(("phase", "handover_id", "holder"))
     for i, a in enumerate(rec.actors):  # one read of each frames file
-        table = _read_parquet(_frames_file(root, entry, a.name),
-                              columns=["positions", "rotations", *(per_frame if i == 0 else ())])
-        pos = frames_array(table, "positions", 3)
+        fpath = _frames_file(root, entry, a.name)
+        table = _read_parquet(fpath, columns=["positions", "rotations", *(per_frame if i == 0 else ())])
+        pos = frames_array(table, "positions", 3, path=fpath)
         if pos.shape[0] != rec.n_frames:
             raise DatasetError(
                 f"{root}: take {take}, actor {a.name}: {pos.shape[0]} frames stored, "
@@ -312,7 +314,7 @@ def read_take_data(
             )
         actors.append(ActorFrames(
             actor=a.name, skeleton=read_skeleton(a.skeleton_id), positions=pos,
-            rotations=frames_array(table, "rotations", 4),
+            rotations=frames_array(table, "rotations", 4, path=fpath),
         ))
         if i == 0:  # the per-frame labels are the same in every actor's file
             for name in per_frame:
@@ -330,9 +332,22 @@ def _object_column(values: list[object]) -> NDArray[np.object_] | None:
     return np.array(values, dtype=object)
 
 
-def frames_array(table: pa.Table, column: str, width: int) -> NDArray[np.float32]:
+def frames_array(table: pa.Table, column: str, width: int, *, path: str | Path | None = None) -> NDArray[np.float32]:
     """``(F, J, width)`` float32 view of a list column of a frames table (``positions``: 3,
-    ``rotations``: 4), without a copy."""
+    ``rotations``: 4), without a copy. ``DatasetError`` (naming ``path``, the file read) when
+    the rows do not all hold the same number of values, a multiple of ``width``."""
     col = table.column(column).combine_chunks()
-    flat = col.values.to_numpy(zero_copy_only=True)
+    where = f"{path or 'a frames table'}: column {column}"
+    try:
+        flat = col.values.to_numpy(zero_copy_only=True)
+    except (pa.ArrowException, ValueError) as e:
+        raise DatasetError(f"{where}: not a list of numbers ({e})", path=path) from None
+    if isinstance(col, pa.ListArray | pa.LargeListArray):
+        lengths = np.diff(col.offsets.to_numpy())
+        if len(lengths) and (lengths != lengths[0]).any():
+            row = int(np.flatnonzero(lengths != lengths[0])[0])
+            raise DatasetError(f"{where}: row {row} holds {int(lengths[row])} values, row 0 {int(lengths[0])}; "
+                               "every frame holds one value per joint and axis", path=path)
+    if len(col) and flat.size % (len(col) * width):
+        raise DatasetError(f"{where}: {flat.size} values over {len(col)} rows, not {width} per joint", path=path)
     return flat.reshape(len(col), -1, width)

@@ -687,7 +687,7 @@ def test_damaged_dataset_gives_errors_and_the_other_takes_export(converted, tmp_
     d = tmp_path / "copy"
     shutil.copytree(converted, d)
     ds = open_dataset(d)
-    broken = ds._frames_file("P01-P02_mount-mic", "primary")
+    broken = ds.frames_file("P01-P02_mount-mic", "primary")
     broken.write_bytes(broken.read_bytes()[:1000])
     with pytest.raises(DatasetError, match=r"part-P01-P02_mount-mic.primary.parquet: not a readable Parquet"):
         ds.positions("P01-P02_mount-mic", "primary")

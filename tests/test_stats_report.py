@@ -29,7 +29,7 @@ REPO = Path(__file__).resolve().parents[1]
 #: the figures need the plots extra; without it the tables are still written (tested below)
 plots = pytest.mark.skipif(importlib.util.find_spec("matplotlib") is None,
                            reason="the plots extra (matplotlib) is not installed")
-FIGURES = ("transfer_locations", "palm_coverage", "durations", "sync_residuals")
+FIGURES = fg.FIGURE_NAMES
 
 
 @pytest.fixture(scope="module")
@@ -219,8 +219,17 @@ def test_cli_stats(data, tmp_path):
     assert "paper (published)" in res.output and "2.244" in res.output
     assert "5 findings in 5 of" in res.output
     assert (tmp_path / "rep" / "report.html").is_file() and (tmp_path / "rep" / "figures" / "durations.png").is_file()
-    again = runner.invoke(app, ["stats", str(data.out), "--report", str(tmp_path / "rep")])
-    assert again.exit_code == 2 and "--force" in again.output
+    import hands_data.stats.analysis as analysis
+
+    def no_analysis(*a, **k):  # noqa: ANN002, ANN003, ANN202 - an existing report is refused first
+        raise AssertionError("analysed before the report folder was checked")
+
+    real, analysis.analyse = analysis.analyse, no_analysis
+    try:
+        again = runner.invoke(app, ["stats", str(data.out), "--report", str(tmp_path / "rep")])
+    finally:
+        analysis.analyse = real
+    assert again.exit_code == 2 and "--force" in again.output and "holds a report already" in again.output
     forced = runner.invoke(app, ["stats", str(data.out), "--report", str(tmp_path / "rep"), "--force", "--no-figures"])
     assert forced.exit_code == 0, forced.output
     # the sync report of the same dataset still works
@@ -235,3 +244,52 @@ def test_cli_stats_bad_input(tmp_path, tmp_path_factory):
     no_ho = sparse_dataset(tmp_path_factory, with_handovers=False)
     res = runner.invoke(app, ["stats", str(no_ho)])
     assert res.exit_code == 2 and "no handovers" in res.output
+
+
+def _rewrite(path: Path, change) -> None:  # noqa: ANN001
+    path.chmod(0o644)
+    pq.write_table(change(pq.read_table(path)), path)
+
+
+def test_a_non_finite_value_in_a_table_is_named(data, tmp_path):
+    import shutil
+
+    import pyarrow as pa
+
+    from hands_data.errors import DatasetError
+
+    ds = tmp_path / "ds"
+    shutil.copytree(data.out, ds)
+
+    def nan_rot(t: pa.Table) -> pa.Table:
+        rot = t.column("rot_world").to_pylist()
+        rot[0] = [float("nan"), 0.0, 0.0]
+        i = t.schema.get_field_index("rot_world")
+        return t.set_column(i, t.schema.field(i), pa.array(rot, t.schema.field(i).type))
+
+    _rewrite(ds / "handovers.parquet", nan_rot)
+    r = analyse(open_dataset(ds))
+    with pytest.raises(DatasetError, match=r"the report cannot record transfer_points\.0\.\w+ = None .*handover_id "):
+        write_report(r, tmp_path / "rep", figures=False)
+
+
+def test_frames_of_unequal_rows_are_named(data, tmp_path):
+    import shutil
+
+    import pyarrow as pa
+
+    from hands_data.errors import DatasetError
+
+    ds = tmp_path / "ds"
+    shutil.copytree(data.out, ds)
+    f = sorted((ds / "frames").glob("*.primary.parquet"))[0]
+
+    def ragged(t: pa.Table) -> pa.Table:
+        pos = t.column("positions").to_pylist()
+        pos[3] = pos[3][:-1]
+        i = t.schema.get_field_index("positions")
+        return t.set_column(i, pa.field("positions", pa.list_(pa.float32())), pa.array(pos, pa.list_(pa.float32())))
+
+    _rewrite(f, ragged)
+    with pytest.raises(DatasetError, match=rf"{f.name}: column positions: row 3 holds \d+ values, row 0 \d+"):
+        analyse(open_dataset(ds), threads=1)

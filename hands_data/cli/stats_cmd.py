@@ -32,10 +32,12 @@ def stats_command(
     from hands_data.dataset import open_dataset
     from hands_data.stats.analysis import analyse
     from hands_data.stats.figures import PLOTS_HINT, matplotlib_available
-    from hands_data.stats.report import write_report
+    from hands_data.stats.report import check_report_folder, write_report
 
     figures = not no_figures
     ds = open_dataset(dataset)
+    if report is not None:
+        check_report_folder(report, force=force)  # before the analysis, not after it
     with Bar("stats") as bar:
         result = analyse(ds, progress=lambda done, total: bar.update(completed=done, total=total))
     cmp = result.comparison

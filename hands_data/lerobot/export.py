@@ -250,10 +250,12 @@ def _read_episode(ds: Dataset, ep: _Episode, handovers: pd.DataFrame, joints: Se
     state, kinds, ends = frame_state(t, n, handovers)
     tasks, task = frame_tasks(n - 1, kinds, ends, _activity(ep.row))
     frames = episode_frames(
-        primary_positions=frames_array(ptab, "positions", 3),
-        primary_rotations=frames_array(ptab, "rotations", 4) if "rot6d" in parts else None,
+        primary_positions=frames_array(ptab, "positions", 3, path=ds.frames_file(t, ep.primary)),
+        primary_rotations=(frames_array(ptab, "rotations", 4, path=ds.frames_file(t, ep.primary))
+                           if "rot6d" in parts else None),
         primary_joints=pjoints, primary_parents=parents,
-        robot_positions=frames_array(rtab, "positions", 3), robot_joints=ds.joint_names(t, ep.robot),
+        robot_positions=frames_array(rtab, "positions", 3, path=ds.frames_file(t, ep.robot)),
+        robot_joints=ds.joint_names(t, ep.robot),
         joints=joints, parts=parts, action=action, state=state, tasks=tasks, task=task,
     )
     for name, arr in ((_STATE_KEY, frames.state), (_ACTION_KEY, frames.action)):

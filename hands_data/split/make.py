@@ -191,8 +191,9 @@ def _read_take(ds: Dataset, take: Take, handovers, joints: Sequence[str]) -> _Ta
         raise DatasetError(f"{ds.root}: take {take_id} has {n_frames} frames, its frames files "
                            f"{tbl.num_rows} (primary) and {rtbl.num_rows} (robot)", path=ds.root)
     feats = take_features(
-        frames_array(tbl, "positions", 3), frames_array(tbl, "rotations", 4), pjoints, pparents,
-        frames_array(rtbl, "positions", 3), rjoints, joints, what=f"take {take_id}",
+        frames_array(tbl, "positions", 3, path=ds.frames_file(take_id, pname)),
+        frames_array(tbl, "rotations", 4, path=ds.frames_file(take_id, pname)), pjoints, pparents,
+        frames_array(rtbl, "positions", 3, path=ds.frames_file(take_id, rname)), rjoints, joints, what=f"take {take_id}",
     )
     events = take_events(take_id, n_frames, handovers, feats)
     phase = tbl.column("phase").to_numpy(zero_copy_only=False)

@@ -78,12 +78,13 @@ def read_actor(ds: Dataset, entry: TakeEntry, actor: Actor, *, rotations: bool =
     table = ds.arrow_frames(take, actor.name, cols)
     skel = ds.skeleton(take, actor.name)
     names = tuple(skel.joint_names)
-    pos = frames_array(table, "positions", 3)
+    fpath = ds.frames_file(take, actor.name)
+    pos = frames_array(table, "positions", 3, path=fpath)
     if pos.shape[1] != len(names):
         raise DatasetError(
             f"{where}: {pos.shape[1]} joints per frame, expected {len(names)} (skeleton "
             f"{skel.skeleton_id})", path=ds.root)
-    rot = (frames_array(table, "rotations", 4) if rotations
+    rot = (frames_array(table, "rotations", 4, path=fpath) if rotations
            else np.empty((pos.shape[0], 0, 4), np.float32))
     return ActorFrames(
         take_id=take, actor=actor.name, role=actor.role, names=names,

@@ -16,18 +16,20 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from pydantic import ValidationError
 
 from hands_data._version import __version__
 from hands_data.atomic import atomic_write_bytes
-from hands_data.errors import OutputExistsError
+from hands_data.errors import DatasetError, OutputExistsError
 from hands_data.records import ACTIVITIES
 
 from .analysis import StatsResult
+from .figures import FIGURE_NAMES
 from .paper import PAPER_SOURCE, paper_figures
 from .quality import findings_by_take
 from .record import StatsReport
 
-__all__ = ["REPORT_FILES", "ReportFiles", "build_stats_json", "render_html", "render_markdown",
+__all__ = ["REPORT_FILES", "ReportFiles", "build_stats_json", "check_report_folder", "render_html", "render_markdown",
            "render_report", "write_report"]
 
 #: The files a report writes (figures go to ``figures/<name>.png``).
@@ -307,6 +309,22 @@ def render_html(secs: Sequence[_Section], figures: dict[str, tuple[str, bytes]],
 def build_stats_json(r: StatsResult, figures: Sequence[object] = (), notes: Sequence[str] = ()) -> StatsReport:
     """The validated ``stats.json`` record of a result (``figures``: the :class:`FigureData`
     written, for their names and sizes)."""
+    try:
+        return _stats_report(r, figures, notes)
+    except ValidationError as e:  # a missing or non-finite value the tables allowed
+        err = e.errors()[0]
+        loc = [str(x) for x in err["loc"]]
+        table = getattr(r, loc[0], None) if hasattr(r, loc[0]) else getattr(r.quality, loc[0], None)
+        of = ""
+        if isinstance(table, pd.DataFrame) and len(loc) > 1 and loc[1].isdigit() and int(loc[1]) < len(table):
+            row = table.iloc[int(loc[1])]
+            of = "".join(f", {k} {row[k]}" for k in ("take_id", "handover_id", "actor") if k in row.index)
+        raise DatasetError(
+            f"{r.root}: the report cannot record {'.'.join(loc)} = {err.get('input')!r} ({err['msg']}{of}): "
+            "the dataset holds a missing or non-finite value there", path=r.root) from None
+
+
+def _stats_report(r: StatsResult, figures: Sequence[object], notes: Sequence[str]) -> StatsReport:
     q = r.quality
     tp = r.transfer_points
     return StatsReport(
@@ -371,6 +389,20 @@ def render_report(r: StatsResult, *, figures: bool | None = None
     return files, names, tuple(notes)
 
 
+def check_report_folder(folder: str | Path, *, force: bool = False) -> None:
+    """Refuse ``folder`` before any work: ``OutputExistsError`` when it is not a folder, or
+    (unless ``force``) holds a file of a report already (remedy ``force``)."""
+    root = Path(folder)
+    if root.exists() and not root.is_dir():
+        raise OutputExistsError(f"{root}: exists and is not a folder", path=root)
+    if force:
+        return
+    there = [p for p in (*REPORT_FILES, *(f"figures/{n}.png" for n in FIGURE_NAMES)) if (root / p).exists()]
+    if there:
+        raise OutputExistsError(f"{root}: holds a report already ({', '.join(there[:3])})", path=root / there[0],
+                                remedy="force")
+
+
 def write_report(r: StatsResult, folder: str | Path, *, figures: bool | None = None, force: bool = False,
                  progress: Callable[[str], None] | None = None) -> ReportFiles:
     """Write the report into ``folder`` (made if missing): ``report.md``, ``report.html``,
@@ -381,15 +413,8 @@ def write_report(r: StatsResult, folder: str | Path, *, figures: bool | None = N
     ``force``; other files in ``folder`` are left alone.
     """
     root = Path(folder)
-    if root.exists() and not root.is_dir():
-        raise OutputExistsError(f"{root}: exists and is not a folder", path=root)
+    check_report_folder(root, force=force)
     files, names, notes = render_report(r, figures=figures)
-    if not force:
-        there = [p for p in files if (root / p).exists()]
-        if there:
-            raise OutputExistsError(
-                f"{root}: holds a report already ({', '.join(there[:3])})", path=root / there[0],
-                remedy="force")
     written = []
     for rel, data in files.items():  # report.html last: it is what a reader opens
         if progress is not None:
