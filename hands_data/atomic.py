@@ -36,8 +36,9 @@ def atomic_path(final: str | Path, *, fsync: bool = False) -> Iterator[Path]:
     """Yield a temporary path beside ``final``; on success rename it to ``final``.
 
     On an exception the temporary file is removed and ``final`` is left as it was. A ``final``
-    that is a folder raises ``OutputExistsError``; one whose folder cannot be made or written
-    raises ``ExportError``. The file gets the mode ``0666`` less the umask (``0644`` for the
+    that is a folder raises ``OutputExistsError``; one whose folder cannot be made or written,
+    or an ``OSError`` while writing or renaming it (a full disk), raises ``ExportError`` (its
+    ``__cause__`` the ``OSError``). The file gets the mode ``0666`` less the umask (``0644`` for the
     usual ``022``), as ``open`` would give it. ``fsync``: flush the data to disk before the
     rename (a crash then leaves the old file or the whole new one, never an empty one).
     """
@@ -61,6 +62,9 @@ def atomic_path(final: str | Path, *, fsync: bool = False) -> Iterator[Path]:
             finally:
                 os.close(fd)
         os.replace(tmp_path, final)
+    except OSError as e:  # writing it (a full disk, a file too large) or renaming it
+        tmp_path.unlink(missing_ok=True)
+        raise ExportError(f"{final}: cannot be written ({e.strerror or e})", path=final) from e
     except BaseException:
         tmp_path.unlink(missing_ok=True)
         raise

@@ -658,9 +658,9 @@ def _convert_locked(
             shard=header.shard, options=dataclasses.asdict(options), verify=verify,
             sources=source_stats, old_sources=cache.sources if cache.found else None,
         )
-    except OSError as e:  # a full disk, say: the journal keeps what was done for the next run
+    except (OSError, ExportError) as e:  # a full disk, say: the journal keeps what was done for the next run
         raise ExportError(
-            f"{out}: the tables and the manifest cannot be written ({e.strerror or e}); the "
+            f"{out}: the tables and the manifest cannot be written ({_os_reason(e)}); the "
             f"dataset is as the previous run left it, and a re-run keeps the takes converted "
             f"now", path=out,
         ) from None
@@ -871,11 +871,18 @@ def merge(
         try:
             manifest, _ = _finalize(out, entries, failed, root, previous=previous, cached={},
                                     shard=None, options=manifests[0].options, verify=True, sources=known)
-        except OSError as e:
-            raise ExportError(f"{out}: the merged dataset cannot be written ({e.strerror or e})",
+        except (OSError, ExportError) as e:
+            raise ExportError(f"{out}: the merged dataset cannot be written ({_os_reason(e)})",
                               path=out) from None
         remove_journal(out)
         return manifest
+
+
+def _os_reason(e: BaseException) -> str:
+    """The operating system's reason for a failed write (an ``ExportError`` of
+    :func:`~hands_data.atomic.atomic_path` carries the ``OSError`` as its cause)."""
+    cause = e if isinstance(e, OSError) else e.__cause__
+    return str(cause.strerror or cause) if isinstance(cause, OSError) else str(e)
 
 
 def _check_merge_out(out: Path, header: JournalHeader, force: bool) -> None:

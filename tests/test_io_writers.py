@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hands_data.errors import ExportError
 from hands_data.io import audio as audio_io
 from hands_data.io.annotations import (
     format_annotations_csv,
@@ -219,7 +220,7 @@ def test_a_failing_write_leaves_the_old_file_and_no_temporary(tmp_path, monkeypa
         raise OSError("disk full")
 
     monkeypatch.setattr(audio_io.wavfile, "write", half_then_fail)
-    with pytest.raises(OSError, match="disk full"):
+    with pytest.raises(ExportError, match=r"a.wav: cannot be written \(disk full\)"):
         write_wav(p, np.arange(9, dtype=np.int16), 8000)
     assert p.read_bytes() == before
     assert [q.name for q in tmp_path.iterdir()] == ["a.wav"]
