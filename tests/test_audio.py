@@ -655,6 +655,19 @@ def test_detect_at_the_ends_of_the_float_range(scale: float) -> None:
     np.testing.assert_allclose(found, ref, atol=2e-5)
 
 
+def test_detect_beyond_float32_and_at_its_limit_without_warnings() -> None:
+    """A float64 track beyond float32's range is scaled before the mono mix (it became inf),
+    and float32 samples whose sum overflows are checked without NumPy's overflow warning."""
+    rng = np.random.default_rng(5)
+    x = 3e-3 * rng.standard_normal(5 * RATE)
+    for t in (1.0, 1.6, 3.3):
+        place(x, *noise_clap(rng, RATE), t, RATE)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        np.testing.assert_allclose(detect_audio_claps(x * 1e300, RATE), detect_audio_claps(x, RATE), atol=2e-5)
+        assert detect_audio_claps(np.full(RATE, 3e38, np.float32), RATE).size == 0
+
+
 def _clap_track(rng: np.random.Generator, onsets: list[float], duration_s: float,
                 rate: int = RATE) -> tuple[np.ndarray, list[float]]:
     x = 2e-3 * rng.standard_normal(int(duration_s * rate))

@@ -94,21 +94,21 @@ def _check_array(samples: ArrayLike, rate: float) -> NDArray:
 
 def _validate(samples: ArrayLike, rate: float) -> tuple[NDArray[np.float32], float]:
     x = _check_array(samples, rate)
-    mono = mix_to_mono(x)
-    # one sum finds any NaN or infinity cheaply; only then look for the first one (a sum
-    # that overflows is looked at too, and passes)
-    if x.dtype.kind == "f" and not np.isfinite(np.add.reduce(mono, dtype=np.float32)):
+    if x.dtype.kind == "f":  # the first non-finite sample named; then into float32's range
         check_finite_samples(x if x.ndim == 2 else x[:, None], max(1, int(rate)), None)
-    return _in_range(mono), float(rate)
+        x = _in_range(x)
+    return _in_range(mix_to_mono(x)), float(rate)
 
 
-def _in_range(mono: NDArray[np.float32]) -> NDArray[np.float32]:
-    """``mono`` scaled by a power of two to a peak in [0.5, 1) when its peak is outside
-    ``_PEAK_LIMITS`` (the detector's tests are relative: only the float range changes)."""
-    peak = max(float(mono.max()), -float(mono.min()))  # no |x| temporary
+def _in_range(x: NDArray) -> NDArray:
+    """``x`` scaled by a power of two to a peak in [0.5, 1) when its peak is outside
+    ``_PEAK_LIMITS`` (the detector's tests are relative: only the float range changes; a
+    float64 track beyond float32's range is brought into it before the mono mix)."""
+    peak = max(float(x.max()), -float(x.min()))  # no |x| temporary
     if peak == 0.0 or _PEAK_LIMITS[0] <= peak <= _PEAK_LIMITS[1]:
-        return mono
-    return np.ldexp(mono, -np.frexp(peak)[1]).astype(np.float32, copy=False)
+        return x
+    scaled = np.ldexp(x, -np.frexp(peak)[1])
+    return scaled.astype(x.dtype, copy=False) if x.dtype.kind == "f" else scaled.astype(np.float32)
 
 
 def _band_edges(rate: float, n_fft: int, low_hz: float, high_hz: float, n_bands: int) -> NDArray[np.intp]:
