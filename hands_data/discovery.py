@@ -167,6 +167,13 @@ def _read_actors(overrides: dict[str, object], path: Path) -> tuple[dict[str, st
     if unknown:
         return {}, InputError(f"{path}: 'actors' has roles {unknown}; the roles are "
                               f"{', '.join(_ROLES)}", path=path)
+    missing = [r for r in _ROLES if r not in actors]
+    if missing:
+        return {}, InputError(f"{path}: 'actors' names no namespace for {', '.join(missing)}; a take "
+                              "has both actors", path=path)
+    if len(set(actors.values())) < len(actors):
+        return {}, InputError(f"{path}: 'actors' maps both roles to namespace {next(iter(actors.values()))!r}; "
+                              "each actor is its own namespace in take.fbx", path=path)
     return actors, None
 
 
@@ -238,7 +245,14 @@ def _from_layout(src: Path) -> list[TakeSource]:
                 if activity is None:
                     problem = problem or InputError(f"{take_dir / 'take.json'}: 'activity_id' must be "
                                                     f"an activity id (text)", path=take_dir / "take.json")
-            take_id = str(overrides.get("take_id", f"{pair_dir.name}_{take_dir.name}"))
+            take_id = f"{pair_dir.name}_{take_dir.name}"
+            given = overrides.get("take_id", take_id)
+            if isinstance(given, str) and _ID.fullmatch(given):
+                take_id = given
+            else:  # the take fails under its folder's id, naming its take.json
+                problem = problem or InputError(
+                    f"{take_dir / 'take.json'}: 'take_id' {str(given)[:60]!r} must be text of A-Z a-z "
+                    "0-9 _ . -", path=take_dir / "take.json")
             takes.append(TakeSource(
                 take_id=take_id, pair=pair_dir.name, root=src, motions=motions,
                 primary_participant=m.group(1), robot_participant=m.group(2),
@@ -262,8 +276,15 @@ def _check_unique(takes: list[TakeSource], where: Path) -> None:
         if not _ID.fullmatch(t.take_id):
             raise InputError(f"{where}: take id {t.take_id!r} has characters other than A-Z a-z 0-9 _ . -")
         if t.take_id in seen:
-            raise InputError(f"{where}: take id {t.take_id!r} appears twice")
+            where_ = f"{_source_folder(seen[t.take_id])} and {_source_folder(t)}"
+            raise InputError(f"{where}: take id {t.take_id!r} appears twice ({where_}); a take.json "
+                             "'take_id' may not repeat another take's")
         seen[t.take_id] = t
+
+
+def _source_folder(t: TakeSource) -> str:
+    """The folder of a take's first motion file, relative to the export (for messages)."""
+    return str(Path(t.motions[0].rel).parent) if t.motions else t.take_id
 
 
 def _names(names: set[str], n: int = 8) -> str:

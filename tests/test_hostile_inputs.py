@@ -64,11 +64,36 @@ def test_take_json_with_an_unknown_actor_role_fails_the_take_clearly(src: Path, 
     assert f.error_type == "InputError" and "'actors' has roles ['helper']" in f.error
 
 
-@pytest.mark.parametrize("take_id", ["P01-P02_x\n", "P01-P02_x\r", "a/b"])
-def test_a_take_id_ending_in_a_newline_is_refused(src: Path, tmp_path: Path, take_id: str) -> None:
+@pytest.mark.parametrize("take_id", ["P01-P02_x\n", "P01-P02_x\r", "a/b", None, 7])
+def test_a_bad_take_id_in_take_json_fails_that_take(src: Path, tmp_path: Path, take_id: object) -> None:
+    """A take.json 'take_id' that is not an id (a trailing newline, a slash, not text) fails
+    its own take, naming the take.json; the other takes convert."""
     (src / "P01-P02/mount-mic/take.json").write_text(json.dumps({"take_id": take_id}))
-    with pytest.raises(HandsDataError, match="take id .* has characters other than"):
+    report = convert(src, tmp_path / "out", workers=1)
+    (f,) = report.failed
+    assert f.take_id == "P01-P02_mount-mic" and f.error_type == "InputError"
+    assert "P01-P02/mount-mic/take.json: 'take_id'" in f.error and "must be text of" in f.error
+    assert len(report.converted) == 3
+
+
+def test_a_take_id_given_twice_names_both_folders(src: Path, tmp_path: Path) -> None:
+    (src / "P01-P02/mount-mic/take.json").write_text(json.dumps({"take_id": "P02-P01_neutral"}))
+    with pytest.raises(HandsDataError, match=r"'P02-P01_neutral' appears twice \(P0.-P0./\S+ and P0.-P0./\S+\)"):
         convert(src, tmp_path / "out", workers=1)
+
+
+@pytest.mark.parametrize(("actors", "match"), [
+    ({"primary": "a", "robot": "a"}, "maps both roles to namespace 'a'"),
+    ({"primary": "a"}, "names no namespace for robot"),
+])
+def test_take_json_actors_name_two_namespaces(src: Path, tmp_path: Path, actors: dict, match: str) -> None:
+    take = src / "P09-P10/mount-mic"
+    take.mkdir(parents=True)
+    (take / "take.fbx").write_bytes(b"not read")
+    (take / "take.json").write_text(json.dumps({"actors": actors}))
+    report = convert(src, tmp_path / "out", workers=1)
+    (f,) = report.failed
+    assert f.error_type == "InputError" and match in f.error
 
 
 def test_synth_writes_every_file_with_the_same_mode(tmp_path: Path) -> None:
