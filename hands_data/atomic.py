@@ -2,7 +2,7 @@
 
 A reader never sees a half-written file under its final name, and a failure leaves the
 previous file (if any) untouched. :func:`atomic_group` does the same for several files that
-belong together (all renamed, or none); :func:`remove_temporaries` removes what a killed
+belong together (renamed together, only when all were written); :func:`remove_temporaries` removes what a killed
 writer left; :func:`inside_folder` refuses a path that would go through a symbolic link.
 """
 
@@ -219,8 +219,10 @@ def atomic_group(*, fsync: bool = False) -> Iterator[AtomicGroup]:
     and only when the block succeeds are they all renamed to their finals (the last asked for
     first). On an exception every temporary is removed and every final left as it was.
 
-    A process killed during the renames can leave some finals new and some old; a caller that
-    must know (``convert``) records each group as done only after the block.
+    The renames themselves are not one step: a process killed, or a rename that fails (an
+    ``ExportError``), during them leaves the finals renamed so far new and the others old. A
+    caller that must know (``convert``) records each group as done only after the block, and
+    a take whose group did not finish is converted again.
     """
     with ExitStack() as stack:
         yield AtomicGroup(stack, fsync)

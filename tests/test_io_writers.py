@@ -77,6 +77,8 @@ def test_srt_round_trip(tmp_path):
     (_cue(0.0, 1.0, "a", "  "), "empty"),
     (_cue(0.0, 1.0, "a", "one\n\ntwo"), "empty line"),
     (_cue(0.0, 1.0, None, "robot: hi"), "speaker prefix"),
+    (_cue(0.0, 1.0, None, " padded "), "blanks at a line's start or end"),
+    (_cue(0.0, 1.0, None, "a\rb"), "carriage return"),
 ])
 def test_srt_writer_refuses_what_the_reader_would_not_give_back(tmp_path, cue, match):
     p = tmp_path / "bad.srt"

@@ -354,6 +354,9 @@ def _check_cue(k: int, cue: CueLike) -> None:
         raise ValueError(f"cue {k}: text is empty")
     if any(not ln.strip() for ln in cue.text.split("\n")):
         raise ValueError(f"cue {k}: text {_clip(cue.text)!r} holds an empty line, which ends a cue")
+    if "\r" in cue.text or any(ln != ln.strip() for ln in cue.text.split("\n")):
+        raise ValueError(f"cue {k}: text {_clip(cue.text)!r} has a carriage return or blanks at a line's "
+                         "start or end, which the readers do not keep")
     if cue.speaker is None and split_speaker(cue.text)[0] is not None:
         raise ValueError(f"cue {k}: text {_clip(cue.text)!r} starts like a speaker prefix but the "
                          f"cue has no speaker")
@@ -364,7 +367,8 @@ def format_srt(cues: Sequence[CueLike]) -> str:
     millisecond, ``speaker: text`` where there is a speaker; blocks separated by one empty
     line (no cues: an empty text). Raises ``ValueError`` for a cue :func:`parse_srt` would not
     read back as it is (a time outside ``[0, MAX_TIME_S)``, an end before the start, a speaker
-    that is not one word, an empty text or an empty line in it)."""
+    that is not one word, an empty text, an empty line in it, a carriage return or blanks
+    around a line)."""
     blocks = []
     for k, c in enumerate(cues, start=1):
         _check_cue(k, c)
