@@ -203,14 +203,11 @@ class AtomicGroup:
     def __init__(self, stack: ExitStack, fsync: bool) -> None:
         self._stack = stack
         self._fsync = fsync
-        self.finals: list[Path] = []
 
     def path(self, final: str | Path) -> Path:
         """A temporary path to write ``final``'s content to; renamed to ``final`` when the
         group succeeds (raises like :func:`atomic_path`)."""
-        tmp = self._stack.enter_context(atomic_path(final, fsync=self._fsync))
-        self.finals.append(Path(final))
-        return tmp
+        return self._stack.enter_context(atomic_path(final, fsync=self._fsync))
 
 
 @contextmanager

@@ -260,7 +260,7 @@ Outcome = tuple[str, str, dict[str, FileStat], dict[str, SourceStat]]
 
 def _convert_one(
     source: TakeSource, out: Path, options: ConvertOptions, previous: str | None,
-    cached: dict[str, FileStat], verify: bool,
+    cached: dict[str, FileStat],
 ) -> Outcome:
     """Worker: convert one take. Returns ``(status, json, output stats, trusted source stats)`` with
     status ok|skipped|failed (json: a ``TakeEntry``, or a ``FailedTake``)."""
@@ -640,7 +640,7 @@ def _convert_locked(
     if jobs:
         journal.start()  # a run killed before its first take is done is still resumed
     try:
-        _run_jobs(jobs, out, options, verify, workers, executor, handle)
+        _run_jobs(jobs, out, options, workers, executor, handle)
     finally:
         journal.close()
 
@@ -671,21 +671,21 @@ def _convert_locked(
 
 def _run_jobs(
     jobs: list[tuple[TakeSource, str | None, dict[str, FileStat]]], out: Path,
-    options: ConvertOptions, verify: bool, workers: int | None, executor: Executor | None,
-    handle: Callable[[str, str, dict[str, FileStat], list[str], str], None],
+    options: ConvertOptions, workers: int | None, executor: Executor | None,
+    handle: Callable[[str, str, dict[str, FileStat], dict[str, SourceStat], str], None],
 ) -> None:
     if not jobs:
         return
     n_workers = workers if workers is not None else (os.cpu_count() or 1)
     if executor is None and (n_workers <= 1 or len(jobs) <= 1):
         for s, prev, own in jobs:
-            handle(*_convert_one(s, out, options, prev, own, verify), s.take_id)
+            handle(*_convert_one(s, out, options, prev, own), s.take_id)
         return
     owned = executor is None
     ex = executor or ProcessPoolExecutor(max_workers=min(n_workers, len(jobs)), initializer=_watch_parent)
     try:
         futures: dict[Future[Outcome], str] = {
-            ex.submit(_convert_one, s, out, options, prev, own, verify): s.take_id
+            ex.submit(_convert_one, s, out, options, prev, own): s.take_id
             for s, prev, own in jobs
         }
         for fut in as_completed(futures):
@@ -850,11 +850,13 @@ def merge(
         journal.close()
         entries: list[TakeEntry] = []
         failed: list[FailedTake] = []
+        copied: dict[str, FileStat | None] = {}  # the outputs' stats: the next convert need not hash them
         total = sum(len(m.takes) for m in manifests)
         for d, m in zip(dirs, manifests, strict=True):
             for e in m.takes:
                 for o in e.outputs:
                     _copy_checked(d / o.path, out, o)
+                    copied[o.path] = file_stat(out / o.path)
                 entries.append(e)
                 if progress:
                     progress(len(entries), total)
@@ -869,7 +871,8 @@ def merge(
         listed = {s.path for e in entries for s in e.sources}
         known = {k: v for k, v in known.items() if k in listed}
         try:
-            manifest, _ = _finalize(out, entries, failed, root, previous=previous, cached={},
+            manifest, _ = _finalize(out, entries, failed, root, previous=previous,
+                                    cached={k: v for k, v in copied.items() if v is not None},
                                     shard=None, options=manifests[0].options, verify=True, sources=known)
         except (OSError, ExportError) as e:
             raise ExportError(f"{out}: the merged dataset cannot be written ({_os_reason(e)})",

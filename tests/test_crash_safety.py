@@ -307,6 +307,19 @@ def test_merge_takes_the_same_lock(src: Path, tmp_path: Path) -> None:
     assert verify_dataset(merged) == []
 
 
+def test_a_merged_dataset_is_rerun_without_hashing(src: Path, tmp_path: Path) -> None:
+    """merge records the copied outputs' and the shards' sources' stats: a convert of the
+    same sources into the merged dataset then hashes nothing."""
+    shards = [tmp_path / f"s{i}" for i in range(2)]
+    for i, d in enumerate(shards):
+        assert convert(src, d, workers=1, shard=(i, 2)).ok
+    merged = tmp_path / "merged"
+    merge(shards, merged)
+    report = convert(src, merged, workers=1)
+    assert report.converted == [] and sorted(report.unchanged_by_stat) == sorted(report.skipped)
+    assert len(report.skipped) == 4
+
+
 def test_two_concurrent_converts_one_refused_the_dataset_intact(src: Path, tmp_path: Path) -> None:
     out = tmp_path / "out"
     proc = _start_convert(src, out, tmp_path, delay=0.5)
