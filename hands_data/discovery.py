@@ -135,13 +135,16 @@ def _first(folder: Path, stem: str, suffixes: tuple[str, ...]) -> Path | None:
     return None
 
 
-def _confined(path: Path | None, root: str) -> Path | None:
-    """``path`` when it (followed through any link) lies inside the folder ``root`` (a
-    resolved path), else ``None``."""
-    if path is None:
-        return None
+def _within(path: str | Path, root: str) -> bool:
+    """Whether ``path``, followed through any link, lies inside the folder ``root`` (a
+    resolved path; ``/`` too)."""
     full = os.path.realpath(path)
-    return path if full.startswith(root + os.sep) else None
+    return full != root and os.path.commonpath([full, root]) == root
+
+
+def _confined(path: Path | None, root: str) -> Path | None:
+    """``path`` when it lies inside ``root`` (see :func:`_within`), else ``None``."""
+    return path if path is not None and _within(path, root) else None
 
 
 def _outside(paths: dict[str, Path | None], root: str, src: Path) -> tuple[dict[str, Path | None], HandsDataError | None]:
@@ -307,8 +310,8 @@ def _inside(root: Path, rel: str, index: Path, entry: int | str, column: str) ->
     if p.is_absolute() or ".." in p.parts or "\0" in rel:
         raise IndexFileError(index, entry, f"{column} {_quote(rel)} must be a relative path inside {root}")
     try:
-        full = (root / p).resolve()
-        if not full.is_relative_to(root.resolve()):
+        full = Path(os.path.realpath(root / p))
+        if not _within(full, os.path.realpath(root)):
             raise IndexFileError(index, entry, f"{column} {_quote(rel)} leaves the export folder {root}")
         exists = full.is_file()
     except OSError as e:  # a name too long for the file system, say

@@ -12,7 +12,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from hands_data.errors import BvhParseError, MissingSourceError, SkeletonError, UnitError
+from hands_data.errors import (
+    BvhParseError,
+    ExportError,
+    MissingSourceError,
+    SkeletonError,
+    UnitError,
+)
 from hands_data.io import bvh as bvh_mod
 from hands_data.io.bvh import (
     BVH_EULER_ORDERS,
@@ -754,7 +760,7 @@ def test_write_is_atomic(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Non
         raise OSError("disk full")
 
     monkeypatch.setattr(bvh_mod.os, "replace", boom)
-    with pytest.raises(OSError, match="disk full"):
+    with pytest.raises(ExportError, match=r"out.bvh: cannot be written \(disk full\)"):
         write_bvh(m, p)
     assert p.read_text() == "old"
     assert sorted(os.listdir(tmp_path)) == ["out.bvh"]  # no temporary left behind
