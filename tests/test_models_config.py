@@ -154,3 +154,19 @@ def test_yaml_without_pyyaml_asks_for_json(tmp_path: Path, monkeypatch: pytest.M
 def test_unknown_preset_name() -> None:
     with pytest.raises(ModelConfigError, match="unknown preset 'tiny'"):
         preset("tiny")
+
+
+@pytest.mark.parametrize(("data", "key"), [
+    ({"rot": {"anchor": "onset"}}, "rot.anchor"),
+    ({"timing": {"label": "onset_window"}}, "timing.label"),
+    ({"rot": {"lr": float("inf")}}, "rot.lr"),
+    ({"common": {"seed": 2**64}}, "common.seed"),
+    ({"common": {"threads": 10**11}}, "common.threads"),
+])
+def test_values_nothing_would_honour_are_refused(tmp_path: Path, data: dict, key: str) -> None:
+    """Windows the split does not build, numbers no optimiser or generator can take: refused,
+    naming the key, rather than accepted and ignored (or failing inside torch)."""
+    f = tmp_path / "c.json"
+    f.write_text(json.dumps(data))
+    with pytest.raises(ModelConfigError, match=r"c\.json, key " + re.escape(key)):
+        load_config(f)

@@ -178,7 +178,8 @@ class RotConfig(_Strict):
     beta: NonNegFloat = 0.1
     epochs: PosInt = 250
     lr: PosFloat = 1e-4
-    anchor: Literal["approach", "onset"] = "approach"
+    # the rot windows hands-data split builds end in [t_on, t_tr); no other anchor is built
+    anchor: Literal["approach"] = "approach"
     test_z: Literal["zero", "sample"] = "zero"
 
 
@@ -189,8 +190,9 @@ class TimingConfig(_Strict):
     epochs: PosInt = 500
     lr: PosFloat = 1e-3
     threshold: Annotated[float, Field(gt=0, lt=1)] = 0.6
-    label: Literal["approach", "onset_window"] = "approach"
-    onset_window: NonNegInt = 12
+    # the timing labels hands-data split builds are "approach" (1 from t_on to t_tr); no other is built
+    label: Literal["approach"] = "approach"
+    onset_window: NonNegInt = Field(12, description="not read: only the approach label is built")
     tol_frames: NonNegInt = 12
     debounce: PosInt = 1
     pos_weight: PosFloat | None = None
