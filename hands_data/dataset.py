@@ -36,6 +36,7 @@ from hands_data.layout import (
     skeleton_path,
 )
 from hands_data.locking import lock_is_held, read_holder
+from hands_data.outputs import manifest_sha256
 from hands_data.records import Skeleton, TakeEntry
 from hands_data.takedata import ActorFrames, TakeData
 
@@ -92,6 +93,7 @@ class Dataset:
         if manifest is None:
             raise DatasetError(f"{root}: no {MANIFEST_NAME}; not a converted dataset", path=root)
         self.manifest = manifest
+        self.manifest_sha256 = manifest_sha256(root)  # of the dataset.json just read
 
     def __repr__(self) -> str:
         c = self.manifest.counts

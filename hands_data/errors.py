@@ -7,6 +7,7 @@ message itself always names the file and the place, and says what was expected.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Literal
@@ -28,6 +29,7 @@ __all__ = [
     "DatasetError",
     "OutputExistsError",
     "OutputLinkError",
+    "OutputPlaceError",
     "DatasetLockedError",
     "DatasetIntegrityError",
     "ExportError",
@@ -44,7 +46,70 @@ __all__ = [
     "CheckpointLayoutError",
     "RunError",
     "HandsDataWarning",
+    "shorten",
+    "printable",
+    "validation_summary",
 ]
+
+
+# --- values in messages -----------------------------------------------------------------------
+def shorten(value: object, limit: int = 80) -> str:
+    """A short text for a value from untrusted data, built without the whole of it: a long
+    string is cut before it is quoted, a container or a huge integer is described, not
+    printed. Control characters are escaped (``repr``)."""
+    if isinstance(value, str | bytes):
+        cut = value[:limit]
+        more = f"… ({len(value)} characters)" if len(value) > limit else ""
+        return repr(cut) + more
+    if isinstance(value, bool) or value is None:
+        return repr(value)
+    if isinstance(value, int):
+        if value.bit_length() > 200:
+            return f"an integer of about {int(value.bit_length() * 0.30103)} digits"
+        return repr(value)
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, dict):
+        return f"an object of {len(value)} key{'s' if len(value) != 1 else ''}"
+    if isinstance(value, list | tuple):
+        return f"a list of {len(value)} item{'s' if len(value) != 1 else ''}"
+    return f"a {type(value).__name__}"
+
+
+_CONTROL = re.compile(r"[\x00-\x08\x0b-\x1f\x7f-\x9f\u2028\u2029]")
+
+
+def printable(text: str, limit: int = 2000) -> str:
+    """``text`` safe to print on a terminal, on one line: control characters (an escape
+    sequence, a carriage return, a newline) shown as ``\\xNN`` escapes, and at most ``limit``
+    characters (the cut said)."""
+    cut = text[:limit]
+    safe = _CONTROL.sub(lambda m: m.group().encode("unicode_escape").decode("ascii"), cut)
+    safe = safe.replace("\n", "\\n")
+    if len(text) > limit:
+        safe += f"… ({len(text) - limit} more characters)"
+    return safe
+
+
+def validation_summary(error: Exception) -> str:
+    """One line for a pydantic ``ValidationError``: the first problem's key (``a.b.0``), what
+    was wrong and the value (shortened), and how many more problems there are; no URL."""
+    errors = getattr(error, "errors", None)
+    try:
+        items = errors(include_url=False) if callable(errors) else []
+    except TypeError:
+        items = []
+    if not items:
+        return printable(str(error).splitlines()[0] if str(error) else type(error).__name__, 300)
+    first = items[0]
+    loc = ".".join(str(p) for p in first.get("loc", ())) or "(the whole record)"
+    msg = str(first.get("msg", "invalid")).rstrip(".")
+    line = f"key {loc}: {msg}"
+    if "input" in first and first.get("type") != "missing":
+        line += f" (found {shorten(first['input'], 60)})"
+    if len(items) > 1:
+        line += f"; and {len(items) - 1} more problem{'s' if len(items) > 2 else ''}"
+    return printable(line, 400)
 
 
 def _where(path: str | Path | None, **place: object) -> str:
@@ -228,6 +293,12 @@ class ExportError(HandsDataError):
     """An export (MCAP, GLB) cannot be written from the given data."""
 
 
+class OutputPlaceError(OutputExistsError):
+    """An output was asked for where hands-data does not write: inside a dataset, a split or a
+    run (outside the places their layout gives), through a symbolic link, or in place of a
+    folder that hands-data did not make (``--force`` replaces only its own outputs)."""
+
+
 class OutputLinkError(ExportError):
     """A folder inside a dataset folder is a symbolic link: hands-data writes and deletes
     only through real folders, never through a link to somewhere else."""
@@ -241,13 +312,22 @@ class OutputLinkError(ExportError):
 
 
 class DatasetLockedError(HandsDataError):
-    """Another process is writing the dataset folder (it holds the folder's lock).
+    """Another process is writing the dataset folder (it holds the folder's lock), or, for a
+    writer (``reading``), other processes are reading it.
 
     ``holder``: what the holder wrote about itself (``pid``, ``host``, ``started``,
     ``command``; empty when it has not written it yet)."""
 
-    def __init__(self, path: str | Path, holder: dict[str, object]) -> None:
+    def __init__(self, path: str | Path, holder: dict[str, object], *, reading: bool = False) -> None:
         self.holder = dict(holder)
+        self.reading = reading
+        if reading:
+            super().__init__(
+                f"{path}: other hands-data processes are reading this dataset (stats, export-lerobot, "
+                f"evaluate or verify); wait for them to finish, a dataset is not rewritten under its readers",
+                path=path,
+            )
+            return
         if holder:
             who = (f"pid {holder.get('pid', '?')} on {holder.get('host', '?')}, "
                    f"running {holder.get('command', '?')!s:.200} since {holder.get('started', '?')}")

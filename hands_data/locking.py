@@ -7,10 +7,17 @@ command line) so that a refused writer can say who holds the folder. A holder fi
 process that died with the lock is recognised when the lock is next taken, and reported in
 ``lock.took_over``. A second writer is refused at once with ``DatasetLockedError``; it never
 waits.
+
+Readers that must not see a dataset in mid-rewrite (``stats``, ``export-lerobot``, ``evaluate``,
+``verify``) hold the same file with a shared lock (:func:`reader_lock`): any number of them at
+once, none while a writer holds it. A writer that finds readers is refused, and says so; a
+reader that finds a writer is refused, naming it. Both locks are ``flock`` locks on one file,
+so the kernel arbitrates them and releases them with the process.
 """
 
 from __future__ import annotations
 
+import fcntl
 import logging
 import os
 import shlex
@@ -27,7 +34,7 @@ from hands_data.errors import DatasetLockedError, ExportError
 from hands_data.layout import HOLDER_PATH, LOCK_PATH, STATE_DIR
 from hands_data.records import WriterHolder
 
-__all__ = ["WriterLock", "writer_lock", "read_holder", "lock_is_held"]
+__all__ = ["WriterLock", "writer_lock", "reader_lock", "read_holder", "lock_is_held"]
 
 log = logging.getLogger(__name__)
 _MAX_HOLDER_BYTES = 64 << 10
@@ -66,23 +73,68 @@ def _lock_file(folder: Path) -> Path:
     return p
 
 
-def lock_is_held(folder: str | Path) -> bool:
-    """Whether a writer holds ``folder``'s lock now (False when there is no lock file or it
-    cannot be opened, a read-only copy of a dataset say). Takes and releases the lock."""
-    from filelock import FileLock, Timeout
+def _try_flock(path: Path, exclusive: bool) -> int | None:
+    """An open descriptor of ``path`` holding a ``flock`` (shared or exclusive), or ``None``
+    when another process holds a conflicting one. ``OSError`` when it cannot be opened."""
+    fd = os.open(path, os.O_RDONLY | getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_NOFOLLOW", 0))
+    try:
+        fcntl.flock(fd, (fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH) | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        return None
+    except OSError:
+        os.close(fd)
+        raise
+    return fd
 
+
+def lock_is_held(folder: str | Path) -> bool:
+    """Whether a writer holds ``folder``'s lock now (readers do not count; False when there is
+    no lock file or it cannot be opened, a read-only copy of a dataset say). Takes and releases
+    a shared lock."""
     p = Path(folder) / LOCK_PATH
     if not p.is_file() or os.path.islink(p):
         return False
-    lock = FileLock(str(p), timeout=0)
     try:
-        lock.acquire()
-    except Timeout:
-        return True
+        fd = _try_flock(p, exclusive=False)
     except OSError:
         return False
-    lock.release()
+    if fd is None:
+        return True
+    os.close(fd)
     return False
+
+
+@contextmanager
+def reader_lock(folder: str | Path, operation: str) -> Iterator[None]:
+    """Hold a shared lock on ``folder``'s dataset for the block (``operation``: "stats", ...):
+    no writer can start while it is held, and it is refused (``DatasetLockedError`` naming the
+    writer) while one runs.
+
+    The lock file is made when missing, where the folder can be written; a folder that cannot
+    be written (a read-only copy) cannot be written by a writer either, and is read unlocked.
+    """
+    folder = Path(folder)
+    p = folder / LOCK_PATH
+    if not p.exists() and not os.path.islink(p):
+        try:
+            _lock_file(folder).touch(exist_ok=True)
+        except (OSError, ExportError):
+            yield  # a read-only dataset: no writer can change it
+            return
+    try:
+        fd = _try_flock(inside_folder(folder, LOCK_PATH), exclusive=False)
+    except OSError as e:
+        if not os.access(folder, os.W_OK):
+            yield  # not ours to lock, not writable by anyone who would need to
+            return
+        raise ExportError(f"{p}: cannot be locked for {operation} ({e.strerror or e})", path=p) from None
+    if fd is None:
+        raise DatasetLockedError(folder, read_holder(folder))
+    try:
+        yield
+    finally:
+        os.close(fd)  # releases the flock
 
 
 @contextmanager
@@ -104,6 +156,8 @@ def writer_lock(folder: str | Path, operation: str) -> Iterator[WriterLock]:
     try:
         lock.acquire()
     except Timeout:
+        if not lock_is_held(folder):  # shared holders only: readers, not a writer
+            raise DatasetLockedError(folder, {}, reading=True) from None
         raise DatasetLockedError(folder, read_holder(folder)) from None
     except OSError as e:
         raise ExportError(f"{folder / LOCK_PATH}: cannot be locked ({e.strerror or e})",

@@ -30,7 +30,7 @@ from rich.progress import (
 from typer.core import TyperCommand, TyperGroup
 
 from hands_data._version import __version__
-from hands_data.errors import HandsDataError
+from hands_data.errors import HandsDataError, printable
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -158,9 +158,15 @@ def remedy_hint(remedy: str | None, hints: dict[str, str] | None = None) -> str 
 
 
 def error_line(e: HandsDataError, hints: dict[str, str] | None = None) -> str:
-    """The message of a library error, with the CLI's hint for its remedy (if any)."""
+    """The message of a library error, with the CLI's hint for its remedy (if any), safe to
+    print: control characters from the data escaped, at most a few thousand characters, one
+    line (:func:`hands_data.errors.printable`)."""
     hint = remedy_hint(e.remedy, hints)
-    return f"{e} ({hint})" if hint else str(e)
+    return printable(f"{e} ({hint})" if hint else str(e), _MAX_ERROR_CHARS)
+
+
+#: The longest error line the CLI prints (a message quoting a huge value is cut).
+_MAX_ERROR_CHARS = 2000
 
 
 def handle_errors(fn: F | None = None, *, hints: dict[str, str] | None = None) -> Any:
