@@ -12,6 +12,7 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from hands_data.bounded import read_bounded
 from hands_data.errors import HandsDataError, IndexFileError, InputError, MissingSourceError
 from hands_data.io.jsonfile import read_json_object
 from hands_data.records import activity_by_id
@@ -323,10 +324,10 @@ def _inside(root: Path, rel: str, index: Path, entry: int | str, column: str) ->
 
 
 def _from_index(src: Path, index: Path) -> list[TakeSource]:
-    if index.stat().st_size > _MAX_INDEX_BYTES:
-        raise IndexFileError(index, None, f"larger than {_MAX_INDEX_BYTES} bytes")
+    raw = read_bounded(index, max_bytes=_MAX_INDEX_BYTES,
+                       fail=lambda problem: IndexFileError(index, None, problem))
     try:
-        text = index.read_text(encoding="utf-8-sig")
+        text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as e:
         raise IndexFileError(index, None, f"not UTF-8 (byte {e.start})") from None
     rows: list[dict[str, object]]

@@ -1,6 +1,9 @@
 """Fuzzing every reader of untrusted input: a mutated or random file is read or refused with a
 ``HandsDataError``; no other exception, no NumPy warning, no crash (``docs/fuzzing.md``).
 
+The readers of the analysis half are targets too: a models config (YAML and JSON), a joints
+list, ``split.json``, ``run.json`` and a checkpoint's safetensors header.
+
 Bounded in the suite: ``HANDS_DATA_FUZZ_EXAMPLES`` inputs per reader (default 40). Longer
 runs: ``HANDS_DATA_FUZZ_EXAMPLES=5000 pytest tests/test_fuzz.py``, or the coverage-guided
 ``benchmarks/fuzz_atheris.py``.
@@ -8,6 +11,7 @@ runs: ``HANDS_DATA_FUZZ_EXAMPLES=5000 pytest tests/test_fuzz.py``, or the covera
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import shutil
 from pathlib import Path
@@ -32,6 +36,9 @@ def targets(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Target]:
 NAMES = [
     "bvh", "bvh_lenient", "fbx_binary", "fbx_ascii", "wav", "wav_float", "annotations_csv", "annotations_eaf",
     "holder_csv", "srt", "vtt", "transcript_csv", "index_csv", "index_json", "take_json",
+    "config_yaml", "config_json", "joints_list", "split_json", "run_json",
+    # a checkpoint's seed is written with torch (the models extra)
+    *(["checkpoint_header"] if importlib.util.find_spec("torch") is not None else []),
 ]
 
 
@@ -98,7 +105,7 @@ def test_found_float_samples_whose_sum_overflows(tmp_path: Path) -> None:
     from scipy.io import wavfile
 
     wavfile.write(tmp_path / "loud.wav", 8000, np.full((2000, 2), 3.0e38, dtype=np.float32))
-    target = next(t for t in make_targets(tmp_path / "seeds") if t.name == "wav_float")
+    target = next(t for t in make_targets(tmp_path / "seeds", analysis=False) if t.name == "wav_float")
     folder = tmp_path / "case"
     folder.mkdir()
     assert run_target(target, (tmp_path / "loud.wav").read_bytes(), folder) == "read"

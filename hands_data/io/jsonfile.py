@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from hands_data.bounded import read_bounded
 from hands_data.errors import HandsDataError
 
 __all__ = ["read_json_object"]
@@ -14,15 +15,13 @@ def read_json_object(path: Path, error: type[HandsDataError], *, max_bytes: int)
     """The JSON object in ``path`` (UTF-8, a BOM allowed).
 
     Raises ``error(message, path=path)`` naming the file, and the line for a syntax error, when
-    the file is larger than ``max_bytes``, cannot be read, is not UTF-8 or not JSON, or holds
+    the file is not a regular file (a FIFO, a device: never opened), is larger than
+    ``max_bytes`` (never read past it), cannot be read, is not UTF-8 or not JSON, or holds
     anything but an object.
     """
+    raw = read_bounded(path, max_bytes=max_bytes, fail=lambda problem: error(f"{path}: {problem}", path=path))
     try:
-        if path.stat().st_size > max_bytes:
-            raise error(f"{path}: larger than {max_bytes} bytes", path=path)
-        text = path.read_text(encoding="utf-8-sig")
-    except OSError as e:
-        raise error(f"{path}: cannot be read ({e.strerror or e})", path=path) from None
+        text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as e:
         raise error(f"{path}: not UTF-8 (byte {e.start})", path=path) from None
     try:

@@ -176,10 +176,113 @@ def _discover_take_json(p: Path) -> object:
     return takes
 
 
-def make_targets(work: Path) -> list[Target]:
-    """Every reader with its seed; seeds are written under ``work``."""
+# --- the analysis half: the files a user names or a product holds ----------------------------
+_CONFIG_YAML = b"""# a smoke run, two widths changed
+preset: smoke
+common:
+  seed: 3
+  batch: 8
+svae:
+  hidden: 16
+  stage1:
+    epochs: 4
+    lr_decay_start: 2
+timing:
+  epochs: 2
+"""
+
+
+def _analysis_seeds(work: Path) -> dict[str, bytes]:
+    """Seeds of the analysis readers: a config (YAML, JSON), a joints list, a ``split.json`` made
+    by ``make_split`` of a small converted session, a ``run.json`` and a checkpoint's header
+    (the checkpoint seed needs the models extra; without it that target is left out)."""
+    import yaml
+
+    from hands_data.conversion import convert
+    from hands_data.runs import RunManifest, SplitRef
+    from hands_data.split import make_split
+    from hands_data.synth import generate_session
+
+    work.mkdir(parents=True, exist_ok=True)
+    seeds = {
+        "config_yaml": _CONFIG_YAML,
+        "config_json": json.dumps(yaml.safe_load(_CONFIG_YAML), indent=2).encode(),
+        "joints": b"# the arm of the robot participant\nRightShoulder\nRightArm\nRightForeArm\nRightHand\n",
+    }
+    generate_session(work / "session", pairings=4, activities=1, workers=1, audio_rate=8000, repetitions=1,
+                     activity_duration_s=(1.0, 1.2), pause_s=(0.2, 0.3))
+    report = convert(work / "session", work / "ds", workers=1)
+    assert report.ok, report.failed
+    made = make_split(work / "ds", name="seed", window=5, rollout=3, stride=3, test_couples=1)
+    seeds["split_json"] = (made.path / "split.json").read_bytes()
+    run = RunManifest(tool_version="0", torch_version="2.13.0", tasks=["timing"],
+                      split=SplitRef(path=str(made.path), name="seed", sha256="0" * 64, test_participants=["P03"]),
+                      seed=0, device="cpu", joints=["Hips", "RightHand"], T=5,
+                      checkpoints={"timing": "timing.safetensors"})
+    seeds["run_json"] = run.model_dump_json(indent=2).encode()
+    try:
+        import torch
+
+        from hands_data.models.checkpoint import write_checkpoint
+    except ImportError:
+        return seeds
+    write_checkpoint(work / "seed.safetensors", {"net": torch.nn.Linear(2, 2)}, {"task": "timing", "epoch": 1})
+    seeds["checkpoint"] = (work / "seed.safetensors").read_bytes()
+    return seeds
+
+
+def _read_config(p: Path) -> object:
+    from hands_data.models.config import load_config
+
+    return load_config(p)
+
+
+def _read_joints(p: Path) -> object:
+    from hands_data.split import resolve_joints
+
+    return resolve_joints(p)
+
+
+def _read_split_json(p: Path) -> object:
+    from hands_data.split.manifest import read_split_manifest
+
+    return read_split_manifest(p)
+
+
+def _read_run_json(p: Path) -> object:
+    from hands_data.runs import read_run_manifest
+
+    (p.parent / "run.json").write_bytes(p.read_bytes())
+    return read_run_manifest(p.parent)
+
+
+def _read_checkpoint_header(p: Path) -> object:
+    from hands_data.models.checkpoint import read_checkpoint_meta
+
+    return read_checkpoint_meta(p)
+
+
+def analysis_targets(work: Path) -> list[Target]:
+    """The analysis half's readers with their seeds (written under ``work``)."""
+    seeds = _analysis_seeds(work)
+    targets = [
+        Target("config_yaml", "config.yaml", seeds["config_yaml"], _read_config),
+        Target("config_json", "config.json", seeds["config_json"], _read_config),
+        Target("joints_list", "joints.txt", seeds["joints"], _read_joints),
+        Target("split_json", "split.json", seeds["split_json"], _read_split_json),
+        Target("run_json", "run.json.in", seeds["run_json"], _read_run_json),
+    ]
+    if "checkpoint" in seeds:
+        targets.append(Target("checkpoint_header", "c.safetensors", seeds["checkpoint"], _read_checkpoint_header))
+    return targets
+
+
+def make_targets(work: Path, *, analysis: bool = True) -> list[Target]:
+    """Every reader with its seed; seeds are written under ``work``. ``analysis``: with the
+    analysis half's readers (their seeds convert a small session first, a few seconds)."""
     seeds = _seed_files(work)
-    return [
+    more = analysis_targets(work / "analysis") if analysis else []
+    return more + [
         Target("bvh", "x.bvh", seeds["bvh"], _read_bvh),
         Target("bvh_lenient", "x.bvh", seeds["bvh"], _read_bvh_lenient),
         Target("fbx_binary", "x.fbx", seeds["fbx"], _read_fbx),
