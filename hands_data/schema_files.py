@@ -10,6 +10,7 @@ from pathlib import Path
 
 from pydantic import BaseModel
 
+from hands_data.atomic import atomic_write_text
 from hands_data.errors import OutputExistsError
 from hands_data.layout import table_layouts
 from hands_data.records import (
@@ -72,15 +73,33 @@ def schema_files() -> dict[str, str]:
     return files
 
 
-def write_schemas(outdir: str | Path) -> list[Path]:
-    """Write every generated schema file into ``outdir``; returns the paths written."""
+def write_schemas(outdir: str | Path, *, force: bool = False) -> list[Path]:
+    """Write the generated schema files into ``outdir``; returns the paths written (those that
+    were missing or differed). A file there that differs from what would be written (edited
+    by hand, or from another version) is kept: ``OutputExistsError`` names them, unless
+    ``force``. Each file is written atomically."""
     d = Path(outdir)
     if d.exists() and not d.is_dir():
         raise OutputExistsError(f"{d}: exists and is not a folder", path=d)
+    files = schema_files()
+    changed = {rel: text for rel, text in files.items() if _differs(d / rel, text)}
+    kept = [rel for rel in changed if (d / rel).exists()]
+    if kept and not force:
+        shown = ", ".join(kept[:6]) + (f" and {len(kept) - 6} more" if len(kept) > 6 else "")
+        raise OutputExistsError(f"{d}: {len(kept)} schema file(s) differ from what this version writes "
+                                f"({shown}); they are kept", path=d, remedy="force")
     written = []
-    for rel, text in schema_files().items():
+    for rel, text in changed.items():
         p = d / rel
-        p.parent.mkdir(parents=True, exist_ok=True)
-        p.write_text(text, encoding="utf-8")
+        if p.is_dir():
+            raise OutputExistsError(f"{p}: is a folder, not a schema file", path=p)
+        atomic_write_text(p, text)
         written.append(p)
     return written
+
+
+def _differs(path: Path, text: str) -> bool:
+    try:
+        return path.read_bytes() != text.encode("utf-8")
+    except OSError:
+        return True

@@ -29,7 +29,7 @@ def test_committed_schemas_are_fresh(tmp_path):
         if not (REPO / "schemas" / p).is_file()
         or not filecmp.cmp(tmp_path / p, REPO / "schemas" / p, shallow=False)
     ]
-    assert not stale, f"run `hands-data schemas` to regenerate: {stale}"
+    assert not stale, f"run `hands-data schemas schemas --force` to regenerate: {stale}"
     committed = {p.relative_to(REPO / "schemas") for p in (REPO / "schemas").glob("*.json")}
     committed |= {p.relative_to(REPO / "schemas") for p in (REPO / "schemas" / "mcap").glob("*.json")}
     assert committed == set(written)
@@ -89,3 +89,31 @@ def test_manifest_ignores_unknown_keys():
            "future_key": 1}
     m = DatasetManifest.model_validate(raw)
     assert "future_key" not in json.loads(m.model_dump_json())
+
+
+def test_schemas_keeps_an_edited_file_unless_force(tmp_path):
+    """`hands-data schemas FOLDER` writes what is missing, keeps a file that differs (a hand
+    edit) with a named error and the --force hint, and replaces it with --force."""
+    from typer.testing import CliRunner
+
+    from hands_data.cli.app import app
+    from hands_data.cli import commands  # noqa: F401  (registers the commands)
+
+    runner = CliRunner()
+    assert runner.invoke(app, ["schemas", str(tmp_path)]).exit_code == 0
+    edited = tmp_path / "take.schema.json"
+    edited.write_text('{"edited": true}\n')
+    other = tmp_path / "dataset_manifest.schema.json"
+    other.unlink()
+    r = runner.invoke(app, ["schemas", str(tmp_path)])
+    assert r.exit_code == 2 and "Traceback" not in r.output
+    assert "take.schema.json" in r.output and "--force" in r.output
+    assert edited.read_text() == '{"edited": true}\n' and not other.exists()  # nothing written
+    again = runner.invoke(app, ["schemas", str(tmp_path)])
+    assert again.exit_code == 2
+    r = runner.invoke(app, ["schemas", str(tmp_path), "--force"])
+    assert r.exit_code == 0, r.output
+    assert edited.read_text() != '{"edited": true}\n' and other.is_file()
+    r = runner.invoke(app, ["schemas", str(tmp_path)])
+    assert r.exit_code == 0 and "up to date" in r.output
+    assert runner.invoke(app, ["schemas", str(tmp_path), "--check"]).exit_code == 0
