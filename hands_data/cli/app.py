@@ -143,7 +143,7 @@ class Bar:
             self._progress.start()
             self._task = self._progress.add_task("", total=total)
         given = {"total": total, "completed": completed, "advance": advance,
-                 "description": escape(description) if description is not None else None}
+                 "description": escape(printable(description, 120)) if description is not None else None}
         self._progress.update(self._task, **{k: v for k, v in given.items() if v is not None})
 
 
@@ -190,12 +190,12 @@ def handle_errors(fn: F | None = None, *, hints: dict[str, str] | None = None) -
 
 def print_lines(label: str, style: str, lines: Iterable[tuple[str, str]], *, limit: int = 20,
                 more: str = "") -> int:
-    """Print ``label subject: text`` per line (plain text, the label styled), at most
+    """Print ``label subject: text`` per line (plain text safe to print, the label styled), at most
     ``limit`` of them, then how many more and where they are (``more``); returns the count."""
     items: Sequence[tuple[str, str]] = list(lines)
     for subject, text in items[:limit]:
-        console.print(f"[{style}]{label}[/] {escape(subject)}: {escape(text)}", highlight=False,
-                      soft_wrap=True)
+        console.print(f"[{style}]{label}[/] {escape(printable(subject, 200))}: "
+                      f"{escape(printable(text, _MAX_ERROR_CHARS))}", highlight=False, soft_wrap=True)
     if len(items) > limit:
         console.print(f"… and {len(items) - limit} more{f' ({more})' if more else ''}", highlight=False)
     return len(items)
