@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
 from typing import Literal
@@ -22,7 +23,13 @@ import pyarrow.parquet as pq
 from numpy.typing import NDArray
 
 from hands_data import layout
-from hands_data.errors import DatasetError, DatasetIntegrityError, DatasetLockedError
+from hands_data.errors import (
+    DatasetError,
+    DatasetIntegrityError,
+    DatasetLockedError,
+    shorten,
+    validation_summary,
+)
 from hands_data.integrity import read_manifest, verify_dataset
 from hands_data.layout import (
     FRAME_META_COLUMNS,
@@ -40,7 +47,8 @@ from hands_data.outputs import manifest_sha256
 from hands_data.records import Skeleton, TakeEntry
 from hands_data.takedata import ActorFrames, TakeData
 
-__all__ = ["MANIFEST_NAME", "Dataset", "open_dataset", "read_manifest", "read_take_data"]
+__all__ = ["MANIFEST_NAME", "Dataset", "FramesFooter", "frames_array", "joint_names_of", "open_dataset",
+           "read_manifest", "read_take_data"]
 
 _META_COLS = FRAME_META_COLUMNS
 _AXES = ("x", "y", "z")
@@ -170,10 +178,29 @@ class Dataset:
         return self._skeletons[skeleton_id]
 
     def joint_names(self, take: str, actor: str) -> list[str]:
-        """Joint names in storage order (from the frames file's schema metadata)."""
+        """Joint names in storage order (from the frames file's schema metadata); raises
+        ``DatasetError`` naming the file when they are missing or not a list of names."""
         path = self.frames_file(take, actor)
-        schema = _read_parquet(path, schema_only=True)
-        return json.loads(schema.metadata[META_JOINTS])
+        return joint_names_of(_read_parquet(path, schema_only=True), path)
+
+    def frames_footer(self, take: str, actor: str) -> FramesFooter:
+        """What one actor's frames file says of itself in its footer (rows, joint names, values
+        per row), read without its data; ``DatasetError`` naming the file when it is missing,
+        not Parquet, or its joint names are missing or garbled."""
+        path = self.frames_file(take, actor)
+        try:
+            f = pq.ParquetFile(path, memory_map=True)
+            schema, rows = f.schema_arrow, f.metadata.num_rows
+        except FileNotFoundError:
+            raise DatasetError(f"{path}: missing", path=path) from None
+        except (OSError, pa.ArrowException) as e:
+            raise DatasetError(f"{path}: not a readable Parquet file ({e})", path=path) from None
+        widths = {}
+        for column in ("positions", "rotations"):
+            t = schema.field(column).type if column in schema.names else None
+            widths[column] = t.list_size if isinstance(t, pa.FixedSizeListType) else None
+        return FramesFooter(path=path, rows=rows, joint_names=joint_names_of(schema, path),
+                            positions_width=widths["positions"], rotations_width=widths["rotations"])
 
     # --- arrays ----------------------------------------------------------------------------
     def _column_array(self, take: str, actor: str, column: str, width: int) -> NDArray[np.float32]:
@@ -223,7 +250,7 @@ class Dataset:
         path = self.frames_file(take, actor)
         cols = [*_META_COLS, "positions", *(["rotations"] if with_rot else [])]
         table = _read_parquet(path, columns=cols)
-        names = json.loads(table.schema.metadata[META_JOINTS])
+        names = joint_names_of(table.schema, path)
         if joints is None:
             idx = np.arange(len(names))
         else:
@@ -232,8 +259,7 @@ class Dataset:
                 raise DatasetError(f"{path}: no joints {missing}; joints are {names[:6]}…", path=path)
             idx = np.array([names.index(j) for j in joints], dtype=np.intp)
         n = table.num_rows
-        pos = table.column("positions").combine_chunks().values.to_numpy(zero_copy_only=True)
-        pos = pos.reshape(n, len(names), 3)[:, idx]
+        pos = frames_array(table, "positions", 3, path=path, joints=len(names))[:, idx]
         meta = table.select(list(_META_COLS)).to_pandas()
         sel = [names[i] for i in idx]
         if layout == "long":
@@ -250,8 +276,7 @@ class Dataset:
         blocks = {(c, ""): meta[c] for c in _META_COLS}
         data = {(j, ax): pos[:, k, a] for k, j in enumerate(sel) for a, ax in enumerate(_AXES)}
         if with_rot:
-            rot = table.column("rotations").combine_chunks().values.to_numpy(zero_copy_only=True)
-            rot = rot.reshape(n, len(names), 4)[:, idx]
+            rot = frames_array(table, "rotations", 4, path=path, joints=len(names))[:, idx]
             for k, j in enumerate(sel):
                 for a, ax in enumerate(("qx", "qy", "qz", "qw")):
                     data[(j, ax)] = rot[:, k, a]
@@ -292,7 +317,7 @@ def _read_skeleton(root: Path, skeleton_id: str) -> Skeleton:
     except OSError as e:
         raise DatasetError(f"{p}: cannot be read ({e.strerror or e})", path=p) from None
     except ValueError as e:  # pydantic's ValidationError, bad JSON
-        raise DatasetError(f"{p}: not a valid skeleton: {e}", path=p) from None
+        raise DatasetError(f"{p}: not a valid skeleton: {validation_summary(e)}", path=p) from None
 
 
 def read_take_data(
@@ -334,22 +359,72 @@ def _object_column(values: list[object]) -> NDArray[np.object_] | None:
     return np.array(values, dtype=object)
 
 
-def frames_array(table: pa.Table, column: str, width: int, *, path: str | Path | None = None) -> NDArray[np.float32]:
+def frames_array(table: pa.Table, column: str, width: int, *, path: str | Path | None = None,
+                 joints: int | None = None) -> NDArray[np.float32]:
     """``(F, J, width)`` float32 view of a list column of a frames table (``positions``: 3,
-    ``rotations``: 4), without a copy. ``DatasetError`` (naming ``path``, the file read) when
-    the rows do not all hold the same number of values, a multiple of ``width``."""
+    ``rotations``: 4), without a copy; ``F`` may be 0 (a take without frames). ``joints``: the
+    J the file's joint names give, checked when given. ``DatasetError`` (naming ``path``, the
+    file read) when the rows do not all hold the same number of values, a multiple of
+    ``width`` (``joints * width``)."""
     col = table.column(column).combine_chunks()
     where = f"{path or 'a frames table'}: column {column}"
     try:
-        flat = col.values.to_numpy(zero_copy_only=True)
-    except (pa.ArrowException, ValueError) as e:
+        flat = col.flatten().to_numpy(zero_copy_only=True)  # the values of these rows only
+    except (pa.ArrowException, ValueError, AttributeError) as e:
         raise DatasetError(f"{where}: not a list of numbers ({e})", path=path) from None
-    if isinstance(col, pa.ListArray | pa.LargeListArray):
+    if isinstance(col, pa.FixedSizeListArray):
+        per_row = col.type.list_size
+    elif isinstance(col, pa.ListArray | pa.LargeListArray):
         lengths = np.diff(col.offsets.to_numpy())
         if len(lengths) and (lengths != lengths[0]).any():
             row = int(np.flatnonzero(lengths != lengths[0])[0])
             raise DatasetError(f"{where}: row {row} holds {int(lengths[row])} values, row 0 {int(lengths[0])}; "
                                "every frame holds one value per joint and axis", path=path)
-    if len(col) and flat.size % (len(col) * width):
-        raise DatasetError(f"{where}: {flat.size} values over {len(col)} rows, not {width} per joint", path=path)
-    return flat.reshape(len(col), -1, width)
+        per_row = int(lengths[0]) if len(lengths) else (joints or 0) * width
+    else:
+        raise DatasetError(f"{where}: of type {col.type}, not a list of numbers", path=path)
+    if per_row % width:
+        raise DatasetError(f"{where}: {per_row} values per row, not {width} per joint", path=path)
+    if joints is not None and per_row != joints * width:
+        raise DatasetError(f"{where}: {per_row // width} joints per row, the file's joint names "
+                           f"({META_JOINTS.decode()}) {joints}", path=path)
+    if flat.size != len(col) * per_row:
+        raise DatasetError(f"{where}: {flat.size} values over {len(col)} rows, not {per_row} each", path=path)
+    return flat.reshape(len(col), per_row // width, width)
+
+
+@dataclass(frozen=True)
+class FramesFooter:
+    """What a frames file's footer says (:meth:`Dataset.frames_footer`): ``rows`` (frames),
+    ``joint_names`` in storage order, ``positions_width`` / ``rotations_width`` the values per
+    row of those columns (``J*3`` / ``J*4``; ``None`` when the column is missing or not of a
+    fixed size)."""
+
+    path: Path
+    rows: int
+    joint_names: list[str]
+    positions_width: int | None
+    rotations_width: int | None
+
+
+def joint_names_of(schema: pa.Schema, path: str | Path) -> list[str]:
+    """The joint names (storage order) in a frames file's schema metadata
+    (``hands_data.joint_names``, a JSON list of distinct names); ``DatasetError`` naming the
+    file ``path`` when they are missing, not JSON, not a list of names or repeat a name."""
+    raw = (schema.metadata or {}).get(META_JOINTS)
+    key = META_JOINTS.decode()
+    if raw is None:
+        raise DatasetError(f"{path}: no joint names (schema metadata {key} is missing); a frames file "
+                           "written by hands-data convert has them", path=path)
+    try:
+        names = json.loads(raw)
+    except (ValueError, RecursionError):
+        raise DatasetError(f"{path}: schema metadata {key} is not JSON (found {shorten(raw, 60)}); expected "
+                           "a list of joint names", path=path) from None
+    if not isinstance(names, list) or not names or not all(isinstance(n, str) and n for n in names):
+        raise DatasetError(f"{path}: schema metadata {key} is {shorten(names, 60)}; expected a list of "
+                           "joint names", path=path)
+    if len(set(names)) != len(names):
+        twice = next(n for i, n in enumerate(names) if n in names[:i])
+        raise DatasetError(f"{path}: schema metadata {key} names joint {shorten(twice, 60)} twice", path=path)
+    return names

@@ -22,7 +22,7 @@ from pathlib import Path
 
 from hands_data.atomic import atomic_write_text, inside_folder, is_temporary, sha256_file
 from hands_data.conventions import SCHEMA_VERSION
-from hands_data.errors import DatasetError, OutputLinkError
+from hands_data.errors import DatasetError, OutputLinkError, printable
 from hands_data.io.jsonfile import read_json_object
 from hands_data.layout import (
     CARD_NAME,
@@ -37,7 +37,7 @@ from hands_data.layout import (
 from hands_data.records import DatasetManifest, OutputFile, StatCache, validate_versioned
 
 __all__ = [
-    "FileStat", "SourceStat", "file_stat", "read_manifest", "listed_files", "check_file", "unlisted_files",
+    "FileStat", "SourceStat", "file_stat", "read_manifest", "manifest_problems", "listed_files", "check_file", "unlisted_files",
     "read_stat_cache", "write_stat_cache", "is_exported_mcap", "WRITER_DIRS", "StatCacheView", "verify_dataset", "OUTPUT_DIRS",
 ]
 
@@ -103,6 +103,35 @@ def _check_listed_places(mpath: Path, manifest: DatasetManifest) -> None:
     for o in manifest.tables:
         if o.path not in (*TABLES, CARD_NAME):
             raise bad(o.path, f"a table (one of {', '.join((*TABLES, CARD_NAME))})")
+
+
+def manifest_problems(manifest: DatasetManifest) -> list[tuple[str, str]]:
+    """What a manifest says twice: a take listed in more than one entry, a file listed more
+    than once (by two takes, or as a take's output and a table). ``(dataset.json, what)``
+    pairs in manifest order (empty: each take and file once). Readers would keep one of the
+    entries without a word (a take exported twice, a file's first record never checked)."""
+    problems: list[tuple[str, str]] = []
+    seen: dict[str, int] = {}
+    for e in manifest.takes:
+        seen[e.take.take_id] = seen.get(e.take.take_id, 0) + 1
+    for take_id, n in seen.items():
+        if n > 1:
+            problems.append((MANIFEST_NAME, f"take {printable(take_id, 120)} is listed {n} times in takes; "
+                                            "a take has one entry"))
+    owners: dict[str, list[str]] = {}
+    for e in manifest.takes:
+        for o in e.outputs:
+            owners.setdefault(o.path, []).append(f"take {e.take.take_id}")
+    for what, records in (("skeletons", manifest.skeletons), ("tables", manifest.tables)):
+        for o in records:
+            owners.setdefault(o.path, []).append(what)
+    twice = {f"take {t}" for t, n in seen.items() if n > 1}
+    for rel, by in owners.items():
+        if len(by) > 1 and not (len(set(by)) == 1 and by[0] in twice):  # not only a take said twice
+            shown = ", ".join(printable(b, 120) for b in dict.fromkeys(by))
+            problems.append((MANIFEST_NAME, f"lists {printable(rel, 200)} {len(by)} times ({shown}); "
+                                            "a file is listed once"))
+    return problems
 
 
 def listed_files(manifest: DatasetManifest) -> dict[str, OutputFile]:
@@ -221,7 +250,8 @@ def verify_dataset(
     Returns ``(relative path, what differs)`` pairs, sorted (empty: the dataset is what its
     manifest says): a listed file missing, a link, of another size or sha256; an unlisted
     file under frames/, skeletons/ or mcap/ (but an MCAP log of ``export-mcap``, see
-    :func:`is_exported_mcap`); a temporary of an unfinished write anywhere.
+    :func:`is_exported_mcap`); a temporary of an unfinished write anywhere; a take or file the
+    manifest lists twice (:func:`manifest_problems`, as ``dataset.json``).
     ``on_file(path, size)`` is called after each listed file (progress). Raises
     ``DatasetError`` when ``root`` holds no readable manifest.
     """
@@ -241,6 +271,7 @@ def verify_dataset(
     with ThreadPoolExecutor(max_workers=max(1, threads)) as pool:  # hashlib frees the GIL
         results = list(pool.map(one, listed.values()))
     problems = [(p, what) for p, what in results if what is not None]
+    problems += manifest_problems(manifest)
     problems += [(p, "not listed in the manifest") for p in unlisted_files(root, listed)
                  if not is_exported_mcap(p)]
     for cur, dirs, files in os.walk(root, followlinks=False):

@@ -17,7 +17,12 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validat
 
 from hands_data.clock import ClockMap
 from hands_data.conventions import NS_PER_S, SCHEMA_VERSION, ActorRole, Role
-from hands_data.errors import HandsDataError, HandsDataWarning, SchemaVersionError
+from hands_data.errors import (
+    HandsDataError,
+    HandsDataWarning,
+    SchemaVersionError,
+    validation_summary,
+)
 
 __all__ = [
     "Record",
@@ -71,7 +76,8 @@ def validate_versioned(
     """``model`` validated from the JSON object ``raw`` read from ``path``, which carries a
     ``schema_version``: another major version than ``reads`` raises ``SchemaVersionError``,
     unknown keys are ignored with a warning (a newer minor version may add some), an invalid
-    record raises ``error`` naming the file and ``what`` it should have been."""
+    record raises ``error`` naming the file, ``what`` it should have been and, on one line, the
+    first key that is wrong (:func:`hands_data.errors.validation_summary`)."""
     version = str(raw.get("schema_version", "?"))
     if version.split(".")[0] != reads.split(".")[0]:
         raise SchemaVersionError(
@@ -81,8 +87,8 @@ def validate_versioned(
         warnings.warn(f"{path}: ignoring unknown keys {unknown}", HandsDataWarning, stacklevel=3)
     try:
         return model.model_validate(raw)
-    except ValueError as e:  # pydantic's ValidationError
-        raise error(f"{path}: invalid {what}: {e}", path=path) from None
+    except ValueError as e:  # pydantic's ValidationError: one line naming the key, no URL
+        raise error(f"{path}: invalid {what}: {validation_summary(e)}", path=path) from None
 
 
 def inside_path(v: str) -> str:

@@ -56,7 +56,8 @@ __all__ = [
     "write_log",
 ]
 
-RUN_SCHEMA_VERSION = "1"
+#: 1.1: ``split.dataset_manifest_sha256`` (run.json) and ``run.dataset_manifest_sha256`` (metrics.json).
+RUN_SCHEMA_VERSION = "1.1"
 TASKS: tuple[str, ...] = ("trajectory", "rot", "timing")
 Task = Literal["trajectory", "rot", "timing"]
 
@@ -84,6 +85,9 @@ class SplitRef(_Model):
     name: str
     sha256: str = Field(pattern=r"^[0-9a-f]{64}$", description="sha256 of its split.json")
     test_participants: list[str]
+    dataset_manifest_sha256: str | None = Field(
+        None, pattern=r"^[0-9a-f]{64}$",
+        description="sha256 of the dataset.json the split was made from (1.1; absent in runs of 1.0)")
 
 
 class RunManifest(_Model):
@@ -244,6 +248,9 @@ class MetricsRun(_Model):
     seed: int
     split_name: str
     split_sha256: str
+    dataset_manifest_sha256: str | None = Field(
+        None, pattern=r"^[0-9a-f]{64}$",
+        description="sha256 of the dataset.json the split was made from (1.1; absent in metrics of 1.0)")
     test_participants: list[str]
     tasks: list[Task]
     device: str

@@ -111,3 +111,22 @@ class SyntheticSessions:
 @pytest.fixture(scope="session")
 def synthetic(tmp_path_factory: pytest.TempPathFactory) -> SyntheticSessions:
     return SyntheticSessions(tmp_path_factory.mktemp("synthetic"))
+
+
+@pytest.fixture
+def no_hang():
+    """Fail a test that blocks (a FIFO opened for reading without a writer waits for ever)
+    instead of hanging the suite: an alarm after 60 s raises in the test. A guard against a
+    hang, not a measure of speed (``benchmarks/bench_hostile_inputs.py`` times the refusals)."""
+    import signal
+
+    def _raise(signum, frame):  # noqa: ANN001, ARG001
+        raise TimeoutError("blocked for 60 s: the read waited on something that is not a regular file")
+
+    old = signal.signal(signal.SIGALRM, _raise)
+    signal.alarm(60)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, old)

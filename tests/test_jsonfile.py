@@ -33,7 +33,7 @@ def test_bad_files_name_the_file_and_the_problem(tmp_path: Path, content: bytes,
 def test_unreadable_is_an_error_not_a_traceback(tmp_path: Path) -> None:
     d = tmp_path / "a.json"
     d.mkdir()  # a folder where the file should be
-    with pytest.raises(InputError, match=r"a.json: cannot be read"):
+    with pytest.raises(InputError, match=r"a.json: is a folder, not a regular file"):
         read_json_object(d, InputError, max_bytes=1 << 20)
 
 

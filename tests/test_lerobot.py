@@ -348,7 +348,7 @@ def test_an_existing_output_is_replaced_only_when_asked(data, tmp_path) -> None:
     out = tmp_path / "lr"
     export_lerobot(dspath, out, split="s", state="positions")
     before = (out / "meta/info.json").read_bytes()
-    with pytest.raises(OutputExistsError, match="replaced only when asked") as e:
+    with pytest.raises(OutputExistsError, match="holds a LeRobot export already") as e:
         export_lerobot(dspath, out, split="s")
     assert e.value.remedy == "force"
     assert (out / "meta/info.json").read_bytes() == before
@@ -359,7 +359,7 @@ def test_an_existing_output_is_replaced_only_when_asked(data, tmp_path) -> None:
     mine = tmp_path / "mine"
     mine.mkdir()
     (mine / "notes.txt").write_text("keep me")
-    with pytest.raises(OutputExistsError, match="not a LeRobot dataset") as e:
+    with pytest.raises(OutputExistsError, match="hands-data did not make") as e:
         export_lerobot(dspath, mine, force=True)
     assert e.value.remedy is None and (mine / "notes.txt").read_text() == "keep me"
     with pytest.raises(OutputExistsError, match="is the converted dataset"):

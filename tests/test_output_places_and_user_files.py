@@ -8,7 +8,6 @@ import os
 import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -59,13 +58,12 @@ def test_read_bounded_reads_a_regular_file_and_a_link_to_one(tmp_path: Path) -> 
     (lambda p: p.symlink_to("/dev/zero"), "character device"),
     (lambda p: None, "no such file"),
 ])
-def test_read_bounded_refuses_what_is_not_a_regular_file_without_blocking(tmp_path: Path, make, words) -> None:
+def test_read_bounded_refuses_what_is_not_a_regular_file_without_blocking(tmp_path: Path, make, words,
+                                                                          no_hang) -> None:
     p = tmp_path / "x"
     make(p)
-    t0 = time.perf_counter()
-    with pytest.raises(InputError, match=words):
+    with pytest.raises(InputError, match=words):  # a FIFO without a writer would block for ever
         read_bounded(p, max_bytes=1 << 20, fail=_fail)
-    assert time.perf_counter() - t0 < 5  # a FIFO without a writer would block forever
 
 
 def test_read_bounded_reads_at_most_the_limit(tmp_path: Path) -> None:

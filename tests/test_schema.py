@@ -96,8 +96,8 @@ def test_schemas_keeps_an_edited_file_unless_force(tmp_path):
     edit) with a named error and the --force hint, and replaces it with --force."""
     from typer.testing import CliRunner
 
-    from hands_data.cli.app import app
     from hands_data.cli import commands  # noqa: F401  (registers the commands)
+    from hands_data.cli.app import app
 
     runner = CliRunner()
     assert runner.invoke(app, ["schemas", str(tmp_path)]).exit_code == 0

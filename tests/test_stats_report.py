@@ -173,7 +173,7 @@ def test_figure_data_sync_residuals(result, data):
 def test_an_existing_report_needs_force(result, report):
     out, _ = report
     before = (out / "stats.json").read_bytes()
-    with pytest.raises(OutputExistsError, match="holds a report already") as e:
+    with pytest.raises(OutputExistsError, match="holds a stats report already") as e:
         write_report(result, out, figures=False)
     assert e.value.remedy == "force"
     assert (out / "stats.json").read_bytes() == before
@@ -229,7 +229,7 @@ def test_cli_stats(data, tmp_path):
         again = runner.invoke(app, ["stats", str(data.out), "--report", str(tmp_path / "rep")])
     finally:
         analysis.analyse = real
-    assert again.exit_code == 2 and "--force" in again.output and "holds a report already" in again.output
+    assert again.exit_code == 2 and "--force" in again.output and "holds a stats report already" in again.output
     forced = runner.invoke(app, ["stats", str(data.out), "--report", str(tmp_path / "rep"), "--force", "--no-figures"])
     assert forced.exit_code == 0, forced.output
     # the sync report of the same dataset still works

@@ -203,7 +203,7 @@ def test_resume_after_sigkill_equals_an_uninterrupted_run(data, reference, tmp_p
 def test_bad_input_is_refused_before_training(data, reference, tmp_path) -> None:
     ds, split = data
     only = make_split(ds, "timing-only", root=tmp_path, window=WINDOW, rollout=ROLLOUT, test_couples=1,
-                      tasks="timing").path
+                      tasks="timing", materialize=True).path  # outside its dataset: its arrays travel with it
     out = tmp_path / "r"
     r = _cli("train-reference", "all", "--split", only, "--config", "smoke", "--out", out)
     assert r.exit_code == 2 and "no trajectory windows" in r.output and str(only) in r.output.replace("\n", "")

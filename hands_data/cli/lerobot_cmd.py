@@ -25,7 +25,7 @@ def export_lerobot_command(
                                                           "robot-arm (comma-separated)."),
     action: str = typer.Option("position", "--action", metavar="ACTION", help="position (the robot participant's right hand at t+1) or delta "
                                                 "(its displacement from t to t+1)."),
-    force: bool = typer.Option(False, "--force", help="Replace an existing LeRobot dataset at --out."),
+    force: bool = typer.Option(False, "--force", help="Replace a LeRobot dataset that export-lerobot wrote at --out (never another folder)."),
 ) -> None:
     """Write a LeRobot v3.0 dataset: one episode per take, action = the third arm's next position."""
     from hands_data.lerobot import export_lerobot

@@ -22,6 +22,11 @@ def _list(text: str | None) -> list[str] | None:
     return items
 
 
+def _counts(windows: dict[str, int]) -> str:
+    """``trajectory 120, rot 30, timing 140``: windows per task."""
+    return ", ".join(f"{escape(task)} {n}" for task, n in windows.items())
+
+
 def _size(path: Path) -> int:
     return sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
 
@@ -75,7 +80,7 @@ def split_command(
     for path, m in zip(made.splits, made.manifests, strict=True):
         fold = f" fold {m.fold.index}/{m.fold.count}" if m.fold else ""
         console.print(
-            f"{escape(str(path))}{fold}: test {', '.join(m.test.participants)}; windows train "
-            f"{m.train.windows}, test {m.test.windows}", highlight=False, soft_wrap=True,
+            f"{escape(str(path))}{fold}: test {escape(', '.join(m.test.participants))}; windows train "
+            f"{_counts(m.train.windows)}; test {_counts(m.test.windows)}", highlight=False, soft_wrap=True,
         )
     console.print(f"done in {dt:.1f} s, {_size(made.path) / 1e6:.1f} MB")

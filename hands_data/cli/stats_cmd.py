@@ -25,21 +25,21 @@ def stats_command(
     report: Path | None = typer.Option(
         None, "--report", metavar="FOLDER", help="Write report.md, report.html, stats.json and figures/ here."),
     no_figures: bool = typer.Option(False, "--no-figures", help="Draw no figures (drawn with the plots extra)."),
-    force: bool = typer.Option(False, "--force", help="Replace an existing report in --report."),
+    force: bool = typer.Option(False, "--force", help="Replace a report that stats wrote in --report (never another folder)."),
 ) -> None:
     """Counts, durations, regions of transfer, palm coverage, sync and mocap quality, beside
-    the paper's published figures."""
-    from hands_data.dataset import open_dataset
+    the paper's published figures. The dataset is read under its shared lock (a running
+    convert is named, and none can start meanwhile); the report records its dataset.json
+    sha256."""
     from hands_data.stats.analysis import analyse
     from hands_data.stats.figures import PLOTS_HINT, matplotlib_available
     from hands_data.stats.report import check_report_folder, write_report
 
     figures = not no_figures
-    ds = open_dataset(dataset)
     if report is not None:
         check_report_folder(report, force=force)  # before the analysis, not after it
     with Bar("stats") as bar:
-        result = analyse(ds, progress=lambda done, total: bar.update(completed=done, total=total))
+        result = analyse(dataset, progress=lambda done, total: bar.update(completed=done, total=total))
     cmp = result.comparison
     table = Table(title=f"{result.n_takes} takes; the paper's column is its published figures",
                   box=box.SIMPLE_HEAD)

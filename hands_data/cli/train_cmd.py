@@ -7,11 +7,41 @@ from pathlib import Path
 
 import typer
 from rich.markup import escape
+from rich.progress import TaskID
 
 from .app import app, console, handle_errors, progress_bar
 
 _TASKS = ("trajectory", "rot", "timing", "all")
+#: Only a run carries the ``force`` remedy here (a folder of anything else is refused outright).
 _HINTS = {"force": "pass --resume to continue it, or --force to replace it"}
+
+
+class _Bars:
+    """Progress bars, one per task (:func:`progress_bar`), drawn from the first task on: an
+    error found before any work then prints its one line alone (a bar started at once leaves
+    an empty line above it)."""
+
+    def __init__(self, command: str) -> None:
+        self._progress = progress_bar(command)
+        self._started = False
+
+    def __enter__(self) -> _Bars:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._started:
+            self._progress.stop()
+
+    def add(self, description: str, *, total: float | None, completed: float = 0) -> TaskID:
+        """A new bar (``description`` is plain text, not markup)."""
+        if not self._started:
+            self._progress.start()
+            self._started = True
+        return self._progress.add_task(escape(description), total=total, completed=completed)
+
+    def update(self, task: TaskID, *, completed: float | None = None, description: str | None = None) -> None:
+        self._progress.update(task, completed=completed,
+                              description=escape(description) if description is not None else None)
 
 
 @app.command("train-reference")
@@ -32,18 +62,17 @@ def train_reference_command(
     from hands_data.models.run import train_reference
 
     t0 = time.perf_counter()
-    with progress_bar("train") as bar:
-        ids: dict[str, object] = {}
+    with _Bars("train") as bars:
+        ids: dict[str, TaskID] = {}
 
         def on_task(name: str, done: int, total: int) -> None:
-            what = f"{name}: resumed at epoch {done}" if done else name
-            ids[name] = bar.add_task(escape(what), total=total, completed=done)
+            ids[name] = bars.add(f"{name}: resumed at epoch {done}" if done else name, total=total, completed=done)
 
         def on_epoch(name: str, rec: object, done: int, total: int) -> None:
             r = rec  # EpochLog
             stage = f" stage {r.stage}" if name == "trajectory" else ""  # type: ignore[attr-defined]
-            bar.update(ids[name], completed=done,  # type: ignore[arg-type]
-                       description=escape(f"{name}{stage} ({r.model}) epoch {r.epoch} loss {r.loss:.4g}"))  # type: ignore[attr-defined]
+            bars.update(ids[name], completed=done,
+                        description=f"{name}{stage} ({r.model}) epoch {r.epoch} loss {r.loss:.4g}")  # type: ignore[attr-defined]
 
         result = train_reference(task, split, config, out, device=device, seed=seed, resume=resume,
                                  force=force, on_epoch=on_epoch, on_task=on_task)
@@ -70,10 +99,15 @@ def evaluate_command(
     from hands_data.models.evaluate import evaluate_run
 
     t0 = time.perf_counter()
-    with progress_bar("evaluate") as bar:
-        task = bar.add_task("", total=None)
-        metrics = evaluate_run(run, split, dataset=dataset, device=device,
-                               progress=lambda msg: bar.update(task, description=escape(msg)))
+    with _Bars("evaluate") as bars:
+        ids: list[TaskID] = []
+
+        def progress(msg: str) -> None:
+            if not ids:
+                ids.append(bars.add("", total=None))
+            bars.update(ids[0], description=msg)
+
+        metrics = evaluate_run(run, split, dataset=dataset, device=device, progress=progress)
     dt = time.perf_counter() - t0
     parts = []
     if metrics.trajectory is not None:

@@ -41,8 +41,9 @@ configs:
 
 # 3HANDS handovers, as a LeRobot dataset
 
-Exported by hands-data {hd.tool_version} from a converted 3HANDS dataset (dataset.json sha256
-`{hd.dataset.manifest_sha256[:12]}…`): {info.total_episodes} episodes (one per take),
+Exported by hands-data {hd.tool_version} from a converted 3HANDS dataset whose dataset.json
+has the sha256 `{hd.dataset.manifest_sha256}` (read under the dataset's lock: every episode
+comes from that version): {info.total_episodes} episodes (one per take),
 {info.total_frames} frames at {info.fps} fps, {info.total_tasks} tasks. LeRobot format
 {info.codebase_version}; load it with `LeRobotDataset(repo_id, root=<this folder>)`.
 

@@ -3,14 +3,19 @@
 One episode per take, in the converted dataset's order, or with a split its training takes
 first and then its test takes (``info.json``'s ``splits`` give both as ``"start:end"``
 episode ranges). ``meta/stats.json`` pools the training episodes only (all episodes, with a
-note saying so, when no split is given). The folder is built under a temporary name beside
-its place and renamed into it at the end, so a failure leaves nothing half-written and a
-failed replacement leaves the previous export as it was. ``docs/lerobot.md`` describes it.
+note saying so, when no split is given). The dataset is read under a shared lock
+(:func:`~hands_data.dataset_checks.reading_dataset`: no ``convert`` rewrites it meanwhile), and
+the sha256 of the ``dataset.json`` read is recorded in ``info.json``, the card and the output
+marker (:mod:`hands_data.outputs`). The folder is built under a temporary name beside its
+place and renamed into it at the end, so a failure leaves nothing half-written and a failed
+replacement leaves the previous export as it was; ``--force`` replaces only an export
+(a folder with a ``lerobot`` marker). ``docs/lerobot.md`` describes it.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import shutil
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -23,12 +28,13 @@ import pyarrow.parquet as pq
 
 from hands_data._version import __version__
 from hands_data.atomic import atomic_write_text, replace_folder, sha256_file, temp_folder
-from hands_data.dataset import MANIFEST_NAME, Dataset, frames_array, open_dataset
+from hands_data.dataset import Dataset, frames_array
+from hands_data.dataset_checks import check_dataset, reading_dataset
 from hands_data.errors import (
     DatasetError,
     ExportError,
     MissingJointsError,
-    OutputExistsError,
+    OutputPlaceError,
     SplitError,
     SplitMismatchError,
 )
@@ -72,6 +78,7 @@ from hands_data.lerobot.manifest import (
     StatsSource,
 )
 from hands_data.lerobot.stats import feature_stats
+from hands_data.outputs import check_output_folder, write_marker
 from hands_data.records import Take
 from hands_data.split import Split, open_split, resolve_joints
 from hands_data.split.features import EE_JOINT, ROT6D_LAYOUT
@@ -148,7 +155,7 @@ def _find_split(ds: Dataset, split: str | Path | Split) -> Split:
         else:
             raise SplitError(f"no split {str(split)!r}: neither {named} nor {given} exists", path=given)
         sp = open_split(p, dataset=ds, check_dataset=False)
-    found = sha256_file(ds.root / MANIFEST_NAME)
+    found = ds.manifest_sha256  # of the dataset.json read under the lock
     if sp.manifest.dataset.manifest_sha256 != found:
         raise SplitMismatchError(sp.path / _SPLIT_JSON, ds.root, sp.manifest.dataset.manifest_sha256, found)
     sp.check()  # no take on both sides: the statistics come from the training episodes only
@@ -197,24 +204,32 @@ def _check_joints(ds: Dataset, episodes: Sequence[_Episode], joints: Sequence[st
                 raise MissingJointsError(ds.root, t, actor, missing, wanted_for="the LeRobot export")
 
 
-def _check_out(out: Path, ds: Dataset, force: bool) -> None:
-    root = ds.root.resolve()
+def _check_out(out: Path, dataset: Path, force: bool) -> None:
+    """Refuse ``out`` before any work: the dataset itself or a folder holding it, and whatever
+    :func:`~hands_data.outputs.check_output_folder` refuses (a link, a folder inside a dataset,
+    a folder that is not an export; an export unless ``force``)."""
+    root = dataset.resolve()
     target = out.resolve()
     if target == root or target in root.parents:
-        raise OutputExistsError(f"{out}: is the converted dataset (or holds it); the export is written "
-                                "beside it, never over it", path=out)
-    if not out.exists() and not out.is_symlink():
-        return
-    if not out.is_dir():
-        raise OutputExistsError(f"{out}: exists and is not a folder", path=out)
-    if not any(out.iterdir()):
-        return
-    if not (out / INFO_PATH).is_file():
-        raise OutputExistsError(f"{out}: exists, is not empty and is not a LeRobot dataset; it is not "
-                                "replaced (remove it, or choose another folder)", path=out)
-    if not force:
-        raise OutputExistsError(f"{out}: a LeRobot dataset exists there; it is replaced only when asked",
-                                path=out, remedy="force")
+        raise OutputPlaceError(f"{out}: is the converted dataset (or holds it); the export is written "
+                               "beside it, never over it", path=out)
+    check_output_folder(out, "lerobot", force=force)
+
+
+def _build_folder(out: Path) -> Path:
+    """The empty temporary folder beside ``out`` that the export is built in."""
+    try:
+        return temp_folder(out.parent, f".{out.name}.partial-")
+    except OSError as e:
+        raise ExportError(f"{out}: cannot be written ({e.strerror or e})", path=out) from None
+
+
+def _move_into_place(tmp: Path, out: Path, force: bool) -> None:
+    check_output_folder(out, "lerobot", force=force)  # again: the folder may have changed meanwhile
+    try:
+        replace_folder(tmp, out)
+    except OSError as e:
+        raise ExportError(f"{out}: cannot be replaced ({e.strerror or e})", path=out) from None
 
 
 # --- one episode ---------------------------------------------------------------------------
@@ -227,7 +242,7 @@ def _activity(row: pd.Series) -> str:
 
 
 def _read_episode(ds: Dataset, ep: _Episode, handovers: pd.DataFrame, joints: Sequence[str],
-                  parts: Sequence[str], action: str) -> EpisodeFrames:
+                  parts: Sequence[str], action: str, names: dict[str, list[str]]) -> EpisodeFrames:
     t = ep.take.take_id
     n = ep.take.n_frames
     if n < 2:
@@ -258,11 +273,17 @@ def _read_episode(ds: Dataset, ep: _Episode, handovers: pd.DataFrame, joints: Se
         robot_joints=ds.joint_names(t, ep.robot),
         joints=joints, parts=parts, action=action, state=state, tasks=tasks, task=task,
     )
-    for name, arr in ((_STATE_KEY, frames.state), (_ACTION_KEY, frames.action)):
-        if not np.isfinite(arr).all():
-            bad = int(np.argwhere(~np.isfinite(arr))[0, 0])
-            raise DatasetError(f"{ds.root}: take {t}: {name} is not finite at frame {bad}; LeRobot's "
-                               "statistics need finite values", path=ds.root)
+    for key, arr in ((_STATE_KEY, frames.state), (_ACTION_KEY, frames.action)):
+        finite = np.isfinite(arr)
+        if not finite.all():
+            row, col = (int(x) for x in np.argwhere(~finite)[0])
+            element = names[key][col]  # <actor>.<joint>.<quantity>.<axis>
+            path = ds.frames_file(t, ep.primary if element.startswith("primary.") else ep.robot)
+            n_bad = int((~finite.all(axis=1)).sum())
+            raise DatasetError(
+                f"{path}: take {t}: {key} {element} is {float(arr[row, col])} at frame "
+                f"{int(frames.frame_index[row])}" + (f" ({n_bad} frames hold such values)" if n_bad > 1 else "")
+                + "; LeRobot's statistics need finite values", path=path)
     return frames
 
 
@@ -304,12 +325,15 @@ def export_lerobot(
     ``chunks_size``: LeRobot's file limits (defaults: LeRobot's). ``progress(done, total,
     take_id)`` after every take.
 
-    Raises ``OutputExistsError`` for an existing export unless ``force`` (and for any other
-    non-empty folder even then), ``SplitMismatchError`` for a split of another dataset,
+    Raises ``OutputExistsError`` for an existing export unless ``force`` (remedy ``force``),
+    ``OutputPlaceError`` for an ``out`` that is never written (a symbolic link, a folder inside
+    a dataset, split or other output, a non-empty folder that is not an export: see
+    :func:`~hands_data.outputs.check_output_folder`), ``DatasetLockedError`` while a writer
+    holds the dataset, ``SplitMismatchError`` for a split of another dataset,
     ``MissingJointsError`` when a take lacks a joint asked for (before anything is written),
-    ``ExportError`` for a bad option, ``DatasetError`` for inconsistent takes.
+    ``ExportError`` for a bad option, ``DatasetError`` for inconsistent takes. On any error
+    nothing is left at ``out`` (a previous export stays as it was) or beside it.
     """
-    ds = dataset if isinstance(dataset, Dataset) else open_dataset(dataset)
     out = Path(out)
     try:
         parts = parse_state(state)
@@ -321,27 +345,31 @@ def export_lerobot(
         raise ExportError(f"chunks_size must be >= 1 and data_files_size_in_mb > 0, got {chunks_size}, "
                           f"{data_files_size_in_mb}")
     joint_set, joint_list = resolve_joints(joints)
-    _check_out(out, ds, force)
-    sp = _find_split(ds, split) if split is not None else None
-    episodes = _episodes(ds, sp)
-    fps = _fps(ds, [e.take for e in episodes])
-    if not any(ep.side in (None, "train") for ep in episodes):
-        raise SplitError("the split has no training takes; the statistics need some", path=sp.path if sp else None)
-    _check_joints(ds, episodes, joint_list, parts)
-    names = {
-        _STATE_KEY: state_names(parts, joint_list), _HANDOVER_KEY: handover_names(),
-        _ACTION_KEY: action_names(action),
-    }
-    schema = _schema({k: len(v) for k, v in names.items()})
-    tmp = temp_folder(out.parent, f".{out.name}.partial-")
-    try:
-        result = _write(ds, tmp, episodes, sp, joint_set, joint_list, parts, action, names, schema, fps,
-                        float(data_files_size_in_mb), chunks_size, progress)
-        replace_folder(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    size = sum(p.stat().st_size for p in out.rglob("*") if p.is_file())
+    _check_out(out, dataset.root if isinstance(dataset, Dataset) else Path(dataset), force)
+    with reading_dataset(dataset, "export-lerobot", check=False) as ds:
+        sp = _find_split(ds, split) if split is not None else None  # first: a split of another dataset
+        check_dataset(ds)
+        episodes = _episodes(ds, sp)
+        fps = _fps(ds, [e.take for e in episodes])
+        if not any(ep.side in (None, "train") for ep in episodes):
+            raise SplitError("the split has no training takes; the statistics need some",
+                             path=sp.path if sp else None)
+        _check_joints(ds, episodes, joint_list, parts)
+        names = {
+            _STATE_KEY: state_names(parts, joint_list), _HANDOVER_KEY: handover_names(),
+            _ACTION_KEY: action_names(action),
+        }
+        schema = _schema({k: len(v) for k, v in names.items()})
+        tmp = _build_folder(out)
+        try:
+            result = _write(ds, tmp, episodes, sp, joint_set, joint_list, parts, action, names, schema, fps,
+                            float(data_files_size_in_mb), chunks_size, progress)
+            write_marker(tmp, "lerobot", dataset=ds.root, manifest=ds.manifest_sha256, at=out)
+            size = sum(os.path.getsize(p) for p in tmp.rglob("*") if p.is_file())
+            _move_into_place(tmp, out, force)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
     return LeRobotExport(path=out, info=result[0], data_files=result[1], size_bytes=size)
 
 
@@ -364,7 +392,7 @@ def _write(
     total = 0
     try:
         for e, ep in enumerate(episodes):
-            fr = _read_episode(ds, ep, by_take.get(ep.take.take_id, empty), joints, parts, action)
+            fr = _read_episode(ds, ep, by_take.get(ep.take.take_id, empty), joints, parts, action, names)
             n = len(fr.frame_index)
             for t in fr.tasks:
                 task_index.setdefault(t, len(task_index))
@@ -491,7 +519,7 @@ def _info(
     mds = ds.manifest
     hd = HandsDataInfo(
         tool_version=__version__,
-        dataset=DatasetSource(manifest_sha256=sha256_file(ds.root / MANIFEST_NAME),
+        dataset=DatasetSource(manifest_sha256=ds.manifest_sha256,
                               schema_version=mds.schema_version, takes=len(mds.takes)),
         split=split_src, stats=stats,
         state=StateSpec(

@@ -18,6 +18,8 @@ Metadata (safetensors' ``__metadata__``, string to string): ``format`` =
 from __future__ import annotations
 
 import json
+import os
+import stat
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,7 +31,8 @@ from safetensors.torch import load_file, save_file
 from torch import Tensor, nn
 
 from hands_data.atomic import atomic_path
-from hands_data.errors import CheckpointError, CheckpointLayoutError
+from hands_data.bounded import file_kind
+from hands_data.errors import CheckpointError, CheckpointLayoutError, printable
 from hands_data.models.layout import FeatureLayout
 
 __all__ = [
@@ -106,11 +109,26 @@ def write_checkpoint(
         save_file(out, str(tmp), metadata=header)
 
 
+def _regular(path: Path) -> int:
+    """The size of ``path``, a regular file (a link to one is followed); ``CheckpointError``
+    for anything else (a FIFO would block the read, a device never end)."""
+    try:
+        st = os.stat(path)
+    except OSError as e:
+        raise CheckpointError(path, f"cannot be read ({e.strerror or e})") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise CheckpointError(path, f"is {file_kind(st.st_mode)}, not a checkpoint file")
+    return st.st_size
+
+
 def _header(path: Path) -> dict[str, Any]:
     """The safetensors JSON header, checked without trusting the file."""
+    size = _regular(path)
     try:
-        size = path.stat().st_size
-        with open(path, "rb") as fh:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0))
+        with os.fdopen(fd, "rb") as fh:
+            if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):  # replaced since the stat
+                raise CheckpointError(path, "is not a regular file")
             head = fh.read(8)
             if len(head) < 8:
                 raise CheckpointError(path, "not a safetensors file (shorter than its 8-byte header length)")
@@ -151,13 +169,19 @@ def read_checkpoint_meta(path: str | Path) -> dict[str, Any]:
 
 def read_checkpoint(path: str | Path) -> Checkpoint:
     """Read a checkpoint (tensors on the CPU). Raises ``CheckpointError`` for anything that is
-    not a hands-data safetensors checkpoint, including truncated or corrupt files."""
+    not a hands-data safetensors checkpoint, including truncated or corrupt files and a
+    floating-point tensor with a NaN or an infinity (weights, optimiser state, statistics)."""
     path = Path(path)
     meta = read_checkpoint_meta(path)
+    _regular(path)
     try:
         tensors = load_file(str(path), device="cpu")
     except (SafetensorError, OSError, ValueError, RuntimeError) as e:
-        raise CheckpointError(path, f"damaged safetensors file ({e})") from None
+        raise CheckpointError(path, f"damaged safetensors file ({printable(str(e), 300)})") from None
+    for name, t in tensors.items():
+        if t.is_floating_point() and not bool(torch.isfinite(t).all()):
+            raise CheckpointError(path, f"tensor {printable(name, 120)} holds NaN or infinite values (the "
+                                        "training diverged, or the file was changed); its predictions would mean nothing")
     return Checkpoint(tensors, meta, path)
 
 
@@ -170,7 +194,7 @@ def checkpoint_keys(path: str | Path) -> set[str]:
         with safe_open(str(path), "pt") as f:
             return set(f.keys())
     except (SafetensorError, OSError, ValueError, RuntimeError) as e:
-        raise CheckpointError(path, f"damaged safetensors file ({e})") from None
+        raise CheckpointError(path, f"damaged safetensors file ({printable(str(e), 300)})") from None
 
 
 def check_checkpoint(

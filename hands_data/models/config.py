@@ -7,6 +7,22 @@ Unknown keys are refused (``ModelConfigError`` naming the key), never ignored.
 
 YAML needs PyYAML, which is not a dependency of hands-data (it comes with ``datasets`` in the
 ``dev`` extra); without it a YAML file is refused with a hint to write JSON instead.
+
+A config file is untrusted input, read before anything is allocated or written:
+
+- at most :data:`MAX_CONFIG_BYTES` of a regular file (never a device, a FIFO or a socket);
+- YAML without aliases (``*name``; an alias bomb of a few hundred bytes expands to gigabytes),
+  at most :data:`MAX_YAML_NODES` nodes nested at most :data:`MAX_YAML_DEPTH` deep, checked on
+  the parser's events before any object is built;
+- integers are integers (``true`` is not a batch of 1, ``3.0`` not 3 epochs), numbers are finite;
+- every size has an upper bound: widths, latent sizes and ``d_model`` at most
+  :data:`MAX_WIDTH`, at most :data:`MAX_LAYERS` hidden layers, :data:`MAX_EXPERTS` experts,
+  :data:`MAX_EPOCHS` epochs, batches of :data:`MAX_BATCH`, windows and rollouts of
+  :data:`MAX_FRAMES` frames, seeds ``0..``:data:`MAX_SEED`. ``hands_data.models.run`` also
+  bounds each model's parameter count (``MAX_PARAMETERS``) before building it.
+
+Errors are one line naming the file and the dotted key; values from the file are shortened
+before they are quoted.
 """
 
 from __future__ import annotations
@@ -16,9 +32,19 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    Strict,
+    ValidationError,
+    model_validator,
+)
 
-from hands_data.errors import ModelConfigError
+from hands_data.bounded import read_bounded
+from hands_data.errors import ModelConfigError, printable, shorten
 
 __all__ = [
     "BaselineConfig",
@@ -27,6 +53,16 @@ __all__ = [
     "KalmanConfig",
     "LatentControllerConfig",
     "ModelsConfig",
+    "MAX_BATCH",
+    "MAX_CONFIG_BYTES",
+    "MAX_EPOCHS",
+    "MAX_EXPERTS",
+    "MAX_FRAMES",
+    "MAX_LAYERS",
+    "MAX_SEED",
+    "MAX_WIDTH",
+    "MAX_YAML_DEPTH",
+    "MAX_YAML_NODES",
     "PRESETS",
     "RegionConfig",
     "RotConfig",
@@ -42,16 +78,63 @@ __all__ = [
     "resolve_config",
 ]
 
+#: The largest config file read (bytes); the paper's config is about 1.5 kB.
 MAX_CONFIG_BYTES = 1 << 20
+#: YAML nodes (scalars, lists, mappings) in a config file; the spec's §10 config has about 150.
+MAX_YAML_NODES = 10_000
+#: Nesting of YAML lists and mappings; a config is 4 deep.
+MAX_YAML_DEPTH = 32
 
-PosInt = Annotated[int, Field(ge=1)]
-#: The largest seed torch's generators take (a signed 64-bit integer).
-MAX_SEED = 2**63 - 1
-Seed = Annotated[int, Field(ge=0, le=MAX_SEED)]
-NonNegInt = Annotated[int, Field(ge=0)]
-PosFloat = Annotated[float, Field(gt=0)]
-NonNegFloat = Annotated[float, Field(ge=0)]
-Prob = Annotated[float, Field(ge=0, le=1)]
+#: Any layer width, latent size, gate width or ``d_model``: 256x the paper's widest layer. The
+#: model's parameter count is bounded too (``hands_data.models.run.MAX_PARAMETERS``): the
+#: product of two widths, not each, is what memory holds.
+MAX_WIDTH = 65536
+#: Hidden layers of an MLP (``rot.hidden``, ``timing.hidden``, ``svae.lc.mlp``); the paper uses 2.
+MAX_LAYERS = 16
+#: Experts of the SVAE's mixture decoder (the paper: 6); each is a full set of decoder weights.
+MAX_EXPERTS = 1024
+#: Epochs of any schedule (the paper: 500 at most); a day at a second per epoch is 86 400.
+MAX_EPOCHS = 100_000
+#: Windows per batch; a batch is also at most the split's training windows (checked with the split).
+MAX_BATCH = 1 << 20
+#: Frames of a window, a rollout, a horizon or a tolerance (T, l, ar_horizon, tol_frames, ...);
+#: an hour at 25 fps is 90 000.
+MAX_FRAMES = 100_000
+#: Seeds are 32-bit: every generator takes them (numpy's legacy one stops at 2**32 - 1) and a
+#: JSON reader that holds numbers as doubles reads them back exactly.
+MAX_SEED = 2**32 - 1
+
+
+def _not_bool(v: object) -> object:
+    # floats stay lax (YAML 1.1 reads ``1e-4`` as a string, and the spec's config writes it so),
+    # but ``true`` is not the number 1
+    if isinstance(v, bool):
+        raise ValueError("expected a number, not a boolean")
+    return v
+
+
+def _layers(v: tuple[int, ...]) -> tuple[int, ...]:
+    # after the items (a bad width is named by its index first); the length bounds the model
+    if len(v) > MAX_LAYERS:
+        raise ValueError(f"at most {MAX_LAYERS} hidden layers, not {len(v)}")
+    return v
+
+
+# Integers are strict (no bool, float or string) and bounded above, so that nothing a file says
+# reaches an allocator or a loop unchecked.
+PosInt = Annotated[int, Strict(), Field(ge=1, le=MAX_FRAMES)]
+Frames = Annotated[int, Strict(), Field(ge=0, le=MAX_FRAMES)]
+Epochs = Annotated[int, Strict(), Field(ge=1, le=MAX_EPOCHS)]
+EpochCount = Annotated[int, Strict(), Field(ge=0, le=MAX_EPOCHS)]
+Width = Annotated[int, Strict(), Field(ge=1, le=MAX_WIDTH)]
+Layers = Annotated[tuple[Width, ...], Field(min_length=1), AfterValidator(_layers)]
+Seed = Annotated[int, Strict(), Field(ge=0, le=MAX_SEED)]
+StrictBool = Annotated[bool, Strict()]
+PosFloat = Annotated[float, BeforeValidator(_not_bool), Field(gt=0)]
+NonNegFloat = Annotated[float, BeforeValidator(_not_bool), Field(ge=0)]
+Prob = Annotated[float, BeforeValidator(_not_bool), Field(ge=0, le=1)]
+#: Names in a config (joints, pairs): at most this many, each at most 200 characters.
+_Names = Annotated[tuple[Annotated[str, Strict(), Field(max_length=200)], ...], Field(max_length=4096)]
 
 
 class _Strict(BaseModel):
@@ -61,7 +144,7 @@ class _Strict(BaseModel):
 class SplitConfig(_Strict):
     """Which pairs are held out (the split itself is made by ``hands-data split``)."""
 
-    test_pairs: Literal["auto_last2"] | tuple[str, ...] = "auto_last2"
+    test_pairs: Literal["auto_last2"] | _Names = "auto_last2"
     seed: Seed = 0
 
 
@@ -69,13 +152,13 @@ class CommonConfig(_Strict):
     """Settings shared by every model: frame rate, window, joints, frame, batch, threads."""
 
     fps: PosFloat = 25.0
-    T: Annotated[int, Field(ge=2)] = 25
-    joints: Literal["body29", "all"] | tuple[str, ...] = "body29"
+    T: Annotated[int, Strict(), Field(ge=2, le=MAX_FRAMES)] = 25
+    joints: Literal["body29", "all"] | _Names = "body29"
     up_axis: Literal["x", "y", "z"] = "y"
     canonical: Literal["heading_last_observed"] = "heading_last_observed"
     split: SplitConfig = SplitConfig()
-    batch: PosInt = 64
-    threads: Annotated[int, Field(ge=1, le=1024)] | Literal["auto"] = "auto"
+    batch: Annotated[int, Strict(), Field(ge=1, le=MAX_BATCH)] = 64
+    threads: Annotated[int, Strict(), Field(ge=1, le=1024)] | Literal["auto"] = "auto"
     seed: Seed = 0
 
 
@@ -90,12 +173,12 @@ def _check_lr(epochs: int, decay_start: int, where: str) -> None:
 class Stage1Config(_Strict):
     """SVAE stage 1 (encoder + decoder): epochs, KL warm-up, scheduled-sampling ramp, lr."""
 
-    epochs: PosInt = 140
-    recon_only: NonNegInt = 10
+    epochs: Epochs = 140
+    recon_only: EpochCount = 10
     beta: NonNegFloat = 0.1
-    ramp: tuple[PosInt, PosInt] = (1, 50)
+    ramp: tuple[Epochs, Epochs] = (1, 50)
     lr: tuple[PosFloat, PosFloat] = (1e-4, 1e-7)
-    lr_decay_start: NonNegInt = 50
+    lr_decay_start: EpochCount = 50
 
     @model_validator(mode="after")
     def _consistent(self) -> Stage1Config:
@@ -110,13 +193,13 @@ class Stage1Config(_Strict):
 class Stage2Config(_Strict):
     """SVAE stage 2 (latent controller only, SVAE frozen): KL-only phase, then KL + rec."""
 
-    epochs: PosInt = 250
-    kl_only: NonNegInt = 50
+    epochs: Epochs = 250
+    kl_only: EpochCount = 50
     kl: Literal["q_given_future||p_lc"] = "q_given_future||p_lc"
     freeze: tuple[Literal["encoder", "decoder"], ...] = ("encoder", "decoder")
     sampling_p: Prob = 1.0
     lr: tuple[PosFloat, PosFloat] = (1e-4, 1e-7)
-    lr_decay_start: NonNegInt = 50
+    lr_decay_start: EpochCount = 50
 
     @model_validator(mode="after")
     def _consistent(self) -> Stage2Config:
@@ -131,9 +214,9 @@ class Stage2Config(_Strict):
 class LatentControllerConfig(_Strict):
     """Latent controller: state-query cross-attention pooling, then an MLP."""
 
-    d_model: PosInt = 128
-    heads: PosInt = 4
-    mlp: Annotated[tuple[PosInt, ...], Field(min_length=1)] = (256, 256)
+    d_model: Width = 128
+    heads: Width = 4
+    mlp: Layers = (256, 256)
 
     @model_validator(mode="after")
     def _heads_divide(self) -> LatentControllerConfig:
@@ -155,13 +238,13 @@ class SvaeEvalConfig(_Strict):
 class SvaeConfig(_Strict):
     """SVAE (trajectory) + latent controller."""
 
-    Z: PosInt = 32
-    hidden: PosInt = 256
-    experts: PosInt = 6
-    gate_hidden: PosInt = 64
+    Z: Width = 32
+    hidden: Width = 256
+    experts: Annotated[int, Strict(), Field(ge=1, le=MAX_EXPERTS)] = 6
+    gate_hidden: Width = 64
     blend: Literal["output", "weight"] = "output"
     init: Literal["linear_per_expert", "mvae_literal"] = "linear_per_expert"
-    predict_delta: bool = False
+    predict_delta: StrictBool = False
     l: PosInt = 10  # noqa: E741 - the paper's symbol for the rollout length
     sampling: Literal["per_batch", "per_sample"] = "per_batch"
     stage1: Stage1Config = Stage1Config()
@@ -173,10 +256,10 @@ class SvaeConfig(_Strict):
 class RotConfig(_Strict):
     """Region-of-transfer CVAE."""
 
-    Z: PosInt = 16
-    hidden: Annotated[tuple[PosInt, ...], Field(min_length=1)] = (256, 256)
+    Z: Width = 16
+    hidden: Layers = (256, 256)
     beta: NonNegFloat = 0.1
-    epochs: PosInt = 250
+    epochs: Epochs = 250
     lr: PosFloat = 1e-4
     # the rot windows hands-data split builds end in [t_on, t_tr); no other anchor is built
     anchor: Literal["approach"] = "approach"
@@ -186,14 +269,14 @@ class RotConfig(_Strict):
 class TimingConfig(_Strict):
     """Handover timing classifier."""
 
-    hidden: Annotated[tuple[PosInt, ...], Field(min_length=1)] = (128, 128)
-    epochs: PosInt = 500
+    hidden: Layers = (128, 128)
+    epochs: Epochs = 500
     lr: PosFloat = 1e-3
-    threshold: Annotated[float, Field(gt=0, lt=1)] = 0.6
+    threshold: Annotated[float, BeforeValidator(_not_bool), Field(gt=0, lt=1)] = 0.6
     # the timing labels hands-data split builds are "approach" (1 from t_on to t_tr); no other is built
     label: Literal["approach"] = "approach"
-    onset_window: NonNegInt = Field(12, description="not read: only the approach label is built")
-    tol_frames: NonNegInt = 12
+    onset_window: Frames = Field(12, description="not read: only the approach label is built")
+    tol_frames: Frames = 12
     debounce: PosInt = 1
     pos_weight: PosFloat | None = None
 
@@ -203,7 +286,7 @@ class ImportanceConfig(_Strict):
 
     inputs: Literal["normalised"] = "normalised"
     output: Literal["prob", "logit"] = "prob"
-    svae_through_lc: bool = True
+    svae_through_lc: StrictBool = True
 
 
 class KalmanConfig(_Strict):
@@ -226,7 +309,7 @@ class BaselineConfig(_Strict):
     """Activation region + Kalman filter baseline (after Ajoudani et al.)."""
 
     kf: KalmanConfig = KalmanConfig()
-    k_pred: NonNegInt = 5
+    k_pred: Frames = 5
     region: RegionConfig = RegionConfig()
     stop_distance: NonNegFloat = 0.12
     v_max: PosFloat = 0.6
@@ -262,7 +345,7 @@ PRESETS: dict[str, dict[str, Any]] = {"paper": {}, "smoke": _SMOKE}
 def preset(name: str) -> ModelsConfig:
     """The named preset: ``paper`` (spec §10) or ``smoke`` (spec §8.2, every code path on CPU)."""
     if name not in PRESETS:
-        raise ModelConfigError(None, None, f"unknown preset {name!r}; expected one of {sorted(PRESETS)}")
+        raise ModelConfigError(None, None, f"unknown preset {shorten(name)}; expected one of {sorted(PRESETS)}")
     return _validate(PRESETS[name], None)
 
 
@@ -287,59 +370,141 @@ def _allowed_keys(loc: tuple[int | str, ...]) -> list[str]:
     return sorted(model.model_fields)
 
 
+def _found(value: object, limit: int = 80) -> str:
+    """A value from the file, quoted for a message without building its whole text: a list's
+    first items (each shortened) up to ``limit`` characters, anything else
+    :func:`~hands_data.errors.shorten`."""
+    if not isinstance(value, list | tuple) or not value:
+        return shorten(value, limit)
+    text = "["
+    for i, item in enumerate(value):
+        text += (", " if i else "") + shorten(item, limit)
+        if len(text) > limit:
+            return text[:limit] + "..."
+    return text + "]"
+
+
+def _key(loc: tuple[int | str, ...]) -> str | None:
+    return ".".join(printable(str(p), 60) for p in loc) or None
+
+
+#: Lists longer than this are refused before validation (``common.joints`` takes at most 4096).
+_MAX_ITEMS = 8192
+
+
+def _precheck(data: Mapping[Any, Any], model: type[BaseModel], loc: tuple[Any, ...],
+              unknown: list[tuple[Any, ...]]) -> None:
+    """Collect the unknown keys of ``data`` (a section of ``model``) into ``unknown`` and refuse
+    an overlong list, before pydantic: its error list for a file of 100 000 bad keys takes
+    longer to build than the file to read."""
+    for k, v in data.items():
+        field = model.model_fields.get(k) if isinstance(k, str) else None
+        if field is None:
+            unknown.append((*loc, k))
+            continue
+        ann = field.annotation
+        if isinstance(v, Mapping) and isinstance(ann, type) and issubclass(ann, BaseModel):
+            _precheck(v, ann, (*loc, k), unknown)
+        elif isinstance(v, list | tuple) and len(v) > _MAX_ITEMS:
+            raise ModelConfigError(None, _key((*loc, k)), f"a list of {len(v)} items; at most {_MAX_ITEMS}")
+
+
 def _validate(data: Mapping[str, Any], path: Path | None) -> ModelsConfig:
+    unknown: list[tuple[Any, ...]] = []
+    try:
+        _precheck(data, ModelsConfig, (), unknown)
+    except ModelConfigError as e:
+        raise ModelConfigError(path, e.key, e.problem) from None
+    if unknown:
+        allowed = _allowed_keys(unknown[0])
+        problem = "unknown key" + (f" (allowed here: {', '.join(allowed)})" if allowed else "")
+        if len(unknown) > 1:
+            problem += f"; and {len(unknown) - 1} more unknown key{'s' if len(unknown) > 2 else ''}"
+        raise ModelConfigError(path, _key(unknown[0]), problem)
     try:
         return ModelsConfig.model_validate(data)
     except ValidationError as e:
-        err = e.errors()[0]
+        err = e.errors(include_url=False)[0]
         loc = tuple(err["loc"])
-        key = ".".join(str(p) for p in loc) or None
         if err["type"] == "extra_forbidden":
             allowed = _allowed_keys(loc)
             problem = "unknown key" + (f" (allowed here: {', '.join(allowed)})" if allowed else "")
         else:
-            found = repr(err.get("input"))
-            problem = f"{err['msg']} (found {found[:80] + '...' if len(found) > 80 else found})"
+            problem = f"{str(err['msg'])[:300]} (found {_found(err.get('input'))})"
         more = e.error_count() - 1
         if more:
             problem += f"; and {more} more problem{'s' if more > 1 else ''}"
-        raise ModelConfigError(path, key, problem) from None
+        raise ModelConfigError(path, _key(loc), problem) from None
+
+
+def _yaml_events(yaml: Any, text: str, loader: type, path: Path) -> None:
+    """Refuse, from the parser's events and before any object is built, an alias, more than
+    :data:`MAX_YAML_NODES` nodes or nesting deeper than :data:`MAX_YAML_DEPTH`."""
+    nodes = depth = 0
+    for ev in yaml.parse(text, Loader=loader):
+        line = ev.start_mark.line + 1 if ev.start_mark is not None else None
+        if isinstance(ev, yaml.AliasEvent):
+            raise ModelConfigError(path, None, f"line {line}: YAML alias *{printable(str(ev.anchor), 60)}; "
+                                               "aliases are not read in a config (write the value out)")
+        if isinstance(ev, yaml.NodeEvent):
+            nodes += 1
+            if nodes > MAX_YAML_NODES:
+                raise ModelConfigError(path, None, f"line {line}: more than {MAX_YAML_NODES} YAML nodes; "
+                                                   "a config has a few hundred")
+        if isinstance(ev, yaml.CollectionStartEvent):
+            depth += 1
+            if depth > MAX_YAML_DEPTH:
+                raise ModelConfigError(path, None, f"line {line}: nested more than {MAX_YAML_DEPTH} deep")
+        elif isinstance(ev, yaml.CollectionEndEvent):
+            depth -= 1
+
+
+def _load_yaml(text: str, path: Path) -> object:
+    try:
+        import yaml
+    except ImportError:
+        raise ModelConfigError(
+            path, None, "YAML needs PyYAML, which is not installed; write the config as JSON"
+        ) from None
+    loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml's parser: 1 MB in milliseconds
+    try:
+        _yaml_events(yaml, text, loader, path)
+        return yaml.load(text, Loader=loader)  # a safe loader: CSafeLoader or SafeLoader
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f"line {mark.line + 1}: " if mark is not None else ""
+        problem = getattr(e, "problem", None) or type(e).__name__
+        raise ModelConfigError(path, None, f"{where}invalid YAML ({printable(str(problem), 200)})") from None
+    except RecursionError:
+        raise ModelConfigError(path, None, "invalid YAML (nested too deeply)") from None
+
+
+def _load_json(text: str, path: Path) -> object:
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as e:
+        raise ModelConfigError(path, None, f"line {e.lineno}: invalid JSON ({e.msg})") from None
+    except RecursionError:
+        raise ModelConfigError(path, None, "invalid JSON (nested too deeply)") from None
+    except ValueError as e:  # an integer of more digits than int() converts
+        raise ModelConfigError(path, None, f"invalid JSON ({printable(str(e), 120)})") from None
+
+
+def _unreadable(path: Path, problem: str) -> ModelConfigError:
+    said = problem if problem.startswith("cannot be read") else f"cannot be read: {problem}"
+    return ModelConfigError(path, None, said)
 
 
 def _read_mapping(path: Path) -> dict[str, Any]:
     suffix = path.suffix.lower()
     if suffix not in (".json", ".yaml", ".yml"):
         raise ModelConfigError(path, None, "expected a .json, .yaml or .yml config file")
+    raw = read_bounded(path, max_bytes=MAX_CONFIG_BYTES, fail=lambda problem: _unreadable(path, problem))
     try:
-        if path.stat().st_size > MAX_CONFIG_BYTES:
-            raise ModelConfigError(path, None, f"larger than {MAX_CONFIG_BYTES} bytes")
-        text = path.read_text(encoding="utf-8-sig")
-    except OSError as e:
-        raise ModelConfigError(path, None, f"cannot be read ({e.strerror or e})") from None
+        text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as e:
         raise ModelConfigError(path, None, f"not UTF-8 (byte {e.start})") from None
-    if suffix == ".json":
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as e:
-            raise ModelConfigError(path, None, f"line {e.lineno}: invalid JSON ({e.msg})") from None
-        except RecursionError:
-            raise ModelConfigError(path, None, "invalid JSON (nested too deeply)") from None
-    else:
-        try:
-            import yaml
-        except ImportError:
-            raise ModelConfigError(
-                path, None, "YAML needs PyYAML, which is not installed; write the config as JSON"
-            ) from None
-        try:
-            data = yaml.safe_load(text)
-        except yaml.YAMLError as e:
-            mark = getattr(e, "problem_mark", None)
-            where = f"line {mark.line + 1}: " if mark is not None else ""
-            raise ModelConfigError(path, None, f"{where}invalid YAML ({e})") from None
-        except RecursionError:
-            raise ModelConfigError(path, None, "invalid YAML (nested too deeply)") from None
+    data = _load_json(text, path) if suffix == ".json" else _load_yaml(text, path)
     if not isinstance(data, dict):
         raise ModelConfigError(path, None, f"expected a mapping at the top, found {type(data).__name__}")
     return data
@@ -358,7 +523,7 @@ def load_config(path: str | Path) -> ModelsConfig:
     if base_name is not None:
         if not isinstance(base_name, str) or base_name not in PRESETS:
             raise ModelConfigError(
-                path, "preset", f"unknown preset {base_name!r}; expected one of {sorted(PRESETS)}"
+                path, "preset", f"unknown preset {_found(base_name)}; expected one of {sorted(PRESETS)}"
             )
         data = _merge(PRESETS[base_name], data)
     return _validate(data, path)

@@ -15,7 +15,10 @@ is asked for (``docs/split.md``, "The batch function").
 - ``SplitWindowSource``: ROT (``target = [z-scored p, q]``) and timing windows.
 
 ``split_layout``, ``split_hash`` and ``check_split_for`` tie a split to a run configuration and
-refuse a split or config that cannot train a task, before any training starts.
+refuse a split or config that cannot train a task, before any training starts: that includes
+the takes its windows and events lie in (``check_split_spans``; ``open_split`` checks that
+their rows lie in the arrays), so a split whose files were changed is a ``SplitError`` naming
+the file, never an ``IndexError`` halfway through.
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ __all__ = [
     "SplitWindowSource",
     "Task",
     "check_split_for",
+    "check_split_spans",
     "split_hash",
     "split_layout",
 ]
@@ -69,7 +73,8 @@ def check_split_for(split: Split, task: Task, config: ModelsConfig, *, side: Sid
     """Refuse, before training or evaluating ``task``, a split without its windows or a config
     that does not fit the split (window ``T``, rollout ``l``, joint set, up axis, batch).
 
-    Raises ``SplitError`` (the split lacks the task or its windows) or ``ModelConfigError``
+    Raises ``SplitError`` (the split lacks the task or its windows, a window or event is not
+    inside one take: :func:`check_split_spans`) or ``ModelConfigError``
     (the config asks for something the split was not made with; ``config_path`` names the file).
     """
     where = config_path
@@ -101,6 +106,38 @@ def check_split_for(split: Split, task: Task, config: ModelsConfig, *, side: Sid
     elif list(joints) != list(o.joints):
         raise ModelConfigError(where, "common.joints", f"the config lists {len(joints)} joints, the split "
                                                       f"{len(o.joints)} (or another order)")
+    check_split_spans(split, task, side)
+
+
+def _outside(ranges: NDArray[np.int64], first: NDArray[np.int64], last: NDArray[np.int64]) -> NDArray[np.bool_]:
+    """Which spans ``[first, last]`` of rows do not lie inside one take's ``[start, stop)``."""
+    k = np.searchsorted(ranges[:, 0], first, side="right") - 1
+    kk = np.maximum(k, 0)
+    return (k < 0) | (first < ranges[kk, 0]) | (last >= ranges[kk, 1])
+
+
+def check_split_spans(split: Split, task: Task, side: Side) -> None:
+    """Refuse (``SplitError`` naming the file) a side whose ``task`` windows or whose events do
+    not each lie inside one take: ``open_split`` checks that every window row lies inside the
+    side's arrays, this that a window does not reach into the next take and that an event's
+    frames ``[t_on, t_end)`` (the rows an evaluation indexes directly) are its take's."""
+    ranges = np.asarray(split.arrays(side).ranges, dtype=np.int64).reshape(-1, 2)
+    T = split.manifest.options.window
+    rows = np.asarray(split.task_rows(task, side), dtype=np.int64).reshape(-1)
+    ahead = split.manifest.options.rollout - 1 + T if task == "trajectory" else 0  # the last step's future
+    bad = _outside(ranges, rows - T + 1, rows + ahead)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise SplitError(f"{task} {side} window {i} (row {int(rows[i])}) does not lie in one take; make the "
+                         "split again with --force", path=split.path / "arrays" / f"{task}-{side}-index.npy")
+    ev = split.events(side)
+    on = ev["row_on"].to_numpy(dtype=np.int64)
+    end = on + (ev["t_end"] - ev["t_on"]).to_numpy(dtype=np.int64)
+    bad = _outside(ranges, on, end - 1) | (end <= on)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise SplitError(f"event {i} spans rows {int(on[i])}..{int(end[i]) - 1}, not inside one take; make the "
+                         "split again with --force", path=split.path / f"events-{side}.parquet")
 
 
 def _f32(a: ArrayLike) -> Tensor:

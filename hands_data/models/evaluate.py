@@ -14,11 +14,21 @@ the split (the run's own, or another with the same ``split.json``), and writes
 - timing (§4.3): per-event accuracy with ``k/n`` and per-frame metrics over every frame of the
   test takes with a window, beside the majority class;
 - joint importance (§6) of every model on up to ``IMPORTANCE_WINDOWS`` test windows.
+
+One writer per run: ``evaluate`` holds the run folder's writer lock (``run.run_lock``), so it
+is refused while ``train-reference`` writes the run, and the reverse. The dataset is read under
+its shared reader lock (``reading_dataset``) for the whole evaluation, so a ``convert`` cannot
+rewrite it meanwhile (and one at work refuses the evaluation). Refused before any evaluation:
+a run whose dataset changed since it was trained (its marker's ``dataset.json`` sha256), a task
+run.json lists without its checkpoint, a checkpoint with NaN or infinite tensors, a seed
+outside ``0..MAX_SEED``, split rows outside the split's arrays.
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
+from contextlib import ExitStack
 from pathlib import Path
 from typing import Any
 
@@ -26,9 +36,16 @@ import numpy as np
 import torch
 
 from hands_data._version import __version__
-from hands_data.atomic import atomic_write_text, sha256_file
-from hands_data.dataset import MANIFEST_NAME, Dataset, open_dataset
-from hands_data.errors import RunError, SplitMismatchError
+from hands_data.atomic import atomic_write_text
+from hands_data.dataset import Dataset
+from hands_data.dataset_checks import reading_dataset
+from hands_data.errors import (
+    RunError,
+    SplitError,
+    SplitMismatchError,
+    StaleSplitError,
+    validation_summary,
+)
 from hands_data.models import baseline as bl
 from hands_data.models.checkpoint import check_checkpoint, read_checkpoint
 from hands_data.models.config import ModelsConfig
@@ -50,21 +67,25 @@ from hands_data.models.metrics import (
     trajectory_metrics,
 )
 from hands_data.models.paper import PAPER, paper_column
-from hands_data.models.run import check_device, task_epochs
+from hands_data.models.run import check_device, check_seed, run_lock, task_epochs
 from hands_data.models.training import (
     apply_threads,
     build_rot,
     build_timing,
     build_trajectory,
+    check_model_size,
     training_state,
 )
+from hands_data.outputs import output_status
 from hands_data.runs import (
     CHECKPOINTS,
     METRICS_JSON,
     REPORT_MD,
+    RUN_JSON,
     TASKS,
     JointImportance,
     Metrics,
+    RunManifest,
     read_run_manifest,
     render_report,
 )
@@ -86,14 +107,17 @@ def _blocks(pred: np.ndarray, true: np.ndarray, act: np.ndarray, event: np.ndarr
 
 def _load(task: str, path: Path, split: Split, shash: str) -> tuple[ModelsConfig, dict[str, torch.nn.Module], dict[str, Any]]:
     layout = split_layout(split)
-    check_checkpoint(path, layout, kind=task, split_hash=shash)
-    ck = read_checkpoint(path)
-    training_state(path, ck.meta)  # progress, log and seed of the right types
+    meta = check_checkpoint(path, layout, kind=task, split_hash=shash)
+    training_state(path, meta)  # progress, log and seed of the right types
+    if "config" not in meta:
+        raise RunError("checkpoint has no config", path=path)
     try:
-        cfg = ModelsConfig.model_validate(ck.meta["config"])
-    except (KeyError, ValueError) as e:
-        raise RunError(f"checkpoint has no valid config ({type(e).__name__})", path=path) from None
-    seed = int(ck.meta["seed"])
+        cfg = ModelsConfig.model_validate(meta["config"])
+    except ValueError as e:
+        raise RunError(f"checkpoint has no valid config ({validation_summary(e)})", path=path) from None
+    seed = check_seed(meta["seed"], "checkpoint seed", path=path)
+    check_model_size(task, layout, cfg, config_path=path)  # before its weights are allocated
+    ck = read_checkpoint(path)  # every tensor finite
     if task == "trajectory":
         svae, lc = build_trajectory(layout, cfg, seed)
         modules: dict[str, torch.nn.Module] = {"svae": svae, "lc": lc}
@@ -196,7 +220,9 @@ def _evaluate_trajectory(split: Split, cfg: ModelsConfig, svae: torch.nn.Module,
                 robot[r0], palm, int(e["t_on"]), int(e["t_tr"]), int(e["t_end"]), rest, dt=dt, k_pred=b.k_pred,
                 stop=b.stop_distance, v_max=b.v_max, kalman=kf, history=T,
             )
-            assert int(e["row_on"]) - starts[e["take_id"]] == int(e["t_on"])
+            if int(e["row_on"]) - starts[e["take_id"]] != int(e["t_on"]):
+                raise SplitError(f"event {int(e['event'])}: row_on {int(e['row_on'])} is not frame t_on "
+                                 f"{int(e['t_on'])} of take {e['take_id']}", path=split.path / "events-test.parquet")
             paths.append(path[: lengths[int(i)]])
         ar["kalman"] = _blocks(np.concatenate(paths), truth, act, eid)
     out: dict[str, Any] = {
@@ -324,30 +350,57 @@ def evaluate_run(
     write ``metrics.json`` and ``report.md`` into it (replacing earlier ones) and return the metrics.
 
     ``dataset``: the converted dataset of the split, for the palm track of the Kalman baseline
-    (default: the one the split sits in, if any). Raises ``RunError`` (not a run, no checkpoint),
-    ``CheckpointError`` / ``CheckpointLayoutError`` (not a checkpoint; another layout or split),
-    ``SplitError`` (the split lacks test windows) before any evaluation.
+    (default: the one the split sits in, if any), read under its shared lock. Raises, before any
+    evaluation: ``RunError`` (not a run; a task of run.json without its checkpoint; a stale
+    run; another process writing the run; a seed out of range), ``CheckpointError`` /
+    ``CheckpointLayoutError`` (not a checkpoint; another layout or split; NaN or infinite
+    tensors), ``SplitError`` (the split lacks test windows, its rows leave its arrays; a stale
+    split), ``SplitMismatchError`` (``dataset`` is not the split's), ``DatasetLockedError``
+    (the dataset is being written).
     """
     say = progress or (lambda _msg: None)
     run = Path(run)
-    man = read_run_manifest(run)
+    read_run_manifest(run)  # not a run: refused before its lock makes anything there
     device = check_device(device)
-    sp = split if isinstance(split, Split) else open_split(split if split is not None else man.split.path)
+    with run_lock(run, "evaluate"):
+        man = read_run_manifest(run)  # again: the folder is ours now
+        check_seed(man.seed, f"{RUN_JSON}: seed", path=run)
+        status = output_status(run)
+        if status is not None and status.stale:
+            raise RunError(f"is stale: it was trained when the dataset.json of {status.dataset} had sha256 "
+                           f"{(status.marker.manifest_sha256 or '?')[:12]}…, which is now {(status.current_sha256 or '?')[:12]}…; "
+                           "make a split of the dataset as it is now and train again", path=run)
+        given = split if isinstance(split, Split) else None
+        split_path = given.path if given is not None else Path(split if split is not None else man.split.path)
+        if isinstance(dataset, Dataset):
+            ds_path: Path | None = dataset.root
+        elif dataset is not None:
+            ds_path = Path(dataset)
+        else:
+            ds_path = (given or open_split(split_path, check_dataset=False)).dataset_path
+        with ExitStack() as stack:
+            ds = stack.enter_context(reading_dataset(ds_path, "evaluate")) if ds_path is not None else None
+            # the split opened again under the dataset's lock: the dataset.json compared is the one read
+            sp = given or open_split(split_path, dataset=ds, check_dataset=False)
+            recorded = sp.manifest.dataset.manifest_sha256
+            if ds is not None and ds.manifest_sha256 != recorded:
+                if dataset is not None:  # its palm tracks would be another take's
+                    raise SplitMismatchError(sp.path / "split.json", ds.root, recorded, ds.manifest_sha256)
+                raise StaleSplitError(sp.path / "split.json", recorded, ds.manifest_sha256)
+            return _evaluate_locked(run, man, sp, ds, device, say)
+
+
+def _evaluate_locked(run: Path, man: RunManifest, sp: Split, ds: Dataset | None, device: str, say: Progress) -> Metrics:
     shash = split_hash(sp)
-    tasks = [t for t in TASKS if t in man.tasks and (run / CHECKPOINTS[t]).exists()]
+    missing = [t for t in TASKS if t in man.tasks and not os.path.lexists(run / CHECKPOINTS[t])]
+    if missing:
+        names = ", ".join(CHECKPOINTS[t] for t in missing)
+        raise RunError(f"{RUN_JSON} lists {', '.join(missing)}, but there is no {names}: the run was interrupted "
+                       "before it was trained, or the file was removed; resume it (train-reference --resume) "
+                       "to train it", path=run)
+    tasks = [t for t in TASKS if t in man.tasks]
     if not tasks:
         raise RunError("has no checkpoint to evaluate; train it first", path=run)
-    ds: Dataset | None
-    if isinstance(dataset, Dataset):
-        ds = dataset
-    elif dataset is not None:
-        ds = open_dataset(dataset)
-    else:
-        ds = open_dataset(sp.dataset_path) if sp.dataset_path is not None else None
-    if ds is not None:
-        found = sha256_file(ds.root / MANIFEST_NAME)
-        if found != sp.manifest.dataset.manifest_sha256:  # its palm tracks would be another take's
-            raise SplitMismatchError(sp.path / "split.json", ds.root, sp.manifest.dataset.manifest_sha256, found)
     loaded = {}
     for t in tasks:  # every check before any evaluation
         cfg, modules, meta = _load(t, run / CHECKPOINTS[t], sp, shash)
@@ -374,6 +427,7 @@ def evaluate_run(
     metrics = Metrics(
         tool_version=__version__,
         run={"seed": man.seed, "split_name": sp.manifest.name, "split_sha256": shash,
+             "dataset_manifest_sha256": sp.manifest.dataset.manifest_sha256,
              "test_participants": list(sp.manifest.test.participants), "tasks": tasks, "device": device},
         paper={k: paper_column(k) for k in PAPER.__dataclass_fields__ if k != "per_activity"},
         **body,

@@ -1,19 +1,29 @@
 """``hands-data train-reference``: train the reference models on a split into a run folder.
 
 ``train_reference(task, split, config, out)`` checks everything it can before the first epoch
-(the split has the task's windows and fits the config; an existing run or checkpoint fits the
-split, config, seed and feature layout; the device exists), writes ``config.json`` and
-``run.json``, then trains each task with the resumable loops of ``training``: the checkpoint is
-rewritten after every epoch, ``log.csv`` too, and ``loss.png`` is drawn at the end when
-matplotlib is installed. ``resume=True`` continues every task from its checkpoint (a task
-without one starts from scratch); the final weights equal an uninterrupted run's.
-The run folder's layout is in ``hands_data.runs``.
+and before anything is written (the split has the task's windows, its rows lie in its arrays
+and it fits the config; each model's size is in bounds; ``out`` may hold a run; an existing
+run or checkpoint fits the split, config, seed and feature layout; the device exists), takes
+the run folder's writer lock (one writer per run: a second ``train-reference`` or an
+``evaluate`` of the same folder is refused at once), writes the output marker, ``config.json``
+and ``run.json``, then trains each task with the resumable loops of ``training``: the
+checkpoint is rewritten after every epoch, ``log.csv`` too, and ``loss.png`` is drawn at the
+end when matplotlib is installed. ``resume=True`` continues every task from its checkpoint (a
+task without one starts from scratch); the final weights equal an uninterrupted run's.
+
+Where a run may go is ``hands_data.outputs``' rule: never inside a dataset, a split or another
+output, never through a symbolic link; ``force`` replaces only a run (a folder with a run
+marker, or with a valid ``run.json`` of a hands-data that wrote no marker), and a folder of
+anything else is refused, naming its files. The run folder's layout is in ``hands_data.runs``.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable, Sequence
+import os
+import stat
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -22,9 +32,18 @@ import torch
 
 from hands_data._version import __version__
 from hands_data.atomic import atomic_write_text
-from hands_data.errors import RunError
+from hands_data.bounded import read_bounded
+from hands_data.errors import DatasetLockedError, OutputPlaceError, RunError, shorten
+from hands_data.locking import writer_lock
 from hands_data.models.checkpoint import read_checkpoint_meta
-from hands_data.models.config import MAX_SEED, PRESETS, ModelsConfig, config_json, resolve_config
+from hands_data.models.config import (
+    MAX_CONFIG_BYTES,
+    MAX_SEED,
+    PRESETS,
+    ModelsConfig,
+    config_json,
+    resolve_config,
+)
 from hands_data.models.data import (
     SplitTrajectorySource,
     SplitWindowSource,
@@ -33,6 +52,7 @@ from hands_data.models.data import (
     split_hash,
     split_layout,
 )
+from hands_data.models.layout import FeatureLayout
 from hands_data.models.training import (
     EpochLog,
     RunSpec,
@@ -40,12 +60,14 @@ from hands_data.models.training import (
     build_rot,
     build_timing,
     build_trajectory,
+    check_model_size,
     check_resumable,
     train_rot,
     train_timing,
     train_trajectory,
     training_state,
 )
+from hands_data.outputs import check_output_folder, container_of, read_marker, write_marker
 from hands_data.runs import (
     CHECKPOINTS,
     CONFIG_JSON,
@@ -63,7 +85,8 @@ from hands_data.runs import (
 )
 from hands_data.split import Split, open_split
 
-__all__ = ["NORM_GROUPS", "TrainedRun", "check_device", "resolve_tasks", "task_epochs", "train_reference"]
+__all__ = ["NORM_GROUPS", "TrainedRun", "check_device", "check_seed", "resolve_tasks", "run_lock",
+           "task_epochs", "train_reference"]
 
 #: The split's normalisation groups each task's checkpoint stores (``extra/norm/<group>/mean|std``).
 NORM_GROUPS: dict[str, tuple[str, ...]] = {
@@ -124,18 +147,65 @@ def _norm_tensors(split: Split, task: str) -> dict[str, torch.Tensor]:
     return out
 
 
+def check_seed(seed: object, where: str = "seed", *, path: Path | None = None) -> int:
+    """``seed`` as an int in ``0..MAX_SEED`` (a bool is no seed); ``RunError`` (naming ``path``,
+    the file it was read from) otherwise."""
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
+        raise RunError(f"{where} {shorten(seed)}: expected 0..{MAX_SEED} (a 32-bit seed)", path=path)
+    return seed
+
+
+@contextmanager
+def run_lock(run: Path, operation: str) -> Iterator[None]:
+    """Hold the run folder's writer lock for the block (``run/.hands-data/lock``; the folder is
+    made when missing). Another ``train-reference`` or ``evaluate`` of the folder is refused at
+    once (``RunError`` naming the holder), as the dataset's writers are."""
+    with ExitStack() as stack:
+        try:
+            stack.enter_context(writer_lock(run, operation))
+        except DatasetLockedError as e:
+            h = e.holder
+            who = (f"pid {h.get('pid', '?')} on {h.get('host', '?')}, running {shorten(str(h.get('command', '?')), 200)} "
+                   f"since {h.get('started', '?')}") if h else "a process that has not yet said who it is"
+            raise RunError(f"another hands-data process is writing this run ({who}); wait for it to "
+                           "finish: one writer per run", path=run) from None
+        yield
+
+
+def _legacy_run(out: Path) -> bool:
+    """A run folder of a hands-data that wrote no marker: a real folder with a valid run.json."""
+    try:
+        if not stat.S_ISDIR(os.lstat(out).st_mode) or read_marker(out) is not None:
+            return False
+        read_run_manifest(out)
+    except (OSError, RunError):
+        return False
+    return True
+
+
+def _check_place(out: Path, *, replace: bool) -> None:
+    """Refuse an ``out`` where a run may not be written (``hands_data.outputs``' rules), or that
+    holds one already when ``replace`` (force or resume) was not asked for."""
+    for parent in out.parents:  # below a file: say so, rather than that it cannot be examined
+        if os.path.lexists(parent):
+            if not parent.is_dir():
+                raise RunError(f"cannot be made or written ({parent} is a file, not a folder)", path=out)
+            break
+    if not _legacy_run(out):
+        check_output_folder(out, "run", force=replace)
+        return
+    here = container_of(out.parent)
+    if here is not None:
+        raise OutputPlaceError(f"{out}: is inside {here[1]} ({here[0]}); a reference-model run is written "
+                               "outside datasets, splits and other outputs: choose another --out", path=out)
+    if not replace:
+        raise RunError("holds a run already; resume it or replace it", path=out, remedy="force")
+
+
 def _check_existing(out: Path, split: Split, shash: str, config: ModelsConfig, seed: int,
                     tasks: Sequence[str], resume: bool, force: bool) -> RunManifest | None:
     """Refuse an existing run that cannot be continued as asked; returns its manifest when resuming."""
-    has_run = (out / RUN_JSON).is_file()
-    if out.exists() and not out.is_dir():
-        raise RunError("exists and is not a folder", path=out)
-    if force or not out.exists():
-        return None
-    if not has_run:
-        if any(out.iterdir()):
-            raise RunError("is not empty and holds no run (no run.json); give an empty or new folder",
-                           path=out, remedy="force")
+    if force or not (out / RUN_JSON).is_file():
         return None
     if not resume:
         raise RunError("holds a run already; resume it or replace it", path=out, remedy="force")
@@ -144,9 +214,13 @@ def _check_existing(out: Path, split: Split, shash: str, config: ModelsConfig, s
         raise RunError(f"was trained on another split ({m.split.path}, split.json sha256 {m.split.sha256[:12]}, "
                        f"this one {shash[:12]}); resume needs the same split", path=out)
     if m.seed != seed:
-        raise RunError(f"was trained with seed {m.seed}, not {seed}; resume needs the same seed", path=out)
+        raise RunError(f"was trained with seed {shorten(m.seed)}, not {seed}; resume needs the same seed", path=out)
     cfg_file = out / CONFIG_JSON
-    if not cfg_file.is_file() or cfg_file.read_text(encoding="utf-8").strip() != config_json(config):
+    same = False
+    if cfg_file.is_file():
+        raw = read_bounded(cfg_file, max_bytes=MAX_CONFIG_BYTES, fail=lambda p: RunError(f"{CONFIG_JSON}: {p}", path=out))
+        same = raw.decode("utf-8", "replace").strip() == config_json(config)
+    if not same:
         raise RunError("was trained with another configuration (config.json differs); resume needs the same one",
                        path=out)
     layout = split_layout(split)
@@ -178,41 +252,58 @@ def train_reference(
 
     ``seed`` defaults to ``common.seed``. ``on_task(task, done, total)`` is called when a task
     starts (epochs already done, e.g. after a resume) and ``on_epoch(task, record, done, total)``
-    after each epoch. Raises, before any training: ``SplitError`` (the split lacks a task's
-    windows), ``ModelConfigError`` (the config does not fit the split, unknown keys),
-    ``CheckpointError`` / ``CheckpointLayoutError`` (a checkpoint that is not one, or of another
-    layout or split), ``RunError`` (an existing run without ``resume`` or ``force``, a run of
-    another split, config or seed, a missing device).
+    after each epoch. Raises, before anything is written: ``SplitError`` (the split lacks a
+    task's windows, or its rows leave its arrays), ``ModelConfigError`` (the config does not fit
+    the split, unknown keys, a model over ``training.MAX_PARAMETERS``), ``CheckpointError`` /
+    ``CheckpointLayoutError`` (a checkpoint that is not one, or of another layout or split),
+    ``OutputPlaceError`` (``out`` is a link, inside a dataset, split or output, or a folder that
+    is not a run), ``OutputExistsError`` / ``RunError`` (an existing run without ``resume`` or
+    ``force``, a run of another split, config or seed, a seed outside ``0..MAX_SEED``, a missing
+    device, another process writing the run).
     """
     tasks = resolve_tasks(task)
     if resume and force:
         raise RunError("resume continues a run and force replaces it; ask for one of them")
-    if seed is not None and not 0 <= int(seed) <= MAX_SEED:
-        raise RunError(f"seed {seed}: expected 0..{MAX_SEED} (a 64-bit generator seed)")
+    if seed is not None:
+        seed = check_seed(seed)
     cfg = config if isinstance(config, ModelsConfig) else resolve_config(config)
     cfg_path = None if isinstance(config, ModelsConfig) or (isinstance(config, str) and config in PRESETS) else Path(config)
-    seed = cfg.common.seed if seed is None else int(seed)
+    seed = cfg.common.seed if seed is None else seed
     device = check_device(device)
     sp = split if isinstance(split, Split) else open_split(split)
+    layout = split_layout(sp)
     for t in tasks:
         check_split_for(sp, t, cfg, side="train", config_path=cfg_path)
+        check_model_size(t, layout, cfg, config_path=cfg_path)
     shash = split_hash(sp)
-    layout = split_layout(sp)
     out = Path(out)
-    previous = _check_existing(out, sp, shash, cfg, seed, tasks, resume, force)
+    _check_place(out, replace=force or resume)
+    _check_existing(out, sp, shash, cfg, seed, tasks, resume, force)
+    with run_lock(out, "train-reference"):
+        return _train_locked(tasks, sp, shash, layout, cfg, seed, out, device=device, resume=resume, force=force,
+                             on_epoch=on_epoch, on_task=on_task)
+
+
+def _train_locked(
+    tasks: Sequence[Task], sp: Split, shash: str, layout: FeatureLayout, cfg: ModelsConfig, seed: int, out: Path, *,
+    device: str, resume: bool, force: bool, on_epoch: Callable[[str, EpochLog, int, int], None] | None,
+    on_task: Callable[[str, int, int], None] | None,
+) -> TrainedRun:
+    previous = _check_existing(out, sp, shash, cfg, seed, tasks, resume, force)  # again: the folder is ours now
     try:
-        if force and out.is_dir():
+        if force:
             for name in _RUN_FILES:
                 (out / name).unlink(missing_ok=True)
-        out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise RunError(f"cannot be made or written ({e.strerror or e})", path=out) from None
+    write_marker(out, "run", dataset=sp.dataset_path, manifest=sp.manifest.dataset.manifest_sha256)
 
     all_tasks = list(dict.fromkeys([*(previous.tasks if previous else []), *tasks]))
     manifest = RunManifest(
         tool_version=__version__, torch_version=torch.__version__, tasks=[t for t in TASKS if t in all_tasks],
         split=SplitRef(path=str(sp.path.resolve()), name=sp.manifest.name, sha256=shash,
-                       test_participants=list(sp.manifest.test.participants)),
+                       test_participants=list(sp.manifest.test.participants),
+                       dataset_manifest_sha256=sp.manifest.dataset.manifest_sha256),
         seed=seed, device=device, joints=list(layout.joint_names), T=layout.T,
         checkpoints={t: CHECKPOINTS[t] for t in TASKS if t in all_tasks},
     )

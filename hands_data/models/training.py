@@ -60,11 +60,13 @@ __all__ = [
     "build_rot",
     "build_timing",
     "build_trajectory",
+    "check_model_size",
     "check_resumable",
     "epoch_batches",
     "training_state",
     "freeze",
     "lc_step",
+    "model_parameters",
     "rollout_train",
     "rot_step",
     "svae_step",
@@ -77,6 +79,42 @@ __all__ = [
 
 #: The modules each kind of checkpoint holds (``model/<name>/...``).
 MODULES = {"trajectory": ("svae", "lc"), "rot": ("rot",), "timing": ("timing",)}
+
+#: The most parameters one task's model may have (the SVAE and LC together): 16x the paper's
+#: 16 M-parameter SVAE. Training holds 16 bytes per parameter (weights, gradients, Adam's two
+#: moments, float32), so this is 4 GiB; every config width can be in bounds while their product
+#: is not, hence this bound too.
+MAX_PARAMETERS = 1 << 28
+
+#: The config section whose sizes make each task's model (named when it is too large).
+_SECTIONS = {"trajectory": "svae", "rot": "rot", "timing": "timing"}
+
+
+def model_parameters(task: str, layout: FeatureLayout, config: ModelsConfig) -> int:
+    """The parameter count of ``task``'s model for ``layout`` and ``config``, from a model built
+    on the ``meta`` device: exact, and nothing is allocated."""
+    with torch.device("meta"):
+        if task == "trajectory":
+            modules: tuple[nn.Module, ...] = (SVAE(layout, config.svae),
+                                              LatentController(layout, config.svae.Z, config.svae.lc))
+        elif task == "rot":
+            modules = (RotCVAE(layout, config.rot),)
+        else:
+            modules = (TimingClassifier(layout, config.timing),)
+    return sum(p.numel() for m in modules for p in m.parameters())
+
+
+def check_model_size(task: str, layout: FeatureLayout, config: ModelsConfig, *,
+                     config_path: str | Path | None = None) -> int:
+    """Refuse (``ModelConfigError`` naming the config's section) a model of more than
+    :data:`MAX_PARAMETERS` parameters, before it is allocated; returns the count."""
+    n = model_parameters(task, layout, config)
+    if n > MAX_PARAMETERS:
+        raise ModelConfigError(
+            config_path, _SECTIONS[task],
+            f"the {task} model would have {n:,} parameters ({16 * n / 2**30:.1f} GiB to train), more than "
+            f"{MAX_PARAMETERS:,}; make its layers narrower or fewer")
+    return n
 
 
 def training_state(path: Path, meta: dict[str, Any]) -> tuple[tuple[int, int, int], list[EpochLog]]:

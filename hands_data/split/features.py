@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hands_data.bounded import read_bounded
 from hands_data.errors import SplitError
 from hands_data.kinematics import (
     rotmat_to_rot6d,
@@ -80,13 +81,11 @@ def all_joints() -> list[str]:
 
 
 def _read_joints_file(path: Path) -> list[str]:
+    data = read_bounded(path, max_bytes=_MAX_JOINTS_FILE,
+                        fail=lambda problem: SplitError(f"{problem}; expected a joints file (one name per line)",
+                                                        path=path))
     try:
-        size = path.stat().st_size
-        if size > _MAX_JOINTS_FILE:
-            raise SplitError(f"a joints file is at most {_MAX_JOINTS_FILE} bytes, this is {size}", path=path)
-        text = path.read_text(encoding="utf-8")
-    except OSError as e:
-        raise SplitError(f"cannot be read ({e.strerror or e})", path=path) from None
+        text = data.decode("utf-8")
     except UnicodeDecodeError:
         raise SplitError("not UTF-8 text; expected one joint name per line", path=path) from None
     known = set(CAPTURY69.joint_names)

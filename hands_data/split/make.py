@@ -28,18 +28,20 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
+from pydantic import ValidationError
 
 from hands_data._version import __version__
 from hands_data.atomic import atomic_write_text, replace_folder, sha256_file, temp_folder
 from hands_data.dataset import MANIFEST_NAME, Dataset, frames_array, open_dataset
+from hands_data.dataset_checks import check_dataset, check_finite_positions, reading_dataset
 from hands_data.errors import (
     DatasetError,
-    DatasetLockedError,
     OutputExistsError,
     SplitError,
     StaleSplitError,
+    validation_summary,
 )
-from hands_data.locking import lock_is_held, read_holder, writer_lock
+from hands_data.locking import writer_lock
 from hands_data.records import Take
 from hands_data.split.features import HUMAN_FEATURES, TakeFeatures, resolve_joints, take_features
 from hands_data.split.manifest import (
@@ -87,7 +89,7 @@ NORM_JSON = "norm.json"
 ARRAYS_DIR = "arrays"
 COLUMNS_JSON = "columns.json"
 SIDES = ("train", "test")
-_NAME_RE = re.compile(r"^[A-Za-z0-9_\-][A-Za-z0-9_.\-]{0,99}$")
+_NAME_RE = re.compile(r"[A-Za-z0-9_\-][A-Za-z0-9_.\-]{0,99}")  # whole name: fullmatch
 
 #: A training std below this is stored as 1. The spec's 1e-8 is below float32 resolution: the
 #: canonical Hips r00 has a std of 1.7e-8, so z-scoring it would turn rounding into unit noise;
@@ -190,11 +192,15 @@ def _read_take(ds: Dataset, take: Take, handovers, joints: Sequence[str]) -> _Ta
     if tbl.num_rows != n_frames or rtbl.num_rows != n_frames:
         raise DatasetError(f"{ds.root}: take {take_id} has {n_frames} frames, its frames files "
                            f"{tbl.num_rows} (primary) and {rtbl.num_rows} (robot)", path=ds.root)
-    feats = take_features(
-        frames_array(tbl, "positions", 3, path=ds.frames_file(take_id, pname)),
-        frames_array(tbl, "rotations", 4, path=ds.frames_file(take_id, pname)), pjoints, pparents,
-        frames_array(rtbl, "positions", 3, path=ds.frames_file(take_id, rname)), rjoints, joints, what=f"take {take_id}",
-    )
+    ppath, rpath = ds.frames_file(take_id, pname), ds.frames_file(take_id, rname)
+    ppos = frames_array(tbl, "positions", 3, path=ppath, joints=len(pjoints))
+    prot = frames_array(tbl, "rotations", 4, path=ppath, joints=len(pjoints))
+    rpos = frames_array(rtbl, "positions", 3, path=rpath, joints=len(rjoints))
+    for values, path, actor, names, column in ((ppos, ppath, pname, pjoints, "positions"),
+                                               (prot, ppath, pname, pjoints, "rotations"),
+                                               (rpos, rpath, rname, rjoints, "positions")):
+        check_finite_positions(values, path=path, take=take_id, actor=actor, joints=names, column=column)
+    feats = take_features(ppos, prot, pjoints, pparents, rpos, rjoints, joints, what=f"take {take_id}")
     events = take_events(take_id, n_frames, handovers, feats)
     phase = tbl.column("phase").to_numpy(zero_copy_only=False)
     hid = tbl.column("handover_id").to_numpy(zero_copy_only=False)
@@ -659,13 +665,35 @@ def make_split(
     ``OutputExistsError``, and from a changed ``dataset.json`` ``StaleSplitError``, unless
     ``force``. Raises ``SplitError`` for bad options, too few couples, unknown participants,
     takes without annotations or a window longer than every take; ``SplitLeakageError`` for an
-    explicit list that splits a couple.
+    explicit list that splits a couple; ``DatasetError`` for a dataset that
+    :func:`hands_data.dataset_checks.check_dataset` refuses, or a take whose frames hold a value
+    that is not finite (naming the file, take, actor, frame and joint);
+    ``DatasetLockedError`` while a writer holds the dataset. A failed split leaves nothing
+    behind (no temporary folder, no ``splits/`` folder it made).
     """
-    ds = dataset if isinstance(dataset, Dataset) else open_dataset(dataset)
-    if not _NAME_RE.match(name):
-        raise SplitError(f"split name {name!r}: use letters, digits, '_', '-' and '.', not starting with '.'")
+    if not isinstance(name, str) or not _NAME_RE.fullmatch(name):
+        raise SplitError(f"split name {name!r}: use letters, digits, '_', '-' and '.', not starting with '.', "
+                         "at most 100 characters")
     req = _request(scheme, seed, folds, tasks, joints, window, stride, rollout, test_couples,
                    test_participants, materialize, std_floor)
+    dataset_root = dataset.root if isinstance(dataset, Dataset) else Path(dataset)
+    if not (dataset_root / MANIFEST_NAME).is_file():  # before a lock would make its folder
+        raise DatasetError(f"{dataset_root}: no {MANIFEST_NAME}; not a converted dataset", path=dataset_root)
+    splits_root = Path(root) if root is not None else dataset_root / SPLITS_DIR
+    target = splits_root / name
+    with _dataset_held(dataset_root, splits_root) as ds:
+        takes_df = _checked_takes(ds, req)
+        if req.folds is not None:
+            assigns = fold_assignments(takes_df, req.scheme, folds=req.folds, seed=req.seed)
+        else:
+            assigns = [assign_sides(takes_df, req.scheme, seed=req.seed, test_couples=test_couples,
+                                    test_participants=test_participants)]
+        return _make(ds, name, req, assigns, takes_df, splits_root, target, force, progress)
+
+
+def _checked_takes(ds: Dataset, req: _Request):  # noqa: ANN202 - the takes table (pandas)
+    """The takes table, when the dataset can be split with ``req``: Y up, takes with
+    annotations, one long enough for each task's window; else ``SplitError``."""
     up = ds.manifest.conventions.get("up_axis", "Y")
     if up.upper() != "Y":
         raise SplitError(f"the dataset's up axis is {up!r}; the canonical frame expects Y up", path=ds.root)
@@ -688,30 +716,25 @@ def make_split(
                 f"{f', rollout {opts.rollout}' if t == 'trajectory' else ''}); the longest take has {longest}",
                 path=ds.root,
             )
-    if req.folds is not None:
-        assigns = fold_assignments(takes_df, req.scheme, folds=req.folds, seed=req.seed)
-    else:
-        assigns = [assign_sides(takes_df, req.scheme, seed=req.seed, test_couples=test_couples,
-                                test_participants=test_participants)]
-    splits_root = Path(root) if root is not None else ds.root / SPLITS_DIR
-    target = splits_root / name
-    with _dataset_held(ds.root, splits_root):
-        return _make(ds, name, req, assigns, takes_df, splits_root, target, force, progress)
+    return takes_df
 
 
 @contextmanager
-def _dataset_held(dataset_root: Path, splits_root: Path) -> Iterator[None]:
-    """A split written into its dataset's folder holds the dataset's writer lock (no convert or
+def _dataset_held(dataset_root: Path, splits_root: Path) -> Iterator[Dataset]:
+    """The dataset, opened and checked (``check_dataset``) under a lock held for the block: a
+    split written into its dataset's folder holds the dataset's writer lock (no convert or
     merge changes the frames it reads, and no two splits write at once); one written
-    elsewhere is refused while a writer holds the dataset."""
+    elsewhere holds a reader's shared lock. Either is refused while a writer holds the
+    dataset."""
     if _inside(splits_root, dataset_root):
         with writer_lock(dataset_root, "split"):
             _remove_leftovers(splits_root)
-            yield
+            ds = open_dataset(dataset_root)
+            check_dataset(ds)
+            yield ds
         return
-    if lock_is_held(dataset_root):
-        raise DatasetLockedError(dataset_root, read_holder(dataset_root))
-    yield
+    with reading_dataset(dataset_root, "split") as ds:
+        yield ds
 
 
 def _remove_leftovers(splits_root: Path) -> None:
@@ -725,6 +748,18 @@ def _remove_leftovers(splits_root: Path) -> None:
             shutil.rmtree(p, ignore_errors=True)
 
 
+def _remove_made(tmp: Path | None, made_root: Path | None) -> None:
+    """Remove what a failed split made: its temporary folder, and the splits folder when it
+    made it and nothing else is in it now."""
+    if tmp is not None:
+        shutil.rmtree(tmp, ignore_errors=True)
+    if made_root is not None:
+        try:
+            made_root.rmdir()  # only when empty
+        except OSError:
+            pass
+
+
 def _inside(path: Path, folder: Path) -> bool:
     try:
         path.resolve().relative_to(folder.resolve())
@@ -735,15 +770,18 @@ def _inside(path: Path, folder: Path) -> bool:
 
 def _make(ds: Dataset, name: str, req: _Request, assigns: list, takes_df,  # noqa: ANN001
           splits_root: Path, target: Path, force: bool, progress: Progress | None) -> MadeSplit:
-    sha = dataset_sha256(ds.root)
+    sha = ds.manifest_sha256  # of the dataset.json read (under the lock)
     found = _check_reuse(target, req, sha, force)
     if found is not None:
         return MadeSplit(path=target, splits=[p for p, _ in found], reused=True, manifests=[m for _, m in found])
+    handovers = ds.handovers()
+    made_root = not splits_root.exists()
     try:
         tmp = temp_folder(splits_root, f".{name}.partial-")
     except OSError as e:
+        if made_root:
+            _remove_made(None, splits_root)
         raise OutputExistsError(f"{splits_root}: cannot be written ({e.strerror or e})", path=splits_root) from None
-    handovers = ds.handovers()
     try:
         total = sum(len(a.train) + len(a.test) for a in assigns)
         done = [0]
@@ -758,7 +796,11 @@ def _make(ds: Dataset, name: str, req: _Request, assigns: list, takes_df,  # noq
         if now != sha:  # written elsewhere, and a convert ran meanwhile
             raise StaleSplitError(target / SPLIT_JSON, sha, now)
         replace_folder(tmp, target)
+    except ValidationError as e:  # a record the values of the dataset make invalid
+        _remove_made(tmp, splits_root if made_root else None)
+        raise SplitError(f"split {name}: {e.title} would be invalid: {validation_summary(e)}; the dataset's "
+                         "values cannot be split", path=ds.root) from None
     except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        _remove_made(tmp, splits_root if made_root else None)
         raise
     return MadeSplit(path=target, splits=[target / r if r else target for r in rel], manifests=manifests)

@@ -13,7 +13,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from hands_data.atomic import sha256_file
-from hands_data.errors import SplitError
+from hands_data.errors import SplitError, printable
 from hands_data.io.jsonfile import read_json_object
 from hands_data.records import InsidePath, Record, validate_versioned
 
@@ -38,6 +38,8 @@ __all__ = [
     "ColumnMap",
     "SCHEMA_MODELS",
     "read_split_manifest",
+    "check_split_lists",
+    "check_side_rows",
 ]
 
 #: Version of the on-disk layout of a split (``split.json``'s ``schema_version``).
@@ -242,5 +244,50 @@ def read_split_manifest(path: Path) -> SplitManifest:
     """A ``split.json``; ``SplitError`` when unreadable or invalid, ``SchemaVersionError`` for
     another major version; unknown keys are ignored with a warning."""
     raw = read_json_object(path, SplitError, max_bytes=_MAX_JSON)
-    return validate_versioned(raw, SplitManifest, path, reads=SPLIT_SCHEMA_VERSION,
-                              what="split manifest", error=SplitError)
+    m = validate_versioned(raw, SplitManifest, path, reads=SPLIT_SCHEMA_VERSION,
+                           what="split manifest", error=SplitError)
+    check_split_lists(path, m)
+    return m
+
+
+def _twice(items: list[str]) -> str | None:
+    seen: set[str] = set()
+    for x in items:
+        if x in seen:
+            return x
+        seen.add(x)
+    return None
+
+
+def check_split_lists(path: Path, manifest: SplitManifest) -> None:
+    """``split.json``'s lists say each thing once: on each side the participants, couples,
+    pairings and takes, the excluded pairings and takes, the listed files. Else ``SplitError``
+    naming the file, the list and the item (a reader would count a take twice)."""
+    lists: list[tuple[str, list[str]]] = []
+    for side in ("train", "test"):
+        s = manifest.side(side)
+        lists += [(f"{side}.participants", list(s.participants)),
+                  (f"{side}.couples", ["+".join(sorted(c)) for c in s.couples]),
+                  (f"{side}.pairings", list(s.pairings)), (f"{side}.takes", [t.take_id for t in s.takes])]
+    lists += [("excluded.pairings", list(manifest.excluded.pairings)),
+              ("excluded.takes", list(manifest.excluded.takes)), ("files", [f.path for f in manifest.files])]
+    for key, items in lists:
+        dup = _twice(items)
+        if dup is not None:
+            raise SplitError(f"{key} lists {printable(dup, 120)} more than once; each is listed once", path=path)
+
+
+def check_side_rows(path: Path, manifest: SplitManifest, side: str) -> None:
+    """The takes of a side lie end to end in its per-frame arrays: ``row_start`` of each the
+    previous one's end, the last ending at the side's ``n_frames``; else ``SplitError`` naming
+    ``path`` (``split.json``) and the take. (Checked where the arrays are read or built, after
+    ``check_split``'s leakage checks have had their say.)"""
+    s = manifest.side(side)
+    row = 0
+    for t in s.takes:
+        if t.row_start != row:
+            raise SplitError(f"{side}.takes: take {printable(t.take_id, 120)} starts at row {t.row_start}, "
+                             f"expected {row} (the end of the takes before it)", path=path)
+        row += t.n_frames
+    if row != s.n_frames:
+        raise SplitError(f"{side}.n_frames is {s.n_frames}, its takes have {row} frames", path=path)

@@ -26,12 +26,13 @@ from hands_data.split.make import SideArrays, read_side_arrays
 from hands_data.split.manifest import (
     NormFile,
     SplitManifest,
+    check_side_rows,
     check_split_files,
     read_norm_file,
     read_split_manifest,
 )
 
-__all__ = ["Split", "open_split", "open_folds"]
+__all__ = ["Split", "open_split", "open_folds", "check_split_rows"]
 
 _SPLIT_JSON = "split.json"
 _NORM_JSON = "norm.json"
@@ -124,12 +125,16 @@ class Split:
     def arrays(self, side: str) -> SideArrays:
         """The side's per-frame arrays: memory maps of ``arrays/*.npy`` when the split was
         materialised; otherwise built in memory from the dataset the split sits in (a few
-        seconds), or ``SplitError`` when there is none."""
+        seconds), or ``SplitError`` when there is none, or when the side's takes do not lie
+        end to end in its rows (``check_side_rows``) or the materialised arrays have other
+        shapes than ``split.json`` gives them."""
         side = self._side(side)
         if side not in self._arrays:
+            check_side_rows(self.path / _SPLIT_JSON, self.manifest, side)
             d = self.path / "arrays"
             if (d / f"human-{side}.npy").is_file():
                 load = {k: _load_npy(d / f"{k}-{side}.npy") for k in ("human", "robot", "canon", "state", "ranges")}
+                _check_arrays(d, side, self.manifest, load)
                 self._arrays[side] = SideArrays(**load)
             else:
                 self._arrays[side] = self._build_arrays(side)
@@ -299,7 +304,10 @@ def open_split(path: str | Path, *, dataset: str | Path | Dataset | None = None,
     """Open a split folder (the one holding ``split.json``).
 
     Every file ``split.json`` lists must be there with its recorded size (``verify``: its
-    sha256 too), else ``SplitError`` naming it.
+    sha256 too), else ``SplitError`` naming it; its lists must name each take, participant,
+    couple and pairing once (:func:`~hands_data.split.manifest.check_split_lists`), and every
+    window row lie inside the side's per-frame arrays (:func:`check_split_rows`), else
+    ``SplitError`` naming the file, row and column.
 
     The dataset is ``dataset`` or, when the split sits in one (``<dataset>/splits/<name>``), that
     one. If it is found and its ``dataset.json`` no longer has the sha256 the split was made
@@ -317,6 +325,7 @@ def open_split(path: str | Path, *, dataset: str | Path | Dataset | None = None,
     m = read_split_manifest(mpath)
     check_split_files(p, m, verify=verify)
     norm = read_norm_file(p / _NORM_JSON)
+    check_split_rows(p, m)
     if isinstance(dataset, Dataset):
         ds_path: Path | None = dataset.root
     elif dataset is not None:
@@ -330,6 +339,75 @@ def open_split(path: str | Path, *, dataset: str | Path | Dataset | None = None,
         if found != m.dataset.manifest_sha256:
             raise StaleSplitError(mpath, m.dataset.manifest_sha256, found)
     return Split(p, m, norm, ds_path)
+
+
+def check_split_rows(path: str | Path, manifest: SplitManifest) -> None:
+    """Every row a split's windows point at lies inside its side's per-frame arrays, so that a
+    batch never reads past them: the ``row`` column of ``windows-<side>.parquet`` and each
+    ``arrays/<task>-<side>-index.npy`` (a window of the task reads rows ``row - T + 1`` to
+    ``row`` (rot, timing) or ``row + T + l - 1`` (trajectory, every rollout step)); the side
+    has ``n_frames`` rows (``split.json``; :meth:`Split.arrays` checks the materialised arrays'
+    shapes when it loads them). Else ``SplitError`` naming the file, the row (entry) and the
+    column. Reads the window tables' row and task columns and the index arrays."""
+    p = Path(path)
+    opts = manifest.options
+    t, steps = opts.window, opts.rollout
+    for side in _SIDES:
+        s = manifest.side(side)
+        n = s.n_frames
+        wpath = p / f"windows-{side}.parquet"
+        try:
+            w = pq.read_table(wpath, columns=["row", *opts.tasks]).to_pandas()
+        except (OSError, KeyError, ValueError) as e:  # a missing column: ArrowInvalid, a ValueError
+            raise SplitError(f"not a window table of this split ({e})", path=wpath) from None
+        rows = w["row"].to_numpy(dtype=np.int64, na_value=-1)
+        _check_rows(wpath, side, rows, np.arange(len(rows)), 0, 1, n, "a", column="row")
+        for task in opts.tasks:
+            lo, hi = -t + 1, (t + steps if task == "trajectory" else 1)
+            flag = w[task].to_numpy(dtype=bool, na_value=False)
+            _check_rows(wpath, side, rows[flag], np.flatnonzero(flag), lo, hi, n, f"a {task}", column="row")
+            ipath = p / "arrays" / f"{task}-{side}-index.npy"
+            if ipath.is_file():
+                index = _load_npy(ipath)
+                if index.ndim != 1 or index.dtype.kind not in "iu":
+                    raise SplitError(f"holds {index.dtype} of shape {index.shape}; expected (windows,) int64",
+                                     path=ipath)
+                _check_rows(ipath, side, np.asarray(index, dtype=np.int64), np.arange(len(index)), lo, hi, n,
+                            f"a {task}", column=None)
+
+
+def _check_arrays(d: Path, side: str, manifest: SplitManifest, arrays: dict[str, NDArray]) -> None:
+    """The materialised arrays of a side have its rows, joints and takes (``SplitError``
+    naming the file otherwise)."""
+    s = manifest.side(side)
+    n = s.n_frames
+    shapes = {"human": (n, len(manifest.options.joints), 9), "robot": (n, 3), "canon": (n, 4), "state": (n,),
+              "ranges": (len(s.takes), 2)}
+    for key, shape in shapes.items():
+        if arrays[key].shape != shape:
+            raise SplitError(f"has shape {arrays[key].shape}; split.json's {side} side needs {shape}",
+                             path=d / f"{key}-{side}.npy")
+    want = np.array([[x.row_start, x.row_start + x.n_frames] for x in s.takes], dtype=np.int64).reshape(-1, 2)
+    got = np.asarray(arrays["ranges"])
+    if not np.array_equal(got, want):
+        i = int(np.flatnonzero((got != want).any(axis=1))[0])
+        raise SplitError(f"row {i}: [{got[i, 0]}, {got[i, 1]}), split.json's take {s.takes[i].take_id} has "
+                         f"[{want[i, 0]}, {want[i, 1]})", path=d / f"ranges-{side}.npy")
+
+
+def _check_rows(path: Path, side: str, rows: NDArray[np.int64], where: NDArray[np.int64], lo: int, hi: int,
+                n: int, what: str, *, column: str | None) -> None:
+    """``rows + lo .. rows + hi - 1`` inside ``0 .. n - 1``; else ``SplitError`` naming the first
+    row (``where``: its row in the file) and ``column``."""
+    bad = (rows + lo < 0) | (rows + hi > n)
+    if not bad.any():
+        return
+    i = int(np.flatnonzero(bad)[0])
+    r = int(rows[i])
+    place = f"row {int(where[i])}, column {column}" if column else f"entry {int(where[i])}"
+    reads = f"rows {r + lo}..{r + hi - 1}" if hi - lo > 1 else f"row {r}"
+    raise SplitError(f"{place}: {what} window at row {r} reads {reads}, outside the {n} rows of the {side} "
+                     "side's per-frame arrays; make the split again with --force", path=path)
 
 
 def open_folds(path: str | Path, **kwargs: object) -> list[Split]:

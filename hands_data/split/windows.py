@@ -23,8 +23,8 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from hands_data.errors import DatasetError, SplitError
-from hands_data.layout import HANDOVERS_TABLE
+from hands_data.dataset_checks import checked_handovers
+from hands_data.errors import SplitError
 from hands_data.split.features import TakeFeatures, to_canonical_points, to_canonical_vectors
 
 __all__ = ["STATES", "KIND_STATE", "TakeEvents", "checked_handovers", "take_events", "window_frames", "TakeWindows",
@@ -61,31 +61,6 @@ class TakeEvents:
     frame_event: NDArray[np.int32]
 
 
-def checked_handovers(take_id: str, n_frames: int, handovers: pd.DataFrame) -> pd.DataFrame:
-    """A take's rows of ``handovers.parquet`` in frame order, checked: a known kind, a span
-    ``start_frame .. end_frame`` (inclusive) inside the take's ``0 .. n_frames - 1``, no two
-    overlapping (a frame has one state), a transfer frame (where there is one) inside its
-    span. Raises ``DatasetError`` naming the handover otherwise."""
-    h = handovers.sort_values("start_frame", kind="stable")
-    ids = [str(x) for x in h["handover_id"]]
-    start = h["start_frame"].to_numpy(dtype=np.int64)
-    end = h["end_frame"].to_numpy(dtype=np.int64)
-    tf = h["transfer_frame"].to_numpy(dtype=np.float64)
-    for k, kind in enumerate(str(x) for x in h["kind"]):
-        where = f"{HANDOVERS_TABLE}: handover {ids[k]} of take {take_id}"
-        if kind not in KIND_STATE:
-            raise DatasetError(f"{where} has kind {kind!r}; expected {' or '.join(KIND_STATE)}")
-        if not 0 <= start[k] <= end[k] < n_frames:
-            raise DatasetError(f"{where} spans frames {start[k]}..{end[k]}, outside the take's "
-                               f"0..{n_frames - 1}")
-        if k and start[k] <= end[k - 1]:
-            raise DatasetError(f"{where} overlaps handover {ids[k - 1]}; a frame has one handover state")
-        if np.isfinite(tf[k]) and not start[k] <= tf[k] <= end[k]:
-            raise DatasetError(f"{where} has its transfer at frame {int(tf[k])}, outside its frames "
-                               f"{start[k]}..{end[k]}")
-    return h
-
-
 def take_events(take_id: str, n_frames: int, handovers: pd.DataFrame, feats: TakeFeatures) -> TakeEvents:
     """Events and per-frame labels of one take from its rows of ``handovers.parquet``.
 
@@ -94,7 +69,8 @@ def take_events(take_id: str, n_frames: int, handovers: pd.DataFrame, feats: Tak
     nearest to the nearer user palm (``transfer_source = "nearest-palm"``). The user's active
     hand is the palm nearer the EE at ``t_tr``. Hand-over: giver = the robot participant's right
     palm, receiver = the active palm; take-back: the reverse. Raises ``DatasetError`` for rows
-    that :func:`checked_handovers` refuses.
+    that :func:`hands_data.dataset_checks.checked_handovers` refuses (``check_dataset`` has
+    refused them already where the dataset was checked).
     """
     h = checked_handovers(take_id, n_frames, handovers)
     e = len(h)

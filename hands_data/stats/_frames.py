@@ -69,22 +69,23 @@ def take_entries(ds: Dataset) -> dict[str, TakeEntry]:
 def read_actor(ds: Dataset, entry: TakeEntry, actor: Actor, *, rotations: bool = True) -> ActorFrames:
     """Read one actor's positions (and rotations) in one pass over its frames file.
 
-    Raises ``DatasetError`` (naming the file) when the file is missing or damaged, or when its
-    joint count disagrees with the actor's skeleton.
+    Raises ``DatasetError`` (naming the file) when the file is missing or damaged, when it
+    holds another number of frames than the take, or when its joint count disagrees with the
+    actor's skeleton. A take without frames gives ``(0, J, 3)`` and ``(0, J, 4)`` arrays.
     """
     take = entry.take.take_id
     where = f"{ds.root}: take {take}, actor {actor.name}"
     cols = ["positions", "rotations"] if rotations else ["positions"]
     table = ds.arrow_frames(take, actor.name, cols)
+    fpath = ds.frames_file(take, actor.name)
+    if table.num_rows != entry.take.n_frames:
+        raise DatasetError(f"{fpath}: {table.num_rows} frames, but dataset.json gives take {take} "
+                           f"{entry.take.n_frames}", path=fpath)
     skel = ds.skeleton(take, actor.name)
     names = tuple(skel.joint_names)
-    fpath = ds.frames_file(take, actor.name)
-    pos = frames_array(table, "positions", 3, path=fpath)
-    if pos.shape[1] != len(names):
-        raise DatasetError(
-            f"{where}: {pos.shape[1]} joints per frame, expected {len(names)} (skeleton "
-            f"{skel.skeleton_id})", path=ds.root)
-    rot = (frames_array(table, "rotations", 4, path=fpath) if rotations
+    # joints: the skeleton's (checked equal to the file's by check_dataset); F may be 0
+    pos = frames_array(table, "positions", 3, path=fpath, joints=len(names))
+    rot = (frames_array(table, "rotations", 4, path=fpath, joints=len(names)) if rotations
            else np.empty((pos.shape[0], 0, 4), np.float32))
     return ActorFrames(
         take_id=take, actor=actor.name, role=actor.role, names=names,

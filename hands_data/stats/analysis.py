@@ -1,4 +1,6 @@
-"""Every analysis of a dataset in one pass over its frames (what ``hands-data stats`` runs)."""
+"""Every analysis of a dataset in one pass over its frames (what ``hands-data stats`` runs),
+read under the dataset's shared lock from one version of it
+(:func:`~hands_data.dataset_checks.reading_dataset`)."""
 
 from __future__ import annotations
 
@@ -11,6 +13,7 @@ from pathlib import Path
 import pandas as pd
 
 from hands_data.dataset import Dataset
+from hands_data.dataset_checks import reading_dataset
 from hands_data.records import TakeEntry
 
 from ._frames import actor_of_role, handovers_table, read_actor, take_entries
@@ -35,11 +38,13 @@ __all__ = ["StatsResult", "analyse"]
 @dataclass
 class StatsResult:
     """Every table of :func:`analyse` (pandas DataFrames; each documented by the function of
-    the same name in :mod:`hands_data.stats`)."""
+    the same name in :mod:`hands_data.stats`). ``manifest_sha256``: the sha256 of the
+    ``dataset.json`` they were computed from."""
 
     root: Path
     schema_version: str
     tool_version: str
+    manifest_sha256: str
     n_takes: int
     n_failed: int
     counts: pd.DataFrame
@@ -70,16 +75,26 @@ def _one_take(ds: Dataset, e: TakeEntry, handovers: pd.DataFrame | None, th: Qua
     return scan_take(actors, th), palms, points
 
 
-def analyse(ds: Dataset, thresholds: QualityThresholds | None = None, *,
+def analyse(dataset: Dataset | str | Path, thresholds: QualityThresholds | None = None, *,
             progress: Callable[[int, int], None] | None = None, threads: int | None = None) -> StatsResult:
-    """Run every analysis, reading each take's frames once.
+    """Run every analysis of the dataset (a folder or an opened :class:`Dataset`, opened again
+    under the lock), reading each take's frames once.
 
-    ``threads``: takes read and measured at once (default: the CPU count, at most 4; Parquet
-    decoding and numpy run outside the GIL); the result does not depend on it.
-    ``progress(done, total)`` is called after each take. Raises ``NoHandoversError`` for a
-    dataset without handovers and ``DatasetError`` for missing or damaged files.
+    The dataset is read under its shared lock and checked first
+    (:func:`~hands_data.dataset_checks.reading_dataset`), so every table comes from the one
+    version whose ``dataset.json`` sha256 the result records. ``threads``: takes read and
+    measured at once (default: the CPU count, at most 4; Parquet decoding and numpy run
+    outside the GIL); the result does not depend on it. ``progress(done, total)`` is called
+    after each take. Raises ``DatasetLockedError`` while a writer holds the dataset,
+    ``NoHandoversError`` for a dataset without handovers and ``DatasetError`` for missing,
+    damaged or inconsistent files.
     """
-    th = thresholds or QualityThresholds()
+    with reading_dataset(dataset, "stats") as ds:
+        return _analyse(ds, thresholds or QualityThresholds(), progress, threads)
+
+
+def _analyse(ds: Dataset, th: QualityThresholds, progress: Callable[[int, int], None] | None,
+             threads: int | None) -> StatsResult:
     ho = handovers_table(ds)
     by_take = dict(tuple(ho.groupby("take_id", sort=False)))
     entries = list(take_entries(ds).values())
@@ -105,7 +120,7 @@ def analyse(ds: Dataset, thresholds: QualityThresholds | None = None, *,
     m = ds.manifest
     return StatsResult(
         root=ds.root, schema_version=m.schema_version, tool_version=m.tool_version,
-        n_takes=len(entries), n_failed=len(m.failed),
+        manifest_sha256=ds.manifest_sha256, n_takes=len(entries), n_failed=len(m.failed),
         counts=c, repetitions=repetitions(ds), durations=d,
         handover_durations=per_handover, transfer_points=pts,
         transfer_regions=regions, palm_points=palm, palm_coverage=palm_coverage(ds, palm),

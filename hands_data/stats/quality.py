@@ -1,5 +1,6 @@
-"""Mocap quality: which degrees of freedom move, bone-length constancy, joint-speed jumps,
-interpenetrating actors, and the takes' sync; each take gets a short list of findings.
+"""Mocap quality: takes without frames, non-finite values, which degrees of freedom move, bone-length constancy,
+joint-speed jumps, interpenetrating actors, and the takes' sync; each take gets a short list of
+findings.
 
 Every check reads the converted frames (world positions, local rotations) and compares with
 :class:`QualityThresholds`; ``docs/stats.md`` gives the reasons for each default.
@@ -42,7 +43,7 @@ __all__ = [
 ]
 
 #: The checks a finding can come from.
-CHECKS = ("sync", "frozen-joint", "bone-length", "jump", "interpenetration")
+CHECKS = ("sync", "no-frames", "non-finite", "frozen-joint", "bone-length", "jump", "interpenetration")
 #: A joint whose local rotation changes by less than this (every quaternion component, over the
 #: whole take) holds one value: a tracked joint's jitter changes it by far more, float32
 #: rounding of a held value by far less.
@@ -89,7 +90,12 @@ class ActorScan:
     mean length, sd, range (m) and whether it changes length beyond the threshold;
     ``bone_bad_frames``: frames where a stretched bone is off its median length by more than
     half its allowed range. ``jump_frames``: frames some joint reached faster than the speed
-    limit; ``jump_joints``: how many joints did so in some frame.
+    limit; ``jump_joints``: how many joints did so in some frame. ``nonfinite``: per quantity
+    (``positions``, ``rotations``) holding a NaN or an infinity, the joints that do and the
+    frames where one does; the other measurements skip the frames with any non-finite value.
+    Without a frame left (a take without frames, or none finite) nothing is measured:
+    ``dof_range`` is empty, the bone values NaN, no joint constant; ``max_speed`` is NaN
+    without two neighbouring finite frames.
     """
 
     take_id: str
@@ -110,6 +116,7 @@ class ActorScan:
     max_speed_joint: str
     jump_frames: NDArray[np.int64]
     jump_joints: int = 0
+    nonfinite: dict[str, tuple[tuple[str, ...], NDArray[np.int64]]] = field(default_factory=dict)
 
 
 @dataclass
@@ -179,65 +186,93 @@ def _dof_plan(names: tuple[str, ...], profile: SkeletonProfile) -> _DofPlan:
     return plan
 
 
+def _nonfinite(values: NDArray[np.floating], names: Sequence[str]
+               ) -> tuple[NDArray[np.bool_], tuple[tuple[str, ...], NDArray[np.int64]] | None]:
+    """``(F,)`` frames whose values ``(F, J, k)`` are all finite, and (when some are not) the
+    joints and frames with a non-finite value."""
+    bad = ~np.isfinite(values).all(axis=-1)  # (F, J)
+    frames = bad.any(axis=1)
+    if not frames.any():
+        return ~frames, None
+    joints = tuple(n for n, b in zip(names, bad.any(axis=0).tolist(), strict=True) if b)
+    return ~frames, (joints, np.flatnonzero(frames).astype(np.int64))
+
+
 def scan_actor(a: ActorFrames, th: QualityThresholds, *,
                profile: SkeletonProfile = CAPTURY69) -> ActorScan:
-    """Measure one actor: constant joints, the range of each profile DoF, bone lengths and
-    joint speeds (see :class:`ActorScan`)."""
+    """Measure one actor: non-finite values, constant joints, the range of each profile DoF,
+    bone lengths and joint speeds (see :class:`ActorScan`)."""
     f, j = a.positions.shape[:2]
-    rot = a.rotations
-    constant = (np.ptp(rot, axis=0).max(axis=-1) <= _CONSTANT_QUAT) if f else np.ones(j, bool)
+    ok_pos, bad_pos = _nonfinite(a.positions, a.names)
+    ok_rot, bad_rot = _nonfinite(a.rotations, a.names)
+    nonfinite = {q: v for q, v in (("positions", bad_pos), ("rotations", bad_rot)) if v is not None}
+    keep = ok_pos & ok_rot  # the frames every other check measures
+    if keep.all():
+        pos, rot = a.positions, a.rotations
+    else:
+        pos, rot = a.positions[keep], a.rotations[keep]
+    fk = pos.shape[0]
+    # without a (finite) frame nothing is measured: no joint is known to hold still or to move
+    constant = np.ptp(rot, axis=0).max(axis=-1) <= _CONSTANT_QUAT if fk else np.zeros(j, bool)
 
     plan = _dof_plan(a.names, profile)
     dof_range: dict[tuple[str, str], float] = {}
-    for i, name in plan.translation:
-        r = _ranges(a.positions[:, i], None)
-        for k, ax in enumerate("XYZ"):
-            dof_range[(name, f"{ax}position")] = float(r[k])
-    for i, name, axes in plan.rotation:
-        if constant[i]:
-            for ax in axes:
-                dof_range[(name, f"{ax}rotation")] = 0.0
-    for order, members in plan.by_order.items():
-        moving = [m for m in members if not constant[m[0]]]
-        if not moving:
-            continue
-        ang = rotmat_to_euler(unitquat_to_rotmat(rot[:, [m[0] for m in moving]]), order, extrinsic=False)
-        r = _ranges(ang, 360.0)
-        for k, (_, name, axes) in enumerate(moving):
-            for m, ax in enumerate(axes):
-                dof_range[(name, f"{ax}rotation")] = float(r[k, m])
+    if fk:
+        for i, name in plan.translation:
+            r = _ranges(pos[:, i], None)
+            for k, ax in enumerate("XYZ"):
+                dof_range[(name, f"{ax}position")] = float(r[k])
+        for i, name, axes in plan.rotation:
+            if constant[i]:
+                for ax in axes:
+                    dof_range[(name, f"{ax}rotation")] = 0.0
+        for order, members in plan.by_order.items():
+            moving = [m for m in members if not constant[m[0]]]
+            if not moving:
+                continue
+            ang = rotmat_to_euler(unitquat_to_rotmat(rot[:, [m[0] for m in moving]]), order, extrinsic=False)
+            r = _ranges(ang, 360.0)
+            for k, (_, name, axes) in enumerate(moving):
+                for m, ax in enumerate(axes):
+                    dof_range[(name, f"{ax}rotation")] = float(r[k, m])
 
     child = np.flatnonzero(a.parents >= 0)
     par = a.parents[child]
-    pos = a.positions  # float32: its rounding (~0.1 um at 1 m) is far below every threshold
-    length = _norm(pos[:, child] - pos[:, par])  # (F, bones)
-    if f:
+    # float32: its rounding (~0.1 um at 1 m) is far below every threshold
+    length = _norm(pos[:, child] - pos[:, par])  # (F kept, bones)
+    if fk:
         mean = length.mean(0, dtype=np.float64)
         sd = length.std(0, dtype=np.float64)
         rng = np.ptp(length, 0).astype(np.float64)
     else:
-        mean = sd = rng = np.zeros(child.size)
+        mean = sd = rng = np.full(child.size, np.nan)
     allowed = np.maximum(th.bone_abs_m, th.bone_rel * mean)
     stretched = rng > allowed
     bad = np.empty(0, np.int64)
     if stretched.any():
         med = np.median(length[:, stretched], axis=0)
         bad = np.flatnonzero((np.abs(length[:, stretched] - med) > allowed[stretched] / 2).any(axis=1))
+        if fk < f:
+            bad = np.flatnonzero(keep)[bad]  # back to the take's frame numbers
 
     dt = np.float32(a.frame_period_ns / 1e9)
+    max_speed, max_joint, jumps, jump_joints = float("nan"), "", np.empty(0, np.int64), 0
     if f > 1:
-        speed = _norm(np.diff(pos, axis=0)) / dt  # (F-1, J)
+        with np.errstate(invalid="ignore", over="ignore"):  # inf - inf: NaN, skipped below
+            speed = _norm(np.diff(a.positions, axis=0)) / dt  # (F-1, J); NaN next to a non-finite frame
+        if nonfinite:
+            speed = np.where(np.isfinite(speed), speed, -np.inf)
         k = int(np.argmax(speed))
         max_speed, max_joint = float(speed.flat[k]), a.names[k % j]
+        if max_speed == -np.inf:  # no two neighbouring frames are finite
+            max_speed, max_joint = float("nan"), ""
         fast = speed > th.max_speed_m_s
         jumps = np.flatnonzero(fast.any(axis=1)) + 1
         jump_joints = int(fast.any(axis=0).sum())
-    else:
-        max_speed, max_joint, jumps, jump_joints = 0.0, "", np.empty(0, np.int64), 0
     return ActorScan(
         a.take_id, a.actor, a.role, f, a.names, constant, dof_range,
         [a.names[c] for c in child], [a.names[p] for p in par], mean, sd, rng, stretched,
-        bad.astype(np.int64), max_speed, max_joint, jumps.astype(np.int64), jump_joints)
+        bad.astype(np.int64), max_speed, max_joint, jumps.astype(np.int64), jump_joints, nonfinite)
 
 
 def _core_points(a: ActorFrames, profile: SkeletonProfile) -> NDArray[np.float32]:
@@ -273,9 +308,11 @@ def scan_take(actors: Sequence[ActorFrames], th: QualityThresholds, *,
     their trunks come (:func:`core_distance`)."""
     scan = TakeScan(actors[0].take_id if actors else "", [scan_actor(a, th, profile=profile) for a in actors])
     if len(actors) == 2:
-        d = core_distance(actors[0], actors[1], profile=profile)
-        if d.size:
-            scan.min_core_distance = float(d.min())
+        with np.errstate(invalid="ignore", over="ignore"):  # non-finite frames give NaN, skipped
+            d = core_distance(actors[0], actors[1], profile=profile)
+        finite = d[np.isfinite(d)]
+        if finite.size:
+            scan.min_core_distance = float(finite.min())
             scan.close_frames = np.flatnonzero(d < th.min_core_distance_m).astype(np.int64)
     return scan
 
@@ -298,6 +335,15 @@ def _frames_text(frames: NDArray[np.int64]) -> str:
     runs = np.split(frames, np.flatnonzero(np.diff(frames) > 1) + 1)
     parts = [f"{r[0]}" if r.size == 1 else f"{r[0]}-{r[-1]}" for r in runs[:3]]
     return ", ".join(parts) + (f" and {len(runs) - 3} more runs" if len(runs) > 3 else "")
+
+
+def _joints_text(joints: Sequence[str], of: int) -> str:
+    """``joints`` in a few words: every one of them, or the first few and how many more."""
+    if len(joints) == of and of > 1:
+        return f"all {of} joints"
+    if len(joints) <= 6:
+        return ", ".join(joints)
+    return f"{', '.join(joints[:5])} and {len(joints) - 5} more joints"
 
 
 def _finding(take: str, check: str, actor: str, subject: str, value: float | None, unit: str,
@@ -384,6 +430,9 @@ def _build(scans: Sequence[TakeScan], sync: pd.DataFrame, th: QualityThresholds,
     findings = _sync_findings(sync, th)
     tq_rows = []
     for s in scans:
+        if s.actors and not any(a.frames for a in s.actors):
+            findings.append(_finding(s.take_id, "no-frames", "", "", None, "frames", None, None,
+                                     "the take has no frames: none of its motion can be measured"))
         for a in s.actors:
             frozen = []
             for n, c in zip(a.names, a.constant.tolist(), strict=True):
@@ -401,8 +450,15 @@ def _build(scans: Sequence[TakeScan], sync: pd.DataFrame, th: QualityThresholds,
                     s.take_id, "frozen-joint", a.actor, names, float(len(frozen)), "joints", None, None,
                     f"{a.actor}: {names} hold{'s' if len(frozen) == 1 else ''} one rotation for the whole take "
                     f"({n0} varies in {v0} of {o0} other {a.role} takes)"))
+            for quantity, (joints, frames) in a.nonfinite.items():
+                shown = _joints_text(joints, len(a.names))
+                findings.append(_finding(
+                    s.take_id, "non-finite", a.actor, shown, float(len(joints)), "joints", None, frames,
+                    f"{a.actor}: {quantity} of {shown} not finite (NaN or infinite) in {frames.size} of "
+                    f"{a.frames} frames ({_frames_text(frames)}); the other checks skip those frames"))
             bad = np.flatnonzero(a.bone_stretched)
-            worst = int(np.argmax(a.bone_range)) if a.bone_range.size else None
+            measured = np.isfinite(a.bone_range)
+            worst = int(np.argmax(np.where(measured, a.bone_range, -np.inf))) if measured.any() else None
             if bad.size:
                 w = int(bad[np.argmax(a.bone_range[bad])])
                 mean, rng = float(a.bone_mean[w]), float(a.bone_range[w])

@@ -11,8 +11,9 @@ from pydantic import BaseModel, ConfigDict, Field
 
 __all__ = ["STATS_VERSION", "StatsReport", "SCHEMA_MODELS"]
 
-#: Version of the ``stats.json`` layout.
-STATS_VERSION = "1.0"
+#: Version of the ``stats.json`` layout. 1.1: ``dataset.manifest_sha256``, the ``no-frames`` and
+#: ``non-finite`` checks, ``take_quality.max_speed_m_s`` null without two neighbouring finite frames.
+STATS_VERSION = "1.1"
 
 Num = float | None
 
@@ -25,6 +26,8 @@ class DatasetInfo(_Row):
     path: str = Field(description="the dataset folder as given")
     schema_version: str
     tool_version: str = Field(description="hands-data version that converted it")
+    manifest_sha256: str = Field(pattern=r"^[0-9a-f]{64}$",
+                                 description="sha256 of the dataset.json the report was computed from")
     takes: int = Field(ge=0)
     failed_takes: int = Field(ge=0)
 
@@ -157,7 +160,7 @@ class TakeQualityRow(_Row):
     worst_bone: str
     bone_range_m: Num
     stretched_bones: int = Field(ge=0)
-    max_speed_m_s: float
+    max_speed_m_s: Num = Field(description="null when no two neighbouring frames have finite positions")
     max_speed_joint: str
     jump_frames: int = Field(ge=0)
     min_core_distance_m: Num
@@ -166,7 +169,7 @@ class TakeQualityRow(_Row):
 
 class FindingRow(_Row):
     take_id: str
-    check: Literal["sync", "frozen-joint", "bone-length", "jump", "interpenetration"]
+    check: Literal["sync", "no-frames", "non-finite", "frozen-joint", "bone-length", "jump", "interpenetration"]
     actor: str
     subject: str
     value: Num

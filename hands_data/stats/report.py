@@ -1,6 +1,9 @@
 """The stats report: ``report.md`` (tables, figures linked), a self-contained ``report.html``
 (figures embedded as base64 PNG, no external resource), ``stats.json`` (every number,
-validated by :class:`~hands_data.stats.record.StatsReport`) and ``figures/*.png``.
+validated by :class:`~hands_data.stats.record.StatsReport`), ``figures/*.png`` and the output
+marker (:mod:`hands_data.outputs`: kind ``stats-report``, the dataset and the sha256 of its
+``dataset.json``). The report is written whole into a temporary folder beside its place and
+renamed into it, so a failure leaves the previous report (or nothing) and no temporary.
 """
 
 from __future__ import annotations
@@ -10,6 +13,7 @@ import html
 import json
 import math
 import re
+import shutil
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -19,12 +23,12 @@ import pandas as pd
 from pydantic import ValidationError
 
 from hands_data._version import __version__
-from hands_data.atomic import atomic_write_bytes
-from hands_data.errors import DatasetError, OutputExistsError
+from hands_data.atomic import atomic_write_bytes, replace_folder, temp_folder
+from hands_data.errors import DatasetError, ExportError
+from hands_data.outputs import check_output_folder, write_marker
 from hands_data.records import ACTIVITIES
 
 from .analysis import StatsResult
-from .figures import FIGURE_NAMES
 from .paper import PAPER_SOURCE, paper_figures
 from .quality import findings_by_take
 from .record import StatsReport
@@ -124,7 +128,7 @@ def _sections(r: StatsResult, figures: Sequence[str]) -> list[_Section]:
     intro = _Section("Dataset", [
         f"Dataset `{r.root}`: {r.n_takes} takes ({r.n_failed} failed in conversion), "
         f"{int(counts_all['handovers'])} handovers; converted by hands-data {r.tool_version} "
-        f"(schema {r.schema_version}).",
+        f"(schema {r.schema_version}); dataset.json sha256 `{r.manifest_sha256}`.",
         f"Columns marked **paper** are the {PAPER_SOURCE}: they are quoted, not computed from "
         "this dataset.",
         _table(_comparison_cells(r.comparison), {"quantity": "quantity", "ours": "this dataset",
@@ -201,7 +205,9 @@ def _sections(r: StatsResult, figures: Sequence[str]) -> list[_Section]:
     by_take = findings_by_take(q.findings)
     th = q.thresholds
     blocks = [
-        f"Checks: frozen joints (one rotation for a whole take while the joint varies in at least "
+        "Checks: takes without frames, non-finite positions and rotations (the other checks "
+        "skip those frames), "
+        f"frozen joints (one rotation for a whole take while the joint varies in at least "
         f"{th.frozen_share:.0%} of the role's other takes), bone lengths (range over "
         f"max({th.bone_abs_m * 100:g} cm, {th.bone_rel:.0%})), jumps (a joint faster than "
         f"{th.max_speed_m_s:g} m/s), interpenetration (trunk centre lines under "
@@ -330,7 +336,7 @@ def _stats_report(r: StatsResult, figures: Sequence[object], notes: Sequence[str
     return StatsReport(
         tool_version=__version__,
         dataset={"path": str(r.root), "schema_version": r.schema_version, "tool_version": r.tool_version,
-                 "takes": r.n_takes, "failed_takes": r.n_failed},
+                 "manifest_sha256": r.manifest_sha256, "takes": r.n_takes, "failed_takes": r.n_failed},
         thresholds={k: float(v) for k, v in asdict(q.thresholds).items()},
         paper=_records(paper_figures()),
         comparison=_records(r.comparison),
@@ -390,36 +396,44 @@ def render_report(r: StatsResult, *, figures: bool | None = None
 
 
 def check_report_folder(folder: str | Path, *, force: bool = False) -> None:
-    """Refuse ``folder`` before any work: ``OutputExistsError`` when it is not a folder, or
-    (unless ``force``) holds a file of a report already (remedy ``force``)."""
-    root = Path(folder)
-    if root.exists() and not root.is_dir():
-        raise OutputExistsError(f"{root}: exists and is not a folder", path=root)
-    if force:
-        return
-    there = [p for p in (*REPORT_FILES, *(f"figures/{n}.png" for n in FIGURE_NAMES)) if (root / p).exists()]
-    if there:
-        raise OutputExistsError(f"{root}: holds a report already ({', '.join(there[:3])})", path=root / there[0],
-                                remedy="force")
+    """Refuse ``folder`` before any work (:func:`~hands_data.outputs.check_output_folder`):
+    ``OutputPlaceError`` for a symbolic link, a file, a folder inside a dataset, a split or
+    another output, or a non-empty folder that is not a stats report; ``OutputExistsError``
+    (remedy ``force``) for a report unless ``force``."""
+    check_output_folder(folder, "stats-report", force=force, flag="--report")
 
 
 def write_report(r: StatsResult, folder: str | Path, *, figures: bool | None = None, force: bool = False,
                  progress: Callable[[str], None] | None = None) -> ReportFiles:
-    """Write the report into ``folder`` (made if missing): ``report.md``, ``report.html``,
-    ``stats.json`` and ``figures/*.png`` (see :func:`render_report` for ``figures``).
+    """Write the report into ``folder``: ``report.md``, ``report.html``, ``stats.json``,
+    ``figures/*.png`` and the output marker (see :func:`render_report` for ``figures``).
 
-    Everything is rendered in memory first, then each file is written atomically. A file of
-    the report that exists already raises ``OutputExistsError`` (remedy ``force``) unless
-    ``force``; other files in ``folder`` are left alone.
+    ``folder`` is refused as :func:`check_report_folder` says (a report there is replaced only
+    with ``force``, and nothing else ever is). Everything is rendered in memory, written into
+    a temporary folder beside ``folder`` and renamed into place: on any error the previous
+    report (or nothing) stays at ``folder`` and no temporary is left. Raises ``ExportError``
+    when the folder cannot be written.
     """
-    root = Path(folder)
-    check_report_folder(root, force=force)
+    given = Path(folder)
+    check_report_folder(given, force=force)
     files, names, notes = render_report(r, figures=figures)
-    written = []
-    for rel, data in files.items():  # report.html last: it is what a reader opens
-        if progress is not None:
-            progress(rel)
-        atomic_write_bytes(root / rel, data)
-        written.append(root / rel)
-    return ReportFiles(folder=root, paths=tuple(written), figures=names, notes=notes)
-
+    root = given.absolute()  # its parent holds the temporary (``--report .`` too)
+    try:
+        tmp = temp_folder(root.parent, f".{root.name}.partial-")
+    except OSError as e:
+        raise ExportError(f"{given}: cannot be written ({e.strerror or e})", path=given) from None
+    try:
+        for rel, data in files.items():  # report.html last: it is what a reader opens
+            if progress is not None:
+                progress(rel)
+            atomic_write_bytes(tmp / rel, data)
+        write_marker(tmp, "stats-report", dataset=r.root, manifest=r.manifest_sha256, at=root)
+        check_report_folder(given, force=force)  # again: the folder may have changed meanwhile
+        try:
+            replace_folder(tmp, root)
+        except OSError as e:
+            raise ExportError(f"{given}: cannot be replaced ({e.strerror or e})", path=given) from None
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return ReportFiles(folder=given, paths=tuple(given / rel for rel in files), figures=names, notes=notes)
