@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from hands_data.domain.motion import Motion
+from hands_data.domain.skeleton_profile import CAPTURY69
 from hands_data.kinematics.rotations import euler_to_rotmat
-from hands_data.motion import Motion
-from hands_data.skeleton_profile import CAPTURY69
 
 PERIOD_NS = 40_000_000
 

@@ -35,9 +35,9 @@ import sys
 import numpy as np
 from hands_data.io.bvh import write_bvh
 from hands_data.kinematics.rotations import euler_to_rotmat
-from hands_data.motion import Motion
+from hands_data.domain.motion import Motion
 try:
-    from hands_data.skeleton_profile import CAPTURY69
+    from hands_data.domain.skeleton_profile import CAPTURY69
 except ImportError:  # a checkout from before the reshape
     from hands_data.profile import CAPTURY69
 n = 7500
@@ -70,8 +70,8 @@ read_bvh(sys.argv[1]).world_positions()
 import sys, tempfile
 from pathlib import Path
 try:
-    from hands_data.assembly import assemble_take
-    from hands_data.discovery import discover
+    from hands_data.pipeline.assembly import assemble_take
+    from hands_data.pipeline.discovery import discover
 except ImportError:  # a checkout from before the reshape
     from hands_data.take import assemble_take, discover
 from hands_data.export.parquet import write_frames

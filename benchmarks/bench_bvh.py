@@ -36,7 +36,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:
-    from hands_data.motion import Motion
+    from hands_data.domain.motion import Motion
 
 
 def _peak_rss_mib() -> float:
@@ -47,10 +47,10 @@ def _peak_rss_mib() -> float:
 
 def make_take(n_frames: int, seed: int = 0) -> Motion:
     """A Captury-69 :class:`Motion` with smooth random rotations inside the profile's limits."""
-    from hands_data.conventions import CAPTURY_FRAME_PERIOD_NS
+    from hands_data.domain.conventions import CAPTURY_FRAME_PERIOD_NS
+    from hands_data.domain.motion import Motion
+    from hands_data.domain.skeleton_profile import CAPTURY69
     from hands_data.kinematics.rotations import euler_to_rotmat
-    from hands_data.motion import Motion
-    from hands_data.skeleton_profile import CAPTURY69
 
     rng = np.random.default_rng(seed)
     joints = CAPTURY69.joints

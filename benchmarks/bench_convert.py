@@ -39,10 +39,10 @@ from _motions import long_motion
 
 
 def bench_take(tmp: Path, n_frames: int) -> None:
-    from hands_data.assembly import assemble_take
-    from hands_data.conversion import convert
-    from hands_data.discovery import discover
     from hands_data.io.bvh import write_bvh
+    from hands_data.pipeline.assembly import assemble_take
+    from hands_data.pipeline.conversion import convert
+    from hands_data.pipeline.discovery import discover
 
     take = tmp / "src" / "P01-P02" / "mount-mic"
     take.mkdir(parents=True)
@@ -70,9 +70,9 @@ def _cpu_s() -> float:
 
 def child_takes(session: Path, n_takes: int, rounds: int) -> dict[str, Any]:
     """CPU seconds per take of ``assemble_take`` + the frames files' Parquet writes."""
-    from hands_data.assembly import assemble_take
-    from hands_data.discovery import discover
     from hands_data.export.parquet import write_frames
+    from hands_data.pipeline.assembly import assemble_take
+    from hands_data.pipeline.discovery import discover
 
     sources = discover(session)
     step = max(1, len(sources) // n_takes)
@@ -94,7 +94,7 @@ def child_takes(session: Path, n_takes: int, rounds: int) -> dict[str, Any]:
 
 
 def child_dataset(session: Path, workers: int, mcap: bool) -> dict[str, Any]:
-    from hands_data.conversion import convert
+    from hands_data.pipeline.conversion import convert
 
     with tempfile.TemporaryDirectory() as d:
         c0, t0 = _cpu_s(), time.perf_counter()

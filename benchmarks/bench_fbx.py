@@ -30,10 +30,10 @@ from pathlib import Path
 
 import numpy as np
 
+from hands_data.domain.motion import Motion
+from hands_data.domain.skeleton_profile import CAPTURY69
 from hands_data.io.fbx import read_fbx, write_fbx
 from hands_data.kinematics.rotations import euler_to_rotmat
-from hands_data.motion import Motion
-from hands_data.skeleton_profile import CAPTURY69
 
 _UFBX_CHILD = r"""
 import ctypes, json, os, sys, time

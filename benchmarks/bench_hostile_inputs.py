@@ -22,9 +22,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from hands_data.discovery import discover  # noqa: E402
 from hands_data.errors import HandsDataError  # noqa: E402
 from hands_data.models.config import MAX_CONFIG_BYTES, config_json, load_config, preset  # noqa: E402
+from hands_data.pipeline.discovery import discover  # noqa: E402
 
 BUDGET_S = 1.0
 MB = MAX_CONFIG_BYTES
@@ -72,7 +72,7 @@ def hostile_indexes() -> dict[str, str]:
 
 
 def valid_index(n: int = 48) -> str:
-    from hands_data.records import ACTIVITIES
+    from hands_data.domain.records import ACTIVITIES
 
     acts = [a.activity_id for a in ACTIVITIES]
     lines = [_COLUMNS]

@@ -33,12 +33,12 @@ from _motions import long_motion
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
+from hands_data.domain.records import Actor, Handover, SyncInfo, Take, Utterance
+from hands_data.domain.skeleton_profile import hand_joints
+from hands_data.domain.takedata import ActorFrames, TakeData, skeleton_from_motion
 from hands_data.export import mcap as mc
 from hands_data.export.mcap import templates as tp
 from hands_data.export.mcap.topics import FrameTopic, skeleton_frame_topic
-from hands_data.records import Actor, Handover, SyncInfo, Take, Utterance
-from hands_data.skeleton_profile import hand_joints
-from hands_data.takedata import ActorFrames, TakeData, skeleton_from_motion
 
 PERIOD = 40_000_000
 

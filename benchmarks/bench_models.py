@@ -113,7 +113,7 @@ def _time(fn: Callable[[], None], steps: int, repeat: int) -> list[float]:
 
 
 def _epoch_estimates(dataset: str, step_s: dict[str, float], cfg: ModelsConfig) -> None:
-    from hands_data.dataset import open_dataset
+    from hands_data.store.dataset import open_dataset
 
     ds = open_dataset(dataset)
     takes, hov = ds.takes(), ds.handovers()

@@ -26,9 +26,9 @@ from pathlib import Path
 
 def child(dataset: Path, out: Path, figures: bool) -> None:
     t0 = time.perf_counter()
-    from hands_data.dataset import open_dataset
     from hands_data.stats.analysis import analyse
     from hands_data.stats.report import write_report
+    from hands_data.store.dataset import open_dataset
 
     if figures:
         import matplotlib.figure  # noqa: F401  (what the first figure would import)

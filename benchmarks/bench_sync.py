@@ -12,7 +12,7 @@ annotations, holder, transcript) three times:
 
 It then times, best of ``--repeat`` (default 5), all in the same run:
 
-* **convert**: ``hands_data.conversion.convert(src, out, workers=1)`` into a fresh ``out``,
+* **convert**: ``hands_data.pipeline.conversion.convert(src, out, workers=1)`` into a fresh ``out``,
   for each folder (interleaved), and for ``stereo/`` once more with
   ``hands_data.sync.DEFAULT_CLAP_WINDOW_S = None`` (the whole track searched); the overhead
   ``(with - without) / without``, and the part of it that is convert's sha256 of the audio
@@ -60,9 +60,9 @@ def main() -> None:
     from hands_data import sync as sync_mod
     from hands_data import synth
     from hands_data.atomic import sha256_file
-    from hands_data.conversion import convert
     from hands_data.io.audio import audio_info, read_audio, read_audio_windows
     from hands_data.io.bvh import read_bvh
+    from hands_data.pipeline.conversion import convert
     from hands_data.sync import (
         clap_windows,
         detect_audio_claps,

@@ -45,12 +45,12 @@ def main() -> None:
     import scipy.signal  # noqa: F401
 
     with atheris.instrument_imports():
-        import hands_data.discovery  # noqa: F401
         import hands_data.io.annotations  # noqa: F401
         import hands_data.io.audio  # noqa: F401
         import hands_data.io.bvh  # noqa: F401
         import hands_data.io.fbx  # noqa: F401
         import hands_data.io.transcripts  # noqa: F401
+        import hands_data.pipeline.discovery  # noqa: F401
     from tests.fuzz.targets import make_targets, run_target
 
     work = Path(tempfile.mkdtemp(prefix="fuzz-atheris-"))

@@ -32,9 +32,9 @@ from pathlib import Path
 
 import torch
 
-from hands_data.conversion import convert
 from hands_data.models.evaluate import evaluate_run
 from hands_data.models.run import train_reference
+from hands_data.pipeline.conversion import convert
 from hands_data.split import make_split
 from hands_data.synth import generate_session
 
@@ -52,7 +52,7 @@ BASE = {
 }
 
 
-def _summary(m) -> dict:  # noqa: ANN001 - hands_data.runs.Metrics
+def _summary(m) -> dict:  # noqa: ANN001 - hands_data.store.run_folder.Metrics
     out = {}
     if m.trajectory is not None:
         t = m.trajectory

@@ -11,19 +11,22 @@ import importlib
 import warnings
 from typing import TYPE_CHECKING, Any
 
+from hands_data import _moved
 from hands_data._version import __version__
 from hands_data.errors import *  # noqa: F403
 from hands_data.errors import __all__ as _errors_all
 
+_moved.install()  # the import paths of modules moved into subpackages, for one release
+
 #: public name -> the module that defines it (loaded on first use)
 _LAZY: dict[str, str] = {
-    "convert": "hands_data.conversion",
-    "merge": "hands_data.conversion",
-    "Dataset": "hands_data.dataset",
-    "open_dataset": "hands_data.dataset",
-    "discover": "hands_data.discovery",
-    "derive_handovers": "hands_data.handovers",
-    "transfer_region": "hands_data.handovers",
+    "convert": "hands_data.pipeline.conversion",
+    "merge": "hands_data.pipeline.conversion",
+    "Dataset": "hands_data.store.dataset",
+    "open_dataset": "hands_data.store.dataset",
+    "discover": "hands_data.pipeline.discovery",
+    "derive_handovers": "hands_data.pipeline.handovers",
+    "transfer_region": "hands_data.pipeline.handovers",
     "read_annotations": "hands_data.io.annotations",
     "read_audio": "hands_data.io.audio",
     "read_audio_windows": "hands_data.io.audio",
@@ -33,21 +36,21 @@ _LAZY: dict[str, str] = {
     "read_fbx": "hands_data.io.fbx",
     "write_fbx": "hands_data.io.fbx",
     "read_transcript": "hands_data.io.transcripts",
-    "EndSite": "hands_data.motion",
-    "Motion": "hands_data.motion",
-    "ACTIVITIES": "hands_data.records",
-    "Activity": "hands_data.records",
-    "Actor": "hands_data.records",
-    "DatasetManifest": "hands_data.records",
-    "Handover": "hands_data.records",
-    "HandoverKind": "hands_data.records",
-    "Skeleton": "hands_data.records",
-    "SyncInfo": "hands_data.records",
-    "Take": "hands_data.records",
-    "Utterance": "hands_data.records",
-    "activity_by_id": "hands_data.records",
-    "CAPTURY69": "hands_data.skeleton_profile",
-    "match_profile": "hands_data.skeleton_profile",
+    "EndSite": "hands_data.domain.motion",
+    "Motion": "hands_data.domain.motion",
+    "ACTIVITIES": "hands_data.domain.records",
+    "Activity": "hands_data.domain.records",
+    "Actor": "hands_data.domain.records",
+    "DatasetManifest": "hands_data.domain.records",
+    "Handover": "hands_data.domain.records",
+    "HandoverKind": "hands_data.domain.records",
+    "Skeleton": "hands_data.domain.records",
+    "SyncInfo": "hands_data.domain.records",
+    "Take": "hands_data.domain.records",
+    "Utterance": "hands_data.domain.records",
+    "activity_by_id": "hands_data.domain.records",
+    "CAPTURY69": "hands_data.domain.skeleton_profile",
+    "match_profile": "hands_data.domain.skeleton_profile",
     "SENSITIVE_CLAP_PARAMS": "hands_data.sync",
     "ClapParams": "hands_data.sync",
     "SyncResult": "hands_data.sync",
@@ -56,7 +59,7 @@ _LAZY: dict[str, str] = {
     "detect_motion_claps": "hands_data.sync",
     "find_claps": "hands_data.sync",
     "synchronize": "hands_data.sync",
-    "ClockMap": "hands_data.clock",
+    "ClockMap": "hands_data.domain.clock",
 }
 #: deprecated name -> (module, current name); kept for one release
 _DEPRECATED: dict[str, tuple[str, str]] = {
@@ -85,18 +88,9 @@ def __dir__() -> list[str]:
 
 
 if TYPE_CHECKING:  # for type checkers and IDEs: the same names, eagerly
-    from hands_data.clock import ClockMap  # noqa: F401
-    from hands_data.conversion import convert, merge  # noqa: F401
-    from hands_data.dataset import Dataset, open_dataset  # noqa: F401
-    from hands_data.discovery import discover  # noqa: F401
-    from hands_data.handovers import derive_handovers, transfer_region  # noqa: F401
-    from hands_data.io.annotations import read_annotations  # noqa: F401
-    from hands_data.io.audio import read_audio, read_audio_windows  # noqa: F401
-    from hands_data.io.bvh import read_bvh, write_bvh  # noqa: F401
-    from hands_data.io.fbx import fbx_stacks, read_fbx, write_fbx  # noqa: F401
-    from hands_data.io.transcripts import read_transcript  # noqa: F401
-    from hands_data.motion import EndSite, Motion  # noqa: F401
-    from hands_data.records import (  # noqa: F401
+    from hands_data.domain.clock import ClockMap  # noqa: F401
+    from hands_data.domain.motion import EndSite, Motion  # noqa: F401
+    from hands_data.domain.records import (  # noqa: F401
         ACTIVITIES,
         Activity,
         Actor,
@@ -109,7 +103,16 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the same names, eagerly
         Utterance,
         activity_by_id,
     )
-    from hands_data.skeleton_profile import CAPTURY69, match_profile  # noqa: F401
+    from hands_data.domain.skeleton_profile import CAPTURY69, match_profile  # noqa: F401
+    from hands_data.io.annotations import read_annotations  # noqa: F401
+    from hands_data.io.audio import read_audio, read_audio_windows  # noqa: F401
+    from hands_data.io.bvh import read_bvh, write_bvh  # noqa: F401
+    from hands_data.io.fbx import fbx_stacks, read_fbx, write_fbx  # noqa: F401
+    from hands_data.io.transcripts import read_transcript  # noqa: F401
+    from hands_data.pipeline.conversion import convert, merge  # noqa: F401
+    from hands_data.pipeline.discovery import discover  # noqa: F401
+    from hands_data.pipeline.handovers import derive_handovers, transfer_region  # noqa: F401
+    from hands_data.store.dataset import Dataset, open_dataset  # noqa: F401
     from hands_data.sync import (  # noqa: F401
         SENSITIVE_CLAP_PARAMS,
         ClapParams,

@@ -11,9 +11,7 @@ from pathlib import Path
 from pydantic import BaseModel
 
 from hands_data.atomic import atomic_write_text
-from hands_data.errors import OutputExistsError
-from hands_data.layout import table_layouts
-from hands_data.records import (
+from hands_data.domain.records import (
     Activity,
     Actor,
     DatasetManifest,
@@ -29,7 +27,9 @@ from hands_data.records import (
     Utterance,
     WriterHolder,
 )
-from hands_data.skeleton_profile import CAPTURY69
+from hands_data.domain.skeleton_profile import CAPTURY69
+from hands_data.errors import OutputExistsError
+from hands_data.store.layout import table_layouts
 
 __all__ = ["json_schemas", "schema_files", "write_schemas"]
 
@@ -54,9 +54,9 @@ def json_schemas() -> dict[str, str]:
     ``stats.json``, a LeRobot export's ``meta/info.json`` and ``meta/stats.json``, and a
     reference-model run's ``run.json`` and ``metrics.json``."""
     from hands_data.lerobot.manifest import SCHEMA_MODELS as LEROBOT_MODELS
-    from hands_data.runs import SCHEMA_MODELS as RUN_MODELS
     from hands_data.split.manifest import SCHEMA_MODELS as SPLIT_MODELS
     from hands_data.stats.record import SCHEMA_MODELS as STATS_MODELS
+    from hands_data.store.run_folder import SCHEMA_MODELS as RUN_MODELS
 
     return {f"{stem}.schema.json": _schema_text(stem, model)
             for stem, model in (*_MODELS, *SPLIT_MODELS, *STATS_MODELS, *LEROBOT_MODELS, *RUN_MODELS)}

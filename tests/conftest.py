@@ -95,8 +95,8 @@ class SyntheticSessions:
         return self._sessions[key]
 
     def converted(self, **params: object):  # noqa: ANN201 - hands_data.Dataset
-        from hands_data.conversion import convert
-        from hands_data.dataset import open_dataset
+        from hands_data.pipeline.conversion import convert
+        from hands_data.store.dataset import open_dataset
 
         params = params or dict(STANDARD_SESSION)
         key = self._key(params)

@@ -6,10 +6,10 @@ from pathlib import Path
 
 import numpy as np
 
-from hands_data.conventions import CAPTURY_FRAME_PERIOD_NS
+from hands_data.domain.conventions import CAPTURY_FRAME_PERIOD_NS
+from hands_data.domain.motion import Motion
+from hands_data.domain.skeleton_profile import CAPTURY69
 from hands_data.kinematics.rotations import euler_to_rotmat
-from hands_data.motion import Motion
-from hands_data.skeleton_profile import CAPTURY69
 
 
 def captury_motion(n_frames: int = 50, *, seed: int = 0, scale: float = 1.0, x: float = 0.0) -> Motion:

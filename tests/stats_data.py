@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 from scipy.io import wavfile
 
-from hands_data.conversion import convert
 from hands_data.io.bvh import read_bvh, write_bvh
+from hands_data.pipeline.conversion import convert
 from hands_data.synth import generate_session, generate_take, participants_for, write_take
 
 SEED = 11

@@ -31,8 +31,8 @@ from typer.testing import CliRunner
 from hands_data.cli import commands  # noqa: F401  (registers the commands)
 from hands_data.cli.app import app
 from hands_data.errors import DatasetError, DatasetLockedError, ExportError
-from hands_data.locking import writer_lock
-from hands_data.outputs import MARKER_NAME, output_status, read_marker
+from hands_data.store.locking import writer_lock
+from hands_data.store.outputs import MARKER_NAME, output_status, read_marker
 
 from .conftest import STANDARD_SESSION
 
@@ -474,7 +474,7 @@ def test_stats_checks_the_handovers(copy, tmp_path, damage) -> None:
 _CONVERTER = textwrap.dedent("""
     import hashlib, shutil, sys, time
     from pathlib import Path
-    from hands_data.conversion import convert
+    from hands_data.pipeline.conversion import convert
     from hands_data.errors import DatasetLockedError
 
     out, versions, n = Path(sys.argv[1]), Path(sys.argv[2]), int(sys.argv[3])
@@ -502,8 +502,8 @@ def _without_path(stats_json: dict) -> dict:
 
 @pytest.mark.slow
 def test_outputs_match_one_dataset_version_while_convert_rewrites_it(synthetic, tmp_path) -> None:
-    from hands_data.conversion import convert
     from hands_data.lerobot import export_lerobot
+    from hands_data.pipeline.conversion import convert
     from hands_data.stats import analyse, write_report
 
     sources = [synthetic.session(), synthetic.session(**OTHER_SESSION)]

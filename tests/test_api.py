@@ -4,8 +4,9 @@ name are reachable as ``hands_data.<name>`` and are the submodules' own."""
 from __future__ import annotations
 
 import hands_data
-from hands_data import handovers, sync
+from hands_data import sync
 from hands_data.io import annotations, audio, transcripts
+from hands_data.pipeline import handovers
 
 
 def test_all_names_exist() -> None:

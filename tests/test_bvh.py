@@ -12,6 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
+from hands_data.domain.motion import EndSite, Motion
 from hands_data.errors import (
     BvhParseError,
     ExportError,
@@ -28,7 +29,6 @@ from hands_data.io.bvh import (
     write_bvh,
 )
 from hands_data.kinematics.rotations import euler_to_rotmat
-from hands_data.motion import EndSite, Motion
 
 # a small human-sized skeleton in centimetres: Hips > Spine > Head, Hips > L/R leg
 SMALL = """HIERARCHY

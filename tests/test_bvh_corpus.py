@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hands_data.conventions import UNIT_TO_METRES, frame_period_ns_from_seconds
+from hands_data.domain.conventions import UNIT_TO_METRES, frame_period_ns_from_seconds
+from hands_data.domain.motion import Motion
 from hands_data.errors import BvhParseError
 from hands_data.io.bvh import read_bvh, write_bvh
-from hands_data.motion import Motion
 
 from .conftest import corpus_dir, corpus_files, corpus_params, require_corpus
 

@@ -14,9 +14,9 @@ from typer.testing import CliRunner
 from hands_data import open_dataset
 from hands_data.cli import commands  # noqa: F401
 from hands_data.cli.app import app
-from hands_data.conversion import convert, merge
 from hands_data.errors import DatasetError, IndexFileError, OutputExistsError
 from hands_data.kinematics.fk import fk_naive
+from hands_data.pipeline.conversion import convert, merge
 
 from .factories import write_export
 
@@ -300,7 +300,7 @@ def test_take_missing_an_actor_fails_alone(export, tmp_path):
 
 
 def test_internal_error_in_one_take_does_not_stop_the_run(export, tmp_path, monkeypatch):
-    import hands_data.conversion as conv
+    import hands_data.pipeline.conversion as conv
 
     real = conv.assemble_take
 

@@ -12,8 +12,8 @@ from typer.testing import CliRunner
 from hands_data import open_dataset
 from hands_data.cli import commands  # noqa: F401
 from hands_data.cli.app import app
-from hands_data.conversion import convert
-from hands_data.reports import sync_report
+from hands_data.pipeline.conversion import convert
+from hands_data.stats.sync_report import sync_report
 
 # End to end: a synthetic session converted, synced and read back.
 pytestmark = pytest.mark.slow

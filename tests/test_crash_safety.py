@@ -28,8 +28,6 @@ from typer.testing import CliRunner
 
 from hands_data.cli import commands  # noqa: F401
 from hands_data.cli.app import app
-from hands_data.conversion import convert, merge
-from hands_data.dataset import open_dataset
 from hands_data.errors import (
     DatasetIntegrityError,
     DatasetLockedError,
@@ -37,7 +35,9 @@ from hands_data.errors import (
     OutputExistsError,
     OutputLinkError,
 )
-from hands_data.integrity import verify_dataset
+from hands_data.pipeline.conversion import convert, merge
+from hands_data.store.dataset import open_dataset
+from hands_data.store.integrity import verify_dataset
 
 from .factories import write_export
 
@@ -96,9 +96,9 @@ def src(export: Path, tmp_path: Path) -> Path:
 _SLOW_CONVERT = textwrap.dedent("""
     import sys, time
     sys.path.insert(0, {repo!r})
-    import hands_data.assembly as assembly
+    import hands_data.pipeline.assembly as assembly
     import hands_data.export.parquet as parquet
-    from hands_data.conversion import convert
+    from hands_data.pipeline.conversion import convert
 
     delay = float(sys.argv[3])
     real_assemble, real_write = assembly.assemble_take, parquet.write_table
@@ -252,7 +252,7 @@ def test_workers_exit_when_the_main_process_dies(src: Path, tmp_path: Path) -> N
 _HOLD = textwrap.dedent("""
     import sys, time
     sys.path.insert(0, {repo!r})
-    from hands_data.locking import writer_lock
+    from hands_data.store.locking import writer_lock
     with writer_lock(sys.argv[1], "convert"):
         print("locked", flush=True)
         time.sleep(120)
@@ -354,7 +354,7 @@ def _edit(src: Path, rel: str) -> None:
 
 def test_a_full_disk_during_a_rerun_keeps_the_old_take(src: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """The disk is full (ENOSPC from the frames writer) while a changed take is re-converted."""
-    import hands_data.conversion as conversion
+    import hands_data.pipeline.conversion as conversion
 
     out = tmp_path / "out"
     assert convert(src, out, workers=1).ok
@@ -418,7 +418,7 @@ def test_a_full_tmpfs_during_a_rerun_keeps_the_old_take(export: Path, tmp_path: 
 
 
 def test_a_new_take_that_fails_leaves_no_frames_file(src: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    import hands_data.conversion as conversion
+    import hands_data.pipeline.conversion as conversion
 
     real = conversion._write_frames
 
@@ -459,7 +459,7 @@ def test_an_exported_mcap_log_is_the_users(src: Path, tmp_path: Path) -> None:
     """export-mcap writes mcap/<take>.mcap after the conversion, unlisted: a re-run keeps it
     and verify does not call it a problem. A log that convert --mcap wrote (listed) and a
     re-conversion without --mcap no longer lists is removed like any stale output."""
-    from hands_data.dataset_exports import export_dataset_mcap
+    from hands_data.export.from_dataset import export_dataset_mcap
 
     out = tmp_path / "out"
     assert convert(src, out, workers=1).ok
@@ -668,7 +668,7 @@ def test_a_symlinked_subfolder_of_out_is_refused(src: Path, tmp_path: Path, link
 
 
 def test_export_mcap_takes_the_lock_and_follows_no_link(src: Path, tmp_path: Path) -> None:
-    from hands_data.dataset_exports import export_dataset_mcap
+    from hands_data.export.from_dataset import export_dataset_mcap
 
     out = tmp_path / "out"
     assert convert(src, out, workers=1).ok
@@ -774,7 +774,7 @@ def test_a_killed_first_run_is_resumed_not_refused_as_foreign(src: Path, tmp_pat
 # merge, and a full disk in the manifest step
 # ---------------------------------------------------------------------------------------------
 def test_a_merge_stopped_half_way_is_run_again_without_force(src: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    import hands_data.conversion as conversion
+    import hands_data.pipeline.conversion as conversion
 
     shards = [tmp_path / f"s{i}" for i in range(2)]
     for i, d in enumerate(shards):

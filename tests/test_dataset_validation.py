@@ -1,5 +1,5 @@
 """Every reader validates a dataset the same way (``check_dataset`` and the finite-values check
-of ``hands_data.dataset_checks``), and a damaged dataset or split is refused with a named
+of ``hands_data.store.checks``), and a damaged dataset or split is refused with a named
 error, never a traceback, leaving the dataset as it was and nothing behind.
 
 Each test damages a copy of a small converted dataset (or split) it makes itself.
@@ -21,11 +21,11 @@ import pyarrow.parquet as pq
 import pytest
 from typer.testing import CliRunner
 
-from hands_data.dataset import open_dataset
-from hands_data.dataset_checks import check_dataset, check_finite_positions, reading_dataset
 from hands_data.errors import DatasetError, HandsDataError, SplitError
-from hands_data.integrity import verify_dataset
 from hands_data.split import make_split, open_split
+from hands_data.store.checks import check_dataset, check_finite_positions, reading_dataset
+from hands_data.store.dataset import open_dataset
+from hands_data.store.integrity import verify_dataset
 
 #: 2 couples (4 pairings) x 1 activity: the smallest dataset a couple split can be made of.
 PARAMS: dict[str, object] = dict(pairings=4, activities=1, seed=5, repetitions=1, activity_duration_s=(1.0, 1.5),
@@ -361,7 +361,7 @@ def test_verify_runs_the_readers_checks_on_a_dataset_its_manifest_agrees_with(ds
 
 
 def test_verify_says_whether_an_output_is_up_to_date(ds, tmp_path) -> None:
-    from hands_data.outputs import manifest_sha256, write_marker
+    from hands_data.store.outputs import manifest_sha256, write_marker
 
     report = tmp_path / "report"
     report.mkdir()

@@ -12,9 +12,9 @@ from pathlib import Path
 
 import pytest
 
-from hands_data.conversion import convert, merge
-from hands_data.dataset import open_dataset
 from hands_data.errors import MissingSourceError
+from hands_data.pipeline.conversion import convert, merge
+from hands_data.store.dataset import open_dataset
 
 from .conftest import corpus_params, corpus_skip_reason, require_corpus
 
@@ -192,7 +192,7 @@ def test_corpus_skip_names_the_folder_it_looked_in(monkeypatch, tmp_path):
 
 
 def test_source_root_across_the_file_system_root_is_the_name_only(tmp_path):
-    from hands_data.layout import resolve_source_root, same_source, source_root_record
+    from hands_data.store.layout import resolve_source_root, same_source, source_root_record
 
     # a relative path from /elsewhere/ds to /tmp/.../session would spell the absolute path
     src = tmp_path / "session"
@@ -207,7 +207,7 @@ def test_source_root_across_the_file_system_root_is_the_name_only(tmp_path):
 
 
 def test_a_dataset_naming_only_its_source_exports_mcap_without_it(synthetic, tmp_path):
-    from hands_data.dataset_exports import export_dataset_mcap
+    from hands_data.export.from_dataset import export_dataset_mcap
 
     out = tmp_path / "ds"
     shutil.copytree(synthetic.converted().root, out)

@@ -42,8 +42,8 @@ def test_seated_body_turned_z_up_is_still_noted(synthetic, tmp_path):
     """The second check only confirms Y: a seated body whose spine says Z keeps the note."""
     from scipy.spatial.transform import Rotation
 
+    from hands_data.domain.motion import Motion
     from hands_data.io.bvh import write_bvh
-    from hands_data.motion import Motion
 
     m0 = read_bvh(sorted((synthetic.session() / "P01-P02").iterdir())[0] / "robot.bvh")
     turn = Rotation.from_euler("x", 90, degrees=True).as_matrix()  # +Y -> +Z

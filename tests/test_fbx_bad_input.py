@@ -17,11 +17,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from hands_data.domain.motion import Motion
 from hands_data.errors import FbxParseError, InputError
 from hands_data.io.fbx import parse_fbx, read_fbx, write_fbx
 from hands_data.io.fbx.tree import split_object_name
 from hands_data.io.fbx.writer import _I32, _MAGIC, _Encoder, _Node
-from hands_data.motion import Motion
 
 from .test_fbx_scenes import Anim, Layer, SceneModel, binary_scene
 

@@ -19,10 +19,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hands_data.domain.motion import Motion
+from hands_data.domain.skeleton_profile import CAPTURY69, match_profile
 from hands_data.errors import FbxParseError
 from hands_data.io.fbx import fbx_axis_matrix, fbx_stacks, read_fbx
-from hands_data.motion import Motion
-from hands_data.skeleton_profile import CAPTURY69, match_profile
 
 from .conftest import corpus_files, corpus_params, require_corpus
 from .ufbx_oracle import SKIP_REASON, run_oracle, run_oracle_batch, ufbx_available

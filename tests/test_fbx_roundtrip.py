@@ -7,11 +7,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hands_data.domain.motion import EndSite, Motion
+from hands_data.domain.skeleton_profile import CAPTURY69
 from hands_data.errors import FbxParseError
 from hands_data.io.fbx import fbx_stacks, parse_fbx, read_fbx, write_fbx
 from hands_data.kinematics.rotations import euler_to_rotmat
-from hands_data.motion import EndSite, Motion
-from hands_data.skeleton_profile import CAPTURY69
 
 from .ufbx_oracle import SKIP_REASON, run_oracle, ufbx_available
 

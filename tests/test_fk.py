@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from hands_data.conventions import UNIT_TO_METRES
+from hands_data.domain.conventions import UNIT_TO_METRES
 from hands_data.errors import SkeletonError
 from hands_data.io.bvh import read_bvh
 from hands_data.kinematics.fk import fk, fk_naive, topological_order
@@ -156,8 +156,8 @@ def test_fk_matches_bvhio(path: Path) -> None:
 def test_first_joint_written_as_joint(tmp_path: Path) -> None:
     """bvhio refuses a first joint written as JOINT; lenient read_bvh takes it, same FK."""
     bvhio = pytest.importorskip("bvhio")
+    from hands_data.domain.motion import Motion
     from hands_data.io.bvh import write_bvh
-    from hands_data.motion import Motion
 
     rng = np.random.default_rng(12)
     parents = random_skeleton(rng, 8, shuffled=False)

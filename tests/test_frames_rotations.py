@@ -15,10 +15,10 @@ import pyarrow.parquet as pq
 import pytest
 from scipy.spatial.transform import Rotation
 
-from hands_data.conversion import convert
-from hands_data.discovery import discover
 from hands_data.io.bvh import read_bvh
-from hands_data.layout import frames_path
+from hands_data.pipeline.conversion import convert
+from hands_data.pipeline.discovery import discover
+from hands_data.store.layout import frames_path
 from hands_data.synth import generate_session
 
 

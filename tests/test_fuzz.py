@@ -79,8 +79,8 @@ def test_mutated_input_is_read_or_refused(name: str, targets: dict[str, Target],
 # ---------------------------------------------------------------------------------------------
 def test_found_an_index_row_with_more_cells_than_the_header(tmp_path: Path) -> None:
     """atheris, index_csv: the extra cells (csv's None key) broke the unknown-columns message."""
-    from hands_data.discovery import discover
     from hands_data.errors import IndexFileError
+    from hands_data.pipeline.discovery import discover
 
     (tmp_path / "index.csv").write_text("take_id,primary_motion,robot_participant\nt0,a.bvh,P02,x,y\n")
     with pytest.raises(IndexFileError, match=r"index.csv, entry row 1: 2 cell\(s\) more than the header"):
@@ -91,8 +91,8 @@ def test_found_an_index_path_too_long_for_the_file_system(tmp_path: Path) -> Non
     """atheris, index_json: a 300-character file name was a raw OSError (ENAMETOOLONG)."""
     import json
 
-    from hands_data.discovery import discover
     from hands_data.errors import IndexFileError
+    from hands_data.pipeline.discovery import discover
 
     (tmp_path / "index.json").write_text(json.dumps([{"take_id": "t1", "primary_motion": "}" * 300 + ".bvh"}]))
     with pytest.raises(IndexFileError, match=r"item 1: primary_motion '}}}.*characters\): not a usable path \(File name too long\)"):
@@ -115,9 +115,9 @@ def test_found_float_samples_whose_sum_overflows(tmp_path: Path) -> None:
 def test_found_a_json_integer_of_too_many_digits(tmp_path: Path, name: str) -> None:
     """hypothesis, take_json: an integer of over 4,300 digits is a ValueError of json.loads
     that is not a JSONDecodeError (Python's int-string limit); the same in every JSON reader."""
-    from hands_data.dataset import read_manifest
-    from hands_data.discovery import discover
     from hands_data.errors import HandsDataError
+    from hands_data.pipeline.discovery import discover
+    from hands_data.store.dataset import read_manifest
 
     big = "1" * 5000
     if name == "take.json":

@@ -110,7 +110,7 @@ def test_rot_cloud_bad_input(tmp_path):
 
 def test_snapshot_cli_from_converted_dataset(tmp_path):
     from hands_data import open_dataset
-    from hands_data.conversion import convert
+    from hands_data.pipeline.conversion import convert
 
     write_export(tmp_path / "src", {"P01-P02": ["mount-mic"]}, n_frames=12)
     assert convert(tmp_path / "src", tmp_path / "out", workers=1).ok
@@ -133,7 +133,7 @@ def test_snapshot_cli_from_converted_dataset(tmp_path):
 @pytest.fixture(scope="module")
 def synth_dataset(tmp_path_factory):
     """A small synthetic session (annotated handovers with regions of transfer), converted."""
-    from hands_data.conversion import convert
+    from hands_data.pipeline.conversion import convert
     from hands_data.synth import generate_session
 
     root = tmp_path_factory.mktemp("rot")
@@ -145,7 +145,7 @@ def synth_dataset(tmp_path_factory):
 
 def test_rot_cloud_of_a_converted_dataset(synth_dataset, tmp_path):
     from hands_data import open_dataset
-    from hands_data.dataset_exports import write_dataset_rot_cloud
+    from hands_data.export.from_dataset import write_dataset_rot_cloud
 
     ds = open_dataset(synth_dataset)
     table = ds.handovers()  # the handovers table, read apart from the manifest the writer reads
@@ -169,7 +169,7 @@ def test_rot_cloud_wants_typed_handovers(tmp_path):
 
 def test_dataset_actors_feed_the_snapshot(synth_dataset, tmp_path):
     from hands_data import open_dataset
-    from hands_data.dataset_exports import dataset_actors
+    from hands_data.export.from_dataset import dataset_actors
 
     ds = open_dataset(synth_dataset)
     take_id = ds.take_ids[0]

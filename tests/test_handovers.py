@@ -9,17 +9,17 @@ import numpy as np
 import pytest
 
 from hands_data import synth
+from hands_data.domain.records import Handover, HandoverKind
 from hands_data.errors import SkeletonError
-from hands_data.handovers import (
+from hands_data.io.annotations import read_annotations_csv
+from hands_data.kinematics.rotations import euler_to_rotmat
+from hands_data.pipeline.handovers import (
     PHASES,
     annotate_frames,
     derive_handovers,
     palm_point,
     transfer_region,
 )
-from hands_data.io.annotations import read_annotations_csv
-from hands_data.kinematics.rotations import euler_to_rotmat
-from hands_data.records import Handover, HandoverKind
 
 
 @pytest.fixture(scope="module")

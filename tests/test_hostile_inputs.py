@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hands_data.conversion import convert
 from hands_data.errors import HandsDataError
+from hands_data.pipeline.conversion import convert
 
 from .factories import write_export
 

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hands_data.domain.records import Handover, HandoverKind
 from hands_data.errors import ExportError
 from hands_data.io import audio as audio_io
 from hands_data.io.annotations import (
@@ -23,7 +24,6 @@ from hands_data.io.annotations import (
 )
 from hands_data.io.audio import read_audio, write_wav
 from hands_data.io.transcripts import Cue, format_srt, read_cues, write_srt
-from hands_data.records import Handover, HandoverKind
 
 PERIOD_NS = 40_000_000
 

@@ -16,8 +16,7 @@ import pyarrow.parquet as pq
 import pytest
 from typer.testing import CliRunner
 
-from hands_data.conversion import convert
-from hands_data.dataset import open_dataset
+from hands_data.domain.records import activity_by_id
 from hands_data.errors import (
     ExportError,
     MissingJointsError,
@@ -27,8 +26,9 @@ from hands_data.errors import (
 )
 from hands_data.kinematics import unitquat_to_rotmat
 from hands_data.lerobot import export_lerobot
-from hands_data.records import activity_by_id
+from hands_data.pipeline.conversion import convert
 from hands_data.split import make_split, open_split
+from hands_data.store.dataset import open_dataset
 from hands_data.synth import generate_session
 from tests.lerobot_validator import recompute_stats, validate
 

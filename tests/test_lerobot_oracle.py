@@ -28,10 +28,10 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from hands_data.conversion import convert
-from hands_data.dataset import open_dataset
 from hands_data.lerobot import export_lerobot
+from hands_data.pipeline.conversion import convert
 from hands_data.split import make_split
+from hands_data.store.dataset import open_dataset
 from hands_data.synth import generate_session
 
 pytestmark = pytest.mark.slow

@@ -118,7 +118,7 @@ def test_undecodable_transcript_error_place_is_linear(tmp_path: Path) -> None:
 # discovery ids (discovery.py), annotation kinds (io/annotations.py), actor names (records.py)
 # ---------------------------------------------------------------------------------------------
 def test_index_take_id_and_pair_patterns_are_linear(tmp_path: Path) -> None:
-    from hands_data.discovery import discover
+    from hands_data.pipeline.discovery import discover
 
     (tmp_path / "a.bvh").touch()
 
@@ -144,8 +144,8 @@ def test_index_take_id_and_pair_patterns_are_linear(tmp_path: Path) -> None:
 
 
 def test_annotation_kind_and_actor_name_patterns_are_linear() -> None:
+    from hands_data.domain.records import ACTOR_NAME_RE
     from hands_data.io.annotations import normalise_kind
-    from hands_data.records import ACTOR_NAME_RE
 
     assert_linear(lambda n: lambda: normalise_kind("_ " * (n // 2) + "x"))
     assert_linear(lambda n: lambda: ACTOR_NAME_RE.fullmatch("a " * (n // 2) + "/"))

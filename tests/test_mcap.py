@@ -17,9 +17,12 @@ from typer.testing import CliRunner
 
 from hands_data.cli import commands  # noqa: F401
 from hands_data.cli.app import app
-from hands_data.dataset_exports import export_dataset_mcap, load_take
+from hands_data.domain.records import Actor, Handover, SyncInfo, Take, Utterance
+from hands_data.domain.skeleton_profile import hand_joints
+from hands_data.domain.takedata import ActorFrames, TakeData, skeleton_from_motion
 from hands_data.errors import DatasetError, ExportError, HandsDataError, OutputExistsError
 from hands_data.export import mcap as mc
+from hands_data.export.from_dataset import export_dataset_mcap, load_take
 from hands_data.export.mcap import (
     FOXGLOVE_SCHEMA_DIR,
     TOPIC_AUDIO,
@@ -34,9 +37,6 @@ from hands_data.export.mcap import (
 )
 from hands_data.export.mcap import writer as mcap_writer
 from hands_data.kinematics.rotations import unitquat_to_rotmat
-from hands_data.records import Actor, Handover, SyncInfo, Take, Utterance
-from hands_data.skeleton_profile import hand_joints
-from hands_data.takedata import ActorFrames, TakeData, skeleton_from_motion
 
 from .conftest import REPO
 from .factories import captury_motion, write_export
@@ -281,7 +281,7 @@ def test_hips_rotation_below_a_root_composes_the_chain(take):
     actor = take.actors[0]
     root = actor.skeleton.model_copy(deep=True)
     # put an extra root above Hips (as Captury's "Root > Hips"): its rotation must be composed
-    from hands_data.records import Joint
+    from hands_data.domain.records import Joint
 
     joints = [Joint(name="Root", parent=-1, offset=(0, 0, 0))] + [
         j.model_copy(update={"parent": j.parent + 1}) for j in root.joints
@@ -510,7 +510,7 @@ def test_layout_names_the_topics_we_write(written):
 # --- from a converted dataset ----------------------------------------------------------------
 @pytest.fixture(scope="module")
 def converted(tmp_path_factory):
-    from hands_data.conversion import convert
+    from hands_data.pipeline.conversion import convert
 
     root = tmp_path_factory.mktemp("conv")
     write_export(root / "src", {"P01-P02": ["mount-mic"], "P03-P04": ["hammer-nail"]}, n_frames=30)

@@ -34,13 +34,13 @@ from hands_data.errors import (  # noqa: E402
     OutputPlaceError,
     RunError,
 )
-from hands_data.locking import writer_lock  # noqa: E402
 from hands_data.models.checkpoint import read_checkpoint, read_checkpoint_meta  # noqa: E402
 from hands_data.models.config import MAX_CONFIG_BYTES, MAX_SEED, load_config  # noqa: E402
 from hands_data.models.evaluate import evaluate_run  # noqa: E402
 from hands_data.models.run import train_reference  # noqa: E402
-from hands_data.outputs import MARKER_NAME, read_marker  # noqa: E402
 from hands_data.split import make_split  # noqa: E402
+from hands_data.store.locking import writer_lock  # noqa: E402
+from hands_data.store.outputs import MARKER_NAME, read_marker  # noqa: E402
 
 from .train_data import ROLLOUT, WINDOW, small_dataset  # noqa: E402
 
@@ -485,7 +485,7 @@ def test_evaluate_is_refused_while_the_dataset_is_written(data, reference, tmp_p
 #: queued, while a reader reads).
 _RETRYING_CONVERT = """
 import sys, time
-from hands_data.conversion import convert
+from hands_data.pipeline.conversion import convert
 from hands_data.errors import DatasetLockedError
 for _ in range(600):
     try:
@@ -504,7 +504,7 @@ def test_evaluate_against_convert_force_gives_one_manifest_or_a_clean_error(data
     runs again and again: every evaluation either gives the metrics of the dataset it was
     trained on, exactly, or fails with one error line (locked, or stale while the other session
     is there); nothing in between."""
-    from hands_data.conversion import convert
+    from hands_data.pipeline.conversion import convert
     from hands_data.synth import generate_session
 
     ds0, _ = data

@@ -23,8 +23,8 @@ from hands_data.errors import (
     shorten,
     validation_summary,
 )
-from hands_data.locking import lock_is_held, reader_lock, writer_lock
-from hands_data.outputs import (
+from hands_data.store.locking import lock_is_held, reader_lock, writer_lock
+from hands_data.store.outputs import (
     MARKER_NAME,
     check_output_folder,
     container_of,
@@ -185,7 +185,7 @@ def test_outputs_inside_a_dataset_or_an_output_are_refused(dataset: Path, tmp_pa
 
 
 def test_a_marker_says_whether_its_output_is_stale(dataset: Path, tmp_path: Path) -> None:
-    from hands_data.outputs import manifest_sha256
+    from hands_data.store.outputs import manifest_sha256
 
     out = tmp_path / "lr"
     out.mkdir()
@@ -219,7 +219,7 @@ def test_readers_share_the_dataset_and_exclude_a_writer(dataset: Path) -> None:
 
 
 def test_a_reader_in_another_process_blocks_convert(dataset: Path, synthetic) -> None:
-    code = ("import sys, time; from hands_data.locking import reader_lock\n"
+    code = ("import sys, time; from hands_data.store.locking import reader_lock\n"
             "with reader_lock(sys.argv[1], 'stats'):\n    print('held', flush=True); time.sleep(30)\n")
     p = subprocess.Popen([sys.executable, "-c", code, str(dataset)], stdout=subprocess.PIPE, text=True)
     try:

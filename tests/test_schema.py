@@ -8,7 +8,7 @@ import json
 import pytest
 from pydantic import ValidationError
 
-from hands_data.records import (
+from hands_data.domain.records import (
     ACTIVITIES,
     DatasetManifest,
     Handover,
@@ -16,8 +16,8 @@ from hands_data.records import (
     Take,
     activity_by_id,
 )
+from hands_data.domain.skeleton_profile import CAPTURY69, match_profile
 from hands_data.schema_files import write_schemas
-from hands_data.skeleton_profile import CAPTURY69, match_profile
 
 from .conftest import REPO
 

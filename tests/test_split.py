@@ -19,8 +19,6 @@ import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
-from hands_data.conversion import convert
-from hands_data.dataset import open_dataset
 from hands_data.errors import (
     DatasetLockedError,
     OutputExistsError,
@@ -29,7 +27,9 @@ from hands_data.errors import (
     StaleSplitError,
 )
 from hands_data.kinematics import fk_naive, unitquat_to_rotmat
+from hands_data.pipeline.conversion import convert
 from hands_data.split import check_split, make_split, open_folds, open_split
+from hands_data.store.dataset import open_dataset
 from hands_data.synth import generate_session
 
 NO_TRANSFER_TAKE = "P05-P06_mount-mic"
@@ -614,7 +614,7 @@ def test_open_folds_skips_folders_that_are_not_folds(data, tmp_path) -> None:
     assert [sp.path.name for sp in open_folds(made.path)] == ["fold-0", "fold-1", "fold-2"]
 
 
-_HOLD = ("import sys, time\nfrom hands_data.locking import writer_lock\n"
+_HOLD = ("import sys, time\nfrom hands_data.store.locking import writer_lock\n"
          "with writer_lock(sys.argv[1], 'convert'):\n    print('locked', flush=True)\n    time.sleep(120)\n")
 
 

@@ -12,9 +12,9 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from hands_data import stats
-from hands_data.dataset import open_dataset
 from hands_data.errors import DatasetError, NoHandoversError, SchemaVersionError
 from hands_data.stats import analyse
+from hands_data.store.dataset import open_dataset
 
 from .stats_data import DAMAGED, sparse_dataset, stats_dataset
 

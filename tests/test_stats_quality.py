@@ -10,9 +10,9 @@ import pyarrow.parquet as pq
 import pytest
 from scipy.spatial.transform import Rotation
 
-from hands_data.dataset import open_dataset
-from hands_data.skeleton_profile import CAPTURY69
+from hands_data.domain.skeleton_profile import CAPTURY69
 from hands_data.stats import QualityThresholds, analyse, findings_by_take, quality_scan
+from hands_data.store.dataset import open_dataset
 
 from .stats_data import AUDIO_SHIFT_PPM, DAMAGED, FREEZE_JOINT, JUMP, PUSH, STRETCH, stats_dataset
 

@@ -18,10 +18,10 @@ from typer.testing import CliRunner
 
 from hands_data.cli import commands  # noqa: F401
 from hands_data.cli.app import app
-from hands_data.dataset import open_dataset
 from hands_data.errors import MissingExtraError, OutputExistsError
 from hands_data.stats import analyse, write_report
 from hands_data.stats import figures as fg
+from hands_data.store.dataset import open_dataset
 
 from .stats_data import DAMAGED, sparse_dataset, stats_dataset
 

@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 from hands_data import synth
+from hands_data.domain.records import SyncInfo
 from hands_data.errors import HandsDataError, SyncError
 from hands_data.io.audio import audio_info, read_audio, read_audio_windows
-from hands_data.records import SyncInfo
 from hands_data.sync import (
     DEFAULT_CLAP_WINDOW_S,
     SyncResult,
@@ -585,7 +585,7 @@ def test_synchronize_drops_triplets_at_an_inner_window_edge() -> None:
 
 @pytest.fixture(scope="module")
 def session_takes(session: Path) -> list:
-    from hands_data.discovery import discover
+    from hands_data.pipeline.discovery import discover
 
     return discover(session)
 
@@ -618,7 +618,7 @@ def test_windows_find_the_whole_tracks_claps_on_a_session(session: Path) -> None
 
 @pytest.mark.slow
 def test_assemble_take_syncs_the_same_with_and_without_the_whole_audio(session_takes) -> None:
-    from hands_data.assembly import assemble_take
+    from hands_data.pipeline.assembly import assemble_take
 
     for source in session_takes:
         windowed = assemble_take(source)

@@ -19,11 +19,11 @@ import numpy as np
 import pytest
 
 from hands_data import synth
+from hands_data.domain.motion import Motion
+from hands_data.domain.records import ACTIVITIES
+from hands_data.domain.skeleton_profile import CAPTURY69
 from hands_data.errors import ExportError, OutputExistsError
 from hands_data.kinematics.rotations import rotmat_to_euler
-from hands_data.motion import Motion
-from hands_data.records import ACTIVITIES
-from hands_data.skeleton_profile import CAPTURY69
 from hands_data.synth.session import _pair_members
 
 SMALL = dict(pairings=1, activities=2, repetitions=1, activity_duration_s=(1.5, 2.5),

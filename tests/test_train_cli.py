@@ -26,8 +26,8 @@ from hands_data.cli import commands  # noqa: E402,F401
 from hands_data.cli.app import app  # noqa: E402
 from hands_data.models.checkpoint import read_checkpoint, read_checkpoint_meta  # noqa: E402
 from hands_data.models.config import config_json, preset  # noqa: E402
-from hands_data.runs import Metrics, RunManifest, json_schemas  # noqa: E402
 from hands_data.split import make_split  # noqa: E402
+from hands_data.store.run_folder import Metrics, RunManifest, json_schemas  # noqa: E402
 
 from .train_data import ROLLOUT, WINDOW, small_dataset  # noqa: E402
 
@@ -135,8 +135,8 @@ def test_evaluation_writes_every_table(data, reference) -> None:
 
 def test_evaluate_matches_an_independent_copy_last(data, reference) -> None:
     """copy-last over the event frames, recomputed from the dataset's own tables."""
-    from hands_data.dataset import open_dataset
     from hands_data.split import open_split
+    from hands_data.store.dataset import open_dataset
 
     ds_path, split = data
     sp = open_split(split)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from hands_data.conversion import convert
+from hands_data.pipeline.conversion import convert
 from hands_data.synth import generate_session
 
 WINDOW = 5  # the smoke preset's T

@@ -9,12 +9,12 @@ from typing import TYPE_CHECKING
 import typer
 from rich.markup import escape
 
-from hands_data.conventions import CLAP_WINDOW_S
+from hands_data.domain.conventions import CLAP_WINDOW_S
 
 from .app import EXIT_PARTIAL, Bar, app, console, handle_errors, plural, print_lines, remedy_hint
 
 if TYPE_CHECKING:
-    from hands_data.conversion import ConvertReport
+    from hands_data.pipeline.conversion import ConvertReport
 
 
 def _parse_shard(text: str | None) -> tuple[int, int] | None:
@@ -96,7 +96,7 @@ def convert_command(
     A re-run converts only takes whose sources changed; a source with the size and mtime
     recorded when it was last hashed (OUT/.hands-data/stat-cache.json) is not hashed again
     (--verify hashes everything). A run that was killed resumes: run the same command again."""
-    from hands_data.conversion import convert
+    from hands_data.pipeline.conversion import convert
 
     if unit not in ("auto", "m", "cm", "mm"):
         raise typer.BadParameter(f"unit must be auto, m, cm or mm, got {unit!r}", param_hint="'--unit'")
@@ -129,7 +129,7 @@ def merge_command(
     force: bool = typer.Option(False, "--force", help="Merge into a non-empty folder."),
 ) -> None:
     """Merge sharded conversions into one dataset (equal to one unsharded run)."""
-    from hands_data.conversion import merge
+    from hands_data.pipeline.conversion import merge
 
     t0 = time.perf_counter()
     with Bar("merge") as bar:

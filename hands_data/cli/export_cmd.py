@@ -25,7 +25,7 @@ def export_mcap_command(
     compression: str = typer.Option("zstd", "--compression", metavar="CODEC", help="Chunk compression: zstd, lz4 or none."),
 ) -> None:
     """Write DATASET/mcap/<take_id>.mcap for Foxglove (skeletons, /tf, handovers, transcript, audio)."""
-    from hands_data.dataset_exports import export_dataset_mcap
+    from hands_data.export.from_dataset import export_dataset_mcap
 
     if compression not in ("zstd", "lz4", "none"):
         raise typer.BadParameter(f"compression must be zstd, lz4 or none, got {compression!r}",
@@ -68,9 +68,9 @@ def snapshot_command(
     force: bool = typer.Option(False, "--force", help="Replace an existing file."),
 ) -> None:
     """Write a GLB of both skeletons at a frame, or (--rot) the dataset's regions of transfer."""
-    from hands_data.dataset import open_dataset
-    from hands_data.dataset_exports import dataset_actors, write_dataset_rot_cloud
+    from hands_data.export.from_dataset import dataset_actors, write_dataset_rot_cloud
     from hands_data.export.glb import write_snapshot_glb
+    from hands_data.store.dataset import open_dataset
 
     if output is not None:
         deprecated_option("--output", "--out (-o)")

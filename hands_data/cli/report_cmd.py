@@ -29,8 +29,8 @@ def sync_report_command(
     force: bool = typer.Option(False, "--force", help="Replace an existing --csv file."),
 ) -> None:
     """List every take's sync: status, verdict, offset, drift, residual; worst first."""
-    from hands_data.dataset import open_dataset
-    from hands_data.reports import sync_report
+    from hands_data.stats.sync_report import sync_report
+    from hands_data.store.dataset import open_dataset
 
     df = sync_report(open_dataset(dataset))
     if csv is not None:

@@ -24,9 +24,9 @@ def verify_command(
     checks refuse. Given an output of hands-data, say whether the dataset it was made from
     has changed since (exit 1 when it has, or cannot be read)."""
     from hands_data.errors import DatasetError, printable
-    from hands_data.integrity import listed_files, read_manifest, verify_dataset
-    from hands_data.locking import reader_lock
-    from hands_data.outputs import MARKER_NAME, output_status
+    from hands_data.store.integrity import listed_files, read_manifest, verify_dataset
+    from hands_data.store.locking import reader_lock
+    from hands_data.store.outputs import MARKER_NAME, output_status
 
     manifest = read_manifest(out)
     if manifest is None:
@@ -62,11 +62,11 @@ def verify_command(
 
 
 def _readers_refusal(out: Path) -> str | None:
-    """What :func:`hands_data.dataset_checks.check_dataset` (every reader's checks) refuses in
+    """What :func:`hands_data.store.checks.check_dataset` (every reader's checks) refuses in
     a dataset whose files are what its manifest says, or ``None``."""
-    from hands_data.dataset import open_dataset
-    from hands_data.dataset_checks import check_dataset
     from hands_data.errors import DatasetError, printable
+    from hands_data.store.checks import check_dataset
+    from hands_data.store.dataset import open_dataset
 
     try:
         check_dataset(open_dataset(out))

@@ -10,15 +10,15 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from hands_data._version import __version__
-from hands_data.conventions import SCHEMA_VERSION
-from hands_data.layout import (
+from hands_data.domain.conventions import SCHEMA_VERSION
+from hands_data.domain.records import Take
+from hands_data.store.layout import (
     FRAMES_GLOB,
     FRAMES_PATH,
     HANDOVERS_TABLE,
     TAKES_TABLE,
     UTTERANCES_TABLE,
 )
-from hands_data.records import Take
 
 __all__ = ["CARD_COMMANDS", "dataset_card"]
 

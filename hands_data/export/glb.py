@@ -10,7 +10,7 @@ node's translation is the joint's world position. glTF is Y up and in metres, as
 handovers as a coloured point cloud (colour by handover kind).
 
 Both read only the typed model (`TakeData`, `Handover` records, arrays and skeletons);
-``hands_data.dataset_exports`` builds these inputs from a converted dataset.
+``hands_data.export.from_dataset`` builds these inputs from a converted dataset.
 """
 
 from __future__ import annotations
@@ -23,10 +23,10 @@ import trimesh
 from numpy.typing import ArrayLike, NDArray
 
 from hands_data.atomic import atomic_write_bytes
+from hands_data.domain.records import Handover, Skeleton
+from hands_data.domain.skeleton_profile import hand_joints
+from hands_data.domain.takedata import TakeData
 from hands_data.errors import ExportError, OutputExistsError
-from hands_data.records import Handover, Skeleton
-from hands_data.skeleton_profile import hand_joints
-from hands_data.takedata import TakeData
 
 __all__ = [
     "write_snapshot_glb",
@@ -188,7 +188,7 @@ def _rot_points(source: TakeData | Iterable[Handover]) -> tuple[NDArray[np.float
     if not isinstance(source, Iterable):
         raise TypeError(
             f"source must be a TakeData or Handover records, got {type(source).__name__}; for a "
-            "converted dataset use hands_data.dataset_exports.write_dataset_rot_cloud"
+            "converted dataset use hands_data.export.from_dataset.write_dataset_rot_cloud"
         )
     rows = [(h.rot_world, h.kind.value) for h in source if isinstance(h, Handover) and h.rot_world is not None]
     if not rows:

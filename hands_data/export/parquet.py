@@ -1,6 +1,6 @@
 """Parquet tables of a converted dataset: frames shards and the per-dataset tables.
 
-The layouts (paths, metadata keys, Arrow schemas) are :mod:`hands_data.layout`'s; this module
+The layouts (paths, metadata keys, Arrow schemas) are :mod:`hands_data.store.layout`'s; this module
 builds the tables and writes them. Joint names live in each frames file's schema metadata.
 """
 
@@ -14,8 +14,10 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from hands_data.atomic import atomic_path
-from hands_data.conventions import QUATERNION_LAYOUT, SCHEMA_VERSION
-from hands_data.layout import (
+from hands_data.domain.conventions import QUATERNION_LAYOUT, SCHEMA_VERSION
+from hands_data.domain.records import Handover, Take, Utterance
+from hands_data.domain.takedata import ActorFrames, TakeData
+from hands_data.store.layout import (
     HANDOVERS_SCHEMA,
     META_JOINTS,
     META_SKELETON,
@@ -24,8 +26,6 @@ from hands_data.layout import (
     UTTERANCES_SCHEMA,
     frames_schema,
 )
-from hands_data.records import Handover, Take, Utterance
-from hands_data.takedata import ActorFrames, TakeData
 
 __all__ = [
     "frames_table",
@@ -87,7 +87,7 @@ def write_frames(data: TakeData, actor: ActorFrames, path: str) -> None:
 
 
 def takes_table(takes: Sequence[Take]) -> pa.Table:
-    from hands_data.records import activity_by_id
+    from hands_data.domain.records import activity_by_id
 
     rows = []
     for t in takes:

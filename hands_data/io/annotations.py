@@ -33,9 +33,9 @@ from defusedxml import ElementTree as DET  # no entity expansion, no external en
 from numpy.typing import NDArray
 
 from hands_data.atomic import atomic_write_text
-from hands_data.conventions import NS_PER_S
+from hands_data.domain.conventions import NS_PER_S
+from hands_data.domain.records import GIVER_RECEIVER, Handover, HandoverKind
 from hands_data.errors import AnnotationError, MissingSourceError
-from hands_data.records import GIVER_RECEIVER, Handover, HandoverKind
 
 __all__ = [
     "HANDOVER_KINDS",

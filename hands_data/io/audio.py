@@ -24,8 +24,8 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.io import wavfile
 
 from hands_data.atomic import atomic_path
+from hands_data.domain.intervals import merge_spans
 from hands_data.errors import AudioError, MissingSourceError
-from hands_data.intervals import merge_spans
 
 __all__ = [
     "WAV_SUFFIXES",

@@ -1,6 +1,6 @@
 """BVH (Biovision Hierarchy) reader and writer.
 
-``read_bvh`` returns a :class:`~hands_data.motion.Motion` in metres; ``write_bvh`` writes one.
+``read_bvh`` returns a :class:`~hands_data.domain.motion.Motion` in metres; ``write_bvh`` writes one.
 The HIERARCHY is tokenised in Python (it is small); the MOTION block is parsed in bulk by
 pandas' C parser (in a few threads for large files) and converted with numpy. Problems are
 then located by a slower line scan, so that every :class:`~hands_data.errors.BvhParseError`
@@ -26,7 +26,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from hands_data.atomic import atomic_write_text
-from hands_data.conventions import (
+from hands_data.domain.conventions import (
     NS_PER_S,
     UNIT_TO_METRES,
     LengthUnit,
@@ -34,6 +34,7 @@ from hands_data.conventions import (
     SourceUnit,
     frame_period_ns_from_seconds,
 )
+from hands_data.domain.motion import EndSite, Motion
 from hands_data.errors import (
     BvhParseError,
     HandsDataWarning,
@@ -43,7 +44,6 @@ from hands_data.errors import (
 )
 from hands_data.kinematics.fk import fk
 from hands_data.kinematics.rotations import EULER_ORDERS, euler_to_rotmat, rotmat_to_euler
-from hands_data.motion import EndSite, Motion
 
 __all__ = [
     "BVH_CHANNELS",

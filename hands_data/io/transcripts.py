@@ -29,10 +29,10 @@ from typing import Protocol
 import numpy as np
 
 from hands_data.atomic import atomic_write_text
-from hands_data.clock import ClockMap, HasClock, audio_to_motion_time
-from hands_data.conventions import NS_PER_S
+from hands_data.domain.clock import ClockMap, HasClock, audio_to_motion_time
+from hands_data.domain.conventions import NS_PER_S
+from hands_data.domain.records import Utterance
 from hands_data.errors import MissingSourceError, TranscriptError
-from hands_data.records import Utterance
 
 __all__ = [
     "TRANSCRIPT_SUFFIXES",
@@ -272,7 +272,7 @@ def cues_to_utterances(
 ) -> list[Utterance]:
     """Map cues to ``Utterance`` records on the motion clock (integer ns, rounded).
 
-    ``sync``: the take's clock map (a :class:`~hands_data.clock.ClockMap`, anything with a
+    ``sync``: the take's clock map (a :class:`~hands_data.domain.clock.ClockMap`, anything with a
     ``clock`` such as a ``SyncResult`` or a stored ``SyncInfo``, or ``(offset_s, drift)``); ``None`` means the cue times are on the motion clock already.
     Raises ``TranscriptError`` (``path``, the cue's line and number) where a motion-clock time
     is not finite or not below :data:`MAX_TIME_S` in absolute value (a broken sync, say).

@@ -4,9 +4,9 @@ One episode per take, in the converted dataset's order, or with a split its trai
 first and then its test takes (``info.json``'s ``splits`` give both as ``"start:end"``
 episode ranges). ``meta/stats.json`` pools the training episodes only (all episodes, with a
 note saying so, when no split is given). The dataset is read under a shared lock
-(:func:`~hands_data.dataset_checks.reading_dataset`: no ``convert`` rewrites it meanwhile), and
+(:func:`~hands_data.store.checks.reading_dataset`: no ``convert`` rewrites it meanwhile), and
 the sha256 of the ``dataset.json`` read is recorded in ``info.json``, the card and the output
-marker (:mod:`hands_data.outputs`). The folder is built under a temporary name beside its
+marker (:mod:`hands_data.store.outputs`). The folder is built under a temporary name beside its
 place and renamed into it at the end, so a failure leaves nothing half-written and a failed
 replacement leaves the previous export as it was; ``--force`` replaces only an export
 (a folder with a ``lerobot`` marker). ``docs/lerobot.md`` describes it.
@@ -28,8 +28,7 @@ import pyarrow.parquet as pq
 
 from hands_data._version import __version__
 from hands_data.atomic import atomic_write_text, replace_folder, sha256_file, temp_folder
-from hands_data.dataset import Dataset, frames_array
-from hands_data.dataset_checks import check_dataset, reading_dataset
+from hands_data.domain.records import Take
 from hands_data.errors import (
     DatasetError,
     ExportError,
@@ -78,10 +77,11 @@ from hands_data.lerobot.manifest import (
     StatsSource,
 )
 from hands_data.lerobot.stats import feature_stats
-from hands_data.outputs import check_output_folder, write_marker
-from hands_data.records import Take
 from hands_data.split import Split, open_split, resolve_joints
 from hands_data.split.features import EE_JOINT, ROT6D_LAYOUT
+from hands_data.store.checks import check_dataset, reading_dataset
+from hands_data.store.dataset import Dataset, frames_array
+from hands_data.store.outputs import check_output_folder, write_marker
 
 __all__ = ["ROBOT_TYPE", "LeRobotExport", "export_lerobot"]
 
@@ -206,7 +206,7 @@ def _check_joints(ds: Dataset, episodes: Sequence[_Episode], joints: Sequence[st
 
 def _check_out(out: Path, dataset: Path, force: bool) -> None:
     """Refuse ``out`` before any work: the dataset itself or a folder holding it, and whatever
-    :func:`~hands_data.outputs.check_output_folder` refuses (a link, a folder inside a dataset,
+    :func:`~hands_data.store.outputs.check_output_folder` refuses (a link, a folder inside a dataset,
     a folder that is not an export; an export unless ``force``)."""
     root = dataset.resolve()
     target = out.resolve()
@@ -328,7 +328,7 @@ def export_lerobot(
     Raises ``OutputExistsError`` for an existing export unless ``force`` (remedy ``force``),
     ``OutputPlaceError`` for an ``out`` that is never written (a symbolic link, a folder inside
     a dataset, split or other output, a non-empty folder that is not an export: see
-    :func:`~hands_data.outputs.check_output_folder`), ``DatasetLockedError`` while a writer
+    :func:`~hands_data.store.outputs.check_output_folder`), ``DatasetLockedError`` while a writer
     holds the dataset, ``SplitMismatchError`` for a split of another dataset,
     ``MissingJointsError`` when a take lacks a joint asked for (before anything is written),
     ``ExportError`` for a bad option, ``DatasetError`` for inconsistent takes. On any error

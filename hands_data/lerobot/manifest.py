@@ -12,7 +12,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, RootModel
 
-from hands_data.records import Record
+from hands_data.domain.records import Record
 
 __all__ = [
     "LeRobotFeature", "DatasetSource", "SplitSource", "StatsSource", "StateSpec", "ActionSpec",

@@ -2,7 +2,7 @@
 
 Reads the run's checkpoints (no retraining), evaluates every task it has on the test side of
 the split (the run's own, or another with the same ``split.json``), and writes
-``metrics.json`` (``hands_data.runs.Metrics``) and ``report.md``:
+``metrics.json`` (``hands_data.store.run_folder.Metrics``) and ``report.md``:
 
 - trajectory (spec §2.8): the frames ``[t_on, t_end)`` of every test event with ``T`` frames of
   history; non-AR (ground-truth robot history) and AR (one rollout per event from ``t_on``)
@@ -37,8 +37,6 @@ import torch
 
 from hands_data._version import __version__
 from hands_data.atomic import atomic_write_text
-from hands_data.dataset import Dataset
-from hands_data.dataset_checks import reading_dataset
 from hands_data.errors import (
     RunError,
     SplitError,
@@ -76,8 +74,12 @@ from hands_data.models.training import (
     check_model_size,
     training_state,
 )
-from hands_data.outputs import output_status
-from hands_data.runs import (
+from hands_data.split import Split, open_split
+from hands_data.split.features import PALM_JOINTS, to_canonical_points, to_world_points
+from hands_data.store.checks import reading_dataset
+from hands_data.store.dataset import Dataset
+from hands_data.store.outputs import output_status
+from hands_data.store.run_folder import (
     CHECKPOINTS,
     METRICS_JSON,
     REPORT_MD,
@@ -89,8 +91,6 @@ from hands_data.runs import (
     read_run_manifest,
     render_report,
 )
-from hands_data.split import Split, open_split
-from hands_data.split.features import PALM_JOINTS, to_canonical_points, to_world_points
 
 __all__ = ["IMPORTANCE_WINDOWS", "evaluate_run"]
 

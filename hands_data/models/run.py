@@ -11,10 +11,10 @@ checkpoint is rewritten after every epoch, ``log.csv`` too, and ``loss.png`` is 
 end when matplotlib is installed. ``resume=True`` continues every task from its checkpoint (a
 task without one starts from scratch); the final weights equal an uninterrupted run's.
 
-Where a run may go is ``hands_data.outputs``' rule: never inside a dataset, a split or another
+Where a run may go is ``hands_data.store.outputs``' rule: never inside a dataset, a split or another
 output, never through a symbolic link; ``force`` replaces only a run (a folder with a run
 marker, or with a valid ``run.json`` of a hands-data that wrote no marker), and a folder of
-anything else is refused, naming its files. The run folder's layout is in ``hands_data.runs``.
+anything else is refused, naming its files. The run folder's layout is in ``hands_data.store.run_folder``.
 """
 
 from __future__ import annotations
@@ -34,7 +34,6 @@ from hands_data._version import __version__
 from hands_data.atomic import atomic_write_text
 from hands_data.bounded import read_bounded
 from hands_data.errors import DatasetLockedError, OutputPlaceError, RunError, shorten
-from hands_data.locking import writer_lock
 from hands_data.models.checkpoint import read_checkpoint_meta
 from hands_data.models.config import (
     MAX_CONFIG_BYTES,
@@ -67,8 +66,10 @@ from hands_data.models.training import (
     train_trajectory,
     training_state,
 )
-from hands_data.outputs import check_output_folder, container_of, read_marker, write_marker
-from hands_data.runs import (
+from hands_data.split import Split, open_split
+from hands_data.store.locking import writer_lock
+from hands_data.store.outputs import check_output_folder, container_of, read_marker, write_marker
+from hands_data.store.run_folder import (
     CHECKPOINTS,
     CONFIG_JSON,
     LOG_CSV,
@@ -83,7 +84,6 @@ from hands_data.runs import (
     read_run_manifest,
     write_log,
 )
-from hands_data.split import Split, open_split
 
 __all__ = ["NORM_GROUPS", "TrainedRun", "check_device", "check_seed", "resolve_tasks", "run_lock",
            "task_epochs", "train_reference"]
@@ -184,7 +184,7 @@ def _legacy_run(out: Path) -> bool:
 
 
 def _check_place(out: Path, *, replace: bool) -> None:
-    """Refuse an ``out`` where a run may not be written (``hands_data.outputs``' rules), or that
+    """Refuse an ``out`` where a run may not be written (``hands_data.store.outputs``' rules), or that
     holds one already when ``replace`` (force or resume) was not asked for."""
     for parent in out.parents:  # below a file: say so, rather than that it cannot be examined
         if os.path.lexists(parent):

@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hands_data.bounded import read_bounded
+from hands_data.domain.skeleton_profile import CAPTURY69
 from hands_data.errors import SplitError
 from hands_data.kinematics import (
     rotmat_to_rot6d,
@@ -31,7 +32,6 @@ from hands_data.kinematics import (
     unitquat_multiply,
     unitquat_to_rotmat,
 )
-from hands_data.skeleton_profile import CAPTURY69
 
 __all__ = [
     "ROT6D_LAYOUT",

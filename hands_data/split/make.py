@@ -32,8 +32,7 @@ from pydantic import ValidationError
 
 from hands_data._version import __version__
 from hands_data.atomic import atomic_write_text, replace_folder, sha256_file, temp_folder
-from hands_data.dataset import MANIFEST_NAME, Dataset, frames_array, open_dataset
-from hands_data.dataset_checks import check_dataset, check_finite_positions, reading_dataset
+from hands_data.domain.records import Take
 from hands_data.errors import (
     DatasetError,
     OutputExistsError,
@@ -41,8 +40,6 @@ from hands_data.errors import (
     StaleSplitError,
     validation_summary,
 )
-from hands_data.locking import writer_lock
-from hands_data.records import Take
 from hands_data.split.features import HUMAN_FEATURES, TakeFeatures, resolve_joints, take_features
 from hands_data.split.manifest import (
     TASKS,
@@ -77,6 +74,9 @@ from hands_data.split.windows import (
     window_frames,
     window_labels,
 )
+from hands_data.store.checks import check_dataset, check_finite_positions, reading_dataset
+from hands_data.store.dataset import MANIFEST_NAME, Dataset, frames_array, open_dataset
+from hands_data.store.locking import writer_lock
 
 __all__ = ["DEFAULT_STD_FLOOR", "SPLITS_DIR", "MadeSplit", "SideArrays", "make_split", "dataset_sha256", "read_side_arrays"]
 
@@ -666,7 +666,7 @@ def make_split(
     ``force``. Raises ``SplitError`` for bad options, too few couples, unknown participants,
     takes without annotations or a window longer than every take; ``SplitLeakageError`` for an
     explicit list that splits a couple; ``DatasetError`` for a dataset that
-    :func:`hands_data.dataset_checks.check_dataset` refuses, or a take whose frames hold a value
+    :func:`hands_data.store.checks.check_dataset` refuses, or a take whose frames hold a value
     that is not finite (naming the file, take, actor, frame and joint);
     ``DatasetLockedError`` while a writer holds the dataset. A failed split leaves nothing
     behind (no temporary folder, no ``splits/`` folder it made).

@@ -13,9 +13,9 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from hands_data.atomic import sha256_file
+from hands_data.domain.records import InsidePath, Record, validate_versioned
 from hands_data.errors import SplitError, printable
 from hands_data.io.jsonfile import read_json_object
-from hands_data.records import InsidePath, Record, validate_versioned
 
 __all__ = [
     "SPLIT_SCHEMA_VERSION",

@@ -19,7 +19,6 @@ import pyarrow.parquet as pq
 from numpy.typing import ArrayLike, NDArray
 
 from hands_data.atomic import sha256_file
-from hands_data.dataset import MANIFEST_NAME, Dataset, open_dataset
 from hands_data.errors import SplitError, StaleSplitError
 from hands_data.split.features import canonicalize_human, to_canonical_points, to_canonical_vectors
 from hands_data.split.make import SideArrays, read_side_arrays
@@ -31,6 +30,7 @@ from hands_data.split.manifest import (
     read_norm_file,
     read_split_manifest,
 )
+from hands_data.store.dataset import MANIFEST_NAME, Dataset, open_dataset
 
 __all__ = ["Split", "open_split", "open_folds", "check_split_rows"]
 

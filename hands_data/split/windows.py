@@ -23,9 +23,9 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from hands_data.dataset_checks import checked_handovers
 from hands_data.errors import SplitError
 from hands_data.split.features import TakeFeatures, to_canonical_points, to_canonical_vectors
+from hands_data.store.checks import checked_handovers
 
 __all__ = ["STATES", "KIND_STATE", "TakeEvents", "checked_handovers", "take_events", "window_frames", "TakeWindows",
            "take_windows", "window_labels"]
@@ -69,7 +69,7 @@ def take_events(take_id: str, n_frames: int, handovers: pd.DataFrame, feats: Tak
     nearest to the nearer user palm (``transfer_source = "nearest-palm"``). The user's active
     hand is the palm nearer the EE at ``t_tr``. Hand-over: giver = the robot participant's right
     palm, receiver = the active palm; take-back: the reverse. Raises ``DatasetError`` for rows
-    that :func:`hands_data.dataset_checks.checked_handovers` refuses (``check_dataset`` has
+    that :func:`hands_data.store.checks.checked_handovers` refuses (``check_dataset`` has
     refused them already where the dataset was checked).
     """
     h = checked_handovers(take_id, n_frames, handovers)

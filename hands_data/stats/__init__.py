@@ -1,12 +1,12 @@
 """The 3HANDS paper's dataset analyses and a mocap quality check, as pandas DataFrames.
 
->>> from hands_data.dataset import open_dataset
+>>> from hands_data.store.dataset import open_dataset
 >>> from hands_data import stats
 >>> ds = open_dataset("out")
 >>> stats.durations(ds)            # mean +- sd overall, per activity and activity group
 >>> stats.quality_findings(ds)     # which takes are suspect, and why
 
-Every function takes an opened :class:`~hands_data.dataset.Dataset` and returns a tidy
+Every function takes an opened :class:`~hands_data.store.dataset.Dataset` and returns a tidy
 DataFrame; :func:`analyse` runs them all in one pass over the frames and
 :func:`write_report` writes ``report.md``, ``report.html``, ``stats.json`` and the figures.
 ``docs/stats.md`` defines every quantity. Submodules are imported on first use.

@@ -14,11 +14,11 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from hands_data.dataset import Dataset, frames_array
+from hands_data.domain.records import Actor, SkeletonProfile, TakeEntry
+from hands_data.domain.skeleton_profile import CAPTURY69
 from hands_data.errors import DatasetError, NoHandoversError
 from hands_data.kinematics.rotations import unitquat_multiply
-from hands_data.records import Actor, SkeletonProfile, TakeEntry
-from hands_data.skeleton_profile import CAPTURY69
+from hands_data.store.dataset import Dataset, frames_array
 
 __all__ = [
     "HIP_AXES",

@@ -1,6 +1,6 @@
 """Every analysis of a dataset in one pass over its frames (what ``hands-data stats`` runs),
 read under the dataset's shared lock from one version of it
-(:func:`~hands_data.dataset_checks.reading_dataset`)."""
+(:func:`~hands_data.store.checks.reading_dataset`)."""
 
 from __future__ import annotations
 
@@ -12,9 +12,9 @@ from pathlib import Path
 
 import pandas as pd
 
-from hands_data.dataset import Dataset
-from hands_data.dataset_checks import reading_dataset
-from hands_data.records import TakeEntry
+from hands_data.domain.records import TakeEntry
+from hands_data.store.checks import reading_dataset
+from hands_data.store.dataset import Dataset
 
 from ._frames import actor_of_role, handovers_table, read_actor, take_entries
 from .counting import counts, repetitions
@@ -81,7 +81,7 @@ def analyse(dataset: Dataset | str | Path, thresholds: QualityThresholds | None 
     under the lock), reading each take's frames once.
 
     The dataset is read under its shared lock and checked first
-    (:func:`~hands_data.dataset_checks.reading_dataset`), so every table comes from the one
+    (:func:`~hands_data.store.checks.reading_dataset`), so every table comes from the one
     version whose ``dataset.json`` sha256 the result records. ``threads``: takes read and
     measured at once (default: the CPU count, at most 4; Parquet decoding and numpy run
     outside the GIL); the result does not depend on it. ``progress(done, total)`` is called

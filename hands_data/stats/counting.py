@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import pandas as pd
 
-from hands_data.dataset import Dataset
-from hands_data.records import ACTIVITIES
+from hands_data.domain.records import ACTIVITIES
+from hands_data.store.dataset import Dataset
 
 from ._frames import handovers_table
 

@@ -16,8 +16,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from hands_data.domain.records import ACTIVITIES
 from hands_data.errors import MissingExtraError
-from hands_data.records import ACTIVITIES
 
 from .paper import PAPER
 

@@ -15,11 +15,11 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from hands_data.dataset import Dataset
+from hands_data.domain.records import SkeletonProfile
+from hands_data.domain.skeleton_profile import CAPTURY69
 from hands_data.errors import DatasetError
 from hands_data.kinematics.rotations import rotmat_to_euler, unitquat_to_rotmat
-from hands_data.records import SkeletonProfile
-from hands_data.skeleton_profile import CAPTURY69
+from hands_data.store.dataset import Dataset
 
 from ._frames import ActorFrames, read_actor, role_indices, take_entries
 from .sync import sync_quality

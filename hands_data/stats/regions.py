@@ -12,8 +12,8 @@ import numpy as np
 import pandas as pd
 from pandas.api.types import union_categoricals
 
-from hands_data.dataset import Dataset
-from hands_data.records import TakeEntry
+from hands_data.domain.records import TakeEntry
+from hands_data.store.dataset import Dataset
 
 from ._frames import (
     HIP_AXES,

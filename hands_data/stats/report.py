@@ -1,7 +1,7 @@
 """The stats report: ``report.md`` (tables, figures linked), a self-contained ``report.html``
 (figures embedded as base64 PNG, no external resource), ``stats.json`` (every number,
 validated by :class:`~hands_data.stats.record.StatsReport`), ``figures/*.png`` and the output
-marker (:mod:`hands_data.outputs`: kind ``stats-report``, the dataset and the sha256 of its
+marker (:mod:`hands_data.store.outputs`: kind ``stats-report``, the dataset and the sha256 of its
 ``dataset.json``). The report is written whole into a temporary folder beside its place and
 renamed into it, so a failure leaves the previous report (or nothing) and no temporary.
 """
@@ -24,9 +24,9 @@ from pydantic import ValidationError
 
 from hands_data._version import __version__
 from hands_data.atomic import atomic_write_bytes, replace_folder, temp_folder
+from hands_data.domain.records import ACTIVITIES
 from hands_data.errors import DatasetError, ExportError
-from hands_data.outputs import check_output_folder, write_marker
-from hands_data.records import ACTIVITIES
+from hands_data.store.outputs import check_output_folder, write_marker
 
 from .analysis import StatsResult
 from .paper import PAPER_SOURCE, paper_figures
@@ -396,7 +396,7 @@ def render_report(r: StatsResult, *, figures: bool | None = None
 
 
 def check_report_folder(folder: str | Path, *, force: bool = False) -> None:
-    """Refuse ``folder`` before any work (:func:`~hands_data.outputs.check_output_folder`):
+    """Refuse ``folder`` before any work (:func:`~hands_data.store.outputs.check_output_folder`):
     ``OutputPlaceError`` for a symbolic link, a file, a folder inside a dataset, a split or
     another output, or a non-empty folder that is not a stats report; ``OutputExistsError``
     (remedy ``force``) for a report unless ``force``."""

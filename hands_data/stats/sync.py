@@ -1,12 +1,12 @@
-"""Sync quality per take: the sync report (``hands_data.reports.sync_report``) with each
+"""Sync quality per take: the sync report (``hands_data.stats.sync_report.sync_report``) with each
 take's clap residuals."""
 
 from __future__ import annotations
 
 import pandas as pd
 
-from hands_data.dataset import Dataset
-from hands_data.reports import sync_report
+from hands_data.stats.sync_report import sync_report
+from hands_data.store.dataset import Dataset
 
 __all__ = ["sync_quality"]
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from hands_data.dataset import Dataset
+from hands_data.store.dataset import Dataset
 
 from ._frames import handovers_table
 from .counting import _activity_key

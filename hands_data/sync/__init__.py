@@ -1,11 +1,11 @@
 """Clap synchronisation of a take's audio with its motion.
 
 ``audio_claps`` finds clap onsets in the audio, ``motion_claps`` in one actor's palm distance,
-``matching`` pairs their triplets and fits the clock map (:class:`~hands_data.clock.ClockMap`).
+``matching`` pairs their triplets and fits the clock map (:class:`~hands_data.domain.clock.ClockMap`).
 ``docs/sync.md`` explains the method, the thresholds and the verdicts.
 """
 
-from hands_data.clock import audio_to_motion_time, motion_to_audio_time
+from hands_data.domain.clock import audio_to_motion_time, motion_to_audio_time
 from hands_data.sync.audio_claps import (
     SENSITIVE_CLAP_PARAMS,
     ClapParams,

@@ -7,7 +7,7 @@ clock, :func:`~hands_data.sync.motion_claps.detect_motion_claps` on the motion c
 
     ``audio_t = offset_s + (1 + drift) * motion_t``          (seconds, both clocks)
 
-by least squares over the matched claps (a :class:`~hands_data.clock.ClockMap`). The motion
+by least squares over the matched claps (a :class:`~hands_data.domain.clock.ClockMap`). The motion
 clock is the master clock. ``docs/sync.md`` explains the method, the thresholds, the verdicts
 and what the residuals mean.
 
@@ -29,11 +29,11 @@ from typing import Literal, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hands_data.clock import ClockMap
-from hands_data.conventions import CLAP_WINDOW_S, NS_PER_S
+from hands_data.domain.clock import ClockMap
+from hands_data.domain.conventions import CLAP_WINDOW_S, NS_PER_S
+from hands_data.domain.intervals import merge_spans
+from hands_data.domain.records import SyncInfo
 from hands_data.errors import SyncError
-from hands_data.intervals import merge_spans
-from hands_data.records import SyncInfo
 
 __all__ = [
     "Verdict",

@@ -6,10 +6,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import signal
 
-from hands_data.conventions import NS_PER_S
-from hands_data.motion import Motion
-from hands_data.records import SkeletonProfile
-from hands_data.skeleton_profile import CAPTURY69
+from hands_data.domain.conventions import NS_PER_S
+from hands_data.domain.motion import Motion
+from hands_data.domain.records import SkeletonProfile
+from hands_data.domain.skeleton_profile import CAPTURY69
 
 __all__ = ["palm_distance", "clap_minima", "detect_motion_claps"]
 

@@ -10,9 +10,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from hands_data.conventions import NS_PER_S
-from hands_data.motion import Motion
-from hands_data.records import Activity
+from hands_data.domain.conventions import NS_PER_S
+from hands_data.domain.motion import Motion
+from hands_data.domain.records import Activity
 from hands_data.synth.ik import arm_ik
 from hands_data.synth.maths import keyed, rot_deg, unit, window
 from hands_data.synth.poses import (

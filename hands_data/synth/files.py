@@ -11,12 +11,12 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 
 from hands_data.atomic import atomic_write_text
+from hands_data.domain.motion import Motion
 from hands_data.errors import ExportError
 from hands_data.io.annotations import write_annotations_csv, write_holder_csv
 from hands_data.io.audio import write_wav
 from hands_data.io.bvh import write_bvh
 from hands_data.io.transcripts import write_srt
-from hands_data.motion import Motion
 from hands_data.synth.records import Format, GeneratedTake
 
 __all__ = ["FORMATS", "ROLES", "check_format", "write_take"]

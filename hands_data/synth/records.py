@@ -14,7 +14,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from hands_data.motion import Motion
+from hands_data.domain.motion import Motion
 
 __all__ = [
     "SYNTH_VERSION",

@@ -15,9 +15,9 @@ import numpy as np
 
 from hands_data._version import __version__
 from hands_data.atomic import atomic_write_text
-from hands_data.conventions import CAPTURY_FRAME_PERIOD_NS, NS_PER_S
+from hands_data.domain.conventions import CAPTURY_FRAME_PERIOD_NS, NS_PER_S
+from hands_data.domain.records import ACTIVITIES
 from hands_data.errors import OutputExistsError
-from hands_data.records import ACTIVITIES
 from hands_data.synth.files import check_format, write_take
 from hands_data.synth.records import (
     GENERATOR_NAME,

@@ -9,10 +9,10 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from hands_data.domain.motion import Motion
+from hands_data.domain.records import SkeletonProfile
+from hands_data.domain.skeleton_profile import CAPTURY69
 from hands_data.kinematics.fk import fk
-from hands_data.motion import Motion
-from hands_data.records import SkeletonProfile
-from hands_data.skeleton_profile import CAPTURY69
 
 __all__ = ["ScaledSkeleton", "scaled_skeleton", "palm_positions", "fk_frames", "make_motion"]
 

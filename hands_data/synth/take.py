@@ -7,8 +7,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from hands_data.conventions import NS_PER_S
-from hands_data.records import Activity
+from hands_data.domain.conventions import NS_PER_S
+from hands_data.domain.records import Activity
 from hands_data.synth.body import make_motions
 from hands_data.synth.records import (
     CLAP_RISE_S,

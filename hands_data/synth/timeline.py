@@ -8,8 +8,8 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from hands_data.conventions import CAPTURY_FRAME_PERIOD_NS, NS_PER_S
-from hands_data.records import Activity, activity_by_id
+from hands_data.domain.conventions import CAPTURY_FRAME_PERIOD_NS, NS_PER_S
+from hands_data.domain.records import Activity, activity_by_id
 from hands_data.synth.records import PlannedHandover, Timeline
 from hands_data.synth.seeds import streams
 

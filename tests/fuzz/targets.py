@@ -41,7 +41,7 @@ class Target:
     read: Callable[[Path], object]
 
 
-def _small_motion(n_frames: int = 6):  # noqa: ANN202 - hands_data.motion.Motion
+def _small_motion(n_frames: int = 6):  # noqa: ANN202 - hands_data.domain.motion.Motion
     from tests.factories import captury_motion
 
     return captury_motion(n_frames, seed=3)
@@ -154,7 +154,7 @@ def _read_cues(p: Path) -> object:
 
 
 def _discover_index(p: Path) -> object:
-    from hands_data.discovery import discover
+    from hands_data.pipeline.discovery import discover
 
     for name in ("a.bvh", "b.bvh"):
         (p.parent / name).touch()
@@ -162,7 +162,7 @@ def _discover_index(p: Path) -> object:
 
 
 def _discover_take_json(p: Path) -> object:
-    from hands_data.discovery import discover
+    from hands_data.pipeline.discovery import discover
 
     take = p.parent / "P01-P02" / "mount-mic"
     take.mkdir(parents=True, exist_ok=True)
@@ -198,9 +198,9 @@ def _analysis_seeds(work: Path) -> dict[str, bytes]:
     (the checkpoint seed needs the models extra; without it that target is left out)."""
     import yaml
 
-    from hands_data.conversion import convert
-    from hands_data.runs import RunManifest, SplitRef
+    from hands_data.pipeline.conversion import convert
     from hands_data.split import make_split
+    from hands_data.store.run_folder import RunManifest, SplitRef
     from hands_data.synth import generate_session
 
     work.mkdir(parents=True, exist_ok=True)
@@ -250,7 +250,7 @@ def _read_split_json(p: Path) -> object:
 
 
 def _read_run_json(p: Path) -> object:
-    from hands_data.runs import read_run_manifest
+    from hands_data.store.run_folder import read_run_manifest
 
     (p.parent / "run.json").write_bytes(p.read_bytes())
     return read_run_manifest(p.parent)

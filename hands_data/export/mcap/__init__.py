@@ -14,12 +14,13 @@ Modules, bottom to top: `names` (frames of reference, topics), `schemas` (our JS
 the Foxglove copies), `templates` (JSON message templates, scene pieces and colours),
 `topics` (the per-frame topics), `events` (regions of transfer, transcript, audio),
 `writer` (checks, compression, metadata, ``write_take_mcap``). The exporter reads only the
-typed model; ``hands_data.dataset_exports.export_dataset_mcap`` writes the MCAP files of a
+typed model; ``hands_data.export.from_dataset.export_dataset_mcap`` writes the MCAP files of a
 converted dataset.
 """
 
 from __future__ import annotations
 
+from hands_data.domain.skeleton_profile import hand_joints
 from hands_data.export.mcap.events import AUDIO_BLOCK_S
 from hands_data.export.mcap.names import (
     TOPIC_AUDIO,
@@ -48,7 +49,6 @@ from hands_data.export.mcap.writer import (
     compression_type,
     write_take_mcap,
 )
-from hands_data.skeleton_profile import hand_joints
 
 __all__ = [
     "McapSummary",

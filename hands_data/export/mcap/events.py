@@ -14,11 +14,11 @@ from collections.abc import Iterator, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from hands_data.conventions import NS_PER_S
+from hands_data.domain.conventions import NS_PER_S
+from hands_data.domain.records import SyncInfo, activity_by_id
+from hands_data.domain.takedata import TakeData
 from hands_data.export.mcap.names import TOPIC_AUDIO, TOPIC_ROT, TOPIC_TRANSCRIPT
 from hands_data.export.mcap.templates import KIND_COLOR, entity, rgba, sphere, time_json, vec
-from hands_data.records import SyncInfo, activity_by_id
-from hands_data.takedata import TakeData
 
 __all__ = [
     "AUDIO_BLOCK_S",

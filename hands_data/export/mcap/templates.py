@@ -13,7 +13,7 @@ import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
-from hands_data.conventions import NS_PER_S
+from hands_data.domain.conventions import NS_PER_S
 from hands_data.export.mcap.names import WORLD_FRAME
 
 __all__ = [

@@ -14,7 +14,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from hands_data.conventions import NS_PER_S
+from hands_data.domain.conventions import NS_PER_S
+from hands_data.domain.records import Skeleton
+from hands_data.domain.skeleton_profile import CAPTURY69, hand_joints
+from hands_data.domain.takedata import ActorFrames, TakeData
 from hands_data.export.mcap.names import (
     TOPIC_HAND_DISTANCE,
     TOPIC_TF,
@@ -36,9 +39,6 @@ from hands_data.export.mcap.templates import (
     vec,
 )
 from hands_data.kinematics.rotations import unitquat_multiply
-from hands_data.records import Skeleton
-from hands_data.skeleton_profile import CAPTURY69, hand_joints
-from hands_data.takedata import ActorFrames, TakeData
 
 __all__ = [
     "FrameTopic",

@@ -23,7 +23,10 @@ from mcap.writer import CompressionType, IndexType, Writer
 
 from hands_data._version import __version__
 from hands_data.atomic import atomic_path
-from hands_data.conventions import NS_PER_S
+from hands_data.domain.conventions import NS_PER_S
+from hands_data.domain.records import activity_by_id
+from hands_data.domain.skeleton_profile import hand_joints
+from hands_data.domain.takedata import TakeData
 from hands_data.errors import ExportError, OutputExistsError
 from hands_data.export.mcap.events import (
     AUDIO_BLOCK_S,
@@ -51,9 +54,6 @@ from hands_data.export.mcap.topics import (
     skeleton_frame_topic,
     tf_frame_topic,
 )
-from hands_data.records import activity_by_id
-from hands_data.skeleton_profile import hand_joints
-from hands_data.takedata import TakeData
 
 __all__ = [
     "Compression",

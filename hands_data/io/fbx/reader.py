@@ -2,7 +2,7 @@
 
 ``read_fbx`` parses binary FBX 6.1 and 7.x (32- and 64-bit records, zlib arrays) and ASCII
 FBX 6.1 and 7.x, builds the object graph, evaluates every animated transform property on the
-file's frame grid and returns one :class:`~hands_data.motion.Motion` per actor (namespace),
+file's frame grid and returns one :class:`~hands_data.domain.motion.Motion` per actor (namespace),
 in metres, Y up (the writer is :mod:`hands_data.io.fbx.writer`). ``docs/fbx.md`` is the reference: what
 is supported, the transform stack, units and axes, the actor and end-bone rules, and how the
 reader is checked against ufbx.
@@ -18,11 +18,12 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from hands_data.conventions import (
+from hands_data.domain.conventions import (
     UNIT_TO_METRES,
     SourceUnit,
     frame_period_ns_from_seconds,
 )
+from hands_data.domain.motion import EndSite, Motion
 from hands_data.errors import FbxParseError, MissingSourceError
 from hands_data.io.fbx.ascii import looks_like_ascii_fbx, parse_ascii
 from hands_data.io.fbx.binary import BINARY_MAGIC, MIN_VERSION, parse_binary
@@ -36,7 +37,6 @@ from hands_data.io.fbx.scene import (
     build_scene,
 )
 from hands_data.io.fbx.tree import FbxDocument
-from hands_data.motion import EndSite, Motion
 
 __all__ = ["read_fbx", "fbx_stacks", "fbx_takes", "fbx_axis_matrix", "parse_fbx"]
 

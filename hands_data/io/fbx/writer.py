@@ -23,10 +23,10 @@ from pathlib import Path
 import numpy as np
 
 from hands_data.atomic import atomic_write_bytes
-from hands_data.conventions import NS_PER_S, UNIT_TO_METRES, LengthUnit
+from hands_data.domain.conventions import NS_PER_S, UNIT_TO_METRES, LengthUnit
+from hands_data.domain.motion import Motion
 from hands_data.io.fbx.curves import KTIME_PER_SECOND
 from hands_data.kinematics.rotations import rotmat_to_euler
-from hands_data.motion import Motion
 
 __all__ = ["write_fbx", "FBX_WRITE_VERSION"]
 

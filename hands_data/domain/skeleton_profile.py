@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 
-from hands_data.records import JointProfile, Skeleton, SkeletonProfile
+from hands_data.domain.records import JointProfile, Skeleton, SkeletonProfile
 
 __all__ = ["CAPTURY69", "captury69_profile", "match_profile", "ProfileMatch", "hand_joints"]
 

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from hands_data.conventions import NS_PER_S, LengthUnit, RootConvention
+from hands_data.domain.conventions import NS_PER_S, LengthUnit, RootConvention
 from hands_data.errors import SkeletonError
 from hands_data.kinematics.fk import fk, topological_order
 from hands_data.kinematics.rotations import rotmat_to_unitquat

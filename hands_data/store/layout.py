@@ -1,7 +1,7 @@
 """The on-disk layout of a converted dataset: every path, metadata key and Arrow schema.
 
-Writers (``hands_data.export``, ``hands_data.conversion``) and the read side
-(``hands_data.dataset``) both take them from here, so the layout is spelled once.
+Writers (``hands_data.export``, ``hands_data.pipeline.conversion``) and the read side
+(``hands_data.store.dataset``) both take them from here, so the layout is spelled once.
 ``docs/dataset.md`` describes it; ``schemas/parquet-*.json`` are generated from it.
 
 ```

@@ -22,7 +22,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from numpy.typing import NDArray
 
-from hands_data import layout
+from hands_data.domain.records import Skeleton, TakeEntry
+from hands_data.domain.takedata import ActorFrames, TakeData
 from hands_data.errors import (
     DatasetError,
     DatasetIntegrityError,
@@ -30,8 +31,9 @@ from hands_data.errors import (
     shorten,
     validation_summary,
 )
-from hands_data.integrity import read_manifest, verify_dataset
-from hands_data.layout import (
+from hands_data.store import layout
+from hands_data.store.integrity import read_manifest, verify_dataset
+from hands_data.store.layout import (
     FRAME_META_COLUMNS,
     FRAMES_DIR,
     HANDOVERS_TABLE,
@@ -42,10 +44,8 @@ from hands_data.layout import (
     resolve_source_root,
     skeleton_path,
 )
-from hands_data.locking import lock_is_held, read_holder
-from hands_data.outputs import manifest_sha256
-from hands_data.records import Skeleton, TakeEntry
-from hands_data.takedata import ActorFrames, TakeData
+from hands_data.store.locking import lock_is_held, read_holder
+from hands_data.store.outputs import manifest_sha256
 
 __all__ = ["MANIFEST_NAME", "Dataset", "FramesFooter", "frames_array", "joint_names_of", "open_dataset",
            "read_manifest", "read_take_data"]
@@ -77,7 +77,7 @@ def open_dataset(path: str | Path, *, verify: bool = False) -> Dataset:
     """Open a folder written by ``hands-data convert``; raises ``DatasetError`` if it is not one.
 
     ``verify``: first hash every file the manifest lists (and look for unlisted files and
-    temporaries, see :func:`hands_data.integrity.verify_dataset`); raises
+    temporaries, see :func:`hands_data.store.integrity.verify_dataset`); raises
     ``DatasetIntegrityError`` naming each file that differs, ``DatasetLockedError`` while a
     writer changes the dataset. Without it, files are trusted as they are (reading a changed
     file gives its values without a word).

@@ -2,7 +2,7 @@
 
 Every command that reads a dataset to make something from it (``stats``, ``export-lerobot``,
 ``split``, ``evaluate``) opens it with :func:`reading_dataset`: a shared lock is held for the
-whole read (:func:`hands_data.locking.reader_lock`: no writer can rewrite the dataset under the
+whole read (:func:`hands_data.store.locking.reader_lock`: no writer can rewrite the dataset under the
 reader, and a writer already at work is named), the sha256 of the ``dataset.json`` read is
 recorded (products carry it, so a changed dataset shows them stale), and :func:`check_dataset`
 makes the one validation every reader shares.
@@ -32,12 +32,12 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from hands_data.dataset import Dataset, open_dataset
+from hands_data.domain.records import HandoverKind, TakeEntry
 from hands_data.errors import DatasetError, printable, shorten
-from hands_data.integrity import manifest_problems
-from hands_data.layout import HANDOVERS_TABLE, MANIFEST_NAME, TAKES_TABLE
-from hands_data.locking import reader_lock
-from hands_data.records import HandoverKind, TakeEntry
+from hands_data.store.dataset import Dataset, open_dataset
+from hands_data.store.integrity import manifest_problems
+from hands_data.store.layout import HANDOVERS_TABLE, MANIFEST_NAME, TAKES_TABLE
+from hands_data.store.locking import reader_lock
 
 __all__ = ["HANDOVER_KINDS", "check_dataset", "check_finite_positions", "checked_handovers", "reading_dataset"]
 

@@ -30,9 +30,9 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from hands_data.atomic import atomic_write_text, inside_folder
+from hands_data.domain.records import WriterHolder
 from hands_data.errors import DatasetLockedError, ExportError
-from hands_data.layout import HOLDER_PATH, LOCK_PATH, STATE_DIR
-from hands_data.records import WriterHolder
+from hands_data.store.layout import HOLDER_PATH, LOCK_PATH, STATE_DIR
 
 __all__ = ["WriterLock", "writer_lock", "reader_lock", "read_holder", "lock_is_held"]
 

@@ -30,9 +30,9 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from hands_data.atomic import atomic_path, atomic_write_text
+from hands_data.domain.records import validate_versioned
 from hands_data.errors import RunError
 from hands_data.io.jsonfile import read_json_object
-from hands_data.records import validate_versioned
 
 __all__ = [
     "CHECKPOINTS",

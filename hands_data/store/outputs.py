@@ -24,7 +24,7 @@ from hands_data._version import __version__
 from hands_data.atomic import atomic_write_text
 from hands_data.bounded import read_bounded
 from hands_data.errors import DatasetError, OutputExistsError, OutputPlaceError, printable
-from hands_data.layout import MANIFEST_NAME, STATE_DIR, TAKES_TABLE
+from hands_data.store.layout import MANIFEST_NAME, STATE_DIR, TAKES_TABLE
 
 __all__ = [
     "MARKER_NAME", "OutputKind", "OutputMarker", "OUTPUT_KINDS", "check_output_folder", "container_of",

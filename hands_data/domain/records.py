@@ -1,7 +1,7 @@
 """Typed records of the 3HANDS data model (pydantic v2).
 
 Bulk arrays (positions, rotations, samples) stay numpy and never live inside these models;
-the models describe what the arrays mean. ``python -m hands_data.records OUTDIR`` writes the
+the models describe what the arrays mean. ``python -m hands_data.domain.records OUTDIR`` writes the
 JSON Schemas committed under ``schemas/`` (a test fails when they are stale).
 """
 
@@ -15,8 +15,8 @@ from typing import Annotated, Literal, TypeVar
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from hands_data.clock import ClockMap
-from hands_data.conventions import NS_PER_S, SCHEMA_VERSION, ActorRole, Role
+from hands_data.domain.clock import ClockMap
+from hands_data.domain.conventions import NS_PER_S, SCHEMA_VERSION, ActorRole, Role
 from hands_data.errors import (
     HandsDataError,
     HandsDataWarning,

@@ -15,9 +15,9 @@ from pathlib import Path
 from typing import IO
 
 from hands_data.atomic import inside_folder
+from hands_data.domain.records import JournalHeader, JournalTake, TakeEntry
 from hands_data.errors import ExportError
-from hands_data.layout import JOURNAL_PATH
-from hands_data.records import JournalHeader, JournalTake, TakeEntry
+from hands_data.store.layout import JOURNAL_PATH
 
 __all__ = ["Journal", "read_journal", "remove_journal"]
 

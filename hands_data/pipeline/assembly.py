@@ -1,7 +1,7 @@
 """Take assembly: the one place that wires the readers together.
 
 ``assemble_take(source)`` reads every source of one take (found by
-:func:`hands_data.discovery.discover`) into a `TakeData`: motion, audio sync, annotations,
+:func:`hands_data.pipeline.discovery.discover`) into a `TakeData`: motion, audio sync, annotations,
 derived handovers and the transcript on the motion clock.
 """
 
@@ -15,8 +15,10 @@ from typing import TypeVar
 
 import numpy as np
 
-from hands_data.conventions import Role, SourceUnit
-from hands_data.discovery import MotionSource, TakeSource
+from hands_data.domain.conventions import Role, SourceUnit
+from hands_data.domain.motion import Motion
+from hands_data.domain.records import ACTOR_NAME_RE, Actor, Take
+from hands_data.domain.takedata import ActorFrames, TakeData, skeleton_from_motion
 from hands_data.errors import (
     AudioError,
     HandsDataError,
@@ -25,12 +27,11 @@ from hands_data.errors import (
     SkeletonError,
     SyncError,
 )
-from hands_data.handovers import annotate_frames, derive_handovers
 from hands_data.io.annotations import Annotations, read_annotations
 from hands_data.io.audio import AudioWindows, audio_info, read_audio, read_audio_windows
 from hands_data.io.transcripts import read_transcript
-from hands_data.motion import Motion
-from hands_data.records import ACTOR_NAME_RE, Actor, Take
+from hands_data.pipeline.discovery import MotionSource, TakeSource
+from hands_data.pipeline.handovers import annotate_frames, derive_handovers
 from hands_data.sync import (
     DEFAULT_CLAP_WINDOW_S,
     SyncResult,
@@ -39,7 +40,6 @@ from hands_data.sync import (
     find_claps,
     synchronize,
 )
-from hands_data.takedata import ActorFrames, TakeData, skeleton_from_motion
 
 __all__ = ["assemble_take", "read_motion_file", "read_take_motions"]
 

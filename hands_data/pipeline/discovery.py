@@ -13,9 +13,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from hands_data.bounded import read_bounded
+from hands_data.domain.records import activity_by_id
 from hands_data.errors import HandsDataError, IndexFileError, InputError, MissingSourceError
 from hands_data.io.jsonfile import read_json_object
-from hands_data.records import activity_by_id
 
 __all__ = ["MotionSource", "TakeSource", "discover", "MOTION_SUFFIXES", "INDEX_NAMES"]
 

@@ -21,10 +21,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from hands_data.atomic import atomic_write_text, inside_folder, is_temporary, sha256_file
-from hands_data.conventions import SCHEMA_VERSION
+from hands_data.domain.conventions import SCHEMA_VERSION
+from hands_data.domain.records import DatasetManifest, OutputFile, StatCache, validate_versioned
 from hands_data.errors import DatasetError, OutputLinkError, printable
 from hands_data.io.jsonfile import read_json_object
-from hands_data.layout import (
+from hands_data.store.layout import (
     CARD_NAME,
     FRAMES_DIR,
     MANIFEST_NAME,
@@ -34,7 +35,6 @@ from hands_data.layout import (
     STATE_DIR,
     TABLES,
 )
-from hands_data.records import DatasetManifest, OutputFile, StatCache, validate_versioned
 
 __all__ = [
     "FileStat", "SourceStat", "file_stat", "read_manifest", "manifest_problems", "listed_files", "check_file", "unlisted_files",

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pandas as pd
 
-from hands_data.dataset import Dataset
+from hands_data.store.dataset import Dataset
 
 __all__ = ["sync_report"]
 

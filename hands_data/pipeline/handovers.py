@@ -18,12 +18,12 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from hands_data.conventions import Side
+from hands_data.domain.conventions import Side
+from hands_data.domain.motion import Motion
+from hands_data.domain.records import GIVER_RECEIVER, Handover, SkeletonProfile
+from hands_data.domain.skeleton_profile import CAPTURY69
 from hands_data.errors import SkeletonError
 from hands_data.io.annotations import holder_transfer_frame
-from hands_data.motion import Motion
-from hands_data.records import GIVER_RECEIVER, Handover, SkeletonProfile
-from hands_data.skeleton_profile import CAPTURY69
 
 __all__ = [
     "PHASES",

@@ -12,9 +12,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from hands_data.motion import Motion
-from hands_data.records import EndSiteRecord, Handover, Joint, Skeleton, Take, Utterance
-from hands_data.skeleton_profile import CAPTURY69, match_profile
+from hands_data.domain.motion import Motion
+from hands_data.domain.records import EndSiteRecord, Handover, Joint, Skeleton, Take, Utterance
+from hands_data.domain.skeleton_profile import CAPTURY69, match_profile
 
 __all__ = ["ActorFrames", "TakeData", "skeleton_from_motion", "skeleton_id"]
 

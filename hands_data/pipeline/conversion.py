@@ -1,7 +1,7 @@
 """`convert`: an export folder to a converted dataset; `merge`: shards into one dataset.
 
 Takes are mapped over any ``concurrent.futures.Executor`` (a process pool by default). One
-writer at a time holds the dataset folder (:func:`hands_data.locking.writer_lock`). Each
+writer at a time holds the dataset folder (:func:`hands_data.store.locking.writer_lock`). Each
 take's outputs are written under temporary names and renamed together only when the whole
 take succeeded, so a failing take never corrupts others and keeps the outputs it had; each
 done take is appended to a journal, so a run killed at any moment resumes where it stopped
@@ -41,7 +41,7 @@ from hands_data.atomic import (
     sha256_file,
     unlink_inside,
 )
-from hands_data.conventions import (
+from hands_data.domain.conventions import (
     CLAP_WINDOW_S,
     DEFAULT_ROOT_CONVENTION,
     HANDEDNESS,
@@ -52,7 +52,14 @@ from hands_data.conventions import (
     UP_AXIS,
     SourceUnit,
 )
-from hands_data.discovery import TakeSource, discover
+from hands_data.domain.records import (
+    DatasetManifest,
+    FailedTake,
+    JournalHeader,
+    OutputFile,
+    SourceFile,
+    TakeEntry,
+)
 from hands_data.errors import (
     DatasetError,
     ExportError,
@@ -60,7 +67,9 @@ from hands_data.errors import (
     OutputExistsError,
     OutputLinkError,
 )
-from hands_data.integrity import (
+from hands_data.pipeline.discovery import TakeSource, discover
+from hands_data.pipeline.journal import Journal, read_journal, remove_journal
+from hands_data.store.integrity import (
     OUTPUT_DIRS,
     WRITER_DIRS,
     FileStat,
@@ -74,8 +83,7 @@ from hands_data.integrity import (
     unlisted_files,
     write_stat_cache,
 )
-from hands_data.journal import Journal, read_journal, remove_journal
-from hands_data.layout import (
+from hands_data.store.layout import (
     CARD_NAME,
     FRAMES_DIR,
     HANDOVERS_TABLE,
@@ -91,18 +99,10 @@ from hands_data.layout import (
     skeleton_path,
     source_root_record,
 )
-from hands_data.locking import WriterLock, writer_lock
-from hands_data.records import (
-    DatasetManifest,
-    FailedTake,
-    JournalHeader,
-    OutputFile,
-    SourceFile,
-    TakeEntry,
-)
+from hands_data.store.locking import WriterLock, writer_lock
 
 if TYPE_CHECKING:
-    from hands_data.takedata import TakeData
+    from hands_data.domain.takedata import TakeData
 
 __all__ = ["ConvertOptions", "ConvertReport", "convert", "merge", "shard_of"]
 
@@ -172,8 +172,8 @@ def _conventions() -> dict[str, str]:
 
 # --- the heavy parts, imported when a take is converted (a no-op re-run needs none) ---------
 def assemble_take(source: TakeSource, **kwargs: Any) -> TakeData:
-    """:func:`hands_data.assembly.assemble_take` (imported on first use)."""
-    from hands_data.assembly import assemble_take as assemble
+    """:func:`hands_data.pipeline.assembly.assemble_take` (imported on first use)."""
+    from hands_data.pipeline.assembly import assemble_take as assemble
 
     return assemble(source, **kwargs)
 
@@ -357,9 +357,9 @@ def _add_mcap(source: TakeSource, out: Path, entry: TakeEntry) -> tuple[TakeEntr
     """Write the MCAP log of a take that is already converted (from its frames files, its
     manifest entry and the source audio), as a conversion with ``mcap=True`` writes it; the
     entry with it, and its stat."""
-    from hands_data.dataset import read_take_data
     from hands_data.export.mcap import write_take_mcap
     from hands_data.io.audio import read_audio
+    from hands_data.store.dataset import read_take_data
 
     data = read_take_data(out, entry)
     if entry.take.sync is not None and source.audio is not None:

@@ -1,6 +1,6 @@
 """Exports made from a converted dataset: MCAP logs of its takes, GLB snapshots, ROT clouds.
 
-The glue between the read side (`hands_data.dataset`), the source files a dataset still
+The glue between the read side (`hands_data.store.dataset`), the source files a dataset still
 points to (the audio, annotation and transcript files under ``source_root``) and the
 exporters (`hands_data.export.mcap`, `hands_data.export.glb`), which read only the typed
 model.
@@ -23,7 +23,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hands_data.atomic import inside_folder
-from hands_data.dataset import Dataset, open_dataset
+from hands_data.domain.records import Take
+from hands_data.domain.takedata import TakeData
 from hands_data.errors import DatasetError, HandsDataError, OutputExistsError
 from hands_data.export.glb import ActorInput, write_rot_cloud
 from hands_data.export.mcap import (
@@ -34,10 +35,9 @@ from hands_data.export.mcap import (
     write_take_mcap,
 )
 from hands_data.io.audio import read_audio
-from hands_data.layout import mcap_path
-from hands_data.locking import writer_lock
-from hands_data.records import Take
-from hands_data.takedata import TakeData
+from hands_data.store.dataset import Dataset, open_dataset
+from hands_data.store.layout import mcap_path
+from hands_data.store.locking import writer_lock
 
 __all__ = [
     "load_take",
