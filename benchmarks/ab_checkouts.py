@@ -5,8 +5,9 @@ two virtual environments and give their interpreters::
 
     python benchmarks/ab_checkouts.py --a /old/.venv/bin/python --b .venv/bin/python --repeat 7
 
-The cases use the module names of either side of the package reshape (``hands_data.take``
-before it, ``discovery`` / ``assembly`` after). Each case runs in a fresh subprocess of each interpreter in turn (A, B, A, B, ...), so load
+The cases use the module names of any side of the package reshapes (``hands_data.take``
+before the first, ``discovery`` / ``assembly`` at the root after it, ``pipeline.*`` after the
+second). Each case runs in a fresh subprocess of each interpreter in turn (A, B, A, B, ...), so load
 on a shared machine falls on both sides alike. Printed per case: CPU seconds (user + system
 of the subprocess) and wall seconds, min and median of each side, and the B/A ratio of the
 medians. Cases:
@@ -35,11 +36,15 @@ import sys
 import numpy as np
 from hands_data.io.bvh import write_bvh
 from hands_data.kinematics.rotations import euler_to_rotmat
-from hands_data.domain.motion import Motion
 try:
+    from hands_data.domain.motion import Motion
     from hands_data.domain.skeleton_profile import CAPTURY69
-except ImportError:  # a checkout from before the reshape
-    from hands_data.profile import CAPTURY69
+except ImportError:  # a checkout from before the second pass (or the first)
+    from hands_data.motion import Motion
+    try:
+        from hands_data.skeleton_profile import CAPTURY69
+    except ImportError:
+        from hands_data.profile import CAPTURY69
 n = 7500
 rng = np.random.default_rng(0)
 names = CAPTURY69.joint_names
@@ -72,8 +77,12 @@ from pathlib import Path
 try:
     from hands_data.pipeline.assembly import assemble_take
     from hands_data.pipeline.discovery import discover
-except ImportError:  # a checkout from before the reshape
-    from hands_data.take import assemble_take, discover
+except ImportError:  # a checkout from before the second pass (or the first)
+    try:
+        from hands_data.assembly import assemble_take
+        from hands_data.discovery import discover
+    except ImportError:
+        from hands_data.take import assemble_take, discover
 from hands_data.export.parquet import write_frames
 src = discover(sys.argv[1])[0]
 data = assemble_take(src)
