@@ -437,8 +437,9 @@ def test_synth_imports_only_from_below_it():
                      else [])
             for n in names:
                 parts = n.split(".")
-                if parts[0] == "hands_data":
-                    found.setdefault(f.name, set()).add(parts[1] if len(parts) > 1 else "")
+                if parts[0] == "hands_data":  # the module below the root (or below domain/)
+                    below = parts[2] if len(parts) > 2 and parts[1] == "domain" else parts[1] if len(parts) > 1 else ""
+                    found.setdefault(f.name, set()).add(below)
                 assert parts[0] not in ("typer", "rich", "torch"), (f.name, n)
             assert not (isinstance(node, ast.ImportFrom) and node.level), f"{f.name}: relative import"
     assert found, "no imports seen: the walk is broken"
