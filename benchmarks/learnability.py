@@ -52,7 +52,7 @@ BASE = {
 }
 
 
-def _summary(m) -> dict:  # noqa: ANN001 - hands_data.store.run_folder.Metrics
+def _summary(m) -> dict:  # hands_data.store.run_folder.Metrics
     out = {}
     if m.trajectory is not None:
         t = m.trajectory
@@ -116,7 +116,7 @@ def main() -> None:
         task = args.task if i == 0 else "trajectory"  # rot and timing do not depend on the variant
         t1 = time.perf_counter()
 
-        def on_epoch(t, rec, done, total, variant=variant):  # noqa: ANN001
+        def on_epoch(t, rec, done, total, variant=variant):
             print(f"  {variant} {t} {rec.model} epoch {rec.epoch} ({done}/{total}) loss {rec.loss:.4g} "
                   f"{rec.seconds:.1f} s", flush=True)
 

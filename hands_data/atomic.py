@@ -3,7 +3,15 @@
 A reader never sees a half-written file under its final name, and a failure leaves the
 previous file (if any) untouched. :func:`atomic_group` does the same for several files that
 belong together (renamed together, only when all were written); :func:`remove_temporaries` removes what a killed
-writer left; :func:`inside_folder` refuses a path that would go through a symbolic link.
+writer left.
+
+Two questions about a path and a folder, answered here only:
+
+* :func:`inside_folder` (where to write or delete ``root / rel``): lexical, resolves nothing;
+  ``rel`` must be a plain relative path (no ``..``, ``.`` or empty part), and no folder between
+  ``root`` and the file may be a symbolic link (refused, never followed).
+* :func:`is_inside` (where a path really is): both resolved, every link followed; a folder is
+  inside itself.
 """
 
 from __future__ import annotations
@@ -22,8 +30,8 @@ from hands_data.errors import ExportError, OutputExistsError, OutputLinkError
 
 __all__ = [
     "atomic_path", "atomic_write_bytes", "atomic_write_text", "atomic_copy", "temp_folder", "replace_folder",
-    "atomic_group", "AtomicGroup", "is_temporary", "remove_temporaries", "inside_folder", "unlink_inside",
-    "sha256_file",
+    "atomic_group", "AtomicGroup", "is_temporary", "remove_temporaries", "inside_folder", "is_inside",
+    "unlink_inside", "sha256_file",
 ]
 
 #: The names :func:`atomic_path` gives its temporaries: ``.<final name>.<8 random>.tmp``
@@ -32,7 +40,7 @@ _TEMPORARY = re.compile(r"\..+\.[a-z0-9_]{8}\.tmp", re.DOTALL)
 
 
 @contextmanager
-def atomic_path(final: str | Path, *, fsync: bool = False) -> Iterator[Path]:
+def atomic_path(final: str | os.PathLike[str], *, fsync: bool = False) -> Iterator[Path]:
     """Yield a temporary path beside ``final``; on success rename it to ``final``.
 
     On an exception the temporary file is removed and ``final`` is left as it was. A ``final``
@@ -79,13 +87,13 @@ def _umask() -> int:
 _UMASK = _umask()  # read once: os.umask is process-wide and not thread-safe to query
 
 
-def atomic_write_bytes(final: str | Path, data: bytes, *, fsync: bool = False) -> None:
+def atomic_write_bytes(final: str | os.PathLike[str], data: bytes, *, fsync: bool = False) -> None:
     """Write ``data`` to ``final`` atomically (see :func:`atomic_path`)."""
     with atomic_path(final, fsync=fsync) as tmp:
         tmp.write_bytes(data)
 
 
-def atomic_write_text(final: str | Path, text: str, *, fsync: bool = False) -> None:
+def atomic_write_text(final: str | os.PathLike[str], text: str, *, fsync: bool = False) -> None:
     """Write ``text`` as UTF-8 (newlines as given) to ``final`` atomically."""
     atomic_write_bytes(final, text.encode("utf-8"), fsync=fsync)
 
@@ -160,13 +168,18 @@ def remove_temporaries(folder: str | Path, *, into: Iterable[str] | None = None)
 def inside_folder(root: str | Path, rel: str) -> Path:
     """``root / rel``, after checking that no folder between them is a symbolic link.
 
-    ``rel`` is '/'-separated and relative. ``root`` itself may be a link (the user chose it);
-    the folders below it must be real, so that nothing is written or deleted elsewhere through
-    them. The file itself may be a link: writing replaces a link (:func:`atomic_path` renames
-    over it) and deleting removes the link, neither follows it. Raises ``OutputLinkError``.
+    Lexical: nothing is resolved. ``rel`` is '/'-separated and relative, with no empty, ``.``
+    or ``..`` part (so it names a file strictly below ``root``, never ``root`` itself: a
+    ``ValueError`` otherwise, as the callers pass the layout's paths or a manifest's
+    validated ones). ``root`` itself may be a link (the user chose it); the folders below it
+    must be real, so that nothing is written or deleted elsewhere through them. The file
+    itself may be a link: writing replaces a link (:func:`atomic_path` renames over it) and
+    deleting removes the link, neither follows it. Raises ``OutputLinkError``.
     """
     root = Path(root)
     parts = rel.split("/")
+    if any(part in ("", ".", "..") for part in parts) or "\0" in rel:
+        raise ValueError(f"expected a relative path below the folder ('a/b.ext', no '..'), got {rel!r}")
     cur = root
     for part in parts[:-1]:
         cur = cur / part
@@ -179,6 +192,24 @@ def inside_folder(root: str | Path, rel: str) -> Path:
         if stat.S_ISLNK(st.st_mode):
             raise OutputLinkError(cur, os.readlink(cur))
     return root.joinpath(*parts)
+
+
+def is_inside(path: str | os.PathLike[str], folder: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` is ``folder`` or lies below it, where each of them really is.
+
+    Both are resolved as ``os.path.realpath`` does: every symbolic link followed (a link in
+    ``folder`` that leads out of it is outside; one from elsewhere into it is inside), ``..``
+    taken after the link before it, a relative path from the working folder, a part that does
+    not exist taken as spelled. ``folder`` is inside itself (``is_inside(f, f)`` is True).
+    Nothing is opened and nothing raised (a loop of links resolves where it stops; paths on
+    other drives are not inside each other). For where a writer may write, see
+    :func:`inside_folder`, which follows no link.
+    """
+    full, top = os.path.realpath(path), os.path.realpath(folder)
+    try:
+        return full == top or os.path.commonpath([full, top]) == top
+    except ValueError:  # other drives
+        return False
 
 
 def unlink_inside(root: str | Path, rel: str) -> bool:

@@ -1,12 +1,27 @@
 """Errors raised by hands-data.
 
-Every error descends from :class:`HandsDataError` and carries its data as attributes, so a
-caller can react to the place (file, line, frame, joint) without parsing the message. The
-message itself always names the file and the place, and says what was expected.
+What is wrong with the data or the files (an input that cannot be read, a dataset, split,
+checkpoint or run that is invalid, stale or locked, an output that cannot be written) raises
+a :class:`HandsDataError` subclass, which carries its data as attributes, so a caller can
+react to the place (file, line, frame, joint) without parsing the message. The message itself
+always names the file and the place, and says what was expected; ``remedy`` says whether
+``force`` or ``lenient`` would go ahead.
+
+The options of the commands' functions, which the CLI passes on from the user
+(``make_split``'s scheme, tasks and window, a model config), are checked like data and raise
+their command's HandsDataError (``SplitError``, ``ModelConfigError``, ...). Any other wrong
+argument of a Python call is not a HandsDataError but the usual built-in: the wrong type
+raises ``TypeError`` (``check_split`` without a test side), a value the function does not take
+``ValueError`` (``Dataset.frames(layout=...)``, arrays of the wrong shape; a record built with
+invalid fields raises pydantic's ``ValidationError``, a ``ValueError``), an unknown key
+``KeyError`` (``activity_by_id``, ``paper_column``) and an index out of range ``IndexError``
+(``Split.batch``). Those are mistakes in the calling code, not in the data: catch
+``HandsDataError`` for the latter. Warnings are :class:`HandsDataWarning`.
 """
 
 from __future__ import annotations
 
+import os
 import re
 from collections.abc import Sequence
 from pathlib import Path
@@ -112,7 +127,7 @@ def validation_summary(error: Exception) -> str:
     return printable(line, 400)
 
 
-def _where(path: str | Path | None, **place: object) -> str:
+def _where(path: str | os.PathLike[str] | None, **place: object) -> str:
     parts = [str(path) if path is not None else "<input>"]
     parts += [f"{k} {v}" for k, v in place.items() if v is not None]
     return ", ".join(parts)
@@ -131,7 +146,7 @@ class HandsDataError(Exception):
     the input itself must change).
     """
 
-    def __init__(self, message: str, *, path: str | Path | None = None,
+    def __init__(self, message: str, *, path: str | os.PathLike[str] | None = None,
                  remedy: Remedy | None = None) -> None:
         super().__init__(message)
         self.path = Path(path) if path is not None else None
@@ -245,7 +260,7 @@ class TranscriptError(InputError):
     """A transcript (SRT, WebVTT, CSV) is malformed."""
 
     def __init__(
-        self, path: str | Path | None, problem: str, *, line: int | None = None,
+        self, path: str | os.PathLike[str] | None, problem: str, *, line: int | None = None,
         cue: int | None = None,
     ) -> None:
         self.line = line

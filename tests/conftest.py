@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 from pathlib import Path
 
 import pytest
@@ -57,21 +58,34 @@ def require_corpus(kind: str) -> Path:
 # ---------------------------------------------------------------------------------------------
 # synthetic sessions: one session-scoped factory, each session generated (and converted) once
 # ---------------------------------------------------------------------------------------------
-#: The small session most tests share: 2 pairings (one couple, both role orders) x 2
-#: activities, 2 repetitions of short activities, 16 kHz audio.
+#: The session most tests share: 2 pairings (one couple, both role orders) x 2 activities, 2
+#: repetitions of short activities, 16 kHz audio.
 STANDARD_SESSION: dict[str, object] = dict(
     pairings=2, activities=2, seed=11, repetitions=2, activity_duration_s=(1.0, 2.0),
     pause_s=(0.3, 0.6), audio_rate=16000,
+)
+
+#: The smaller takes of the split, export, training and stats tests: 4 pairings (2 couples, both
+#: role orders, the fewest a couple split can hold one out of) x 2 activities, 2 repetitions of
+#: shorter activities with shorter pauses, 8 kHz audio. Tests that need more couples or fewer
+#: activities override a key (``synthetic.converted(SMALL_SESSION, pairings=6)``).
+SMALL_SESSION: dict[str, object] = dict(
+    pairings=4, activities=2, seed=0, repetitions=2, activity_duration_s=(1.0, 1.5),
+    pause_s=(0.2, 0.4), audio_rate=8000,
 )
 
 
 class SyntheticSessions:
     """Synthetic export folders and their conversions, made once per test session.
 
-    ``session(**params)`` is ``hands_data.synth.generate_session``'s folder for those
-    parameters (default: :data:`STANDARD_SESSION`); ``converted(**params)`` is that folder
-    converted (``hands_data.open_dataset`` of it). Both are shared: tests that change files
-    copy them first.
+    A recipe is a dict of ``hands_data.synth.generate_session`` parameters
+    (:data:`STANDARD_SESSION` when none is given, :data:`SMALL_SESSION`, ...) with keyword
+    overrides on top. ``session(recipe, **overrides)`` is the generated folder for those
+    parameters; ``converted(recipe, **overrides)`` is that folder converted
+    (``hands_data.open_dataset`` of it). Each distinct set of parameters is generated once and
+    converted once per test session, and both folders are shared: a test that changes files
+    works on ``session_copy`` / ``dataset_copy`` (a copy of the dataset does not find its
+    source, which it records relative to itself).
     """
 
     def __init__(self, base: Path) -> None:
@@ -80,13 +94,18 @@ class SyntheticSessions:
         self._datasets: dict[str, Path] = {}
 
     @staticmethod
+    def params(recipe: dict[str, object] | None = None, /, **overrides: object) -> dict[str, object]:
+        """The recipe's parameters (default :data:`STANDARD_SESSION`) with ``overrides``."""
+        return {**(STANDARD_SESSION if recipe is None else recipe), **overrides}
+
+    @staticmethod
     def _key(params: dict[str, object]) -> str:
         return repr(sorted(params.items()))
 
-    def session(self, **params: object) -> Path:
+    def session(self, recipe: dict[str, object] | None = None, /, **overrides: object) -> Path:
         from hands_data.synth import generate_session
 
-        params = params or dict(STANDARD_SESSION)
+        params = self.params(recipe, **overrides)
         key = self._key(params)
         if key not in self._sessions:
             out = self._base / f"session-{len(self._sessions)}"
@@ -94,18 +113,28 @@ class SyntheticSessions:
             self._sessions[key] = out
         return self._sessions[key]
 
-    def converted(self, **params: object):  # noqa: ANN201 - hands_data.Dataset
+    def converted(self, recipe: dict[str, object] | None = None, /, **overrides: object):  # Dataset
         from hands_data.pipeline.conversion import convert
         from hands_data.store.dataset import open_dataset
 
-        params = params or dict(STANDARD_SESSION)
+        params = self.params(recipe, **overrides)
         key = self._key(params)
         if key not in self._datasets:
             out = self._base / f"dataset-{len(self._datasets)}"
-            report = convert(self.session(**params), out, workers=1)
+            report = convert(self.session(params), out, workers=1)
             assert report.ok, report.failed
             self._datasets[key] = out
         return open_dataset(self._datasets[key])
+
+    def session_copy(self, to: Path, recipe: dict[str, object] | None = None, /, **overrides: object) -> Path:
+        """A copy of :meth:`session` at ``to``, to change."""
+        shutil.copytree(self.session(recipe, **overrides), to, symlinks=True)
+        return to
+
+    def dataset_copy(self, to: Path, recipe: dict[str, object] | None = None, /, **overrides: object) -> Path:
+        """A copy of :meth:`converted`'s folder at ``to``, to write into (a split, a lock, damage)."""
+        shutil.copytree(self.converted(recipe, **overrides).root, to, symlinks=True)
+        return to
 
 
 @pytest.fixture(scope="session")
@@ -120,7 +149,7 @@ def no_hang():
     hang, not a measure of speed (``benchmarks/bench_hostile_inputs.py`` times the refusals)."""
     import signal
 
-    def _raise(signum, frame):  # noqa: ANN001, ARG001
+    def _raise(signum, frame):  # noqa: ARG001
         raise TimeoutError("blocked for 60 s: the read waited on something that is not a regular file")
 
     old = signal.signal(signal.SIGALRM, _raise)

@@ -1,8 +1,9 @@
 """A small synthetic dataset for the stats tests: clean takes, one take without handovers, and
 five takes each damaged in one known way (then converted like any export).
 
-Built once per test session (``stats_dataset(tmp_path_factory)``) and shared by the
-``test_stats*.py`` modules; each damage is planted in the export (BVH motion, WAV audio) and
+Built once per test session (``stats_dataset(synthetic, tmp_path_factory)``) and shared by the
+``test_stats*.py`` modules: a copy of the ``synthetic`` factory's :data:`STATS_SESSION` with
+more takes written into it; each damage is planted in the export (BVH motion, WAV audio) and
 goes through ``convert``, as a broken recording would.
 """
 
@@ -18,11 +19,16 @@ from scipy.io import wavfile
 
 from hands_data.io.bvh import read_bvh, write_bvh
 from hands_data.pipeline.conversion import convert
-from hands_data.synth import generate_session, generate_take, participants_for, write_take
+from hands_data.synth import generate_take, participants_for, write_take
+
+from .conftest import SMALL_SESSION
 
 SEED = 11
 PAIRINGS = 3  # P01-P02, P02-P01, P03-P04: two couples
-SHORT = {"activity_duration_s": (1.0, 1.5), "pause_s": (0.2, 0.4), "audio_rate": 16000}
+#: The session the takes below are added to: ``SMALL_SESSION``'s takes at 16 kHz.
+STATS_SESSION: dict[str, object] = {**SMALL_SESSION, "pairings": PAIRINGS, "seed": SEED, "audio_rate": 16000}
+#: The added takes' durations and audio rate: the session's.
+SHORT = {k: STATS_SESSION[k] for k in ("activity_duration_s", "pause_s", "audio_rate")}
 #: Clean takes beyond the session's first two activities (mid-air, both heights).
 EXTRA_CLEAN = {"P01-P02": ["hammer-nail"], "P02-P01": ["paint-wall-high"], "P03-P04": ["clean-window"]}
 #: Damaged takes: take id -> the finding's check; all P03-P04.
@@ -63,12 +69,12 @@ def _take(src: Path, pair: str, activity: str, seed: list[int], *, repetitions: 
     write_take(res, src / pair / activity)
 
 
-def _rewrite_bvh(path: Path, edit) -> None:  # noqa: ANN001 - edit(Motion) -> Motion
+def _rewrite_bvh(path: Path, edit) -> None:  # edit(Motion) -> Motion
     m = read_bvh(path)
     write_bvh(dataclasses.replace(edit(m), actor=None), path, unit="mm", precision=6)
 
 
-def _stretch(m):  # noqa: ANN001, ANN202
+def _stretch(m):
     j = m.joint_index(STRETCH["joint"])
     tr = m.local_translations.copy()
     a, b = STRETCH["frames"]
@@ -76,21 +82,21 @@ def _stretch(m):  # noqa: ANN001, ANN202
     return dataclasses.replace(m, local_translations=tr)
 
 
-def _freeze(m):  # noqa: ANN001, ANN202
+def _freeze(m):
     j = m.joint_index(FREEZE_JOINT)
     rot = m.local_rotations.copy()
     rot[:, j] = rot[0, j]
     return dataclasses.replace(m, local_rotations=rot)
 
 
-def _jump(m):  # noqa: ANN001, ANN202
+def _jump(m):
     tr = m.local_translations.copy()
     a, b = JUMP["frames"]
     tr[a : b + 1, 0] += np.array(JUMP["offset_m"])
     return dataclasses.replace(m, local_translations=tr)
 
 
-def _push(robot, primary):  # noqa: ANN001, ANN202
+def _push(robot, primary):
     """Move the robot participant's root towards the primary's hips, smoothly in and out."""
     a, b = PUSH["frames"]
     ramp = PUSH["ramp"]
@@ -117,9 +123,9 @@ def _shift_audio(folder: Path, truth: dict) -> None:
     wavfile.write(folder / "audio.wav", rate, out)
 
 
-def build(root: Path) -> StatsData:
+def build(synthetic, root: Path) -> StatsData:  # conftest.SyntheticSessions
     src, out = root / "export", root / "dataset"
-    generate_session(src, pairings=PAIRINGS, activities=2, seed=SEED, repetitions=2, workers=1, **SHORT)
+    synthetic.session_copy(src, STATS_SESSION)
     k = 100
     for pair, acts in EXTRA_CLEAN.items():
         for act in acts:
@@ -157,14 +163,14 @@ def build_sparse(root: Path, *, with_handovers: bool = True) -> Path:
 _CACHE: dict[str, object] = {}
 
 
-def stats_dataset(tmp_path_factory) -> StatsData:  # noqa: ANN001 - pytest's TempPathFactory
+def stats_dataset(synthetic, tmp_path_factory) -> StatsData:  # the fixtures
     """The main dataset, built on first use in this test session."""
     if "data" not in _CACHE:
-        _CACHE["data"] = build(tmp_path_factory.mktemp("stats-data"))
+        _CACHE["data"] = build(synthetic, tmp_path_factory.mktemp("stats-data"))
     return _CACHE["data"]  # type: ignore[return-value]
 
 
-def sparse_dataset(tmp_path_factory, *, with_handovers: bool = True) -> Path:  # noqa: ANN001
+def sparse_dataset(tmp_path_factory, *, with_handovers: bool = True) -> Path:
     """:func:`build_sparse`, built on first use in this test session."""
     key = f"sparse-{with_handovers}"
     if key not in _CACHE:

@@ -57,7 +57,7 @@ def _sha(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def _cli(*args: object):  # noqa: ANN202 - click's Result
+def _cli(*args: object):  # click's Result
     return CliRunner().invoke(app, [str(a) for a in args])
 
 
@@ -70,7 +70,7 @@ def _error_line(output: str, code: int) -> str:
     return errors[0]
 
 
-def _failed(res) -> str:  # noqa: ANN001 - click's Result
+def _failed(res) -> str:  # click's Result
     return _error_line(res.output, res.exit_code)
 
 
@@ -86,7 +86,7 @@ _MEMORY_LIMIT = 4 << 30
 def _run_cli(*args: object, timeout: float = 30) -> subprocess.CompletedProcess[str]:
     """``hands-data ARGS`` in its own process, with 4 GiB of memory at most: a read that blocks
     or never ends fails the test, it neither hangs it nor fills the machine's memory."""
-    code = "import sys; from hands_data.cli.app import main; sys.argv[0] = 'hands-data'; main()"
+    code = "import sys; from hands_data.cli.main import main; sys.argv[0] = 'hands-data'; main()"
     try:
         return subprocess.run([sys.executable, "-c", code, *map(str, args)], capture_output=True, text=True,
                               timeout=timeout, cwd=Path(__file__).resolve().parents[1],
@@ -95,7 +95,7 @@ def _run_cli(*args: object, timeout: float = 30) -> subprocess.CompletedProcess[
         pytest.fail(f"hands-data {' '.join(map(str, args))} did not finish in {timeout} s (a blocking read?)")
 
 
-def _rewrite(path: Path, change) -> None:  # noqa: ANN001 - Table -> Table
+def _rewrite(path: Path, change) -> None:  # Table -> Table
     path.chmod(0o644)
     pq.write_table(change(pq.read_table(path)), path)
 
@@ -118,7 +118,7 @@ def copy(dataset, tmp_path) -> Path:
 
 
 @pytest.fixture
-def pristine(dataset):  # noqa: ANN201 - yields nothing
+def pristine(dataset):  # yields nothing
     """Asserts that the module's dataset is unchanged by the test."""
     before = _tree(dataset)
     yield
@@ -239,7 +239,7 @@ def test_a_failed_stats_force_keeps_the_old_report(dataset, tmp_path, monkeypatc
     before = _tree(rep)
     real, calls = report.atomic_write_bytes, []
 
-    def full_disk(path, data, **kw):  # noqa: ANN001, ANN003, ANN202
+    def full_disk(path, data, **kw):
         calls.append(path)
         if len(calls) == 2:
             raise ExportError(f"{path}: cannot be written (No space left on device)", path=path)

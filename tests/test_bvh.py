@@ -20,7 +20,6 @@ from hands_data.errors import (
     SkeletonError,
     UnitError,
 )
-from hands_data.io import bvh as bvh_mod
 from hands_data.io.bvh import (
     BVH_EULER_ORDERS,
     detect_unit,
@@ -28,6 +27,7 @@ from hands_data.io.bvh import (
     read_bvh,
     write_bvh,
 )
+from hands_data.io.bvh import parser as bvh_mod
 from hands_data.kinematics.rotations import euler_to_rotmat
 
 # a small human-sized skeleton in centimetres: Hips > Spine > Head, Hips > L/R leg

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from hands_data.errors import BvhParseError
-from hands_data.io import bvh as bvh_mod
+from hands_data.io.bvh import parser as bvh_mod
 from hands_data.io.bvh import read_bvh
 from hands_data.kinematics.rotations import euler_to_rotmat
 

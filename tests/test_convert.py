@@ -45,7 +45,7 @@ def test_convert_writes_documented_layout(export, tmp_path):
     report = convert(src, out, workers=1)
     assert report.ok and sorted(report.converted) == sorted(motions)
     manifest = json.loads((out / "dataset.json").read_text())
-    assert manifest["schema_version"] == "1.1"
+    assert manifest["schema_version"] == "1.2"
     assert manifest["counts"]["takes"] == 4
     for entry in manifest["takes"]:
         for s in entry["sources"]:
@@ -377,7 +377,7 @@ def test_cli_reports_a_bad_take_and_exits_1(export, tmp_path):
 
 def test_rerun_with_other_options_converts_anew(export, tmp_path):
     # (mcap=True changes no record: over a converted dataset it only adds the MCAP logs,
-    # tests/test_dayone_items.py)
+    # tests/test_convert_sources.py)
     out = tmp_path / "out"
     convert(export[0], out, workers=1)
     again = convert(export[0], out, workers=1, lenient=True)
@@ -525,3 +525,58 @@ def test_force_over_another_dataset_leaves_none_of_its_files(tmp_path):
     ds = open_dataset(out)
     used = {f"{a.skeleton_id}.json" for e in ds.manifest.takes for a in e.take.actors}
     assert {p.name for p in (out / "skeletons").glob("*.json")} == used
+
+
+def _skeleton_id_1_1(sk):
+    """The skeleton id of schema 1.1 and earlier: names, parents, offsets (to 1 µm), end sites."""
+    import hashlib
+
+    h = hashlib.sha256()
+    h.update("\n".join(sk.joint_names).encode())
+    h.update(np.asarray([j.parent for j in sk.joints], dtype=np.int64).tobytes())
+    h.update(np.round(np.asarray([j.offset for j in sk.joints]) * 1e6).astype(np.int64).tobytes())
+    for e in sk.end_sites:
+        h.update(f"{e.parent}:{e.name}:".encode())
+        h.update(np.round(np.asarray(e.offset) * 1e6).astype(np.int64).tobytes())
+    return h.hexdigest()[:16]
+
+
+def test_skeleton_ids_of_schema_1_1_are_read_as_they_are(export, tmp_path, monkeypatch):
+    """A 1.1 dataset names its skeletons by the older hash: readers take its ids as they are
+    (never recomputing one), and a re-run converts it anew with the 1.2 ids, leaving none of
+    the old skeleton files behind."""
+    import hands_data.pipeline.assembly as assembly
+    from hands_data.store.checks import check_dataset
+    from hands_data.store.integrity import verify_dataset
+
+    real = assembly.skeleton_from_motion
+
+    def old_ids(motion):
+        sk = real(motion)
+        return sk.model_copy(update={"skeleton_id": _skeleton_id_1_1(sk)})
+
+    src, _ = export
+    out = tmp_path / "out"
+    monkeypatch.setattr(assembly, "skeleton_from_motion", old_ids)
+    assert convert(src, out, workers=1).ok
+    monkeypatch.undo()
+    manifest = json.loads((out / "dataset.json").read_text())
+    manifest["schema_version"] = "1.1"
+    (out / "dataset.json").write_text(json.dumps(manifest))
+    old = {p.name for p in (out / "skeletons").glob("*.json")}
+    ds = open_dataset(out)
+    check_dataset(ds)
+    assert verify_dataset(out) == []
+    for t in ds.take_ids:
+        for a in ds.actors(t):
+            sk = ds.skeleton(t, a)
+            assert f"{sk.skeleton_id}.json" in old and sk.skeleton_id != sk.content_id()
+    again = convert(src, out, workers=1)
+    assert again.ok and len(again.converted) == len(ds.take_ids)  # another schema: converted anew
+    new = {p.name for p in (out / "skeletons").glob("*.json")}
+    assert new and not new & old
+    ds = open_dataset(out)
+    for t in ds.take_ids:
+        for a in ds.actors(t):
+            sk = ds.skeleton(t, a)
+            assert sk.skeleton_id == sk.content_id()

@@ -134,7 +134,7 @@ def _journal_lines(out: Path) -> int:
         return 0
 
 
-def _wait(cond, proc: subprocess.Popen[bytes], what: str, limit_s: float = 60.0) -> None:  # noqa: ANN001
+def _wait(cond, proc: subprocess.Popen[bytes], what: str, limit_s: float = 60.0) -> None:
     """Poll ``cond()`` until true; fail (with the process's stderr) if the process ends first."""
     end = time.monotonic() + limit_s
     while not cond():
@@ -362,7 +362,7 @@ def test_a_full_disk_during_a_rerun_keeps_the_old_take(src: Path, tmp_path: Path
     _edit(src, "P02-P01/neutral/robot.bvh")
     real = conversion._write_frames
 
-    def full(data, actor, path):  # noqa: ANN001
+    def full(data, actor, path):
         if data.take.take_id == "P02-P01_neutral" and actor.actor == "robot":
             raise OSError(errno.ENOSPC, "No space left on device", str(path))
         return real(data, actor, path)
@@ -422,7 +422,7 @@ def test_a_new_take_that_fails_leaves_no_frames_file(src: Path, tmp_path: Path, 
 
     real = conversion._write_frames
 
-    def second_fails(data, actor, path):  # noqa: ANN001
+    def second_fails(data, actor, path):
         if data.take.take_id == "P03-P04_clean-window" and actor.actor == "robot":
             time.sleep(0.2)  # the primary's file is written by then
             raise OSError(errno.EIO, "Input/output error", str(path))
@@ -609,7 +609,7 @@ def test_a_noop_rerun_imports_no_scipy_pandas_or_pyarrow(src: Path, tmp_path: Pa
     code = textwrap.dedent(f"""
         import sys
         sys.argv = ["hands-data", "convert", {str(src)!r}, "--out", {str(out)!r}, "-j", "2"]
-        from hands_data.cli.app import main
+        from hands_data.cli.main import main
         try:
             main()
         except SystemExit as e:
@@ -810,7 +810,7 @@ def test_a_full_disk_in_the_manifest_step_is_an_export_error_and_resumes(src: Pa
 
     real = parquet.write_table
 
-    def full(table, path, **kw):  # noqa: ANN001
+    def full(table, path, **kw):
         if path.endswith("takes.parquet"):
             raise OSError(errno.ENOSPC, "No space left on device")
         return real(table, path, **kw)

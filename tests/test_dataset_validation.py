@@ -27,15 +27,16 @@ from hands_data.store.checks import check_dataset, check_finite_positions, readi
 from hands_data.store.dataset import open_dataset
 from hands_data.store.integrity import verify_dataset
 
+from .conftest import SMALL_SESSION
+
 #: 2 couples (4 pairings) x 1 activity: the smallest dataset a couple split can be made of.
-PARAMS: dict[str, object] = dict(pairings=4, activities=1, seed=5, repetitions=1, activity_duration_s=(1.0, 1.5),
-                                 pause_s=(0.2, 0.4), audio_rate=8000)
+RECIPE: dict[str, object] = {**SMALL_SESSION, "activities": 1}
 SPLIT = dict(window=6, rollout=3, tasks=["timing"], test_couples=1)
 
 
 @pytest.fixture(scope="module")
 def source(synthetic) -> Path:
-    return synthetic.converted(**PARAMS).root
+    return synthetic.converted(RECIPE).root
 
 
 @pytest.fixture()
@@ -84,14 +85,14 @@ def _take(root: Path, k: int = 0) -> str:
     return open_dataset(root).take_ids[k]
 
 
-def _cli(*args: object):  # noqa: ANN202 - click's Result
+def _cli(*args: object):  # click's Result
     from hands_data.cli import commands  # noqa: F401
     from hands_data.cli.app import app
 
     return CliRunner().invoke(app, [str(a) for a in args])
 
 
-def _refused(result, match: str) -> None:  # noqa: ANN001
+def _refused(result, match: str) -> None:
     """Exit 2, one ``error:`` line matching ``match``, no traceback."""
     assert result.exit_code == 2, result.output
     errors = [line for line in result.output.splitlines() if line.startswith("error:")]

@@ -29,28 +29,21 @@ from hands_data.lerobot import export_lerobot
 from hands_data.pipeline.conversion import convert
 from hands_data.split import make_split, open_split
 from hands_data.store.dataset import open_dataset
-from hands_data.synth import generate_session
 from tests.lerobot_validator import recompute_stats, validate
+
+from .conftest import SMALL_SESSION
 
 ARM = ("RightShoulder", "RightArm", "RightForeArm", "RightHand")
 
 
-def _session(root: Path, pairings: int, activities: int) -> Path:
-    generate_session(root, pairings=pairings, activities=activities, workers=1, audio_rate=8000,
-                     repetitions=2, activity_duration_s=(1.0, 1.5), pause_s=(0.2, 0.4))
-    return root
-
-
 @pytest.fixture(scope="module")
-def data(tmp_path_factory) -> tuple[Path, Path]:
-    """(session, dataset) of 3 couples x 2 role orders x 2 activities, with the split ``s``
-    (couple scheme, seed 1) in the dataset's ``splits/``."""
+def data(synthetic, tmp_path_factory) -> tuple[Path, Path]:
+    """(session, dataset) of 3 couples x 2 role orders x 2 activities (``SMALL_SESSION``), with
+    the split ``s`` (couple scheme, seed 1) in the dataset's ``splits/`` (of a copy)."""
     root = tmp_path_factory.mktemp("lerobot")
-    session = _session(root / "session", 6, 2)
-    report = convert(session, root / "ds", workers=1)
-    assert report.ok, report.failed
-    make_split(root / "ds", "s", window=6, rollout=3, tasks=["timing"], seed=1)
-    return session, root / "ds"
+    ds = synthetic.dataset_copy(root / "ds", SMALL_SESSION, pairings=6)
+    make_split(ds, "s", window=6, rollout=3, tasks=["timing"], seed=1)
+    return synthetic.session(SMALL_SESSION, pairings=6), ds
 
 
 @pytest.fixture(scope="module")
@@ -62,11 +55,11 @@ def exported(data, tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="module")
-def other(tmp_path_factory) -> Path:
+def other(synthetic, tmp_path_factory) -> Path:
     """Another dataset (2 couples x 1 activity) whose primary in one take has no
     ``LeftHandPinky3`` (renamed in the BVH), with its own split ``o``."""
     root = tmp_path_factory.mktemp("other")
-    session = _session(root / "session", 4, 1)
+    session = synthetic.session_copy(root / "session", SMALL_SESSION, activities=1)
     bvh = session / "P01-P02" / "mount-mic" / "primary.bvh"
     bvh.write_text(bvh.read_text().replace("JOINT LeftHandPinky3\n", "JOINT LeftHandPinkyX\n"))
     report = convert(session, root / "ds", workers=1)

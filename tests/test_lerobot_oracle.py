@@ -29,10 +29,10 @@ import pyarrow.parquet as pq
 import pytest
 
 from hands_data.lerobot import export_lerobot
-from hands_data.pipeline.conversion import convert
 from hands_data.split import make_split
 from hands_data.store.dataset import open_dataset
-from hands_data.synth import generate_session
+
+from .conftest import SMALL_SESSION
 
 pytestmark = pytest.mark.slow
 
@@ -100,15 +100,11 @@ def oracle_python() -> Path:
 
 
 @pytest.fixture(scope="module")
-def export(tmp_path_factory) -> tuple[Path, Path]:
-    """(dataset, export): 2 couples x 2 role orders x 1 activity, split ``s`` (one couple held
-    out), exported with rot6d in the state."""
+def export(synthetic, tmp_path_factory) -> tuple[Path, Path]:
+    """(dataset, export): 2 couples x 2 role orders x 1 activity (``SMALL_SESSION``), split ``s``
+    (one couple held out, in a copy of the dataset), exported with rot6d in the state."""
     root = tmp_path_factory.mktemp("oracle")
-    session = root / "session"
-    generate_session(session, pairings=4, activities=1, workers=1, audio_rate=8000, repetitions=2,
-                     activity_duration_s=(1.0, 1.5), pause_s=(0.2, 0.4))
-    report = convert(session, root / "ds", workers=1)
-    assert report.ok, report.failed
+    synthetic.dataset_copy(root / "ds", SMALL_SESSION, activities=1)
     make_split(root / "ds", "s", window=6, rollout=3, tasks=["timing"], test_couples=1)
     out = root / "lr"
     export_lerobot(root / "ds", out, split="s", state="positions,rot6d,robot-arm")

@@ -15,11 +15,13 @@ pytest.importorskip("safetensors", reason="the models extra (safetensors) is not
 
 from hands_data.errors import ModelConfigError  # noqa: E402
 from hands_data.models.config import (  # noqa: E402
+    LATENTS,
     ModelsConfig,
     config_json,
     load_config,
     preset,
     resolve_config,
+    saved_config,
 )
 
 # The spec's §10 default config, verbatim.
@@ -42,11 +44,33 @@ baseline: {kf: {sigma_a: 2.0, sigma_m: 0.005, q_model: discrete_white_noise}, k_
 """
 
 
+#: The spec's keys that would change nothing here (config.RETIRED_KEYS), as SPEC_10 writes them.
+SPEC_10_RETIRED = ("split: {test_pairs: auto_last2, seed: 0}, ",
+                   "           region: {radius: 0.20, centre: train_mean_palm_at_transfer, k_enter: 3},\n")
+
+
+def _spec_10_without_retired_keys() -> str:
+    text = SPEC_10
+    for retired in SPEC_10_RETIRED:
+        assert retired in text
+        text = text.replace(retired, "")
+    return text
+
+
 def test_paper_preset_is_the_spec_default_config(tmp_path: Path) -> None:
+    """The spec's §10 config less the keys that changed nothing (refused, see below) is the
+    paper preset, but for ``svae.eval.latent``: the spec names one latent, the preset evaluates all three."""
     pytest.importorskip("yaml", reason="PyYAML is not installed (it comes with the dev extra)")
     f = tmp_path / "paper.yaml"
     f.write_text(SPEC_10)
-    assert load_config(f) == preset("paper")
+    with pytest.raises(ModelConfigError, match=r"key common\.split: unknown key .*; and 1 more unknown key$"):
+        load_config(f)  # common.split and baseline.region
+    f.write_text(_spec_10_without_retired_keys())
+    spec = load_config(f)
+    assert spec.svae.eval.latent == ("lc_mean",) and preset("paper").svae.eval.latent == LATENTS
+    dumped = spec.model_dump()
+    dumped["svae"]["eval"]["latent"] = LATENTS
+    assert ModelsConfig.model_validate(dumped) == preset("paper")
     p = preset("paper")
     assert (p.common.T, p.common.batch, p.svae.Z, p.svae.experts, p.svae.l) == (25, 64, 32, 6, 10)
     assert (p.svae.stage1.epochs, p.svae.stage1.lr, p.svae.stage2.epochs) == (140, (1e-4, 1e-7), 250)
@@ -84,6 +108,11 @@ def test_json_file_with_preset_overrides(tmp_path: Path) -> None:
         ({"comon": {}}, "comon"),
         ({"timing": {"tol": 3}}, "timing.tol"),
         ({"baseline": {"kf": {"sigma": 1}}}, "baseline.kf.sigma"),
+        # settings of the spec that changed nothing, so are not keys (config.RETIRED_KEYS)
+        ({"common": {"split": {"test_pairs": "auto_last2", "seed": 0}}}, "common.split"),
+        ({"timing": {"onset_window": 12}}, "timing.onset_window"),
+        ({"baseline": {"region": {"radius": 0.2, "k_enter": 3}}}, "baseline.region"),
+        ({"preset": "smoke", "timing": {"onset_window": 3}}, "timing.onset_window"),
     ],
 )
 def test_unknown_key_is_refused_naming_it(tmp_path: Path, data: dict, key: str) -> None:
@@ -170,3 +199,48 @@ def test_values_nothing_would_honour_are_refused(tmp_path: Path, data: dict, key
     f.write_text(json.dumps(data))
     with pytest.raises(ModelConfigError, match=r"c\.json, key " + re.escape(key)):
         load_config(f)
+
+
+@pytest.mark.parametrize(("given", "latents"), [
+    ("posterior_mean", ("posterior_mean",)),
+    (["zero", "lc_mean"], ("lc_mean", "zero")),  # in the order evaluate reports them
+    (list(LATENTS), LATENTS),
+])
+def test_eval_latent_is_one_name_or_a_list(tmp_path: Path, given: object, latents: tuple[str, ...]) -> None:
+    f = tmp_path / "c.json"
+    f.write_text(json.dumps({"preset": "smoke", "svae": {"eval": {"latent": given}}}))
+    c = load_config(f)
+    assert c.svae.eval.latent == latents
+    assert preset("smoke").svae.eval.latent == LATENTS  # by default every latent
+    assert ModelsConfig.model_validate(json.loads(config_json(c))) == c
+
+
+@pytest.mark.parametrize(("given", "message"), [
+    ([], "at least 1 item"),
+    (["zero", "zero"], "named twice"),
+    ("mean", "'lc_mean', 'posterior_mean' or 'zero'"),
+])
+def test_bad_eval_latents_are_refused(tmp_path: Path, given: object, message: str) -> None:
+    f = tmp_path / "c.json"
+    f.write_text(json.dumps({"svae": {"eval": {"latent": given}}}))
+    with pytest.raises(ModelConfigError, match=r"key svae\.eval\.latent.*" + message):
+        load_config(f)
+
+
+def test_a_config_saved_by_an_earlier_version_is_read_as_it_ran() -> None:
+    """A checkpoint's config written before the settings that changed nothing were removed:
+    they are dropped, and its one-name ``svae.eval.latent`` (which evaluate ignored) reads as
+    every latent, so the run evaluates as it did."""
+    old = json.loads(config_json(preset("smoke")))
+    old["common"]["split"] = {"test_pairs": "auto_last2", "seed": 0}
+    old["timing"]["onset_window"] = 12
+    old["baseline"]["region"] = {"radius": 0.2, "centre": "train_mean_palm_at_transfer", "k_enter": 3}
+    old["svae"]["eval"]["latent"] = "lc_mean"
+    assert saved_config(old) == preset("smoke")
+    assert saved_config(json.loads(config_json(preset("smoke")))) == preset("smoke")
+    one = json.loads(config_json(preset("smoke")))
+    one["svae"]["eval"]["latent"] = ["zero"]  # how this version saves a choice: kept
+    assert saved_config(one).svae.eval.latent == ("zero",)
+    old["svae"]["stage9"] = {}  # anything else unknown is still refused
+    with pytest.raises(ValueError, match="stage9"):
+        saved_config(old)

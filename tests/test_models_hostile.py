@@ -42,7 +42,8 @@ from hands_data.split import make_split  # noqa: E402
 from hands_data.store.locking import writer_lock  # noqa: E402
 from hands_data.store.outputs import MARKER_NAME, read_marker  # noqa: E402
 
-from .train_data import ROLLOUT, WINDOW, small_dataset  # noqa: E402
+from .conftest import SMALL_SESSION  # noqa: E402
+from .train_data import ROLLOUT, WINDOW  # noqa: E402
 
 torch.set_num_threads(1)
 runner = CliRunner()
@@ -50,10 +51,10 @@ runner = CliRunner()
 
 # --- fixtures and helpers ---------------------------------------------------------------------
 @pytest.fixture(scope="module")
-def data(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
-    """(dataset, materialised split inside it): the small synthetic set of test_train_cli."""
-    root = tmp_path_factory.mktemp("hostile")
-    ds = small_dataset(root)
+def data(synthetic, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """(dataset, materialised split inside it): a copy of ``SMALL_SESSION`` converted, as in
+    test_train_cli."""
+    ds = synthetic.dataset_copy(tmp_path_factory.mktemp("hostile") / "ds", SMALL_SESSION)
     made = make_split(ds, "smoke", window=WINDOW, rollout=ROLLOUT, stride=3, test_couples=1, materialize=True, seed=0)
     return ds, made.path
 
@@ -70,7 +71,7 @@ def reference(data, tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
-def _cli(*args: object):  # noqa: ANN202 - click's Result
+def _cli(*args: object):  # click's Result
     return runner.invoke(app, [str(a) for a in args])
 
 
@@ -83,7 +84,7 @@ def _hashes(folder: Path) -> dict[str, str]:
     return out
 
 
-def _refused(r, *needles: str) -> str:  # noqa: ANN001 - click's Result
+def _refused(r, *needles: str) -> str:  # click's Result
     """Exit code 2, one line, starting ``error:`` (no blank line, no bar, no traceback), naming
     every needle; returns the line."""
     assert r.exit_code == 2, (r.exit_code, r.output, r.exception)
@@ -122,7 +123,7 @@ def test_two_forced_trainings_of_one_run_never_mix(data, tmp_path) -> None:
     run = tmp_path / "run"
     cfg = tmp_path / "long.json"
     cfg.write_text(json.dumps({"preset": "smoke", "timing": {"epochs": 2000}}))
-    cmd = [sys.executable, "-c", "from hands_data.cli.app import main; main()", "train-reference", "timing",
+    cmd = [sys.executable, "-c", "from hands_data.cli.main import main; main()", "train-reference", "timing",
            "--split", str(split), "--config", str(cfg), "--out", str(run), "--force"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
@@ -499,19 +500,16 @@ else:
 
 
 @pytest.mark.slow
-def test_evaluate_against_convert_force_gives_one_manifest_or_a_clean_error(data, tmp_path) -> None:
+def test_evaluate_against_convert_force_gives_one_manifest_or_a_clean_error(synthetic, tmp_path) -> None:
     """``convert --force`` rewrites the dataset from another session and back while ``evaluate``
     runs again and again: every evaluation either gives the metrics of the dataset it was
     trained on, exactly, or fails with one error line (locked, or stale while the other session
     is there); nothing in between."""
     from hands_data.pipeline.conversion import convert
-    from hands_data.synth import generate_session
 
-    ds0, _ = data
     root = tmp_path / "race"
-    shutil.copytree(ds0.parent / "session", root / "s1")
-    generate_session(root / "s2", pairings=4, activities=2, workers=1, audio_rate=8000, repetitions=2,
-                     activity_duration_s=(1.0, 1.5), pause_s=(0.2, 0.4), seed=5)
+    synthetic.session_copy(root / "s1", SMALL_SESSION)
+    synthetic.session_copy(root / "s2", SMALL_SESSION, seed=5)
     ds = root / "ds"
     assert convert(root / "s1", ds, workers=1).ok
     split = make_split(ds, "smoke", window=WINDOW, rollout=ROLLOUT, stride=3, test_couples=1, materialize=True,

@@ -292,3 +292,22 @@ def test_refusals_before_training(tmp_path: Path) -> None:
     with pytest.raises(OutputExistsError, match="a checkpoint exists"):
         train_trajectory(svae, lc, src, RunSpec(SMOKE, src.layout, checkpoint=ck))
     assert ck.read_bytes() == b"user data"
+
+
+def test_one_task_list_everywhere() -> None:
+    """The tasks are spelled once (``hands_data.domain.conventions``); every table keyed by
+    task covers exactly them, in that order."""
+    from typing import get_args
+
+    from hands_data.cli.train_cmd import _TASKS
+    from hands_data.domain import conventions
+    from hands_data.models import data, training
+    from hands_data.split import manifest
+    from hands_data.store import run_folder
+
+    assert conventions.TASKS == ("trajectory", "rot", "timing") == get_args(conventions.Task)
+    assert manifest.TASKS is run_folder.TASKS is conventions.TASKS
+    assert manifest.Task is run_folder.Task is data.Task is conventions.Task
+    for table in (training.MODULES, training._SECTIONS, run_folder.CHECKPOINTS):
+        assert tuple(table) == conventions.TASKS
+    assert _TASKS == (*conventions.TASKS, "all")

@@ -117,3 +117,28 @@ def test_schemas_keeps_an_edited_file_unless_force(tmp_path):
     r = runner.invoke(app, ["schemas", str(tmp_path)])
     assert r.exit_code == 0 and "up to date" in r.output
     assert runner.invoke(app, ["schemas", str(tmp_path), "--check"]).exit_code == 0
+
+
+def test_skeleton_id_hashes_the_whole_skeleton():
+    """Two skeletons that differ only in unit, up axis, detection or root convention get
+    different ids (schema 1.2; 1.1 hashed names, parents, offsets and end sites only), so the
+    file ``skeletons/<id>.json`` never depends on which take wrote it first; the id is the hash
+    of the file's other fields, read back or not."""
+    from dataclasses import replace
+
+    from hands_data.domain.records import Skeleton
+    from hands_data.domain.takedata import skeleton_from_motion, skeleton_id
+
+    from .factories import captury_motion
+
+    m = captury_motion(3)
+    base = skeleton_from_motion(m)
+    assert base.skeleton_id == skeleton_id(m) == skeleton_from_motion(captury_motion(3)).skeleton_id
+    assert Skeleton.model_validate_json(base.model_dump_json(indent=2)).content_id() == base.skeleton_id
+    ids = {base.skeleton_id}
+    for change in ({"source_unit": "cm"}, {"up_axis": "Z"}, {"unit_detected": True},
+                   {"root_convention": "channels+offset"}):
+        other = skeleton_from_motion(replace(m, **change))
+        assert other.joints == base.joints and other.end_sites == base.end_sites
+        assert other.skeleton_id not in ids, change
+        ids.add(other.skeleton_id)

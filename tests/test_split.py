@@ -30,25 +30,20 @@ from hands_data.kinematics import fk_naive, unitquat_to_rotmat
 from hands_data.pipeline.conversion import convert
 from hands_data.split import check_split, make_split, open_folds, open_split
 from hands_data.store.dataset import open_dataset
-from hands_data.synth import generate_session
+
+from .conftest import SMALL_SESSION
 
 NO_TRANSFER_TAKE = "P05-P06_mount-mic"
 T = 6  # a short window keeps the naive oracles small
 L = 3
 
 
-def _session(root: Path, pairings: int, activities: int) -> Path:
-    generate_session(root, pairings=pairings, activities=activities, workers=1, audio_rate=8000,
-                     repetitions=2, activity_duration_s=(1.0, 1.5), pause_s=(0.2, 0.4))
-    return root
-
-
 @pytest.fixture(scope="module")
-def data(tmp_path_factory) -> tuple[Path, Path]:
-    """(session, dataset): 3 couples x 2 role orders x 2 activities; one take without transfer
-    frames (annotations without them, no holder file)."""
+def data(synthetic, tmp_path_factory) -> tuple[Path, Path]:
+    """(session, dataset): 3 couples x 2 role orders x 2 activities (``SMALL_SESSION``); one
+    take without transfer frames (annotations without them, no holder file)."""
     root = tmp_path_factory.mktemp("split")
-    session = _session(root / "session", 6, 2)
+    session = synthetic.session_copy(root / "session", SMALL_SESSION, pairings=6)
     folder = session / "P05-P06" / "mount-mic"
     rows = list(csv.DictReader((folder / "annotations.csv").open()))
     with (folder / "annotations.csv").open("w", newline="") as fh:
@@ -163,7 +158,7 @@ def test_windows_near_take_edges(made) -> None:
 
 
 # --- batches against a plain computation from the dataset ------------------------------------
-def _naive_window(ds, take: str, frames: np.ndarray, t_o: int, joints: list[str]) -> tuple:  # noqa: ANN001
+def _naive_window(ds, take: str, frames: np.ndarray, t_o: int, joints: list[str]) -> tuple:
     """Human (len(frames), J, 9) and EE (len(frames), 3) in the canonical frame of t_o, with
     fk_naive and explicit matrices."""
     sk = ds.skeleton(take, "primary")
@@ -274,7 +269,7 @@ def test_batch_rollout_and_world_round_trip(made) -> None:
 
 
 # --- statistics -----------------------------------------------------------------------------
-def _naive_stats(sp, sides: tuple[str, ...]) -> dict[str, tuple[np.ndarray, np.ndarray]]:  # noqa: ANN001
+def _naive_stats(sp, sides: tuple[str, ...]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Mean and std of every group from the materialised arrays, window by window."""
     pooled: dict[str, list[np.ndarray]] = {}
     for side in sides:
@@ -486,8 +481,8 @@ def test_bad_names_and_existing_folders(data, tmp_path) -> None:
     assert (tmp_path / "mine" / "notes.txt").read_text() == "keep"
 
 
-def test_dataset_without_annotations(tmp_path) -> None:
-    session = _session(tmp_path / "session", 2, 1)
+def test_dataset_without_annotations(synthetic, tmp_path) -> None:
+    session = synthetic.session_copy(tmp_path / "session", SMALL_SESSION, pairings=2, activities=1)
     for f in session.glob("*/*/annotations.csv"):
         f.unlink()
     for f in session.glob("*/*/holder.csv"):
@@ -506,7 +501,7 @@ def test_failure_midway_leaves_nothing_and_keeps_the_old_split(data, tmp_path, m
     calls = {"n": 0}
     real = make_mod._read_take
 
-    def flaky(*a, **k):  # noqa: ANN002, ANN003, ANN202
+    def flaky(*a, **k):
         calls["n"] += 1
         if calls["n"] == 5:
             raise OSError("disk on fire")
@@ -523,7 +518,7 @@ def test_failure_midway_leaves_nothing_and_keeps_the_old_split(data, tmp_path, m
     _nothing_left(tmp_path, "new")
 
 
-def _rewrite_handovers(ds: Path, change) -> None:  # noqa: ANN001
+def _rewrite_handovers(ds: Path, change) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -651,7 +646,7 @@ def test_a_dataset_changed_while_splitting_elsewhere_is_refused(data, tmp_path, 
     shutil.copytree(data[1], ds)
     real = make_mod._read_take
 
-    def and_reconvert(*a, **k):  # noqa: ANN002, ANN003, ANN202 - a convert that ran meanwhile
+    def and_reconvert(*a, **k):  # a convert that ran meanwhile
         (ds / "dataset.json").write_text((ds / "dataset.json").read_text().replace('"takes"', '"takes" ', 1))
         return real(*a, **k)
 

@@ -28,12 +28,12 @@ def takes_table(n_couples: int, activities: int = 2, one_order: frozenset[int] =
     return pd.DataFrame(rows)
 
 
-def people(t: pd.DataFrame, ids) -> set[str]:  # noqa: ANN001
+def people(t: pd.DataFrame, ids) -> set[str]:
     sel = t[t["take_id"].isin(list(ids))]
     return set(sel["primary_participant"]) | set(sel["robot_participant"])
 
 
-def assert_partition(t: pd.DataFrame, a) -> None:  # noqa: ANN001
+def assert_partition(t: pd.DataFrame, a) -> None:
     train, test, excl = set(a.train), set(a.test), set(a.excluded)
     assert not (train & test) and not (train & excl) and not (test & excl)
     assert train | test | excl == set(t["take_id"])

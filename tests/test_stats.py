@@ -35,8 +35,8 @@ FRAME_S = 0.04
 
 
 @pytest.fixture(scope="module")
-def data(tmp_path_factory):
-    return stats_dataset(tmp_path_factory)
+def data(synthetic, tmp_path_factory):
+    return stats_dataset(synthetic, tmp_path_factory)
 
 
 @pytest.fixture(scope="module")

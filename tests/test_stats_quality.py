@@ -18,8 +18,8 @@ from .stats_data import AUDIO_SHIFT_PPM, DAMAGED, FREEZE_JOINT, JUMP, PUSH, STRE
 
 
 @pytest.fixture(scope="module")
-def data(tmp_path_factory):
-    return stats_dataset(tmp_path_factory)
+def data(synthetic, tmp_path_factory):
+    return stats_dataset(synthetic, tmp_path_factory)
 
 
 @pytest.fixture(scope="module")

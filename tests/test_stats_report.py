@@ -33,8 +33,8 @@ FIGURES = fg.FIGURE_NAMES
 
 
 @pytest.fixture(scope="module")
-def data(tmp_path_factory):
-    return stats_dataset(tmp_path_factory)
+def data(synthetic, tmp_path_factory):
+    return stats_dataset(synthetic, tmp_path_factory)
 
 
 @pytest.fixture(scope="module")
@@ -170,6 +170,34 @@ def test_figure_data_sync_residuals(result, data):
 
 
 @plots
+def test_figures_take_the_papers_numbers_from_paper_py(result, monkeypatch):
+    """The paper's limits drawn (lines and their labels) are stats.paper's: other numbers there
+    give other figures."""
+    import dataclasses
+
+    other = dataclasses.replace(fg.PAPER, rot_front_max_m=0.61, rot_right_max_m=0.37, rot_up_max_m=0.55,
+                                rot_up_max_head_m=0.9, handover_duration_mean_s=2.5, handover_duration_sd_s=0.7)
+    texts: list[str] = []
+    real = fg._png
+
+    def spy(fig, name, title, data):
+        for ax in fig.axes:
+            texts.extend(t.get_text() for t in ax.texts)
+            texts.extend(ax.get_legend_handles_labels()[1])
+        return real(fig, name, title, data)
+
+    monkeypatch.setattr(fg, "PAPER", other)
+    monkeypatch.setattr(fg, "_png", spy)
+    fg.transfer_figure(result.transfer_points)
+    fg.duration_figure(result.handover_durations)
+    shown = "\n".join(texts)
+    for label in ("paper: 0.37 m right, 0.61 m front", "paper: hip level", "paper: 0.55 m above",
+                  "paper: 0.9 m (head activities)", "paper: 2.5 ± 0.7 s"):
+        assert label in shown, shown
+    assert "0.45" not in shown and "0.8 m" not in shown and "2.244" not in shown
+
+
+@plots
 def test_an_existing_report_needs_force(result, report):
     out, _ = report
     before = (out / "stats.json").read_bytes()
@@ -221,7 +249,7 @@ def test_cli_stats(data, tmp_path):
     assert (tmp_path / "rep" / "report.html").is_file() and (tmp_path / "rep" / "figures" / "durations.png").is_file()
     import hands_data.stats.analysis as analysis
 
-    def no_analysis(*a, **k):  # noqa: ANN002, ANN003, ANN202 - an existing report is refused first
+    def no_analysis(*a, **k):  # an existing report is refused first
         raise AssertionError("analysed before the report folder was checked")
 
     real, analysis.analyse = analysis.analyse, no_analysis
@@ -246,7 +274,7 @@ def test_cli_stats_bad_input(tmp_path, tmp_path_factory):
     assert res.exit_code == 2 and "no handovers" in res.output
 
 
-def _rewrite(path: Path, change) -> None:  # noqa: ANN001
+def _rewrite(path: Path, change) -> None:
     path.chmod(0o644)
     pq.write_table(change(pq.read_table(path)), path)
 

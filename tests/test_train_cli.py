@@ -29,7 +29,8 @@ from hands_data.models.config import config_json, preset  # noqa: E402
 from hands_data.split import make_split  # noqa: E402
 from hands_data.store.run_folder import Metrics, RunManifest, json_schemas  # noqa: E402
 
-from .train_data import ROLLOUT, WINDOW, small_dataset  # noqa: E402
+from .conftest import SMALL_SESSION  # noqa: E402
+from .train_data import ROLLOUT, WINDOW  # noqa: E402
 
 torch.set_num_threads(1)
 pytestmark = pytest.mark.slow
@@ -38,10 +39,10 @@ SMOKE_EPOCHS = {"trajectory": 10, "rot": 3, "timing": 5}
 
 
 @pytest.fixture(scope="module")
-def data(tmp_path_factory) -> tuple[Path, Path]:
-    """(dataset, split): 2 couples x 2 role orders x 2 activities, T = 5, l = 3, stride 3."""
-    root = tmp_path_factory.mktemp("train-cli")
-    ds = small_dataset(root)
+def data(synthetic, tmp_path_factory) -> tuple[Path, Path]:
+    """(dataset, split): a copy of ``SMALL_SESSION`` converted (2 couples x 2 role orders x 2
+    activities), T = 5, l = 3, stride 3."""
+    ds = synthetic.dataset_copy(tmp_path_factory.mktemp("train-cli") / "ds", SMALL_SESSION)
     made = make_split(ds, "smoke", window=WINDOW, rollout=ROLLOUT, stride=3, test_couples=1, materialize=True, seed=0)
     return ds, made.path
 
@@ -82,8 +83,11 @@ def test_smoke_run_writes_every_file(data, reference) -> None:
     for task, n in SMOKE_EPOCHS.items():
         meta = read_checkpoint_meta(run / f"{task}.safetensors")
         assert meta["kind"] == task and len(meta["log"]) == n
-        with open(run / f"{task}.safetensors", "rb") as fh:
-            assert not fh.read(2).startswith(b"\x80")  # not a pickle
+        # the safetensors layout, not a pickle: a little-endian u64 header length (whose first
+        # byte may be 0x80 like a pickle's: 6016 is 0x1780), then that many bytes of JSON
+        raw = (run / f"{task}.safetensors").read_bytes()
+        n = int.from_bytes(raw[:8], "little")
+        assert 8 + n <= len(raw) and "__metadata__" in json.loads(raw[8 : 8 + n])
     log = pd.read_csv(run / "log.csv")
     assert len(log) == sum(SMOKE_EPOCHS.values())
     assert log.groupby("task").size().to_dict() == SMOKE_EPOCHS
@@ -160,7 +164,7 @@ def test_resume_after_sigkill_equals_an_uninterrupted_run(data, reference, tmp_p
     _, split = data
     out = tmp_path / "killed"
     env = {**os.environ, "PYTHONHASHSEED": "0"}
-    cmd = [sys.executable, "-c", "from hands_data.cli.app import main; main()",
+    cmd = [sys.executable, "-c", "from hands_data.cli.main import main; main()",
            "train-reference", "all", "--split", str(split), "--config", "smoke", "--out", str(out)]
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     log = out / "log.csv"
@@ -264,14 +268,14 @@ def _without_torch(code: str, *args: str) -> subprocess.CompletedProcess[str]:
 
 
 def test_cli_help_and_schemas_work_without_torch(data, tmp_path) -> None:
-    p = _without_torch("from hands_data.cli.app import main; sys.argv[0] = 'hands-data'; main()", "--help")
+    p = _without_torch("from hands_data.cli.main import main; sys.argv[0] = 'hands-data'; main()", "--help")
     assert p.returncode == 0, p.stderr
     assert "train-reference" in p.stdout and "evaluate" in p.stdout
     p = _without_torch("from hands_data.schema_files import schema_files; f = schema_files(); "
                        "assert 'run_metrics.schema.json' in f and 'torch' not in sys.modules; print(len(f))")
     assert p.returncode == 0, p.stderr
     _, split = data
-    p = _without_torch("from hands_data.cli.app import main; sys.argv[0] = 'hands-data'; main()",
+    p = _without_torch("from hands_data.cli.main import main; sys.argv[0] = 'hands-data'; main()",
                        "train-reference", "all", "--split", str(split), "--out", str(tmp_path / "x"))
     assert p.returncode == 2 and "torch==2.13.0" in p.stderr and "Traceback" not in p.stderr
 
@@ -326,3 +330,26 @@ def test_a_run_json_of_another_major_version_is_refused(reference, tmp_path) -> 
     (run / "run.json").write_text(json.dumps(m))
     r = _cli("evaluate", run)
     assert r.exit_code == 2 and "run.json schema version 9.0" in r.output
+
+
+def test_eval_latent_chooses_the_latents_evaluated(data, reference, tmp_path) -> None:
+    """``svae.eval.latent`` is read: a run that names one latent is evaluated with that one only
+    (the same numbers as the reference run's, whose weights are the same), and its report
+    says ``n/a`` for the others."""
+    _, split = data
+    cfg = tmp_path / "zero.json"
+    cfg.write_text(json.dumps({"preset": "smoke", "svae": {"eval": {"latent": "zero"}}}))
+    run = tmp_path / "zero"
+    r = _cli("train-reference", "trajectory", "--split", split, "--config", cfg, "--out", run)
+    assert r.exit_code == 0, r.output
+    e = _cli("evaluate", run)
+    assert e.exit_code == 0, e.output
+    assert "trajectory MAE (zero) non-AR" in e.output
+    t = Metrics.model_validate_json((run / "metrics.json").read_text()).trajectory
+    ref = Metrics.model_validate_json((reference / "metrics.json").read_text()).trajectory
+    assert t is not None and ref is not None
+    assert set(t.non_ar) == {"zero", "copy_last", "const_vel"} and set(t.ar) == {"zero", "hold", "kalman"}
+    assert t.ar["zero"] == ref.ar["zero"] and t.non_ar["zero"] == ref.non_ar["zero"]
+    assert t.ar["kalman"] == ref.ar["kalman"]
+    rows = [line for line in (run / "report.md").read_text().splitlines() if line.startswith("| **overall (micro)**")]
+    assert len(rows) == 2 and all(row.split("|")[3].strip() == "n/a" for row in rows)  # no LC-mean column values

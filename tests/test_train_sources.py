@@ -25,15 +25,17 @@ from hands_data.models.sources import TrajectorySource, WindowSource  # noqa: E4
 from hands_data.models.training import rollout_train  # noqa: E402
 from hands_data.split import canonicalize_human, make_split, open_split  # noqa: E402
 
-from .train_data import ROLLOUT, WINDOW, small_dataset  # noqa: E402
+from .conftest import SMALL_SESSION  # noqa: E402
+from .train_data import ROLLOUT, WINDOW  # noqa: E402
 
 torch.set_num_threads(1)
 T = WINDOW
 
 
 @pytest.fixture(scope="module")
-def ds(tmp_path_factory):
-    return small_dataset(tmp_path_factory.mktemp("train-src"))
+def ds(synthetic, tmp_path_factory):
+    """A copy of ``SMALL_SESSION`` converted: the split is made inside it."""
+    return synthetic.dataset_copy(tmp_path_factory.mktemp("train-src") / "ds", SMALL_SESSION)
 
 
 @pytest.fixture(scope="module")

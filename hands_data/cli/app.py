@@ -1,11 +1,13 @@
-"""`hands-data`: the Typer application; one module per command registers itself here.
+"""`hands-data`: the Typer application and its house style; one module per command registers
+itself on :data:`app`, and :mod:`hands_data.cli.main` (the entry point) imports them all, so
+that this module imports no command module.
 
 The house style of every command, applied here so that a new command gets it by registering
 with ``@app.command(...)``: ``-h`` and ``--help``; arguments shown by the name users type
 (``DATASET``, set with ``metavar``), never as ``{out}``; no ``<bool>`` / ``<list[Path]>``
 type column (an option that takes a value shows its metavar, e.g. ``N``); flags in one form
 (``--force``, ``--lenient``; a feature on by default is turned off with ``--no-...``);
-outputs with ``-o/--out``; replacing outputs with ``--force``. ``tests/test_dayone_cli.py``
+outputs with ``-o/--out``; replacing outputs with ``--force``. ``tests/test_cli_messages.py``
 checks every registered command against it.
 """
 
@@ -142,9 +144,9 @@ class Bar:
         if self._task is None:
             self._progress.start()
             self._task = self._progress.add_task("", total=total)
-        given = {"total": total, "completed": completed, "advance": advance,
-                 "description": escape(printable(description, 120)) if description is not None else None}
-        self._progress.update(self._task, **{k: v for k, v in given.items() if v is not None})
+        # rich's update leaves each field that is None as it was
+        self._progress.update(self._task, total=total, completed=completed, advance=advance,
+                              description=escape(printable(description, 120)) if description is not None else None)
 
 
 # --- errors and notes ---------------------------------------------------------------------------
@@ -183,7 +185,7 @@ def handle_errors(fn: F | None = None, *, hints: dict[str, str] | None = None) -
                               highlight=False, soft_wrap=True)
                 raise typer.Exit(EXIT_ERROR) from None
 
-        return wrapper  # type: ignore[return-value]
+        return wrapper  # type: ignore[return-value]  # functools.wraps: the same signature as fn (an F)
 
     return wrap(fn) if fn is not None else wrap
 
@@ -223,9 +225,3 @@ def _main(
     logging.basicConfig(
         level=logging.INFO if verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s"
     )
-
-
-def main() -> None:
-    from . import commands  # noqa: F401  (registers the commands)
-
-    app()

@@ -1,4 +1,5 @@
-"""Imports every command module so that each registers itself on the app."""
+"""Imports every command module so that each registers itself on the app
+(:mod:`hands_data.cli.main` imports this; :mod:`hands_data.cli.app` never does)."""
 
 from . import (  # noqa: F401
     convert_cmd,

@@ -111,7 +111,7 @@ def convert_command(
             bar.update(advance=1, description=f"{status} {take_id}")
 
         report = convert(
-            src, out, workers=workers or None, unit=unit, lenient=lenient, mcap=mcap,  # type: ignore[arg-type]
+            src, out, workers=workers or None, unit=unit, lenient=lenient, mcap=mcap,  # type: ignore[arg-type]  # unit: a str, checked against the Literal above
             clap_window_s=clap_window or None,
             shard=shard_, force=force, verify=verify, progress=on_progress,
             on_discovered=on_discovered,

@@ -41,7 +41,7 @@ def export_mcap_command(
             bar.update(advance=1, description=f"{take_id} ({done})")
 
         report = export_dataset_mcap(
-            dataset, take or None, overwrite=force, audio=not no_audio, compression=compression,  # type: ignore[arg-type]
+            dataset, take or None, overwrite=force, audio=not no_audio, compression=compression,  # type: ignore[arg-type]  # compression: a str, checked against the Literal above
             on_start=on_start, on_take=on_take,
         )
     size = sum(s.size_bytes for s in report.written)

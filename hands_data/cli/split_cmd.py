@@ -8,6 +8,7 @@ from pathlib import Path
 import typer
 from rich.markup import escape
 
+from hands_data.domain.conventions import TASKS
 from hands_data.errors import OutputExistsError, StaleSplitError
 
 from .app import EXIT_ERROR, Bar, app, console, handle_errors
@@ -43,7 +44,7 @@ def split_command(
     test_couples: int = typer.Option(2, "--test-couples", metavar="N", help="Couples held out for test (couple and paper schemes)."),
     folds: int | None = typer.Option(None, "--folds", metavar="K", help="Leave-k-couples-out folds, written to NAME/fold-<i>/."),
     seed: int = typer.Option(0, "--seed", metavar="N", help="Seed that draws the test couples (same seed, same bytes)."),
-    tasks: str = typer.Option("trajectory,rot,timing", "--tasks", metavar="TASKS", help="Tasks to make windows for."),
+    tasks: str = typer.Option(",".join(TASKS), "--tasks", metavar="TASKS", help="Tasks to make windows for."),
     joints: str = typer.Option("body", "--joints", metavar="JOINTS", help="body (29 joints), all (69) or a file with one joint name per line."),
     window: int = typer.Option(25, "--window", metavar="T", help="T: frames of history (and future, for trajectory)."),
     stride: int = typer.Option(1, "--stride", metavar="N", help="Frames between consecutive windows."),

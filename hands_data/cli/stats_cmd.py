@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 from rich import box
-from rich.console import Console
+from rich.console import Console, JustifyMethod
 from rich.markup import escape
 from rich.measure import Measurement
 from rich.table import Table
@@ -43,8 +43,9 @@ def stats_command(
     cmp = result.comparison
     table = Table(title=f"{result.n_takes} takes; the paper's column is its published figures",
                   box=box.SIMPLE_HEAD)
-    for col, just in (("quantity", "left"), ("this dataset", "right"), ("paper (published)", "right"),
-                      ("unit", "left")):
+    columns: tuple[tuple[str, JustifyMethod], ...] = (
+        ("quantity", "left"), ("this dataset", "right"), ("paper (published)", "right"), ("unit", "left"))
+    for col, just in columns:
         table.add_column(col, justify=just, no_wrap=True)
     for r in cmp.itertuples(index=False):
         fmt = ".0f" if r.unit == "" and r.quantity != "share of transfers on the right" else ".3f"
@@ -73,7 +74,7 @@ def stats_command(
         console.print(f"[yellow]no figures[/]: {escape(PLOTS_HINT)}", highlight=False)
 
 
-def _by_take(findings) -> dict[str, list[str]]:  # noqa: ANN001 - a DataFrame, imported lazily
+def _by_take(findings) -> dict[str, list[str]]:  # a DataFrame, imported lazily
     from hands_data.stats.quality import findings_by_take
 
     return findings_by_take(findings)

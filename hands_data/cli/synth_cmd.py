@@ -36,7 +36,7 @@ def synth_command(
             bar.update(completed=done, total=total)
 
         summary = generate_session(
-            out, pairings=pairings, activities=activities, seed=seed, format=format,  # type: ignore[arg-type]
+            out, pairings=pairings, activities=activities, seed=seed, format=format,  # type: ignore[arg-type]  # format: a str, checked against the Literal above
             audio_rate=audio_rate, overwrite=force or overwrite, progress=on_progress,
             workers=workers or None,
         )

@@ -4,14 +4,20 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 from rich.markup import escape
 from rich.progress import TaskID
 
+from hands_data.domain.conventions import TASKS
+
 from .app import app, console, handle_errors, progress_bar
 
-_TASKS = ("trajectory", "rot", "timing", "all")
+if TYPE_CHECKING:
+    from hands_data.models.training import EpochLog
+
+_TASKS = (*TASKS, "all")
 #: Only a run carries the ``force`` remedy here (a folder of anything else is refused outright).
 _HINTS = {"force": "pass --resume to continue it, or --force to replace it"}
 
@@ -32,7 +38,7 @@ class _Bars:
         if self._started:
             self._progress.stop()
 
-    def add(self, description: str, *, total: float | None, completed: float = 0) -> TaskID:
+    def add(self, description: str, *, total: float | None, completed: int = 0) -> TaskID:
         """A new bar (``description`` is plain text, not markup)."""
         if not self._started:
             self._progress.start()
@@ -68,11 +74,10 @@ def train_reference_command(
         def on_task(name: str, done: int, total: int) -> None:
             ids[name] = bars.add(f"{name}: resumed at epoch {done}" if done else name, total=total, completed=done)
 
-        def on_epoch(name: str, rec: object, done: int, total: int) -> None:
-            r = rec  # EpochLog
-            stage = f" stage {r.stage}" if name == "trajectory" else ""  # type: ignore[attr-defined]
+        def on_epoch(name: str, r: EpochLog, done: int, total: int) -> None:
+            stage = f" stage {r.stage}" if name == "trajectory" else ""
             bars.update(ids[name], completed=done,
-                        description=f"{name}{stage} ({r.model}) epoch {r.epoch} loss {r.loss:.4g}")  # type: ignore[attr-defined]
+                        description=f"{name}{stage} ({r.model}) epoch {r.epoch} loss {r.loss:.4g}")
 
         result = train_reference(task, split, config, out, device=device, seed=seed, resume=resume,
                                  force=force, on_epoch=on_epoch, on_task=on_task)
@@ -112,9 +117,12 @@ def evaluate_command(
     parts = []
     if metrics.trajectory is not None:
         t = metrics.trajectory
-        parts.append(f"trajectory MAE non-AR {t.non_ar['lc_mean'].mae_cm.overall_micro:.2f} cm "
+        # the LC mean, unless svae.eval.latent left it out: then the first latent evaluated
+        latent = "lc_mean" if "lc_mean" in t.ar else next(k for k in t.ar if k not in ("hold", "kalman"))
+        said = "" if latent == "lc_mean" else f" ({latent})"
+        parts.append(f"trajectory MAE{said} non-AR {t.non_ar[latent].mae_cm.overall_micro:.2f} cm "
                      f"(copy-last {t.non_ar['copy_last'].mae_cm.overall_micro:.2f}), AR "
-                     f"{t.ar['lc_mean'].mae_cm.overall_micro:.2f} cm")
+                     f"{t.ar[latent].mae_cm.overall_micro:.2f} cm")
     if metrics.rot is not None:
         r = metrics.rot
         parts.append(f"ROT MAE {r.model.mae_cm.overall_micro:.2f} cm (train mean {r.train_mean.mae_cm.overall_micro:.2f})")

@@ -10,8 +10,11 @@ from typing import Final, Literal, get_args
 #: Version of the on-disk layout of a converted dataset (``dataset.json``'s ``schema_version``).
 #: A reader reads every minor version of its major. 1.1: one flat ``frames/`` folder (1.0 had
 #: ``frames/pair=<pair>/``), ``source_root`` relative to the dataset folder (1.0: absolute),
-#: a failed take's ``remedy``.
-SCHEMA_VERSION: Final = "1.1"
+#: a failed take's ``remedy``. 1.2: a skeleton's id hashes its whole record (unit, up axis,
+#: channels, root convention and profile match too; 1.1 hashed names, parents, offsets and end
+#: sites), so takes share a skeleton file only when it would be byte for byte the same; older
+#: ids are read as they are.
+SCHEMA_VERSION: Final = "1.2"
 
 #: Output length unit: every position and offset hands-data writes is in metres.
 OUTPUT_UNIT: Final = "m"
@@ -58,6 +61,13 @@ ROLES: Final[tuple[Role, ...]] = get_args(Role)
 ActorRole = Literal["primary", "robot", "unknown"]
 #: A body side (palms, wrists).
 Side = Literal["left", "right"]
+
+#: The learning tasks of a handover: the robot's trajectory (the SVAE), the region of transfer
+#: (the ROT CVAE) and the handover timing (the classifier). A split makes windows for each, the
+#: reference models train one model each, a run folder holds one checkpoint each; this order
+#: everywhere.
+Task = Literal["trajectory", "rot", "timing"]
+TASKS: Final[tuple[Task, ...]] = get_args(Task)
 
 
 def seconds_to_ns(seconds: float) -> int:

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from hands_data.domain.conventions import NS_PER_S, LengthUnit, RootConvention
+from hands_data.domain.conventions import NS_PER_S, RootConvention
 from hands_data.errors import SkeletonError
 from hands_data.kinematics.fk import fk, topological_order
 from hands_data.kinematics.rotations import rotmat_to_unitquat
@@ -50,7 +50,8 @@ class Motion:
     end_sites: leaf markers that are not joints.
     actor: actor name (namespace) or ``None``.
     source: file the motion was read from.
-    source_unit: the unit lengths were given in (``"m"``, ``"cm"``, ``"mm"``).
+    source_unit: the unit lengths were given in (``"m"``, ``"cm"``, ``"mm"``; an FBX scale
+        that is none of them reads as its size, e.g. ``"2.54 m"``).
     unit_detected: whether ``source_unit`` was detected (``True``) or given by the caller.
     root_convention: how root position channels and the root OFFSET were combined.
     up_axis: the source's up axis before any conversion (outputs are always Y-up).
@@ -67,7 +68,7 @@ class Motion:
     end_sites: tuple[EndSite, ...] = ()
     actor: str | None = None
     source: Path | None = None
-    source_unit: LengthUnit = "m"
+    source_unit: str = "m"
     unit_detected: bool = False
     root_convention: RootConvention = "channels"
     up_axis: str = "Y"

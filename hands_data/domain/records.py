@@ -7,6 +7,8 @@ JSON Schemas committed under ``schemas/`` (a test fails when they are stale).
 
 from __future__ import annotations
 
+import hashlib
+import json
 import re
 import warnings
 from enum import StrEnum
@@ -197,7 +199,8 @@ class Skeleton(Record):
     """The skeleton of one actor in one take, in storage order."""
 
     skeleton_id: str = Field(pattern=r"^[0-9a-f]{16}$",
-                             description="content hash of names, parents and offsets")
+                             description="content hash of every other field (content_id); schema 1.1 and "
+                                         "earlier: of names, parents, offsets and end sites only")
     joints: list[Joint]
     end_sites: list[EndSiteRecord] = Field(default_factory=list)
     source_unit: Literal["m", "cm", "mm"]
@@ -212,6 +215,18 @@ class Skeleton(Record):
     @property
     def joint_names(self) -> list[str]:
         return [j.name for j in self.joints]
+
+    def content_id(self) -> str:
+        """The id of this skeleton (schema 1.2): the first 16 hex digits of the sha256 of every
+        field but ``skeleton_id`` as canonical JSON (sorted keys, no spaces): joint names,
+        parents, offsets (as written), channels and DOF, end sites, source unit and whether it
+        was detected, root convention, up axis and the profile match. Takes share a
+        ``skeletons/<id>.json`` only when its every byte would be the same, so which take wrote
+        it first does not matter. An id of schema 1.1 or earlier (names, parents, offsets to
+        1 µm and end sites only) is read as it is: readers never recompute an id."""
+        doc = self.model_dump(mode="json", exclude={"skeleton_id"})
+        text = json.dumps(doc, sort_keys=True, separators=(",", ":"), ensure_ascii=False)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 # --- participants and activities -----------------------------------------------------------

@@ -1,12 +1,12 @@
 """`TakeData`: one assembled take, the only thing exporters read.
 
-It pairs the typed record (`schema.Take`, skeletons, handovers, utterances) with the bulk
+It pairs the typed record (`records.Take`, skeletons, handovers, utterances) with the bulk
 arrays (numpy) that the records describe.
 """
 
 from __future__ import annotations
 
-import hashlib
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -20,39 +20,39 @@ __all__ = ["ActorFrames", "TakeData", "skeleton_from_motion", "skeleton_id"]
 
 
 def skeleton_id(motion: Motion) -> str:
-    """Content hash of a skeleton: joint names, parents, offsets (to 1 µm), end sites."""
-    h = hashlib.sha256()
-    h.update("\n".join(motion.joint_names).encode())
-    h.update(np.asarray(motion.parents, dtype=np.int64).tobytes())
-    h.update(np.round(motion.offsets * 1e6).astype(np.int64).tobytes())
-    for e in motion.end_sites:
-        h.update(f"{e.parent}:{e.name}:".encode())
-        h.update(np.round(np.asarray(e.offset) * 1e6).astype(np.int64).tobytes())
-    return h.hexdigest()[:16]
+    """The id of a motion's skeleton: the content hash of its whole record
+    (:meth:`Skeleton.content_id`), unit and up axis included."""
+    return skeleton_from_motion(motion).skeleton_id
+
+
+def _vec3(v: Iterable[float]) -> tuple[float, float, float]:
+    x, y, z = v  # offsets are (3,): Motion checks its arrays, EndSite says so
+    return float(x), float(y), float(z)
 
 
 def skeleton_from_motion(motion: Motion) -> Skeleton:
-    """The typed `Skeleton` of a motion, matched against the Captury-69 profile."""
+    """The typed `Skeleton` of a motion, matched against the Captury-69 profile; its id is the
+    hash of everything else in it (:meth:`Skeleton.content_id`)."""
     match = match_profile(motion.joint_names)
     dof = {j.name: j.dof for j in CAPTURY69.joints}
     joints = [
         Joint(
             name=name,
             parent=int(motion.parents[i]),
-            offset=tuple(float(x) for x in motion.offsets[i]),
+            offset=_vec3(motion.offsets[i]),
             channels=list(motion.channels[i]) if motion.channels else [],
             dof=dof.get(name),
         )
         for i, name in enumerate(motion.joint_names)
     ]
-    return Skeleton(
-        skeleton_id=skeleton_id(motion),
+    skeleton = Skeleton(
+        skeleton_id="0" * 16,  # replaced by the hash of the rest below
         joints=joints,
         end_sites=[
-            EndSiteRecord(parent=e.parent, offset=tuple(float(x) for x in e.offset), name=e.name)
+            EndSiteRecord(parent=e.parent, offset=_vec3(e.offset), name=e.name)
             for e in motion.end_sites
         ],
-        source_unit=motion.source_unit,  # type: ignore[arg-type]
+        source_unit=motion.source_unit,  # type: ignore[arg-type]  # a str; the record refuses other than m, cm, mm
         unit_detected=motion.unit_detected,
         root_convention=motion.root_convention,
         up_axis=motion.up_axis,
@@ -61,6 +61,7 @@ def skeleton_from_motion(motion: Motion) -> Skeleton:
         missing_joints=match.missing,
         extra_joints=match.extra,
     )
+    return skeleton.model_copy(update={"skeleton_id": skeleton.content_id()})
 
 
 @dataclass(eq=False)

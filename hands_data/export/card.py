@@ -23,7 +23,7 @@ from hands_data.store.layout import (
 __all__ = ["CARD_COMMANDS", "dataset_card"]
 
 #: The ``hands-data`` commands the card names, with what each gives from a converted dataset:
-#: only commands that exist (``tests/test_dayone_cli.py`` checks each against the CLI). A
+#: only commands that exist (``tests/test_cli_messages.py`` checks each against the CLI). A
 #: command that reads a converted dataset adds its line here.
 CARD_COMMANDS: tuple[tuple[str, str], ...] = (
     ("hands-data sync-report OUT", "every take's audio-motion sync, worst first"),

@@ -26,7 +26,7 @@ from bisect import bisect_right
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol
+from typing import NotRequired, Protocol, TypedDict
 
 import numpy as np
 from defusedxml import ElementTree as DET  # no entity expansion, no external entities
@@ -161,11 +161,31 @@ def _read_text(path: Path, what: str) -> str:
         raise AnnotationError(path, f"not UTF-8 (byte {e.start} is 0x{raw[e.start]:02x})", row=line) from None
 
 
-def _by_start(row: dict[str, object]) -> tuple[int, int]:
-    return int(row["start"]), int(row["end"])  # type: ignore[call-overload]
+class _Row(TypedDict):
+    """A checked segment row of a CSV or ELAN file (frames; ``None`` where not given)."""
+
+    segment: int | None
+    kind: str
+    repetition: int | None
+    start: int
+    end: int
+    transfer: int | None
+    line: NotRequired[int]  # CSV: the row's line
+    t0: NotRequired[float]  # ELAN: the start in seconds
 
 
-def _build(take_id: str, frame_period_ns: int, rows: Sequence[dict[str, object]]) -> list[Handover]:
+class _Place(TypedDict, total=False):
+    """Where an :class:`AnnotationError` points: a CSV row or a time in seconds."""
+
+    row: int | None
+    time: float | None
+
+
+def _by_start(row: _Row) -> tuple[int, int]:
+    return int(row["start"]), int(row["end"])
+
+
+def _build(take_id: str, frame_period_ns: int, rows: Sequence[_Row]) -> list[Handover]:
     """Handover records from checked rows sorted by :func:`_by_start` (keys: segment, kind,
     repetition, start, end, transfer); segment numbers and repetitions are filled in where
     absent."""
@@ -174,15 +194,15 @@ def _build(take_id: str, frame_period_ns: int, rows: Sequence[dict[str, object]]
     for k, r in enumerate(rows, start=1):
         kind = str(r["kind"])
         counts[kind] += 1
-        seg = int(r["segment"]) if r["segment"] is not None else k  # type: ignore[call-overload]
-        rep = int(r["repetition"]) if r["repetition"] is not None else counts[kind]  # type: ignore[call-overload]
-        start, end = int(r["start"]), int(r["end"])  # type: ignore[call-overload]
+        seg = int(r["segment"]) if r["segment"] is not None else k
+        rep = int(r["repetition"]) if r["repetition"] is not None else counts[kind]
+        start, end = int(r["start"]), int(r["end"])
         tf = r["transfer"]
         giver, receiver = GIVER_RECEIVER[HandoverKind(kind)]
         out.append(Handover(
             handover_id=handover_id(take_id, seg), take_id=take_id, kind=HandoverKind(kind),
             repetition=rep, start_frame=start, end_frame=end,
-            transfer_frame=int(tf) if tf is not None else None,  # type: ignore[call-overload]
+            transfer_frame=int(tf) if tf is not None else None,
             transfer_source="annotated" if tf is not None else "none",
             duration_ns=(end - start) * frame_period_ns, giver=giver, receiver=receiver,
         ))
@@ -208,7 +228,7 @@ def validate(
     """
     p = Path(path) if path is not None else None
 
-    def where(k: int) -> dict[str, object]:
+    def where(k: int) -> _Place:
         if rows is not None and rows[k] is not None:
             return {"row": rows[k]}
         if frame_period_ns is not None:
@@ -220,12 +240,12 @@ def validate(
         if h.end_frame >= n_frames:
             raise AnnotationError(
                 p, f"segment {h.handover_id} ends at frame {h.end_frame}, after the take's last "
-                   f"frame {n_frames - 1}", **where(k))  # type: ignore[arg-type]
+                   f"frame {n_frames - 1}", **where(k))
         if k and h.start_frame <= out[k - 1].end_frame:
             raise AnnotationError(
                 p, f"segment {h.handover_id} (frames {h.start_frame}-{h.end_frame}) overlaps "
                    f"segment {out[k - 1].handover_id} (frames {out[k - 1].start_frame}-"
-                   f"{out[k - 1].end_frame})", **where(k))  # type: ignore[arg-type]
+                   f"{out[k - 1].end_frame})", **where(k))
     if holder is None:
         return out
     hp = Path(holder_path) if holder_path is not None else p
@@ -238,7 +258,7 @@ def validate(
         raise AnnotationError(hp, f"unknown holder {str(h_arr[f])!r} at frame {f}; known: {', '.join(HOLDERS)}")
     starts = np.array([h.start_frame for h in out], dtype=np.intp)
 
-    def at(f: int) -> dict[str, float]:
+    def at(f: int) -> _Place:
         return {"time": round(f * frame_period_ns / NS_PER_S, 6)} if frame_period_ns else {}
 
     for f in holder_changes(h_arr).tolist():
@@ -246,19 +266,19 @@ def validate(
         if k < 0 or f > out[k].end_frame:
             raise AnnotationError(
                 hp, f"holder changes from {h_arr[f - 1]} to {h_arr[f]} at frame {f}, outside "
-                    f"every handover segment", **at(f))  # type: ignore[arg-type]
+                    f"every handover segment", **at(f))
         seg = out[k]
         if h_arr[f] not in (seg.receiver, "none"):
             raise AnnotationError(
                 hp, f"holder changes from {h_arr[f - 1]} to {h_arr[f]} at frame {f}, inside "
                     f"{seg.kind.value} segment {seg.handover_id}, whose receiver is "
-                    f"{seg.receiver}", **at(f))  # type: ignore[arg-type]
+                    f"{seg.receiver}", **at(f))
     for k, seg in enumerate(out):
         if seg.transfer_frame is not None:
             continue
-        f = holder_transfer_frame(h_arr, seg)
-        if f is not None:
-            out[k] = Handover(**{**seg.model_dump(), "transfer_frame": f,
+        tf = holder_transfer_frame(h_arr, seg)
+        if tf is not None:
+            out[k] = Handover(**{**seg.model_dump(), "transfer_frame": tf,
                                  "transfer_source": "holder-change"})
     return out
 
@@ -331,7 +351,7 @@ def read_annotations_csv(
             p, "the header needs 'kind' and either start_frame,end_frame or start_s,end_s (not both)",
             row=1)
     col = {h: i for i, h in enumerate(header)}
-    rows: list[dict[str, object]] = []
+    rows: list[_Row] = []
     try:
         for rec in reader:
             line = reader.line_num
@@ -370,12 +390,12 @@ def read_annotations_csv(
         raise AnnotationError(p, f"malformed CSV: {e}", row=reader.line_num) from None
     numbers = [r["segment"] for r in rows if r["segment"] is not None]
     if len(set(numbers)) != len(numbers):
-        raise AnnotationError(p, f"segment numbers repeat: {sorted(numbers)}")  # type: ignore[type-var]
+        raise AnnotationError(p, f"segment numbers repeat: {sorted(numbers)}")
     if numbers and len(numbers) != len(rows):
         raise AnnotationError(p, "the segment column is empty in some rows and not in others")
     rows.sort(key=_by_start)
     handovers = _build(take_id, frame_period_ns, rows)
-    row_of = [int(r["line"]) for r in rows]  # type: ignore[call-overload]
+    row_of = [int(r["line"]) for r in rows]
     return validate(handovers, holder, n_frames=n_frames, path=p, holder_path=holder_path,
                     frame_period_ns=frame_period_ns, rows=row_of)
 
@@ -484,16 +504,17 @@ def _eaf_tiers(path: Path, text: str) -> dict[str, list[_EafAnnotation]]:
         for al in tier.iter("ALIGNABLE_ANNOTATION"):
             aid = al.get("ANNOTATION_ID", "?")
             refs = (al.get("TIME_SLOT_REF1"), al.get("TIME_SLOT_REF2"))
-            times = []
+            times: list[float] = []
             for r in refs:
                 if r not in slots:
                     raise AnnotationError(path, f"tier {tid!r}, annotation {aid}: unknown time slot {r!r}")
-                if slots[r] is None:
+                slot_ms = slots[r]
+                if slot_ms is None:
                     raise AnnotationError(path, f"tier {tid!r}, annotation {aid}: time slot {r} has no "
                                                 f"time (unaligned); align it in ELAN")
-                times.append(slots[r])
+                times.append(slot_ms)
             val = al.find("ANNOTATION_VALUE")
-            anns.append(_EafAnnotation(aid, float(times[0]), float(times[1]),  # type: ignore[arg-type]
+            anns.append(_EafAnnotation(aid, float(times[0]), float(times[1]),
                                        (val.text or "").strip() if val is not None else ""))
         tiers[tid] = sorted(anns, key=lambda a: (a.start_ms, a.end_ms))
     return tiers
@@ -532,7 +553,7 @@ def read_eaf(
     if sid is None:
         raise AnnotationError(p, f"no tier named {segment_tier!r}; tiers: {', '.join(tiers) or 'none'}")
     period_s = frame_period_ns / NS_PER_S
-    rows: list[dict[str, object]] = []
+    rows: list[_Row] = []
     for a in tiers[sid]:
         t0, t1 = a.start_ms / 1e3, a.end_ms / 1e3
         kind = normalise_kind(a.value)
@@ -554,12 +575,12 @@ def read_eaf(
         # the last at or before a transfer is the only one that can hold it
         validate(_build(take_id, frame_period_ns, rows), None, n_frames=n_frames, path=p,
                  frame_period_ns=frame_period_ns)
-        starts = [int(r["start"]) for r in rows]  # type: ignore[call-overload]
+        starts = [int(r["start"]) for r in rows]
         for a in tiers[tid]:
             t = a.start_ms / 1e3
             f = time_to_frame(t, frame_period_ns)
             k = bisect_right(starts, f) - 1
-            if k < 0 or f > int(rows[k]["end"]):  # type: ignore[call-overload]
+            if k < 0 or f > int(rows[k]["end"]):
                 raise AnnotationError(p, f"transfer annotation {a.annotation_id} at {t:.3f} s lies in "
                                          f"no handover segment", time=t)
             if rows[k]["transfer"] is not None:
@@ -592,14 +613,14 @@ def _holder_from_tier(path: Path, anns: list[_EafAnnotation], n_frames: int,
             raise AnnotationError(path, f"holder annotations {anns[k - 1].annotation_id} and "
                                         f"{a.annotation_id} overlap", time=float(starts[k]))
     t = np.arange(n_frames) * period_s
-    k = np.searchsorted(starts, t + 1e-9, side="right") - 1
-    covered = (k >= 0) & (t <= ends[np.maximum(k, 0)] + 1e-9)
+    last = np.searchsorted(starts, t + 1e-9, side="right") - 1
+    covered = (last >= 0) & (t <= ends[np.maximum(last, 0)] + 1e-9)
     if not covered.all():
         f = int(np.flatnonzero(~covered)[0])
         raise AnnotationError(path, f"frame {f} ({t[f]:.3f} s) is in no holder annotation",
                               time=round(float(t[f]), 6))
     values = np.array([a.value.strip().lower() for a in anns], dtype="<U7")
-    return values[k]
+    return values[last]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -664,7 +685,7 @@ def _whole(k: int, name: str, value: object, *, optional: bool = False) -> str:
     if value is None and optional:
         return ""
     try:
-        v = operator.index(value)  # type: ignore[call-overload]
+        v = operator.index(value)  # type: ignore[arg-type]  # any object: a TypeError is the answer
     except TypeError:
         raise ValueError(f"segment {k}: {name} {value!r} is not a whole number") from None
     if v < 0:

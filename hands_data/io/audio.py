@@ -310,9 +310,9 @@ def read_audio_windows(
                         starts=tuple(a for a, _ in spans), segments=tuple(segments))
 
 
-def _soundfile_module(p: Path):  # noqa: ANN202 - the optional module
+def _soundfile_module(p: Path):  # returns the optional module
     try:
-        import soundfile  # type: ignore[import-not-found]
+        import soundfile
     except ImportError:
         raise AudioError(
             f"{p}: {p.suffix or 'this'} audio needs the optional 'soundfile' package "
@@ -322,7 +322,7 @@ def _soundfile_module(p: Path):  # noqa: ANN202 - the optional module
     return soundfile
 
 
-def _open_soundfile(p: Path):  # noqa: ANN202 - soundfile.SoundFile
+def _open_soundfile(p: Path):  # returns a soundfile.SoundFile
     soundfile = _soundfile_module(p)
     try:
         return soundfile.SoundFile(p)

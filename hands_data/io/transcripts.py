@@ -128,7 +128,7 @@ def _check_time(path: Path | None, name: str, t: float, line: int, cue: int) -> 
                                     f"{MAX_TIME_S:g} s", line=line, cue=cue)
 
 
-def _timing(path: Path, line_text: str, line: int, cue: int, pattern: re.Pattern[str],
+def _timing(path: Path | None, line_text: str, line: int, cue: int, pattern: re.Pattern[str],
             example: str) -> tuple[float, float]:
     parts = line_text.split("-->")
     if len(parts) != 2:
@@ -182,7 +182,7 @@ def parse_srt(text: str, path: str | os.PathLike[str] | None = None) -> list[Cue
             k = 1
         if k >= len(lines):
             raise TranscriptError(p, "cue has a number but no timing line", line=first, cue=n)
-        start, end = _timing(p, lines[k], first + k, n, _SRT_TIME, "00:01:02,345 --> 00:01:03,000")  # type: ignore[arg-type]
+        start, end = _timing(p, lines[k], first + k, n, _SRT_TIME, "00:01:02,345 --> 00:01:03,000")
         speaker, body = split_speaker("\n".join(lines[k + 1 :]))
         cues.append(Cue(len(cues), start, end, speaker, body, first))
     return cues
@@ -206,7 +206,7 @@ def parse_vtt(text: str, path: str | os.PathLike[str] | None = None) -> list[Cue
         if k >= len(lines) or "-->" not in lines[k]:
             raise TranscriptError(p, f"expected a timing line like '00:01.000 --> 00:02.000', found "
                                      f"{lines[min(k, len(lines) - 1)].strip()!r}", line=first + min(k, len(lines) - 1), cue=n)
-        start, end = _timing(p, lines[k], first + k, n, _VTT_TIME, "00:01:02.345 --> 00:01:03.000")  # type: ignore[arg-type]
+        start, end = _timing(p, lines[k], first + k, n, _VTT_TIME, "00:01:02.345 --> 00:01:03.000")
         body = "\n".join(lines[k + 1 :]).strip()
         speaker = None
         mv = _VOICE.fullmatch(body)

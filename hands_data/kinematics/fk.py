@@ -7,6 +7,8 @@ Roots (parent ``-1``) take their local transform as the world one.
 
 from __future__ import annotations
 
+from typing import overload
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -44,6 +46,14 @@ def topological_order(parents: ArrayLike) -> NDArray[np.intp]:
     return np.argsort(depth, kind="stable").astype(np.intp)
 
 
+@overload
+def fk(
+    parents: ArrayLike, local_rotations: NDArray[np.float64], local_translations: ArrayLike,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]: ...
+@overload
+def fk(
+    parents: ArrayLike, local_rotations: ArrayLike, local_translations: ArrayLike,
+) -> tuple[NDArray[np.floating], NDArray[np.floating]]: ...
 def fk(
     parents: ArrayLike,
     local_rotations: ArrayLike,

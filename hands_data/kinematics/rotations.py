@@ -16,6 +16,8 @@ Names say source and target: ``euler_to_rotmat``, ``rotmat_to_unitquat`` and so 
 
 from __future__ import annotations
 
+from typing import overload
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -69,6 +71,10 @@ def _check_order(order: str) -> str:
     return up
 
 
+@overload
+def axis_angle_rotmat(axis: str, angle: NDArray[np.float64] | float) -> NDArray[np.float64]: ...
+@overload
+def axis_angle_rotmat(axis: str, angle: ArrayLike) -> NDArray[np.floating]: ...
 def axis_angle_rotmat(axis: str, angle: ArrayLike) -> NDArray[np.floating]:
     """Rotation matrices ``(..., 3, 3)`` about a principal axis ``"X"|"Y"|"Z"`` by ``angle`` (radians)."""
     if not isinstance(axis, str) or axis.upper() not in _AXIS:
@@ -303,6 +309,10 @@ def _rotmat_to_unitquat_block(m: NDArray, q: NDArray) -> None:
     q[:, 3] = qw * inv
 
 
+@overload
+def rotmat_to_unitquat(rotmat: NDArray[np.float64]) -> NDArray[np.float64]: ...
+@overload
+def rotmat_to_unitquat(rotmat: ArrayLike) -> NDArray[np.floating]: ...
 def rotmat_to_unitquat(rotmat: ArrayLike) -> NDArray[np.floating]:
     """Rotation matrices ``(..., 3, 3)`` to unit quaternions ``(..., 4)`` xyzw with ``w >= 0``.
 
@@ -326,6 +336,10 @@ def unitquat_canonical(quat: ArrayLike) -> NDArray[np.floating]:
     return np.where(q[..., 3:4] < 0, -q, q)
 
 
+@overload
+def unitquat_multiply(a: NDArray[np.float64], b: ArrayLike) -> NDArray[np.float64]: ...
+@overload
+def unitquat_multiply(a: ArrayLike, b: ArrayLike) -> NDArray[np.floating]: ...
 def unitquat_multiply(a: ArrayLike, b: ArrayLike) -> NDArray[np.floating]:
     """Hamilton product ``a * b`` of quaternions ``(..., 4)`` xyzw (rotation ``a`` after ``b``).
 

@@ -57,12 +57,15 @@ from hands_data.lerobot.frames import (
     ACTION_KINDS,
     DEFAULT_STATE,
     ROBOT_ARM_JOINTS,
+    ActionKind,
     EpisodeFrames,
+    StatePart,
     action_names,
     episode_frames,
     frame_state,
     frame_tasks,
     handover_names,
+    is_action_kind,
     parse_state,
     state_names,
 )
@@ -81,6 +84,7 @@ from hands_data.split import Split, open_split, resolve_joints
 from hands_data.split.features import EE_JOINT, ROT6D_LAYOUT
 from hands_data.store.checks import check_dataset, reading_dataset
 from hands_data.store.dataset import Dataset, frames_array
+from hands_data.store.layout import SPLIT_JSON, SPLITS_DIR
 from hands_data.store.outputs import check_output_folder, write_marker
 
 __all__ = ["ROBOT_TYPE", "LeRobotExport", "export_lerobot"]
@@ -93,10 +97,8 @@ Progress = Callable[[int, int, str], None]
 _STATE_KEY = "observation.state"
 _HANDOVER_KEY = "observation.handover_state"
 _ACTION_KEY = "action"
-_SPLITS_DIR = "splits"
 #: Dictionary encoding pays for the repetitive integer columns only (floats rarely repeat).
 _DICTIONARY = ["episode_index", "task_index"]
-_SPLIT_JSON = "split.json"
 
 
 @dataclass(frozen=True)
@@ -147,7 +149,7 @@ def _find_split(ds: Dataset, split: str | Path | Split) -> Split:
         sp = split
     else:
         given = Path(split)
-        named = ds.root / _SPLITS_DIR / given
+        named = ds.root / SPLITS_DIR / given
         if isinstance(split, str) and not given.is_absolute() and named.exists():
             p = named  # a name (or NAME/fold-<i>) under the dataset's splits/ comes first
         elif given.exists():
@@ -157,7 +159,7 @@ def _find_split(ds: Dataset, split: str | Path | Split) -> Split:
         sp = open_split(p, dataset=ds, check_dataset=False)
     found = ds.manifest_sha256  # of the dataset.json read under the lock
     if sp.manifest.dataset.manifest_sha256 != found:
-        raise SplitMismatchError(sp.path / _SPLIT_JSON, ds.root, sp.manifest.dataset.manifest_sha256, found)
+        raise SplitMismatchError(sp.path / SPLIT_JSON, ds.root, sp.manifest.dataset.manifest_sha256, found)
     sp.check()  # no take on both sides: the statistics come from the training episodes only
     return sp
 
@@ -174,7 +176,7 @@ def _episodes(ds: Dataset, sp: Split | None) -> list[_Episode]:
     records = {e.take.take_id: e.take for e in ds.manifest.takes}
     rows = ds.takes().set_index("take_id", drop=False)
     if sp is None:
-        order = [(t, None) for t in rows.index]
+        order: list[tuple[str, str | None]] = [(t, None) for t in rows.index]
     else:
         order = [(t.take_id, "train") for t in sp.manifest.train.takes]
         order += [(t.take_id, "test") for t in sp.manifest.test.takes]
@@ -339,7 +341,7 @@ def export_lerobot(
         parts = parse_state(state)
     except ValueError as e:
         raise ExportError(str(e)) from None
-    if action not in ACTION_KINDS:
+    if not is_action_kind(action):
         raise ExportError(f"action must be one of {', '.join(ACTION_KINDS)}, got {action!r}")
     if not (isinstance(chunks_size, int) and chunks_size >= 1) or not data_files_size_in_mb > 0:
         raise ExportError(f"chunks_size must be >= 1 and data_files_size_in_mb > 0, got {chunks_size}, "
@@ -375,7 +377,7 @@ def export_lerobot(
 
 def _write(
     ds: Dataset, root: Path, episodes: Sequence[_Episode], sp: Split | None, joint_set: str,
-    joints: Sequence[str], parts: Sequence[str], action: str, names: dict[str, list[str]],
+    joints: Sequence[str], parts: Sequence[StatePart], action: ActionKind, names: dict[str, list[str]],
     schema: pa.Schema, fps: int, size_mb: float, chunks_size: int, progress: Progress | None,
 ) -> tuple[LeRobotInfo, list[str]]:
     handovers = ds.handovers()
@@ -488,7 +490,7 @@ def _write_episodes(root: Path, rows: list[dict[str, object]]) -> None:
 
 def _info(
     ds: Dataset, episodes: Sequence[_Episode], sp: Split | None, joint_set: str, joints: Sequence[str],
-    parts: Sequence[str], action: str, names: dict[str, list[str]], schema: pa.Schema, fps: int,
+    parts: Sequence[StatePart], action: ActionKind, names: dict[str, list[str]], schema: pa.Schema, fps: int,
     size_mb: float, chunks_size: int, total_frames: int, total_tasks: int, n_train: int, train_frames: int,
 ) -> LeRobotInfo:
     n = len(episodes)
@@ -501,7 +503,7 @@ def _info(
             splits["test"] = f"{n_train}:{n}"
         split_src: SplitSource | None = SplitSource(
             name=m.name, fold=m.fold.index if m.fold else None, scheme=m.scheme, seed=m.seed,
-            manifest_sha256=sha256_file(sp.path / _SPLIT_JSON),
+            manifest_sha256=sha256_file(sp.path / SPLIT_JSON),
             dataset_manifest_sha256=m.dataset.manifest_sha256,
             train_participants=m.train.participants, test_participants=m.test.participants,
             excluded_takes=list(m.excluded.takes),

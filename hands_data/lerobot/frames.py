@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Literal, TypeGuard
 
 import numpy as np
 import pandas as pd
@@ -33,20 +34,22 @@ from hands_data.split.windows import KIND_STATE, STATES, checked_handovers
 __all__ = [
     "STATE_PARTS", "DEFAULT_STATE", "ACTION_KINDS", "ROBOT_ARM_JOINTS", "ROT6D_AXES",
     "state_names", "action_names", "handover_names", "frame_state", "frame_tasks", "task_text",
-    "EpisodeFrames", "episode_frames", "parse_state",
+    "EpisodeFrames", "episode_frames", "parse_state", "StatePart", "ActionKind", "is_action_kind",
 ]
 
+StatePart = Literal["positions", "rot6d", "robot-arm"]
+ActionKind = Literal["position", "delta"]
 #: The parts ``observation.state`` can hold.
-STATE_PARTS = ("positions", "rot6d", "robot-arm")
-DEFAULT_STATE = ("positions", "robot-arm")
-ACTION_KINDS = ("position", "delta")
+STATE_PARTS: tuple[StatePart, ...] = ("positions", "rot6d", "robot-arm")
+DEFAULT_STATE: tuple[StatePart, ...] = ("positions", "robot-arm")
+ACTION_KINDS: tuple[ActionKind, ...] = ("position", "delta")
 #: The robot participant's right arm, shoulder to hand: the enacted third arm.
 ROBOT_ARM_JOINTS = ("RightShoulder", "RightArm", "RightForeArm", EE_JOINT)
 ROT6D_AXES = HUMAN_FEATURES[3:]
 _XYZ = ("x", "y", "z")
 
 
-def parse_state(parts: str | Sequence[str]) -> tuple[str, ...]:
+def parse_state(parts: str | Sequence[str]) -> tuple[StatePart, ...]:
     """The state parts in canonical order from ``"positions,rot6d"`` or a list; ``ValueError``
     for an unknown or empty selection."""
     items = [p.strip() for p in parts.split(",")] if isinstance(parts, str) else [str(p) for p in parts]
@@ -68,6 +71,11 @@ def state_names(parts: Sequence[str], joints: Sequence[str]) -> list[str]:
     if "robot-arm" in parts:
         names += [f"robot.{j}.position.{a}" for j in ROBOT_ARM_JOINTS for a in _XYZ]
     return names
+
+
+def is_action_kind(kind: str) -> TypeGuard[ActionKind]:
+    """Whether ``kind`` is one of :data:`ACTION_KINDS`."""
+    return kind in ACTION_KINDS
 
 
 def action_names(kind: str) -> list[str]:

@@ -77,7 +77,7 @@ class ActionSpec(Record):
     kind: Literal["position", "delta"]
     actor: Literal["robot"] = "robot"
     joint: str = "RightHand"
-    offset_frames: int = Field(1, description="the action of frame t is taken at frame t + offset_frames")
+    offset_frames: int = Field(default=1, description="the action of frame t is taken at frame t + offset_frames")
     description: str
 
 

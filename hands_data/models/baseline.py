@@ -106,6 +106,9 @@ def activation_triggers(
     the sphere ``(centre, radius)``. Then it is refractory: until the palm has left the sphere
     and, when the firing frame lies inside an event ``(t_on, t_end)`` of ``event_ends``, until
     that event has ended.
+
+    ``evaluate`` does not use it yet (it triggers the baseline at the ground-truth onset, spec
+    §7 (a)), so the sphere is given here and has no config keys.
     """
     p = np.asarray(palm, dtype=np.float64)
     inside = np.linalg.norm(p - np.asarray(centre, dtype=np.float64), axis=-1) <= radius

@@ -3,7 +3,11 @@
 The file format is the spec's §10 default config (YAML or JSON): sections ``common``, ``svae``,
 ``rot``, ``timing``, ``importance``, ``baseline``. A file may name ``preset: smoke|paper`` to
 start from a preset and override some keys; without it, unset keys take the paper values.
-Unknown keys are refused (``ModelConfigError`` naming the key), never ignored.
+Unknown keys are refused (``ModelConfigError`` naming the key), never ignored, and every key
+changes what a run trains or evaluates: the spec's settings that would change nothing here
+(:data:`RETIRED_KEYS`: ``common.split``, ``timing.onset_window``, ``baseline.region``) are not
+keys, so a file naming them is refused like any unknown key. A config saved with a run by an
+earlier version is read with :func:`saved_config`, which drops them.
 
 YAML needs PyYAML, which is not a dependency of hands-data (it comes with ``datasets`` in the
 ``dev`` extra); without it a YAML file is refused with a hint to write JSON instead.
@@ -63,10 +67,11 @@ __all__ = [
     "MAX_WIDTH",
     "MAX_YAML_DEPTH",
     "MAX_YAML_NODES",
+    "LATENTS",
     "PRESETS",
-    "RegionConfig",
+    "RETIRED_KEYS",
+    "Latent",
     "RotConfig",
-    "SplitConfig",
     "Stage1Config",
     "Stage2Config",
     "SvaeConfig",
@@ -76,6 +81,7 @@ __all__ = [
     "load_config",
     "preset",
     "resolve_config",
+    "saved_config",
 ]
 
 #: The largest config file read (bytes); the paper's config is about 1.5 kB.
@@ -141,13 +147,6 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
-class SplitConfig(_Strict):
-    """Which pairs are held out (the split itself is made by ``hands-data split``)."""
-
-    test_pairs: Literal["auto_last2"] | _Names = "auto_last2"
-    seed: Seed = 0
-
-
 class CommonConfig(_Strict):
     """Settings shared by every model: frame rate, window, joints, frame, batch, threads."""
 
@@ -156,7 +155,6 @@ class CommonConfig(_Strict):
     joints: Literal["body29", "all"] | _Names = "body29"
     up_axis: Literal["x", "y", "z"] = "y"
     canonical: Literal["heading_last_observed"] = "heading_last_observed"
-    split: SplitConfig = SplitConfig()
     batch: Annotated[int, Strict(), Field(ge=1, le=MAX_BATCH)] = 64
     threads: Annotated[int, Strict(), Field(ge=1, le=1024)] | Literal["auto"] = "auto"
     seed: Seed = 0
@@ -225,10 +223,29 @@ class LatentControllerConfig(_Strict):
         return self
 
 
+#: A latent the SVAE is evaluated with: the LC's mean (deployable), the posterior's mean (sees
+#: the future) or zero.
+Latent = Literal["lc_mean", "posterior_mean", "zero"]
+#: Every latent, in the order ``evaluate`` runs and reports them.
+LATENTS: tuple[Latent, ...] = ("lc_mean", "posterior_mean", "zero")
+
+
+def _one_or_many(v: object) -> object:
+    # one name is a list of one (the spec's §10 config writes ``latent: lc_mean``)
+    return [v] if isinstance(v, str) else v
+
+
+def _latent_order(v: tuple[Latent, ...]) -> tuple[Latent, ...]:
+    if len(set(v)) != len(v):
+        raise ValueError(f"a latent is named twice in {list(v)}")
+    return tuple(x for x in LATENTS if x in v)
+
+
 class SvaeEvalConfig(_Strict):
     """How the SVAE is evaluated (spec §2.8)."""
 
-    latent: Literal["lc_mean", "posterior_mean", "zero"] = "lc_mean"
+    latent: Annotated[tuple[Latent, ...], BeforeValidator(_one_or_many), AfterValidator(_latent_order),
+                      Field(min_length=1, description="the latents evaluate runs (one name or a list)")] = LATENTS
     frames: Literal["events", "all"] = "events"
     ar: Literal["per_event_from_onset"] = "per_event_from_onset"
     mae: Literal["l2_cm"] = "l2_cm"
@@ -275,7 +292,6 @@ class TimingConfig(_Strict):
     threshold: Annotated[float, BeforeValidator(_not_bool), Field(gt=0, lt=1)] = 0.6
     # the timing labels hands-data split builds are "approach" (1 from t_on to t_tr); no other is built
     label: Literal["approach"] = "approach"
-    onset_window: Frames = Field(12, description="not read: only the approach label is built")
     tol_frames: Frames = 12
     debounce: PosInt = 1
     pos_weight: PosFloat | None = None
@@ -297,20 +313,14 @@ class KalmanConfig(_Strict):
     q_model: Literal["discrete_white_noise", "continuous_white_noise"] = "discrete_white_noise"
 
 
-class RegionConfig(_Strict):
-    """Activation region (a sphere in the pelvis frame)."""
-
-    radius: PosFloat = 0.20
-    centre: Literal["train_mean_palm_at_transfer"] = "train_mean_palm_at_transfer"
-    k_enter: PosInt = 3
-
-
 class BaselineConfig(_Strict):
-    """Activation region + Kalman filter baseline (after Ajoudani et al.)."""
+    """Kalman filter baseline (after Ajoudani et al.), triggered at the ground-truth onset.
+
+    The activation region of spec §7 (b) has no settings here: ``evaluate`` does not report it
+    yet (``hands_data.models.baseline.activation_triggers`` takes its sphere as arguments)."""
 
     kf: KalmanConfig = KalmanConfig()
     k_pred: Frames = 5
-    region: RegionConfig = RegionConfig()
     stop_distance: NonNegFloat = 0.12
     v_max: PosFloat = 0.6
 
@@ -534,6 +544,30 @@ def resolve_config(spec: str | Path) -> ModelsConfig:
     if isinstance(spec, str) and spec in PRESETS:
         return preset(spec)
     return load_config(spec)
+
+
+#: Keys of the spec's §10 config that changed nothing and are no longer keys: ``common.split``
+#: (the split is made by ``hands-data split``, whose options say which pairs are held out),
+#: ``timing.onset_window`` (the split builds only the ``approach`` label), ``baseline.region``
+#: (the Kalman baseline is triggered at the ground-truth onset). A file naming one is refused.
+RETIRED_KEYS: tuple[tuple[str, str], ...] = (("common", "split"), ("timing", "onset_window"), ("baseline", "region"))
+
+
+def saved_config(data: object) -> ModelsConfig:
+    """The configuration saved with a run (a checkpoint's ``config``) by this or an earlier
+    version, as that version ran it: the :data:`RETIRED_KEYS` are dropped, and an
+    ``svae.eval.latent`` of one name (which earlier versions wrote, and ignored: they evaluated
+    every latent) reads as every latent. Raises pydantic's ``ValidationError`` (a ``ValueError``)."""
+    if not isinstance(data, Mapping):
+        return ModelsConfig.model_validate(data)
+    data = {k: dict(v) if isinstance(v, Mapping) else v for k, v in data.items()}
+    for section, key in RETIRED_KEYS:
+        if isinstance(data.get(section), dict):
+            data[section].pop(key, None)
+    svae = data.get("svae")
+    if isinstance(svae, dict) and isinstance(svae.get("eval"), Mapping) and isinstance(svae["eval"].get("latent"), str):
+        svae["eval"] = {**svae["eval"], "latent": list(LATENTS)}
+    return ModelsConfig.model_validate(data)
 
 
 def config_json(config: ModelsConfig) -> str:

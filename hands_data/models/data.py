@@ -32,12 +32,14 @@ from numpy.typing import ArrayLike, NDArray
 from torch import Tensor
 
 from hands_data.atomic import sha256_file
+from hands_data.domain.conventions import Task  # re-exported
 from hands_data.errors import ModelConfigError, SplitError
 from hands_data.models.config import ModelsConfig
 from hands_data.models.layout import FeatureLayout
 from hands_data.models.sources import Batch
 from hands_data.split import Split
 from hands_data.split.features import canonicalize_human, to_canonical_points, to_world_points
+from hands_data.store.layout import SPLIT_ARRAYS_DIR, SPLIT_JSON, events_file, task_array_file
 
 __all__ = [
     "SplitEventSource",
@@ -50,7 +52,6 @@ __all__ = [
     "split_layout",
 ]
 
-Task = Literal["trajectory", "rot", "timing"]
 Side = Literal["train", "test"]
 
 
@@ -62,7 +63,7 @@ def split_layout(split: Split) -> FeatureLayout:
 
 def split_hash(split: Split) -> str:
     """sha256 of the split's ``split.json`` (which lists every other file's sha256)."""
-    return sha256_file(split.path / "split.json")
+    return sha256_file(split.path / SPLIT_JSON)
 
 
 _JOINT_SETS = {"body29": "body", "all": "all"}
@@ -129,7 +130,7 @@ def check_split_spans(split: Split, task: Task, side: Side) -> None:
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         raise SplitError(f"{task} {side} window {i} (row {int(rows[i])}) does not lie in one take; make the "
-                         "split again with --force", path=split.path / "arrays" / f"{task}-{side}-index.npy")
+                         "split again with --force", path=split.path / SPLIT_ARRAYS_DIR / task_array_file(task, side, "index"))
     ev = split.events(side)
     on = ev["row_on"].to_numpy(dtype=np.int64)
     end = on + (ev["t_end"] - ev["t_on"]).to_numpy(dtype=np.int64)
@@ -137,7 +138,7 @@ def check_split_spans(split: Split, task: Task, side: Side) -> None:
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         raise SplitError(f"event {i} spans rows {int(on[i])}..{int(end[i]) - 1}, not inside one take; make the "
-                         "split again with --force", path=split.path / f"events-{side}.parquet")
+                         "split again with --force", path=split.path / events_file(side))
 
 
 def _f32(a: ArrayLike) -> Tensor:
@@ -275,10 +276,10 @@ class SplitEventSource(_RobotFrames):
         T = self.layout.T
         frames = np.minimum(rows[:, None] + np.arange(1 - T, T + 1), stop[:, None] - 1)
         o, yaw = self._canon(rows)
-        human = canonicalize_human(np.asarray(self._arr.human[frames]), o[:, None], yaw[:, None])
-        human = self.split.normalize("trajectory.human", human)
-        robot = to_canonical_points(np.asarray(self._arr.robot[frames], dtype=np.float64), o[:, None], yaw[:, None])
-        robot = self.split.normalize("trajectory.robot", robot)
+        human_c = canonicalize_human(np.asarray(self._arr.human[frames]), o[:, None], yaw[:, None])
+        human = self.split.normalize("trajectory.human", human_c)
+        robot_c = to_canonical_points(np.asarray(self._arr.robot[frames], dtype=np.float64), o[:, None], yaw[:, None])
+        robot = self.split.normalize("trajectory.robot", robot_c)
         return {
             "past_human": human[:, :T], "past_robot": robot[:, :T], "future_human": human[:, T:],
             "future_robot": robot[:, T:], "target": robot[:, T],

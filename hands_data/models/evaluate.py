@@ -6,9 +6,10 @@ the split (the run's own, or another with the same ``split.json``), and writes
 
 - trajectory (spec §2.8): the frames ``[t_on, t_end)`` of every test event with ``T`` frames of
   history; non-AR (ground-truth robot history) and AR (one rollout per event from ``t_on``)
-  with the latent variants ``lc_mean`` (deployable), ``posterior_mean`` and ``zero``, beside
-  copy-last and constant velocity (non-AR), hold and the activation-region + Kalman baseline
-  (AR); Euclidean and per-axis MAE in cm, pooled per activity;
+  with the latents of ``svae.eval.latent`` (default all three: ``lc_mean`` (deployable),
+  ``posterior_mean`` and ``zero``), beside copy-last and constant velocity (non-AR), hold and
+  the Kalman baseline triggered at the ground-truth onset (AR); Euclidean and per-axis MAE in
+  cm, pooled per activity;
 - ROT (§3.5): palm-midpoint MAE (cm), direction angle and MEAE (rad) on the test rot windows
   and at the onset only, beside the training mean;
 - timing (§4.3): per-event accuracy with ``k/n`` and per-frame metrics over every frame of the
@@ -30,7 +31,7 @@ import os
 from collections.abc import Callable
 from contextlib import ExitStack
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import torch
@@ -46,7 +47,7 @@ from hands_data.errors import (
 )
 from hands_data.models import baseline as bl
 from hands_data.models.checkpoint import check_checkpoint, read_checkpoint
-from hands_data.models.config import ModelsConfig
+from hands_data.models.config import ModelsConfig, saved_config
 from hands_data.models.data import (
     SplitEventSource,
     SplitTrajectorySource,
@@ -65,7 +66,10 @@ from hands_data.models.metrics import (
     trajectory_metrics,
 )
 from hands_data.models.paper import PAPER, paper_column
+from hands_data.models.rot import RotCVAE
 from hands_data.models.run import check_device, check_seed, run_lock, task_epochs
+from hands_data.models.svae import SVAE, LatentController
+from hands_data.models.timing import TimingClassifier
 from hands_data.models.training import (
     apply_threads,
     build_rot,
@@ -78,6 +82,7 @@ from hands_data.split import Split, open_split
 from hands_data.split.features import PALM_JOINTS, to_canonical_points, to_world_points
 from hands_data.store.checks import reading_dataset
 from hands_data.store.dataset import Dataset
+from hands_data.store.layout import SPLIT_JSON, events_file
 from hands_data.store.outputs import output_status
 from hands_data.store.run_folder import (
     CHECKPOINTS,
@@ -87,7 +92,9 @@ from hands_data.store.run_folder import (
     TASKS,
     JointImportance,
     Metrics,
+    MetricsRun,
     RunManifest,
+    Task,
     read_run_manifest,
     render_report,
 )
@@ -98,6 +105,7 @@ __all__ = ["IMPORTANCE_WINDOWS", "evaluate_run"]
 IMPORTANCE_WINDOWS = 256
 
 Progress = Callable[[str], None]
+_M = TypeVar("_M", bound=torch.nn.Module)
 
 
 def _blocks(pred: np.ndarray, true: np.ndarray, act: np.ndarray, event: np.ndarray | None) -> dict[str, Any]:
@@ -112,7 +120,7 @@ def _load(task: str, path: Path, split: Split, shash: str) -> tuple[ModelsConfig
     if "config" not in meta:
         raise RunError("checkpoint has no config", path=path)
     try:
-        cfg = ModelsConfig.model_validate(meta["config"])
+        cfg = saved_config(meta["config"])  # an earlier version's too
     except ValueError as e:
         raise RunError(f"checkpoint has no valid config ({validation_summary(e)})", path=path) from None
     seed = check_seed(meta["seed"], "checkpoint seed", path=path)
@@ -132,6 +140,14 @@ def _load(task: str, path: Path, split: Split, shash: str) -> tuple[ModelsConfig
             raise RunError(f"weights of {name!r} do not fit the model ({e})", path=path) from None
         mod.eval()
     return cfg, modules, ck.meta
+
+
+def _module(modules: dict[str, torch.nn.Module], name: str, kind: type[_M]) -> _M:
+    """``modules[name]`` (as :func:`_load` built it), checked to be a ``kind``."""
+    m = modules[name]
+    if not isinstance(m, kind):
+        raise TypeError(f"module {name!r} is a {type(m).__name__}, not a {kind.__name__}")
+    return m
 
 
 def _progress(task: str, meta: dict[str, Any], cfg: ModelsConfig) -> dict[str, Any]:
@@ -165,7 +181,7 @@ def _palm_tracks(split: Split, takes: list[str], dataset: Dataset | None) -> tup
     return out, "the split's Hand joints (no dataset beside the split; the palm is a few cm further)"
 
 
-def _evaluate_trajectory(split: Split, cfg: ModelsConfig, svae: torch.nn.Module, lc: torch.nn.Module,
+def _evaluate_trajectory(split: Split, cfg: ModelsConfig, svae: SVAE, lc: LatentController,
                          dataset: Dataset | None, device: str, say: Progress) -> dict[str, Any]:
     T = cfg.common.T
     ev = split.events("test").reset_index(drop=True)
@@ -185,8 +201,9 @@ def _evaluate_trajectory(split: Split, cfg: ModelsConfig, svae: torch.nn.Module,
     act = np.concatenate([[a] * k for a, k in zip(evk["activity_id"].astype(str), lengths, strict=True)])
     eid = np.concatenate([[i] * k for i, k in enumerate(lengths)])
     src = SplitEventSource(split, "test", row_on - 1)
-    non_ar, ar = {}, {}
-    for latent in ("lc_mean", "posterior_mean", "zero"):
+    non_ar: dict[str, Any] = {}
+    ar: dict[str, Any] = {}
+    for latent in cfg.svae.eval.latent:
         say(f"trajectory: {latent} non-AR")
         p = predict_events(svae, lc, src, lengths, autoregressive=False, latent=latent, device=device)
         non_ar[latent] = _blocks(np.concatenate([x.numpy() for x in p]), truth, act, eid)
@@ -198,7 +215,7 @@ def _evaluate_trajectory(split: Split, cfg: ModelsConfig, svae: torch.nn.Module,
     ar["hold"] = _blocks(np.concatenate([bl.hold(robot, int(r), k) for r, k in zip(row_on, lengths, strict=True)]),
                          truth, act, eid)
 
-    # activation-region + Kalman baseline, triggered at the ground-truth onset (spec §7 (a))
+    # the Kalman baseline, triggered at the ground-truth onset (spec §7 (a))
     say("trajectory: Kalman baseline")
     b = cfg.baseline
     dt = 1.0 / cfg.common.fps
@@ -222,7 +239,7 @@ def _evaluate_trajectory(split: Split, cfg: ModelsConfig, svae: torch.nn.Module,
             )
             if int(e["row_on"]) - starts[e["take_id"]] != int(e["t_on"]):
                 raise SplitError(f"event {int(e['event'])}: row_on {int(e['row_on'])} is not frame t_on "
-                                 f"{int(e['t_on'])} of take {e['take_id']}", path=split.path / "events-test.parquet")
+                                 f"{int(e['t_on'])} of take {e['take_id']}", path=split.path / events_file("test"))
             paths.append(path[: lengths[int(i)]])
         ar["kalman"] = _blocks(np.concatenate(paths), truth, act, eid)
     out: dict[str, Any] = {
@@ -235,12 +252,16 @@ def _evaluate_trajectory(split: Split, cfg: ModelsConfig, svae: torch.nn.Module,
         say("trajectory: every test window, non-AR")
         tsrc = SplitTrajectorySource(split, "test")
         rows_o = np.asarray(split.task_rows("trajectory", "test"), dtype=np.int64)
-        preds = [predict_trajectory(svae, lc, tsrc, idx, 1, autoregressive=False, device=device)[:, 0].numpy()
-                 for idx in torch.arange(len(tsrc)).split(512)]
         w_act = split.windows("test", "trajectory")["activity_id"].astype(str).to_numpy()
         t_all = robot[rows_o + 1]
+        every: dict[str, Any] = {}
+        for latent in cfg.svae.eval.latent:
+            preds = [predict_trajectory(svae, lc, tsrc, idx, 1, autoregressive=False, latent=latent,
+                                        device=device)[:, 0].numpy()
+                     for idx in torch.arange(len(tsrc)).split(512)]
+            every[latent] = _blocks(np.concatenate(preds), t_all, w_act, None)
         out["all_frames_non_ar"] = {
-            "lc_mean": _blocks(np.concatenate(preds), t_all, w_act, None),
+            **every,
             "copy_last": _blocks(robot[rows_o], t_all, w_act, None),
             "const_vel": _blocks(2 * robot[rows_o] - robot[rows_o - 1], t_all, w_act, None),
         }
@@ -254,7 +275,7 @@ def _rot_block(pred: np.ndarray, true: np.ndarray, act: np.ndarray) -> dict[str,
 _ROT_COLS = [f"rot_p_{a}" for a in "xyz"] + [f"rot_q_{a}" for a in "xyz"]
 
 
-def _evaluate_rot(split: Split, cfg: ModelsConfig, model: torch.nn.Module, seed: int, device: str) -> dict[str, Any]:
+def _evaluate_rot(split: Split, cfg: ModelsConfig, model: RotCVAE, seed: int, device: str) -> dict[str, Any]:
     w = split.windows("test", "rot")
     truth = w[_ROT_COLS].to_numpy(dtype=np.float64)  # canonical at each window's t_o, metres
     act = w["activity_id"].astype(str).to_numpy()
@@ -274,7 +295,7 @@ def _evaluate_rot(split: Split, cfg: ModelsConfig, model: torch.nn.Module, seed:
 
 
 @torch.no_grad()
-def _timing_probs(split: Split, model: torch.nn.Module, rows: np.ndarray, device: str) -> np.ndarray:
+def _timing_probs(split: Split, model: TimingClassifier, rows: np.ndarray, device: str) -> np.ndarray:
     out = []
     for i in range(0, len(rows), 1024):
         b = split.batch_at("timing", "test", rows[i : i + 1024])
@@ -283,7 +304,7 @@ def _timing_probs(split: Split, model: torch.nn.Module, rows: np.ndarray, device
     return np.concatenate(out) if out else np.zeros(0)
 
 
-def _evaluate_timing(split: Split, cfg: ModelsConfig, model: torch.nn.Module, device: str) -> dict[str, Any]:
+def _evaluate_timing(split: Split, cfg: ModelsConfig, model: TimingClassifier, device: str) -> dict[str, Any]:
     T = cfg.common.T
     tc = cfg.timing
     ev = split.events("test")
@@ -307,33 +328,44 @@ def _evaluate_timing(split: Split, cfg: ModelsConfig, model: torch.nn.Module, de
         traces.append(TimingTrace(act, prob, labels, tuple(events)))
         const.append(TimingTrace(act, np.full(len(rows), float(maj)), labels, tuple(events)))
         n_frames += len(rows)
-    kw = {"threshold": tc.threshold, "tol": tc.tol_frames, "T": T, "fps": cfg.common.fps, "debounce": tc.debounce}
+    def metrics(tr: list[TimingTrace]) -> dict[str, Any]:
+        return timing_metrics(tr, threshold=tc.threshold, tol=tc.tol_frames, T=T, fps=cfg.common.fps,
+                              debounce=tc.debounce)
+
     return {"threshold": tc.threshold, "tol_frames": tc.tol_frames, "debounce": tc.debounce, "n_frames": n_frames,
-            "majority_class": maj, "model": timing_metrics(traces, **kw), "majority": timing_metrics(const, **kw)}
+            "majority_class": maj, "model": metrics(traces), "majority": metrics(const)}
 
 
-def _importance(task: str, split: Split, cfg: ModelsConfig, modules: dict[str, torch.nn.Module]) -> dict[str, Any]:
+def _windows(count: int) -> torch.Tensor:
+    """Up to ``IMPORTANCE_WINDOWS`` indices evenly spaced over ``count`` windows."""
+    n = min(IMPORTANCE_WINDOWS, count)
+    return torch.from_numpy(np.unique(np.linspace(0, count - 1, n).round().astype(np.int64)))
+
+
+def _importance(task: Task, split: Split, cfg: ModelsConfig, modules: dict[str, torch.nn.Module]) -> dict[str, Any]:
     names = list(split.manifest.options.joints)
     for m in modules.values():
         m.cpu()
     if task == "trajectory":
-        src = SplitTrajectorySource(split, "test")
-    else:
-        src = SplitWindowSource(split, "test", task)  # type: ignore[arg-type]
-    n = min(IMPORTANCE_WINDOWS, len(src))
-    idx = torch.from_numpy(np.unique(np.linspace(0, len(src) - 1, n).round().astype(np.int64)))
-    if task == "trajectory":
-        b = src.batch(idx, 0, None)  # type: ignore[call-arg]
-        fn = svae_output(modules["svae"], modules["lc"], through_lc=cfg.importance.svae_through_lc)  # type: ignore[arg-type]
+        tsrc = SplitTrajectorySource(split, "test")
+        idx = _windows(len(tsrc))
+        b = tsrc.batch(idx, 0, None)
+        fn = svae_output(_module(modules, "svae", SVAE), _module(modules, "lc", LatentController),
+                         through_lc=cfg.importance.svae_through_lc)
         ji = joint_importance(fn, b["past_human"], names, {"robot": b["past_robot"], "state": b["state"]})
         output = "SVAE next end-effector position (3), " + ("through the LC" if cfg.importance.svae_through_lc else "z fixed")
     elif task == "rot":
-        b = src.batch(idx)  # type: ignore[call-arg]
-        ji = joint_importance(rot_output(modules["rot"]), b["human"], names, {"robot": b["robot"]})  # type: ignore[arg-type]
+        src = SplitWindowSource(split, "test", task)
+        idx = _windows(len(src))
+        b = src.batch(idx)
+        ji = joint_importance(rot_output(_module(modules, "rot", RotCVAE)), b["human"], names, {"robot": b["robot"]})
         output = "ROT [p, q] (6), z = 0"
     else:
-        b = src.batch(idx)  # type: ignore[call-arg]
-        ji = joint_importance(timing_output(modules["timing"], cfg.importance.output), b["human"], names)  # type: ignore[arg-type]
+        src = SplitWindowSource(split, "test", task)
+        idx = _windows(len(src))
+        b = src.batch(idx)
+        ji = joint_importance(timing_output(_module(modules, "timing", TimingClassifier), cfg.importance.output),
+                              b["human"], names)
         output = f"timing {cfg.importance.output} (1)"
     return JointImportance(output=output, n_windows=len(idx), **ji).model_dump()
 
@@ -371,7 +403,7 @@ def evaluate_run(
                            f"{(status.marker.manifest_sha256 or '?')[:12]}…, which is now {(status.current_sha256 or '?')[:12]}…; "
                            "make a split of the dataset as it is now and train again", path=run)
         given = split if isinstance(split, Split) else None
-        split_path = given.path if given is not None else Path(split if split is not None else man.split.path)
+        split_path = split.path if isinstance(split, Split) else Path(split if split is not None else man.split.path)
         if isinstance(dataset, Dataset):
             ds_path: Path | None = dataset.root
         elif dataset is not None:
@@ -385,8 +417,8 @@ def evaluate_run(
             recorded = sp.manifest.dataset.manifest_sha256
             if ds is not None and ds.manifest_sha256 != recorded:
                 if dataset is not None:  # its palm tracks would be another take's
-                    raise SplitMismatchError(sp.path / "split.json", ds.root, recorded, ds.manifest_sha256)
-                raise StaleSplitError(sp.path / "split.json", recorded, ds.manifest_sha256)
+                    raise SplitMismatchError(sp.path / SPLIT_JSON, ds.root, recorded, ds.manifest_sha256)
+                raise StaleSplitError(sp.path / SPLIT_JSON, recorded, ds.manifest_sha256)
             return _evaluate_locked(run, man, sp, ds, device, say)
 
 
@@ -415,20 +447,21 @@ def _evaluate_locked(run: Path, man: RunManifest, sp: Split, ds: Dataset | None,
         body["progress"][t] = _progress(t, meta, cfg)
         say(f"{t}: evaluating")
         if t == "trajectory":
-            body["trajectory"] = _evaluate_trajectory(sp, cfg, modules["svae"], modules["lc"], ds, device, say)
+            body["trajectory"] = _evaluate_trajectory(sp, cfg, _module(modules, "svae", SVAE),
+                                                      _module(modules, "lc", LatentController), ds, device, say)
         elif t == "rot":
-            body["rot"] = _evaluate_rot(sp, cfg, modules["rot"], man.seed, device)
+            body["rot"] = _evaluate_rot(sp, cfg, _module(modules, "rot", RotCVAE), man.seed, device)
         else:
-            body["timing"] = _evaluate_timing(sp, cfg, modules["timing"], device)
+            body["timing"] = _evaluate_timing(sp, cfg, _module(modules, "timing", TimingClassifier), device)
         say(f"{t}: joint importance")
         body["importance"][t] = _importance(t, sp, cfg, modules)
     if sp.path.resolve() != Path(man.split.path):
         body["notes"].append(f"evaluated on {sp.path} (the same split.json as the training split {man.split.path})")
     metrics = Metrics(
         tool_version=__version__,
-        run={"seed": man.seed, "split_name": sp.manifest.name, "split_sha256": shash,
-             "dataset_manifest_sha256": sp.manifest.dataset.manifest_sha256,
-             "test_participants": list(sp.manifest.test.participants), "tasks": tasks, "device": device},
+        run=MetricsRun(seed=man.seed, split_name=sp.manifest.name, split_sha256=shash,
+                       dataset_manifest_sha256=sp.manifest.dataset.manifest_sha256,
+                       test_participants=list(sp.manifest.test.participants), tasks=tasks, device=device),
         paper={k: paper_column(k) for k in PAPER.__dataclass_fields__ if k != "per_activity"},
         **body,
     )

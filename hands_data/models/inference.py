@@ -6,11 +6,11 @@ Everything runs without gradients in eval mode and returns CPU tensors.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Literal
 
 import torch
 from torch import Tensor
 
+from hands_data.models.config import Latent
 from hands_data.models.layout import flat_window, pack_frames
 from hands_data.models.rot import RotCVAE
 from hands_data.models.sources import Batch, TrajectorySource, WindowSource
@@ -19,7 +19,6 @@ from hands_data.models.timing import TimingClassifier
 
 __all__ = ["Latent", "predict_events", "predict_rot", "predict_timing", "predict_trajectory", "svae_latent"]
 
-Latent = Literal["lc_mean", "posterior_mean", "zero"]
 
 
 def svae_latent(svae: SVAE, lc: LatentController, b: Batch, latent: Latent) -> Tensor:

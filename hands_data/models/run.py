@@ -114,10 +114,10 @@ class TrainedRun:
 def resolve_tasks(task: str) -> tuple[Task, ...]:
     """``trajectory``, ``rot``, ``timing`` or ``all`` (the three)."""
     if task == "all":
-        return TASKS  # type: ignore[return-value]
+        return TASKS
     if task not in TASKS:
         raise RunError(f"unknown task {task!r}; expected one of {', '.join(TASKS)} or all")
-    return (task,)  # type: ignore[return-value]
+    return (task,)
 
 
 def task_epochs(task: str, config: ModelsConfig) -> int:
@@ -285,7 +285,7 @@ def train_reference(
 
 
 def _train_locked(
-    tasks: Sequence[Task], sp: Split, shash: str, layout: FeatureLayout, cfg: ModelsConfig, seed: int, out: Path, *,
+    tasks: tuple[Task, ...], sp: Split, shash: str, layout: FeatureLayout, cfg: ModelsConfig, seed: int, out: Path, *,
     device: str, resume: bool, force: bool, on_epoch: Callable[[str, EpochLog, int, int], None] | None,
     on_task: Callable[[str, int, int], None] | None,
 ) -> TrainedRun:

@@ -132,7 +132,7 @@ def training_state(path: Path, meta: dict[str, Any]) -> tuple[tuple[int, int, in
     return progress, log
 
 
-def check_resumable(path: Path, layout: FeatureLayout, *, kind: str, split_hash: str,
+def check_resumable(path: Path, layout: FeatureLayout, *, kind: str, split_hash: str | None,
                     config: ModelsConfig, seed: int) -> dict[str, Any]:
     """Everything a resume from ``path`` needs, checked from its header (no tensor is read):
     kind, feature layout, split, config, seed, the training state's types, the whole file

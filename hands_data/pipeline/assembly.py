@@ -11,13 +11,13 @@ import warnings
 from collections.abc import Callable, Mapping
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
-from typing import TypeVar
+from typing import Literal, TypeVar
 
 import numpy as np
 
 from hands_data.domain.conventions import Role, SourceUnit
 from hands_data.domain.motion import Motion
-from hands_data.domain.records import ACTOR_NAME_RE, Actor, Take
+from hands_data.domain.records import ACTOR_NAME_RE, Actor, Take, Utterance
 from hands_data.domain.takedata import ActorFrames, TakeData, skeleton_from_motion
 from hands_data.errors import (
     AudioError,
@@ -137,10 +137,13 @@ def _try_audio(read: Callable[[Path], T], path: Path) -> tuple[T | None, str | N
         return None, str(e)
 
 
+_SyncStatus = Literal["synced", "no-audio", "failed"]  # Take.sync_status
+
+
 def _synchronise(
     source: TakeSource, motions: Mapping[str, Motion], audio: tuple[np.ndarray, int] | None,
     audio_error: str | None, *, read_windows: bool, clap_window_s: float | None,
-) -> tuple[SyncResult | None, str, str | None]:
+) -> tuple[SyncResult | None, _SyncStatus, str | None]:
     """Audio claps against the primary's claps: ``(result, status, error)``.
 
     Only the clap windows of the track are searched (``hands_data.sync.clap_windows`` with
@@ -169,7 +172,7 @@ def _synchronise(
         audio_in: AudioWindows | tuple[np.ndarray, int] = (samples, rate)
         search: tuple[tuple[float, float], ...] | None = windows
     else:
-        def read(path: Path):  # noqa: ANN202 - (windows, AudioWindows)
+        def read(path: Path):  # returns (windows, AudioWindows)
             w = clap_windows(audio_info(path).duration_s, motion_claps,
                              clap_window_s=clap_window_s)
             return w, read_audio_windows(path, w, mono=True)
@@ -214,37 +217,7 @@ def assemble_take(
         warnings.simplefilter("ignore", HandsDataWarning)
         actors = read_take_motions(source, unit=unit, lenient=lenient)
     n_frames, period, notes = _align_frames(source, actors, lenient)
-    frames: list[ActorFrames] = []
-    actor_records: list[Actor] = []
-    motions: dict[str, Motion] = {}
-    def kinematics(item: tuple[str, tuple[str, Motion, MotionSource]]) -> tuple[Motion, ActorFrames]:
-        name, (_, motion, ms) = item
-        if motion.n_frames != n_frames:
-            motion = motion.select_frames(slice(0, n_frames))
-        pos = motion.world_positions()
-        if not np.all(np.isfinite(pos)):
-            f = int(np.flatnonzero(~np.isfinite(pos).all(axis=(1, 2)))[0])
-            raise InputError(f"{ms.path}: non-finite world position at frame {f}", path=ms.path)
-        return motion, ActorFrames(
-            actor=name, skeleton=skeleton_from_motion(motion),
-            positions=pos.astype(np.float32),
-            rotations=motion.local_unitquats().astype(np.float32),
-        )
-
-    with ThreadPoolExecutor(max_workers=max(1, len(actors))) as pool:
-        computed = list(pool.map(kinematics, actors.items()))
-    for (name, (role, _, ms)), (motion, af) in zip(actors.items(), computed, strict=True):
-        skel = af.skeleton
-        frames.append(af)
-        notes += [f"{ms.rel}: {n}" for n in motion.notes]
-        actor_records.append(Actor(
-            name=name, role=role,  # type: ignore[arg-type]
-            participant_id={"primary": source.primary_participant, "robot": source.robot_participant}.get(role),
-            skeleton_id=skel.skeleton_id, source=ms.rel,
-            source_format=ms.path.suffix.lower().lstrip("."),  # type: ignore[arg-type]
-            namespace=motion.actor, n_frames=n_frames,
-        ))
-        motions[name] = motion
+    frames, actor_records, motions = _actor_frames(source, actors, n_frames, notes)
 
     # the whole track only when it is kept (MCAP); the sync reads just its clap windows
     audio, audio_error = (_try_audio(read_audio, source.audio)
@@ -268,19 +241,7 @@ def assemble_take(
                        lambda _p: annotations(source.annotations))
     handovers = derive_handovers(ann.handovers, roles, ann.holder) if ann is not None else []
     columns = annotate_frames(n_frames, handovers, ann.holder) if ann is not None else None
-
-    utterances = []
-    if source.transcript is not None:
-        if sync is None:
-            notes.append(
-                f"transcript {source.rel(source.transcript)} not placed on the motion clock: "
-                f"no audio sync ({sync_status})"
-            )
-        else:
-            utterances = _sidecar(
-                "transcript", source.transcript, lenient, notes, source,
-                lambda p: read_transcript(p, sync, take_id=source.take_id),
-            ) or []
+    utterances = _utterances(source, sync, sync_status, lenient, notes)
     try:
         take = Take(
             take_id=source.take_id, pair=source.pair,
@@ -304,3 +265,62 @@ def assemble_take(
         holder=columns["holder"] if columns else None,
         audio=audio if keep_audio else None,
     )
+
+
+def _actor_frames(
+    source: TakeSource, actors: dict[str, tuple[str, Motion, MotionSource]], n_frames: int,
+    notes: list[str],
+) -> tuple[list[ActorFrames], list[Actor], dict[str, Motion]]:
+    """Each actor's frames (world positions by FK, local rotations, float32) and record, and
+    its motion cut to ``n_frames``; the motions' notes appended to ``notes``."""
+    frames: list[ActorFrames] = []
+    actor_records: list[Actor] = []
+    motions: dict[str, Motion] = {}
+
+    def kinematics(item: tuple[str, tuple[str, Motion, MotionSource]]) -> tuple[Motion, ActorFrames]:
+        name, (_, motion, ms) = item
+        if motion.n_frames != n_frames:
+            motion = motion.select_frames(slice(0, n_frames))
+        pos = motion.world_positions()
+        if not np.all(np.isfinite(pos)):
+            f = int(np.flatnonzero(~np.isfinite(pos).all(axis=(1, 2)))[0])
+            raise InputError(f"{ms.path}: non-finite world position at frame {f}", path=ms.path)
+        return motion, ActorFrames(
+            actor=name, skeleton=skeleton_from_motion(motion),
+            positions=pos.astype(np.float32),
+            rotations=motion.local_unitquats().astype(np.float32),
+        )
+
+    with ThreadPoolExecutor(max_workers=max(1, len(actors))) as pool:
+        computed = list(pool.map(kinematics, actors.items()))
+    for (name, (role, _, ms)), (motion, af) in zip(actors.items(), computed, strict=True):
+        skel = af.skeleton
+        frames.append(af)
+        notes += [f"{ms.rel}: {n}" for n in motion.notes]
+        actor_records.append(Actor(
+            name=name, role=role,  # type: ignore[arg-type]  # "unknown" or a MotionSource role (a str; only ROLES)
+            participant_id={"primary": source.primary_participant, "robot": source.robot_participant}.get(role),
+            skeleton_id=skel.skeleton_id, source=ms.rel,
+            source_format=ms.path.suffix.lower().lstrip("."),  # type: ignore[arg-type]  # a str: .bvh or .fbx, as read
+            namespace=motion.actor, n_frames=n_frames,
+        ))
+        motions[name] = motion
+    return frames, actor_records, motions
+
+
+def _utterances(source: TakeSource, sync: SyncResult | None, sync_status: str, lenient: bool,
+                notes: list[str]) -> list[Utterance]:
+    """The transcript's utterances on the motion clock; none without a transcript or a sync
+    (a note says why), or (lenient) when it cannot be read."""
+    if source.transcript is None:
+        return []
+    if sync is None:
+        notes.append(
+            f"transcript {source.rel(source.transcript)} not placed on the motion clock: "
+            f"no audio sync ({sync_status})"
+        )
+        return []
+    return _sidecar(
+        "transcript", source.transcript, lenient, notes, source,
+        lambda p: read_transcript(p, sync, take_id=source.take_id),
+    ) or []

@@ -66,6 +66,7 @@ from hands_data.errors import (
     HandsDataError,
     OutputExistsError,
     OutputLinkError,
+    Remedy,
 )
 from hands_data.pipeline.discovery import TakeSource, discover
 from hands_data.pipeline.journal import Journal, read_journal, remove_journal
@@ -117,6 +118,11 @@ Progress = Callable[[str, str], None]  # (status: "ok"|"skipped"|"mcap"|"failed"
 RECENT_NS = 2_000_000_000
 #: How often a worker checks that the process that started it is still there.
 _PARENT_POLL_S = 0.5
+
+
+#: A manifest's ``options``: each :class:`ConvertOptions` field's name and value (as
+#: ``DatasetManifest.options`` types them).
+OptionValues = dict[str, str | float | bool | None]
 
 
 @dataclass(frozen=True)
@@ -217,7 +223,7 @@ def _unchanged_by_stat(source: TakeSource, prev: TakeEntry, known: dict[str, Sou
     for p, rec in zip(paths, prev.sources, strict=True):
         text = str(p)  # source.rel(p), without pathlib's cost, for the paths below the root
         rel = text[len(root):].replace(os.sep, "/") if text.startswith(root) else source.rel(p)
-        seen = known.get(rel)
+        seen = known.get(rel) if rel is not None else None
         if seen is None or rel != rec.path:
             return False
         try:
@@ -232,10 +238,12 @@ def _unchanged_by_stat(source: TakeSource, prev: TakeEntry, known: dict[str, Sou
 # --- outputs -------------------------------------------------------------------------------
 def _outputs_intact(
     out: Path, entry: TakeEntry, cached: dict[str, FileStat], *, hash_changed: bool,
+    removed: Container[str] = (),
 ) -> dict[str, FileStat] | None:
     """The stats of a take's outputs when they are the files its entry records, and the
-    skeletons its actors name are there; else ``None``. A file whose stat differs from
-    ``cached`` is hashed when ``hash_changed``, else counts as not intact."""
+    skeletons its actors name are there (and not in ``removed``: to be removed before the
+    take is converted); else ``None``. A file whose stat differs from ``cached`` is hashed
+    when ``hash_changed``, else counts as not intact."""
     stats: dict[str, FileStat] = {}
     for o in entry.outputs:
         c = cached.get(o.path)
@@ -250,7 +258,8 @@ def _outputs_intact(
             return None
         stats[o.path] = now
     for a in entry.take.actors:
-        if file_stat(out / skeleton_path(a.skeleton_id)) is None:
+        rel = skeleton_path(a.skeleton_id)
+        if rel in removed or file_stat(out / rel) is None:
             return None
     return stats
 
@@ -334,7 +343,7 @@ def _write_take(
     return entry.model_dump_json(), stats
 
 
-def _failed(source: TakeSource, error: str, error_type: str, remedy: str | None = None) -> str:
+def _failed(source: TakeSource, error: str, error_type: str, remedy: Remedy | None = None) -> str:
     return FailedTake(
         take_id=source.take_id, sources=[source.rel(p) or str(p) for p in source.source_paths()],
         error=source.relative_text(error), error_type=error_type, remedy=remedy,
@@ -535,128 +544,244 @@ def convert(
         if not (n >= 1 and 0 <= i < n):
             raise HandsDataError(f"shard {i}/{n}: expected 0 <= i < n")
         sources = [s for s in sources if shard_of(s.take_id, n) == i]
-    known = _prepare_out(out, src, force)  # before the lock makes anything in a foreign folder
+    earlier = _prepare_out(out, src, force)  # before the lock makes anything in a foreign folder
     if out.exists():
         _refuse_links(out)
+    request = _ConvertRequest(
+        src=src, out=out, source_root=source_root, shard=shard, force=force, verify=verify,
+        options=ConvertOptions(unit=unit, lenient=lenient, mcap=mcap, clap_window_s=clap_window_s),
+    )
     with writer_lock(out, "convert") as lock:
         return _convert_locked(
-            sources, out, lock, known, src=src, source_root=source_root, workers=workers, executor=executor,
-            options=ConvertOptions(unit=unit, lenient=lenient, mcap=mcap, clap_window_s=clap_window_s),
-            shard=shard, force=force, verify=verify, progress=progress, on_discovered=on_discovered,
+            request, sources, lock, earlier, workers=workers, executor=executor, progress=progress,
+            on_discovered=on_discovered,
         )
 
 
-def _convert_locked(
-    sources: list[TakeSource], out: Path, lock: WriterLock,
-    known: tuple[FileStat | None, DatasetManifest | None], *, src: Path, source_root: str,
-    workers: int | None, executor: Executor | None, options: ConvertOptions,
-    shard: tuple[int, int] | None, force: bool, verify: bool, progress: Progress | None,
-    on_discovered: Callable[[int], None] | None,
-) -> ConvertReport:
-    report = ConvertReport(out=out, took_over=lock.took_over)
-    _refuse_links(out)
-    report.temporaries_removed = len(remove_temporaries(out, into=WRITER_DIRS))
-    _, previous = _prepare_out(out, src, force, known)  # again: the folder is ours only now
-    header = _header(source_root, options, shard)
+@dataclass(frozen=True)
+class _ConvertRequest:
+    """What a ``convert`` call asks for: its folders, per-take options and shard."""
+
+    src: Path
+    out: Path
+    source_root: str  # as the manifest records it
+    options: ConvertOptions
+    shard: tuple[int, int] | None
+    force: bool
+    verify: bool
+
+
+#: A take for a worker: its source, the earlier entry's JSON (or ``None``), its outputs' cached stats.
+_Job = tuple[TakeSource, str | None, dict[str, FileStat]]
+
+
+@dataclass(frozen=True)
+class _Kept:
+    """A take skipped without hashing: its sources have the stats the cache trusts and its
+    outputs are the files its earlier entry records (``stats``)."""
+
+    entry: TakeEntry
+    stats: dict[str, FileStat]
+
+
+@dataclass(frozen=True)
+class _ConvertPlan:
+    """What a locked ``convert`` run does, read from the output folder by :func:`_plan_convert`.
+
+    ``reuse``: earlier entries a take may keep (the manifest's when its records still hold,
+    and those a killed run of the same conversion journaled: ``resumed``, in journal order);
+    ``cached``, ``known``: the output and trusted source stats (stat cache and journal);
+    ``stale_skeletons``: ``(path, what)`` of the earlier run's skeletons that are not what it
+    wrote, removed so that their takes write them again; ``kept``: takes skipped by stat
+    alone; ``jobs``: the takes for the workers, both in source order. Nothing here is changed
+    once planned.
+    """
+
+    header: JournalHeader
+    resume: bool
+    previous: DatasetManifest | None
+    reuse: dict[str, TakeEntry]
+    resumed: tuple[str, ...]
+    cached: dict[str, FileStat]
+    known: dict[str, SourceStat]
+    old_sources: dict[str, SourceStat] | None  # the stat cache's, when there is one
+    stale_skeletons: tuple[tuple[str, str], ...]
+    kept: tuple[_Kept, ...]
+    jobs: tuple[_Job, ...]
+
+
+def _records_options(o: OptionValues) -> OptionValues:
+    """The options that shape a take's records: all but ``mcap``, which changes none (a run
+    that asks for it adds the MCAP logs of unchanged takes without converting them again)."""
+    return {k: v for k, v in o.items() if k != "mcap"}
+
+
+def _reusable_entries(request: _ConvertRequest, previous: DatasetManifest | None) -> dict[str, TakeEntry]:
+    """The earlier manifest's entries by take, when its records still hold: a dataset written
+    by another hands-data version or layout, or with other options, is converted anew."""
+    reusable = (
+        previous is not None and previous.schema_version == SCHEMA_VERSION
+        and same_source(request.out, previous.source_root, request.src)
+        and previous.tool_version == __version__
+        and _records_options(previous.options) == _records_options(dataclasses.asdict(request.options))
+    )
+    return {e.take.take_id: e for e in previous.takes} if previous and reusable else {}
+
+
+def _stale_skeletons(
+    out: Path, previous: DatasetManifest | None, cached: dict[str, FileStat], verify: bool,
+) -> tuple[tuple[str, str], ...]:
+    """``(path, what)`` of the earlier run's skeletons that are there but not what it wrote."""
+    stale = []
+    for sk in previous.skeletons if previous is not None else ():
+        what, _ = check_file(out, sk, None if verify else cached.get(sk.path))
+        if what is not None and what != "missing":
+            stale.append((sk.path, what))
+    return tuple(stale)
+
+
+def _plan_convert(
+    request: _ConvertRequest, sources: Sequence[TakeSource],
+    earlier: tuple[FileStat | None, DatasetManifest | None],
+) -> _ConvertPlan:
+    """Decide what a locked run does (see :class:`_ConvertPlan`): reads the output folder (its
+    manifest, journal, stat cache, skeletons, and the stats of sources and outputs), writes
+    nothing. ``earlier``: :func:`_prepare_out`'s answer from before the lock."""
+    out, verify = request.out, request.verify
+    _, previous = _prepare_out(out, request.src, request.force, earlier)  # again: the folder is ours only now
+    header = _header(request.source_root, request.options, request.shard)
     old_header, records = read_journal(out)
     resume = old_header is not None and _same_run(old_header, header)
     cache = read_stat_cache(out)
     cached = dict(cache.files)
     known = dict(cache.sources)  # sources whose stat is trusted (none without a cache)
-    # A dataset written by another hands-data version or layout, or with other options, is
-    # converted anew: its records may differ. ``mcap`` changes no record: a run that asks for
-    # it adds the MCAP logs of unchanged takes without converting them again.
-    def records_options(o: dict[str, object]) -> dict[str, object]:
-        return {k: v for k, v in o.items() if k != "mcap"}
-
-    reusable = (
-        previous is not None and previous.schema_version == SCHEMA_VERSION
-        and same_source(out, previous.source_root, src)
-        and previous.tool_version == __version__
-        and records_options(previous.options) == records_options(dataclasses.asdict(options))
-    )
-    reuse = {e.take.take_id: e for e in previous.takes} if previous and reusable else {}
+    reuse = _reusable_entries(request, previous)
+    resumed = []
     if resume:
         for done in records:
             reuse[done.take.take.take_id] = done.take
-            report.resumed.append(done.take.take.take_id)
+            resumed.append(done.take.take.take_id)
             cached.update(done.stat)
             known.update(done.sources)
-    if on_discovered:
-        on_discovered(len(sources))
-    # skeletons of the earlier run that are not what it wrote: removed, so their takes rewrite them
-    if previous is not None:
-        for sk in previous.skeletons:
-            what, _ = check_file(out, sk, None if verify else cached.get(sk.path))
-            if what is not None and what != "missing":
-                log.warning("%s: %s; written again", out / sk.path, what)
-                unlink_inside(out, sk.path)
-    entries: dict[str, TakeEntry] = {}
-    stats: dict[str, FileStat] = {}
-    hashed: dict[str, SourceStat | None] = {}  # sources hashed in this run: trusted stat or None
-    journal = Journal(out, header, keep=resume)
-
-    def handle(status: str, payload: str, take_stats: dict[str, FileStat],
-               take_sources: dict[str, SourceStat], take_id: str) -> None:
-        if status == "failed":
-            f = FailedTake.model_validate_json(payload)
-            prev = reuse.get(take_id)
-            kept = None if prev is None else _outputs_intact(out, prev, cached, hash_changed=True)
-            if prev is not None and kept is not None:
-                entries[take_id] = prev
-                stats.update(kept)
-                f.previous_kept = True
-            report.failed.append(f)
-            log.info("take %s failed: %s", take_id, f.error)  # the report carries it; the CLI prints it
-        else:
-            entries[take_id] = TakeEntry.model_validate_json(payload)
-            stats.update(take_stats)
-            hashed.update({s.path: take_sources.get(s.path) for s in entries[take_id].sources})
-            if status in ("ok", "mcap"):  # new outputs in place
-                journal.append(entries[take_id], take_stats, take_sources)
-            (report.skipped if status in ("skipped", "mcap") else report.converted).append(take_id)
-            if status == "mcap":
-                report.mcap_added.append(take_id)
-        if progress:
-            progress(status, take_id)
-
-    jobs = []
+    stale = _stale_skeletons(out, previous, cached, verify)
+    removed = {path for path, _ in stale}
+    kept: list[_Kept] = []
+    jobs: list[_Job] = []
     for s in sources:
         prev = reuse.get(s.take_id)
         if (prev is not None and s.problem is None and not verify
-                and (not options.mcap or _has_mcap(prev)) and _unchanged_by_stat(s, prev, known)):
-            intact = _outputs_intact(out, prev, cached, hash_changed=False)
+                and (not request.options.mcap or _has_mcap(prev)) and _unchanged_by_stat(s, prev, known)):
+            intact = _outputs_intact(out, prev, cached, hash_changed=False, removed=removed)
             if intact is not None:
-                report.unchanged_by_stat.append(s.take_id)
-                entries[s.take_id] = prev
-                stats.update(intact)
-                report.skipped.append(s.take_id)
-                if progress:
-                    progress("skipped", s.take_id)
+                kept.append(_Kept(prev, intact))
                 continue
         prev_json = prev.model_dump_json() if prev is not None else None
         own = {o.path: cached[o.path] for o in prev.outputs if o.path in cached} if prev and not verify else {}
         jobs.append((s, prev_json, own))
-    if jobs:
+    return _ConvertPlan(
+        header=header, resume=resume, previous=previous, reuse=reuse, resumed=tuple(resumed),
+        cached=cached, known=known, old_sources=cache.sources if cache.found else None,
+        stale_skeletons=stale, kept=tuple(kept), jobs=tuple(jobs),
+    )
+
+
+def _convert_locked(
+    request: _ConvertRequest, sources: Sequence[TakeSource], lock: WriterLock,
+    earlier: tuple[FileStat | None, DatasetManifest | None], *, workers: int | None,
+    executor: Executor | None, progress: Progress | None, on_discovered: Callable[[int], None] | None,
+) -> ConvertReport:
+    """Carry out :func:`_plan_convert`'s plan in the locked output folder."""
+    out = request.out
+    report = ConvertReport(out=out, took_over=lock.took_over)
+    _refuse_links(out)
+    report.temporaries_removed = len(remove_temporaries(out, into=WRITER_DIRS))
+    plan = _plan_convert(request, sources, earlier)
+    report.resumed = list(plan.resumed)
+    if on_discovered:
+        on_discovered(len(sources))
+    for path, what in plan.stale_skeletons:
+        log.warning("%s: %s; written again", out / path, what)
+        unlink_inside(out, path)
+    journal = Journal(out, plan.header, keep=plan.resume)
+    outcomes = _Outcomes(out, plan, report, journal, progress)
+    for k in plan.kept:
+        outcomes.keep(k)
+    if plan.jobs:
         journal.start()  # a run killed before its first take is done is still resumed
     try:
-        _run_jobs(jobs, out, options, workers, executor, handle)
+        _run_jobs(list(plan.jobs), out, request.options, workers, executor, outcomes.handle)
     finally:
         journal.close()
+    report.manifest = _write_converted(request, plan, outcomes)
+    remove_journal(out)
+    return report
 
+
+class _Outcomes:
+    """The takes of a run as they are done: their entries and outputs' stats, the trusted
+    stats of the sources hashed (``None`` for one not trusted), and the report and journal."""
+
+    def __init__(self, out: Path, plan: _ConvertPlan, report: ConvertReport, journal: Journal,
+                 progress: Progress | None) -> None:
+        self.out, self.plan, self.report, self.journal, self.progress = out, plan, report, journal, progress
+        self.entries: dict[str, TakeEntry] = {}
+        self.stats: dict[str, FileStat] = {}
+        self.hashed: dict[str, SourceStat | None] = {}
+
+    def keep(self, kept: _Kept) -> None:
+        """A take skipped by stat alone."""
+        take_id = kept.entry.take.take_id
+        self.report.unchanged_by_stat.append(take_id)
+        self.entries[take_id] = kept.entry
+        self.stats.update(kept.stats)
+        self.report.skipped.append(take_id)
+        if self.progress:
+            self.progress("skipped", take_id)
+
+    def handle(self, status: str, payload: str, take_stats: dict[str, FileStat],
+               take_sources: dict[str, SourceStat], take_id: str) -> None:
+        """A worker's :data:`Outcome` for ``take_id``."""
+        report = self.report
+        if status == "failed":
+            f = FailedTake.model_validate_json(payload)
+            prev = self.plan.reuse.get(take_id)
+            kept = None if prev is None else _outputs_intact(self.out, prev, self.plan.cached, hash_changed=True)
+            if prev is not None and kept is not None:
+                self.entries[take_id] = prev
+                self.stats.update(kept)
+                f.previous_kept = True
+            report.failed.append(f)
+            log.info("take %s failed: %s", take_id, f.error)  # the report carries it; the CLI prints it
+        else:
+            entry = self.entries[take_id] = TakeEntry.model_validate_json(payload)
+            self.stats.update(take_stats)
+            self.hashed.update({s.path: take_sources.get(s.path) for s in entry.sources})
+            if status in ("ok", "mcap"):  # new outputs in place
+                self.journal.append(entry, take_stats, take_sources)
+            (report.skipped if status in ("skipped", "mcap") else report.converted).append(take_id)
+            if status == "mcap":
+                report.mcap_added.append(take_id)
+        if self.progress:
+            self.progress(status, take_id)
+
+
+def _write_converted(request: _ConvertRequest, plan: _ConvertPlan, outcomes: _Outcomes) -> DatasetManifest:
+    """Sort the report, write the tables, the card and the manifest of a run's takes; the manifest."""
+    out, report = request.out, outcomes.report
     report.failed.sort(key=lambda f: f.take_id)
     kept = set(report.skipped)
     report.resumed = [t for t in report.resumed if t in kept]  # the rest were converted again
-    ordered = [entries[k] for k in sorted(entries)]
+    ordered = [outcomes.entries[k] for k in sorted(outcomes.entries)]
     # the trusted source stats: this run's where it hashed, the earlier ones for the rest,
     # of the sources the manifest lists
-    merged = {**known, **hashed}
-    source_stats = {s.path: merged[s.path] for e in ordered for s in e.sources if merged.get(s.path) is not None}
+    merged = {**plan.known, **outcomes.hashed}
+    source_stats = {s.path: st for e in ordered for s in e.sources if (st := merged.get(s.path)) is not None}
     try:
         manifest, _ = _finalize(
-            out, ordered, report.failed, source_root, previous=previous, cached={**cached, **stats},
-            shard=header.shard, options=dataclasses.asdict(options), verify=verify,
-            sources=source_stats, old_sources=cache.sources if cache.found else None,
+            out, ordered, report.failed, request.source_root, previous=plan.previous,
+            cached={**plan.cached, **outcomes.stats}, shard=plan.header.shard,
+            options=dataclasses.asdict(request.options), verify=request.verify,
+            sources=source_stats, old_sources=plan.old_sources,
         )
     except (OSError, ExportError) as e:  # a full disk, say: the journal keeps what was done for the next run
         raise ExportError(
@@ -664,9 +789,7 @@ def _convert_locked(
             f"dataset is as the previous run left it, and a re-run keeps the takes converted "
             f"now", path=out,
         ) from None
-    report.manifest = manifest
-    remove_journal(out)
-    return report
+    return manifest
 
 
 def _run_jobs(
@@ -711,7 +834,7 @@ def _record(
 def _finalize(
     out: Path, entries: Sequence[TakeEntry], failed: Sequence[FailedTake], source_root: str,
     *, previous: DatasetManifest | None, cached: dict[str, FileStat], shard: str | None,
-    options: dict[str, object], verify: bool = False, sources: dict[str, SourceStat] | None = None,
+    options: OptionValues, verify: bool = False, sources: dict[str, SourceStat] | None = None,
     old_sources: dict[str, SourceStat] | None = None,
 ) -> tuple[DatasetManifest, bool]:
     """Write the dataset tables, the dataset card and the manifest (last), atomically, and
@@ -773,11 +896,11 @@ def _finalize(
     write_table(utterances_table(utterances), str(inside_folder(out, UTTERANCES_TABLE)))
     atomic_write_text(inside_folder(out, CARD_NAME), dataset_card(takes, len(handovers), len(utterances)))
     tables = []
-    for t in (*TABLES, CARD_NAME):
-        rec, st = _record(out, t, {}, {}, True)
+    for name in (*TABLES, CARD_NAME):
+        rec, st = _record(out, name, {}, {}, True)
         tables.append(rec)
         if st is not None:
-            stats[t] = st
+            stats[name] = st
     manifest.tables = tables
     text = manifest.model_dump_json(indent=2, exclude={"shard"} if shard is None else None) + "\n"
     atomic_write_text(inside_folder(out, MANIFEST_NAME), text)
@@ -803,6 +926,42 @@ def merge(
         if m is None:
             raise DatasetError(f"{d}: no {MANIFEST_NAME}; not a converted dataset", path=d)
         manifests.append(m)
+    the_root = _check_shards(dirs, manifests)
+    root = source_root_record(the_root, out) if isinstance(the_root, Path) else the_root
+    header = JournalHeader(operation="merge", source_root=root,
+                           shards=sorted(str(d.resolve()) for d in dirs))
+    _check_merge_out(out, header, force)
+    if out.exists():
+        _refuse_links(out)
+    with writer_lock(out, "merge"):
+        _refuse_links(out)
+        remove_temporaries(out, into=WRITER_DIRS)
+        _check_merge_out(out, header, force)
+        previous = read_manifest(out)
+        journal = Journal(out, header)
+        journal.start()  # marks the folder as this merge's until its end
+        journal.close()
+        entries, failed, copied = _copy_shards(dirs, manifests, out, progress)
+        known: dict[str, SourceStat] = {}  # the shards' trusted source stats (none without a cache)
+        for d in dirs:
+            known.update(read_stat_cache(d).sources)
+        listed = {s.path for e in entries for s in e.sources}
+        known = {k: v for k, v in known.items() if k in listed}
+        try:
+            manifest, _ = _finalize(out, entries, failed, root, previous=previous,
+                                    cached={k: v for k, v in copied.items() if v is not None},
+                                    shard=None, options=manifests[0].options, verify=True, sources=known)
+        except (OSError, ExportError) as e:
+            raise ExportError(f"{out}: the merged dataset cannot be written ({_os_reason(e)})",
+                              path=out) from None
+        remove_journal(out)
+        return manifest
+
+
+def _check_shards(dirs: Sequence[Path], manifests: Sequence[DatasetManifest]) -> Path | str:
+    """Raise ``DatasetError`` unless the shards' manifests fit together (one source, the same
+    options and version, each take once, shards ``0..n-1`` of one split once each); the
+    source they share (a folder, or a name only)."""
     # each shard records its source relative to itself (or by name only)
     roots = {resolve_source_root(d, m.source_root) or m.source_root
              for d, m in zip(dirs, manifests, strict=True)}
@@ -833,52 +992,34 @@ def merge(
         missing = sorted(set(range(n)) - set(have))
         dup = sorted({x for x in have if have.count(x) > 1})
         raise DatasetError(f"shards do not cover 0..{n - 1} once: missing {missing}, repeated {dup}")
-    the_root = roots.pop()
-    root = source_root_record(the_root, out) if isinstance(the_root, Path) else the_root
-    header = JournalHeader(operation="merge", source_root=root,
-                           shards=sorted(str(d.resolve()) for d in dirs))
-    _check_merge_out(out, header, force)
-    if out.exists():
-        _refuse_links(out)
-    with writer_lock(out, "merge"):
-        _refuse_links(out)
-        remove_temporaries(out, into=WRITER_DIRS)
-        _check_merge_out(out, header, force)
-        previous = read_manifest(out)
-        journal = Journal(out, header)
-        journal.start()  # marks the folder as this merge's until its end
-        journal.close()
-        entries: list[TakeEntry] = []
-        failed: list[FailedTake] = []
-        copied: dict[str, FileStat | None] = {}  # the outputs' stats: the next convert need not hash them
-        total = sum(len(m.takes) for m in manifests)
-        for d, m in zip(dirs, manifests, strict=True):
-            for e in m.takes:
-                for o in e.outputs:
-                    _copy_checked(d / o.path, out, o)
-                    copied[o.path] = file_stat(out / o.path)
-                entries.append(e)
-                if progress:
-                    progress(len(entries), total)
-            for s in m.skeletons:
-                _copy_checked(d / s.path, out, s)
-            failed += m.failed
-        entries.sort(key=lambda e: e.take.take_id)
-        failed.sort(key=lambda f: f.take_id)
-        known: dict[str, SourceStat] = {}  # the shards' trusted source stats (none without a cache)
-        for d in dirs:
-            known.update(read_stat_cache(d).sources)
-        listed = {s.path for e in entries for s in e.sources}
-        known = {k: v for k, v in known.items() if k in listed}
-        try:
-            manifest, _ = _finalize(out, entries, failed, root, previous=previous,
-                                    cached={k: v for k, v in copied.items() if v is not None},
-                                    shard=None, options=manifests[0].options, verify=True, sources=known)
-        except (OSError, ExportError) as e:
-            raise ExportError(f"{out}: the merged dataset cannot be written ({_os_reason(e)})",
-                              path=out) from None
-        remove_journal(out)
-        return manifest
+    return roots.pop()
+
+
+def _copy_shards(
+    dirs: Sequence[Path], manifests: Sequence[DatasetManifest], out: Path,
+    progress: Callable[[int, int], None] | None,
+) -> tuple[list[TakeEntry], list[FailedTake], dict[str, FileStat | None]]:
+    """Copy the shards' outputs and skeletons into ``out`` (each checked against its record);
+    the entries and failed takes, sorted by take, and the copied outputs' stats (the next
+    convert need not hash them)."""
+    entries: list[TakeEntry] = []
+    failed: list[FailedTake] = []
+    copied: dict[str, FileStat | None] = {}
+    total = sum(len(m.takes) for m in manifests)
+    for d, m in zip(dirs, manifests, strict=True):
+        for e in m.takes:
+            for o in e.outputs:
+                _copy_checked(d / o.path, out, o)
+                copied[o.path] = file_stat(out / o.path)
+            entries.append(e)
+            if progress:
+                progress(len(entries), total)
+        for s in m.skeletons:
+            _copy_checked(d / s.path, out, s)
+        failed += m.failed
+    entries.sort(key=lambda e: e.take.take_id)
+    failed.sort(key=lambda f: f.take_id)
+    return entries, failed, copied
 
 
 def _os_reason(e: BaseException) -> str:

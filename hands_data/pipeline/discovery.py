@@ -12,7 +12,9 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from hands_data.atomic import is_inside
 from hands_data.bounded import read_bounded
+from hands_data.domain.conventions import ROLES, Role
 from hands_data.domain.records import activity_by_id
 from hands_data.errors import HandsDataError, IndexFileError, InputError, MissingSourceError
 from hands_data.io.jsonfile import read_json_object
@@ -30,7 +32,7 @@ INDEX_COLUMNS = (
 _ID = re.compile(r"[A-Za-z0-9_.\-]+")
 _PAIR = re.compile(r"([A-Za-z0-9_.]+)-([A-Za-z0-9_.]+)")
 _TAKE_DIR = re.compile(r"(?P<act>[a-z0-9-]+?)(?:-(?P<rep>\d+))?")
-_ROLES = ("primary", "robot")
+_ROLES = ROLES
 _MAX_INDEX_BYTES = 16 << 20
 
 
@@ -41,7 +43,7 @@ class MotionSource:
     path: Path
     rel: str
     # role -> actor name inside the file (None: the file's only actor)
-    roles: tuple[tuple[str, str | None], ...]
+    roles: tuple[tuple[Role, str | None], ...]
 
 
 @dataclass
@@ -85,8 +87,7 @@ class TakeSource:
         """Every input file of this take, motion files first (the order hashes are listed in)."""
         out = [m.path for m in self.motions]
         out += [p for p in (self.audio, self.annotations, self.holder, self.transcript) if p]
-        seen: set[Path] = set()
-        return [p for p in out if not (p in seen or seen.add(p))]
+        return list(dict.fromkeys(out))  # each once, in order
 
 
 # -----------------------------------------------------------------------------
@@ -136,16 +137,10 @@ def _first(folder: Path, stem: str, suffixes: tuple[str, ...]) -> Path | None:
     return None
 
 
-def _within(path: str | Path, root: str) -> bool:
-    """Whether ``path``, followed through any link, lies inside the folder ``root`` (a
-    resolved path; ``/`` too)."""
-    full = os.path.realpath(path)
-    return full != root and os.path.commonpath([full, root]) == root
-
-
 def _confined(path: Path | None, root: str) -> Path | None:
-    """``path`` when it lies inside ``root`` (see :func:`_within`), else ``None``."""
-    return path if path is not None and _within(path, root) else None
+    """``path`` (a found file) when it lies inside ``root``, links followed
+    (:func:`~hands_data.atomic.is_inside`), else ``None``."""
+    return path if path is not None and is_inside(path, root) else None
 
 
 def _outside(paths: dict[str, Path | None], root: str, src: Path) -> tuple[dict[str, Path | None], HandsDataError | None]:
@@ -162,7 +157,7 @@ def _outside(paths: dict[str, Path | None], root: str, src: Path) -> tuple[dict[
     return kept, problem
 
 
-def _read_actors(overrides: dict[str, object], path: Path) -> tuple[dict[str, str], HandsDataError | None]:
+def _read_actors(overrides: dict[str, object], path: Path) -> tuple[dict[Role, str], HandsDataError | None]:
     """take.json's ``actors`` (role -> namespace in take.fbx), checked."""
     actors = overrides.get("actors", {"primary": "primary", "robot": "robot"})
     if not isinstance(actors, dict) or not all(isinstance(v, str) for v in actors.values()):
@@ -219,10 +214,10 @@ def _from_layout(src: Path) -> list[TakeSource]:
                 problem = problem or bad
                 motions.append(MotionSource(
                     both, both.relative_to(src).as_posix(),
-                    tuple((str(r), str(a)) for r, a in sorted(actors.items())),
+                    tuple((r, a) for r, a in sorted(actors.items())),
                 ))
             else:
-                for role, path in (("primary", primary), ("robot", robot)):
+                for role, path in zip(_ROLES, (primary, robot), strict=True):
                     if path is None and problem is None:
                         problem = problem or MissingSourceError(
                             f"{take_dir}: no {role}.bvh or {role}.fbx beside the other actor's file",
@@ -238,10 +233,12 @@ def _from_layout(src: Path) -> list[TakeSource]:
                     rep = int(tm.group("rep")) if tm.group("rep") else None
                 except KeyError:
                     activity = None
-            activity = overrides.get("activity_id", activity)  # type: ignore[assignment]
-            if activity is not None:
+            given_activity = overrides.get("activity_id", activity)
+            activity = None
+            if given_activity is not None:
                 try:
-                    activity = activity_by_id(activity).activity_id if isinstance(activity, str) else None
+                    activity = (activity_by_id(given_activity).activity_id
+                                if isinstance(given_activity, str) else None)
                 except KeyError as e:
                     problem = problem or InputError(f"{take_dir / 'take.json'}: {e.args[0]}",
                                                     path=take_dir / "take.json")
@@ -303,8 +300,11 @@ def _quote(text: str, n: int = 120) -> str:
     return repr(text) if len(text) <= n else repr(text[:n]) + f"... ({len(text)} characters)"
 
 
-def _inside(root: Path, rel: str, index: Path, entry: int | str, column: str) -> Path:
-    """Resolve an index path and make sure it stays inside the export folder."""
+def _resolve_index_path(root: Path, rel: str, index: Path, entry: int | str, column: str) -> Path:
+    """An index file's path ``rel`` (column ``column`` of entry ``entry``) resolved, raising
+    ``IndexFileError`` unless it is relative, has no ``..`` and stays inside the export folder
+    ``root`` with links followed (:func:`~hands_data.atomic.is_inside`), and
+    ``MissingSourceError`` unless it is a file."""
     if not rel:
         raise IndexFileError(index, entry, f"column {column!r} is empty")
     p = Path(rel)
@@ -312,7 +312,7 @@ def _inside(root: Path, rel: str, index: Path, entry: int | str, column: str) ->
         raise IndexFileError(index, entry, f"{column} {_quote(rel)} must be a relative path inside {root}")
     try:
         full = Path(os.path.realpath(root / p))
-        if not _within(full, os.path.realpath(root)):
+        if not is_inside(full, root):
             raise IndexFileError(index, entry, f"{column} {_quote(rel)} leaves the export folder {root}")
         exists = full.is_file()
     except OSError as e:  # a name too long for the file system, say
@@ -330,7 +330,7 @@ def _from_index(src: Path, index: Path) -> list[TakeSource]:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as e:
         raise IndexFileError(index, None, f"not UTF-8 (byte {e.start})") from None
-    rows: list[dict[str, object]]
+    rows: list[dict[str | None, object]]  # a CSV row holds cells beyond the header under None
     if index.suffix == ".json":
         try:
             data = json.loads(text)
@@ -360,25 +360,26 @@ def _from_index(src: Path, index: Path) -> list[TakeSource]:
             extra = row[None]
             raise IndexFileError(index, entry, f"{len(extra) if isinstance(extra, list) else 1} "
                                                f"cell(s) more than the header's columns")
-        r = {k: ("" if v is None else str(v)).strip() for k, v in row.items()}
+        # (no None key is left: one raised above)
+        r = {k: ("" if v is None else str(v)).strip() for k, v in row.items() if k is not None}
         unknown = set(r) - set(INDEX_COLUMNS)
         if unknown:
             raise IndexFileError(index, entry, f"unknown keys {_names(unknown)}")
         take_id = r.get("take_id", "")
         if not take_id or not _ID.fullmatch(take_id):
             raise IndexFileError(index, entry, f"take_id {_quote(take_id)} must be non-empty, of A-Z a-z 0-9 _ . -")
-        prim = _inside(root, r.get("primary_motion", ""), index, entry, "primary_motion")
+        prim = _resolve_index_path(root, r.get("primary_motion", ""), index, entry, "primary_motion")
         motions: list[MotionSource]
         if r.get("robot_motion"):
-            rob = _inside(root, r["robot_motion"], index, entry, "robot_motion")
+            rob = _resolve_index_path(root, r["robot_motion"], index, entry, "robot_motion")
             motions = [
                 MotionSource(prim, r["primary_motion"], (("primary", r.get("primary_actor") or None),)),
                 MotionSource(rob, r["robot_motion"], (("robot", r.get("robot_actor") or None),)),
             ]
         else:
-            roles: tuple[tuple[str, str | None], ...] = ()
+            roles: tuple[tuple[Role, str | None], ...] = ()
             if r.get("primary_actor") or r.get("robot_actor"):
-                roles = tuple((role, r.get(f"{role}_actor") or None) for role in ("primary", "robot"))
+                roles = tuple((role, r.get(f"{role}_actor") or None) for role in _ROLES)
             motions = [MotionSource(prim, r["primary_motion"], roles)]
         act = r.get("activity_id") or None
         if act is not None:
@@ -388,7 +389,7 @@ def _from_index(src: Path, index: Path) -> list[TakeSource]:
                 raise IndexFileError(index, entry, str(e.args[0])) from None
 
         def opt(col: str, entry: str = entry, r: dict[str, str] = r) -> Path | None:
-            return _inside(root, r[col], index, entry, col) if r.get(col) else None
+            return _resolve_index_path(root, r[col], index, entry, col) if r.get(col) else None
 
         pp, rp = r.get("primary_participant") or None, r.get("robot_participant") or None
         pair = r.get("pair") or (f"{pp}-{rp}" if pp and rp else "unknown")

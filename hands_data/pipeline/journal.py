@@ -17,6 +17,7 @@ from typing import IO
 from hands_data.atomic import inside_folder
 from hands_data.domain.records import JournalHeader, JournalTake, TakeEntry
 from hands_data.errors import ExportError
+from hands_data.io.jsonfile import read_state_file
 from hands_data.store.layout import JOURNAL_PATH
 
 __all__ = ["Journal", "read_journal", "remove_journal"]
@@ -25,19 +26,17 @@ _MAX_JOURNAL_BYTES = 1 << 30
 
 
 def read_journal(root: Path) -> tuple[JournalHeader | None, list[JournalTake]]:
-    """``(header, done takes)`` of ``root``'s journal; ``(None, [])`` when there is none or its
-    header is unreadable. Lines that are not valid (a torn last line) are left out."""
-    p = root / JOURNAL_PATH
-    try:
-        if os.path.islink(p) or p.stat().st_size > _MAX_JOURNAL_BYTES:
-            return None, []
-        lines = p.read_bytes().split(b"\n")
-    except OSError:
-        return None, []
-    try:
-        header = JournalHeader.model_validate_json(lines[0])
-    except ValueError:
-        return None, []
+    """``(header, done takes)`` of ``root``'s journal; ``(None, [])`` when there is none to trust
+    (:func:`~hands_data.io.jsonfile.read_state_file`) or its header is unreadable. Lines that
+    are not valid (a torn last line) are left out."""
+    found = read_state_file(root / JOURNAL_PATH, _parse_journal, max_bytes=_MAX_JOURNAL_BYTES)
+    return found if found is not None else (None, [])
+
+
+def _parse_journal(raw: bytes) -> tuple[JournalHeader, list[JournalTake]]:
+    """The header and the valid take lines of a journal's bytes; ``ValueError`` for a bad header."""
+    lines = raw.split(b"\n")
+    header = JournalHeader.model_validate_json(lines[0])
     done: list[JournalTake] = []
     for ln in lines[1:]:
         if ln.strip():

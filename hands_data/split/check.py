@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from pathlib import Path
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 import pandas as pd
@@ -11,9 +12,23 @@ import pandas as pd
 from hands_data.errors import SplitError, SplitLeakageError
 
 if TYPE_CHECKING:
-    from hands_data.split.reader import Split
+    from hands_data.split.manifest import SplitManifest
 
-__all__ = ["check_split"]
+__all__ = ["OpenedSplit", "check_split"]
+
+
+@runtime_checkable
+class OpenedSplit(Protocol):
+    """What :func:`check_split` reads of an opened split: its folder, its ``split.json`` and
+    each side's window and event tables. :class:`hands_data.split.reader.Split` is one; this
+    module does not import the reader (the reader imports it)."""
+
+    path: Path
+    manifest: SplitManifest
+
+    def windows(self, side: str) -> pd.DataFrame: ...
+
+    def events(self, side: str) -> pd.DataFrame: ...
 
 _PEOPLE = ("primary_participant", "robot_participant")
 
@@ -55,7 +70,7 @@ def _windows(df: pd.DataFrame) -> set[tuple[str, int]]:
 
 
 def check_split(
-    train: Split | pd.DataFrame | Sequence[str],
+    train: OpenedSplit | pd.DataFrame | Sequence[str],
     test: pd.DataFrame | Sequence[str] | None = None,
     *,
     takes: pd.DataFrame | None = None,
@@ -63,16 +78,14 @@ def check_split(
     """Raise ``SplitLeakageError`` (with ``participants``, ``takes`` and ``windows``) when any
     participant, take or window is on both sides.
 
-    Either an opened :class:`~hands_data.split.reader.Split` (its ``split.json`` lists, window
-    tables and events are all checked, and every window must lie inside its take, else
-    ``SplitError``), or two sides of your own: DataFrames with a ``take_id`` column (windows,
-    events or takes; with ``frame``, windows are compared as ``(take_id, frame)``) or lists of
-    take ids. Participants come from the ``primary_participant``/``robot_participant`` columns,
+    Either an opened :class:`~hands_data.split.reader.Split` (any :class:`OpenedSplit`: its
+    ``split.json`` lists, window tables and events are all checked, and every window must lie
+    inside its take, else ``SplitError``), or two sides of your own: DataFrames with a
+    ``take_id`` column (windows, events or takes; with ``frame``, windows are compared as
+    ``(take_id, frame)``) or lists of take ids. Participants come from the ``primary_participant``/``robot_participant`` columns,
     else from ``takes`` (the dataset's takes table).
     """
-    from hands_data.split.reader import Split
-
-    if isinstance(train, Split):
+    if not isinstance(train, pd.DataFrame) and isinstance(train, OpenedSplit):
         if test is not None:
             raise TypeError("check_split(split) checks both sides of an opened split; pass no test side")
         _check_opened(train)
@@ -87,10 +100,10 @@ def check_split(
     _leaks(*sides)
 
 
-def _check_opened(sp: Split) -> None:
+def _check_opened(sp: OpenedSplit) -> None:
     m = sp.manifest
     t = m.options.window
-    sides = []
+    sides: list[dict[str, set]] = []
     for side in ("train", "test"):
         s = m.side(side)
         w = sp.windows(side)
@@ -108,7 +121,7 @@ def _check_opened(sp: Split) -> None:
     _leaks(*sides)
 
 
-def _check_inside(sp: Split, side: str, w: pd.DataFrame, listed: dict, window: int, rollout: int) -> None:
+def _check_inside(sp: OpenedSplit, side: str, w: pd.DataFrame, listed: dict, window: int, rollout: int) -> None:
     if not len(w):
         return
     unknown = sorted(set(w["take_id"].astype(str)) - set(listed))

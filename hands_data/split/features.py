@@ -19,6 +19,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Final
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -54,7 +55,7 @@ __all__ = [
 ]
 
 #: The 6D layout name recorded in split.json (the spec's name for the toolkit's "columns").
-ROT6D_LAYOUT = "cols01_colmajor"
+ROT6D_LAYOUT: Final = "cols01_colmajor"
 #: Names of the 9 per-joint features, in storage order.
 HUMAN_FEATURES = ("pos_x", "pos_y", "pos_z", "r00", "r10", "r20", "r01", "r11", "r21")
 #: The robot participant's end effector (the hip-mounted arm's hand).
@@ -145,7 +146,8 @@ def global_rotations(local_quat: ArrayLike, parents: ArrayLike, joints: ArrayLik
             continue
         local = q[:, j].astype(np.float64)
         world[j] = local if p[j] < 0 else unitquat_multiply(world[int(p[j])], local)
-    return unitquat_to_rotmat(np.stack([world[int(j)] for j in want], axis=1))
+    # float64 in, float64 out: astype only narrows the declared dtype (no copy)
+    return unitquat_to_rotmat(np.stack([world[int(j)] for j in want], axis=1)).astype(np.float64, copy=False)
 
 
 def canonical_frames(hips_position: ArrayLike, hips_rotation: ArrayLike) -> NDArray[np.float32]:

@@ -1,6 +1,7 @@
 """``make_split``: windows, labels, train-only statistics and (optionally) arrays of a split.
 
-Layout of ``<dataset>/splits/<name>/`` (``docs/split.md``)::
+Layout of ``<dataset>/splits/<name>/`` (``docs/split.md``; the names are
+``hands_data.store.layout``'s)::
 
     split.json                     SplitManifest, written last
     norm.json                      NormFile: z-score statistics of the training windows
@@ -28,10 +29,10 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
-from pydantic import ValidationError
+from pydantic import BaseModel, ValidationError
 
 from hands_data._version import __version__
-from hands_data.atomic import atomic_write_text, replace_folder, sha256_file, temp_folder
+from hands_data.atomic import atomic_write_text, is_inside, replace_folder, sha256_file, temp_folder
 from hands_data.domain.records import Take
 from hands_data.errors import (
     DatasetError,
@@ -76,18 +77,25 @@ from hands_data.split.windows import (
 )
 from hands_data.store.checks import check_dataset, check_finite_positions, reading_dataset
 from hands_data.store.dataset import MANIFEST_NAME, Dataset, frames_array, open_dataset
+from hands_data.store.layout import (
+    COLUMNS_JSON,
+    NORM_JSON,
+    SPLIT_ARRAYS_DIR,
+    SPLIT_FOLD_GLOB,
+    SPLIT_JSON,
+    SPLITS_DIR,
+    events_file,
+    side_array_file,
+    split_fold_dir,
+    task_array_file,
+    windows_file,
+)
 from hands_data.store.locking import writer_lock
 
 __all__ = ["DEFAULT_STD_FLOOR", "SPLITS_DIR", "MadeSplit", "SideArrays", "make_split", "dataset_sha256", "read_side_arrays"]
 
 log = logging.getLogger(__name__)
 
-#: Splits live in this folder of the dataset.
-SPLITS_DIR = "splits"
-SPLIT_JSON = "split.json"
-NORM_JSON = "norm.json"
-ARRAYS_DIR = "arrays"
-COLUMNS_JSON = "columns.json"
 SIDES = ("train", "test")
 _NAME_RE = re.compile(r"[A-Za-z0-9_\-][A-Za-z0-9_.\-]{0,99}")  # whole name: fullmatch
 
@@ -160,14 +168,17 @@ def _request(
 
 
 def _same_request(m: SplitManifest, req: _Request, fold: int | None) -> bool:
-    want_fold = SplitFold(index=fold, count=req.folds) if req.folds else None
+    want_fold = SplitFold(index=fold, count=req.folds) if fold is not None and req.folds else None
     return (m.scheme == req.scheme.value and m.seed == req.seed and m.options == req.options
             and m.fold == want_fold)
 
 
 # --- reading a take ------------------------------------------------------------------------
 @dataclass(frozen=True)
-class _TakeData:
+class _TakeFeaturesAndEvents:
+    """What a split reads of one take: its per-frame features, its handover events and the
+    per-frame phase and handover id (not the dataset's ``TakeData``, which holds records)."""
+
     feats: TakeFeatures
     events: TakeEvents
     phase: np.ndarray
@@ -183,7 +194,7 @@ def _actor(ds: Dataset, take: Take, role: str) -> tuple[str, list[str], list[int
     return actors[0].name, sk.joint_names, [j.parent for j in sk.joints]
 
 
-def _read_take(ds: Dataset, take: Take, handovers, joints: Sequence[str]) -> _TakeData:  # noqa: ANN001
+def _read_take(ds: Dataset, take: Take, handovers, joints: Sequence[str]) -> _TakeFeaturesAndEvents:
     take_id, n_frames = take.take_id, take.n_frames
     pname, pjoints, pparents = _actor(ds, take, "primary")
     rname, rjoints, _ = _actor(ds, take, "robot")
@@ -204,7 +215,7 @@ def _read_take(ds: Dataset, take: Take, handovers, joints: Sequence[str]) -> _Ta
     events = take_events(take_id, n_frames, handovers, feats)
     phase = tbl.column("phase").to_numpy(zero_copy_only=False)
     hid = tbl.column("handover_id").to_numpy(zero_copy_only=False)
-    return _TakeData(feats, events, phase, hid)
+    return _TakeFeaturesAndEvents(feats, events, phase, hid)
 
 
 @dataclass(frozen=True)
@@ -297,7 +308,7 @@ class _SideBuilder:
             if "rot" in opts.tasks:
                 self.moments["rot.p"] = Moments((3,))
         if opts.materialize:
-            d = out / ARRAYS_DIR
+            d = out / SPLIT_ARRAYS_DIR
             d.mkdir(parents=True, exist_ok=True)
             n = self.n_frames
 
@@ -308,14 +319,14 @@ class _SideBuilder:
                 return np.lib.format.open_memmap(path, mode, dtype, shape)
 
             self.arrays = {
-                "human": mk(d / f"human-{side}.npy", "w+", np.float32, (n, j, 9)),
-                "robot": mk(d / f"robot-{side}.npy", "w+", np.float32, (n, 3)),
-                "canon": mk(d / f"canon-{side}.npy", "w+", np.float32, (n, 4)),
-                "state": mk(d / f"state-{side}.npy", "w+", np.int8, (n,)),
+                "human": mk(d / side_array_file("human", side), "w+", np.float32, (n, j, 9)),
+                "robot": mk(d / side_array_file("robot", side), "w+", np.float32, (n, 3)),
+                "canon": mk(d / side_array_file("canon", side), "w+", np.float32, (n, 4)),
+                "state": mk(d / side_array_file("state", side), "w+", np.int8, (n,)),
             }
         self.n_events = 0
 
-    def add(self, st: SplitTake, td: _TakeData) -> None:
+    def add(self, st: SplitTake, td: _TakeFeaturesAndEvents) -> None:
         o = self.opts
         f = td.feats
         n = st.n_frames
@@ -404,26 +415,26 @@ class _SideBuilder:
             parts = self.cols[fld.name]
             arr = np.concatenate(parts) if parts else np.zeros(0, dtype=object)
             cols[fld.name] = pa.array(arr, type=fld.type, from_pandas=True)
-        _write_parquet(pa.Table.from_pydict(cols, schema=_WINDOW_SCHEMA), self.out / f"windows-{self.side}.parquet")
-        _write_parquet(pa.Table.from_pydict(self.ev, schema=_EVENT_SCHEMA), self.out / f"events-{self.side}.parquet")
-        counts = {}
+        _write_parquet(pa.Table.from_pydict(cols, schema=_WINDOW_SCHEMA), self.out / windows_file(self.side))
+        _write_parquet(pa.Table.from_pydict(self.ev, schema=_EVENT_SCHEMA), self.out / events_file(self.side))
+        counts: dict[str, int] = {}
         for t in self.opts.tasks:
             rows = np.concatenate(self.task_rows[t]) if self.task_rows[t] else np.zeros(0, dtype=np.int64)
             counts[t] = len(rows)
             if self.opts.materialize:
-                d = self.out / ARRAYS_DIR
-                np.save(d / f"{t}-{self.side}-index.npy", rows.astype(np.int64))
+                d = self.out / SPLIT_ARRAYS_DIR
+                np.save(d / task_array_file(t, self.side, "index"), rows.astype(np.int64))
                 if t == "timing":
-                    np.save(d / f"timing-{self.side}-label.npy", _cat(self.timing_labels, np.uint8, (0,)))
+                    np.save(d / task_array_file("timing", self.side, "label"), _cat(self.timing_labels, np.uint8, (0,)))
                 if t == "rot":
-                    np.save(d / f"rot-{self.side}-target.npy", _cat(self.rot_targets, np.float32, (0, 6)))
+                    np.save(d / task_array_file("rot", self.side, "target"), _cat(self.rot_targets, np.float32, (0, 6)))
         if self.arrays:
             for a in self.arrays.values():
                 if isinstance(a, np.memmap):
                     a.flush()
             self.arrays = {}
             ranges = np.array([[t.row_start, t.row_start + t.n_frames] for t in self.takes], dtype=np.int64)
-            np.save(self.out / ARRAYS_DIR / f"ranges-{self.side}.npy", ranges.reshape(-1, 2))
+            np.save(self.out / SPLIT_ARRAYS_DIR / side_array_file("ranges", self.side), ranges.reshape(-1, 2))
         return counts
 
 
@@ -445,6 +456,8 @@ def _norm_file(moments: dict[str, Moments], opts: SplitOptions) -> NormFile:
     groups = {}
     for key, m in moments.items():
         task, what = key.split(".")
+        mean: list[float] | list[list[float]]
+        std: list[float] | list[list[float]]
         if what == "human":
             shape, mean, std = [j, 9], m.mean.reshape(j, 9).tolist(), m.std(floor).reshape(j, 9).tolist()
         else:
@@ -470,35 +483,35 @@ def _column_map(opts: SplitOptions) -> ColumnMap:
     specs = []
     for side in SIDES:
         specs += [
-            ArraySpec(path=f"human-{side}.npy", dtype="float32", shape=["rows", j, 9], frame="world",
+            ArraySpec(path=side_array_file("human", side), dtype="float32", shape=["rows", j, 9], frame="world",
                       description="primary user per frame: joint position (m) and rot6d (cols01_colmajor) "
                                   "of the global orientation; flat index 9*j + c",
                       columns=_human_columns(opts.joints)),
-            ArraySpec(path=f"robot-{side}.npy", dtype="float32", shape=["rows", 3], frame="world",
+            ArraySpec(path=side_array_file("robot", side), dtype="float32", shape=["rows", 3], frame="world",
                       description="robot participant's end effector (RightHand) per frame, m", columns=ee),
-            ArraySpec(path=f"canon-{side}.npy", dtype="float32", shape=["rows", 4], frame="world",
+            ArraySpec(path=side_array_file("canon", side), dtype="float32", shape=["rows", 4], frame="world",
                       description="canonical frame per frame: origin (Hips on the ground plane, m) and yaw "
                                   "(rad); p' = R_y(yaw)^T (p - origin)",
                       columns=[*(Column(index=k, joint="Hips", quantity="origin", axis=a)
                                  for k, a in enumerate("xyz")),
                                Column(index=3, joint="Hips", quantity="yaw", axis="y")]),
-            ArraySpec(path=f"state-{side}.npy", dtype="int8", shape=["rows"], frame="none",
+            ArraySpec(path=side_array_file("state", side), dtype="int8", shape=["rows"], frame="none",
                       description="handover state per frame: 0 idle, 1 handing in, 2 taking away"),
-            ArraySpec(path=f"ranges-{side}.npy", dtype="int64", shape=["takes", 2], frame="none",
+            ArraySpec(path=side_array_file("ranges", side), dtype="int64", shape=["takes", 2], frame="none",
                       description="[row_start, row_stop) of each take of split.json's side, in order"),
         ]
         for t in opts.tasks:
             specs.append(ArraySpec(
-                path=f"{t}-{side}-index.npy", dtype="int64", shape=["windows"], frame="none",
+                path=task_array_file(t, side, "index"), dtype="int64", shape=["windows"], frame="none",
                 description=f"row of each {t} window's last observed frame (its canonical frame) in the "
                             "per-frame arrays; batch index i is entry i",
             ))
         if "timing" in opts.tasks:
-            specs.append(ArraySpec(path=f"timing-{side}-label.npy", dtype="uint8", shape=["windows"],
+            specs.append(ArraySpec(path=task_array_file("timing", side, "label"), dtype="uint8", shape=["windows"],
                                    frame="none", description="1 iff tau is in [t_on, t_tr] of an event"))
         if "rot" in opts.tasks:
             specs.append(ArraySpec(
-                path=f"rot-{side}-target.npy", dtype="float32", shape=["windows", 6], frame="canonical",
+                path=task_array_file("rot", side, "target"), dtype="float32", shape=["windows", 6], frame="canonical",
                 description="region of transfer of the window's event: p (palm midpoint, m), q (unit giver->"
                             "receiver), canonical at tau, not normalised",
                 columns=[*(Column(index=k, quantity="rot_p", axis=a) for k, a in enumerate("xyz")),
@@ -507,12 +520,12 @@ def _column_map(opts: SplitOptions) -> ColumnMap:
     return ColumnMap(arrays=specs)
 
 
-def _json(model: object) -> str:
-    return json.dumps(model.model_dump(mode="json"), indent=2, sort_keys=True, allow_nan=False) + "\n"  # type: ignore[attr-defined]
+def _json(model: BaseModel) -> str:
+    return json.dumps(model.model_dump(mode="json"), indent=2, sort_keys=True, allow_nan=False) + "\n"
 
 
 # --- one split -----------------------------------------------------------------------------
-def _side_record(takes_df, ids: Sequence[str]) -> tuple[SplitSide, list[SplitTake]]:  # noqa: ANN001
+def _side_record(takes_df, ids: Sequence[str]) -> tuple[SplitSide, list[SplitTake]]:
     rows = takes_df.set_index("take_id").loc[list(ids)] if len(ids) else takes_df.iloc[:0].set_index("take_id")
     takes, r = [], 0
     for tid, t in rows.iterrows():
@@ -532,9 +545,9 @@ def _side_record(takes_df, ids: Sequence[str]) -> tuple[SplitSide, list[SplitTak
 
 
 def _build_one(
-    ds: Dataset, takes_df, handovers, assign: SideAssignment, req: _Request, name: str,  # noqa: ANN001
+    ds: Dataset, takes_df, handovers, assign: SideAssignment, req: _Request, name: str,
     fold: int | None, out: Path, sha: str, progress: Progress | None, done: list[int], total: int,
-    cache: dict[str, _TakeData] | None,
+    cache: dict[str, _TakeFeaturesAndEvents] | None,
 ) -> SplitManifest:
     opts = req.options
     out.mkdir(parents=True, exist_ok=True)
@@ -567,7 +580,7 @@ def _build_one(
             if sides[side].windows[t] == 0:
                 notes.append(f"{side}: no {t} windows (no take is long enough, or no event has an approach)")
     if opts.materialize:
-        atomic_write_text(out / ARRAYS_DIR / COLUMNS_JSON, _json(_column_map(opts)))
+        atomic_write_text(out / SPLIT_ARRAYS_DIR / COLUMNS_JSON, _json(_column_map(opts)))
     files = []
     for p in sorted(out.rglob("*")):
         if p.is_file() and p.name != SPLIT_JSON:
@@ -592,7 +605,7 @@ def _existing(target: Path) -> list[tuple[Path, SplitManifest]] | None:
     is not a split."""
     if (target / SPLIT_JSON).is_file():
         return [(target, read_split_manifest(target / SPLIT_JSON))]
-    folds = sorted(target.glob("fold-*/" + SPLIT_JSON))
+    folds = sorted(target.glob(f"{SPLIT_FOLD_GLOB}/{SPLIT_JSON}"))
     if folds:
         return [(p.parent, read_split_manifest(p)) for p in folds]
     return None
@@ -691,7 +704,7 @@ def make_split(
         return _make(ds, name, req, assigns, takes_df, splits_root, target, force, progress)
 
 
-def _checked_takes(ds: Dataset, req: _Request):  # noqa: ANN202 - the takes table (pandas)
+def _checked_takes(ds: Dataset, req: _Request):  # the takes table (pandas)
     """The takes table, when the dataset can be split with ``req``: Y up, takes with
     annotations, one long enough for each task's window; else ``SplitError``."""
     up = ds.manifest.conventions.get("up_axis", "Y")
@@ -726,7 +739,7 @@ def _dataset_held(dataset_root: Path, splits_root: Path) -> Iterator[Dataset]:
     merge changes the frames it reads, and no two splits write at once); one written
     elsewhere holds a reader's shared lock. Either is refused while a writer holds the
     dataset."""
-    if _inside(splits_root, dataset_root):
+    if is_inside(splits_root, dataset_root):
         with writer_lock(dataset_root, "split"):
             _remove_leftovers(splits_root)
             ds = open_dataset(dataset_root)
@@ -760,15 +773,7 @@ def _remove_made(tmp: Path | None, made_root: Path | None) -> None:
             pass
 
 
-def _inside(path: Path, folder: Path) -> bool:
-    try:
-        path.resolve().relative_to(folder.resolve())
-    except ValueError:
-        return False
-    return True
-
-
-def _make(ds: Dataset, name: str, req: _Request, assigns: list, takes_df,  # noqa: ANN001
+def _make(ds: Dataset, name: str, req: _Request, assigns: list, takes_df,
           splits_root: Path, target: Path, force: bool, progress: Progress | None) -> MadeSplit:
     sha = ds.manifest_sha256  # of the dataset.json read (under the lock)
     found = _check_reuse(target, req, sha, force)
@@ -785,10 +790,10 @@ def _make(ds: Dataset, name: str, req: _Request, assigns: list, takes_df,  # noq
     try:
         total = sum(len(a.train) + len(a.test) for a in assigns)
         done = [0]
-        cache: dict[str, _TakeData] | None = {} if len(assigns) > 1 else None
+        cache: dict[str, _TakeFeaturesAndEvents] | None = {} if len(assigns) > 1 else None
         manifests, rel = [], []
         for i, a in enumerate(assigns):
-            sub = f"fold-{i}" if req.folds else ""
+            sub = split_fold_dir(i) if req.folds else ""
             manifests.append(_build_one(ds, takes_df, handovers, a, req, name, i if req.folds else None,
                                         tmp / sub if sub else tmp, sha, progress, done, total, cache))
             rel.append(sub)

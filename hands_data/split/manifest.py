@@ -1,7 +1,7 @@
 """The JSON files of a split: ``split.json``, ``norm.json`` and ``arrays/columns.json``.
 
 Pydantic models; their JSON Schemas are generated into ``schemas/`` with the others
-(``hands-data schemas``).
+(``hands-data schemas``). The files' names and places are ``hands_data.store.layout``'s.
 """
 
 from __future__ import annotations
@@ -13,9 +13,11 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from hands_data.atomic import sha256_file
+from hands_data.domain.conventions import TASKS, Task  # re-exported: the split's tasks
 from hands_data.domain.records import InsidePath, Record, validate_versioned
 from hands_data.errors import SplitError, printable
 from hands_data.io.jsonfile import read_json_object
+from hands_data.store.layout import SPLIT_JSON
 
 __all__ = [
     "SPLIT_SCHEMA_VERSION",
@@ -45,9 +47,6 @@ __all__ = [
 #: Version of the on-disk layout of a split (``split.json``'s ``schema_version``).
 SPLIT_SCHEMA_VERSION = "1.0"
 
-Task = Literal["trajectory", "rot", "timing"]
-#: The three reference models' tasks, in this order everywhere.
-TASKS: tuple[Task, ...] = ("trajectory", "rot", "timing")
 Side = Literal["train", "test"]
 
 
@@ -228,7 +227,7 @@ def check_split_files(path: Path, manifest: SplitManifest, *, verify: bool = Fal
                              "with --force", path=p)
         size = p.stat().st_size
         if size != f.size or (verify and sha256_file(p) != f.sha256):
-            what = f"{size} bytes, split.json records {f.size}" if size != f.size else "another sha256 than split.json records"
+            what = f"{size} bytes, {SPLIT_JSON} records {f.size}" if size != f.size else f"another sha256 than {SPLIT_JSON} records"
             raise SplitError(f"{what}: changed since the split was made; make it again with --force", path=p)
 
 

@@ -32,14 +32,12 @@ class Moments:
 
     shape: tuple[int, ...]
     count: int = 0
-    mean: NDArray[np.float64] = field(default=None)  # type: ignore[assignment]
-    m2: NDArray[np.float64] = field(default=None)  # type: ignore[assignment]
+    mean: NDArray[np.float64] = field(init=False)
+    m2: NDArray[np.float64] = field(init=False)
 
     def __post_init__(self) -> None:
-        if self.mean is None:
-            self.mean = np.zeros(self.shape)
-        if self.m2 is None:
-            self.m2 = np.zeros(self.shape)
+        self.mean = np.zeros(self.shape)
+        self.m2 = np.zeros(self.shape)
 
     def add(self, count: int, mean: NDArray[np.float64], m2: NDArray[np.float64]) -> None:
         """Pool another group (Chan et al.'s parallel update)."""

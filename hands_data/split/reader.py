@@ -10,7 +10,6 @@
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from hands_data.atomic import sha256_file
 from hands_data.errors import SplitError, StaleSplitError
+from hands_data.split.check import check_split
 from hands_data.split.features import canonicalize_human, to_canonical_points, to_canonical_vectors
 from hands_data.split.make import SideArrays, read_side_arrays
 from hands_data.split.manifest import (
@@ -31,13 +31,21 @@ from hands_data.split.manifest import (
     read_split_manifest,
 )
 from hands_data.store.dataset import MANIFEST_NAME, Dataset, open_dataset
+from hands_data.store.layout import (
+    NORM_JSON,
+    SPLIT_ARRAYS_DIR,
+    SPLIT_FOLD_GLOB,
+    SPLIT_JSON,
+    events_file,
+    side_array_file,
+    split_fold_index,
+    task_array_file,
+    windows_file,
+)
 
 __all__ = ["Split", "open_split", "open_folds", "check_split_rows"]
 
-_SPLIT_JSON = "split.json"
-_NORM_JSON = "norm.json"
 _SIDES = ("train", "test")
-_FOLD = re.compile(r"fold-(\d{1,6})")
 
 
 def _load_npy(path: Path) -> NDArray:
@@ -89,7 +97,7 @@ class Split:
         a fresh index: row ``i`` is batch index ``i``."""
         side = self._side(side)
         if side not in self._windows:
-            self._windows[side] = self._parquet(f"windows-{side}.parquet")
+            self._windows[side] = self._parquet(windows_file(side))
         df = self._windows[side]
         if task is None:
             return df
@@ -98,7 +106,7 @@ class Split:
     def events(self, side: str) -> pd.DataFrame:
         """One row per handover event of a side (``t_on``, ``t_tr``, ``t_end`` exclusive, kind,
         state, region of transfer in the world)."""
-        return self._parquet(f"events-{self._side(side)}.parquet")
+        return self._parquet(events_file(self._side(side)))
 
     def _parquet(self, name: str) -> pd.DataFrame:
         p = self.path / name
@@ -114,7 +122,7 @@ class Split:
         observed frame; batch index ``i`` is window ``i``."""
         key = (self._task(task), self._side(side))
         if key not in self._rows:
-            p = self.path / "arrays" / f"{task}-{side}-index.npy"
+            p = self.path / SPLIT_ARRAYS_DIR / task_array_file(task, side, "index")
             if p.is_file():
                 self._rows[key] = _load_npy(p)
             else:
@@ -130,10 +138,10 @@ class Split:
         shapes than ``split.json`` gives them."""
         side = self._side(side)
         if side not in self._arrays:
-            check_side_rows(self.path / _SPLIT_JSON, self.manifest, side)
-            d = self.path / "arrays"
-            if (d / f"human-{side}.npy").is_file():
-                load = {k: _load_npy(d / f"{k}-{side}.npy") for k in ("human", "robot", "canon", "state", "ranges")}
+            check_side_rows(self.path / SPLIT_JSON, self.manifest, side)
+            d = self.path / SPLIT_ARRAYS_DIR
+            if (d / side_array_file("human", side)).is_file():
+                load = {k: _load_npy(d / side_array_file(k, side)) for k in ("human", "robot", "canon", "state", "ranges")}
                 _check_arrays(d, side, self.manifest, load)
                 self._arrays[side] = SideArrays(**load)
             else:
@@ -155,7 +163,7 @@ class Split:
             g = self.norm.groups[group]
         except KeyError:
             raise SplitError(f"no normalisation group {group!r}; groups: {sorted(self.norm.groups)}",
-                             path=self.path / _NORM_JSON) from None
+                             path=self.path / NORM_JSON) from None
         return np.asarray(g.mean, dtype=np.float64), np.asarray(g.std, dtype=np.float64)
 
     def normalize(self, group: str, x: ArrayLike) -> NDArray[np.float32]:
@@ -218,7 +226,8 @@ class Split:
             human = canonicalize_human(human, origin[:, None], yaw[:, None])
         out: dict[str, NDArray] = {}
         if task != "timing":
-            robot = np.asarray(arr.robot[frames], dtype=np.float64)
+            # float64 metres, float32 once normalized
+            robot: NDArray[np.floating] = np.asarray(arr.robot[frames], dtype=np.float64)
             if canonical:
                 robot = to_canonical_points(robot, origin[:, None], yaw[:, None])
         g = task
@@ -284,7 +293,7 @@ class Split:
             raise SplitError(f"row {int(rows[k < 0][0])} is in no handover event; rot windows end inside one",
                              path=self.path)
         _, _, _, pq_ = self._side_events(side)
-        p = to_canonical_points(pq_[k, :3], canon[:, :3], canon[:, 3])
+        p: NDArray[np.floating] = to_canonical_points(pq_[k, :3], canon[:, :3], canon[:, 3])  # float32 once normalized
         q = to_canonical_vectors(pq_[k, 3:], canon[:, 3])
         if normalize:
             p = self.normalize("rot.p", p)
@@ -294,8 +303,6 @@ class Split:
     def check(self) -> None:
         """``check_split`` on this split's own sides (participants, takes, windows) and on its
         manifest; raises ``SplitLeakageError``."""
-        from hands_data.split.check import check_split
-
         check_split(self)
 
 
@@ -315,16 +322,16 @@ def open_split(path: str | Path, *, dataset: str | Path | Dataset | None = None,
     ``SplitError`` naming them (use :func:`open_folds`).
     """
     p = Path(path)
-    mpath = p / _SPLIT_JSON
+    mpath = p / SPLIT_JSON
     if not mpath.is_file():
-        folds = sorted(p.glob(f"fold-*/{_SPLIT_JSON}"))
+        folds = sorted(p.glob(f"{SPLIT_FOLD_GLOB}/{SPLIT_JSON}"))
         if folds:
             raise SplitError(f"holds {len(folds)} folds; open one of {', '.join(f.parent.name for f in folds)}",
                              path=p)
-        raise SplitError(f"no {_SPLIT_JSON}; not a split (or an incomplete one)", path=p)
+        raise SplitError(f"no {SPLIT_JSON}; not a split (or an incomplete one)", path=p)
     m = read_split_manifest(mpath)
     check_split_files(p, m, verify=verify)
-    norm = read_norm_file(p / _NORM_JSON)
+    norm = read_norm_file(p / NORM_JSON)
     check_split_rows(p, m)
     if isinstance(dataset, Dataset):
         ds_path: Path | None = dataset.root
@@ -355,7 +362,7 @@ def check_split_rows(path: str | Path, manifest: SplitManifest) -> None:
     for side in _SIDES:
         s = manifest.side(side)
         n = s.n_frames
-        wpath = p / f"windows-{side}.parquet"
+        wpath = p / windows_file(side)
         try:
             w = pq.read_table(wpath, columns=["row", *opts.tasks]).to_pandas()
         except (OSError, KeyError, ValueError) as e:  # a missing column: ArrowInvalid, a ValueError
@@ -366,7 +373,7 @@ def check_split_rows(path: str | Path, manifest: SplitManifest) -> None:
             lo, hi = -t + 1, (t + steps if task == "trajectory" else 1)
             flag = w[task].to_numpy(dtype=bool, na_value=False)
             _check_rows(wpath, side, rows[flag], np.flatnonzero(flag), lo, hi, n, f"a {task}", column="row")
-            ipath = p / "arrays" / f"{task}-{side}-index.npy"
+            ipath = p / SPLIT_ARRAYS_DIR / task_array_file(task, side, "index")
             if ipath.is_file():
                 index = _load_npy(ipath)
                 if index.ndim != 1 or index.dtype.kind not in "iu":
@@ -386,13 +393,13 @@ def _check_arrays(d: Path, side: str, manifest: SplitManifest, arrays: dict[str,
     for key, shape in shapes.items():
         if arrays[key].shape != shape:
             raise SplitError(f"has shape {arrays[key].shape}; split.json's {side} side needs {shape}",
-                             path=d / f"{key}-{side}.npy")
+                             path=d / side_array_file(key, side))
     want = np.array([[x.row_start, x.row_start + x.n_frames] for x in s.takes], dtype=np.int64).reshape(-1, 2)
     got = np.asarray(arrays["ranges"])
     if not np.array_equal(got, want):
         i = int(np.flatnonzero((got != want).any(axis=1))[0])
         raise SplitError(f"row {i}: [{got[i, 0]}, {got[i, 1]}), split.json's take {s.takes[i].take_id} has "
-                         f"[{want[i, 0]}, {want[i, 1]})", path=d / f"ranges-{side}.npy")
+                         f"[{want[i, 0]}, {want[i, 1]})", path=d / side_array_file("ranges", side))
 
 
 def _check_rows(path: Path, side: str, rows: NDArray[np.int64], where: NDArray[np.int64], lo: int, hi: int,
@@ -410,11 +417,12 @@ def _check_rows(path: Path, side: str, rows: NDArray[np.int64], where: NDArray[n
                      "side's per-frame arrays; make the split again with --force", path=path)
 
 
-def open_folds(path: str | Path, **kwargs: object) -> list[Split]:
+def open_folds(path: str | Path, *, dataset: str | Path | Dataset | None = None,
+               check_dataset: bool = True, verify: bool = False) -> list[Split]:
     """Every ``fold-<i>`` of a split made with folds, in order (arguments as :func:`open_split`)."""
     p = Path(path)
-    found = [(_FOLD.fullmatch(f.parent.name), f) for f in p.glob(f"fold-*/{_SPLIT_JSON}")]
-    folds = [f for _, f in sorted((int(m.group(1)), f) for m, f in found if m is not None)]
+    found = [(split_fold_index(f.parent.name), f) for f in p.glob(f"{SPLIT_FOLD_GLOB}/{SPLIT_JSON}")]
+    folds = [f for _, f in sorted((i, f) for i, f in found if i is not None)]
     if not folds:
         raise SplitError("holds no fold-<i>/split.json", path=p)
-    return [open_split(f.parent, **kwargs) for f in folds]  # type: ignore[arg-type]
+    return [open_split(f.parent, dataset=dataset, check_dataset=check_dataset, verify=verify) for f in folds]

@@ -49,6 +49,7 @@ def counts(ds: Dataset) -> pd.DataFrame:
     rows = []
     levels = (("all", None), ("activity", "activity_id"), ("pairing", "pair"), ("couple", "couple"))
     for level, col in levels:
+        groups: list[tuple[object, pd.DataFrame, pd.DataFrame]]  # (key, takes, handovers)
         if col is None:
             groups = [("all", tk, ho)]
         else:

@@ -67,7 +67,7 @@ def matplotlib_available() -> bool:
     return importlib.util.find_spec("matplotlib") is not None
 
 
-def _figure():  # noqa: ANN202 - matplotlib.figure.Figure, imported lazily
+def _figure():  # matplotlib.figure.Figure, imported lazily
     if not matplotlib_available():
         raise MissingExtraError("plots", "matplotlib", "pip install 'hands-data[plots]'")
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -79,7 +79,7 @@ def _figure():  # noqa: ANN202 - matplotlib.figure.Figure, imported lazily
     return fig
 
 
-def _png(fig, name: str, title: str, data: dict[str, object]) -> FigureData:  # noqa: ANN001
+def _png(fig, name: str, title: str, data: dict[str, object]) -> FigureData:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=FIGURE_DPI, metadata={"Software": None})
     w, h = FIGURE_SIZE_PX
@@ -94,7 +94,7 @@ def _activity_colours(ids: list[str]) -> dict[str, object]:
     return {a: cmap(k % 20) for k, a in enumerate(known)}
 
 
-def _hip_axes(ax, x: str, y: str) -> None:  # noqa: ANN001
+def _hip_axes(ax, x: str, y: str) -> None:
     ax.axhline(0, color="0.8", lw=0.8, zorder=0)
     ax.axvline(0, color="0.8", lw=0.8, zorder=0)
     ax.plot([0], [0], marker="+", color="k", ms=12, mew=2, zorder=5)
@@ -106,7 +106,8 @@ def _hip_axes(ax, x: str, y: str) -> None:  # noqa: ANN001
 
 def transfer_figure(points: pd.DataFrame) -> FigureData:
     """Regions of transfer, top view (right vs front) and front view (right vs up), one dot
-    per handover coloured by activity, with the paper's extents dashed.
+    per handover coloured by activity, with the paper's extents (:data:`~hands_data.stats.paper.PAPER`)
+    dashed.
 
     ``points``: :func:`~hands_data.stats.transfer_points`. ``data``: ``handover_id``,
     ``activity_id`` (arrays, in plotting order) and ``front``, ``right``, ``up`` (m).
@@ -127,10 +128,11 @@ def transfer_figure(points: pd.DataFrame) -> FigureData:
     p = PAPER
     top.axhline(p.rot_front_max_m, ls="--", color="0.3", lw=1)
     top.axvline(p.rot_right_max_m, ls="--", color="0.3", lw=1)
-    top.text(p.rot_right_max_m, p.rot_front_max_m, " paper: 0.45 m right, 0.5 m front",
+    top.text(p.rot_right_max_m, p.rot_front_max_m, f" paper: {p.rot_right_max_m:g} m right, {p.rot_front_max_m:g} m front",
              va="bottom", ha="right", fontsize=9, color="0.3")
-    for yv, txt, ls in ((p.rot_up_min_m, "paper: hip level", "--"), (p.rot_up_max_m, "paper: 0.5 m above", "--"),
-                        (p.rot_up_max_head_m, "paper: 0.8 m (head activities)", ":")):
+    up_min = "hip level" if p.rot_up_min_m == 0 else f"{p.rot_up_min_m:g} m above the hip"
+    for yv, txt, ls in ((p.rot_up_min_m, f"paper: {up_min}", "--"), (p.rot_up_max_m, f"paper: {p.rot_up_max_m:g} m above", "--"),
+                        (p.rot_up_max_head_m, f"paper: {p.rot_up_max_head_m:g} m (head activities)", ":")):
         front.axhline(yv, ls=ls, color="0.3", lw=1)
         front.text(-0.05, yv, txt, va="bottom", ha="left", fontsize=9, color="0.3")
     front.axvline(p.rot_right_max_m, ls="--", color="0.3", lw=1)
@@ -220,8 +222,9 @@ def duration_figure(per_handover: pd.DataFrame, activities: Sequence[str] = ()) 
 
 
 def sync_residual_figure(sync: pd.DataFrame) -> FigureData:
-    """Each take's clap residuals (ms), takes worst first, with the good (10 ms) and fair
-    (20 ms) limits; takes without a sync are marked at zero in red.
+    """Each take's clap residuals (ms), takes worst first, with the sync verdicts' good and fair
+    limits (``GOOD_RESIDUAL_S``, ``FAIR_RESIDUAL_S`` of ``hands_data.sync.matching``: 10 and
+    20 ms); takes without a sync are marked at zero in red.
 
     ``sync``: :func:`~hands_data.stats.sync_quality`. ``data``: ``take_id`` (order drawn),
     ``residuals_ms`` (one array per take) and ``unsynced`` (take ids without a sync).
@@ -237,7 +240,10 @@ def sync_residual_figure(sync: pd.DataFrame) -> FigureData:
     bad = [k + 1 for k, t in enumerate(ids) if t in no_sync]
     if bad:
         ax.scatter(bad, np.zeros(len(bad)), marker="x", s=40, color="red")
-    for yv, txt in ((10, "good ≤ 10 ms"), (20, "fair ≤ 20 ms")):
+    from hands_data.sync.matching import FAIR_RESIDUAL_S, GOOD_RESIDUAL_S  # the verdicts' limits
+
+    good_ms, fair_ms = GOOD_RESIDUAL_S * 1e3, FAIR_RESIDUAL_S * 1e3
+    for yv, txt in ((good_ms, f"good ≤ {good_ms:g} ms"), (fair_ms, f"fair ≤ {fair_ms:g} ms")):
         for sgn in (1, -1):
             ax.axhline(sgn * yv, ls="--", lw=1, color="0.4")
         ax.text(len(ids) + 0.5, yv, txt, ha="right", va="bottom", fontsize=9, color="0.3")

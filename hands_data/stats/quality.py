@@ -170,7 +170,8 @@ def _dof_plan(names: tuple[str, ...], profile: SkeletonProfile) -> _DofPlan:
     plan = _PLANS.get(key)
     if plan is None:
         index = {n: i for i, n in enumerate(names)}
-        tr, rot = [], []
+        tr: list[tuple[int, str]] = []
+        rot: list[tuple[int, str, tuple[str, ...]]] = []
         for jp in profile.joints:
             i = index.get(jp.name)
             if i is None:
@@ -493,7 +494,7 @@ def _build(scans: Sequence[TakeScan], sync: pd.DataFrame, th: QualityThresholds,
                 "min_core_distance_m": s.min_core_distance if s.min_core_distance is not None else np.nan,
                 "close_frames": int(s.close_frames.size),
             })
-        if s.close_frames.size:
+        if s.close_frames.size and s.min_core_distance is not None:  # set together
             findings.append(_finding(
                 s.take_id, "interpenetration", "+".join(a.actor for a in s.actors), "trunks",
                 s.min_core_distance, "m", th.min_core_distance_m, s.close_frames,

@@ -17,6 +17,7 @@ import shutil
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -32,6 +33,9 @@ from .analysis import StatsResult
 from .paper import PAPER_SOURCE, paper_figures
 from .quality import findings_by_take
 from .record import StatsReport
+
+if TYPE_CHECKING:
+    from .figures import FigureData
 
 __all__ = ["REPORT_FILES", "ReportFiles", "build_stats_json", "check_report_folder", "render_html", "render_markdown",
            "render_report", "write_report"]
@@ -312,7 +316,7 @@ def render_html(secs: Sequence[_Section], figures: dict[str, tuple[str, bytes]],
 
 
 # --- stats.json ---------------------------------------------------------------------------------
-def build_stats_json(r: StatsResult, figures: Sequence[object] = (), notes: Sequence[str] = ()) -> StatsReport:
+def build_stats_json(r: StatsResult, figures: Sequence[FigureData] = (), notes: Sequence[str] = ()) -> StatsReport:
     """The validated ``stats.json`` record of a result (``figures``: the :class:`FigureData`
     written, for their names and sizes)."""
     try:
@@ -330,31 +334,31 @@ def build_stats_json(r: StatsResult, figures: Sequence[object] = (), notes: Sequ
             "the dataset holds a missing or non-finite value there", path=r.root) from None
 
 
-def _stats_report(r: StatsResult, figures: Sequence[object], notes: Sequence[str]) -> StatsReport:
+def _stats_report(r: StatsResult, figures: Sequence[FigureData], notes: Sequence[str]) -> StatsReport:
     q = r.quality
     tp = r.transfer_points
-    return StatsReport(
-        tool_version=__version__,
-        dataset={"path": str(r.root), "schema_version": r.schema_version, "tool_version": r.tool_version,
-                 "manifest_sha256": r.manifest_sha256, "takes": r.n_takes, "failed_takes": r.n_failed},
-        thresholds={k: float(v) for k, v in asdict(q.thresholds).items()},
-        paper=_records(paper_figures()),
-        comparison=_records(r.comparison),
-        counts=_records(r.counts),
-        repetitions=_records(r.repetitions),
-        durations=_records(r.durations),
-        transfer_points=_records(tp, ["handover_id", "take_id", "activity_id", "kind", "transfer_frame",
-                                      "front", "right", "up", "x", "y", "z"]),
-        transfer_regions=_records(r.transfer_regions),
-        palm_coverage=_records(r.palm_coverage),
-        sync=_records(r.sync),
-        dof_motion=_records(q.dof_motion),
-        take_quality=_records(q.take_quality),
-        findings=_records(q.findings),
-        figures=[{"name": f.name, "file": f"figures/{f.name}.png", "title": f.title,  # type: ignore[attr-defined]
-                  "width_px": f.width_px, "height_px": f.height_px} for f in figures],  # type: ignore[attr-defined]
-        notes=list(notes),
-    )
+    return StatsReport.model_validate({
+        "tool_version": __version__,
+        "dataset": {"path": str(r.root), "schema_version": r.schema_version, "tool_version": r.tool_version,
+                    "manifest_sha256": r.manifest_sha256, "takes": r.n_takes, "failed_takes": r.n_failed},
+        "thresholds": {k: float(v) for k, v in asdict(q.thresholds).items()},
+        "paper": _records(paper_figures()),
+        "comparison": _records(r.comparison),
+        "counts": _records(r.counts),
+        "repetitions": _records(r.repetitions),
+        "durations": _records(r.durations),
+        "transfer_points": _records(tp, ["handover_id", "take_id", "activity_id", "kind", "transfer_frame",
+                                          "front", "right", "up", "x", "y", "z"]),
+        "transfer_regions": _records(r.transfer_regions),
+        "palm_coverage": _records(r.palm_coverage),
+        "sync": _records(r.sync),
+        "dof_motion": _records(q.dof_motion),
+        "take_quality": _records(q.take_quality),
+        "findings": _records(q.findings),
+        "figures": [{"name": f.name, "file": f"figures/{f.name}.png", "title": f.title,
+                     "width_px": f.width_px, "height_px": f.height_px} for f in figures],
+        "notes": list(notes),
+    })
 
 
 # --- writing ------------------------------------------------------------------------------------

@@ -55,7 +55,7 @@ _AXES = ("x", "y", "z")
 
 
 def _read_parquet(path: Path, *, columns: Sequence[str] | None = None,
-                  schema_only: bool = False):  # noqa: ANN202 - pa.Table or pa.Schema
+                  schema_only: bool = False):  # returns a pa.Table or a pa.Schema
     """A Parquet file of the dataset (memory-mapped), or ``DatasetError`` naming it when it is
     missing, unreadable or not Parquet (a damaged or half-copied dataset)."""
     try:
@@ -348,7 +348,8 @@ def read_take_data(
                 per_frame[name] = _object_column(table.column(name).to_pylist())
     return TakeData(
         take=rec, actors=actors, handovers=list(entry.handovers),
-        utterances=list(entry.utterances), **per_frame,
+        utterances=list(entry.utterances), phase=per_frame["phase"],
+        handover_id=per_frame["handover_id"], holder=per_frame["holder"],
     )
 
 

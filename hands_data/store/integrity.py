@@ -24,7 +24,7 @@ from hands_data.atomic import atomic_write_text, inside_folder, is_temporary, sh
 from hands_data.domain.conventions import SCHEMA_VERSION
 from hands_data.domain.records import DatasetManifest, OutputFile, StatCache, validate_versioned
 from hands_data.errors import DatasetError, OutputLinkError, printable
-from hands_data.io.jsonfile import read_json_object
+from hands_data.io.jsonfile import read_json_object, read_state_file
 from hands_data.store.layout import (
     CARD_NAME,
     FRAMES_DIR,
@@ -215,12 +215,8 @@ class StatCacheView:
 def read_stat_cache(root: Path) -> StatCacheView:
     """The writer's stat cache of ``root``; an empty one (``found=False``) when absent or
     unreadable (everything is then hashed)."""
-    p = root / STAT_CACHE_PATH
-    try:
-        if os.path.islink(p) or p.stat().st_size > _MAX_CACHE_BYTES:
-            return StatCacheView({}, {}, False)
-        cache = StatCache.model_validate_json(p.read_bytes())
-    except (OSError, ValueError):
+    cache = read_state_file(root / STAT_CACHE_PATH, StatCache.model_validate_json, max_bytes=_MAX_CACHE_BYTES)
+    if cache is None:
         return StatCacheView({}, {}, False)
     return StatCacheView(dict(cache.files), dict(cache.sources), True)
 

@@ -1,8 +1,10 @@
 """The on-disk layout of a converted dataset: every path, metadata key and Arrow schema.
 
-Writers (``hands_data.export``, ``hands_data.pipeline.conversion``) and the read side
-(``hands_data.store.dataset``) both take them from here, so the layout is spelled once.
-``docs/dataset.md`` describes it; ``schemas/parquet-*.json`` are generated from it.
+Writers (``hands_data.export``, ``hands_data.pipeline.conversion``, ``hands_data.split.make``)
+and readers (``hands_data.store.dataset``, ``hands_data.split.reader``, ``hands_data.lerobot``,
+``hands_data.models``) all take them from here, so the layout is spelled once.
+``docs/dataset.md`` and ``docs/split.md`` describe it; ``schemas/parquet-*.json`` are
+generated from it.
 
 ```
 OUT/
@@ -13,6 +15,13 @@ OUT/
   frames/part-<take>.<actor>.parquet                                      FRAMES_PATH
   mcap/<take_id>.mcap             MCAP_PATH
   .hands-data/                    STATE_DIR: the writer's lock, holder, journal, stat cache
+  splits/<name>/                  SPLITS_DIR: a split (``hands_data.split``, docs/split.md)
+    split.json  norm.json         SPLIT_JSON (written last), NORM_JSON
+    windows-<side>.parquet        windows_file(side)
+    events-<side>.parquet         events_file(side)
+    arrays/                       SPLIT_ARRAYS_DIR (materialised): COLUMNS_JSON,
+                                  side_array_file(key, side), task_array_file(task, side, kind)
+  splits/<name>/fold-<i>/         split_fold_dir(i): a split made with folds, the files above
 ```
 
 The frames folder is flat and ``pair`` is a column of every file, never a folder name: a
@@ -26,6 +35,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -39,7 +49,9 @@ __all__ = [
     "resolve_source_root", "same_source", "META_JOINTS", "META_SKELETON", "META_VERSION",
     "FRAME_META_COLUMNS", "frames_schema", "TAKES_SCHEMA", "HANDOVERS_SCHEMA",
     "UTTERANCES_SCHEMA", "table_layouts", "STATE_DIR", "LOCK_PATH", "HOLDER_PATH",
-    "JOURNAL_PATH", "STAT_CACHE_PATH",
+    "JOURNAL_PATH", "STAT_CACHE_PATH", "SPLITS_DIR", "SPLIT_JSON", "NORM_JSON", "SPLIT_ARRAYS_DIR",
+    "COLUMNS_JSON", "SPLIT_FOLD_GLOB", "split_fold_dir", "split_fold_index", "windows_file", "events_file",
+    "side_array_file", "task_array_file",
 ]
 
 MANIFEST_NAME = "dataset.json"
@@ -65,6 +77,54 @@ LOCK_PATH = STATE_DIR + "/lock"
 HOLDER_PATH = STATE_DIR + "/holder.json"
 JOURNAL_PATH = STATE_DIR + "/journal.jsonl"
 STAT_CACHE_PATH = STATE_DIR + "/stat-cache.json"
+
+# --- a split: <dataset>/splits/<name>/ (or a folder of the user's); paths relative to it -----
+#: Splits live in this folder of the dataset (``make_split``'s default place).
+SPLITS_DIR = "splits"
+#: The split's manifest (``SplitManifest``, written last: a folder without it is no split).
+SPLIT_JSON = "split.json"
+#: The z-score statistics of the training windows (``NormFile``).
+NORM_JSON = "norm.json"
+#: The materialised arrays (``make_split(materialize=True)``): ``.npy`` files and COLUMNS_JSON.
+SPLIT_ARRAYS_DIR = "arrays"
+#: What every array and column is (``ColumnMap``), in SPLIT_ARRAYS_DIR.
+COLUMNS_JSON = "columns.json"
+#: The fold folders of a split made with folds (:func:`split_fold_dir`), as ``Path.glob`` takes it.
+SPLIT_FOLD_GLOB = "fold-*"
+
+
+def split_fold_dir(fold: int) -> str:
+    """The folder of fold ``fold`` (from 0) of a split made with folds: ``fold-<i>``, relative
+    to the split's folder; it holds the files of a split."""
+    return f"fold-{fold}"
+
+
+def split_fold_index(name: str) -> int | None:
+    """The fold whose folder :func:`split_fold_dir` names ``name``; ``None`` for any other name."""
+    m = re.fullmatch(r"fold-(\d{1,6})", name)
+    return int(m.group(1)) if m else None
+
+
+def windows_file(side: str) -> str:
+    """A side's window table (``train`` or ``test``), relative to the split folder."""
+    return f"windows-{side}.parquet"
+
+
+def events_file(side: str) -> str:
+    """A side's handover events, relative to the split folder."""
+    return f"events-{side}.parquet"
+
+
+def side_array_file(key: str, side: str) -> str:
+    """A side's per-frame array ``key`` (``human``, ``robot``, ``canon``, ``state``, ``ranges``):
+    its file name in SPLIT_ARRAYS_DIR, as COLUMNS_JSON lists it."""
+    return f"{key}-{side}.npy"
+
+
+def task_array_file(task: str, side: str, kind: str) -> str:
+    """A task's per-window array of a side (``kind``: ``index``, ``label`` for timing,
+    ``target`` for rot): its file name in SPLIT_ARRAYS_DIR, as COLUMNS_JSON lists it."""
+    return f"{task}-{side}-{kind}.npy"
 
 #: Frames files' schema metadata: the joint names (JSON list), skeleton id, layout version.
 META_JOINTS = b"hands_data.joint_names"

@@ -32,6 +32,7 @@ from pathlib import Path
 from hands_data.atomic import atomic_write_text, inside_folder
 from hands_data.domain.records import WriterHolder
 from hands_data.errors import DatasetLockedError, ExportError
+from hands_data.io.jsonfile import read_state_file
 from hands_data.store.layout import HOLDER_PATH, LOCK_PATH, STATE_DIR
 
 __all__ = ["WriterLock", "writer_lock", "reader_lock", "read_holder", "lock_is_held"]
@@ -53,13 +54,9 @@ class WriterLock:
 def read_holder(folder: str | Path) -> dict[str, object]:
     """What the writer of ``folder`` (or the last one, if it died) says about itself; ``{}``
     when there is no readable holder file."""
-    p = Path(folder) / HOLDER_PATH
-    try:
-        if os.path.islink(p) or p.stat().st_size > _MAX_HOLDER_BYTES:
-            return {}
-        return WriterHolder.model_validate_json(p.read_bytes()).model_dump()
-    except (OSError, ValueError):
-        return {}
+    holder = read_state_file(Path(folder) / HOLDER_PATH, WriterHolder.model_validate_json,
+                             max_bytes=_MAX_HOLDER_BYTES)
+    return holder.model_dump() if holder is not None else {}
 
 
 def _lock_file(folder: Path) -> Path:

@@ -24,7 +24,7 @@ from hands_data._version import __version__
 from hands_data.atomic import atomic_write_text
 from hands_data.bounded import read_bounded
 from hands_data.errors import DatasetError, OutputExistsError, OutputPlaceError, printable
-from hands_data.store.layout import MANIFEST_NAME, STATE_DIR, TAKES_TABLE
+from hands_data.store.layout import MANIFEST_NAME, NORM_JSON, SPLIT_JSON, STATE_DIR, TAKES_TABLE
 
 __all__ = [
     "MARKER_NAME", "OutputKind", "OutputMarker", "OUTPUT_KINDS", "check_output_folder", "container_of",
@@ -42,7 +42,7 @@ OUTPUT_KINDS: dict[str, str] = {"stats-report": "a stats report", "lerobot": "a 
                                 "run": "a reference-model run"}
 
 #: Files that make a folder a split (``split.json`` beside the windows) or a run.
-_SPLIT_FILES = ("split.json", "norm.json")
+_SPLIT_FILES = (SPLIT_JSON, NORM_JSON)
 
 
 @dataclass(frozen=True)

@@ -30,6 +30,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from hands_data.atomic import atomic_path, atomic_write_text
+from hands_data.domain.conventions import TASKS, Task  # re-exported: a run's tasks
 from hands_data.domain.records import validate_versioned
 from hands_data.errors import RunError
 from hands_data.io.jsonfile import read_json_object
@@ -58,8 +59,6 @@ __all__ = [
 
 #: 1.1: ``split.dataset_manifest_sha256`` (run.json) and ``run.dataset_manifest_sha256`` (metrics.json).
 RUN_SCHEMA_VERSION = "1.1"
-TASKS: tuple[str, ...] = ("trajectory", "rot", "timing")
-Task = Literal["trajectory", "rot", "timing"]
 
 RUN_JSON = "run.json"
 CONFIG_JSON = "config.json"
@@ -160,8 +159,9 @@ class TrajectoryMetrics(_Model):
     n_frames: int
     ar_horizon: int | None
     non_ar: dict[str, TrajectoryBlock] = Field(
-        description="lc_mean (deployable, paper-comparable), posterior_mean (sees the future), zero, copy_last, const_vel")
-    ar: dict[str, TrajectoryBlock] = Field(description="lc_mean, posterior_mean, zero, hold, kalman")
+        description="lc_mean (deployable, paper-comparable), posterior_mean (sees the future), zero (those of "
+                    "svae.eval.latent), copy_last, const_vel")
+    ar: dict[str, TrajectoryBlock] = Field(description="lc_mean, posterior_mean, zero (those of svae.eval.latent), hold, kalman")
     all_frames_non_ar: dict[str, TrajectoryBlock] | None = Field(
         default=None, description="every test trajectory window (svae.eval.frames = all)")
     kalman: KalmanInfo
@@ -355,16 +355,18 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
 
 def _pooled_rows(blocks: Mapping[str, Pooled | None], order: Sequence[str], paper: str, digits: int = 2) -> list[list[str]]:
     """Rows per activity, then overall micro and macro; a missing predictor reads ``n/a``."""
-    first = blocks[order[0]]
-    assert first is not None
+    first = next(b for b in (blocks.get(k) for k in order) if b is not None)  # a baseline at least
     rows = []
 
     def cell(k: str, get: Callable[[Pooled], float | None]) -> str:
         b = blocks.get(k)
         return "n/a" if b is None else _num(get(b), digits)
 
+    def of_activity(act: str) -> Callable[[Pooled], float | None]:
+        return lambda b: b.per_activity.get(act)
+
     for act in first.per_activity:
-        rows.append([act, str(first.n[act])] + [cell(k, lambda b, a=act: b.per_activity.get(a)) for k in order] + [paper])
+        rows.append([act, str(first.n[act])] + [cell(k, of_activity(act)) for k in order] + [paper])
     n = str(sum(first.n.values()))
     rows.append(["**overall (micro)**", n] + [cell(k, lambda b: b.overall_micro) for k in order] + [paper])
     rows.append(["overall (macro)", n] + [cell(k, lambda b: b.overall_macro) for k in order] + [paper])

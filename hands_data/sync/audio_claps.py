@@ -234,7 +234,7 @@ def onset_strength(
     """
     mono, rate = _validate(samples, rate)
     hop, level, strength = _analyse(mono, rate, hop_s, background_s, low_hz, high_hz, n_bands)
-    return np.arange(level.shape[0]) * (hop / rate), level, strength
+    return np.arange(level.shape[0], dtype=np.float64) * (hop / rate), level, strength
 
 
 @dataclass(frozen=True)

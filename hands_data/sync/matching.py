@@ -302,15 +302,7 @@ def synchronize(
     otherwise the result (or the refusal) of the claps stands. A guided result says so in
     its notes.
     """
-    windows: list[tuple[float, float]] | None = None
-    dur = 0.0
-    if clap_windows_s is not None:
-        ws = [(float(a), float(b)) for a, b in clap_windows_s]
-        dur = float(audio_duration_s) if audio_duration_s is not None else max(
-            (b for _, b in ws), default=0.0)
-        windows = _merge_windows(ws, dur)
-        if len(windows) == 1 and windows[0][0] <= 0.0 and windows[0][1] >= dur:
-            windows = None  # the whole track
+    windows, dur = _searched_windows(clap_windows_s, audio_duration_s)
     if not guided_tolerance_s > 0:
         raise ValueError(f"guided_tolerance_s must be positive, got {guided_tolerance_s}")
     kw = {"take": take, "spacing_s": spacing_s, "regularity": regularity,
@@ -327,6 +319,22 @@ def synchronize(
             take, f"{e.reason}; the audio was searched for claps only in {_fmt_windows(windows)} "
                   f"of its {dur:.1f} s (the clap windows; clap_window_s=None searches the whole "
                   f"track)", residual=e.residual) from None
+
+
+def _searched_windows(
+    clap_windows_s: Sequence[tuple[float, float]] | None, audio_duration_s: float | None,
+) -> tuple[list[tuple[float, float]] | None, float]:
+    """The spans of the track searched for claps, merged (``None``: the whole track), and the
+    track's length (default: the end of the last span; 0.0 without spans)."""
+    if clap_windows_s is None:
+        return None, 0.0
+    ws = [(float(a), float(b)) for a, b in clap_windows_s]
+    dur = float(audio_duration_s) if audio_duration_s is not None else max(
+        (b for _, b in ws), default=0.0)
+    windows = _merge_windows(ws, dur)
+    if len(windows) == 1 and windows[0][0] <= 0.0 and windows[0][1] >= dur:
+        return None, dur  # the whole track
+    return windows, dur
 
 
 def _sync_or_guided(
@@ -384,25 +392,16 @@ def _synchronize(
     for name, arr in (("audio", a_t), ("motion", m_t)):
         if not np.all(np.isfinite(arr)):
             raise SyncError(take, f"{name} clap times hold NaN or infinity")
-    kw = {"spacing_s": spacing_s, "regularity": regularity, "isolation_s": isolation_s}
-    a_tri, m_tri = find_triplets(a_t, **kw), find_triplets(m_t, **kw)
+    a_tri = find_triplets(a_t, spacing_s=spacing_s, regularity=regularity, isolation_s=isolation_s)
+    m_tri = find_triplets(m_t, spacing_s=spacing_s, regularity=regularity, isolation_s=isolation_s)
     a_trip, m_trip = a_t[a_tri], m_t[m_tri]
-    unchecked = ""
-    if windows is not None and len(a_trip):
-        lo = np.maximum(a_trip[:, 0] - isolation_s, 0.0)
-        hi = np.minimum(a_trip[:, 2] + isolation_s, duration_s)
-        inside = np.zeros(len(a_trip), dtype=bool)
-        for w0, w1 in windows:
-            inside |= (lo >= w0) & (hi <= w1)
-        if not inside.all():
-            unchecked = (f", {int((~inside).sum())} audio triplets too near a window's inner "
-                         f"edge to check their isolation not used")
-            a_trip = a_trip[inside]
-    found = (f"audio claps {_fmt(a_t)} ({len(a_trip)} triplets{unchecked}), "
-             f"motion claps {_fmt(m_t)} ({len(m_trip)} triplets)")
+    a_trip, unchecked = _checkable_triplets(a_trip, windows, isolation_s, duration_s)
+    found = _Found(take, a_trip, m_trip,
+                   f"audio claps {_fmt(a_t)} ({len(a_trip)} triplets{unchecked}), "
+                   f"motion claps {_fmt(m_t)} ({len(m_trip)} triplets)")
     if len(a_trip) == 0 or len(m_trip) == 0:
         which = "audio" if len(a_trip) == 0 else "motion"
-        raise SyncError(take, f"no clap triplet in the {which} ({found})")
+        raise SyncError(take, f"no clap triplet in the {which} ({found.text})")
 
     matches = [
         _Match(i, j, float(np.mean(a_trip[i] - m_trip[j])))
@@ -410,7 +409,7 @@ def _synchronize(
         if np.max(np.abs(np.diff(a_trip[i]) - np.diff(m_trip[j]))) <= shape_tolerance_s
     ]
     if not matches:
-        raise SyncError(take, f"no audio triplet has the shape of a motion triplet ({found})")
+        raise SyncError(take, f"no audio triplet has the shape of a motion triplet ({found.text})")
     if len(matches) > _MAX_MATCHES:  # the pairing below is quadratic in them
         raise SyncError(take, f"{len(matches)} audio triplets have the shape of a motion "
                               f"triplet (more than {_MAX_MATCHES}): clap triplets are no protocol "
@@ -425,58 +424,106 @@ def _synchronize(
                 span = float(m_trip[q.m][0] - m_trip[p.m][0])
                 if abs(q.offset - p.offset) <= max_drift * span + 2 * shape_tolerance_s:
                     pairs.append((span, p, q))
-    notes: list[str] = []
-    result_kw = {"take": take, "triplets_audio": a_trip, "triplets_motion": m_trip}
-    tol = 2 * shape_tolerance_s
     if pairs:
-        pairs.sort(key=lambda x: -x[0])
-        span, p, q = pairs[0]
-        for _, p2, _q2 in pairs[1:]:
-            if abs(p2.offset - p.offset) > tol + max_drift * span:
-                raise SyncError(
-                    take, f"ambiguous: two triplet pairings give offsets {p.offset:.3f} s and "
-                          f"{p2.offset:.3f} s ({found})")
-        a_use = np.concatenate([a_trip[p.a], a_trip[q.a]])
-        m_use = np.concatenate([m_trip[p.m], m_trip[q.m]])
-        slope, intercept = _fit_line(m_use, a_use)
-        drift = slope - 1.0
-        if abs(drift) > max_drift:
-            raise SyncError(take, f"fitted drift {drift * 1e6:.0f} ppm exceeds {max_drift_ppm:.0f} ppm ({found})")
-        residuals = a_use - (intercept + slope * m_use)
-        worst = float(np.max(np.abs(residuals)))
-        verdict: Verdict = (
-            "good" if worst <= good_residual_s else "fair" if worst <= fair_residual_s else "poor"
-        )
-        if verdict == "poor":
-            notes.append(f"largest clap residual {worst * 1e3:.1f} ms exceeds {fair_residual_s * 1e3:.0f} ms")
-        extra_a = len(a_trip) - 2
-        extra_m = len(m_trip) - 2
-        if extra_a > 0 or extra_m > 0:
-            notes.append(f"unmatched triplets: {extra_a} in the audio, {extra_m} in the motion")
-        return SyncResult(offset_s=float(intercept), drift=float(drift), audio_claps_s=a_use,
-                          motion_claps_s=m_use, residuals_s=residuals, verdict=verdict,
-                          notes=tuple(notes), **result_kw)
+        return _two_triplet_sync(found, pairs, tol=2 * shape_tolerance_s, max_drift_ppm=max_drift_ppm,
+                                 good_residual_s=good_residual_s, fair_residual_s=fair_residual_s)
+    return _one_triplet_sync(found, matches, tol=2 * shape_tolerance_s, fair_residual_s=fair_residual_s)
 
-    # one triplet only: the offset is measurable, the drift is not
+
+@dataclass(frozen=True)
+class _Found:
+    """The triplets of a sync (audio, motion: ``(T, 3)`` seconds), and what its errors say
+    was found."""
+
+    take: str | None
+    a_trip: NDArray[np.float64]
+    m_trip: NDArray[np.float64]
+    text: str
+
+
+def _checkable_triplets(
+    a_trip: NDArray[np.float64], windows: list[tuple[float, float]] | None, isolation_s: float,
+    duration_s: float,
+) -> tuple[NDArray[np.float64], str]:
+    """The audio triplets whose claps and the ``isolation_s`` on each side lie within one
+    searched span (or reach the track's start or end), and a note on those left out."""
+    if windows is None or not len(a_trip):
+        return a_trip, ""
+    lo = np.maximum(a_trip[:, 0] - isolation_s, 0.0)
+    hi = np.minimum(a_trip[:, 2] + isolation_s, duration_s)
+    inside = np.zeros(len(a_trip), dtype=bool)
+    for w0, w1 in windows:
+        inside |= (lo >= w0) & (hi <= w1)
+    if inside.all():
+        return a_trip, ""
+    return a_trip[inside], (f", {int((~inside).sum())} audio triplets too near a window's inner "
+                            f"edge to check their isolation not used")
+
+
+def _verdict(worst: float, good_residual_s: float, fair_residual_s: float) -> Verdict:
+    return "good" if worst <= good_residual_s else "fair" if worst <= fair_residual_s else "poor"
+
+
+def _two_triplet_sync(
+    found: _Found, pairs: list[tuple[float, _Match, _Match]], *, tol: float, max_drift_ppm: float,
+    good_residual_s: float, fair_residual_s: float,
+) -> SyncResult:
+    """The least-squares fit over the 6 claps of the widest consistent pair of matches;
+    raises when another pair gives a different offset or the drift is too large."""
+    take, a_trip, m_trip = found.take, found.a_trip, found.m_trip
+    max_drift = max_drift_ppm * 1e-6
+    notes: list[str] = []
+    pairs.sort(key=lambda x: -x[0])
+    span, p, q = pairs[0]
+    for _, p2, _q2 in pairs[1:]:
+        if abs(p2.offset - p.offset) > tol + max_drift * span:
+            raise SyncError(
+                take, f"ambiguous: two triplet pairings give offsets {p.offset:.3f} s and "
+                      f"{p2.offset:.3f} s ({found.text})")
+    a_use = np.concatenate([a_trip[p.a], a_trip[q.a]])
+    m_use = np.concatenate([m_trip[p.m], m_trip[q.m]])
+    slope, intercept = _fit_line(m_use, a_use)
+    drift = slope - 1.0
+    if abs(drift) > max_drift:
+        raise SyncError(take, f"fitted drift {drift * 1e6:.0f} ppm exceeds {max_drift_ppm:.0f} ppm ({found.text})")
+    residuals = a_use - (intercept + slope * m_use)
+    worst = float(np.max(np.abs(residuals)))
+    verdict = _verdict(worst, good_residual_s, fair_residual_s)
+    if verdict == "poor":
+        notes.append(f"largest clap residual {worst * 1e3:.1f} ms exceeds {fair_residual_s * 1e3:.0f} ms")
+    extra_a = len(a_trip) - 2
+    extra_m = len(m_trip) - 2
+    if extra_a > 0 or extra_m > 0:
+        notes.append(f"unmatched triplets: {extra_a} in the audio, {extra_m} in the motion")
+    return SyncResult(offset_s=float(intercept), drift=float(drift), audio_claps_s=a_use,
+                      motion_claps_s=m_use, residuals_s=residuals, verdict=verdict,
+                      notes=tuple(notes), take=take, triplets_audio=a_trip, triplets_motion=m_trip)
+
+
+def _one_triplet_sync(found: _Found, matches: list[_Match], *, tol: float,
+                      fair_residual_s: float) -> SyncResult:
+    """One triplet only: the offset is measurable, the drift is not (``offset-only``); raises
+    when single matches disagree on the offset."""
+    a_trip, m_trip = found.a_trip, found.m_trip
     offsets = np.array([x.offset for x in matches])
     if np.ptp(offsets) > tol:
         raise SyncError(
-            take, "ambiguous: single triplets match with different offsets "
-                  f"{', '.join(f'{o:.3f}' for o in sorted(offsets))} s ({found})")
+            found.take, "ambiguous: single triplets match with different offsets "
+                        f"{', '.join(f'{o:.3f}' for o in sorted(offsets))} s ({found.text})")
     best = min(matches, key=lambda x: float(np.max(np.abs(
         np.diff(a_trip[x.a]) - np.diff(m_trip[x.m])))))
     a_use, m_use = a_trip[best.a], m_trip[best.m]
     offset = float(np.mean(a_use - m_use))
     residuals = a_use - (offset + m_use)
-    notes.append(
+    notes = [
         "offset only: one clap triplet matched (audio "
-        f"{_fmt(a_use)}, motion {_fmt(m_use)}); drift not measured, assumed 0 ppm")
+        f"{_fmt(a_use)}, motion {_fmt(m_use)}); drift not measured, assumed 0 ppm"]
     worst = float(np.max(np.abs(residuals)))
     if worst > fair_residual_s:
         notes.append(f"largest clap residual {worst * 1e3:.1f} ms exceeds {fair_residual_s * 1e3:.0f} ms")
     return SyncResult(offset_s=offset, drift=0.0, audio_claps_s=a_use, motion_claps_s=m_use,
                       residuals_s=residuals, verdict="offset-only", notes=tuple(notes),
-                      **result_kw)
+                      take=found.take, triplets_audio=a_trip, triplets_motion=m_trip)
 
 
 class _GMatch(NamedTuple):
@@ -496,9 +543,9 @@ def _guided_matches(events: NDArray[np.float64], m_trip: NDArray[np.float64],
     out: list[_GMatch] = []
     for mi, tri in enumerate(m_trip):
         gaps = np.diff(tri[list(which)])
-        chains = [(i,) for i in range(events.size)]
+        chains: list[tuple[int, ...]] = [(i,) for i in range(events.size)]
         for g in gaps:
-            nxt = []
+            nxt: list[tuple[int, ...]] = []
             for c in chains:
                 lo, hi = np.searchsorted(events, [events[c[-1]] + g - tolerance_s,
                                                   events[c[-1]] + g + tolerance_s])
@@ -534,14 +581,7 @@ def _guided(
     m_t = np.sort(np.asarray(motion_claps_s, dtype=np.float64).ravel())
     if not (np.all(np.isfinite(cands)) and np.all(np.isfinite(claps)) and np.all(np.isfinite(m_t))):
         raise SyncError(take, "clap times hold NaN or infinity")
-    # one event per clap: a candidate within 5 ms of a clap is that clap
-    if claps.size and cands.size:
-        near = np.abs(cands[:, None] - claps[None, :]).min(axis=1) <= _SAME_EVENT_S
-        cands = cands[~near]
-    events = np.concatenate([claps, cands])
-    from_cands = np.concatenate([np.zeros(claps.size, bool), np.ones(cands.size, bool)])
-    order = np.argsort(events, kind="stable")
-    events, from_cands = events[order], from_cands[order]
+    events, from_cands = _guided_events(claps, cands)
     m_trip = m_t[find_triplets(m_t, spacing_s=spacing_s, regularity=regularity,
                                isolation_s=isolation_s)]
     if len(m_trip) < 2 or events.size < 5:
@@ -550,20 +590,7 @@ def _guided(
     if full is None:
         return None
     max_drift = max_drift_ppm * 1e-6
-
-    def consistent(ps: list[_GMatch], qs: list[_GMatch]) -> list[tuple[float, _GMatch, _GMatch]]:
-        out = []
-        for a in ps:
-            for b in qs:
-                first, second = (a, b) if a.m < b.m else (b, a)
-                if first.m == second.m or events[first.idx[-1]] >= events[second.idx[0]]:
-                    continue
-                span = float(m_trip[second.m][0] - m_trip[first.m][0])
-                if abs(second.offset - first.offset) <= max_drift * span + 2 * tolerance_s:
-                    out.append((span, first, second))
-        return out
-
-    pairs = consistent(full, full)
+    pairs = _consistent(full, full, events, m_trip, max_drift, tolerance_s)
     partial = False
     if not pairs:  # a whole triplet at one end, two of the three claps at the other
         part: list[_GMatch] = []
@@ -572,22 +599,11 @@ def _guided(
             if got is None:
                 return None
             part.extend(got)
-        pairs = consistent(full, part)
+        pairs = _consistent(full, part, events, m_trip, max_drift, tolerance_s)
         partial = True
     if not pairs:
         return None
-    widest = max(x[0] for x in pairs)
-    best = None
-    for span, a, b in pairs:
-        if span < widest:
-            continue
-        idx = np.array(a.idx + b.idx)
-        m_use = np.concatenate([m_trip[a.m][list(a.which)], m_trip[b.m][list(b.which)]])
-        slope, intercept = _fit_line(m_use, events[idx])
-        rms = float(np.sqrt(np.mean((events[idx] - (intercept + slope * m_use)) ** 2)))
-        if best is None or rms < best[0]:
-            best = (rms, a, b, slope, intercept, idx, m_use)
-    _, a, b, slope, intercept, idx, m_use = best
+    a, b, slope, intercept, idx, m_use = _best_pairing(pairs, events, m_trip)
     # every consistent pairing must lie on the chosen line (its matches' mean audio - motion
     # at their motion time), or which one is meant is unknowable
     for span, a2, b2 in pairs:
@@ -603,9 +619,7 @@ def _guided(
     a_use = events[idx]
     residuals = a_use - (intercept + slope * m_use)
     worst = float(np.max(np.abs(residuals)))
-    verdict: Verdict = (
-        "good" if worst <= good_residual_s else "fair" if worst <= fair_residual_s else "poor"
-    )
+    verdict = _verdict(worst, good_residual_s, fair_residual_s)
     used = from_cands[idx]
     notes = [f"guided: the audio triplets were matched to the motion triplets' gaps among the "
              f"claps and the clap candidates ({int(used.sum())} of the {idx.size} claps are "
@@ -622,6 +636,57 @@ def _guided(
                       notes=tuple(notes), take=take,
                       triplets_audio=np.stack([events[list(g.idx)] for g in (a, b) if len(g.idx) == 3]),
                       triplets_motion=m_trip)
+
+
+def _guided_events(claps: NDArray[np.float64], cands: NDArray[np.float64]
+                   ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """The claps and the candidates as one sorted list of events, one per clap (a candidate
+    within 5 ms of a clap is that clap), and which events are candidates."""
+    if claps.size and cands.size:
+        near = np.abs(cands[:, None] - claps[None, :]).min(axis=1) <= _SAME_EVENT_S
+        cands = cands[~near]
+    events = np.concatenate([claps, cands])
+    from_cands = np.concatenate([np.zeros(claps.size, bool), np.ones(cands.size, bool)])
+    order = np.argsort(events, kind="stable")
+    return events[order], from_cands[order]
+
+
+def _consistent(ps: list[_GMatch], qs: list[_GMatch], events: NDArray[np.float64],
+                m_trip: NDArray[np.float64], max_drift: float, tolerance_s: float,
+                ) -> list[tuple[float, _GMatch, _GMatch]]:
+    """The pairs of guided matches (one of ``ps``, one of ``qs``; earlier motion triplet
+    first) of two motion triplets that keep the time order and whose offsets agree within
+    the drift over their span; with the span."""
+    out = []
+    for a in ps:
+        for b in qs:
+            first, second = (a, b) if a.m < b.m else (b, a)
+            if first.m == second.m or events[first.idx[-1]] >= events[second.idx[0]]:
+                continue
+            span = float(m_trip[second.m][0] - m_trip[first.m][0])
+            if abs(second.offset - first.offset) <= max_drift * span + 2 * tolerance_s:
+                out.append((span, first, second))
+    return out
+
+
+def _best_pairing(
+    pairs: list[tuple[float, _GMatch, _GMatch]], events: NDArray[np.float64], m_trip: NDArray[np.float64],
+) -> tuple[_GMatch, _GMatch, float, float, NDArray[np.intp], NDArray[np.float64]]:
+    """Of the widest consistent pairs, the one whose line fits its claps best: its matches,
+    ``slope``, ``intercept``, the audio events it uses and their motion claps."""
+    widest = max(x[0] for x in pairs)
+    best = None
+    for span, a, b in pairs:
+        if span < widest:
+            continue
+        idx = np.array(a.idx + b.idx)
+        m_use = np.concatenate([m_trip[a.m][list(a.which)], m_trip[b.m][list(b.which)]])
+        slope, intercept = _fit_line(m_use, events[idx])
+        rms = float(np.sqrt(np.mean((events[idx] - (intercept + slope * m_use)) ** 2)))
+        if best is None or rms < best[0]:
+            best = (rms, a, b, slope, intercept, idx, m_use)
+    assert best is not None
+    return best[1:]
 
 
 def _fit_line(x: NDArray[np.float64], y: NDArray[np.float64]) -> tuple[float, float]:

@@ -24,7 +24,7 @@ from hands_data.synth.poses import (
     yaw_pitch_deg,
 )
 from hands_data.synth.records import ParticipantSpec, Timeline
-from hands_data.synth.skeleton import fk_frames, make_motion, scaled_skeleton
+from hands_data.synth.skeleton import ScaledSkeleton, fk_frames, make_motion, scaled_skeleton
 
 __all__ = ["Motions", "make_motions"]
 
@@ -65,39 +65,120 @@ class Motions:
     transfer_points: list[tuple[float, float, float]]
 
 
+@dataclass
+class _Pose:
+    """An actor's motion being built (body frame): local rotations ``(F, J, 3, 3)``, root
+    positions ``(F, 3)`` and the world joint positions of the frame-0 pose ``(J, 3)``."""
+
+    skel: ScaledSkeleton
+    rot: NDArray[np.float64]
+    root: NDArray[np.float64]
+    rest: NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class _Places:
+    """The primary's palm places and the body points the rest is placed by (body frame)."""
+
+    side_r: NDArray[np.float64]
+    side_l: NDArray[np.float64]
+    clap_c: NDArray[np.float64]
+    half_open: float
+    act_c: NDArray[np.float64]
+    act_n: NDArray[np.float64]
+    head: NDArray[np.float64]
+    sh_r: NDArray[np.float64]
+    hip_r: NDArray[np.float64]
+    hip_c: NDArray[np.float64]
+
+    def palm(self, name: str, right: bool, meets: Sequence[NDArray[np.float64]]
+             ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Position and normal of a palm keyframe place (``side``, ``preclap``, ``act``, ``meet:<i>``)."""
+        if name == "side":
+            return (self.side_r, _EX) if right else (self.side_l, -_EX)
+        if name == "preclap":
+            return (self.clap_c - self.half_open * _EX, _EX) if right else (self.clap_c + self.half_open * _EX, -_EX)
+        if name == "act":
+            return self.act_c, self.act_n
+        k = int(name.split(":")[1])
+        return meets[k], -_UP
+
+
+@dataclass
+class _Seated(_Pose):
+    """The robot participant's pose, with its chest's turn, its left axis, its palms' rest
+    places on the thighs and the right palm's normals at rest and at a meeting point."""
+
+    chest_rot: NDArray[np.float64]
+    left: NDArray[np.float64]
+    rest_palm: dict[str, NDArray[np.float64]]
+    n_rest: NDArray[np.float64]
+    n_meet: NDArray[np.float64]
+
+
+_UP = np.array([0.0, 1.0, 0.0])
+_EX = np.array([1.0, 0.0, 0.0])
+_SPINE = ("Spine", "Spine1", "Spine2", "Spine3", "Spine4")
+
+
 def make_motions(plan: Timeline, act: Activity, primary: ParticipantSpec, robot: ParticipantSpec,
                  rng: np.random.Generator) -> Motions:
     """Both actors' motions for a timeline; everything is built in the primary's body frame
     (x left, y up, z forward, floor at y = 0) and placed in the world at the end."""
     period = plan.frame_period_ns / NS_PER_S
-    f = plan.n_frames
-    t = np.arange(f) * period
+    t = np.arange(plan.n_frames) * period
     sp, sr = scaled_skeleton(primary.scale), scaled_skeleton(robot.scale)
-    jp, jr = len(sp.names), len(sr.names)
-    up = np.array([0.0, 1.0, 0.0])
-    ex = np.array([1.0, 0.0, 0.0])
 
     # ---- placement in the world (applied to both roots at the end)
     yaw0 = rng.uniform(-5.0, 5.0)
     place_rot = rot_deg("Y", yaw0)
     place_pos = np.array([rng.uniform(-0.05, 0.05), 0.0, rng.uniform(-0.05, 0.05)])
 
-    # ---- primary: standing, breathing, swaying (spine), feet on the floor
-    rp = _identity(f, jp)
+    p = _standing_primary(sp, t, rng)
+    places = _primary_places(p, act, primary.scale, rng)
+    r = _seated_robot(sr, plan, t, places, rng)
+    centres, meets_p, meets_r = _meeting_points(plan, act, p, r, places, primary.scale)
+    transfer_points: list[tuple[float, float, float]] = []
+    for m in centres:
+        x, y, z = (float(v) for v in place_rot @ m + place_pos)
+        transfer_points.append((x, y, z))
+    palms = _primary_palm_targets(plan, act, t, places, meets_p, primary.scale, rng)
+    _primary_arms_gaze_fingers(plan, act, t, p, places, palms, rng)
+    _robot_arms_gaze_fingers(plan, t, r, meets_r, palms[0], rng)
+
+    # ---- into the world
+    p.rot[:, 0] = place_rot @ p.rot[:, 0]
+    r.rot[:, 0] = place_rot @ r.rot[:, 0]
+    p_root = p.root @ place_rot.T + place_pos
+    r_root = r.root @ place_rot.T + place_pos
+    return Motions(
+        primary=make_motion(sp, p.rot, p_root, plan.frame_period_ns, "primary"),
+        robot=make_motion(sr, r.rot, r_root, plan.frame_period_ns, "robot"),
+        transfer_points=transfer_points,
+    )
+
+
+def _standing_primary(sp: ScaledSkeleton, t: np.ndarray, rng: np.random.Generator) -> _Pose:
+    """The primary standing, breathing and swaying (spine), feet on the floor."""
+    f = t.shape[0]
+    rp = _identity(f, len(sp.names))
     standing_legs(rp, sp)
     sway_x = slow_noise(rng, t, 1.2, (0.08, 0.25))
     sway_z = slow_noise(rng, t, 0.8, (0.08, 0.25))
     breath = 0.5 * np.sin(2 * np.pi * rng.uniform(0.2, 0.3) * t + rng.uniform(0, 2 * np.pi))
-    for k, name in enumerate(("Spine", "Spine1", "Spine2", "Spine3", "Spine4")):
+    for k, name in enumerate(_SPINE):
         bx = sway_x / 5 + (breath if 1 <= k <= 3 else 0.0)
         rp[:, sp.i(name)] = rot_deg("X", bx) @ rot_deg("Z", sway_z / 5)
     feet = fk_frames(sp, rp[:1], np.zeros((1, 3)))[1][0]
     root_y = -0.5 * (feet[sp.i("LeftToeBase"), 1] + feet[sp.i("RightToeBase"), 1])
     p_root = np.broadcast_to(np.array([0.0, root_y, 0.0]), (f, 3)).copy()
     rest_p = fk_frames(sp, rp[:1], p_root[:1])[1][0]  # places are taken from the frame-0 pose
+    return _Pose(sp, rp, p_root, rest_p)
 
-    # ---- primary's places (body frame)
-    sc = primary.scale
+
+def _primary_places(p: _Pose, act: Activity, sc: float, rng: np.random.Generator) -> _Places:
+    """The primary's places (body frame), from its frame-0 pose; ``sc``: its scale."""
+    sp, rest_p = p.skel, p.rest
     sh_r, sh_l = rest_p[sp.i("RightArm")], rest_p[sp.i("LeftArm")]
     side_r = sh_r + np.array([-0.035, -0.555, 0.05]) * sc
     side_l = sh_l + np.array([0.035, -0.555, 0.05]) * sc
@@ -106,7 +187,7 @@ def make_motions(plan: Timeline, act: Activity, primary: ParticipantSpec, robot:
     clap_c = chest + np.array([0.0, -0.02, 0.30]) * sc
     half_open = _CLAP_OPEN_M * sc / 2
     if act.height is None:
-        act_c, act_n = side_r, ex
+        act_c, act_n = side_r, _EX
     else:
         base = chest if act.height.value == "torso" else head + np.array([0.0, 0.03, 0.0]) * sc
         if act.distance is not None and act.distance.value == "on-body":
@@ -117,12 +198,18 @@ def make_motions(plan: Timeline, act: Activity, primary: ParticipantSpec, robot:
             lift = -0.08 * sc if act.height.value == "head" else 0.0  # top of a large stroke ~ head top
             act_c = np.array([-0.15 * sc, base[1] + lift, rng.uniform(0.36, 0.46) * sc])
             act_n = np.array([0.0, 0.0, 1.0])
-    hip_r = rest_p[sp.i("RightUpLeg")]
-    hip_c = rest_p[sp.i("Hips")]
+    return _Places(side_r=side_r, side_l=side_l, clap_c=clap_c, half_open=half_open, act_c=act_c,
+                   act_n=act_n, head=head, sh_r=sh_r, hip_r=rest_p[sp.i("RightUpLeg")],
+                   hip_c=rest_p[sp.i("Hips")])
 
-    # ---- robot: seated behind-right; its right shoulder at the primary's hip height, ~20 cm to
-    # the right of the primary's right hip joint, pelvis turned out, chest turned back forward
-    sc_r = robot.scale
+
+def _seated_robot(sr: ScaledSkeleton, plan: Timeline, t: np.ndarray, places: _Places,
+                  rng: np.random.Generator) -> _Seated:
+    """The robot participant seated behind-right; its right shoulder at the primary's hip
+    height, ~20 cm to the right of the primary's right hip joint, pelvis turned out, chest
+    turned back forward; its hands resting on its thighs."""
+    f = t.shape[0]
+    hip_r, hip_c = places.hip_r, places.hip_c
     yaw_pelvis = rng.uniform(-61.0, -49.0)
     yaw_chest = rng.uniform(4.0, 16.0)
     lean = rng.uniform(2.0, 6.0)
@@ -131,7 +218,7 @@ def make_motions(plan: Timeline, act: Activity, primary: ParticipantSpec, robot:
         hip_c[1] + rng.uniform(-0.015, 0.015),
         hip_c[2] - 0.23 + rng.uniform(-0.02, 0.02),
     ])
-    rr = _identity(f, jr)
+    rr = _identity(f, len(sr.names))
     rr[:, 0] = rot_deg("Y", yaw_pelvis)
     twist = (yaw_chest - yaw_pelvis) / 5
     r_breath = 0.5 * np.sin(2 * np.pi * rng.uniform(0.2, 0.3) * t + rng.uniform(0, 2 * np.pi))
@@ -140,7 +227,7 @@ def make_motions(plan: Timeline, act: Activity, primary: ParticipantSpec, robot:
     reach_w = np.zeros(f)
     for h in plan.handovers:
         reach_w = np.maximum(reach_w, window(t, h.start, h.end, 0.5 * (h.end - h.start)))
-    for k, name in enumerate(("Spine", "Spine1", "Spine2", "Spine3", "Spine4")):
+    for k, name in enumerate(_SPINE):
         bx = (lean if k < 2 else 0.0) + (r_breath if 1 <= k <= 3 else 0.0) + 1.5 * reach_w + r_sway / 5
         rr[:, sr.i(name)] = rot_deg("X", bx) @ rot_deg("Y", np.full(f, twist))
     base_r = fk_frames(sr, rr[:1], np.zeros((1, 3)))[1][0]
@@ -150,30 +237,40 @@ def make_motions(plan: Timeline, act: Activity, primary: ParticipantSpec, robot:
     r_root = np.broadcast_to(r_root0, (f, 3)).copy()
     rest_r = fk_frames(sr, rr[:1], r_root[:1])[1][0]
     chest_rot_r = rot_deg("Y", yaw_chest)
-    r_left = chest_rot_r @ ex
+    r_left = chest_rot_r @ _EX
     r_rest_palm = {}
     for side, along in (("Left", 0.35), ("Right", 0.6)):
         # right hand on the right thigh; left hand on the left thigh near the hip (the pelvis is
         # turned away from the chest, so further forward would cross the body)
         hj, kn = rest_r[sr.i(f"{side}UpLeg")], rest_r[sr.i(f"{side}Leg")]
-        r_rest_palm[side] = hj + along * (kn - hj) + up * 0.085 * sc_r
+        r_rest_palm[side] = hj + along * (kn - hj) + _UP * 0.085 * sr.scale
     inward_r = r_left  # for the robot's right hand, inward is the robot's left
-    n_rest_r = unit(-up + 0.4 * inward_r)
-    n_meet_r = unit(up + 0.4 * inward_r)
+    return _Seated(sr, rr, r_root, rest_r, chest_rot=chest_rot_r, left=r_left, rest_palm=r_rest_palm,
+                   n_rest=unit(-_UP + 0.4 * inward_r), n_meet=unit(_UP + 0.4 * inward_r))
 
-    # ---- meeting points (body frame), kept within both people's reach
-    reach_p = (np.linalg.norm(sp.offsets[sp.i("RightForeArm")]) + np.linalg.norm(sp.offsets[sp.i("RightHand")])
-               + np.linalg.norm(sp.palm_local("Right")))
-    reach_r = (np.linalg.norm(sr.offsets[sr.i("RightForeArm")]) + np.linalg.norm(sr.offsets[sr.i("RightHand")])
-               + np.linalg.norm(sr.palm_local("Right")))
-    r_sh = rest_r[sr.i("RightArm")]
+
+def _arm_reach(skel: ScaledSkeleton) -> float:
+    """Elbow to palm of the right arm (forearm, hand and the palm point), metres."""
+    return float(np.linalg.norm(skel.offsets[skel.i("RightForeArm")])
+                 + np.linalg.norm(skel.offsets[skel.i("RightHand")])
+                 + np.linalg.norm(skel.palm_local("Right")))
+
+
+def _meeting_points(
+    plan: Timeline, act: Activity, p: _Pose, r: _Seated, places: _Places, sc: float,
+) -> tuple[list[NDArray[np.float64]], list[NDArray[np.float64]], list[NDArray[np.float64]]]:
+    """Each segment's meeting point (body frame), kept within both people's reach, and the
+    primary's and the robot's palm targets there (the object between them)."""
+    reach_p, reach_r = _arm_reach(p.skel), _arm_reach(r.skel)
+    r_sh = r.rest[r.skel.i("RightArm")]
+    sh_r, up = places.sh_r, _UP
     off = act.object_diameter_m / 2 + 0.01
-    meets_p, meets_r, transfer_points = [], [], []
+    centres, meets_p, meets_r = [], [], []
     head_level = act.height is not None and act.height.value == "head"
     mid_air = act.distance is not None and act.distance.value == "mid-air"
     for h in plan.handovers:
-        m = hip_r + np.array([-0.12 * sc, (0.10 + (0.08 if head_level else 0.0)) * sc,
-                              (0.24 + (0.04 if mid_air else 0.0)) * sc]) + np.array(h.meet_jitter)
+        m = places.hip_r + np.array([-0.12 * sc, (0.10 + (0.08 if head_level else 0.0)) * sc,
+                                     (0.24 + (0.04 if mid_air else 0.0)) * sc]) + np.array(h.meet_jitter)
         for _ in range(3):
             d = (m - off * up) - r_sh
             if np.linalg.norm(d) > 0.86 * reach_r:
@@ -183,23 +280,25 @@ def make_motions(plan: Timeline, act: Activity, primary: ParticipantSpec, robot:
                 m = m - unit(d) * (np.linalg.norm(d) - 0.9 * reach_p)
         meets_p.append(m + off * up)
         meets_r.append(m - off * up)
-        transfer_points.append(tuple(float(x) for x in place_rot @ m + place_pos))
+        centres.append(m)
+    return centres, meets_p, meets_r
 
-    # ---- primary palm targets
-    def place(name: str, right: bool) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        if name == "side":
-            return (side_r, ex) if right else (side_l, -ex)
-        if name == "preclap":
-            return (clap_c - half_open * ex, ex) if right else (clap_c + half_open * ex, -ex)
-        if name == "act":
-            return act_c, act_n
-        k = int(name.split(":")[1])
-        return meets_p[k], -up
+
+_Palms = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
+
+
+def _primary_palm_targets(
+    plan: Timeline, act: Activity, t: np.ndarray, places: _Places,
+    meets_p: Sequence[NDArray[np.float64]], sc: float, rng: np.random.Generator,
+) -> _Palms:
+    """The primary's palm targets ``(right pos, right normal, left pos, left normal)``: the
+    keyframed places, the activity's oscillation, the claps and a common wobble."""
+    f = t.shape[0]
 
     def keyed_places(keys: Sequence[tuple[float, str]], right: bool
                      ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         kt = [k[0] for k in keys]
-        pv = [place(k[1], right) for k in keys]
+        pv = [places.palm(k[1], right, meets_p) for k in keys]
         pos = keyed(t, kt, np.array([p for p, _ in pv]))
         nrm = unit(keyed(t, kt, np.array([n for _, n in pv])))
         return pos, nrm
@@ -225,13 +324,21 @@ def make_motions(plan: Timeline, act: Activity, primary: ParticipantSpec, robot:
         u = np.clip((t - c) / hw, -1.0, 1.0)
         close += np.cos(0.5 * np.pi * u) ** 2
     delta = (_CLAP_OPEN_M - _CLAP_CLOSED_M) * sc / 2 * close
-    pr_pos = pr_pos + delta[:, None] * ex
-    pl_pos = pl_pos - delta[:, None] * ex
+    pr_pos = pr_pos + delta[:, None] * _EX
+    pl_pos = pl_pos - delta[:, None] * _EX
     wobble = np.stack([slow_noise(rng, t, 0.004, (0.1, 0.4)) for _ in range(3)], axis=-1)
-    pr_pos, pl_pos = pr_pos + wobble, pl_pos + wobble
+    return pr_pos + wobble, pr_n, pl_pos + wobble, pl_n
 
-    # ---- primary IK
-    w_rot, w_pos = fk_frames(sp, rp, p_root)
+
+def _primary_arms_gaze_fingers(
+    plan: Timeline, act: Activity, t: np.ndarray, p: _Pose, places: _Places,
+    palms: _Palms, rng: np.random.Generator,
+) -> None:
+    """Set the primary's arms (IK to the palm targets), gaze and finger curls in ``p.rot``."""
+    sp, rp, sc = p.skel, p.rot, p.skel.scale
+    f = t.shape[0]
+    pr_pos, pr_n, pl_pos, pl_n = palms
+    w_rot, w_pos = fk_frames(sp, rp, p.root)
     for side, pos, nrm, s in (("Right", pr_pos, pr_n, -1.0), ("Left", pl_pos, pl_n, 1.0)):
         # elbow down and out; further out for hands above the shoulder (less humeral rotation)
         high = np.clip((pos[:, 1] - w_pos[:, sp.i(f"{side}Arm"), 1]) / (0.25 * sc) + 0.3, 0.0, 1.0)
@@ -243,9 +350,10 @@ def make_motions(plan: Timeline, act: Activity, primary: ParticipantSpec, robot:
     gaze_w = np.zeros(f)
     for h in plan.handovers:
         gaze_w = np.maximum(gaze_w, 0.8 * window(t, h.transfer - 1.0, h.transfer + 0.5, 0.4))
-    if mid_air:
+    if act.distance is not None and act.distance.value == "mid-air":
         for a0, a1 in plan.activity:
             gaze_w = np.maximum(gaze_w, 0.7 * window(t, a0, a1, 0.5))
+    head = places.head
     ahead = head + np.array([0.0, -0.1, 2.0])
     target = ahead[None] + gaze_w[:, None] * (pr_pos - ahead[None])
     yaw, pitch = yaw_pitch_deg(target - head[None])
@@ -256,45 +364,42 @@ def make_motions(plan: Timeline, act: Activity, primary: ParticipantSpec, robot:
     set_fingers(rp, sp, "Right", p_curl)
     set_fingers(rp, sp, "Left", l_curl)
 
-    # ---- robot palm targets and IK
+
+def _robot_arms_gaze_fingers(
+    plan: Timeline, t: np.ndarray, r: _Seated, meets_r: Sequence[NDArray[np.float64]],
+    pr_pos: NDArray[np.float64], rng: np.random.Generator,
+) -> None:
+    """Set the robot participant's arms (its right palm reaching for each meeting point, its
+    left on its thigh), gaze (at the primary's working hand ``pr_pos``) and finger curls."""
+    sr, rr, f = r.skel, r.rot, t.shape[0]
+    rest_palm, n_rest_r, n_meet_r = r.rest_palm, r.n_rest, r.n_meet
     rk_t: list[float] = [0.0]
-    rk_p: list[NDArray[np.float64]] = [r_rest_palm["Right"]]
+    rk_p: list[NDArray[np.float64]] = [rest_palm["Right"]]
     rk_n: list[NDArray[np.float64]] = [n_rest_r]
     for k, h in enumerate(plan.handovers):
         rk_t += [h.start, h.transfer - h.dwell / 2, h.transfer + h.dwell / 2, h.end]
-        rk_p += [r_rest_palm["Right"], meets_r[k], meets_r[k], r_rest_palm["Right"]]
+        rk_p += [rest_palm["Right"], meets_r[k], meets_r[k], rest_palm["Right"]]
         rk_n += [n_rest_r, n_meet_r, n_meet_r, n_rest_r]
     rk_t.append(plan.t_end)
-    rk_p.append(r_rest_palm["Right"])
+    rk_p.append(rest_palm["Right"])
     rk_n.append(n_rest_r)
     rr_pos = keyed(t, rk_t, np.array(rk_p))
     rr_n = unit(keyed(t, rk_t, np.array(rk_n)))
-    rl_pos = np.broadcast_to(r_rest_palm["Left"], (f, 3)) + np.stack(
+    rl_pos = np.broadcast_to(rest_palm["Left"], (f, 3)) + np.stack(
         [slow_noise(rng, t, 0.003, (0.1, 0.3)) for _ in range(3)], axis=-1)
-    rl_n = np.broadcast_to(unit(-up - 0.4 * r_left), (f, 3))
-    w_rot_r, w_pos_r = fk_frames(sr, rr, r_root)
+    rl_n = np.broadcast_to(unit(-_UP - 0.4 * r.left), (f, 3))
+    w_rot_r, w_pos_r = fk_frames(sr, rr, r.root)
     for side, pos, nrm, hint in (("Right", rr_pos, rr_n, np.array([-0.6, -1.0, -0.3])),
                                  ("Left", rl_pos, rl_n, np.array([0.6, -1.0, -0.3]))):
-        hint_w = chest_rot_r @ unit(hint)
+        hint_w = r.chest_rot @ unit(hint)
         a, fa, hd = arm_ik(sr, side, w_pos_r[:, sr.i(f"{side}Arm")], w_rot_r[:, sr.i(f"{side}Shoulder")],
                            pos, nrm, np.broadcast_to(hint_w, (f, 3)))
         rr[:, sr.i(f"{side}Arm")], rr[:, sr.i(f"{side}ForeArm")], rr[:, sr.i(f"{side}Hand")] = a, fa, hd
     # the robot participant watches the primary's working hand
-    head_r = rest_r[sr.i("Head")]
-    look = np.einsum("ab,fb->fa", chest_rot_r.T, pr_pos - head_r[None])
+    head_r = r.rest[sr.i("Head")]
+    look = np.einsum("ab,fb->fa", r.chest_rot.T, pr_pos - head_r[None])
     yaw_r, pitch_r = yaw_pitch_deg(look)
     set_look(rr, sr, yaw_r + slow_noise(rng, t, 3.0), pitch_r + slow_noise(rng, t, 2.0))
     r_curl = keyed(t, [k[0] for k in plan.robot_curl_keys], [k[1] for k in plan.robot_curl_keys])
     set_fingers(rr, sr, "Right", r_curl)
     set_fingers(rr, sr, "Left", np.full(f, 0.25))
-
-    # ---- into the world
-    rp[:, 0] = place_rot @ rp[:, 0]
-    rr[:, 0] = place_rot @ rr[:, 0]
-    p_root = p_root @ place_rot.T + place_pos
-    r_root = r_root @ place_rot.T + place_pos
-    return Motions(
-        primary=make_motion(sp, rp, p_root, plan.frame_period_ns, "primary"),
-        robot=make_motion(sr, rr, r_root, plan.frame_period_ns, "robot"),
-        transfer_points=transfer_points,
-    )

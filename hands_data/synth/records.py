@@ -20,6 +20,7 @@ __all__ = [
     "SYNTH_VERSION",
     "GENERATOR_NAME",
     "Format",
+    "Speaker",
     "PROFILE_HEIGHT_M",
     "CLAP_RISE_S",
     "ParticipantSpec",
@@ -40,6 +41,8 @@ GENERATOR_NAME = "hands-data synth"
 
 #: What :func:`~hands_data.synth.write_take` writes for the motion: BVH, FBX or both.
 Format = Literal["bvh", "fbx", "both"]
+#: Who says an utterance.
+Speaker = Literal["primary", "robot"]
 
 #: CAPTURY69's rest offsets are for a person of this height (m); a participant's skeleton is
 #: scaled by ``height_m / PROFILE_HEIGHT_M``.
@@ -102,7 +105,7 @@ class UtteranceTruth:
 
     start_s: float
     end_s: float
-    speaker: Literal["primary", "robot"]
+    speaker: Speaker
     text: str
     start_motion_s: float
     end_motion_s: float
@@ -200,7 +203,7 @@ class Timeline:
     left_keys: tuple[tuple[float, str], ...]
     primary_curl_keys: tuple[tuple[float, float], ...]
     robot_curl_keys: tuple[tuple[float, float], ...]
-    utterances: tuple[tuple[float, float, str, str], ...]  # motion clock
+    utterances: tuple[tuple[float, float, Speaker, str], ...]  # motion clock
     offset_s: float
     drift_ppm: float
     audio_tail_s: float

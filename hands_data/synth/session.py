@@ -50,6 +50,12 @@ def _pair_members(index: int) -> tuple[int, int]:
     return (a, b) if order == 0 else (b, a)
 
 
+def _range(lo_hi: tuple[float, float]) -> tuple[float, float]:
+    """``lo_hi`` as a tuple (a caller may pass a list)."""
+    lo, hi = lo_hi
+    return lo, hi
+
+
 @dataclass(frozen=True)
 class _TakeJob:
     root: Path
@@ -62,7 +68,7 @@ class _TakeJob:
     activity_duration_s: tuple[float, float]
     pause_s: tuple[float, float]
     audio_rate: int
-    format: str
+    format: Format
     bvh_precision: int
 
 
@@ -75,7 +81,7 @@ def _run_job(job: _TakeJob) -> SessionTake:
         audio_rate=job.audio_rate,
     )
     rel = Path(res.pair) / act.activity_id
-    files = write_take(res, job.root / rel, format=job.format,  # type: ignore[arg-type]
+    files = write_take(res, job.root / rel, format=job.format,
                        bvh_precision=job.bvh_precision)
     return SessionTake(take_id=res.take_id, pair=res.pair, activity_id=act.activity_id,
                        folder=job.root / rel, files=tuple(files), n_frames=res.truth.n_frames,
@@ -108,6 +114,29 @@ def _prepare_out(out: Path, overwrite: bool) -> None:
                     if parent != out and parent.is_dir() and not any(parent.iterdir()):
                         parent.rmdir()
     out.mkdir(parents=True, exist_ok=True)
+
+
+def _run_jobs(jobs: list[_TakeJob], workers: int | None,
+              progress: Callable[[int, int], None] | None) -> tuple[SessionTake, ...]:
+    """Generate and write every take (in ``workers`` processes, this one for 1); the takes in
+    job order. ``progress(done, total)`` after each."""
+    total = len(jobs)
+    n_workers = (os.cpu_count() or 1) if workers is None else max(1, int(workers))
+    n_workers = min(n_workers, total)
+    infos: dict[tuple[int, int], SessionTake] = {}
+    if n_workers <= 1:
+        for j in jobs:
+            infos[(j.pair_index, j.activity_index)] = _run_job(j)
+            if progress:
+                progress(len(infos), total)
+    else:
+        with concurrent.futures.ProcessPoolExecutor(max_workers=n_workers) as pool:
+            futs = {pool.submit(_run_job, j): (j.pair_index, j.activity_index) for j in jobs}
+            for fut in concurrent.futures.as_completed(futs):
+                infos[futs[fut]] = fut.result()
+                if progress:
+                    progress(len(infos), total)
+    return tuple(infos[(j.pair_index, j.activity_index)] for j in jobs)
 
 
 def generate_session(
@@ -159,25 +188,9 @@ def generate_session(
         pair_ids.append(f"{people[a].participant_id}-{people[b].participant_id}")
         for k in range(activities):
             jobs.append(_TakeJob(root, p, k, int(seed), people[a], people[b], repetitions,
-                                 tuple(activity_duration_s), tuple(pause_s), audio_rate, format,
+                                 _range(activity_duration_s), _range(pause_s), audio_rate, format,
                                  bvh_precision))
-    total = len(jobs)
-    n_workers = (os.cpu_count() or 1) if workers is None else max(1, int(workers))
-    n_workers = min(n_workers, total)
-    infos: dict[tuple[int, int], SessionTake] = {}
-    if n_workers <= 1:
-        for j in jobs:
-            infos[(j.pair_index, j.activity_index)] = _run_job(j)
-            if progress:
-                progress(len(infos), total)
-    else:
-        with concurrent.futures.ProcessPoolExecutor(max_workers=n_workers) as pool:
-            futs = {pool.submit(_run_job, j): (j.pair_index, j.activity_index) for j in jobs}
-            for fut in concurrent.futures.as_completed(futs):
-                infos[futs[fut]] = fut.result()
-                if progress:
-                    progress(len(infos), total)
-    takes = tuple(infos[(j.pair_index, j.activity_index)] for j in jobs)
+    takes = _run_jobs(jobs, workers, progress)
 
     session = {
         "generator": GENERATOR_NAME,

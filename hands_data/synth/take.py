@@ -81,7 +81,7 @@ def generate_take(
     for a, b, speaker, text in plan.utterances:
         sa = round(plan.offset_s + scale * a, 3)
         sb = round(plan.offset_s + scale * b, 3)
-        cues.append(UtteranceTruth(sa, sb, speaker, text,  # type: ignore[arg-type]
+        cues.append(UtteranceTruth(sa, sb, speaker, text,
                                    (sa - plan.offset_s) / scale, (sb - plan.offset_s) / scale))
     n_samples = int(np.ceil((plan.offset_s + scale * plan.t_end + plan.audio_tail_s) * audio_rate))
     samples = None

@@ -4,13 +4,14 @@ primary's palm keyframes, finger curls, utterances and the audio clock (no motio
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 from hands_data.domain.conventions import CAPTURY_FRAME_PERIOD_NS, NS_PER_S
 from hands_data.domain.records import Activity, activity_by_id
-from hands_data.synth.records import PlannedHandover, Timeline
+from hands_data.synth.records import PlannedHandover, Speaker, Timeline
 from hands_data.synth.seeds import streams
 
 __all__ = [
@@ -27,6 +28,8 @@ __all__ = [
 HANDOVER_DURATION_MEAN_S = 2.244
 HANDOVER_DURATION_STD_S = 0.854
 HANDOVER_DURATION_MIN_S = 0.8
+
+_V = TypeVar("_V")  # a keyframe's value: a place name or a curl fraction
 
 _CLAP_GAP_S = (0.4, 0.6)  # between successive claps of a triplet
 
@@ -76,41 +79,15 @@ def plan_take(
     if pause_s[0] < 0.2 or pause_s[1] < pause_s[0]:
         raise ValueError(f"pause_s must be 0.2 <= lo <= hi, got {pause_s}")
     rng = np.random.default_rng(streams(seed)[0])
-
-    right: list[tuple[float, str]] = [(0.0, "side")]
-    left: list[tuple[float, str]] = [(0.0, "side")]
-    # curl: fraction of a full fist; primary's right hand and robot's right hand
-    p_curl: list[tuple[float, float]] = [(0.0, 0.2)]
-    r_curl: list[tuple[float, float]] = [(0.0, 0.6)]  # the robot holds the object at the start
-    utter: list[tuple[float, str, str]] = []  # (start, speaker, text); ends drawn below
-    claps: list[float] = []
-    halves: list[float] = []
-
-    def clap_block(t: float) -> float:
-        rise = rng.uniform(0.7, 1.0)
-        gaps = rng.uniform(*_CLAP_GAP_S, size=2)
-        lower = rng.uniform(0.7, 1.0)
-        h = [gaps[0] / 2, min(gaps) / 2, gaps[1] / 2]
-        c1 = t + rise + h[0]
-        cs = [c1, c1 + gaps[0], c1 + gaps[0] + gaps[1]]
-        pre_start, pre_end = cs[0] - h[0], cs[2] + h[2]
-        for keys in (right, left):
-            keys += [(t, "side"), (pre_start, "preclap"), (pre_end, "preclap"),
-                     (pre_end + lower, "side")]
-        p_curl.extend([(t, 0.2), (pre_start, 0.05), (pre_end, 0.05), (pre_end + lower, 0.2)])
-        claps.extend(cs)
-        halves.extend(h)
-        return pre_end + lower
+    keys = _Keys(rng)
 
     t = rng.uniform(*pause_s)
     if rng.random() < 0.7:
-        utter.append((max(0.2, t - 0.9), "primary", "ready" if rng.random() < 0.6 else "let's start"))
-    t = clap_block(t)
+        keys.utter.append((max(0.2, t - 0.9), "primary", "ready" if rng.random() < 0.6 else "let's start"))
+    t = keys.clap_block(t)
     claps_len = 2 * 1.0 + 3 * _CLAP_GAP_S[1]  # rise + claps + lower, at most
     end_block_len = pause_s[1] + claps_len + pause_s[1]  # pause + claps + tail, at most
 
-    handovers: list[PlannedHandover] = []
-    activity_iv: list[tuple[float, float]] = []
     rep = 0
     while True:
         if repetitions is not None and rep >= repetitions:
@@ -119,78 +96,154 @@ def plan_take(
                                        + end_block_len > duration_s):
             break
         rep += 1
-        t += rng.uniform(*pause_s)  # pause before the robot starts moving
-        d1, d2 = draw_handover_durations(rng, 2)
-        rho1, rho2 = rng.uniform(0.45, 0.55, size=2)
-        dw1, dw2 = min(0.3, 0.25 * d1), min(0.3, 0.25 * d2)
-        m = rng.uniform(0.7, 1.1, size=4)  # primary's move times
-        jit = rng.uniform(-0.03, 0.03, size=(2, 3))
-
-        # hand-over: robot brings the object to the primary's right hand
-        ho_start = t
-        ho_tr = ho_start + rho1 * d1
-        ho_end = ho_start + d1
-        arrive = ho_tr - dw1 / 2
-        depart = max(right[-1][0], arrive - m[0])
-        k_ho = len(handovers)
-        handovers.append(PlannedHandover("hand-over", rep, ho_start, ho_tr, ho_end, dw1, tuple(jit[0])))
-        right += [(depart, "side"), (arrive, f"meet:{k_ho}"), (ho_tr + dw1 / 2, f"meet:{k_ho}")]
-        act_start = ho_tr + dw1 / 2 + m[1]
-        right.append((act_start, "act"))
-        p_curl += [(arrive - 0.35, 0.2), (ho_tr - 0.1, 0.05), (ho_tr + 0.2, 0.6)]
-        r_curl += [(ho_tr, 0.6), (ho_tr + 0.3, 0.15)]
-        if rng.random() < 0.8:
-            utter.append((ho_tr - rng.uniform(0.6, 1.0), "robot",
-                          "here you go" if rng.random() < 0.7 else "here"))
-        if rng.random() < 0.7:
-            utter.append((ho_tr + rng.uniform(0.2, 0.5), "primary",
-                          "thank you" if rng.random() < 0.6 else "thanks"))
-
-        # the activity, then take-back: the robot takes the object back
-        act_end = act_start + rng.uniform(*activity_duration_s)
-        tb_tr = act_end + m[2] + dw2 / 2
-        tb_start = tb_tr - rho2 * d2
-        if tb_start < ho_end + 0.3:  # never overlap two segments
-            shift = ho_end + 0.3 - tb_start
-            act_end, tb_tr, tb_start = act_end + shift, tb_tr + shift, tb_start + shift
-        tb_end = tb_start + d2
-        activity_iv.append((act_start, act_end))
-        k_tb = len(handovers)
-        handovers.append(PlannedHandover("take-back", rep, tb_start, tb_tr, tb_end, dw2, tuple(jit[1])))
-        right += [(act_end, "act"), (tb_tr - dw2 / 2, f"meet:{k_tb}"),
-                  (tb_tr + dw2 / 2, f"meet:{k_tb}")]
-        back = tb_tr + dw2 / 2 + m[3]
-        right.append((back, "side"))
-        p_curl += [(tb_tr - 0.05, 0.6), (tb_tr + 0.3, 0.2)]
-        r_curl += [(tb_tr - 0.35, 0.15), (tb_tr - 0.1, 0.05), (tb_tr + 0.2, 0.6)]
-        if rng.random() < 0.6:
-            utter.append((act_end - 0.3, "primary", ("i'm done", "okay", "done")[rng.integers(3)]))
-        elif rng.random() < 0.5:
-            utter.append((tb_start - 0.2, "robot", "can I have it back"))
-        if rng.random() < 0.6:
-            utter.append((tb_tr + rng.uniform(0.3, 0.6), "robot",
-                          "got it" if rng.random() < 0.5 else "thank you"))
-        t = max(tb_end, back)
+        t = keys.cycle(t + rng.uniform(*pause_s), rep, activity_duration_s)  # pause before the robot moves
 
     t += rng.uniform(*pause_s)
     if duration_s is not None:
         t = max(t, duration_s - (claps_len + pause_s[1]))  # end claps land near the end
-    t = clap_block(t)
+    t = keys.clap_block(t)
     if rng.random() < 0.5:
-        utter.append((t + 0.2, "primary", "done"))
+        keys.utter.append((t + 0.2, "primary", "done"))
     t_end = t + rng.uniform(*pause_s)
     period = frame_period_ns / NS_PER_S
     n_frames = int(np.floor(t_end / period + 1e-9)) + 1
     if duration_s is not None and n_frames <= round(duration_s / period):
         n_frames = int(round(duration_s / period))  # exactly as long as asked
         t_end = (n_frames - 1) * period
-    right.append((t_end, "side"))
-    left.append((t_end, "side"))
-    p_curl.append((t_end, p_curl[-1][1]))
-    r_curl.append((t_end, r_curl[-1][1]))
+    keys.end(t_end)
+    cues = _cues(keys.utter, t_end, rng)
 
-    # utterances: lengths from syllables; drop any that would overlap the one before
-    cues: list[tuple[float, float, str, str]] = []
+    offset_s = rng.uniform(0.5, 3.0)
+    drift = rng.uniform(10.0, 80.0) * (1 if rng.random() < 0.5 else -1)
+    return Timeline(
+        activity_id=act.activity_id, t_end=t_end, n_frames=n_frames,
+        frame_period_ns=frame_period_ns, claps=tuple(keys.claps), clap_half_widths=tuple(keys.halves),
+        handovers=tuple(keys.handovers), activity=tuple(keys.activity),
+        right_keys=tuple(_monotone(keys.right)), left_keys=tuple(_monotone(keys.left)),
+        primary_curl_keys=tuple(_monotone(keys.p_curl)), robot_curl_keys=tuple(_monotone(keys.r_curl)),
+        utterances=tuple(cues), offset_s=float(offset_s), drift_ppm=float(drift),
+        audio_tail_s=float(rng.uniform(0.5, 2.0)),
+    )
+
+
+class _Keys:
+    """A timeline's keyframes and events as :func:`plan_take` lays them out in time, drawn
+    from ``rng``: the primary's palm places (``right``, ``left``), finger curls of the
+    primary's and the robot's right hands (fraction of a full fist), utterances ``(start,
+    speaker, text)`` (their ends are drawn last), claps and their half widths, the segments
+    and the activity intervals."""
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        self.rng = rng
+        self.right: list[tuple[float, str]] = [(0.0, "side")]
+        self.left: list[tuple[float, str]] = [(0.0, "side")]
+        self.p_curl: list[tuple[float, float]] = [(0.0, 0.2)]
+        self.r_curl: list[tuple[float, float]] = [(0.0, 0.6)]  # the robot holds the object at the start
+        self.utter: list[tuple[float, Speaker, str]] = []
+        self.claps: list[float] = []
+        self.halves: list[float] = []
+        self.handovers: list[PlannedHandover] = []
+        self.activity: list[tuple[float, float]] = []
+
+    def clap_block(self, t: float) -> float:
+        """Three claps from ``t``: the hands rise to the pre-clap place, clap, and lower; the end."""
+        rng = self.rng
+        rise = rng.uniform(0.7, 1.0)
+        gaps = rng.uniform(*_CLAP_GAP_S, size=2)
+        lower = rng.uniform(0.7, 1.0)
+        h = [gaps[0] / 2, min(gaps) / 2, gaps[1] / 2]
+        c1 = t + rise + h[0]
+        cs = [c1, c1 + gaps[0], c1 + gaps[0] + gaps[1]]
+        pre_start, pre_end = cs[0] - h[0], cs[2] + h[2]
+        for keys in (self.right, self.left):
+            keys += [(t, "side"), (pre_start, "preclap"), (pre_end, "preclap"),
+                     (pre_end + lower, "side")]
+        self.p_curl.extend([(t, 0.2), (pre_start, 0.05), (pre_end, 0.05), (pre_end + lower, 0.2)])
+        self.claps.extend(cs)
+        self.halves.extend(h)
+        return pre_end + lower
+
+    def cycle(self, t: float, rep: int, activity_duration_s: tuple[float, float]) -> float:
+        """Repetition ``rep``, the robot starting to move at ``t``: hand-over, the activity,
+        take-back; the time both hands are done."""
+        rng = self.rng
+        d1, d2 = draw_handover_durations(rng, 2)
+        rho1, rho2 = rng.uniform(0.45, 0.55, size=2)
+        dw1, dw2 = min(0.3, 0.25 * d1), min(0.3, 0.25 * d2)
+        m = rng.uniform(0.7, 1.1, size=4)  # primary's move times
+        jit = rng.uniform(-0.03, 0.03, size=(2, 3))
+        ho_end, act_start = self._hand_over(t, rep, d1, rho1, dw1, m[:2], tuple(jit[0]))
+        return self._take_back(ho_end, act_start, rep, d2, rho2, dw2, m[2:], tuple(jit[1]),
+                               activity_duration_s)
+
+    def _hand_over(self, ho_start: float, rep: int, d1: float, rho1: float, dw1: float,
+                   m: NDArray[np.float64], jit: tuple[float, float, float]) -> tuple[float, float]:
+        """The hand-over (the robot brings the object to the primary's right hand); its end and
+        the activity's start."""
+        rng, right = self.rng, self.right
+        ho_tr = ho_start + rho1 * d1
+        ho_end = ho_start + d1
+        arrive = ho_tr - dw1 / 2
+        depart = max(right[-1][0], arrive - m[0])
+        k_ho = len(self.handovers)
+        self.handovers.append(PlannedHandover("hand-over", rep, ho_start, ho_tr, ho_end, dw1, jit))
+        right += [(depart, "side"), (arrive, f"meet:{k_ho}"), (ho_tr + dw1 / 2, f"meet:{k_ho}")]
+        act_start = ho_tr + dw1 / 2 + m[1]
+        right.append((act_start, "act"))
+        self.p_curl += [(arrive - 0.35, 0.2), (ho_tr - 0.1, 0.05), (ho_tr + 0.2, 0.6)]
+        self.r_curl += [(ho_tr, 0.6), (ho_tr + 0.3, 0.15)]
+        if rng.random() < 0.8:
+            self.utter.append((ho_tr - rng.uniform(0.6, 1.0), "robot",
+                               "here you go" if rng.random() < 0.7 else "here"))
+        if rng.random() < 0.7:
+            self.utter.append((ho_tr + rng.uniform(0.2, 0.5), "primary",
+                               "thank you" if rng.random() < 0.6 else "thanks"))
+        return ho_end, act_start
+
+    def _take_back(self, ho_end: float, act_start: float, rep: int, d2: float, rho2: float,
+                   dw2: float, m: NDArray[np.float64], jit: tuple[float, float, float],
+                   activity_duration_s: tuple[float, float]) -> float:
+        """The activity, then take-back (the robot takes the object back); the time both hands
+        are done."""
+        rng, right = self.rng, self.right
+        act_end = act_start + rng.uniform(*activity_duration_s)
+        tb_tr = act_end + m[0] + dw2 / 2
+        tb_start = tb_tr - rho2 * d2
+        if tb_start < ho_end + 0.3:  # never overlap two segments
+            shift = ho_end + 0.3 - tb_start
+            act_end, tb_tr, tb_start = act_end + shift, tb_tr + shift, tb_start + shift
+        tb_end = tb_start + d2
+        self.activity.append((act_start, act_end))
+        k_tb = len(self.handovers)
+        self.handovers.append(PlannedHandover("take-back", rep, tb_start, tb_tr, tb_end, dw2, jit))
+        right += [(act_end, "act"), (tb_tr - dw2 / 2, f"meet:{k_tb}"),
+                  (tb_tr + dw2 / 2, f"meet:{k_tb}")]
+        back = tb_tr + dw2 / 2 + m[1]
+        right.append((back, "side"))
+        self.p_curl += [(tb_tr - 0.05, 0.6), (tb_tr + 0.3, 0.2)]
+        self.r_curl += [(tb_tr - 0.35, 0.15), (tb_tr - 0.1, 0.05), (tb_tr + 0.2, 0.6)]
+        if rng.random() < 0.6:
+            self.utter.append((act_end - 0.3, "primary", ("i'm done", "okay", "done")[rng.integers(3)]))
+        elif rng.random() < 0.5:
+            self.utter.append((tb_start - 0.2, "robot", "can I have it back"))
+        if rng.random() < 0.6:
+            self.utter.append((tb_tr + rng.uniform(0.3, 0.6), "robot",
+                               "got it" if rng.random() < 0.5 else "thank you"))
+        return max(tb_end, back)
+
+    def end(self, t_end: float) -> None:
+        """Close every keyframe list at the take's end."""
+        self.right.append((t_end, "side"))
+        self.left.append((t_end, "side"))
+        self.p_curl.append((t_end, self.p_curl[-1][1]))
+        self.r_curl.append((t_end, self.r_curl[-1][1]))
+
+
+def _cues(utter: list[tuple[float, Speaker, str]], t_end: float,
+          rng: np.random.Generator) -> list[tuple[float, float, Speaker, str]]:
+    """The utterances' cues ``(start, end, speaker, text)``: lengths from syllables; any that
+    would overlap the one before or outlast the take is dropped."""
+    cues: list[tuple[float, float, Speaker, str]] = []
     for start, speaker, text in sorted(utter, key=lambda x: x[0]):
         dur = PHRASES[text] * rng.uniform(0.17, 0.24) + 0.1
         if cues and start < cues[-1][1] + 0.1:
@@ -198,20 +251,9 @@ def plan_take(
         if start + dur > t_end:
             continue
         cues.append((start, start + dur, speaker, text))
-
-    offset_s = rng.uniform(0.5, 3.0)
-    drift = rng.uniform(10.0, 80.0) * (1 if rng.random() < 0.5 else -1)
-    return Timeline(
-        activity_id=act.activity_id, t_end=t_end, n_frames=n_frames,
-        frame_period_ns=frame_period_ns, claps=tuple(claps), clap_half_widths=tuple(halves),
-        handovers=tuple(handovers), activity=tuple(activity_iv),
-        right_keys=tuple(_monotone(right)), left_keys=tuple(_monotone(left)),
-        primary_curl_keys=tuple(_monotone(p_curl)), robot_curl_keys=tuple(_monotone(r_curl)),
-        utterances=tuple(cues), offset_s=float(offset_s), drift_ppm=float(drift),
-        audio_tail_s=float(rng.uniform(0.5, 2.0)),
-    )
+    return cues
 
 
-def _monotone(keys: list[tuple[float, object]]) -> list[tuple[float, object]]:
+def _monotone(keys: list[tuple[float, _V]]) -> list[tuple[float, _V]]:
     """Keys sorted by time, stable (a key at the same time as the one before stays after it)."""
     return sorted(keys, key=lambda k: k[0])

@@ -41,7 +41,7 @@ class Target:
     read: Callable[[Path], object]
 
 
-def _small_motion(n_frames: int = 6):  # noqa: ANN202 - hands_data.domain.motion.Motion
+def _small_motion(n_frames: int = 6):  # hands_data.domain.motion.Motion
     from tests.factories import captury_motion
 
     return captury_motion(n_frames, seed=3)

@@ -9,10 +9,10 @@ from __future__ import annotations
 import base64
 import json
 import math
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from hands_data.domain.conventions import NS_PER_S
 from hands_data.domain.records import SyncInfo, activity_by_id
@@ -36,7 +36,7 @@ AUDIO_BLOCK_S = 0.1
 Event = tuple[int, str, bytes]  # (log time ns, topic, message)
 
 
-def arrow_orientation(direction: Sequence[float]) -> tuple[float, float, float, float]:
+def arrow_orientation(direction: ArrayLike) -> tuple[float, float, float, float]:
     """Unit quaternion xyzw turning +X (a Foxglove arrow's axis) onto ``direction``."""
     d = np.asarray(direction, dtype=np.float64)
     n = float(np.linalg.norm(d))
@@ -115,12 +115,12 @@ def audio_channel(data: TakeData, wanted: bool, block_s: float) -> tuple[Iterato
     """The ``/audio`` messages and what they hold, or ``None`` and why there are none."""
     if not wanted:
         return None, "none: audio export switched off"
-    if data.take.sync is None:
+    take = data.take
+    if take.sync is None:
         return None, "none: the take has no sync result"
     if data.audio is None:
         return None, "none: no audio samples"
     samples, rate = data.audio
-    take = data.take
     return audio_events(samples, int(rate), take.sync, take.n_frames, take.frame_period_ns, block_s)
 
 

@@ -9,9 +9,10 @@ metadata records.
 from __future__ import annotations
 
 import heapq
+import io
 import json
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from operator import itemgetter
 from pathlib import Path
@@ -20,6 +21,7 @@ from typing import Literal
 import numpy as np
 from mcap.exceptions import UnsupportedCompressionError
 from mcap.writer import CompressionType, IndexType, Writer
+from numpy.typing import NDArray
 
 from hands_data._version import __version__
 from hands_data.atomic import atomic_path
@@ -30,6 +32,7 @@ from hands_data.domain.takedata import TakeData
 from hands_data.errors import ExportError, OutputExistsError
 from hands_data.export.mcap.events import (
     AUDIO_BLOCK_S,
+    Event,
     audio_channel,
     rot_events,
     transcript_events,
@@ -49,6 +52,7 @@ from hands_data.export.mcap.names import (
 from hands_data.export.mcap.schemas import channel_schemas
 from hands_data.export.mcap.templates import STYLES
 from hands_data.export.mcap.topics import (
+    FrameTopic,
     distance_frame_topic,
     handover_states,
     skeleton_frame_topic,
@@ -107,18 +111,10 @@ def compression_type(name: str) -> CompressionType:
     except KeyError:
         raise ValueError(f"compression must be one of {', '.join(_COMPRESSION)}, got {name!r}") from None
     try:  # fail before anything is written when the codec is not installed
-        Writer(_NullStream(), compression=comp)
+        Writer(io.BytesIO(), compression=comp)  # checks the codec; writes nothing until start()
     except UnsupportedCompressionError as e:
         raise ExportError(f"compression {name}: codec not installed ({e})") from None
     return comp
-
-
-class _NullStream:
-    def write(self, data: bytes) -> int:
-        return len(data)
-
-    def tell(self) -> int:
-        return 0
 
 
 def _check(data: TakeData) -> None:
@@ -202,9 +198,61 @@ def write_take_mcap(
         raise OutputExistsError(f"{path}: exists; replacing it was not asked for", path=path, remedy="force")
     _check(data)
     schemas = channel_schemas()
-
-    take = data.take
     t_ns = data.t_ns()
+    s = _streams(data, t_ns, audio, audio_block_s)
+    counts = {t: 0 for t, _ in s.topics}
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        writer = Writer(
+            fh, chunk_size=chunk_size, compression=comp, index_types=IndexType.ALL,
+            use_statistics=True, use_summary_offsets=True, enable_crcs=True, enable_data_crcs=True,
+        )
+        writer.start(profile="", library=f"hands-data {__version__}")
+        schema_ids: dict[str, int] = {}
+        channels: dict[str, int] = {}
+        for topic, schema in s.topics:
+            if schema not in schema_ids:
+                schema_ids[schema] = writer.register_schema(schema, "jsonschema", schemas[schema])
+            channels[topic] = writer.register_channel(
+                topic, "json", schema_ids[schema], metadata=_channel_metadata(topic, data, s.distance_desc)
+            )
+        counts.update(_write_messages(writer, channels, s, data.take.n_frames, t_ns))
+        for name, blob in (attachments or {}).items():
+            media = _MEDIA_TYPES.get(Path(name).suffix.lower(), "application/octet-stream")
+            writer.add_attachment(create_time=0, log_time=0, name=name, media_type=media, data=blob)
+        writer.add_metadata("take", _take_metadata(data, s.audio_desc, s.distance_desc, s.clamped, notes, counts))
+        for a in data.actors:
+            writer.add_metadata(f"skeleton/{a.actor}", {
+                "skeleton_id": a.skeleton.skeleton_id,
+                "joints": json.dumps(a.skeleton.joint_names),
+                "parents": json.dumps([j.parent for j in a.skeleton.joints]),
+                "hand_joints": json.dumps(sorted(hand_joints(a.skeleton))),
+                "hips_frame": hips_frame(a.actor),
+            })
+        writer.finish()
+    return McapSummary(
+        path=path, take_id=data.take.take_id, size_bytes=path.stat().st_size, message_counts=counts,
+        start_ns=0, end_ns=int(t_ns[-1]), audio=s.audio_desc,
+        elapsed_s=time.perf_counter() - t_start,
+    )
+
+
+@dataclass(frozen=True)
+class _Streams:
+    """What a take's MCAP file holds: the per-frame topics, the ``/handover`` templates (or
+    ``None``), the other events merged in log-time order, every ``(topic, schema)`` in
+    channel order, and what the distance and audio channels hold and the utterances clamped."""
+
+    frame_topics: list[FrameTopic]
+    states: list[str] | None
+    events: Iterator[Event]
+    topics: list[tuple[str, str]]
+    distance_desc: str
+    audio_desc: str
+    clamped: int
+
+
+def _streams(data: TakeData, t_ns: NDArray[np.int64], audio: bool, audio_block_s: float) -> _Streams:
+    """The topics and events of a take's MCAP file (the events are made as they are read)."""
     frame_topics = [
         skeleton_frame_topic(a, STYLES[i % len(STYLES)], t_ns) for i, a in enumerate(data.actors)
     ]
@@ -228,66 +276,38 @@ def write_take_mcap(
         topics.append((TOPIC_TRANSCRIPT, "foxglove.Log"))
     if audio_gen is not None:
         topics.append((TOPIC_AUDIO, "foxglove.RawAudio"))
+    return _Streams(frame_topics, states, events, topics, distance_desc, audio_desc, clamped)
 
-    counts = {t: 0 for t, _ in topics}
-    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-        writer = Writer(
-            fh, chunk_size=chunk_size, compression=comp, index_types=IndexType.ALL,
-            use_statistics=True, use_summary_offsets=True, enable_crcs=True, enable_data_crcs=True,
-        )
-        writer.start(profile="", library=f"hands-data {__version__}")
-        schema_ids: dict[str, int] = {}
-        channels: dict[str, int] = {}
-        for topic, schema in topics:
-            if schema not in schema_ids:
-                schema_ids[schema] = writer.register_schema(schema, "jsonschema", schemas[schema])
-            channels[topic] = writer.register_channel(
-                topic, "json", schema_ids[schema], metadata=_channel_metadata(topic, data, distance_desc)
-            )
-        seq = dict.fromkeys(channels, 0)
 
-        def emit(t: int, topic: str, payload: bytes) -> None:
-            writer.add_message(channels[topic], t, payload, t, seq[topic])
-            seq[topic] += 1
+def _write_messages(writer: Writer, channels: dict[str, int], s: _Streams, n: int,
+                    t_ns: NDArray[np.int64]) -> dict[str, int]:
+    """Write every message in log-time order (the events before the frame messages of the
+    same time), frame by frame in blocks of ``_BLOCK_FRAMES``; the messages per topic."""
+    seq = dict.fromkeys(channels, 0)
+    frame_topics, states, events = s.frame_topics, s.states, s.events
 
+    def emit(t: int, topic: str, payload: bytes) -> None:
+        writer.add_message(channels[topic], t, payload, t, seq[topic])
+        seq[topic] += 1
+
+    pending = next(events, None)
+    for a in range(0, n, _BLOCK_FRAMES):
+        b = min(n, a + _BLOCK_FRAMES)
+        rows = [(ft.topic, ft.template, ft.values(a, b).tolist()) for ft in frame_topics]
+        for i in range(b - a):
+            f = a + i
+            t = int(t_ns[f])
+            while pending is not None and pending[0] <= t:
+                emit(*pending)
+                pending = next(events, None)
+            for topic, template, values in rows:
+                emit(t, topic, (template % tuple(values[i])).encode())
+            if states is not None:
+                emit(t, TOPIC_HANDOVER, (states[f] % (t // NS_PER_S, t % NS_PER_S, f)).encode())
+    while pending is not None:
+        emit(*pending)
         pending = next(events, None)
-        n = take.n_frames
-        for a in range(0, n, _BLOCK_FRAMES):
-            b = min(n, a + _BLOCK_FRAMES)
-            rows = [(ft.topic, ft.template, ft.values(a, b).tolist()) for ft in frame_topics]
-            for i in range(b - a):
-                f = a + i
-                t = int(t_ns[f])
-                while pending is not None and pending[0] <= t:
-                    emit(*pending)
-                    pending = next(events, None)
-                for topic, template, values in rows:
-                    emit(t, topic, (template % tuple(values[i])).encode())
-                if states is not None:
-                    emit(t, TOPIC_HANDOVER, (states[f] % (t // NS_PER_S, t % NS_PER_S, f)).encode())
-        while pending is not None:
-            emit(*pending)
-            pending = next(events, None)
-        counts.update(seq)
-
-        for name, blob in (attachments or {}).items():
-            media = _MEDIA_TYPES.get(Path(name).suffix.lower(), "application/octet-stream")
-            writer.add_attachment(create_time=0, log_time=0, name=name, media_type=media, data=blob)
-        writer.add_metadata("take", _take_metadata(data, audio_desc, distance_desc, clamped, notes, counts))
-        for a in data.actors:
-            writer.add_metadata(f"skeleton/{a.actor}", {
-                "skeleton_id": a.skeleton.skeleton_id,
-                "joints": json.dumps(a.skeleton.joint_names),
-                "parents": json.dumps([j.parent for j in a.skeleton.joints]),
-                "hand_joints": json.dumps(sorted(hand_joints(a.skeleton))),
-                "hips_frame": hips_frame(a.actor),
-            })
-        writer.finish()
-    return McapSummary(
-        path=path, take_id=take.take_id, size_bytes=path.stat().st_size, message_counts=counts,
-        start_ns=0, end_ns=int(t_ns[-1]), audio=audio_desc,
-        elapsed_s=time.perf_counter() - t_start,
-    )
+    return seq
 
 
 def _channel_metadata(topic: str, data: TakeData, distance_desc: str) -> dict[str, str]:

@@ -78,18 +78,8 @@ def parse_ascii(data: bytes, path: Path | None = None) -> FbxDocument:
     Raises :class:`FbxParseError` (file, line, node path) on malformed input and for FBX
     versions below 6100.
     """
-    text = data.decode("utf-8", "replace")
-    if text.startswith("\ufeff"):
-        text = text[1:]
-    root = FbxNode("", [], [], 0, None)
-    doc = FbxDocument(path=path, root=root, version=0, binary=False, size=len(data), text=text)
-
-    def fail(problem: str, pos: int, node: FbxNode | None = None) -> FbxParseError:
-        return FbxParseError(
-            path, problem, line=doc.line_of(pos),
-            node_path=node.path() if node is not None and node.name else None,
-        )
-
+    doc, text = _document(data, path)
+    root, fail = doc.root, _failure(doc)
     stack: list[FbxNode] = [root]
     current: FbxNode | None = None  # node whose values are being read
     expect_value = False
@@ -156,6 +146,27 @@ def parse_ascii(data: bytes, path: Path | None = None) -> FbxDocument:
     _merge_bulk_values(root)
     doc.version = _ascii_version(root, text)
     return doc
+
+
+def _document(data: bytes, path: Path | None) -> tuple[FbxDocument, str]:
+    """An empty document (version 0) for ``data``, and its text (UTF-8, a BOM dropped)."""
+    text = data.decode("utf-8", "replace")
+    if text.startswith("\ufeff"):
+        text = text[1:]
+    root = FbxNode("", [], [], 0, None)
+    return FbxDocument(path=path, root=root, version=0, binary=False, size=len(data), text=text), text
+
+
+def _failure(doc: FbxDocument) -> Callable[..., FbxParseError]:
+    """``fail(problem, pos, node=None)``: the error at text offset ``pos`` (its line) in ``node``."""
+
+    def fail(problem: str, pos: int, node: FbxNode | None = None) -> FbxParseError:
+        return FbxParseError(
+            doc.path, problem, line=doc.line_of(pos),
+            node_path=node.path() if node is not None and node.name else None,
+        )
+
+    return fail
 
 
 class _ArrayCount(int):

@@ -19,6 +19,7 @@ from __future__ import annotations
 import struct
 import zlib
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -32,7 +33,7 @@ BINARY_MAGIC = b"Kaydara FBX Binary  \x00"
 MIN_VERSION = 6100
 MAX_VERSION = 7999
 
-_ARRAY_DTYPES = {
+_ARRAY_DTYPES: dict[int, np.dtype[Any]] = {
     ord("f"): np.dtype("<f4"),
     ord("d"): np.dtype("<f8"),
     ord("l"): np.dtype("<i8"),

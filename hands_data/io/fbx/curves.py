@@ -24,7 +24,9 @@ default; repeat, mirror, relative repeat and slope are supported).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -345,8 +347,8 @@ def _check_tangents(curve: AnimCurve, doc: FbxDocument, node: FbxNode, data_name
             f"(from {data_name}); expected finite slopes and weights", node)
 
 
-def curve_from_7x(node: FbxNode, doc: FbxDocument) -> AnimCurve:
-    """An FBX 7.x ``AnimationCurve`` object; raises :class:`FbxParseError` on bad arrays."""
+def _keys_7x(node: FbxNode, doc: FbxDocument) -> tuple[np.ndarray, np.ndarray]:
+    """A 7.x curve's key times (seconds, sorted) and values; raises on bad arrays."""
     kt = _numeric(node, "KeyTime", doc, True)
     kv = _numeric(node, "KeyValueFloat", doc, True)
     assert kt is not None and kv is not None
@@ -356,30 +358,119 @@ def curve_from_7x(node: FbxNode, doc: FbxDocument) -> AnimCurve:
     n = kt.shape[0]
     _require_finite(kt, "KeyTime", doc, node, int_range=True)
     _require_finite(kv, "KeyValueFloat", doc, node)
-    times = ktime_to_seconds(kt.astype(np.int64))
+    times = cast(np.ndarray, ktime_to_seconds(kt.astype(np.int64)))
     values = kv.astype(np.float64)
     if n >= 2 and np.any(np.diff(times) < 0):
         raise doc.error("KeyTime is not sorted", node.first("KeyTime"))
+    return times, values
+
+
+def _attrs_7x(node: FbxNode, doc: FbxDocument, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Each key's attribute flags (int64) and its four data floats (float32 ``(n, 4)``),
+    expanded from the runs of ``KeyAttrRefCount``; linear keys without them."""
     flags_a = _numeric(node, "KeyAttrFlags", doc, False)
     data_a = _numeric(node, "KeyAttrDataFloat", doc, False)
     refs_a = _numeric(node, "KeyAttrRefCount", doc, False)
     if flags_a is None or refs_a is None:
-        flags = np.full(n, _LINEAR, dtype=np.int64)
-        data = np.zeros((n, 4), dtype=_F32)
+        return np.full(n, _LINEAR, dtype=np.int64), np.zeros((n, 4), dtype=_F32)
+    _require_finite(flags_a, "KeyAttrFlags", doc, node, int_range=True)
+    refs = _check_run_counts(refs_a, flags_a.shape[0], n, doc, node)
+    if data_a is None:
+        raw = np.zeros((refs.shape[0], 4), dtype=_F32)
     else:
-        _require_finite(flags_a, "KeyAttrFlags", doc, node, int_range=True)
-        refs = _check_run_counts(refs_a, flags_a.shape[0], n, doc, node)
-        if data_a is None:
-            raw = np.zeros((refs.shape[0], 4), dtype=_F32)
-        else:
-            with np.errstate(over="ignore", invalid="ignore"):  # checked by _check_tangents
-                d = data_a if data_a.dtype == _F32 else data_a.astype(_F32)
-            if d.shape[0] != refs.shape[0] * 4:
-                raise doc.error(
-                    f"KeyAttrDataFloat has {d.shape[0]} values, expected {refs.shape[0] * 4}", node)
-            raw = d.reshape(-1, 4)
-        flags = np.repeat(flags_a.astype(np.int64) & 0xFFFFFFFF, refs)
-        data = np.repeat(raw, refs, axis=0)
+        with np.errstate(over="ignore", invalid="ignore"):  # checked by _check_tangents
+            d = data_a if data_a.dtype == _F32 else data_a.astype(_F32)
+        if d.shape[0] != refs.shape[0] * 4:
+            raise doc.error(
+                f"KeyAttrDataFloat has {d.shape[0]} values, expected {refs.shape[0] * 4}", node)
+        raw = d.reshape(-1, 4)
+    return np.repeat(flags_a.astype(np.int64) & 0xFFFFFFFF, refs), np.repeat(raw, refs, axis=0)
+
+
+@dataclass(frozen=True)
+class _Neighbours:
+    """Each key's previous and next key (clamped at the ends) and whether it has one at an
+    earlier (later) time."""
+
+    prv: np.ndarray
+    nxt: np.ndarray
+    has_prev: np.ndarray
+    has_next: np.ndarray
+
+    @classmethod
+    def of(cls, times: np.ndarray) -> _Neighbours:
+        n = times.shape[0]
+        idx = np.arange(n)
+        prv = np.maximum(idx - 1, 0)
+        nxt = np.minimum(idx + 1, n - 1)
+        return cls(prv, nxt, (idx > 0) & (times > times[prv]), (idx + 1 < n) & (times[nxt] > times))
+
+
+def _tcb_slopes(k: np.ndarray, times: np.ndarray, values: np.ndarray, data: np.ndarray,
+                nb: _Neighbours) -> tuple[np.ndarray, np.ndarray]:
+    """The left and right slopes (float32) of the TCB keys ``k`` (tension, continuity, bias
+    in their data floats)."""
+    prv, nxt, has_prev, has_next = nb.prv, nb.nxt, nb.has_prev, nb.has_next
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sl = np.where(has_prev[k], (values[k] - values[prv[k]]) / (times[k] - times[prv[k]]), 0.0)
+        sr = np.where(has_next[k], (values[nxt[k]] - values[k]) / (times[nxt[k]] - times[k]), 0.0)
+    edge = ~(has_prev[k] & has_next[k])
+    factor = np.where(edge, 1.0, 0.5)
+    tension = data[k, 0].astype(np.float64)
+    cont = data[k, 1].astype(np.float64)
+    bias = data[k, 2].astype(np.float64)
+    d00 = factor * (1 - tension) * (1 + bias) * (1 - cont)
+    d01 = factor * (1 - tension) * (1 - bias) * (1 + cont)
+    d10 = factor * (1 - tension) * (1 + bias) * (1 + cont)
+    d11 = factor * (1 - tension) * (1 - bias) * (1 - cont)
+    return (d00 * sl + d01 * sr).astype(_F32), (d10 * sl + d11 * sr).astype(_F32)
+
+
+def _auto_slopes_7x(
+    k: np.ndarray, times: np.ndarray, values: np.ndarray, flags: np.ndarray, w_left: np.ndarray,
+    w_right: np.ndarray, slope_left: np.ndarray, slope_right: np.ndarray, nb: _Neighbours,
+) -> None:
+    """Set the slopes of the automatic keys ``k`` in ``slope_left``/``slope_right`` (which
+    hold their stored slopes, the auto bias): the FBX SDK's auto tangent at inner keys, its
+    one-sided form at the first and last, flat for a key alone."""
+    prv, nxt, has_prev, has_next = nb.prv, nb.nxt, nb.has_prev, nb.has_next
+    inner = k[has_prev[k] & has_next[k]]
+    if inner.size:
+        p, q = prv[inner], nxt[inner]
+        fl = flags[inner]
+        args = (times[p], times[inner], times[q], values[p], values[inner], values[q],
+                w_left[inner].astype(np.float64), w_right[inner].astype(np.float64))
+        in_l = slope_left[inner]
+        in_r = slope_right[inner]
+        unified = np.abs(in_l + in_r) <= _F32(0.0001)
+        s_r = _solve_auto(*args, in_r.astype(np.float64), fl)
+        s_l = _solve_auto(*args, (-in_l).astype(np.float64), fl)
+        slope_right[inner] = s_r
+        slope_left[inner] = np.where(unified, s_r, s_l)
+    last = k[has_prev[k] & ~has_next[k]]
+    if last.size:
+        p = prv[last]
+        s = _solve_auto_edge(times[p], times[last], values[p], values[last],
+                             (-slope_left[last]).astype(np.float64), flags[last])
+        slope_left[last] = s
+        slope_right[last] = s
+    first = k[~has_prev[k] & has_next[k]]
+    if first.size:
+        q = nxt[first]
+        s = _solve_auto_edge(times[first], times[q], values[first], values[q],
+                             slope_right[first].astype(np.float64), flags[first])
+        slope_left[first] = s
+        slope_right[first] = s
+    lone = k[~has_prev[k] & ~has_next[k]]
+    slope_left[lone] = 0
+    slope_right[lone] = 0
+
+
+def curve_from_7x(node: FbxNode, doc: FbxDocument) -> AnimCurve:
+    """An FBX 7.x ``AnimationCurve`` object; raises :class:`FbxParseError` on bad arrays."""
+    times, values = _keys_7x(node, doc)
+    n = times.shape[0]
+    flags, data = _attrs_7x(node, doc, n)
     attr0 = data[:, 0].astype(_F32)
     attr1 = data[:, 1].astype(_F32)
     packed = np.ascontiguousarray(data[:, 2]).view(np.uint32)
@@ -423,64 +514,132 @@ def curve_from_7x(node: FbxNode, doc: FbxDocument) -> AnimCurve:
     slope_left[1:] = next_slope_left[:-1]
     w_left = np.full(n, _THIRD, dtype=_F32)
     w_left[1:] = next_w_left[:-1]
-    idx = np.arange(n)
-    prv = np.maximum(idx - 1, 0)
-    nxt = np.minimum(idx + 1, n - 1)
-    has_prev = (idx > 0) & (times > times[prv])
-    has_next = (idx + 1 < n) & (times[nxt] > times)
+    nb = _Neighbours.of(times)
     if np.any(tcb):
         k = np.flatnonzero(tcb)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            sl = np.where(has_prev[k], (values[k] - values[prv[k]]) / (times[k] - times[prv[k]]), 0.0)
-            sr = np.where(has_next[k], (values[nxt[k]] - values[k]) / (times[nxt[k]] - times[k]), 0.0)
-        edge = ~(has_prev[k] & has_next[k])
-        factor = np.where(edge, 1.0, 0.5)
-        tension = data[k, 0].astype(np.float64)
-        cont = data[k, 1].astype(np.float64)
-        bias = data[k, 2].astype(np.float64)
-        d00 = factor * (1 - tension) * (1 + bias) * (1 - cont)
-        d01 = factor * (1 - tension) * (1 - bias) * (1 + cont)
-        d10 = factor * (1 - tension) * (1 + bias) * (1 + cont)
-        d11 = factor * (1 - tension) * (1 - bias) * (1 - cont)
-        slope_left[k] = (d00 * sl + d01 * sr).astype(_F32)
-        slope_right[k] = (d10 * sl + d11 * sr).astype(_F32)
+        slope_left[k], slope_right[k] = _tcb_slopes(k, times, values, data, nb)
     if np.any(auto):
-        k = np.flatnonzero(auto)
-        inner = k[has_prev[k] & has_next[k]]
-        if inner.size:
-            p, q = prv[inner], nxt[inner]
-            fl = flags[inner]
-            args = (times[p], times[inner], times[q], values[p], values[inner], values[q],
-                    w_left[inner].astype(np.float64), w_right[inner].astype(np.float64))
-            in_l = slope_left[inner]
-            in_r = slope_right[inner]
-            unified = np.abs(in_l + in_r) <= _F32(0.0001)
-            s_r = _solve_auto(*args, in_r.astype(np.float64), fl)
-            s_l = _solve_auto(*args, (-in_l).astype(np.float64), fl)
-            slope_right[inner] = s_r
-            slope_left[inner] = np.where(unified, s_r, s_l)
-        last = k[has_prev[k] & ~has_next[k]]
-        if last.size:
-            p = prv[last]
-            s = _solve_auto_edge(times[p], times[last], values[p], values[last],
-                                 (-slope_left[last]).astype(np.float64), flags[last])
-            slope_left[last] = s
-            slope_right[last] = s
-        first = k[~has_prev[k] & has_next[k]]
-        if first.size:
-            q = nxt[first]
-            s = _solve_auto_edge(times[first], times[q], values[first], values[q],
-                                 slope_right[first].astype(np.float64), flags[first])
-            slope_left[first] = s
-            slope_right[first] = s
-        lone = k[~has_prev[k] & ~has_next[k]]
-        slope_left[lone] = 0
-        slope_right[lone] = 0
+        _auto_slopes_7x(np.flatnonzero(auto), times, values, flags, w_left, w_right,
+                        slope_left, slope_right, nb)
     rdx, rdy, ldx, ldy = _tangents(times, slope_right, next_slope_left, w_right, next_w_left,
                                    slope_left)
     curve = AnimCurve(times, values, interp, rdx, rdy, ldx, ldy, pre, post, node)
     _check_tangents(curve, doc, node, "KeyAttrDataFloat")
     return curve
+
+
+class _KeyCursor:
+    """Reads a 6.1 ``Key:`` list from the front: numbers and letters, each checked."""
+
+    def __init__(self, raw: Sequence[object], doc: FbxDocument, key_node: FbxNode) -> None:
+        self.raw, self.doc, self.key_node = raw, doc, key_node
+        self.pos = 0
+        self.end = len(raw)
+
+    def need(self, k: int) -> None:
+        if self.pos + k > self.end:
+            raise self.doc.error("Key list ends in the middle of a key", self.key_node)
+
+    def skip(self, k: int) -> None:
+        self.pos += k
+
+    def value(self) -> object:
+        v = self.raw[self.pos]
+        self.pos += 1
+        return v
+
+    def letter(self) -> str:
+        v = self.value()
+        if isinstance(v, str) and len(v) == 1:
+            return v
+        raise self.doc.error(f"expected an interpolation letter in Key, found {v!r}", self.key_node)
+
+    def number(self, i: int, what: str) -> float:
+        v = self.value()
+        f = finite_number(v) if isinstance(v, int | float) and not isinstance(v, bool) else None
+        if f is None or (what in ("slope", "weight") and abs(f) > _F32_MAX):
+            raise self.doc.error(f"key {i}: expected a finite number ({what}) in Key, found "
+                                 f"{_show(v)}", self.key_node)
+        return f
+
+
+@dataclass(frozen=True)
+class _Keys6x:
+    """The per-key arrays of a 6.1 take channel as its ``Key:`` list sets them."""
+
+    times: np.ndarray
+    values: np.ndarray
+    interp: np.ndarray
+    slope_right: np.ndarray
+    next_slope_left: np.ndarray
+    w_right: np.ndarray
+    next_w_left: np.ndarray
+    auto: np.ndarray
+
+    @classmethod
+    def empty(cls, n: int) -> _Keys6x:
+        return cls(
+            times=np.empty(n, dtype=np.float64), values=np.empty(n, dtype=np.float64),
+            interp=np.empty(n, dtype=np.int8), slope_right=np.zeros(n, dtype=_F32),
+            next_slope_left=np.zeros(n, dtype=_F32), w_right=np.full(n, _THIRD, dtype=_F32),
+            next_w_left=np.full(n, _THIRD, dtype=_F32), auto=np.zeros(n, dtype=bool),
+        )
+
+
+def _read_key_6x(cur: _KeyCursor, i: int, keys: _Keys6x) -> None:
+    """Key ``i``: time, value and its mode letter (``U`` cubic, ``L`` linear, ``C`` constant)."""
+    cur.need(3)
+    keys.times[i] = cur.number(i, "time") / _KTIME_DOUBLE
+    keys.values[i] = cur.number(i, "value")
+    mode = cur.letter()
+    if mode == "U":
+        keys.interp[i] = CUBIC
+        _read_cubic_6x(cur, i, keys)
+    elif mode == "L":
+        keys.interp[i] = LINEAR
+    elif mode == "C":
+        cur.need(1)
+        keys.interp[i] = CONST_NEXT if cur.value() == "n" else CONST_PREV
+    else:
+        raise cur.doc.error(f"unknown key mode {mode!r} in Key", cur.key_node)
+
+
+def _read_cubic_6x(cur: _KeyCursor, i: int, keys: _Keys6x) -> None:
+    """A cubic key's slope mode (``s``/``b`` slopes, ``a`` auto, ``p``, ``t``) and weights."""
+    cur.need(1)
+    slope_mode = cur.letter()
+    n_weights = 1
+    if slope_mode in ("s", "b"):
+        cur.need(2)
+        keys.slope_right[i] = _F32(cur.number(i, "slope"))
+        keys.next_slope_left[i] = _F32(cur.number(i, "slope"))
+    elif slope_mode == "a":
+        keys.auto[i] = True
+    elif slope_mode == "p":
+        cur.need(2)
+        cur.skip(2)
+        n_weights = 2
+    elif slope_mode == "t":
+        cur.need(3)
+        cur.skip(3)
+        n_weights = 0
+    else:
+        raise cur.doc.error(f"unknown slope mode {slope_mode!r} in Key", cur.key_node)
+    for _ in range(n_weights):
+        cur.need(1)
+        wm = cur.letter()
+        if wm == "a":
+            cur.need(2)
+            keys.w_right[i] = _F32(cur.number(i, "weight"))
+            keys.next_w_left[i] = _F32(cur.number(i, "weight"))
+        elif wm == "l":
+            cur.need(1)
+            keys.next_w_left[i] = _F32(cur.number(i, "weight"))
+        elif wm == "r":
+            cur.need(1)
+            keys.w_right[i] = _F32(cur.number(i, "weight"))
+        elif wm not in ("n", "c"):
+            raise cur.doc.error(f"unknown weight mode {wm!r} in Key", cur.key_node)
 
 
 def curve_from_6x(node: FbxNode, doc: FbxDocument) -> AnimCurve | None:
@@ -498,92 +657,15 @@ def curve_from_6x(node: FbxNode, doc: FbxDocument) -> AnimCurve | None:
     n = checked_int(count_node.values[0], doc, count_node, "KeyCount", 0, 2**63 - 1)
     if n < 0 or 3 * n > len(raw):
         raise doc.error(f"KeyCount {n} is impossible for {len(raw)} key values", count_node)
-
-    def char(v: object) -> str:
-        if isinstance(v, str) and len(v) == 1:
-            return v
-        raise doc.error(f"expected an interpolation letter in Key, found {v!r}", key_node)
-
-    def number(v: object, i: int, what: str) -> float:
-        f = finite_number(v) if isinstance(v, int | float) and not isinstance(v, bool) else None
-        if f is None or (what in ("slope", "weight") and abs(f) > _F32_MAX):
-            raise doc.error(f"key {i}: expected a finite number ({what}) in Key, found "
-                            f"{_show(v)}", key_node)
-        return f
-
-    times = np.empty(n, dtype=np.float64)
-    values = np.empty(n, dtype=np.float64)
-    interp = np.empty(n, dtype=np.int8)
-    slope_right = np.zeros(n, dtype=_F32)
-    next_slope_left = np.zeros(n, dtype=_F32)
-    w_right = np.full(n, _THIRD, dtype=_F32)
-    next_w_left = np.full(n, _THIRD, dtype=_F32)
-    auto = np.zeros(n, dtype=bool)
-    pos = 0
-    end = len(raw)
-
-    def need(k: int) -> None:
-        if pos + k > end:
-            raise doc.error("Key list ends in the middle of a key", key_node)
-
+    cur = _KeyCursor(raw, doc, key_node)
+    keys = _Keys6x.empty(n)
     for i in range(n):
-        need(3)
-        times[i] = number(raw[pos], i, "time") / _KTIME_DOUBLE
-        values[i] = number(raw[pos + 1], i, "value")
-        mode = char(raw[pos + 2])
-        pos += 3
-        if mode == "U":
-            interp[i] = CUBIC
-            need(1)
-            slope_mode = char(raw[pos])
-            pos += 1
-            n_weights = 1
-            if slope_mode in ("s", "b"):
-                need(2)
-                slope_right[i] = _F32(number(raw[pos], i, "slope"))
-                next_slope_left[i] = _F32(number(raw[pos + 1], i, "slope"))
-                pos += 2
-            elif slope_mode == "a":
-                auto[i] = True
-            elif slope_mode == "p":
-                need(2)
-                pos += 2
-                n_weights = 2
-            elif slope_mode == "t":
-                need(3)
-                pos += 3
-                n_weights = 0
-            else:
-                raise doc.error(f"unknown slope mode {slope_mode!r} in Key", key_node)
-            for _ in range(n_weights):
-                need(1)
-                wm = char(raw[pos])
-                pos += 1
-                if wm == "a":
-                    need(2)
-                    w_right[i] = _F32(number(raw[pos], i, "weight"))
-                    next_w_left[i] = _F32(number(raw[pos + 1], i, "weight"))
-                    pos += 2
-                elif wm == "l":
-                    need(1)
-                    next_w_left[i] = _F32(number(raw[pos], i, "weight"))
-                    pos += 1
-                elif wm == "r":
-                    need(1)
-                    w_right[i] = _F32(number(raw[pos], i, "weight"))
-                    pos += 1
-                elif wm not in ("n", "c"):
-                    raise doc.error(f"unknown weight mode {wm!r} in Key", key_node)
-        elif mode == "L":
-            interp[i] = LINEAR
-        elif mode == "C":
-            need(1)
-            interp[i] = CONST_NEXT if raw[pos] == "n" else CONST_PREV
-            pos += 1
-        else:
-            raise doc.error(f"unknown key mode {mode!r} in Key", key_node)
-    if pos != end:
-        raise doc.error(f"Key list has {end - pos} values after its {n} keys", key_node)
+        _read_key_6x(cur, i, keys)
+    if cur.pos != cur.end:
+        raise doc.error(f"Key list has {cur.end - cur.pos} values after its {n} keys", key_node)
+    times, values, interp = keys.times, keys.values, keys.interp
+    slope_right, next_slope_left = keys.slope_right, keys.next_slope_left
+    w_right, next_w_left = keys.w_right, keys.next_w_left
     if n >= 2 and np.any(np.diff(times) < 0):
         raise doc.error("Key times are not sorted", key_node)
     lin = interp == LINEAR
@@ -592,8 +674,8 @@ def curve_from_6x(node: FbxNode, doc: FbxDocument) -> AnimCurve | None:
     next_slope_left[lin] = ls[lin]
     slope_left = np.zeros(n, dtype=_F32)
     slope_left[1:] = next_slope_left[:-1]
-    if np.any(auto):
-        k = np.flatnonzero(auto)
+    if np.any(keys.auto):
+        k = np.flatnonzero(keys.auto)
         later = k[k > 0]
         if later.size:
             # the last key's "next" is itself: the progressive clamp then flattens it

@@ -12,7 +12,7 @@ Everything is batched over frames: one numpy pass per model in hierarchy order.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -42,7 +42,7 @@ class _SegmentCache:
 
     def __init__(self, t: np.ndarray) -> None:
         self.t = t
-        self.cache: dict[tuple[int, bytes], np.ndarray] = {}
+        self.cache: dict[tuple[int, bytes], tuple[np.ndarray, np.ndarray]] = {}
 
     def seg(self, curve: AnimCurve) -> np.ndarray:
         times = curve.times
@@ -51,7 +51,7 @@ class _SegmentCache:
         if hit is not None and hit[0].shape == times.shape and np.array_equal(hit[0], times):
             return hit[1]
         s = np.searchsorted(times, self.t, side="right")
-        self.cache[key] = (times, s)  # type: ignore[assignment]
+        self.cache[key] = (times, s)
         return s
 
 
@@ -202,28 +202,7 @@ def evaluate_hierarchy(
         return a
 
     for m in sorted(models, key=_depth_key):
-        order = FBX_EULER_ORDERS[_rotation_order(m, scene)]
-        T = value(m, "Lcl Translation")
-        Rdeg = value(m, "Lcl Rotation")
-        S = value(m, "Lcl Scaling")
-        Roff = value(m, "RotationOffset")
-        Rp = value(m, "RotationPivot")
-        Soff = value(m, "ScalingOffset")
-        Sp = value(m, "ScalingPivot")
-        pre = value(m, "PreRotation")
-        post = value(m, "PostRotation")
-        R = _euler_batch(Rdeg, order)
-        if np.any(pre):
-            R = _euler_batch(pre, "XYZ") @ R
-        if np.any(post):
-            R = R @ np.swapaxes(_euler_batch(post, "XYZ"), -1, -2)
-        # translation part of the local matrix
-        inner = Soff + Sp - S * Sp
-        if np.any(Rp) or np.any(inner):
-            loc = T + Roff + Rp + np.einsum("fij,fj->fi", R, inner - Rp)
-        else:
-            loc = T + Roff if np.any(Roff) else np.array(T, dtype=np.float64)
-        loc = np.ascontiguousarray(loc, dtype=np.float64)
+        R, loc, S = _local_transform(m, value, FBX_EULER_ORDERS[_rotation_order(m, scene)])
         has_scale = bool(np.any(S != 1.0))
         nonuni = has_scale and bool(np.any((S[:, 0] != S[:, 1]) | (S[:, 1] != S[:, 2])))
         p = m.parent
@@ -253,24 +232,57 @@ def evaluate_hierarchy(
         out.nonuniform[key] = out.nonuniform[pk] or nonuni
         if not scaled:
             continue
-        inherit = m.integer("InheritType", doc)
-        ps = gscale.get(pk) if pk in gscale else np.ones((n, 3))
-        if inherit == 1:          # RSrs: plain matrix composition
-            plin = linear[pk] if out.scaled[pk] else prot
-            linear[key] = plin @ (R * S[:, None, :])
-            gscale[key] = np.linalg.norm(linear[key], axis=1)
-        elif inherit == 2:        # Rrs: the parent's own scale is not inherited
-            pls = lscale[pk]
-            with np.errstate(divide="ignore", invalid="ignore"):
-                inh = np.where(pls != 0, ps / pls, 0.0)
-            s = inh * S
-            linear[key] = out.rot[key] * s[:, None, :]
-            gscale[key] = s
-        else:                     # RrSs: parent scale applied after the child's rotation
-            s = ps * S
-            linear[key] = out.rot[key] * s[:, None, :]
-            gscale[key] = s
+        linear[key], gscale[key] = _scaled_frame(
+            m.integer("InheritType", doc), R, S, out.rot[key],
+            linear[pk] if out.scaled[pk] else prot,
+            gscale[pk] if pk in gscale else np.ones((n, 3)), lscale[pk],
+        )
     return out
+
+
+def _local_transform(m: FbxModel, value: Callable[[FbxModel, str], np.ndarray], order: str,
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A model's local rotation ``Rpre R Rpost^-1`` ``(F, 3, 3)``, the translation part of its
+    local matrix (offsets and pivots included) and its scaling ``(F, 3)``."""
+    T = value(m, "Lcl Translation")
+    Rdeg = value(m, "Lcl Rotation")
+    S = value(m, "Lcl Scaling")
+    Roff = value(m, "RotationOffset")
+    Rp = value(m, "RotationPivot")
+    Soff = value(m, "ScalingOffset")
+    Sp = value(m, "ScalingPivot")
+    pre = value(m, "PreRotation")
+    post = value(m, "PostRotation")
+    R = _euler_batch(Rdeg, order)
+    if np.any(pre):
+        R = _euler_batch(pre, "XYZ") @ R
+    if np.any(post):
+        R = R @ np.swapaxes(_euler_batch(post, "XYZ"), -1, -2)
+    # translation part of the local matrix
+    inner = Soff + Sp - S * Sp
+    if np.any(Rp) or np.any(inner):
+        loc = T + Roff + Rp + np.einsum("fij,fj->fi", R, inner - Rp)
+    else:
+        loc = T + Roff if np.any(Roff) else np.array(T, dtype=np.float64)
+    return R, np.ascontiguousarray(loc, dtype=np.float64), S
+
+
+def _scaled_frame(inherit: int, R: np.ndarray, S: np.ndarray, rot: np.ndarray, plin: np.ndarray,
+                  ps: np.ndarray, pls: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The world 3x3 (rotation times scale) and world scale vector of a scaled model, by its
+    ``InheritType``: ``R``, ``S``: its local rotation and scaling; ``rot``: its rotation
+    chain; ``plin``: its parent's world 3x3 (its rotation chain when unscaled); ``ps``,
+    ``pls``: the parent's world and local scale."""
+    if inherit == 1:          # RSrs: plain matrix composition
+        lin = plin @ (R * S[:, None, :])
+        return lin, np.linalg.norm(lin, axis=1)
+    if inherit == 2:          # Rrs: the parent's own scale is not inherited
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inh = np.where(pls != 0, ps / pls, 0.0)
+        s = inh * S
+        return rot * s[:, None, :], s
+    s = ps * S                # RrSs: parent scale applied after the child's rotation
+    return rot * s[:, None, :], s
 
 
 def _depth_key(m: FbxModel) -> tuple[int, int]:

@@ -218,8 +218,10 @@ def _actor_of(joints: list[FbxModel]) -> dict[int, str | None]:
             todo = list(m.children)  # the hierarchy is acyclic (checked in build_scene)
             while todo:
                 c = todo.pop()
-                if c.order in by_order and ns[c.order] is not None:
-                    below.add(ns[c.order])  # type: ignore[arg-type]
+                if c.order in by_order:
+                    c_ns = ns[c.order]
+                    if c_ns is not None:
+                        below.add(c_ns)
                 todo.extend(c.children)
             if len(below) == 1:
                 found = below.pop()
@@ -301,36 +303,11 @@ def read_fbx(
 def _read(p: Path, unit: str, take: str | None, axes: str, strict: bool) -> dict[str, Motion]:
     doc = parse_fbx(p)
     scene = build_scene(doc, strict=strict)
-    scale, source_unit, detected = _unit(scene, unit)  # type: ignore[arg-type]
+    scale, source_unit, detected = _unit(scene, unit)
     stack = _choose_stack(scene, take)
     notes: list[str] = list(scene.notes)
-    if stack is None:
-        n_frames = 1
-        fps = scene.fps
-        notes.append("no animation stack: one frame of the rest pose")
-    else:
-        fps = scene.fps
-        span = stack.time_end - stack.time_begin
-        if not np.isfinite(span) or span < 0:
-            raise doc.error(f"animation stack {stack.name!r} ends before it starts", stack.node)
-        n_frames = int(round(span * fps)) + 1 if span * fps < 1e12 else 10**12
-        if n_frames > MAX_FRAMES:
-            raise doc.error(
-                f"animation stack {stack.name!r} spans {span:.0f} s at {fps:g} fps "
-                f"({n_frames} frames, more than {MAX_FRAMES})", stack.node,
-            )
-        notes.append(f"animation stack {stack.name!r}: {n_frames} frames from "
-                     f"{stack.time_begin:.6g} s at {fps:g} fps")
-        notes.extend(stack.notes)
-        n_animated = sum(len(layer.values) for layer in stack.layers)
-        n_curves = sum(1 for layer in stack.layers for v in layer.values for c in v.curves
-                       if c is not None)
-        if n_curves == 0:
-            msg = (f"animation stack {stack.name!r} has no curves "
-                   f"({n_animated} animated properties without keys)")
-            if strict:
-                raise doc.error(msg, stack.node)
-            notes.append(msg + ": the pose is static")
+    fps = scene.fps
+    n_frames = _n_frames(doc, stack, fps, strict, notes)
     joints, ends = _select_joints(scene)
     if not joints:
         raise doc.error("the file has no skeleton (no LimbNode/Limb/Root models)",
@@ -376,16 +353,48 @@ def _read(p: Path, unit: str, take: str | None, axes: str, strict: bool) -> dict
         key = actor if actor is not None else stem
         if key in out:
             key = f"{key} (no namespace)"
-            k = 2
+            n = 2
             while key in out:  # a namespace already spelled that way
-                key = f"{actor if actor is not None else stem} (no namespace {k})"
-                k += 1
+                key = f"{actor if actor is not None else stem} (no namespace {n})"
+                n += 1
         motion = _actor_motion(
             scene, world, members, ends, actor, conv, mirrored, scale, period, p,
             source_unit, detected, _axis_label(up), base_notes + notes,
         )
         out[key] = motion
     return out
+
+
+def _n_frames(doc: FbxDocument, stack: AnimStack | None, fps: float, strict: bool,
+              notes: list[str]) -> int:
+    """The frames sampled from ``stack`` at ``fps`` (1 without a stack: the rest pose); notes
+    on the stack appended to ``notes``. Raises for a stack that ends before it starts, spans
+    more than ``MAX_FRAMES``, or (``strict``) has no curves."""
+    if stack is None:
+        notes.append("no animation stack: one frame of the rest pose")
+        return 1
+    span = stack.time_end - stack.time_begin
+    if not np.isfinite(span) or span < 0:
+        raise doc.error(f"animation stack {stack.name!r} ends before it starts", stack.node)
+    n_frames = int(round(span * fps)) + 1 if span * fps < 1e12 else 10**12
+    if n_frames > MAX_FRAMES:
+        raise doc.error(
+            f"animation stack {stack.name!r} spans {span:.0f} s at {fps:g} fps "
+            f"({n_frames} frames, more than {MAX_FRAMES})", stack.node,
+        )
+    notes.append(f"animation stack {stack.name!r}: {n_frames} frames from "
+                 f"{stack.time_begin:.6g} s at {fps:g} fps")
+    notes.extend(stack.notes)
+    n_animated = sum(len(layer.values) for layer in stack.layers)
+    n_curves = sum(1 for layer in stack.layers for v in layer.values for c in v.curves
+                   if c is not None)
+    if n_curves == 0:
+        msg = (f"animation stack {stack.name!r} has no curves "
+               f"({n_animated} animated properties without keys)")
+        if strict:
+            raise doc.error(msg, stack.node)
+        notes.append(msg + ": the pose is static")
+    return n_frames
 
 
 def _actor_motion(
@@ -395,7 +404,7 @@ def _actor_motion(
 ) -> Motion:
     member_ids = {m.order for m in members}
     parent_of: dict[int, int] = {}
-    direct: dict[int, bool] = {}
+    direct: dict[int, bool] = {}  # whether the parent joint is the parent node
     for m in members:
         k = m.parent
         direct[m.order] = True
@@ -405,61 +414,15 @@ def _actor_motion(
         parent_of[m.order] = k.order if k is not None else -1
     ordered = _file_order(members, parent_of)
     index = {m.order: i for i, m in enumerate(ordered)}
-    names: list[str] = []
     my_notes = list(notes)
-    bases = [_split_namespace(m.name)[1] if actor is not None else m.name for m in ordered]
-    # a renamed duplicate takes the first "name#k" that no joint has or is given
-    taken = set(bases)
-    used: set[str] = set()
-    next_k: dict[str, int] = {}
-    for base in bases:
-        if base in used:
-            k = next_k.get(base, 1)
-            while f"{base}#{k}" in taken:
-                k += 1
-            next_k[base] = k + 1
-            new = f"{base}#{k}"
-            taken.add(new)
-            my_notes.append(f"duplicate joint name {base!r} renamed {new!r}")
-            base = new
-        used.add(base)
-        names.append(base)
-    n_j = len(ordered)
-    f_all = next(iter(world.rot.values())).shape[0]
-    rots = np.empty((f_all, n_j, 3, 3))
-    trans = np.empty((f_all, n_j, 3))
-    parents = np.full(n_j, -1, dtype=np.intp)
-    any_scale = False
-    any_nonuniform = False
+    names = _unique_names(
+        [_split_namespace(m.name)[1] if actor is not None else m.name for m in ordered], my_notes)
+    rots, trans, any_scale, any_nonuniform = _local_transforms(
+        world, ordered, parent_of, direct, index, conv, mirrored)
+    parents = np.full(len(ordered), -1, dtype=np.intp)
     for i, m in enumerate(ordered):
-        o = m.order
-        po = parent_of[o]
-        any_scale |= world.scaled[o]
-        any_nonuniform |= world.nonuniform[o]
-        if po < 0:
-            r = world.rot[o]
-            x = world.pos[o]
-            if mirrored:
-                r = conv @ r @ conv.T
-            else:
-                r = conv @ r
-            rots[:, i] = r
-            trans[:, i] = x @ conv.T
-            continue
-        parents[i] = index[po]
-        prot = world.rot[po]
-        if direct[o]:
-            rots[:, i] = world.local_rot[o]
-        else:
-            rots[:, i] = np.swapaxes(prot, -1, -2) @ world.rot[o]
-        if direct[o] and not world.scaled[po]:
-            trans[:, i] = world.local_pos[o]
-        else:
-            d = world.pos[o] - world.pos[po]
-            trans[:, i] = np.einsum("fji,fj->fi", prot, d)
-        if mirrored:
-            rots[:, i] = conv @ rots[:, i] @ conv.T
-            trans[:, i] = trans[:, i] @ conv.T
+        if parent_of[m.order] >= 0:
+            parents[i] = index[parent_of[m.order]]
     trans *= scale
     if any_scale:
         my_notes.append(
@@ -469,19 +432,7 @@ def _actor_motion(
             + ("; the scale is non-uniform, so world rotations are the scale-free rotation "
                "chain, not the sheared frames" if any_nonuniform else "")
         )
-    # end bones: static offsets in the parent's frame (rest pose)
-    end_sites: list[EndSite] = []
-    for e in ends:
-        po = e.parent.order if e.parent is not None else -1
-        if po not in index:
-            continue
-        prot = world.rot[po][0]
-        d = (world.pos[e.order][0] - world.pos[po][0])
-        off = prot.T @ d * scale
-        if mirrored:
-            off = conv @ off
-        nm = _split_namespace(e.name)[1] if actor is not None else e.name
-        end_sites.append(EndSite(index[po], (float(off[0]), float(off[1]), float(off[2])), nm))
+    end_sites = _end_sites(world, ends, index, actor, conv, mirrored, scale)
     if end_sites:
         my_notes.append(f"{len(end_sites)} '*_end' leaf bones kept as end sites, not joints")
     return Motion(
@@ -500,3 +451,87 @@ def _actor_motion(
         up_axis=up_label,
         notes=my_notes,
     )
+
+
+def _unique_names(bases: list[str], notes: list[str]) -> list[str]:
+    """The joint names, a duplicate renamed to the first ``name#k`` that no joint has or is
+    given (a note for each in ``notes``)."""
+    names: list[str] = []
+    taken = set(bases)
+    used: set[str] = set()
+    next_k: dict[str, int] = {}
+    for base in bases:
+        if base in used:
+            n = next_k.get(base, 1)
+            while f"{base}#{n}" in taken:
+                n += 1
+            next_k[base] = n + 1
+            new = f"{base}#{n}"
+            taken.add(new)
+            notes.append(f"duplicate joint name {base!r} renamed {new!r}")
+            base = new
+        used.add(base)
+        names.append(base)
+    return names
+
+
+def _local_transforms(
+    world: WorldTransforms, ordered: list[FbxModel], parent_of: dict[int, int],
+    direct: dict[int, bool], index: dict[int, int], conv: np.ndarray, mirrored: bool,
+) -> tuple[np.ndarray, np.ndarray, bool, bool]:
+    """Each joint's rotation and translation in its parent joint's frame ``(F, J, 3, 3)``,
+    ``(F, J, 3)`` (a root's in the converted world), unscaled; and whether any node is
+    scaled, non-uniformly."""
+    n_j = len(ordered)
+    f_all = next(iter(world.rot.values())).shape[0]
+    rots = np.empty((f_all, n_j, 3, 3))
+    trans = np.empty((f_all, n_j, 3))
+    any_scale = False
+    any_nonuniform = False
+    for i, m in enumerate(ordered):
+        o = m.order
+        po = parent_of[o]
+        any_scale |= world.scaled[o]
+        any_nonuniform |= world.nonuniform[o]
+        if po < 0:
+            r = world.rot[o]
+            x = world.pos[o]
+            if mirrored:
+                r = conv @ r @ conv.T
+            else:
+                r = conv @ r
+            rots[:, i] = r
+            trans[:, i] = x @ conv.T
+            continue
+        prot = world.rot[po]
+        if direct[o]:
+            rots[:, i] = world.local_rot[o]
+        else:
+            rots[:, i] = np.swapaxes(prot, -1, -2) @ world.rot[o]
+        if direct[o] and not world.scaled[po]:
+            trans[:, i] = world.local_pos[o]
+        else:
+            d = world.pos[o] - world.pos[po]
+            trans[:, i] = np.einsum("fji,fj->fi", prot, d)
+        if mirrored:
+            rots[:, i] = conv @ rots[:, i] @ conv.T
+            trans[:, i] = trans[:, i] @ conv.T
+    return rots, trans, any_scale, any_nonuniform
+
+
+def _end_sites(world: WorldTransforms, ends: list[FbxModel], index: dict[int, int],
+               actor: str | None, conv: np.ndarray, mirrored: bool, scale: float) -> list[EndSite]:
+    """End bones of the actor's joints (``index``): static offsets in the parent's frame (rest pose)."""
+    end_sites: list[EndSite] = []
+    for e in ends:
+        po = e.parent.order if e.parent is not None else -1
+        if po not in index:
+            continue
+        prot = world.rot[po][0]
+        d = (world.pos[e.order][0] - world.pos[po][0])
+        off = prot.T @ d * scale
+        if mirrored:
+            off = conv @ off
+        nm = _split_namespace(e.name)[1] if actor is not None else e.name
+        end_sites.append(EndSite(index[po], (float(off[0]), float(off[1]), float(off[2])), nm))
+    return end_sites

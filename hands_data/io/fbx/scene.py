@@ -666,7 +666,8 @@ def _takes_6x(doc: FbxDocument, model_by_key: dict[object, FbxModel], ids: _Ids)
                     continue
                 if ch.values[0] == "Transform":
                     for sub in ch.all("Channel"):
-                        if sub.values and sub.values[0] in remap:
+                        # (a value in remap is a str: the isinstance check only tells mypy)
+                        if sub.values and sub.values[0] in remap and isinstance(sub.values[0], str):
                             _take_prop(doc, layer, model, remap[sub.values[0]], sub)
                 elif isinstance(ch.values[0], str):
                     _take_prop(doc, layer, model, ch.values[0], ch)

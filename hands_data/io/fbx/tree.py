@@ -14,6 +14,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TypedDict
 
 import numpy as np
 
@@ -25,6 +26,14 @@ __all__ = ["FbxDocument", "FbxNode", "split_object_name", "MAX_NODE_DEPTH"]
 MAX_NODE_DEPTH = 64
 
 Value = int | float | bool | str | bytes | np.ndarray
+
+
+class Where(TypedDict, total=False):
+    """The place keywords of an :class:`FbxParseError` (see :meth:`FbxDocument.where`)."""
+
+    offset: int
+    line: int
+    node_path: str | None
 
 
 @dataclass(eq=False, slots=True)
@@ -75,11 +84,11 @@ class FbxDocument:
     size: int
     text: str | None = None
 
-    def where(self, node: FbxNode | None) -> dict[str, object]:
+    def where(self, node: FbxNode | None) -> Where:
         """``offset=``/``line=``/``node_path=`` keywords for an :class:`FbxParseError` at ``node``."""
         if node is None:
             return {}
-        kw: dict[str, object] = {"node_path": node.path() or None}
+        kw: Where = {"node_path": node.path() or None}
         if self.binary:
             kw["offset"] = node.pos
         else:
@@ -94,7 +103,7 @@ class FbxDocument:
 
     def error(self, problem: str, node: FbxNode | None = None) -> FbxParseError:
         """An :class:`FbxParseError` naming this file and ``node``'s place."""
-        return FbxParseError(self.path, problem, **self.where(node))  # type: ignore[arg-type]
+        return FbxParseError(self.path, problem, **self.where(node))
 
 
 def _label(node: FbxNode) -> str:

@@ -203,21 +203,59 @@ def write_fbx(motions: Mapping[str, Motion], path: str | os.PathLike[str], *,
     key_times = (np.arange(n_frames, dtype=np.int64) * np.int64(tick)).astype("<i8")
     stop = int(key_times[-1])
 
-    ids = iter(range(1_000_000_000, 2**62))
-    objects = _Node("Objects")
-    conns = _Node("Connections")
-    n_models = n_attrs = n_cnodes = n_curves = 0
-
-    stack_id = next(ids)
-    layer_id = next(ids)
-    stack = objects.add("AnimationStack", _I64(stack_id), f"{take}\x00\x01AnimStack", "")
-    sp = stack.add("Properties70")
-    for nm in ("LocalStart", "LocalStop", "ReferenceStart", "ReferenceStop"):
-        _p(sp, nm, "KTime", "Time", "", _I64(0 if nm.endswith("Start") else stop))
-    objects.add("AnimationLayer", _I64(layer_id), "BaseLayer\x00\x01AnimLayer", "")
-    conns.add("C", "OO", _I64(layer_id), _I64(stack_id))
-
+    scene = _Scene(key_times)
+    scene.add_stack(take, stop)
     for actor, m in items:
+        scene.add_actor(actor, m, to_unit)
+
+    root = [
+        _header(),
+        _Node("FileId", _Raw(_FILE_ID)),
+        _Node("CreationTime", _CREATION_TIME),
+        _Node("Creator", "hands-data FBX writer"),
+        _global_settings(unit, fps, stop),
+        _documents(take),
+        _Node("References"),
+        _definitions(scene.n_models, scene.n_attrs, scene.n_cnodes, scene.n_curves),
+        scene.objects,
+        scene.conns,
+        _takes(take, stop),
+    ]
+    enc = _Encoder()
+    enc.buf += _MAGIC + struct.pack("<I", FBX_WRITE_VERSION)
+    for node in root:
+        enc.node(node)
+    data = enc.finish(FBX_WRITE_VERSION)
+    atomic_write_bytes(Path(path), data)
+
+
+class _Scene:
+    """The ``Objects`` and ``Connections`` of a file being written: object ids drawn in
+    order, and the counts of each object type that ``Definitions`` lists."""
+
+    def __init__(self, key_times: np.ndarray) -> None:
+        self.key_times = key_times
+        self.ids = iter(range(1_000_000_000, 2**62))
+        self.objects = _Node("Objects")
+        self.conns = _Node("Connections")
+        self.n_models = self.n_attrs = self.n_cnodes = self.n_curves = 0
+        self.layer_id = 0
+
+    def add_stack(self, take: str, stop: int) -> None:
+        """The animation stack ``take`` (from 0 to ``stop`` ticks) and its one layer."""
+        objects = self.objects
+        stack_id = next(self.ids)
+        self.layer_id = next(self.ids)
+        stack = objects.add("AnimationStack", _I64(stack_id), f"{take}\x00\x01AnimStack", "")
+        sp = stack.add("Properties70")
+        for nm in ("LocalStart", "LocalStop", "ReferenceStart", "ReferenceStop"):
+            _p(sp, nm, "KTime", "Time", "", _I64(0 if nm.endswith("Start") else stop))
+        objects.add("AnimationLayer", _I64(self.layer_id), "BaseLayer\x00\x01AnimLayer", "")
+        self.conns.add("C", "OO", _I64(self.layer_id), _I64(stack_id))
+
+    def add_actor(self, actor: str, m: Motion, to_unit: float) -> None:
+        """An actor's joints (models, their attributes and animation channels) and end sites."""
+        objects, conns, ids = self.objects, self.conns, self.ids
         prefix = f"{actor}:" if actor else ""
         model_ids = [next(ids) for _ in range(m.n_joints)]
         offsets = m.offsets * to_unit
@@ -229,8 +267,8 @@ def write_fbx(motions: Mapping[str, Motion], path: str | os.PathLike[str], *,
             aid = next(ids)
             full = prefix + jname
             _add_limb(objects, conns, mid, aid, full, offsets[j])
-            n_models += 1
-            n_attrs += 1
+            self.n_models += 1
+            self.n_attrs += 1
             parent = int(m.parents[j])
             conns.add("C", "OO", _I64(mid), _I64(model_ids[parent] if parent >= 0 else 0))
             channels = [("Lcl Rotation", "R", euler[:, j])]
@@ -238,19 +276,7 @@ def write_fbx(motions: Mapping[str, Motion], path: str | os.PathLike[str], *,
             if np.any(np.abs(tr - offsets[j]) > 1e-9 * max(1.0, float(np.abs(offsets[j]).max()))):
                 channels.insert(0, ("Lcl Translation", "T", tr))
             for prop, short, vals in channels:
-                cn_id = next(ids)
-                cn = objects.add("AnimationCurveNode", _I64(cn_id), f"{short}\x00\x01AnimCurveNode", "")
-                cp = cn.add("Properties70")
-                for c, comp in enumerate("XYZ"):
-                    _p(cp, f"d|{comp}", "Number", "", "A", _F64(float(vals[0, c])))
-                conns.add("C", "OO", _I64(cn_id), _I64(layer_id))
-                conns.add("C", "OP", _I64(cn_id), _I64(mid), prop)
-                n_cnodes += 1
-                for c, comp in enumerate("XYZ"):
-                    crv_id = next(ids)
-                    objects.children.append(_curve(key_times, np.asarray(vals[:, c]), crv_id))
-                    conns.add("C", "OP", _I64(crv_id), _I64(cn_id), f"d|{comp}")
-                    n_curves += 1
+                self._add_channel(mid, prop, short, vals)
         for e in m.end_sites:
             if not 0 <= e.parent < m.n_joints:
                 raise ValueError(f"motion {actor!r}: end site {e.name!r} has no valid parent")
@@ -259,28 +285,25 @@ def write_fbx(motions: Mapping[str, Motion], path: str | os.PathLike[str], *,
             name = prefix + m.joint_names[e.parent] + "_end"
             _add_limb(objects, conns, mid, aid, name, np.asarray(e.offset) * to_unit)
             conns.add("C", "OO", _I64(mid), _I64(model_ids[e.parent]))
-            n_models += 1
-            n_attrs += 1
+            self.n_models += 1
+            self.n_attrs += 1
 
-    root = [
-        _header(),
-        _Node("FileId", _Raw(_FILE_ID)),
-        _Node("CreationTime", _CREATION_TIME),
-        _Node("Creator", "hands-data FBX writer"),
-        _global_settings(unit, fps, stop),
-        _documents(take),
-        _Node("References"),
-        _definitions(n_models, n_attrs, n_cnodes, n_curves),
-        objects,
-        conns,
-        _takes(take, stop),
-    ]
-    enc = _Encoder()
-    enc.buf += _MAGIC + struct.pack("<I", FBX_WRITE_VERSION)
-    for node in root:
-        enc.node(node)
-    data = enc.finish(FBX_WRITE_VERSION)
-    atomic_write_bytes(Path(path), data)
+    def _add_channel(self, mid: int, prop: str, short: str, vals: np.ndarray) -> None:
+        """An animated property of model ``mid``: a curve node and its X, Y, Z curves."""
+        objects, conns = self.objects, self.conns
+        cn_id = next(self.ids)
+        cn = objects.add("AnimationCurveNode", _I64(cn_id), f"{short}\x00\x01AnimCurveNode", "")
+        cp = cn.add("Properties70")
+        for c, comp in enumerate("XYZ"):
+            _p(cp, f"d|{comp}", "Number", "", "A", _F64(float(vals[0, c])))
+        conns.add("C", "OO", _I64(cn_id), _I64(self.layer_id))
+        conns.add("C", "OP", _I64(cn_id), _I64(mid), prop)
+        self.n_cnodes += 1
+        for c, comp in enumerate("XYZ"):
+            crv_id = next(self.ids)
+            objects.children.append(_curve(self.key_times, np.asarray(vals[:, c]), crv_id))
+            conns.add("C", "OP", _I64(crv_id), _I64(cn_id), f"d|{comp}")
+            self.n_curves += 1
 
 
 def _add_limb(objects: _Node, conns: _Node, mid: int, aid: int, name: str,

@@ -1,5 +1,6 @@
-"""Day one as a new user (issue 14), item 2: every common reader opens a converted dataset's
-frames folder as it is, and ``pair`` comes back the same (a plain string) from each.
+"""Every common reader (pandas, pyarrow, DuckDB, polars, Hugging Face datasets) opens a
+converted dataset's frames folder as it is, and ``pair`` comes back the same (a plain string)
+from each.
 
 Expected rows come from the manifest (each take's pair, actors and frame count), not from a
 reader."""

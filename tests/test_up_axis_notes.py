@@ -1,5 +1,6 @@
-"""Day one as a new user (issue 14), item 9: the tool does not warn about its own data (every
-synthetic take carried "robot.bvh: up axis not clear from the pose, Y assumed")."""
+"""Up-axis notes: the tool does not warn about its own data (every synthetic take once carried
+"robot.bvh: up axis not clear from the pose, Y assumed"; nor does the bundled example), a
+seated robot is Y-up without a note, and a seated body turned Z-up is still noted."""
 
 from __future__ import annotations
 

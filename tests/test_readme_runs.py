@@ -1,4 +1,4 @@
-"""The README runs as it is (issue 14, item 3): the "What it does" block line by line in a
+"""The README runs as it is: the "What it does" block line by line in a
 temporary folder, the "pandas access" snippet after the first of "The two commands", and the
 "Library" snippet. The lines are parsed from README.md, so README and tests cannot drift.
 

@@ -1,5 +1,6 @@
-"""Day one as a new user (issue 14), the command line: it reads consistently (items 4-6), the
-sync report of mixed takes (item 1), lenient notes and a dropped audio (item 7)."""
+"""What the command line says: every command's help in the same words, the card and the README
+naming only commands that exist, flags, hints, progress bars and plural words, the sync report
+of a dataset mixing takes with and without audio, and lenient notes with a dropped audio."""
 
 from __future__ import annotations
 
@@ -33,7 +34,7 @@ def run(*args: object):
     return runner.invoke(app, [str(a) for a in args])
 
 
-# --- help: one word for each option, arguments as users see them (items 4, 6) ----------------
+# --- help: one word for each option, arguments as users see them ----------------------------
 @pytest.mark.parametrize("name", sorted(_commands()))
 def test_every_command_help_reads_the_same_way(name):
     for flag in ("-h", "--help"):
@@ -71,7 +72,7 @@ def test_top_level_help_version_and_h():
     assert "<bool>" not in r.output
     r = run("--version")
     assert r.exit_code == 0 and r.output.strip() == f"hands-data {__version__}"
-    # the description advertises no command that is not registered (item 4)
+    # the description advertises no command that is not registered
     description = _click().help or ""
     names = set(_commands())
     for word in ("analyse", "model", "stats", "train-reference", "evaluate"):
@@ -98,7 +99,7 @@ def test_the_card_and_the_readme_name_only_commands_that_exist(synthetic):
     assert _named_commands(readme) <= names, _named_commands(readme) - names
 
 
-# --- item 5 and 6: flags, hints, words -----------------------------------------------------------
+# --- flags, hints, words -----------------------------------------------------------------------
 def test_synth_force_and_the_deprecated_overwrite(tmp_path):
     out = tmp_path / "s"
     out.mkdir()
@@ -170,7 +171,7 @@ def test_export_mcap_and_snapshot_words(converted, tmp_path):
     assert r.exit_code == 2 and "--out" in r.output
 
 
-# --- item 1: sync-report of takes with and without audio -----------------------------------------
+# --- sync-report of takes with and without audio -----------------------------------------------
 def test_sync_report_of_a_dataset_mixing_takes_with_and_without_audio(synthetic, tmp_path):
     src = tmp_path / "src"
     shutil.copytree(synthetic.session(), src)
@@ -187,7 +188,7 @@ def test_sync_report_of_a_dataset_mixing_takes_with_and_without_audio(synthetic,
         assert "not a readable WAV" in r.output
 
 
-# --- item 7: lenient notes, a dropped audio, the summary -----------------------------------------
+# --- lenient notes, a dropped audio, the summary -----------------------------------------------
 def _frames_mismatch(take: Path) -> None:
     p = take / "primary.bvh"
     text = p.read_text()

@@ -1,12 +1,13 @@
-"""Day one as a new user (issue 14), the library side: unreadable audio (item 8) and the
-small ones (item 10): the card's default config,
-``convert --mcap`` over a converted dataset, ``read_fbx`` of a missing file, a relative
-``source_root`` with no local path in shared outputs, one wording for a missing corpus."""
+"""A conversion and its sources: a take whose audio is unreadable or missing converts its
+motion, ``read_fbx`` of a missing file, the source recorded relative to the dataset (no local
+path in shared outputs, none across the file-system root), re-runs over a converted dataset
+(``--mcap`` adds only the MCAP logs, a schema 1.0 dataset is taken over), shards converted
+into different folders merge, a dataset far from its source still exports MCAP, and the card's
+default config. (The wording of a missing corpus: ``test_corpus_skips.py``.)"""
 
 from __future__ import annotations
 
 import json
-import os
 import shutil
 from pathlib import Path
 
@@ -15,8 +16,6 @@ import pytest
 from hands_data.errors import MissingSourceError
 from hands_data.pipeline.conversion import convert, merge
 from hands_data.store.dataset import open_dataset
-
-from .conftest import corpus_params, corpus_skip_reason, require_corpus
 
 pytestmark = pytest.mark.slow
 
@@ -36,7 +35,7 @@ def _takes(root: Path):
     return open_dataset(root).takes().set_index("take_id")
 
 
-# --- item 8: a take with an unreadable WAV -------------------------------------------------------
+# --- a take with an unreadable WAV ----------------------------------------------------------------
 @pytest.mark.parametrize("lenient", [False, True], ids=["strict", "lenient"])
 @pytest.mark.parametrize("mcap", [False, True], ids=["windows", "whole-track"])
 def test_unreadable_wav_converts_the_motion_and_fails_only_the_sync(session, tmp_path, lenient, mcap):
@@ -60,7 +59,7 @@ def test_unreadable_wav_converts_the_motion_and_fails_only_the_sync(session, tmp
     assert (takes.loc[takes.has_audio & (takes.sync_status != "failed"), "sync_status"] == "synced").all()
 
 
-# --- item 10: the small ones --------------------------------------------------------------------
+# --- the card, re-runs, missing sources, the recorded source root ---------------------------------
 def test_card_marks_a_default_config(synthetic):
     yaml = pytest.importorskip("yaml", reason="pyyaml comes with datasets (dev extra)")
     card = (synthetic.converted().root / "README.md").read_text()
@@ -173,22 +172,6 @@ def test_merge_of_shards_in_different_folders(session, tmp_path):
     merged = tmp_path / "merged"
     merge(shards, merged)
     assert (merged / "dataset.json").read_bytes() == (whole / "dataset.json").read_bytes()
-
-
-def test_corpus_skip_names_the_folder_it_looked_in(monkeypatch, tmp_path):
-    monkeypatch.setenv("HANDS_DATA_CORPUS", str(tmp_path / "nowhere"))
-    reason = corpus_skip_reason("bvh")
-    assert str(tmp_path / "nowhere") in reason and "bvh/" in reason
-    [param] = corpus_params("bvh", ".bvh")
-    assert param.marks[0].kwargs["reason"] == reason
-    with pytest.raises(pytest.skip.Exception, match="nowhere"):
-        require_corpus("fbx")
-    # one wording: no test file spells its own
-    tests = Path(__file__).parent
-    for p in tests.glob("*.py"):
-        if p.name not in ("conftest.py", Path(__file__).name):
-            assert "corpus not found" not in p.read_text(), p.name
-    assert os.environ["HANDS_DATA_CORPUS"].endswith("nowhere")
 
 
 def test_source_root_across_the_file_system_root_is_the_name_only(tmp_path):
