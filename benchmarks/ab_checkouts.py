@@ -102,7 +102,9 @@ def _run(python: str, code: str | None, arg: str) -> tuple[float, float]:
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     cmd = [python, "-c", code, arg] if code is not None else [str(Path(python).with_name("hands-data")), "--help"]
-    subprocess.run(cmd, check=True, capture_output=True)
+    # in a neutral folder: `python -c` puts the working folder first on sys.path, and a
+    # checkout there would be imported by both sides
+    subprocess.run(cmd, check=True, capture_output=True, cwd=tempfile.gettempdir())
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
@@ -121,9 +123,9 @@ def main() -> None:
         bvh = Path(tmp) / "take.bvh"
         session = Path(tmp) / "session"
         if "bvh" in args.cases:
-            subprocess.run([args.a, "-c", SETUP_BVH, str(bvh)], check=True)
+            subprocess.run([args.a, "-c", SETUP_BVH, str(bvh)], check=True, cwd=tmp)
         if "take" in args.cases:
-            subprocess.run([args.a, "-c", SETUP_TAKE, str(session)], check=True)
+            subprocess.run([args.a, "-c", SETUP_TAKE, str(session)], check=True, cwd=tmp)
         inputs = {"bvh": str(bvh), "take": str(session), "import": "", "help": ""}
         print(f"{'case':8s} {'side':4s} {'cpu min':>8s} {'cpu med':>8s} {'wall min':>8s} {'wall med':>8s}")
         for case in args.cases:

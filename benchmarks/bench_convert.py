@@ -102,7 +102,8 @@ def child_dataset(session: Path, workers: int, mcap: bool) -> dict[str, Any]:
         wall, cpu = time.perf_counter() - t0, _cpu_s() - c0
         size = sum(p.stat().st_size for p in (Path(d) / "ds").rglob("*") if p.is_file())
     return {"wall_s": wall, "cpu_s": cpu, "takes": len(report.converted), "failed": len(report.failed),
-            "output_mb": size / 1e6, "peak_worker_rss_mib": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024}
+            "output_mb": size / 1e6,
+            "peak_worker_rss_mib": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024}
 
 
 def _run_child(args: list[str], peer: Path | None) -> dict[str, Any]:

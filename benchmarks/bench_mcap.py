@@ -168,7 +168,8 @@ def bench_skeleton(data: TakeData) -> None:
         json.dumps(_dict_message(actor, f, hands, style), separators=(",", ":")).encode() for f in range(n)])
 
     def per_joint() -> list[bytes]:
-        ents = [tp.entity(f"primary/{name}", tp.TIME, spheres=[tp.sphere(tp.vec(tp.NUM, tp.NUM, tp.NUM), 0.03, style.body)])
+        ents = [tp.entity(f"primary/{name}", tp.TIME,
+                          spheres=[tp.sphere(tp.vec(tp.NUM, tp.NUM, tp.NUM), 0.03, style.body)])
                 for name in actor.skeleton.joint_names]
         tmpl = tp.template({"deletions": [], "entities": ents})
         sec, nsec = np.divmod(t_ns, 10**9)

@@ -143,7 +143,8 @@ def main() -> None:
     ap.add_argument("--dataset", default=None, help="a converted dataset for the paper-epoch estimate")
     args = ap.parse_args()
     print(f"torch {torch.__version__}, J={J}, T={T}; min / median of {args.repeat} x {args.steps} steps")
-    print(f"{'config':<7}{'thr':>4}  {'model':<12}{'batch':>6}{'ms/step min':>13}{'med':>9}{'windows/s max':>15}{'med':>9}")
+    print(f"{'config':<7}{'thr':>4}  {'model':<12}{'batch':>6}"
+          f"{'ms/step min':>13}{'med':>9}{'windows/s max':>15}{'med':>9}")
     paper_1thread: dict[str, float] = {}
     for name in args.configs:
         cfg = preset(name)
@@ -153,11 +154,13 @@ def main() -> None:
             for model, fn in _steppers(cfg, B).items():
                 ts = _time(fn, args.steps, args.repeat)
                 lo, med = min(ts), statistics.median(ts)
-                print(f"{name:<7}{threads:>4}  {model:<12}{B:>6}{lo * 1e3:>13.2f}{med * 1e3:>9.2f}{B / lo:>15.0f}{B / med:>9.0f}")
+                print(f"{name:<7}{threads:>4}  {model:<12}{B:>6}"
+                      f"{lo * 1e3:>13.2f}{med * 1e3:>9.2f}{B / lo:>15.0f}{B / med:>9.0f}")
                 if name == "paper" and threads == args.threads[0]:
                     paper_1thread[model] = med
     if "svae-weight" in paper_1thread:
-        print(f"\npaper svae step, weight blend / output blend: {paper_1thread['svae-weight'] / paper_1thread['svae']:.1f}x")
+        print(f"\npaper svae step, weight blend / output blend: "
+              f"{paper_1thread['svae-weight'] / paper_1thread['svae']:.1f}x")
     if args.dataset and paper_1thread:
         _epoch_estimates(args.dataset, paper_1thread, preset("paper"))
 

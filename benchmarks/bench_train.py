@@ -97,7 +97,8 @@ def _throughput(sp: Split, cfg: ModelsConfig, updates: int, repeat: int) -> dict
 
     def lc_rec() -> int:
         for idx in epoch_batches(len(traj), B, gen)[:n_roll]:
-            rollout_train(traj, idx, L, 1.0, gen, lambda b: lc_step(svae_frozen, lc, opt2, b, with_rec=True, generator=gen))
+            rollout_train(traj, idx, L, 1.0, gen,
+                          lambda b: lc_step(svae_frozen, lc, opt2, b, with_rec=True, generator=gen))
         return n_roll * L
 
     lc_kl()
@@ -184,13 +185,15 @@ def main() -> None:
     for label, key, n in (("SVAE stage 1", "svae", n1), ("LC stage 2, KL only", "lc-kl", W["trajectory"] // B),
                           ("LC stage 2, KL + rec", "lc", n1)):
         xs = res[key]
-        print(f"  {label}: {n} updates x {_fmt(xs, 1000, 1)} ms = {_fmt([x * n for x in xs], 1 / 60, 1)} min (estimate)")
+        print(f"  {label}: {n} updates x {_fmt(xs, 1000, 1)} ms = "
+              f"{_fmt([x * n for x in xs], 1 / 60, 1)} min (estimate)")
     if not args.no_epochs:
         for task in ("rot", "timing"):
             xs = _whole_epoch(sp, cfg, task, args.repeat)
             print(f"  {task}: one whole epoch {_fmt(xs, 1, 1)} s (measured)")
     s1, s2 = cfg.svae.stage1.epochs, cfg.svae.stage2
-    total = (n1 * statistics.median(res["svae"]) * s1 + (W["trajectory"] // B) * statistics.median(res["lc-kl"]) * s2.kl_only
+    total = (n1 * statistics.median(res["svae"]) * s1
+             + (W["trajectory"] // B) * statistics.median(res["lc-kl"]) * s2.kl_only
              + n1 * statistics.median(res["lc"]) * (s2.epochs - s2.kl_only))
     print(f"  whole SVAE + LC schedule ({s1} + {s2.epochs} epochs) at the median: {total / 3600:.1f} h (estimate)")
 

@@ -65,7 +65,8 @@ def _summary(m) -> dict:  # hands_data.store.run_folder.Metrics
         r = m.rot
         out["rot"] = {"windows": r.n_windows, "mae_cm": r.model.mae_cm.overall_micro,
                       "train_mean_mae_cm": r.train_mean.mae_cm.overall_micro,
-                      "angle_rad": r.model.angle_rad.overall_micro, "train_mean_angle_rad": r.train_mean.angle_rad.overall_micro}
+                      "angle_rad": r.model.angle_rad.overall_micro,
+                      "train_mean_angle_rad": r.train_mean.angle_rad.overall_micro}
     if m.timing is not None:
         a, b = m.timing.model.overall_micro, m.timing.majority.overall_micro
         out["timing"] = {"event_acc": a.event_acc_kn, "majority_event_acc": b.event_acc_kn,
@@ -134,8 +135,9 @@ def main() -> None:
         return
     for variant, r in results.items():
         t = r["trajectory"]
-        print(f"{variant}: SVAE non-AR {t['non_ar_cm']['lc_mean']:.2f} cm vs copy-last {t['non_ar_cm']['copy_last']:.2f} "
-              f"cm (const-vel {t['non_ar_cm']['const_vel']:.2f}); AR {t['ar_cm']['lc_mean']:.2f} cm vs hold "
+        print(f"{variant}: SVAE non-AR {t['non_ar_cm']['lc_mean']:.2f} cm vs copy-last "
+              f"{t['non_ar_cm']['copy_last']:.2f} cm (const-vel {t['non_ar_cm']['const_vel']:.2f}); "
+              f"AR {t['ar_cm']['lc_mean']:.2f} cm vs hold "
               f"{t['ar_cm']['hold']:.2f}, Kalman {t['ar_cm'].get('kalman', float('nan')):.2f}")
     r, tm = first["rot"], first["timing"]
     print(f"ROT MAE {r['mae_cm']:.2f} cm vs train mean {r['train_mean_mae_cm']:.2f} cm; angle {r['angle_rad']:.3f} "

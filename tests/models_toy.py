@@ -71,7 +71,8 @@ def fitted_stats(takes: list[TakeArrays], lay: FeatureLayout) -> NormStats:
     return NormStats(h.mean(0), h.std(0), r.mean(0), r.std(0))
 
 
-def toy_source(n_takes: int = 4, *, T: int = 5, rollout: int = 3, n: int = 60, seed: int = 0, **kw: object) -> TakeTrajectorySource:
+def toy_source(n_takes: int = 4, *, T: int = 5, rollout: int = 3, n: int = 60, seed: int = 0,
+               **kw: object) -> TakeTrajectorySource:
     lay = layout(T)
     takes = [toy_take(seed + i, n) for i in range(n_takes)]
     return TakeTrajectorySource(lay, takes, fitted_stats(takes, lay), rollout=rollout, **kw)  # type: ignore[arg-type]

@@ -535,7 +535,8 @@ def test_outputs_match_one_dataset_version_while_convert_rewrites_it(synthetic, 
     for sha in seen:
         v = versions / sha
         write_report(analyse(v), tmp_path / f"ref-stats-{sha[:8]}", figures=False)
-        reference[("stats", sha)] = _without_path(json.loads((tmp_path / f"ref-stats-{sha[:8]}" / "stats.json").read_text()))
+        reference[("stats", sha)] = _without_path(
+            json.loads((tmp_path / f"ref-stats-{sha[:8]}" / "stats.json").read_text()))
         lr = tmp_path / f"ref-lr-{sha[:8]}"
         export_lerobot(v, lr)
         reference[("lerobot", sha)] = (json.loads((lr / "meta/info.json").read_text()),

@@ -36,7 +36,8 @@ def holder_for(segments: list[tuple[str, int, int, int]], n: int = N) -> np.ndar
     return h
 
 
-def write_csv(path: Path, rows: list[str], header: str = "segment,kind,repetition,start_frame,end_frame,transfer_frame") -> Path:
+def write_csv(path: Path, rows: list[str],
+              header: str = "segment,kind,repetition,start_frame,end_frame,transfer_frame") -> Path:
     path.write_text(header + "\n" + "\n".join(rows) + "\n", encoding="utf-8")
     return path
 
@@ -192,7 +193,8 @@ def test_normalise_kind() -> None:
     [
         (["1,hand-over,1,50,400,80"], 2, r"ends at frame 400, after the take's last frame 399"),
         (["1,hand-over,1,50,110,80", "2,take-back,1,-3,20,5"], 3, r"start_frame -3 is before the take's first frame 0"),
-        (["1,hand-over,1,50,110,80", "2,take-back,1,100,160,130"], 3, r"overlaps segment P01-P02_mount-mic-h01 \(frames 50-110\)"),
+        (["1,hand-over,1,50,110,80", "2,take-back,1,100,160,130"], 3,
+         r"overlaps segment P01-P02_mount-mic-h01 \(frames 50-110\)"),
         (["1,hand-over,1,50,110,80", "2,give,1,200,260,230"], 3, r"unknown kind 'give'; known: hand-over, take-back"),
         (["1,hand-over,1,110,50,80"], 2, r"ends \(frame 50\) before or where it starts \(frame 110\)"),
         (["1,hand-over,1,50,110,120"], 2, r"transfer frame 120 outside the segment 50-110"),
@@ -216,7 +218,8 @@ def test_csv_header_errors(tmp_path: Path) -> None:
                            header="segment,kind,repetition,start_frame,end_frame,transfer_frame,comment"))
     assert ei.value.row == 1
     with pytest.raises(AnnotationError, match="either start_frame,end_frame or start_s,end_s"):
-        read_csv(write_csv(tmp_path / "b.csv", ["hand-over,1,2,3,4"], header="kind,start_frame,end_frame,start_s,end_s"))
+        read_csv(write_csv(tmp_path / "b.csv", ["hand-over,1,2,3,4"],
+                           header="kind,start_frame,end_frame,start_s,end_s"))
     (tmp_path / "e.csv").write_text("")
     with pytest.raises(AnnotationError, match="empty file"):
         read_csv(tmp_path / "e.csv")
@@ -240,8 +243,10 @@ def test_csv_not_utf8(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("mutate", "message"),
     [
-        (lambda h: h.__setitem__(slice(150, 160), "none"), r"holder changes from primary to none at frame 150, outside every handover segment"),
-        (lambda h: h.__setitem__(slice(85, 90), "robot"), r"inside hand-over segment P01-P02_mount-mic-h01, whose receiver is primary"),
+        (lambda h: h.__setitem__(slice(150, 160), "none"),
+         r"holder changes from primary to none at frame 150, outside every handover segment"),
+        (lambda h: h.__setitem__(slice(85, 90), "robot"),
+         r"inside hand-over segment P01-P02_mount-mic-h01, whose receiver is primary"),
         (lambda h: h.__setitem__(7, "table"), r"unknown holder 'table' at frame 7"),
     ],
 )

@@ -206,7 +206,8 @@ def test_skeleton_without_any_channel(tmp_path: Path) -> None:
     m = read_bvh(write(tmp_path, head + "MOTION\nFrames: 2\nFrame Time: 0.04\n\n\n"))
     assert m.n_frames == 2 and all(c == () for c in m.channels)
     np.testing.assert_allclose(m.local_translations[:, 0], [[0, 0.95, 0]] * 2)
-    with pytest.raises(BvhParseError, match=r"line 42, frame 0: expected no values \(the skeleton has no channels\), found"):
+    with pytest.raises(BvhParseError, match=r"line 42, frame 0: expected no values "
+                                            r"\(the skeleton has no channels\), found"):
         read_bvh(write(tmp_path, head + "MOTION\nFrames: 1\nFrame Time: 0.04\n1 2 3\n", "v.bvh"))
     with pytest.raises(BvhParseError, match=r"at most 3 frames .*found Frames: 1000000000000"):
         read_bvh(write(tmp_path, head + "MOTION\nFrames: 1000000000000\nFrame Time: 0.04\n\n\n", "w.bvh"))
@@ -300,7 +301,10 @@ def test_detect_unit_thresholds() -> None:
 
 
 def test_zero_size_skeleton_needs_a_unit(tmp_path: Path) -> None:
-    text = "HIERARCHY\nROOT A\n{\nOFFSET 0 0 0\nCHANNELS 3 Xposition Yposition Zposition\n}\nMOTION\nFrames: 1\nFrame Time: 0.04\n1 2 3\n"
+    text = (
+        "HIERARCHY\nROOT A\n{\nOFFSET 0 0 0\nCHANNELS 3 Xposition Yposition Zposition\n}\n"
+        "MOTION\nFrames: 1\nFrame Time: 0.04\n1 2 3\n"
+    )
     p = write(tmp_path, text)
     with pytest.raises(UnitError, match=r"t\.bvh.*pass unit="):
         read_bvh(p)
@@ -408,13 +412,15 @@ def test_empty_file(tmp_path: Path) -> None:
 
 def test_truncated_inside_hierarchy(tmp_path: Path) -> None:
     text = SMALL[: SMALL.index("\tJOINT LeftLeg")]
-    with pytest.raises(BvhParseError, match=r"t\.bvh, line 19: expected '}' closing joint 'Hips' \(opened at line 2\), found end of file"):
+    with pytest.raises(BvhParseError, match=r"t\.bvh, line 19: expected '}' closing joint 'Hips' "
+                                            r"\(opened at line 2\), found end of file"):
         read_bvh(write(tmp_path, text))
 
 
 def test_truncated_hierarchy_before_motion(tmp_path: Path) -> None:
     text = SMALL.replace("\t}\n}\nMOTION", "\t}\nMOTION")
-    with pytest.raises(BvhParseError, match=r"line 38: expected '}' closing joint 'Hips' \(opened at line 2\), found 'MOTION'"):
+    with pytest.raises(BvhParseError, match=r"line 38: expected '}' closing joint 'Hips' "
+                                            r"\(opened at line 2\), found 'MOTION'"):
         read_bvh(write(tmp_path, text))
 
 
@@ -435,9 +441,12 @@ def test_no_motion_section(tmp_path: Path) -> None:
         ("MOTION\nFrames: -1\nFrame Time: 0.04\n", r"line 40: expected a whole number of frames, found '-1'"),
         ("MOTION\nFrames: 0\nFrame Time: 0\n", r"line 41: expected a positive frame time in seconds, found '0'"),
         ("MOTION\nFrames: 0\nFrame Time: fast\n", r"line 41: expected a positive frame time in seconds, found 'fast'"),
-        ("MOTION\nFrames: 0\nFrame Time: 1e300\n", r"line 41: expected a frame time from 1e-06 to 3600 s, found '1e300'"),
-        ("MOTION\nFrames: 0\nFrame Time: 1e-12\n", r"line 41: expected a frame time from 1e-06 to 3600 s, found '1e-12'"),
-        ("MOTION\nFrames: 0\nFrame Time: 0_033\n", r"line 41: expected a positive frame time in seconds, found '0_033'"),
+        ("MOTION\nFrames: 0\nFrame Time: 1e300\n",
+         r"line 41: expected a frame time from 1e-06 to 3600 s, found '1e300'"),
+        ("MOTION\nFrames: 0\nFrame Time: 1e-12\n",
+         r"line 41: expected a frame time from 1e-06 to 3600 s, found '1e-12'"),
+        ("MOTION\nFrames: 0\nFrame Time: 0_033\n",
+         r"line 41: expected a positive frame time in seconds, found '0_033'"),
         ("MOTION\nFrames: 0\nFrame Time: inf\n", r"line 41: expected a positive frame time in seconds, found 'inf'"),
         ("MOTION\nFrames: 0\nFrameTime 0.1\n", r"line 41: expected 'Frame Time: <seconds>', found 'FrameTime 0.1'"),
     ],
@@ -450,13 +459,15 @@ def test_truncated_or_bad_motion_header(tmp_path: Path, tail: str, pattern: str)
 
 def test_too_few_values(tmp_path: Path) -> None:
     p = write(tmp_path, with_frames([ZERO_FRAME, " ".join(["0"] * 17)]))
-    with pytest.raises(BvhParseError, match=r"t\.bvh, line 43, frame 1: expected 18 values \(one per channel\), found 17 \(too few\)"):
+    with pytest.raises(BvhParseError, match=r"t\.bvh, line 43, frame 1: expected 18 values \(one per channel\), "
+                                            r"found 17 \(too few\)"):
         read_bvh(p)
 
 
 def test_too_many_values(tmp_path: Path) -> None:
     p = write(tmp_path, with_frames([ZERO_FRAME + " 0", ZERO_FRAME]))
-    with pytest.raises(BvhParseError, match=r"line 42, frame 0: expected 18 values \(one per channel\), found 19 \(too many\)"):
+    with pytest.raises(BvhParseError, match=r"line 42, frame 0: expected 18 values \(one per channel\), "
+                                            r"found 19 \(too many\)"):
         read_bvh(p)
 
 
@@ -467,7 +478,8 @@ def test_one_value_too_many_in_every_row(tmp_path: Path, sep: str) -> None:
     p = write(tmp_path, with_frames([sep.join([ZERO_FRAME.replace(" ", sep), "1"])] * 3))
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        with pytest.raises(BvhParseError, match=r"line 42, frame 0: expected 18 values \(one per channel\), found 19 \(too many\)"):
+        with pytest.raises(BvhParseError, match=r"line 42, frame 0: expected 18 values \(one per channel\), "
+                                                r"found 19 \(too many\)"):
             read_bvh(p)
 
 
@@ -531,7 +543,8 @@ def test_truncated_last_frame(tmp_path: Path) -> None:
 
 def test_unknown_channel(tmp_path: Path) -> None:
     text = SMALL.replace("CHANNELS 3 Zrotation Xrotation Yrotation", "CHANNELS 3 Zrotation Xscale Yrotation", 1)
-    with pytest.raises(BvhParseError, match=r"line 9, joint Spine: expected a channel name \(Xposition, .*\), found 'Xscale'"):
+    with pytest.raises(BvhParseError, match=r"line 9, joint Spine: expected a channel name \(Xposition, .*\), "
+                                            r"found 'Xscale'"):
         read_bvh(write(tmp_path, text))
 
 
@@ -540,8 +553,10 @@ def test_unknown_channel(tmp_path: Path) -> None:
     [
         ("CHANNELS 7 Xposition", r"line 9, joint Spine: expected a channel count 0..6, found '7'"),
         ("CHANNELS x", r"line 9, joint Spine: expected a channel count 0..6, found 'x'"),
-        ("CHANNELS \u00b3 Zrotation Xrotation Yrotation", r"line 9, joint Spine: expected a channel count 0..6, found '\u00b3'"),
-        ("CHANNELS \uff13 Zrotation Xrotation Yrotation", r"line 9, joint Spine: expected a channel count 0..6, found '\uff13'"),
+        ("CHANNELS \u00b3 Zrotation Xrotation Yrotation",
+         r"line 9, joint Spine: expected a channel count 0..6, found '\u00b3'"),
+        ("CHANNELS \uff13 Zrotation Xrotation Yrotation",
+         r"line 9, joint Spine: expected a channel count 0..6, found '\uff13'"),
         ("CHANNELS 2 Zrotation Zrotation", r"line 9, joint Spine: expected each channel at most once"),
         ("CHANNELS 4 Zrotation Xrotation Yrotation", r"line 10, joint Spine: expected a channel name .*found 'JOINT'"),
     ],
@@ -564,7 +579,8 @@ def test_joint_where_root_expected(tmp_path: Path) -> None:
 def test_multiple_roots(tmp_path: Path) -> None:
     head = SMALL[: SMALL.index("MOTION")]
     second = "ROOT Other\n{\n\tOFFSET 0 0 0\n\tCHANNELS 0\n}\n"
-    with pytest.raises(BvhParseError, match=r"line 39: expected 'MOTION' after the root joint \(a BVH file holds one ROOT\), found a second 'ROOT'"):
+    with pytest.raises(BvhParseError, match=r"line 39: expected 'MOTION' after the root joint "
+                                            r"\(a BVH file holds one ROOT\), found a second 'ROOT'"):
         read_bvh(write(tmp_path, head + second + "MOTION\nFrames: 0\nFrame Time: 0.04\n"))
 
 
@@ -573,16 +589,23 @@ def test_multiple_roots(tmp_path: Path) -> None:
     [
         ("HIERARCHY", "HIERARCY", r"line 1: expected 'HIERARCHY', found 'HIERARCY'"),
         ("ROOT Hips\n{", "ROOT\n{", r"line 2: expected a joint name, found '\{'"),
-        ("\tOFFSET 0 95 0", "\tOFFSET 0 x 0", r"line 4: expected a finite number in the OFFSET of joint 'Hips', found 'x'"),
+        ("\tOFFSET 0 95 0", "\tOFFSET 0 x 0",
+         r"line 4: expected a finite number in the OFFSET of joint 'Hips', found 'x'"),
         ("\tOFFSET 0 95 0", "\tOFFSET 0 nan 0", r"line 4: expected a finite number in the OFFSET"),
         ("\tOFFSET 0 95 0\n", "", r"line 5: expected OFFSET before child joints of joint 'Hips', found 'JOINT'"),
         ("\t\tOFFSET 0 -90 0\n", "", r"line 26: expected OFFSET in End Site of 'LeftLeg', found '\}'"),
-        ("\t\tCHANNELS 3 Zrotation Xrotation Yrotation\n\t\tEnd Site", "\t\tEnd Site", r"line 27, joint LeftLeg: expected CHANNELS in joint 'LeftLeg', found '\}'"),
-        ("\t\tOFFSET 0 20 0\n", "\t\tOFFSET 0 20 0\n\t\tOFFSET 0 20 0\n", r"line 9: expected one OFFSET per joint 'Spine', found a second OFFSET"),
-        ("\t\t\t\tOFFSET 0 20 0\n", "\t\t\t\tOFFSET 0 20 0\n\t\t\t\tCHANNELS 0\n", r"line 17: expected OFFSET or '\}' in End Site of 'Head', found 'CHANNELS'"),
-        ("\tJOINT LeftLeg", "\tROOT LeftLeg", r"line 20: expected 'JOINT' or '\}' in joint 'Hips' \(ROOT only starts a file\), found 'ROOT'"),
-        ("\tJOINT LeftLeg", "\tBONE LeftLeg", r"line 20: expected OFFSET, CHANNELS, JOINT, End Site or '\}' in joint 'Hips', found 'BONE'"),
-        ("JOINT RightLeg", "JOINT LeftLeg", r"line 29: expected a unique joint name \('LeftLeg' is also at line 20\), found 'LeftLeg'"),
+        ("\t\tCHANNELS 3 Zrotation Xrotation Yrotation\n\t\tEnd Site", "\t\tEnd Site",
+         r"line 27, joint LeftLeg: expected CHANNELS in joint 'LeftLeg', found '\}'"),
+        ("\t\tOFFSET 0 20 0\n", "\t\tOFFSET 0 20 0\n\t\tOFFSET 0 20 0\n",
+         r"line 9: expected one OFFSET per joint 'Spine', found a second OFFSET"),
+        ("\t\t\t\tOFFSET 0 20 0\n", "\t\t\t\tOFFSET 0 20 0\n\t\t\t\tCHANNELS 0\n",
+         r"line 17: expected OFFSET or '\}' in End Site of 'Head', found 'CHANNELS'"),
+        ("\tJOINT LeftLeg", "\tROOT LeftLeg",
+         r"line 20: expected 'JOINT' or '\}' in joint 'Hips' \(ROOT only starts a file\), found 'ROOT'"),
+        ("\tJOINT LeftLeg", "\tBONE LeftLeg",
+         r"line 20: expected OFFSET, CHANNELS, JOINT, End Site or '\}' in joint 'Hips', found 'BONE'"),
+        ("JOINT RightLeg", "JOINT LeftLeg",
+         r"line 29: expected a unique joint name \('LeftLeg' is also at line 20\), found 'LeftLeg'"),
     ],
 )
 def test_bad_hierarchy(tmp_path: Path, old: str, new: str, pattern: str) -> None:
@@ -728,7 +751,8 @@ def test_round_trip_file_read_twice_is_stable(tmp_path: Path) -> None:
     n_joints=st.integers(1, 12), n_frames=st.integers(0, 6), seed=st.integers(0, 2**31),
     order=st.sampled_from(BVH_EULER_ORDERS),
 )
-def test_round_trip_property(n_joints: int, n_frames: int, seed: int, order: str, tmp_path_factory: pytest.TempPathFactory) -> None:
+def test_round_trip_property(n_joints: int, n_frames: int, seed: int, order: str,
+                             tmp_path_factory: pytest.TempPathFactory) -> None:
     rng = np.random.default_rng(seed)
     m = random_motion(rng, n_joints=n_joints, n_frames=n_frames)
     p = tmp_path_factory.mktemp("prop") / "p.bvh"
@@ -807,7 +831,8 @@ def test_write_out_of_order_parents(tmp_path: Path) -> None:
 
 def test_allocation_bounded_by_file_size(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """Many CHANNELS 0 joints over many one-value frame lines: refused before allocating."""
-    joints = "".join(f"JOINT F{k}\n{{\nOFFSET 0 1 0\nCHANNELS 0\nEnd Site\n{{\nOFFSET 0 1 0\n}}\n}}\n" for k in range(300))
+    joints = "".join(f"JOINT F{k}\n{{\nOFFSET 0 1 0\nCHANNELS 0\nEnd Site\n{{\nOFFSET 0 1 0\n}}\n}}\n"
+                     for k in range(300))
     text = (
         "HIERARCHY\nROOT R\n{\nOFFSET 0 0 0\nCHANNELS 1 Xrotation\n" + joints + "}\n"
         "MOTION\nFrames: 2000\nFrame Time: 0.04\n" + "0\n" * 2000
@@ -815,5 +840,6 @@ def test_allocation_bounded_by_file_size(tmp_path: Path, monkeypatch: pytest.Mon
     p = write(tmp_path, text)
     assert read_bvh(p, unit="cm").n_frames == 2000  # 55 MiB of arrays: fine
     monkeypatch.setattr(bvh_mod, "_ALLOC_BASE", 1 << 20)
-    with pytest.raises(BvhParseError, match=r"expected a motion whose arrays fit 200x the file's size .*found 2000 frames x 301 joints"):
+    with pytest.raises(BvhParseError, match=r"expected a motion whose arrays fit 200x the file's size "
+                                            r".*found 2000 frames x 301 joints"):
         read_bvh(p, unit="cm")

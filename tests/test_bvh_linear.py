@@ -120,7 +120,8 @@ def test_duplicate_name_is_reported_where_it_stands(tmp_path: Path, monkeypatch:
     path.write_text(_chain(32_000, duplicate_at=2))
     counter = _CountingTokens()
     monkeypatch.setattr(bvh_mod, "_TOKEN_RE", counter)
-    with pytest.raises(BvhParseError, match=r"line 10: expected a unique joint name \('J0' is also at line 2\), found 'J0'"):
+    with pytest.raises(BvhParseError, match=r"line 10: expected a unique joint name \('J0' is also at line 2\), "
+                                            r"found 'J0'"):
         read_bvh(path)
     assert counter.lines <= 11
 

@@ -182,7 +182,8 @@ def test_manifest_paths_outside_the_folder_are_refused(export, tmp_path):
 
 @pytest.mark.parametrize(("name", "content", "pattern"), [
     ("index.json", "[" * 100_000, r"index.json: invalid JSON: nested too deeply"),
-    ("index.csv", "take_id,primary_motion\nt1," + "x" * 200_000 + "\n", r"index.csv: not a readable CSV row after line 1 \(field larger"),
+    ("index.csv", "take_id,primary_motion\nt1," + "x" * 200_000 + "\n",
+     r"index.csv: not a readable CSV row after line 1 \(field larger"),
     ("index.json", '[{"take_id": "t1", "primary_motion": "a\\u0000b.bvh"}]', r"must be a relative path inside"),
 ])
 def test_hostile_index_files_are_errors(export, tmp_path, name, content, pattern):

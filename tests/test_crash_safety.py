@@ -352,7 +352,8 @@ def _edit(src: Path, rel: str) -> None:
     os.utime(p, (OLD + 50, OLD + 50))
 
 
-def test_a_full_disk_during_a_rerun_keeps_the_old_take(src: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_full_disk_during_a_rerun_keeps_the_old_take(src: Path, tmp_path: Path,
+                                                       monkeypatch: pytest.MonkeyPatch) -> None:
     """The disk is full (ENOSPC from the frames writer) while a changed take is re-converted."""
     import hands_data.pipeline.conversion as conversion
 
@@ -417,7 +418,8 @@ def test_a_full_tmpfs_during_a_rerun_keeps_the_old_take(export: Path, tmp_path: 
         subprocess.run(["umount", str(mnt)], capture_output=True, timeout=30)
 
 
-def test_a_new_take_that_fails_leaves_no_frames_file(src: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_new_take_that_fails_leaves_no_frames_file(src: Path, tmp_path: Path,
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
     import hands_data.pipeline.conversion as conversion
 
     real = conversion._write_frames
@@ -714,7 +716,8 @@ def test_temporaries_outside_the_writers_places_are_the_users(src: Path, tmp_pat
     mine.write_text("draft")
     stale = out / "frames/.part-x.robot.parquet.ab12cd34.tmp"  # a killed writer's
     stale.write_bytes(b"PAR1")
-    assert verify_dataset(out) == [("frames/.part-x.robot.parquet.ab12cd34.tmp", "temporary file of an unfinished write")]
+    assert verify_dataset(out) == [("frames/.part-x.robot.parquet.ab12cd34.tmp",
+                                    "temporary file of an unfinished write")]
     report = convert(src, out, workers=1)
     assert report.temporaries_removed == 1 and not stale.exists() and mine.read_text() == "draft"
 
@@ -722,7 +725,8 @@ def test_temporaries_outside_the_writers_places_are_the_users(src: Path, tmp_pat
 # ---------------------------------------------------------------------------------------------
 # errors that were not HandsDataErrors (issue 15, item 8)
 # ---------------------------------------------------------------------------------------------
-def test_a_read_only_output_place_is_an_export_error(src: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_read_only_output_place_is_an_export_error(src: Path, tmp_path: Path,
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
     ro = tmp_path / "ro"
     ro.mkdir()
     if os.geteuid() == 0:  # root writes anywhere: make the folder calls fail as they would
@@ -740,7 +744,8 @@ def test_a_read_only_output_place_is_an_export_error(src: Path, tmp_path: Path, 
         convert(src, ro / "out", workers=1)
 
 
-def test_deleting_a_stale_output_that_cannot_be_deleted_is_an_export_error(src: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_deleting_a_stale_output_that_cannot_be_deleted_is_an_export_error(src: Path, tmp_path: Path,
+                                                                           monkeypatch: pytest.MonkeyPatch) -> None:
     out = tmp_path / "out"
     assert convert(src, out, workers=1).ok
     shutil.rmtree(src / "P03-P04")
@@ -773,7 +778,8 @@ def test_a_killed_first_run_is_resumed_not_refused_as_foreign(src: Path, tmp_pat
 # ---------------------------------------------------------------------------------------------
 # merge, and a full disk in the manifest step
 # ---------------------------------------------------------------------------------------------
-def test_a_merge_stopped_half_way_is_run_again_without_force(src: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_merge_stopped_half_way_is_run_again_without_force(src: Path, tmp_path: Path,
+                                                             monkeypatch: pytest.MonkeyPatch) -> None:
     import hands_data.pipeline.conversion as conversion
 
     shards = [tmp_path / f"s{i}" for i in range(2)]
@@ -805,7 +811,8 @@ def test_a_merge_stopped_half_way_is_run_again_without_force(src: Path, tmp_path
         merge(shards, other)
 
 
-def test_a_full_disk_in_the_manifest_step_is_an_export_error_and_resumes(src: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_full_disk_in_the_manifest_step_is_an_export_error_and_resumes(src: Path, tmp_path: Path,
+                                                                         monkeypatch: pytest.MonkeyPatch) -> None:
     import hands_data.export.parquet as parquet
 
     real = parquet.write_table

@@ -175,7 +175,8 @@ def test_a_handover_of_an_unknown_take_and_one_twice_are_refused(ds) -> None:
         check_dataset(open_dataset(ds))
     pq.write_table(rows, ds / "handovers.parquet")
     _rewrite_df(ds / "handovers.parquet", lambda df: df.__setitem__("take_id", df["take_id"].where(df.index != 0, "X")))
-    with pytest.raises(DatasetError, match=r"handovers.parquet: handover \S+ is of take X, which takes.parquet does not have"):
+    with pytest.raises(DatasetError, match=r"handovers.parquet: handover \S+ is of take X, "
+                                           r"which takes.parquet does not have"):
         check_dataset(open_dataset(ds))
 
 
@@ -205,7 +206,8 @@ def test_a_take_without_frames_is_read_and_split_cleanly(ds) -> None:
     d0 = open_dataset(ds)
     for actor in d0.actors(take):
         _rewrite(d0.frames_file(take, actor), lambda t: t.slice(0, 0))
-    _rewrite_df(ds / "takes.parquet", lambda df: df.__setitem__("n_frames", df["n_frames"].where(df["take_id"] != take, 0)))
+    _rewrite_df(ds / "takes.parquet",
+                lambda df: df.__setitem__("n_frames", df["n_frames"].where(df["take_id"] != take, 0)))
 
     def no_frames(m: dict) -> None:
         e = next(e for e in m["takes"] if e["take"]["take_id"] == take)
@@ -271,7 +273,8 @@ def test_non_finite_positions_are_named_by_file_take_actor_frame_and_joint(ds) -
     _poison(f, 9, float("inf"))
     d = open_dataset(ds)
     check_dataset(d)  # table-level: stats flags non-finite positions, it does not refuse them
-    match = rf"part-{take}.primary.parquet: take {take}, actor primary, frame 7, joint {joint}: positions y is nan \(2 frames"
+    match = (rf"part-{take}.primary.parquet: take {take}, actor primary, frame 7, joint {joint}: "
+             rf"positions y is nan \(2 frames")
     with pytest.raises(DatasetError, match=match) as e:
         check_finite_positions(d.positions(take, "primary"), path=f, take=take, actor="primary",
                                joints=d.joint_names(take, "primary"))
@@ -314,7 +317,8 @@ def test_window_rows_past_the_arrays_are_refused_when_the_split_is_opened(split_
     rows[3] = n + 5
     np.save(index, rows)  # the same size: only the values changed
     with pytest.raises(SplitError, match=rf"timing-train-index.npy: entry 3: a timing window at row {n + 5} reads "
-                                         rf"rows {n}..{n + 5}, outside the {n} rows of the train side's per-frame arrays"):
+                                         rf"rows {n}..{n + 5}, outside the {n} rows of the train side's "
+                                         r"per-frame arrays"):
         open_split(bad)
     shutil.copy(split_dir / "arrays" / "timing-train-index.npy", index)
     open_split(bad)

@@ -95,7 +95,8 @@ def test_found_an_index_path_too_long_for_the_file_system(tmp_path: Path) -> Non
     from hands_data.pipeline.discovery import discover
 
     (tmp_path / "index.json").write_text(json.dumps([{"take_id": "t1", "primary_motion": "}" * 300 + ".bvh"}]))
-    with pytest.raises(IndexFileError, match=r"item 1: primary_motion '}}}.*characters\): not a usable path \(File name too long\)"):
+    with pytest.raises(IndexFileError, match=r"item 1: primary_motion '}}}.*characters\): "
+                                             r"not a usable path \(File name too long\)"):
         discover(tmp_path)
 
 

@@ -124,7 +124,8 @@ def test_snapshot_cli_from_converted_dataset(tmp_path):
     np.testing.assert_allclose(matrix[:3, 3], ds.positions("P01-P02_mount-mic", "robot")[7, j], atol=1e-6)
     r = runner.invoke(app, ["snapshot", str(tmp_path / "out"), "P01-P02_mount-mic", "-o", str(out)])
     assert r.exit_code == 2 and "exists" in r.output
-    r = runner.invoke(app, ["snapshot", str(tmp_path / "out"), "P01-P02_mount-mic", "--frame", "99", "-o", str(out), "--force"])
+    r = runner.invoke(app, ["snapshot", str(tmp_path / "out"), "P01-P02_mount-mic", "--frame", "99", "-o", str(out),
+                            "--force"])
     assert r.exit_code == 2 and "frame 99 outside 0..11" in r.output
     r = runner.invoke(app, ["snapshot", str(tmp_path / "out"), "--rot", "-o", str(tmp_path / "rot.ply")])
     assert r.exit_code == 2 and "no handover has a region of transfer" in r.output

@@ -88,7 +88,8 @@ def make_take(n: int = 50, *, sync: bool = True, audio: bool = True) -> TakeData
     f = np.arange(n)
     holder = np.where((f >= 10) & (f < 35), "primary", "robot").astype(object)
     utterances = [
-        Utterance(take_id=tid, index=1, start_ns=20 * PERIOD, end_ns=25 * PERIOD, speaker="robot", text="Here, take it"),
+        Utterance(take_id=tid, index=1, start_ns=20 * PERIOD, end_ns=25 * PERIOD, speaker="robot",
+                  text="Here, take it"),
         Utterance(take_id=tid, index=0, start_ns=-200_000_000, end_ns=PERIOD, speaker="primary", text="Ready? 100%"),
         Utterance(take_id=tid, index=2, start_ns=33 * PERIOD, end_ns=40 * PERIOD, text="\"thanks\" — ok"),
     ]
@@ -138,7 +139,8 @@ def take() -> TakeData:
 @pytest.fixture(scope="module")
 def written(take, tmp_path_factory):
     path = tmp_path_factory.mktemp("mcap") / "take.mcap"
-    summary = write_take_mcap(take, path, attachments={"P01-P02/hammer-nail/annotations.csv": b"segment,kind\n1,hand-over\n"})
+    summary = write_take_mcap(take, path,
+                              attachments={"P01-P02/hammer-nail/annotations.csv": b"segment,kind\n1,hand-over\n"})
     return path, summary, read_all(path)
 
 
@@ -602,7 +604,8 @@ def test_export_dataset_mcap_and_cli(converted):
 
 def test_audio_starting_after_motion_frame_zero(tmp_path):
     data = make_take(25)
-    data.take = data.take.model_copy(update={"sync": SyncInfo(offset_ns=-150_000_000, drift_ppm=None, verdict="offset-only")})
+    data.take = data.take.model_copy(update={"sync": SyncInfo(offset_ns=-150_000_000, drift_ppm=None,
+                                                              verdict="offset-only")})
     write_take_mcap(data, tmp_path / "late.mcap")
     msgs = read_all(tmp_path / "late.mcap").messages
     blocks = msgs[TOPIC_AUDIO]

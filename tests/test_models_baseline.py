@@ -28,10 +28,12 @@ DT = 0.04
 
 def test_process_noise_at_25_hz() -> None:
     m = cv_kalman_matrices(DT, 1.0, 0.005)
-    assert m.Q[0, 0] == pytest.approx(6.4e-7) and m.Q[0, 3] == pytest.approx(3.2e-5) and m.Q[3, 3] == pytest.approx(1.6e-3)
+    assert (m.Q[0, 0] == pytest.approx(6.4e-7) and m.Q[0, 3] == pytest.approx(3.2e-5)
+            and m.Q[3, 3] == pytest.approx(1.6e-3))
     assert m.Q[0, 1] == 0 and m.Q[0, 4] == 0  # axes independent
     c = cv_kalman_matrices(DT, 1.0, 0.005, "continuous_white_noise")
-    assert c.Q[0, 0] == pytest.approx(DT**3 / 3) and c.Q[0, 3] == pytest.approx(DT**2 / 2) and c.Q[3, 3] == pytest.approx(DT)
+    assert (c.Q[0, 0] == pytest.approx(DT**3 / 3) and c.Q[0, 3] == pytest.approx(DT**2 / 2)
+            and c.Q[3, 3] == pytest.approx(DT))
     np.testing.assert_array_equal(m.F[:3, 3:], DT * np.eye(3))
     np.testing.assert_allclose(np.diag(m.P0), [0.005**2] * 3 + [1.0] * 3)
     np.testing.assert_allclose(m.R, 0.005**2 * np.eye(3))
@@ -69,7 +71,8 @@ def test_baseline_event_path_approaches_then_returns_to_rest() -> None:
     palm = np.tile([0.3, 1.2, 0.5], (70, 1))
     rest = np.array([0.6, 0.9, 0.0])
     m = cv_kalman_matrices(DT, 2.0, 0.005)
-    path = baseline_event_path(rest, palm, 10, 40, 70, rest, dt=DT, k_pred=5, stop=0.12, v_max=0.6, kalman=m, history=25)
+    path = baseline_event_path(rest, palm, 10, 40, 70, rest, dt=DT, k_pred=5, stop=0.12, v_max=0.6, kalman=m,
+                               history=25)
     assert path.shape == (60, 3)  # 0.54 m back at 0.024 m per frame needs 23 of the 30 frames
     np.testing.assert_allclose(np.linalg.norm(path[29] - palm[0]), 0.12, atol=1e-9)  # stopped before t_tr
     np.testing.assert_allclose(path[-1], rest, atol=1e-9)  # back at rest by t_end

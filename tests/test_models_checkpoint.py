@@ -148,12 +148,15 @@ def test_resume_refuses_a_misfit_before_any_training(tmp_path: Path, trained) ->
     svae, lc = build_trajectory(src.layout, SMOKE, 0)
     before = {k: v.clone() for k, v in lc.state_dict().items()}
     with pytest.raises(CheckpointLayoutError, match="split hash"):
-        train_trajectory(svae, lc, src, RunSpec(SMOKE, src.layout, checkpoint=ck, resume=True, split_hash="new"), epochs.append)
+        train_trajectory(svae, lc, src, RunSpec(SMOKE, src.layout, checkpoint=ck, resume=True, split_hash="new"),
+                         epochs.append)
     other = SMOKE.model_copy(update={"svae": SMOKE.svae.model_copy(update={"l": 2})})
     with pytest.raises(CheckpointError, match="written with another config"):
-        train_trajectory(svae, lc, src, RunSpec(other, src.layout, checkpoint=ck, resume=True, split_hash="abc123"), epochs.append)
+        train_trajectory(svae, lc, src, RunSpec(other, src.layout, checkpoint=ck, resume=True, split_hash="abc123"),
+                         epochs.append)
     with pytest.raises(CheckpointError, match="written with seed 0, not 1"):
-        train_trajectory(svae, lc, src, RunSpec(SMOKE, src.layout, seed=1, checkpoint=ck, resume=True, split_hash="abc123"), epochs.append)
+        train_trajectory(svae, lc, src, RunSpec(SMOKE, src.layout, seed=1, checkpoint=ck, resume=True,
+                                                split_hash="abc123"), epochs.append)
     timing = build_timing(src.layout, SMOKE, 0)
     with pytest.raises(CheckpointError, match="a 'trajectory' checkpoint, expected 'timing'"):
         windows = ArrayWindowSource(src.layout, {"human": torch.zeros(32, 5, 4, 9), "label": torch.zeros(32)})
@@ -179,4 +182,5 @@ def test_resume_refuses_an_incomplete_training_state(tmp_path: Path, trained) ->
     src = toy_source(2, n=40, rollout=SMOKE.svae.l)
     svae, lc = build_trajectory(src.layout, SMOKE, 0)
     with pytest.raises(CheckpointError, match=r"incomplete training state in the checkpoint \(no rng/run\)"):
-        train_trajectory(svae, lc, src, RunSpec(SMOKE, src.layout, checkpoint=str(broken), resume=True, split_hash="abc123"))
+        train_trajectory(svae, lc, src, RunSpec(SMOKE, src.layout, checkpoint=str(broken), resume=True,
+                                                split_hash="abc123"))

@@ -34,7 +34,8 @@ def test_no_module_outside_models_imports_torch() -> None:
 
 
 def test_importing_hands_data_loads_no_torch() -> None:
-    code = "import sys, hands_data, hands_data.store.dataset, hands_data.kinematics.rotations; print(sorted(m for m in ('torch', 'safetensors') if m in sys.modules))"
+    code = ("import sys, hands_data, hands_data.store.dataset, hands_data.kinematics.rotations; "
+            "print(sorted(m for m in ('torch', 'safetensors') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=REPO)
     assert out.stdout.strip() == "[]"
 

@@ -87,7 +87,8 @@ def test_svae_through_the_lc_matches_finite_differences() -> None:
     with torch.no_grad():
         z = lc(pack_frames(human, ctx["robot"]), ctx["state"])[0]
     decoder_only = lambda h, robot, state: svae.decode(z, pack_frames(h, robot).flatten(-2))  # noqa: E731
-    np.testing.assert_allclose(gradient_sensitivity(fixed, human, ctx)[0], gradient_sensitivity(decoder_only, human, ctx)[0], rtol=1e-10)
+    np.testing.assert_allclose(gradient_sensitivity(fixed, human, ctx)[0],
+                               gradient_sensitivity(decoder_only, human, ctx)[0], rtol=1e-10)
     assert not np.allclose(gradient_sensitivity(fixed, human, ctx)[0], s_pos)
 
 

@@ -128,7 +128,8 @@ def test_rot_angles() -> None:
     assert meae([x], [z])[0] == pytest.approx(math.pi / 4)
     assert meae([y], [z])[0] == pytest.approx(math.pi / 4)
     a, b = math.radians(179), math.radians(-179)
-    assert meae([[math.sin(a), 0, math.cos(a)]], [[math.sin(b), 0, math.cos(b)]])[0] == pytest.approx(math.radians(2) / 2)
+    assert meae([[math.sin(a), 0, math.cos(a)]],
+                [[math.sin(b), 0, math.cos(b)]])[0] == pytest.approx(math.radians(2) / 2)
     pred = np.array([[0.03, 0.04, 0.0, *x]])
     true = np.array([[0.0, 0.0, 0.0, *z]])
     m = rot_metrics(pred, true, ["a"])

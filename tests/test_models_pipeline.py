@@ -76,7 +76,8 @@ def test_smoke_pipeline_end_to_end() -> None:
 
     # timing: one window per frame tau >= T - 1 (the window ending at tau is the past of tau + 1)
     def windows(takes: list) -> tuple[np.ndarray, np.ndarray, TakeTrajectorySource]:
-        src = TakeTrajectorySource(lay, takes, stats, starts=[(k, t) for k in range(len(takes)) for t in range(T, N)], pad_future=True)
+        src = TakeTrajectorySource(lay, takes, stats, starts=[(k, t) for k in range(len(takes)) for t in range(T, N)],
+                                   pad_future=True)
         b = src.batch(torch.arange(len(src)), 0, None)
         tau = src.starts[:, 1] - 1
         label = np.zeros(len(tau), dtype=np.float32)
@@ -90,7 +91,8 @@ def test_smoke_pipeline_end_to_end() -> None:
     h_test, y_test, _ = windows(test)
     prob = predict_timing(timing, ArrayWindowSource(lay, {"human": h_test, "label": y_test})).numpy().reshape(2, -1)
     traces = [
-        TimingTrace(activity[k], np.r_[np.zeros(T - 1), prob[k]], np.r_[np.zeros(T - 1), y_test.reshape(2, -1)[k]].astype(np.int64), tuple(EVENTS))
+        TimingTrace(activity[k], np.r_[np.zeros(T - 1), prob[k]],
+                    np.r_[np.zeros(T - 1), y_test.reshape(2, -1)[k]].astype(np.int64), tuple(EVENTS))
         for k in range(2)
     ]
     tm = timing_metrics(traces, threshold=0.6, tol=SMOKE.timing.tol_frames, T=T, fps=25)

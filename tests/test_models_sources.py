@@ -51,7 +51,8 @@ def test_batch_matches_a_naive_per_sample_construction() -> None:
             np.testing.assert_allclose(b["past_human"][0, tau, j].numpy(), want, atol=1e-5)
             hf = tk.human[t + tau, j]
             local_f = np.r_[R.T @ (hf[:3] - o), R.T @ hf[3:6], R.T @ hf[6:9]]
-            np.testing.assert_allclose(b["future_human"][0, tau, j].numpy(), (local_f - stats.human_mean[j]) / stats.human_std[j], atol=1e-5)
+            np.testing.assert_allclose(b["future_human"][0, tau, j].numpy(),
+                                       (local_f - stats.human_mean[j]) / stats.human_std[j], atol=1e-5)
         r = (R.T @ (tk.robot[t - 5 + tau] - o) - stats.robot_mean) / stats.robot_std
         np.testing.assert_allclose(b["past_robot"][0, tau].numpy(), r, atol=1e-5)
     target = (R.T @ (tk.robot[t] - o) - stats.robot_mean) / stats.robot_std
@@ -123,7 +124,8 @@ def test_starts_and_their_limits() -> None:
 
 
 def test_norm_stats_guard_constant_features() -> None:
-    s = NormStats(np.zeros((2, 9)), np.r_[np.zeros(9), np.full(9, 2.0)].reshape(2, 9), np.zeros(3), np.array([0.0, 1e-9, 3.0]))
+    s = NormStats(np.zeros((2, 9)), np.r_[np.zeros(9), np.full(9, 2.0)].reshape(2, 9),
+                  np.zeros(3), np.array([0.0, 1e-9, 3.0]))
     assert (s.human_std[0] == 1).all() and (s.human_std[1] == 2).all()
     np.testing.assert_array_equal(s.robot_std, [1.0, 1.0, 3.0])
 

@@ -66,7 +66,8 @@ def test_gating_sums_to_one_and_is_positive() -> None:
     assert (alpha > 0).all()
 
 
-@pytest.mark.parametrize(("init", "bound"), [("linear_per_expert", lambda i, o: 1 / math.sqrt(i)), ("mvae_literal", lambda i, o: math.sqrt(6 / (i * o)))])
+@pytest.mark.parametrize(("init", "bound"), [("linear_per_expert", lambda i, o: 1 / math.sqrt(i)),
+                                              ("mvae_literal", lambda i, o: math.sqrt(6 / (i * o)))])
 def test_expert_init_bounds(init: str, bound) -> None:
     torch.manual_seed(0)
     layer = MixedLinear(6, 400, 64, init=init)  # type: ignore[arg-type]
@@ -151,7 +152,8 @@ def test_kl_terms() -> None:
     assert kl_normal_normal(mu, logvar, mu, logvar).abs() < 1e-7
     # closed form, computed element by element with math
     want = sum(
-        0.5 * (m * m + math.exp(lv) - lv - 1.0) for m, lv in zip(mu.flatten().tolist(), logvar.flatten().tolist(), strict=True)
+        0.5 * (m * m + math.exp(lv) - lv - 1.0)
+        for m, lv in zip(mu.flatten().tolist(), logvar.flatten().tolist(), strict=True)
     ) / 40
     assert kl_standard_normal(mu, logvar).item() == pytest.approx(want, rel=1e-5)
     z = torch.zeros(8, 5)

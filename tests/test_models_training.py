@@ -231,7 +231,8 @@ def test_resume_gives_the_same_weights_as_an_uninterrupted_run(tmp_path: Path) -
         svae, lc = build_trajectory(src.layout, SMOKE, 7)
         resume = ck.exists()
         with pytest.raises(Kill):
-            train_trajectory(svae, lc, src, RunSpec(SMOKE, src.layout, seed=7, checkpoint=ck, resume=resume), _killer(kill_at))
+            train_trajectory(svae, lc, src, RunSpec(SMOKE, src.layout, seed=7, checkpoint=ck, resume=resume),
+                             _killer(kill_at))
     svae, lc = build_trajectory(src.layout, SMOKE, 99)  # fresh weights: all state comes from the file
     log = train_trajectory(svae, lc, src, RunSpec(SMOKE, src.layout, seed=7, checkpoint=ck, resume=True))
     got_svae, got_lc = _state(svae), _state(lc)
@@ -283,7 +284,8 @@ def test_refusals_before_training(tmp_path: Path) -> None:
     src = _small_source()
     svae, lc = build_trajectory(src.layout, SMOKE, 0)
     big = SMOKE.model_copy(update={"common": SMOKE.common.model_copy(update={"batch": 1000})})
-    with pytest.raises(ModelConfigError, match=r"key common\.batch: batch 1000 is larger than the \d+ training samples"):
+    with pytest.raises(ModelConfigError, match=r"key common\.batch: batch 1000 is larger than the "
+                                               r"\d+ training samples"):
         train_trajectory(svae, lc, src, RunSpec(big, src.layout))
     ck = tmp_path / "x.safetensors"
     with pytest.raises(CheckpointError, match="no checkpoint to resume from"):

@@ -80,7 +80,8 @@ def test_what_it_does_says_what_the_lines_do(what_it_does):
     converts = [text for line, text in out.items() if line.startswith("hands-data convert session/ --out ds/")]
     assert re.search(r"\b0 converted, (\d+) unchanged", converts[1]), converts[1]
     n = int(re.search(r"\b(\d+) converted", converts[0]).group(1))
-    assert re.search(rf"\b0 converted, {n} unchanged, 0 failed.*{n} MCAP files added", converts[2].replace("\n", " ")), converts[2]
+    assert re.search(rf"\b0 converted, {n} unchanged, 0 failed.*{n} MCAP files added",
+                     converts[2].replace("\n", " ")), converts[2]
     assert len(list((folder / "ds" / "mcap").glob("*.mcap"))) == n
     merged, ds = folder / "merged", folder / "ds"
     for rel in ("takes.parquet", "handovers.parquet", "utterances.parquet"):

@@ -429,8 +429,8 @@ class RealTake(NamedTuple):
 
 def real_take(rng: np.random.Generator, *, offset: float, drift_ppm: float, duration_s: float,
               snr_db: float, drop: int | None = None, extra: float | None = None) -> RealTake:
-    """Real claps (start and end triplets, 0.35-0.65 s apart, the second gap 0.8-1.25 x the first) in speech-like noise at
-    ``snr_db`` (as ``tests/test_audio.py`` defines it) over a track of ``duration_s``; clap
+    """Real claps (start and end triplets, 0.35-0.65 s apart, the second gap 0.8-1.25 x the first) in speech-like noise
+    at ``snr_db`` (as ``tests/test_audio.py`` defines it) over a track of ``duration_s``; clap
     ``drop`` left out, one ``extra`` clap that long after the last."""
     clips = corpus_claps()
     gaps = rng.uniform(0.35, 0.65, 4)

@@ -110,7 +110,8 @@ def test_split_speaker() -> None:
 @pytest.mark.parametrize(
     ("name", "text", "line", "cue", "message"),
     [
-        ("r.srt", "1\n00:00:05,000 --> 00:00:04,000\nhi\n", 2, 1, r"cue ends \(4\.000 s\) before it starts \(5\.000 s\)"),
+        ("r.srt", "1\n00:00:05,000 --> 00:00:04,000\nhi\n", 2, 1,
+         r"cue ends \(4\.000 s\) before it starts \(5\.000 s\)"),
         ("m.srt", "1\n00:00:01,000 --> 00:00:02,000\nok\n\n2\n00:00:0x,000 --> 00:00:04,000\nhi\n", 6, 2,
          r"malformed timestamp '00:00:0x,000'"),
         ("n.srt", "1\n00:00:01,000 -> 00:00:02,000\nhi\n", 2, 1, r"expected a timing line like"),

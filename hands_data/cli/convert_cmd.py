@@ -74,18 +74,24 @@ def _print_outcome(report: ConvertReport, out: Path, seconds: float) -> None:
 @app.command("convert")
 @handle_errors
 def convert_command(
-    src: Path = typer.Argument(..., metavar="SRC", help="Export folder (documented layout or index file) or one BVH/FBX file."),
+    src: Path = typer.Argument(
+        ..., metavar="SRC", help="Export folder (documented layout or index file) or one BVH/FBX file."
+    ),
     out: Path = typer.Option(..., "--out", "-o", metavar="DATASET", help="Dataset folder to write."),
     workers: int = typer.Option(0, "--workers", "-j", metavar="N", help="Worker processes (0: all cores)."),
     unit: str = typer.Option("auto", "--unit", metavar="UNIT", help="Length unit of the sources: auto, m, cm or mm."),
-    lenient: bool = typer.Option(False, "--lenient", help="Accept recoverable problems (each recorded in the take's notes)."),
+    lenient: bool = typer.Option(
+        False, "--lenient", help="Accept recoverable problems (each recorded in the take's notes)."
+    ),
     mcap: bool = typer.Option(False, "--mcap", help="Also write mcap/<take>.mcap for Foxglove (over a converted "
                                                     "dataset: adds them to unchanged takes)."),
     clap_window: float = typer.Option(
         CLAP_WINDOW_S, "--clap-window", min=0, metavar="SECONDS",
         help="Seconds at each end of the audio searched for claps (0: the whole track).",
     ),
-    shard: str | None = typer.Option(None, "--shard", metavar="I/N", help="Convert only shard i of n, for cluster array jobs."),
+    shard: str | None = typer.Option(
+        None, "--shard", metavar="I/N", help="Convert only shard i of n, for cluster array jobs."
+    ),
     force: bool = typer.Option(False, "--force", help="Write into a non-empty folder or replace another dataset."),
     verify: bool = typer.Option(
         False, "--verify", help="Hash every source and earlier output again, trusting no size and mtime."

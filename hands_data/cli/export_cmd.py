@@ -19,10 +19,13 @@ if TYPE_CHECKING:
 @handle_errors
 def export_mcap_command(
     dataset: Path = typer.Argument(..., metavar="DATASET", help="A dataset folder written by `hands-data convert`."),
-    take: list[str] | None = typer.Option(None, "--take", "-t", metavar="TAKE", help="Take id to export (repeatable; default: all)."),
+    take: list[str] | None = typer.Option(None, "--take", "-t", metavar="TAKE",
+                                          help="Take id to export (repeatable; default: all)."),
     force: bool = typer.Option(False, "--force", help="Replace existing MCAP files."),
-    no_audio: bool = typer.Option(False, "--no-audio", help="Leave out /audio (included when the take has audio and a sync result)."),
-    compression: str = typer.Option("zstd", "--compression", metavar="CODEC", help="Chunk compression: zstd, lz4 or none."),
+    no_audio: bool = typer.Option(False, "--no-audio",
+                                  help="Leave out /audio (included when the take has audio and a sync result)."),
+    compression: str = typer.Option("zstd", "--compression", metavar="CODEC",
+                                    help="Chunk compression: zstd, lz4 or none."),
 ) -> None:
     """Write DATASET/mcap/<take_id>.mcap for Foxglove (skeletons, /tf, handovers, transcript, audio)."""
     from hands_data.export.from_dataset import export_dataset_mcap
@@ -63,7 +66,8 @@ def snapshot_command(
     take: str | None = typer.Argument(None, metavar="TAKE", help="Take id (not with --rot)."),
     frame: int = typer.Option(0, "--frame", "-f", metavar="N", help="Frame to show (0-based)."),
     rot: bool = typer.Option(False, "--rot", help="Write every region of transfer as a point cloud instead."),
-    out: Path | None = typer.Option(None, "--out", "-o", metavar="FILE", help="File to write (required): .glb, or .ply with --rot."),
+    out: Path | None = typer.Option(None, "--out", "-o", metavar="FILE",
+                                    help="File to write (required): .glb, or .ply with --rot."),
     output: Path | None = typer.Option(None, "--output", hidden=True, help="Deprecated: --out."),
     force: bool = typer.Option(False, "--force", help="Replace an existing file."),
 ) -> None:

@@ -14,18 +14,25 @@ from .app import Bar, app, console, handle_errors, plural
 @app.command("export-lerobot")
 @handle_errors
 def export_lerobot_command(
-    dataset: Path = typer.Argument(..., metavar="DATASET", help="A dataset folder written by `hands-data convert` (not modified)."),
+    dataset: Path = typer.Argument(..., metavar="DATASET",
+                                   help="A dataset folder written by `hands-data convert` (not modified)."),
     out: Path = typer.Option(..., "--out", "-o", metavar="FOLDER", help="Folder of the LeRobot dataset to write."),
-    split: str | None = typer.Option(None, "--split", metavar="SPLIT", help="A split of the dataset (its name under DATASET/splits/, "
-                                                           "or a split folder): train episodes first, statistics "
-                                                           "from them only."),
-    joints: str = typer.Option("body", "--joints", metavar="JOINTS", help="The primary's joints: body (29), all (69) or a file with one joint "
-                                            "name per line."),
-    state: str = typer.Option("positions,robot-arm", "--state", metavar="PARTS", help="Parts of observation.state: positions, rot6d, "
-                                                          "robot-arm (comma-separated)."),
-    action: str = typer.Option("position", "--action", metavar="ACTION", help="position (the robot participant's right hand at t+1) or delta "
-                                                "(its displacement from t to t+1)."),
-    force: bool = typer.Option(False, "--force", help="Replace a LeRobot dataset that export-lerobot wrote at --out (never another folder)."),
+    split: str | None = typer.Option(None, "--split", metavar="SPLIT",
+                                     help="A split of the dataset (its name under DATASET/splits/, "
+                                          "or a split folder): train episodes first, statistics "
+                                          "from them only."),
+    joints: str = typer.Option("body", "--joints", metavar="JOINTS",
+                               help="The primary's joints: body (29), all (69) or a file with one joint "
+                                    "name per line."),
+    state: str = typer.Option("positions,robot-arm", "--state", metavar="PARTS",
+                              help="Parts of observation.state: positions, rot6d, "
+                                   "robot-arm (comma-separated)."),
+    action: str = typer.Option("position", "--action", metavar="ACTION",
+                               help="position (the robot participant's right hand at t+1) or delta "
+                                    "(its displacement from t to t+1)."),
+    force: bool = typer.Option(False, "--force",
+                               help="Replace a LeRobot dataset that export-lerobot wrote at --out "
+                                    "(never another folder)."),
 ) -> None:
     """Write a LeRobot v3.0 dataset: one episode per take, action = the third arm's next position."""
     from hands_data.lerobot import export_lerobot

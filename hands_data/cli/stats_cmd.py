@@ -25,7 +25,8 @@ def stats_command(
     report: Path | None = typer.Option(
         None, "--report", metavar="FOLDER", help="Write report.md, report.html, stats.json and figures/ here."),
     no_figures: bool = typer.Option(False, "--no-figures", help="Draw no figures (drawn with the plots extra)."),
-    force: bool = typer.Option(False, "--force", help="Replace a report that stats wrote in --report (never another folder)."),
+    force: bool = typer.Option(
+        False, "--force", help="Replace a report that stats wrote in --report (never another folder)."),
 ) -> None:
     """Counts, durations, regions of transfer, palm coverage, sync and mocap quality, beside
     the paper's published figures. The dataset is read under its shared lock (a running
@@ -62,7 +63,8 @@ def stats_command(
     stdout.print(f"mocap quality: {len(q.findings)} findings in {n_flagged} of {result.n_takes} takes"
                  + (" (see the report)" if n_flagged and report is not None else ""))
     for take, lines in list(_by_take(q.findings).items())[:10]:
-        stdout.print(f"  [bold]{escape(take)}[/]: {escape(lines[0])}" + (f" (+{len(lines) - 1})" if len(lines) > 1 else ""),
+        stdout.print(f"  [bold]{escape(take)}[/]: {escape(lines[0])}"
+                     + (f" (+{len(lines) - 1})" if len(lines) > 1 else ""),
                      soft_wrap=True, highlight=False)
     if report is None:
         return

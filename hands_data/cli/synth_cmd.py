@@ -14,13 +14,17 @@ from .app import Bar, app, console, deprecated_option, handle_errors, plural
 @handle_errors(hints={"force": "pass --force to write into it"})
 def synth_command(
     out: Path = typer.Argument(..., metavar="FOLDER", help="Export folder to create."),
-    pairings: int = typer.Option(12, "--pairings", min=1, metavar="N", help="Participant pairings (6 couples x 2 role orders = 12)."),
-    activities: int = typer.Option(13, "--activities", min=1, max=13, metavar="N", help="Activities per pairing (12 + neutral)."),
+    pairings: int = typer.Option(12, "--pairings", min=1, metavar="N",
+                                 help="Participant pairings (6 couples x 2 role orders = 12)."),
+    activities: int = typer.Option(13, "--activities", min=1, max=13, metavar="N",
+                                   help="Activities per pairing (12 + neutral)."),
     seed: int = typer.Option(0, "--seed", metavar="N", help="Random seed (same seed, same bytes)."),
     format: str = typer.Option("bvh", "--format", metavar="FORMAT", help="Motion files: bvh, fbx or both."),
     audio_rate: int = typer.Option(48000, "--audio-rate", metavar="HZ", help="Audio sample rate (Hz)."),
     workers: int = typer.Option(0, "--workers", "-j", metavar="N", help="Worker processes (0: all cores)."),
-    force: bool = typer.Option(False, "--force", help="Write into a non-empty folder (the takes a session.json there lists are removed first)."),
+    force: bool = typer.Option(False, "--force",
+                               help="Write into a non-empty folder (the takes a session.json there lists "
+                                    "are removed first)."),
     overwrite: bool = typer.Option(False, "--overwrite", hidden=True, help="Deprecated: --force."),
 ) -> None:
     """Generate a complete synthetic export folder (motion, audio, annotations, transcripts, truth)."""

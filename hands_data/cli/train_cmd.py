@@ -54,11 +54,14 @@ class _Bars:
 @handle_errors(hints=_HINTS)
 def train_reference_command(
     task: str = typer.Argument(..., metavar="TASK", help="trajectory (SVAE + latent controller), rot, timing or all."),
-    split: Path = typer.Option(..., "--split", metavar="SPLIT", help="Split folder (OUT/splits/NAME, from hands-data split)."),
-    config: str = typer.Option("smoke", "--config", metavar="CONFIG", help="smoke, paper or a .json/.yaml config file."),
+    split: Path = typer.Option(..., "--split", metavar="SPLIT",
+                               help="Split folder (OUT/splits/NAME, from hands-data split)."),
+    config: str = typer.Option("smoke", "--config", metavar="CONFIG",
+                               help="smoke, paper or a .json/.yaml config file."),
     out: Path = typer.Option(..., "--out", "-o", metavar="RUN", help="Run folder to write (RUNS/NAME)."),
     device: str = typer.Option("cpu", "--device", metavar="DEVICE", help="cpu or cuda[:N]."),
-    seed: int | None = typer.Option(None, "--seed", metavar="N", help="Seed of weights and data order (default: the config's common.seed)."),
+    seed: int | None = typer.Option(None, "--seed", metavar="N",
+                                    help="Seed of weights and data order (default: the config's common.seed)."),
     resume: bool = typer.Option(False, "--resume", help="Continue the run in --out from its checkpoints."),
     force: bool = typer.Option(False, "--force", help="Replace the run in --out."),
 ) -> None:
@@ -94,10 +97,12 @@ def train_reference_command(
 @handle_errors
 def evaluate_command(
     run: Path = typer.Argument(..., metavar="RUN", help="Run folder written by train-reference."),
-    split: Path | None = typer.Option(None, "--split", metavar="SPLIT", help="Split to evaluate on (default: the run's own); "
-                                                             "it must have the same split.json."),
-    dataset: Path | None = typer.Option(None, "--dataset", metavar="DATASET", help="Converted dataset of the split, for the Kalman "
-                                                                 "baseline's palm track (default: the one it sits in)."),
+    split: Path | None = typer.Option(None, "--split", metavar="SPLIT",
+                                      help="Split to evaluate on (default: the run's own); "
+                                           "it must have the same split.json."),
+    dataset: Path | None = typer.Option(None, "--dataset", metavar="DATASET",
+                                        help="Converted dataset of the split, for the Kalman "
+                                             "baseline's palm track (default: the one it sits in)."),
     device: str = typer.Option("cpu", "--device", metavar="DEVICE", help="cpu or cuda[:N]."),
 ) -> None:
     """Evaluate a trained run on its split's test side: metrics.json and report.md, no retraining."""
@@ -125,7 +130,8 @@ def evaluate_command(
                      f"{t.ar[latent].mae_cm.overall_micro:.2f} cm")
     if metrics.rot is not None:
         r = metrics.rot
-        parts.append(f"ROT MAE {r.model.mae_cm.overall_micro:.2f} cm (train mean {r.train_mean.mae_cm.overall_micro:.2f})")
+        parts.append(f"ROT MAE {r.model.mae_cm.overall_micro:.2f} cm "
+                     f"(train mean {r.train_mean.mae_cm.overall_micro:.2f})")
     if metrics.timing is not None:
         parts.append(f"timing event acc {metrics.timing.model.overall_micro.event_acc_kn} "
                      f"(majority {metrics.timing.majority.overall_micro.event_acc_kn})")

@@ -384,7 +384,9 @@ class SyncInfo(Record):
     """Result of aligning a take's audio with its motion (audio_time = offset + (1+drift) t)."""
 
     offset_ns: int = Field(description="audio clock time of motion frame 0")
-    drift_ppm: float | None = Field(default=None, description="relative clock rate difference, ppm; None without an end triplet")
+    drift_ppm: float | None = Field(
+        default=None, description="relative clock rate difference, ppm; None without an end triplet"
+    )
     residuals_ms: list[float] = Field(default_factory=list)
     max_residual_ms: float | None = None
     n_claps: int = 0

@@ -163,11 +163,15 @@ class ProfileMatch:
     def summary(self) -> str:
         if self.matches:
             return f"matches {self.profile}" + ("" if self.order_matches else " (different order)")
+
+        def listed(names: list[str]) -> str:  # " (the first five names…)", or nothing without names
+            return " (" + ", ".join(names[:5]) + ("…" if len(names) > 5 else "") + ")" if names else ""
+
         return (
             f"differs from {self.profile}: {len(self.missing)} missing"
-            f"{' (' + ', '.join(self.missing[:5]) + ('…' if len(self.missing) > 5 else '') + ')' if self.missing else ''}, "
+            f"{listed(self.missing)}, "
             f"{len(self.extra)} extra"
-            f"{' (' + ', '.join(self.extra[:5]) + ('…' if len(self.extra) > 5 else '') + ')' if self.extra else ''}"
+            f"{listed(self.extra)}"
         )
 
 

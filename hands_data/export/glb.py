@@ -137,7 +137,8 @@ def snapshot_scene(
         bad = ~np.isfinite(p).all(axis=1)
         if bad.any():
             k = int(np.flatnonzero(bad)[0])
-            raise ExportError(f"{where}, actor {actor}, frame {frame}, joint {skel.joints[k].name}: non-finite position")
+            raise ExportError(f"{where}, actor {actor}, frame {frame}, joint {skel.joints[k].name}: "
+                              "non-finite position")
         body_rgba, hand_rgba = _PALETTE[i % len(_PALETTE)]
         meshes = {
             (kind, is_hand): (f"{actor}/{kind}-{'hand' if is_hand else 'body'}",
@@ -218,7 +219,8 @@ def write_rot_cloud(
         raise ExportError(f"{path}: no handover has a region of transfer (rot_world)", path=path)
     finite = np.isfinite(pts).all(axis=1)
     if not finite.all():
-        raise ExportError(f"{path}: region of transfer of handover {int(np.flatnonzero(~finite)[0])} is not finite", path=path)
+        raise ExportError(f"{path}: region of transfer of handover {int(np.flatnonzero(~finite)[0])} is not finite",
+                          path=path)
     colors = np.array([KIND_COLORS.get(k, _UNKNOWN_KIND) for k in kinds], dtype=np.uint8)
     if suffix == ".ply":
         blob = trimesh.PointCloud(pts, colors=colors).export(file_type="ply")
@@ -227,7 +229,8 @@ def write_rot_cloud(
         karr = np.array(kinds)
         for kind in sorted(set(kinds)):
             sel = karr == kind
-            scene.add_geometry(trimesh.PointCloud(pts[sel], colors=colors[sel]), geom_name=f"rot/{kind}", node_name=f"rot/{kind}")
+            scene.add_geometry(trimesh.PointCloud(pts[sel], colors=colors[sel]), geom_name=f"rot/{kind}",
+                               node_name=f"rot/{kind}")
         blob = scene.export(file_type="glb")
     atomic_write_bytes(path, blob)
     return len(pts)

@@ -38,7 +38,8 @@ __all__ = [
 
 #: Rows per row group: ~1 minute of one actor at 25 Hz, so a reader can seek by frame range.
 ROW_GROUP_ROWS = 1500
-_WRITE_OPTS = dict(compression="zstd", compression_level=3, use_dictionary=["pair", "take_id", "actor", "phase", "holder", "handover_id"], write_statistics=True)
+_WRITE_OPTS = dict(compression="zstd", compression_level=3,
+                   use_dictionary=["pair", "take_id", "actor", "phase", "holder", "handover_id"], write_statistics=True)
 
 def _fixed_list(values: np.ndarray, width: int) -> pa.FixedSizeListArray:
     flat = pa.array(np.ascontiguousarray(values, dtype=np.float32).reshape(-1), type=pa.float32())

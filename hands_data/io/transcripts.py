@@ -205,7 +205,8 @@ def parse_vtt(text: str, path: str | os.PathLike[str] | None = None) -> list[Cue
         k = 0 if "-->" in lines[0] else 1  # an optional cue identifier
         if k >= len(lines) or "-->" not in lines[k]:
             raise TranscriptError(p, f"expected a timing line like '00:01.000 --> 00:02.000', found "
-                                     f"{lines[min(k, len(lines) - 1)].strip()!r}", line=first + min(k, len(lines) - 1), cue=n)
+                                     f"{lines[min(k, len(lines) - 1)].strip()!r}",
+                                  line=first + min(k, len(lines) - 1), cue=n)
         start, end = _timing(p, lines[k], first + k, n, _VTT_TIME, "00:01:02.345 --> 00:01:03.000")
         body = "\n".join(lines[k + 1 :]).strip()
         speaker = None
@@ -273,7 +274,8 @@ def cues_to_utterances(
     """Map cues to ``Utterance`` records on the motion clock (integer ns, rounded).
 
     ``sync``: the take's clock map (a :class:`~hands_data.domain.clock.ClockMap`, anything with a
-    ``clock`` such as a ``SyncResult`` or a stored ``SyncInfo``, or ``(offset_s, drift)``); ``None`` means the cue times are on the motion clock already.
+    ``clock`` such as a ``SyncResult`` or a stored ``SyncInfo``, or ``(offset_s, drift)``); ``None``
+    means the cue times are on the motion clock already.
     Raises ``TranscriptError`` (``path``, the cue's line and number) where a motion-clock time
     is not finite or not below :data:`MAX_TIME_S` in absolute value (a broken sync, say).
     """

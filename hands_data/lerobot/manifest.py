@@ -1,8 +1,8 @@
 """The JSON files of a LeRobot export: ``meta/info.json`` and ``meta/stats.json``.
 
 Pydantic models; their JSON Schemas are generated into ``schemas/`` with the others
-(``hands-data schemas``, through ``SCHEMA_MODELS``). LeRobot's own keys come first in ``info.json``; what hands-data adds
-(provenance, the split, how the statistics were made, the meaning of every feature) is under
+(``hands-data schemas``, through ``SCHEMA_MODELS``). LeRobot's own keys come first in ``info.json``;
+what hands-data adds (provenance, the split, how the statistics were made, the meaning of every feature) is under
 one key, ``hands_data``, which LeRobot's loader ignores.
 """
 

@@ -42,7 +42,9 @@ class KalmanMatrices:
         self.F, self.H, self.Q, self.R, self.P0 = F, H, Q, R, P0
 
 
-def cv_kalman_matrices(dt: float, sigma_a: float, sigma_m: float, q_model: QModel = "discrete_white_noise") -> KalmanMatrices:
+def cv_kalman_matrices(
+    dt: float, sigma_a: float, sigma_m: float, q_model: QModel = "discrete_white_noise"
+) -> KalmanMatrices:
     """The constant-velocity model at time step ``dt`` (s).
 
     ``discrete_white_noise`` (filterpy's ``Q_discrete_white_noise``): ``Q = sigma_a^2

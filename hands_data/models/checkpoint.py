@@ -181,7 +181,8 @@ def read_checkpoint(path: str | Path) -> Checkpoint:
     for name, t in tensors.items():
         if t.is_floating_point() and not bool(torch.isfinite(t).all()):
             raise CheckpointError(path, f"tensor {printable(name, 120)} holds NaN or infinite values (the "
-                                        "training diverged, or the file was changed); its predictions would mean nothing")
+                                        "training diverged, or the file was changed); "
+                                        "its predictions would mean nothing")
     return Checkpoint(tensors, meta, path)
 
 

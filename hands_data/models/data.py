@@ -130,7 +130,8 @@ def check_split_spans(split: Split, task: Task, side: Side) -> None:
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         raise SplitError(f"{task} {side} window {i} (row {int(rows[i])}) does not lie in one take; make the "
-                         "split again with --force", path=split.path / SPLIT_ARRAYS_DIR / task_array_file(task, side, "index"))
+                         "split again with --force",
+                         path=split.path / SPLIT_ARRAYS_DIR / task_array_file(task, side, "index"))
     ev = split.events(side)
     on = ev["row_on"].to_numpy(dtype=np.int64)
     end = on + (ev["t_end"] - ev["t_on"]).to_numpy(dtype=np.int64)
@@ -241,9 +242,11 @@ class SplitEventSource(_RobotFrames):
         self._rows0 = np.asarray(rows, dtype=np.int64).reshape(-1)
         ranges = np.asarray(self._arr.ranges)
         k = np.searchsorted(ranges[:, 0], self._rows0, side="right") - 1
-        if len(self._rows0) and ((k < 0).any() or (self._rows0 - self.layout.T + 1 < ranges[np.maximum(k, 0), 0]).any()):
+        if len(self._rows0) and ((k < 0).any()
+                                 or (self._rows0 - self.layout.T + 1 < ranges[np.maximum(k, 0), 0]).any()):
             bad = self._rows0[(k < 0) | (self._rows0 - self.layout.T + 1 < ranges[np.maximum(k, 0), 0])][0]
-            raise SplitError(f"a rollout from row {int(bad) + 1} has no full history of {self.layout.T} frames in its take",
+            raise SplitError(f"a rollout from row {int(bad) + 1} has no full history of {self.layout.T} frames "
+                             "in its take",
                              path=split.path)
         self._stop = ranges[k, 1]  # one past each start's take
 

@@ -113,7 +113,9 @@ def _blocks(pred: np.ndarray, true: np.ndarray, act: np.ndarray, event: np.ndarr
     return {k: v.to_dict() for k, v in m.items()}
 
 
-def _load(task: str, path: Path, split: Split, shash: str) -> tuple[ModelsConfig, dict[str, torch.nn.Module], dict[str, Any]]:
+def _load(
+    task: str, path: Path, split: Split, shash: str
+) -> tuple[ModelsConfig, dict[str, torch.nn.Module], dict[str, Any]]:
     layout = split_layout(split)
     meta = check_checkpoint(path, layout, kind=task, split_hash=shash)
     training_state(path, meta)  # progress, log and seed of the right types
@@ -167,7 +169,8 @@ def _palm_tracks(split: Split, takes: list[str], dataset: Dataset | None) -> tup
             actor = next(a.name for a in rec.actors if a.role == "primary")
             names = dataset.skeleton(take, actor).joint_names
             pos = dataset.positions(take, actor).astype(np.float64)
-            out[take] = np.stack([0.5 * (pos[:, names.index(PALM_JOINTS[s][0])] + pos[:, names.index(PALM_JOINTS[s][1])])
+            out[take] = np.stack([0.5 * (pos[:, names.index(PALM_JOINTS[s][0])]
+                                         + pos[:, names.index(PALM_JOINTS[s][1])])
                                   for s in ("Left", "Right")], axis=1)
         return out, "the dataset (midpoint of Hand and Middle1)"
     joints = split.manifest.options.joints
@@ -353,7 +356,8 @@ def _importance(task: Task, split: Split, cfg: ModelsConfig, modules: dict[str, 
         fn = svae_output(_module(modules, "svae", SVAE), _module(modules, "lc", LatentController),
                          through_lc=cfg.importance.svae_through_lc)
         ji = joint_importance(fn, b["past_human"], names, {"robot": b["past_robot"], "state": b["state"]})
-        output = "SVAE next end-effector position (3), " + ("through the LC" if cfg.importance.svae_through_lc else "z fixed")
+        output = ("SVAE next end-effector position (3), "
+                  + ("through the LC" if cfg.importance.svae_through_lc else "z fixed"))
     elif task == "rot":
         src = SplitWindowSource(split, "test", task)
         idx = _windows(len(src))
@@ -400,7 +404,8 @@ def evaluate_run(
         status = output_status(run)
         if status is not None and status.stale:
             raise RunError(f"is stale: it was trained when the dataset.json of {status.dataset} had sha256 "
-                           f"{(status.marker.manifest_sha256 or '?')[:12]}…, which is now {(status.current_sha256 or '?')[:12]}…; "
+                           f"{(status.marker.manifest_sha256 or '?')[:12]}…, which is now "
+                           f"{(status.current_sha256 or '?')[:12]}…; "
                            "make a split of the dataset as it is now and train again", path=run)
         given = split if isinstance(split, Split) else None
         split_path = split.path if isinstance(split, Split) else Path(split if split is not None else man.split.path)

@@ -87,7 +87,8 @@ def predict_events(
     out: list[Tensor | None] = [None] * len(lengths)
     for steps in sorted(set(lengths)):
         idx = torch.tensor([i for i, n in enumerate(lengths) if n == steps], dtype=torch.int64)
-        preds = predict_trajectory(svae, lc, source, idx, steps, autoregressive=autoregressive, latent=latent, device=device)
+        preds = predict_trajectory(svae, lc, source, idx, steps, autoregressive=autoregressive, latent=latent,
+                                   device=device)
         for row, i in enumerate(idx.tolist()):
             out[i] = preds[row]
     return [t for t in out if t is not None]

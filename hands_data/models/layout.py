@@ -65,7 +65,8 @@ class FeatureLayout:
                 out.append(f"{key} {stored.get(key)!r} in the checkpoint, {mine[key]!r} here")
         if stored.get("joint_names") != mine["joint_names"] and stored.get("J") == mine["J"]:
             theirs = stored.get("joint_names") or []
-            diff = [f"{i}: {a!r} != {b!r}" for i, (a, b) in enumerate(zip(theirs, mine["joint_names"], strict=False)) if a != b]
+            diff = [f"{i}: {a!r} != {b!r}" for i, (a, b) in enumerate(zip(theirs, mine["joint_names"], strict=False))
+                    if a != b]
             out.append("joint names differ (" + ", ".join(diff[:3]) + (", ..." if len(diff) > 3 else "") + ")")
         return out
 
@@ -73,7 +74,8 @@ class FeatureLayout:
 def pack_frames(human: Tensor, robot: Tensor) -> Tensor:
     """Frames ``(B, T, D_f)`` from human ``(B, T, J, 9)`` and robot ``(B, T, 3)`` features."""
     if human.shape[-1] != HUMAN_CHANNELS or robot.shape[-1] != ROBOT_CHANNELS:
-        raise ValueError(f"expected human (..., J, 9) and robot (..., 3), got {tuple(human.shape)} and {tuple(robot.shape)}")
+        raise ValueError(f"expected human (..., J, 9) and robot (..., 3), got {tuple(human.shape)} and "
+                         f"{tuple(robot.shape)}")
     return torch.cat([human.flatten(-2), robot], dim=-1)
 
 

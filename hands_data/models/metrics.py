@@ -79,7 +79,9 @@ def pool(values: ArrayLike, activity: ArrayLike, event: ArrayLike | None = None)
     )
 
 
-def trajectory_metrics(pred: ArrayLike, true: ArrayLike, activity: ArrayLike, event: ArrayLike | None = None) -> dict[str, Pooled]:
+def trajectory_metrics(
+    pred: ArrayLike, true: ArrayLike, activity: ArrayLike, event: ArrayLike | None = None
+) -> dict[str, Pooled]:
     """End-effector errors for predictions ``(N, 3)`` against ground truth ``(N, 3)``, metres.
 
     ``mae_cm``: Euclidean error (primary); ``mae_axis_cm``: mean absolute error over the 3 axes

@@ -165,7 +165,8 @@ def run_lock(run: Path, operation: str) -> Iterator[None]:
             stack.enter_context(writer_lock(run, operation))
         except DatasetLockedError as e:
             h = e.holder
-            who = (f"pid {h.get('pid', '?')} on {h.get('host', '?')}, running {shorten(str(h.get('command', '?')), 200)} "
+            who = (f"pid {h.get('pid', '?')} on {h.get('host', '?')}, "
+                   f"running {shorten(str(h.get('command', '?')), 200)} "
                    f"since {h.get('started', '?')}") if h else "a process that has not yet said who it is"
             raise RunError(f"another hands-data process is writing this run ({who}); wait for it to "
                            "finish: one writer per run", path=run) from None
@@ -218,7 +219,8 @@ def _check_existing(out: Path, split: Split, shash: str, config: ModelsConfig, s
     cfg_file = out / CONFIG_JSON
     same = False
     if cfg_file.is_file():
-        raw = read_bounded(cfg_file, max_bytes=MAX_CONFIG_BYTES, fail=lambda p: RunError(f"{CONFIG_JSON}: {p}", path=out))
+        raw = read_bounded(cfg_file, max_bytes=MAX_CONFIG_BYTES,
+                           fail=lambda p: RunError(f"{CONFIG_JSON}: {p}", path=out))
         same = raw.decode("utf-8", "replace").strip() == config_json(config)
     if not same:
         raise RunError("was trained with another configuration (config.json differs); resume needs the same one",
@@ -267,7 +269,8 @@ def train_reference(
     if seed is not None:
         seed = check_seed(seed)
     cfg = config if isinstance(config, ModelsConfig) else resolve_config(config)
-    cfg_path = None if isinstance(config, ModelsConfig) or (isinstance(config, str) and config in PRESETS) else Path(config)
+    cfg_path = (None if isinstance(config, ModelsConfig) or (isinstance(config, str) and config in PRESETS)
+                else Path(config))
     seed = cfg.common.seed if seed is None else seed
     device = check_device(device)
     sp = split if isinstance(split, Split) else open_split(split)

@@ -327,7 +327,9 @@ def rollout_train(
     return losses, hist
 
 
-def rot_step(model: RotCVAE, opt: torch.optim.Optimizer | None, b: Batch, beta: float, generator: torch.Generator) -> StepLosses:
+def rot_step(
+    model: RotCVAE, opt: torch.optim.Optimizer | None, b: Batch, beta: float, generator: torch.Generator
+) -> StepLosses:
     """One ROT step: ``0.5 (|p_hat - p|^2 + |q_hat - q|^2) + beta KL``."""
     y_hat, mu, logvar = model(flat_window(b["human"], b["robot"]), b["target"], generator)
     loss, rec, kl = rot_loss(y_hat, b["target"], mu, logvar, beta)
@@ -402,7 +404,9 @@ class _Run:
         tensors["rng/torch"] = torch.get_rng_state()
         write_checkpoint(self.spec.checkpoint, self.modules, self.meta(groups), tensors=tensors)
 
-    def restore(self, optimizers: Callable[[int], dict[str, torch.optim.Optimizer]]) -> dict[str, torch.optim.Optimizer]:
+    def restore(
+        self, optimizers: Callable[[int], dict[str, torch.optim.Optimizer]]
+    ) -> dict[str, torch.optim.Optimizer]:
         """Load the checkpoint; ``optimizers(stage)`` builds the optimisers to fill."""
         path = self.spec.checkpoint
         assert path is not None
@@ -424,7 +428,8 @@ class _Run:
         except CheckpointError:
             raise
         except (KeyError, TypeError, ValueError, RuntimeError) as e:
-            raise CheckpointError(path, f"incomplete training state in the checkpoint ({type(e).__name__}: {e})") from None
+            raise CheckpointError(path, f"incomplete training state in the checkpoint "
+                                        f"({type(e).__name__}: {e})") from None
         self.log = log
         return opts
 
@@ -549,7 +554,9 @@ def _train_windows(
     return run.log
 
 
-def train_rot(model: RotCVAE, source: WindowSource, spec: RunSpec, on_epoch: Callable[[EpochLog], None] | None = None) -> list[EpochLog]:
+def train_rot(
+    model: RotCVAE, source: WindowSource, spec: RunSpec, on_epoch: Callable[[EpochLog], None] | None = None
+) -> list[EpochLog]:
     """The ROT CVAE at constant learning rate ``rot.lr`` for ``rot.epochs``."""
     cfg = spec.config.rot
     return _train_windows(
@@ -558,7 +565,9 @@ def train_rot(model: RotCVAE, source: WindowSource, spec: RunSpec, on_epoch: Cal
     )
 
 
-def train_timing(model: TimingClassifier, source: WindowSource, spec: RunSpec, on_epoch: Callable[[EpochLog], None] | None = None) -> list[EpochLog]:
+def train_timing(
+    model: TimingClassifier, source: WindowSource, spec: RunSpec, on_epoch: Callable[[EpochLog], None] | None = None
+) -> list[EpochLog]:
     """The timing classifier at constant learning rate ``timing.lr`` for ``timing.epochs``."""
     cfg = spec.config.timing
     return _train_windows(

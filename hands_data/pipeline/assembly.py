@@ -75,7 +75,9 @@ def _pick(motions: Mapping[str, Motion], actor: str | None, path: Path, role: Ro
     return motions[actor]
 
 
-def read_take_motions(source: TakeSource, *, unit: SourceUnit = "auto", lenient: bool = False) -> dict[str, tuple[str, Motion, MotionSource]]:
+def read_take_motions(
+    source: TakeSource, *, unit: SourceUnit = "auto", lenient: bool = False,
+) -> dict[str, tuple[str, Motion, MotionSource]]:
     """Read a take's motion files: ``actor -> (role, Motion, MotionSource)`` in role order."""
     out: dict[str, tuple[str, Motion, MotionSource]] = {}
     # one thread per file: the parsers spend their time in numpy and pandas, outside the GIL
@@ -96,7 +98,9 @@ def read_take_motions(source: TakeSource, *, unit: SourceUnit = "auto", lenient:
     return out
 
 
-def _align_frames(source: TakeSource, actors: dict[str, tuple[str, Motion, MotionSource]], lenient: bool) -> tuple[int, int, list[str]]:
+def _align_frames(
+    source: TakeSource, actors: dict[str, tuple[str, Motion, MotionSource]], lenient: bool,
+) -> tuple[int, int, list[str]]:
     periods = {name: m.frame_period_ns for name, (_, m, _) in actors.items()}
     if len(set(periods.values())) > 1:
         raise InputError(f"take {source.take_id}: actors have different frame periods (ns) {periods}")

@@ -143,7 +143,9 @@ def _confined(path: Path | None, root: str) -> Path | None:
     return path if path is not None and is_inside(path, root) else None
 
 
-def _outside(paths: dict[str, Path | None], root: str, src: Path) -> tuple[dict[str, Path | None], HandsDataError | None]:
+def _outside(
+    paths: dict[str, Path | None], root: str, src: Path,
+) -> tuple[dict[str, Path | None], HandsDataError | None]:
     """The found files of a take with those that leave the export folder (through a link)
     dropped, and the problem that names the first of them (as the index layout refuses them)."""
     kept: dict[str, Path | None] = {}
@@ -348,7 +350,8 @@ def _from_index(src: Path, index: Path) -> list[TakeSource]:
         try:
             unknown = set(reader.fieldnames or []) - set(INDEX_COLUMNS)
             if unknown:
-                raise IndexFileError(index, "header", f"unknown columns {_names(unknown)}; known: {', '.join(INDEX_COLUMNS)}")
+                raise IndexFileError(index, "header",
+                                     f"unknown columns {_names(unknown)}; known: {', '.join(INDEX_COLUMNS)}")
             rows = list(reader)
         except csv.Error as e:  # a field over csv's limit (128 kB), a NUL
             raise IndexFileError(index, None, f"not a readable CSV row after line {reader.line_num} ({e})") from None

@@ -82,8 +82,8 @@ def check_split(
     ``split.json`` lists, window tables and events are all checked, and every window must lie
     inside its take, else ``SplitError``), or two sides of your own: DataFrames with a
     ``take_id`` column (windows, events or takes; with ``frame``, windows are compared as
-    ``(take_id, frame)``) or lists of take ids. Participants come from the ``primary_participant``/``robot_participant`` columns,
-    else from ``takes`` (the dataset's takes table).
+    ``(take_id, frame)``) or lists of take ids. Participants come from the
+    ``primary_participant``/``robot_participant`` columns, else from ``takes`` (the dataset's takes table).
     """
     if not isinstance(train, pd.DataFrame) and isinstance(train, OpenedSplit):
         if test is not None:

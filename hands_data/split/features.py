@@ -288,7 +288,8 @@ def take_features(
     human[..., :3] = pp[:, sel]
     human[..., 3:] = rotmat_to_rot6d(w_rot[:, :-1])
     canon = canonical_frames(pp[:, hips], w_rot[:, -1])
-    palms = np.stack([_palm(pp, primary_joints, s, f"{what}: the primary's skeleton") for s in ("Left", "Right")], axis=1)
+    palms = np.stack([_palm(pp, primary_joints, s, f"{what}: the primary's skeleton") for s in ("Left", "Right")],
+                     axis=1)
     return TakeFeatures(
         human=human, ee=np.ascontiguousarray(rp[:, ee]), canon=canon, user_palms=palms,
         robot_palm=_palm(rp, robot_joints, "Right", f"{what}: the robot participant's skeleton"),

@@ -92,7 +92,9 @@ from hands_data.store.layout import (
 )
 from hands_data.store.locking import writer_lock
 
-__all__ = ["DEFAULT_STD_FLOOR", "SPLITS_DIR", "MadeSplit", "SideArrays", "make_split", "dataset_sha256", "read_side_arrays"]
+__all__ = [
+    "DEFAULT_STD_FLOOR", "SPLITS_DIR", "MadeSplit", "SideArrays", "make_split", "dataset_sha256", "read_side_arrays",
+]
 
 log = logging.getLogger(__name__)
 
@@ -531,7 +533,8 @@ def _side_record(takes_df, ids: Sequence[str]) -> tuple[SplitSide, list[SplitTak
     for tid, t in rows.iterrows():
         takes.append(SplitTake(
             take_id=str(tid), pair=str(t["pair"]),
-            activity_id=None if t["activity_id"] is None or t["activity_id"] != t["activity_id"] else str(t["activity_id"]),
+            activity_id=(None if t["activity_id"] is None or t["activity_id"] != t["activity_id"]
+                         else str(t["activity_id"])),
             primary_participant=str(t["primary_participant"]), robot_participant=str(t["robot_participant"]),
             n_frames=int(t["n_frames"]), row_start=r,
         ))

@@ -227,7 +227,8 @@ def check_split_files(path: Path, manifest: SplitManifest, *, verify: bool = Fal
                              "with --force", path=p)
         size = p.stat().st_size
         if size != f.size or (verify and sha256_file(p) != f.sha256):
-            what = f"{size} bytes, {SPLIT_JSON} records {f.size}" if size != f.size else f"another sha256 than {SPLIT_JSON} records"
+            what = (f"{size} bytes, {SPLIT_JSON} records {f.size}" if size != f.size
+                    else f"another sha256 than {SPLIT_JSON} records")
             raise SplitError(f"{what}: changed since the split was made; make it again with --force", path=p)
 
 

@@ -141,7 +141,8 @@ class Split:
             check_side_rows(self.path / SPLIT_JSON, self.manifest, side)
             d = self.path / SPLIT_ARRAYS_DIR
             if (d / side_array_file("human", side)).is_file():
-                load = {k: _load_npy(d / side_array_file(k, side)) for k in ("human", "robot", "canon", "state", "ranges")}
+                load = {k: _load_npy(d / side_array_file(k, side))
+                        for k in ("human", "robot", "canon", "state", "ranges")}
                 _check_arrays(d, side, self.manifest, load)
                 self._arrays[side] = SideArrays(**load)
             else:

@@ -128,10 +128,12 @@ def transfer_figure(points: pd.DataFrame) -> FigureData:
     p = PAPER
     top.axhline(p.rot_front_max_m, ls="--", color="0.3", lw=1)
     top.axvline(p.rot_right_max_m, ls="--", color="0.3", lw=1)
-    top.text(p.rot_right_max_m, p.rot_front_max_m, f" paper: {p.rot_right_max_m:g} m right, {p.rot_front_max_m:g} m front",
+    top.text(p.rot_right_max_m, p.rot_front_max_m,
+             f" paper: {p.rot_right_max_m:g} m right, {p.rot_front_max_m:g} m front",
              va="bottom", ha="right", fontsize=9, color="0.3")
     up_min = "hip level" if p.rot_up_min_m == 0 else f"{p.rot_up_min_m:g} m above the hip"
-    for yv, txt, ls in ((p.rot_up_min_m, f"paper: {up_min}", "--"), (p.rot_up_max_m, f"paper: {p.rot_up_max_m:g} m above", "--"),
+    for yv, txt, ls in ((p.rot_up_min_m, f"paper: {up_min}", "--"),
+                        (p.rot_up_max_m, f"paper: {p.rot_up_max_m:g} m above", "--"),
                         (p.rot_up_max_head_m, f"paper: {p.rot_up_max_head_m:g} m (head activities)", ":")):
         front.axhline(yv, ls=ls, color="0.3", lw=1)
         front.text(-0.05, yv, txt, va="bottom", ha="left", fontsize=9, color="0.3")
@@ -143,7 +145,8 @@ def transfer_figure(points: pd.DataFrame) -> FigureData:
     fig.suptitle(f"Regions of transfer, {len(points)} handovers, by activity")
     if order:
         fig.legend(loc="outside right upper", fontsize=8, markerscale=1.5)
-    data: dict[str, object] = {col: drawn[col].to_numpy() for col in ("handover_id", "activity_id", "front", "right", "up")}
+    data: dict[str, object] = {col: drawn[col].to_numpy()
+                               for col in ("handover_id", "activity_id", "front", "right", "up")}
     return _png(fig, "transfer_locations", "Regions of transfer (top and front view)", data)
 
 
@@ -195,8 +198,10 @@ def duration_figure(per_handover: pd.DataFrame, activities: Sequence[str] = ()) 
     values = [per_handover.loc[per_handover["activity_id"] == a, "duration_s"].to_numpy(dtype=np.float64)
               for a in known]
     p = PAPER
-    lo, hi = p.handover_duration_mean_s - p.handover_duration_sd_s, p.handover_duration_mean_s + p.handover_duration_sd_s
-    ax.axhspan(lo, hi, color="0.85", zorder=0, label=f"paper: {p.handover_duration_mean_s} ± {p.handover_duration_sd_s} s")
+    lo, hi = (p.handover_duration_mean_s - p.handover_duration_sd_s,
+              p.handover_duration_mean_s + p.handover_duration_sd_s)
+    ax.axhspan(lo, hi, color="0.85", zorder=0,
+               label=f"paper: {p.handover_duration_mean_s} ± {p.handover_duration_sd_s} s")
     ax.axhline(p.handover_duration_mean_s, color="0.5", lw=1, zorder=0)
     pos = np.arange(1, len(known) + 1)
     filled = [k for k, v in enumerate(values) if v.size]
@@ -251,8 +256,9 @@ def sync_residual_figure(sync: pd.DataFrame) -> FigureData:
     worst = [f"{k + 1}. {t}: " + (f"{np.abs(r).max():.2f} ms" if r.size else "no sync")
              for k, (t, r) in enumerate(zip(ids[:5], res[:5], strict=True))]
     if worst:
-        ax.text(0.01, 0.98, "worst takes (largest |residual|, or no sync):\n" + "\n".join(worst), transform=ax.transAxes,
-                va="top", ha="left", fontsize=9, bbox={"boxstyle": "round", "fc": "white", "ec": "0.7"})
+        ax.text(0.01, 0.98, "worst takes (largest |residual|, or no sync):\n" + "\n".join(worst),
+                transform=ax.transAxes, va="top", ha="left", fontsize=9,
+                bbox={"boxstyle": "round", "fc": "white", "ec": "0.7"})
     ax.set_xlim(0, len(ids) + 1)
     ax.set_xlabel("takes, worst first (rank 1: the worst)")
     ax.set_ylabel("clap residual (ms): audio time minus the fitted line")

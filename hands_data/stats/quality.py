@@ -408,7 +408,8 @@ def _build(scans: Sequence[TakeScan], sync: pd.DataFrame, th: QualityThresholds,
     for role in sorted({a.role for a in actors}):
         mine = [a for a in actors if a.role == role]
         for jp in profile.joints:
-            dofs = [f"{ax}position" for ax in "XYZ"][: jp.translation_dof] + [f"{ax}rotation" for ax in jp.rotation_axes]
+            dofs = ([f"{ax}position" for ax in "XYZ"][: jp.translation_dof]
+                    + [f"{ax}rotation" for ax in jp.rotation_axes])
             for dof in dofs:
                 vals = np.array([a.dof_range[(jp.name, dof)] for a in mine if (jp.name, dof) in a.dof_range])
                 limit = th.moving_m if dof.endswith("position") else th.moving_deg

@@ -79,8 +79,8 @@ def _checked_takes(ds: Dataset, takes: pd.DataFrame) -> dict[str, int]:
         i = int(np.flatnonzero(bad.to_numpy())[0])
         value = takes["n_frames"].iloc[i]
         raise DatasetError(f"{path}: take {printable(ids.iloc[i], 120)} has n_frames "
-                           f"{shorten(value.item() if isinstance(value, np.generic) else value)}; expected a whole number of frames, 0 or "
-                           "more", path=path)
+                           f"{shorten(value.item() if isinstance(value, np.generic) else value)}; "
+                           "expected a whole number of frames, 0 or more", path=path)
     return dict(zip(ids, n.astype(np.int64).tolist(), strict=True))
 
 

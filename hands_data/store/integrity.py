@@ -37,8 +37,9 @@ from hands_data.store.layout import (
 )
 
 __all__ = [
-    "FileStat", "SourceStat", "file_stat", "read_manifest", "manifest_problems", "listed_files", "check_file", "unlisted_files",
-    "read_stat_cache", "write_stat_cache", "is_exported_mcap", "WRITER_DIRS", "StatCacheView", "verify_dataset", "OUTPUT_DIRS",
+    "FileStat", "SourceStat", "file_stat", "read_manifest", "manifest_problems", "listed_files", "check_file",
+    "unlisted_files", "read_stat_cache", "write_stat_cache", "is_exported_mcap", "WRITER_DIRS", "StatCacheView",
+    "verify_dataset", "OUTPUT_DIRS",
 ]
 
 #: (size, mtime_ns, ctime_ns, inode) of a regular file.

@@ -161,7 +161,8 @@ class TrajectoryMetrics(_Model):
     non_ar: dict[str, TrajectoryBlock] = Field(
         description="lc_mean (deployable, paper-comparable), posterior_mean (sees the future), zero (those of "
                     "svae.eval.latent), copy_last, const_vel")
-    ar: dict[str, TrajectoryBlock] = Field(description="lc_mean, posterior_mean, zero (those of svae.eval.latent), hold, kalman")
+    ar: dict[str, TrajectoryBlock] = Field(
+        description="lc_mean, posterior_mean, zero (those of svae.eval.latent), hold, kalman")
     all_frames_non_ar: dict[str, TrajectoryBlock] | None = Field(
         default=None, description="every test trajectory window (svae.eval.frames = all)")
     kalman: KalmanInfo
@@ -316,7 +317,8 @@ def plot_losses(log_csv: str | Path, png: str | Path) -> bool:
     models = [m for m in ("svae", "lc", "rot", "timing") if (df["model"] == m).any()]
     if not models:
         return False
-    titles = {"svae": "SVAE (stage 1)", "lc": "latent controller (stage 2)", "rot": "ROT CVAE", "timing": "timing classifier"}
+    titles = {"svae": "SVAE (stage 1)", "lc": "latent controller (stage 2)", "rot": "ROT CVAE",
+              "timing": "timing classifier"}
     fig, axes = plt.subplots(1, len(models), figsize=(4.2 * len(models), 3.4), squeeze=False)
     for ax, m in zip(axes[0], models, strict=True):
         d = df[df["model"] == m]
@@ -353,7 +355,9 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
     return out
 
 
-def _pooled_rows(blocks: Mapping[str, Pooled | None], order: Sequence[str], paper: str, digits: int = 2) -> list[list[str]]:
+def _pooled_rows(
+    blocks: Mapping[str, Pooled | None], order: Sequence[str], paper: str, digits: int = 2
+) -> list[list[str]]:
     """Rows per activity, then overall micro and macro; a missing predictor reads ``n/a``."""
     first = next(b for b in (blocks.get(k) for k in order) if b is not None)  # a baseline at least
     rows = []
@@ -418,10 +422,12 @@ def render_report(m: Metrics) -> str:
         order = ["lc_mean", "posterior_mean", "zero", "hold", "kalman"]
         L += _table(["activity", "frames", "SVAE (LC mean)", "SVAE (posterior)", "SVAE (z = 0)", "hold",
                      "Kalman baseline", "*paper* (range over activities)"],
-                    _pooled_rows({k: t.ar[k].mae_cm if k in t.ar else None for k in order}, order, paper.get("trajectory_mae_ar_cm", "n/a")))
+                    _pooled_rows({k: t.ar[k].mae_cm if k in t.ar else None for k in order}, order,
+                                 paper.get("trajectory_mae_ar_cm", "n/a")))
         k = t.kalman
         L += ["", f"Kalman baseline: palm from {k.palm_source}; k_pred {k.k_pred} frames, stop "
-                  f"{k.stop_distance} m, v_max {k.v_max} m/s, sigma_a {k.sigma_a}, sigma_m {k.sigma_m} ({k.q_model}).", ""]
+                  f"{k.stop_distance} m, v_max {k.v_max} m/s, sigma_a {k.sigma_a}, sigma_m {k.sigma_m} "
+                  f"({k.q_model}).", ""]
     r = m.rot
     if r is not None:
         pm, pe = paper.get("rot_mae_cm", "n/a"), paper.get("rot_meae_rad", "n/a")
@@ -444,7 +450,8 @@ def render_report(m: Metrics) -> str:
                      "MEAE rad", "MEAE, train mean", "*paper*: MAE (range)", "*paper*: MEAE (range)"], rows)
         on = r.at_onset
         if on:
-            L += ["", f"At the onset only ({r.n_onset_windows} windows): MAE {_num(on['model'].mae_cm.overall_micro)} cm "
+            L += ["", f"At the onset only ({r.n_onset_windows} windows): MAE "
+                      f"{_num(on['model'].mae_cm.overall_micro)} cm "
                       f"(train mean {_num(on['train_mean'].mae_cm.overall_micro)} cm), angle "
                       f"{_num(on['model'].angle_rad.overall_micro, 3)} rad (train mean "
                       f"{_num(on['train_mean'].angle_rad.overall_micro, 3)} rad)."]

@@ -79,7 +79,8 @@ class SyncResult:
     ``audio_t = offset_s + (1 + drift) * motion_t``. ``drift`` is a ratio (``drift_ppm`` is
     ``drift * 1e6``); it is ``0.0`` for an ``offset-only`` sync. ``audio_claps_s`` and
     ``motion_claps_s`` are the matched claps ``(K,)`` (K = 6; 5 for a guided match that lost
-    one clap; 3 for offset-only), in time order; ``residuals_s`` is ``(K,)`` observed minus fitted audio time of each matched clap.
+    one clap; 3 for offset-only), in time order; ``residuals_s`` is ``(K,)`` observed minus fitted
+    audio time of each matched clap.
     ``triplets_audio`` / ``triplets_motion`` are every triplet found, ``(T, 3)`` seconds.
     """
 

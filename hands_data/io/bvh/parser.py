@@ -226,7 +226,8 @@ def _parse_hierarchy(tok: _Tokens, *, lenient: bool) -> _Hierarchy:
             for _ in range(int(c)):
                 name, ln = tok.next(f"{c} channel names")
                 if name.lower() not in _CHANNEL_KIND:
-                    raise BvhParseError(path, ln, f"a channel name ({', '.join(BVH_CHANNELS)})", repr(name), joint=owner)
+                    raise BvhParseError(path, ln, f"a channel name ({', '.join(BVH_CHANNELS)})", repr(name),
+                                        joint=owner)
                 if name.lower() in (x.lower() for x in names):
                     raise BvhParseError(path, ln, "each channel at most once", f"{name!r} twice", joint=owner)
                 names.append(name)
@@ -524,12 +525,16 @@ def _read_frames(
     if n_cols == 0:
         extra = None if not block or block.isspace() else _scan_block(block, 0, first)
         if extra is not None:
-            raise BvhParseError(p, extra.line, "no values (the skeleton has no channels)", extra.found, frame=extra.frame)
+            raise BvhParseError(p, extra.line, "no values (the skeleton has no channels)", extra.found,
+                                frame=extra.frame)
         n_frames = hd.frames_declared
         bound = block.count(b"\n") + 1
         if n_frames > bound:
             if not lenient:
-                raise BvhParseError(p, hd.frames_line, f"at most {bound} frames (one empty line each: the skeleton has no channels)", f"Frames: {hd.frames_declared}")
+                raise BvhParseError(
+                    p, hd.frames_line, f"at most {bound} frames (one empty line each: the skeleton has no channels)",
+                    f"Frames: {hd.frames_declared}",
+                )
             note(f"Frames: said {hd.frames_declared}, the file has room for {bound}")
             n_frames = bound
         return np.empty((n_frames, 0))
@@ -553,7 +558,8 @@ def _read_frames(
     if vals.shape[0] != hd.frames_declared:
         if not lenient:
             raise BvhParseError(
-                p, hd.frames_line, f"{hd.frames_declared} frame lines as 'Frames:' says (a lenient read takes the data)",
+                p, hd.frames_line,
+                f"{hd.frames_declared} frame lines as 'Frames:' says (a lenient read takes the data)",
                 f"{vals.shape[0]}", remedy="lenient",
             )
         note(f"Frames: said {hd.frames_declared}, data has {vals.shape[0]}; read {vals.shape[0]}")

@@ -4,8 +4,8 @@ Layout (Kaydara FBX Binary, versions 6100..7700): a 27-byte header (magic, ``0x1
 ``uint32`` version), then node records. A record is ``end_offset, n_values, values_bytes``
 (``uint32`` each below version 7500, ``uint64`` from 7500), a ``uint8`` name length and the
 name, the values, then child records closed by an all-zero record. Scalars are ``Y`` i16,
-``C`` bool or char (kept as a 1-character ``str``), ``I`` i32, ``F`` f32, ``D`` f64, ``L`` i64; ``S`` string and ``R`` raw bytes are
-length-prefixed; arrays ``f d l i b`` are ``length, encoding (0 raw, 1 zlib), byte_length``
+``C`` bool or char (kept as a 1-character ``str``), ``I`` i32, ``F`` f32, ``D`` f64, ``L`` i64; ``S`` string and
+``R`` raw bytes are length-prefixed; arrays ``f d l i b`` are ``length, encoding (0 raw, 1 zlib), byte_length``
 then the data, decoded with ``np.frombuffer`` (and ``zlib``).
 
 Every length read from the file is checked against the bytes that are left before it is used,
