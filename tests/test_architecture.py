@@ -10,7 +10,7 @@ import tomllib
 from pathlib import Path
 
 import hands_data
-from hands_data._moved import MOVED
+from hands_data import _MOVED as MOVED
 
 ROOT = Path(hands_data.__file__).parent
 PYPROJECT = ROOT.parent / "pyproject.toml"
@@ -58,7 +58,7 @@ def test_every_subpackage_module_is_under_its_containers_contract() -> None:
 def test_the_old_import_paths_give_the_moved_modules_with_a_warning() -> None:
     code = (
         "import importlib, sys, warnings\n"
-        "from hands_data._moved import MOVED\n"
+        "from hands_data import _MOVED as MOVED\n"
         "for old, new in MOVED.items():\n"
         "    with warnings.catch_warnings(record=True) as w:\n"
         "        warnings.simplefilter('always')\n"
@@ -79,8 +79,6 @@ def test_no_module_of_the_library_uses_an_old_path() -> None:
     olds = tuple(MOVED)
     hits = []
     for path in ROOT.rglob("*.py"):
-        if path.name == "_moved.py":
-            continue
         for i, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
             for old in olds:
                 if f"{old} " in line or f"{old}\n" in line + "\n" or f"{old}." in line or f"{old}," in line:
