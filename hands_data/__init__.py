@@ -60,6 +60,15 @@ _LAZY: dict[str, str] = {
     "find_claps": "hands_data.sync",
     "synchronize": "hands_data.sync",
     "ClockMap": "hands_data.domain.clock",
+    # the analysis half: splits, the paper's analyses, the LeRobot export
+    "Split": "hands_data.split.reader",
+    "open_split": "hands_data.split.reader",
+    "open_folds": "hands_data.split.reader",
+    "make_split": "hands_data.split.make",
+    "check_split": "hands_data.split.check",
+    "analyse": "hands_data.stats.analysis",
+    "write_report": "hands_data.stats.report",
+    "export_lerobot": "hands_data.lerobot.export",
 }
 #: deprecated name -> (module, current name); kept for one release
 _DEPRECATED: dict[str, tuple[str, str]] = {
@@ -111,9 +120,15 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the same names, eagerly
     from hands_data.io.bvh import read_bvh, write_bvh  # noqa: F401
     from hands_data.io.fbx import fbx_stacks, read_fbx, write_fbx  # noqa: F401
     from hands_data.io.transcripts import read_transcript  # noqa: F401
+    from hands_data.lerobot.export import export_lerobot  # noqa: F401
     from hands_data.pipeline.conversion import convert, merge  # noqa: F401
     from hands_data.pipeline.discovery import discover  # noqa: F401
     from hands_data.pipeline.handovers import derive_handovers, transfer_region  # noqa: F401
+    from hands_data.split.check import check_split  # noqa: F401
+    from hands_data.split.make import make_split  # noqa: F401
+    from hands_data.split.reader import Split, open_folds, open_split  # noqa: F401
+    from hands_data.stats.analysis import analyse  # noqa: F401
+    from hands_data.stats.report import write_report  # noqa: F401
     from hands_data.store.dataset import Dataset, open_dataset  # noqa: F401
     from hands_data.sync import (  # noqa: F401
         SENSITIVE_CLAP_PARAMS,

@@ -67,3 +67,18 @@ def test_fbx_take_names_are_deprecated(tmp_path) -> None:
         assert fbx_takes(p) == fbx_stacks(p) == ["Take 001"]
     with pytest.warns(DeprecationWarning, match="stack="):
         assert set(read_fbx(p, take="Take 001")) == set(read_fbx(p, stack="Take 001"))
+
+
+def test_the_analysis_half_is_on_the_package_face() -> None:
+    from hands_data import lerobot, split, stats
+
+    assert hands_data.open_split is split.open_split
+    assert hands_data.open_folds is split.open_folds
+    assert hands_data.make_split is split.make_split
+    assert hands_data.check_split is split.check_split
+    assert hands_data.Split is split.Split
+    assert hands_data.analyse is stats.analyse
+    assert hands_data.write_report is stats.write_report
+    assert hands_data.export_lerobot is lerobot.export_lerobot
+    for name in ("open_split", "make_split", "check_split", "analyse", "write_report", "export_lerobot"):
+        assert name in hands_data.__all__, name
