@@ -374,11 +374,13 @@ class SplitLeakageError(HandsDataError):
 
     def __init__(
         self, participants: Sequence[str], *, takes: Sequence[str] = (),
-        windows: Sequence[tuple[str, int]] = (),
+        windows: Sequence[tuple[str, int]] = (), suggested_test: Sequence[str] = (),
     ) -> None:
         self.participants = tuple(participants)
         self.takes = tuple(takes)
         self.windows = tuple(windows)
+        #: a test list that keeps every couple whole (the asked list and the partners it split)
+        self.suggested_test = tuple(suggested_test)
         parts = []
         if self.participants:
             parts.append("participants " + ", ".join(self.participants))
@@ -387,7 +389,11 @@ class SplitLeakageError(HandsDataError):
         if self.windows:
             shown = ", ".join(f"{t}@{f}" for t, f in self.windows[:5])
             parts.append(f"{len(self.windows)} windows ({shown}{'…' if len(self.windows) > 5 else ''})")
-        super().__init__("on more than one side of the split: " + "; ".join(parts or ["?"]))
+        fix = ""
+        if self.suggested_test:
+            fix = ("; a couple goes to one side whole, so test participants that keep every couple whole are "
+                   + ",".join(self.suggested_test))
+        super().__init__("on more than one side of the split: " + "; ".join(parts or ["?"]) + fix)
 
 
 class SplitError(HandsDataError):

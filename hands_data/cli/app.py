@@ -32,7 +32,7 @@ from rich.progress import (
 from typer.core import TyperCommand, TyperGroup
 
 from hands_data._version import __version__
-from hands_data.errors import HandsDataError, printable
+from hands_data.errors import HandsDataError, SplitLeakageError, printable
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -164,6 +164,8 @@ def error_line(e: HandsDataError, hints: dict[str, str] | None = None) -> str:
     print: control characters from the data escaped, at most a few thousand characters, one
     line (:func:`hands_data.errors.printable`)."""
     hint = remedy_hint(e.remedy, hints)
+    if isinstance(e, SplitLeakageError) and e.suggested_test:
+        hint = f"--test {','.join(e.suggested_test)} holds out those couples whole"
     return printable(f"{e} ({hint})" if hint else str(e), _MAX_ERROR_CHARS)
 
 

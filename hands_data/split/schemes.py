@@ -165,7 +165,7 @@ def assign_sides(
                 str(x) for x in t.loc[_takes_of(t, test) & ~(
                     t["primary_participant"].isin(test) & t["robot_participant"].isin(test)
                 ).to_numpy(), "take_id"]
-            ])
+            ], suggested_test=sorted(test | set(leak)))
         chosen = [c for c in couples if set(c) <= test]
         if len(chosen) == len(couples):
             raise SplitError("every participant is in the test list; nothing is left to train on")
