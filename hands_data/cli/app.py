@@ -29,6 +29,8 @@ from rich.progress import (
     TimeElapsedColumn,
     TimeRemainingColumn,
 )
+from rich.table import Column
+from rich.text import Text
 from typer.core import TyperCommand, TyperGroup
 
 from hands_data._version import __version__
@@ -72,19 +74,47 @@ class Command(TyperCommand):
         return pieces
 
 
+#: The order of the command list: the workflow, from a synthetic or recorded session to a
+#: trained model (a command not named here follows, alphabetically).
+WORKFLOW = (
+    "synth", "convert", "merge", "verify", "sync-report", "export-mcap", "snapshot", "render",
+    "stats", "split", "export-lerobot", "train-reference", "evaluate", "schemas",
+)
+
+
 class Group(TyperGroup):
-    """The top-level group in the house style (no type column)."""
+    """The top-level group in the house style (no type column; commands in workflow order)."""
 
     def get_params(self, ctx: Any) -> list[Any]:
         return _plain_types(super().get_params(ctx))
 
+    def list_commands(self, ctx: Any) -> list[str]:
+        names = super().list_commands(ctx)
+        rank = {n: i for i, n in enumerate(WORKFLOW)}
+        return sorted(names, key=lambda n: (rank.get(n, len(WORKFLOW)), n))
+
+
+def short_help(doc: str | None) -> str | None:
+    """A command's line in the command list: the first sentence of its docstring, on one line
+    (the list would otherwise keep the docstring's line breaks, mid-phrase)."""
+    if not doc:
+        return None
+    first = " ".join(doc.strip().split("\n\n")[0].split())
+    end = first.find(". ")
+    return first if end < 0 else first[: end + 1]
+
 
 class _App(typer.Typer):
-    """A Typer app whose commands are :class:`Command` unless they name another class."""
+    """A Typer app whose commands are :class:`Command` unless they name another class, each
+    with its :func:`short_help` in the command list unless it gives one."""
 
     def command(self, name: str | None = None, *, cls: type[TyperCommand] | None = None,
                 **kwargs: Any) -> Callable[[F], F]:
-        return super().command(name, cls=cls or Command, **kwargs)
+        def register(fn: F) -> F:
+            given = {"short_help": short_help(fn.__doc__), **kwargs}
+            return super(_App, self).command(name, cls=cls or Command, **given)(fn)
+
+        return register
 
 
 app = _App(
@@ -106,14 +136,26 @@ def plural(n: int, word: str, many: str | None = None) -> str:
 
 
 # --- progress -----------------------------------------------------------------------------------
+class _Eta(TimeRemainingColumn):
+    """``eta 0:01:23``: the time remaining, labelled, in one column (so that it is never split)."""
+
+    def render(self, task: Any) -> Text:
+        return Text("eta ") + super().render(task)
+
+
 def progress_bar(command: str) -> Progress:
     """The progress bar of a long command (on stderr): its name, bar, done/total, time elapsed
     and remaining, and a line of text per update. Prefer :class:`Bar`, drawn only once work
     starts."""
+    def fixed(width: int) -> Column:  # the name, counts and times keep their width; the text gives way
+        return Column(no_wrap=True, min_width=width)
+
     return Progress(
-        TextColumn(f"[bold]{escape(command)}[/]"), BarColumn(), MofNCompleteColumn(),
-        TimeElapsedColumn(), TextColumn("eta"), TimeRemainingColumn(),
-        TextColumn("{task.description}"), console=console, transient=False,
+        TextColumn(f"[bold]{escape(command)}[/]", table_column=fixed(len(command))),
+        BarColumn(bar_width=12, table_column=fixed(12)), MofNCompleteColumn(table_column=fixed(9)),
+        TimeElapsedColumn(table_column=fixed(7)), _Eta(table_column=fixed(11)),
+        TextColumn("{task.description}", table_column=Column(ratio=1, no_wrap=True, overflow="ellipsis")),
+        console=console, transient=False,
     )
 
 
