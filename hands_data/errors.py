@@ -62,6 +62,7 @@ __all__ = [
     "RunError",
     "HandsDataWarning",
     "shorten",
+    "listing",
     "printable",
     "validation_summary",
 ]
@@ -89,6 +90,14 @@ def shorten(value: object, limit: int = 80) -> str:
     if isinstance(value, list | tuple):
         return f"a list of {len(value)} item{'s' if len(value) != 1 else ''}"
     return f"a {type(value).__name__}"
+
+
+def listing(items: Sequence[object], limit: int = 8) -> str:
+    """``"a, b, c"``; past ``limit`` items, the first ``limit`` and ``"… and N more"`` (an
+    ellipsis only where something is left out)."""
+    names = [str(x) for x in items[:limit]]
+    more = len(items) - len(names)
+    return ", ".join(names) + (f", … and {more} more" if more > 0 else "")
 
 
 _CONTROL = re.compile(r"[\x00-\x08\x0b-\x1f\x7f-\x9f\u2028\u2029]")

@@ -66,3 +66,24 @@ def test_progress_keeps_counts_and_times_at_narrow_widths(width: int) -> None:
     line = out.getvalue()
     assert "5/390" in line and re.search(r"\d:\d\d:\d\d eta [-\d]:[-\d]{2}:[-\d]{2}", line), line
     assert "…" not in line.split("eta")[0], line  # nothing before the text is cut
+
+
+def test_a_list_ends_with_an_ellipsis_only_when_cut() -> None:
+    from hands_data.errors import listing
+
+    assert listing(["a", "b", "c"]) == "a, b, c"
+    assert listing([f"t{i}" for i in range(8)]) == ", ".join(f"t{i}" for i in range(8))
+    assert listing([f"t{i}" for i in range(11)]) == ", ".join(f"t{i}" for i in range(8)) + ", … and 3 more"
+
+
+def test_snapshot_and_export_mcap_list_the_takes_alike(synthetic) -> None:
+    from hands_data.errors import DatasetError
+    from hands_data.export.from_dataset import export_dataset_mcap
+
+    ds = synthetic.converted()
+    with pytest.raises(DatasetError) as a:
+        ds.actors("nosuch")  # what snapshot reads first
+    with pytest.raises(DatasetError) as b:
+        export_dataset_mcap(ds.root, ["nosuch"])
+    tail = "no take 'nosuch'; takes: " + ", ".join(ds.take_ids)
+    assert str(a.value).endswith(tail) and str(b.value).endswith(tail)

@@ -599,7 +599,7 @@ def test_export_dataset_mcap_and_cli(converted):
     assert r.exit_code == 0, r.output
     assert "1 MCAP file (" in r.output
     r = runner.invoke(app, ["export-mcap", str(converted), "--force", "--take", "nope"])
-    assert r.exit_code == 2 and "no takes ['nope']" in r.output
+    assert r.exit_code == 2 and "no take 'nope'" in r.output
 
 
 def test_audio_starting_after_motion_frame_zero(tmp_path):

@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 from hands_data.atomic import inside_folder
 from hands_data.domain.records import Take
 from hands_data.domain.takedata import TakeData
-from hands_data.errors import DatasetError, HandsDataError, OutputExistsError
+from hands_data.errors import DatasetError, HandsDataError, OutputExistsError, listing
 from hands_data.export.glb import ActorInput, write_rot_cloud
 from hands_data.export.mcap import (
     DEFAULT_CHUNK_SIZE,
@@ -144,7 +144,8 @@ def export_dataset_mcap(
     ids = list(dict.fromkeys(takes)) if takes else ds.take_ids  # a take named twice: once
     unknown = [t for t in ids if t not in ds.take_ids]
     if unknown:
-        raise DatasetError(f"{ds.root}: no takes {unknown}; takes are {ds.take_ids[:8]}…", path=ds.root)
+        raise DatasetError(f"{ds.root}: no take {listing([repr(t) for t in unknown])}; "
+                           f"takes: {listing(ds.take_ids)}", path=ds.root)
     with writer_lock(ds.root, "export-mcap"):
         return _export_mcap(ds, ids, overwrite=overwrite, audio=audio, compression=compression,
                             chunk_size=chunk_size, on_start=on_start, on_take=on_take)

@@ -28,6 +28,7 @@ from hands_data.errors import (
     DatasetError,
     DatasetIntegrityError,
     DatasetLockedError,
+    listing,
     shorten,
     validation_summary,
 )
@@ -151,7 +152,7 @@ class Dataset:
         try:
             return self._entries[take]
         except KeyError:
-            raise DatasetError(f"{self.root}: no take {take!r}; takes: {', '.join(list(self._entries)[:8])}…") from None
+            raise DatasetError(f"{self.root}: no take {take!r}; takes: {listing(list(self._entries))}") from None
 
     def actors(self, take: str) -> list[str]:
         return [a.name for a in self._entry(take).take.actors]
