@@ -31,33 +31,30 @@ def stats_command(
     """Counts, durations, regions of transfer, palm coverage, sync and mocap quality, beside
     the paper's published figures. The dataset is read under its shared lock (a running
     convert is named, and none can start meanwhile); the report records its dataset.json
-    sha256."""
+    sha256. A dataset without handover annotations gets the counts, the sync and the mocap
+    quality check; the report marks the handover sections absent."""
     from hands_data.stats.analysis import analyse
     from hands_data.stats.figures import PLOTS_HINT, matplotlib_available
-    from hands_data.stats.report import check_report_folder, write_report
+    from hands_data.stats.report import SECTION_TITLES, check_report_folder, write_report
 
     figures = not no_figures
     if report is not None:
         check_report_folder(report, force=force)  # before the analysis, not after it
     with Bar("stats") as bar:
         result = analyse(dataset, progress=lambda done, total: bar.update(completed=done, total=total))
-    cmp = result.comparison
-    table = Table(title=f"{result.n_takes} takes; the paper's column is its published figures",
-                  box=box.SIMPLE_HEAD)
-    columns: tuple[tuple[str, JustifyMethod], ...] = (
-        ("quantity", "left"), ("this dataset", "right"), ("paper (published)", "right"), ("unit", "left"))
-    for col, just in columns:
-        table.add_column(col, justify=just, no_wrap=True)
-    for r in cmp.itertuples(index=False):
-        fmt = ".0f" if r.unit == "" and r.quantity != "share of transfers on the right" else ".3f"
-        table.add_row(r.quantity, _num(r.ours, fmt), _num(r.paper, fmt), r.unit)
+    stdout = Console()
+    if "comparison" in result.absent:
+        stdout.print(f"{result.n_takes} take{'' if result.n_takes == 1 else 's'}, 0 handovers", highlight=False)
+    else:
+        _print_comparison(stdout, result)
+    by_reason: dict[str, list[str]] = {}
+    for section, why in result.absent.items():
+        by_reason.setdefault(why, []).append(SECTION_TITLES[section])
+    for why, titles in by_reason.items():
+        listed = ", ".join(titles[:-1]) + " and " + titles[-1] if len(titles) > 1 else titles[0]
+        stdout.print(f"absent: {escape(listed)}: {escape(why)}", soft_wrap=True, highlight=False)
     q = result.quality
     verdicts = result.sync["verdict"].fillna(result.sync["status"]).value_counts()
-    stdout = Console()
-    # never narrower than the table (a pipe is 80 columns): numbers are cut otherwise
-    need = Measurement.get(stdout, stdout.options.update(width=10_000), table).maximum
-    stdout.width = max(stdout.width, need)
-    stdout.print(table)
     stdout.print("sync: " + ", ".join(f"{v} {k}" for k, v in verdicts.items()))
     n_flagged = q.findings["take_id"].nunique()
     stdout.print(f"mocap quality: {len(q.findings)} findings in {n_flagged} of {result.n_takes} takes"
@@ -71,9 +68,29 @@ def stats_command(
     draw = figures and matplotlib_available()
     # figures=None: drawn when matplotlib is there; else the report says how to get them
     files = write_report(result, report, figures=None if figures else False, force=force)
-    console.print(f"report -> {escape(str(report))}: {', '.join(escape(p.name) for p in files.paths)}")
+    # each file as it is named inside the report folder (figures/durations.png)
+    names = [p.relative_to(files.folder).as_posix() for p in files.paths]
+    console.print(f"report -> {escape(str(report))}: {', '.join(escape(n) for n in names)}",
+                  soft_wrap=True, highlight=False)
     if figures and not draw:
         console.print(f"[yellow]no figures[/]: {escape(PLOTS_HINT)}", highlight=False)
+
+
+def _print_comparison(stdout: Console, result) -> None:  # a StatsResult, imported lazily
+    cmp = result.comparison
+    table = Table(title=f"{result.n_takes} takes; the paper's column is its published figures",
+                  box=box.SIMPLE_HEAD)
+    columns: tuple[tuple[str, JustifyMethod], ...] = (
+        ("quantity", "left"), ("this dataset", "right"), ("paper (published)", "right"), ("unit", "left"))
+    for col, just in columns:
+        table.add_column(col, justify=just, no_wrap=True)
+    for r in cmp.itertuples(index=False):
+        fmt = ".0f" if r.unit == "" and r.quantity != "share of transfers on the right" else ".3f"
+        table.add_row(r.quantity, _num(r.ours, fmt), _num(r.paper, fmt), r.unit)
+    # never narrower than the table (a pipe is 80 columns): numbers are cut otherwise
+    need = Measurement.get(stdout, stdout.options.update(width=10_000), table).maximum
+    stdout.width = max(stdout.width, need)
+    stdout.print(table)
 
 
 def _by_take(findings) -> dict[str, list[str]]:  # a DataFrame, imported lazily

@@ -2,8 +2,10 @@
 
 Each figure function takes the analysis tables and returns a :class:`FigureData`: the PNG
 bytes and the arrays it plotted (``data``), so that what a picture shows can be checked.
-Figures are drawn with matplotlib's object API (no pyplot, no global state) at
-:data:`FIGURE_DPI`, :data:`FIGURE_SIZE_PX` pixels each.
+Each has a ``draw_*`` twin that returns the matplotlib ``Figure`` and that ``data`` instead of
+the PNG (its axes, labels and texts can be read). Figures are drawn with matplotlib's object
+API (no pyplot, no global state) at :data:`FIGURE_DPI`, :data:`FIGURE_SIZE_PX` pixels each;
+every axis is labelled.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import importlib.util
 import io
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -21,14 +24,22 @@ from hands_data.errors import MissingExtraError
 
 from .paper import PAPER
 
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
 __all__ = [
     "FIGURE_DPI",
     "FIGURE_NAMES",
     "FIGURE_SIZE_PX",
     "PLOTS_HINT",
     "FigureData",
+    "draw_durations",
+    "draw_palms",
+    "draw_sync_residuals",
+    "draw_transfers",
     "duration_figure",
     "matplotlib_available",
+    "ordinal",
     "palm_figure",
     "sync_residual_figure",
     "transfer_figure",
@@ -67,7 +78,7 @@ def matplotlib_available() -> bool:
     return importlib.util.find_spec("matplotlib") is not None
 
 
-def _figure():  # matplotlib.figure.Figure, imported lazily
+def _figure() -> Figure:  # matplotlib, imported lazily
     if not matplotlib_available():
         raise MissingExtraError("plots", "matplotlib", "pip install 'hands-data[plots]'")
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -84,6 +95,12 @@ def _png(fig, name: str, title: str, data: dict[str, object]) -> FigureData:
     fig.savefig(buf, format="png", dpi=FIGURE_DPI, metadata={"Software": None})
     w, h = FIGURE_SIZE_PX
     return FigureData(name=name, title=title, png=buf.getvalue(), width_px=w, height_px=h, data=data)
+
+
+def ordinal(n: int) -> str:
+    """``1st``, ``2nd``, ``3rd``, ``4th`` ... ``11th``, ``12th``, ``13th``, ``21st`` ..."""
+    suffix = "th" if n % 100 in (11, 12, 13) else {1: "st", 2: "nd", 3: "rd"}.get(n % 10, "th")
+    return f"{n}{suffix}"
 
 
 def _activity_colours(ids: list[str]) -> dict[str, object]:
@@ -112,6 +129,12 @@ def transfer_figure(points: pd.DataFrame) -> FigureData:
     ``points``: :func:`~hands_data.stats.transfer_points`. ``data``: ``handover_id``,
     ``activity_id`` (arrays, in plotting order) and ``front``, ``right``, ``up`` (m).
     """
+    fig, data = draw_transfers(points)
+    return _png(fig, "transfer_locations", "Regions of transfer (top and front view)", data)
+
+
+def draw_transfers(points: pd.DataFrame) -> tuple[Figure, dict[str, object]]:
+    """:func:`transfer_figure`'s figure and data, not rendered."""
     fig = _figure()
     top, front = fig.subplots(1, 2)
     acts = [str(a) for a in points["activity_id"].fillna("?").unique()]
@@ -147,7 +170,7 @@ def transfer_figure(points: pd.DataFrame) -> FigureData:
         fig.legend(loc="outside right upper", fontsize=8, markerscale=1.5)
     data: dict[str, object] = {col: drawn[col].to_numpy()
                                for col in ("handover_id", "activity_id", "front", "right", "up")}
-    return _png(fig, "transfer_locations", "Regions of transfer (top and front view)", data)
+    return fig, data
 
 
 def palm_figure(palms: pd.DataFrame, *, max_points: int = MAX_PALM_POINTS) -> FigureData:
@@ -158,12 +181,20 @@ def palm_figure(palms: pd.DataFrame, *, max_points: int = MAX_PALM_POINTS) -> Fi
     ``{hand}_frame`` and ``{hand}_points`` ``(N, 3)`` (front, right, up; m) as drawn, and
     ``{hand}_step`` (k).
     """
+    fig, data = draw_palms(palms, max_points=max_points)
+    return _png(fig, "palm_coverage", "Palm coverage of the primary (top and front view)", data)
+
+
+def draw_palms(palms: pd.DataFrame, *, max_points: int = MAX_PALM_POINTS) -> tuple[Figure, dict[str, object]]:
+    """:func:`palm_figure`'s figure and data, not rendered."""
     fig = _figure()
     top, front = fig.subplots(1, 2)
     data: dict[str, object] = {}
+    steps = []
     for hand in ("left", "right"):
         g = palms[palms["hand"] == hand]
         step = max(1, int(np.ceil(len(g) / max_points)))
+        steps.append(step)
         g = g.iloc[::step]
         pts = g[["front", "right", "up"]].to_numpy(dtype=np.float64)
         data.update({f"{hand}_take_id": g["take_id"].to_numpy(), f"{hand}_frame": g["frame"].to_numpy(),
@@ -176,11 +207,14 @@ def palm_figure(palms: pd.DataFrame, *, max_points: int = MAX_PALM_POINTS) -> Fi
     top.set_title("top view")
     front.set_title("front view")
     n = int((palms["hand"] == "left").sum())
-    fig.suptitle(f"The primary's palms, {n} frames (every {data.get('left_step', 1)}th drawn), by hand")
+    step = steps[0]  # both hands have a point in every frame: one step
+    drawn = "every frame drawn" if step == 1 else f"every {ordinal(step)} frame drawn"
+    fig.suptitle(f"The primary's palms, {n} frames ({drawn}), by hand")
     leg = fig.legend(loc="outside right upper", markerscale=6)
     for h in leg.legend_handles:
-        h.set_alpha(1)
-    return _png(fig, "palm_coverage", "Palm coverage of the primary (top and front view)", data)
+        if h is not None:
+            h.set_alpha(1)
+    return fig, data
 
 
 def duration_figure(per_handover: pd.DataFrame, activities: Sequence[str] = ()) -> FigureData:
@@ -191,6 +225,13 @@ def duration_figure(per_handover: pd.DataFrame, activities: Sequence[str] = ()) 
     ``per_handover``: :func:`~hands_data.stats.handover_durations`. ``data``:
     ``activity_id`` (order drawn, catalogue order) and ``durations_s`` (one array each).
     """
+    fig, data = draw_durations(per_handover, activities)
+    return _png(fig, "durations", "Handover durations per activity", data)
+
+
+def draw_durations(per_handover: pd.DataFrame, activities: Sequence[str] = ()
+                   ) -> tuple[Figure, dict[str, object]]:
+    """:func:`duration_figure`'s figure and data, not rendered."""
     fig = _figure()
     ax = fig.subplots()
     ids = list(dict.fromkeys([*map(str, activities), *map(str, per_handover["activity_id"].dropna().unique())]))
@@ -215,6 +256,7 @@ def duration_figure(per_handover: pd.DataFrame, activities: Sequence[str] = ()) 
             ax.text(pos[k], lo, "no handovers", rotation=90, ha="center", va="bottom", fontsize=9, color="0.4")
     ax.set_xticks(pos, [_ACTIVITY_NAMES.get(a, a) for a in known], rotation=30, ha="right")
     ax.set_xlim(0.4, len(known) + 0.6)
+    ax.set_xlabel("activity (boxes: median and quartiles; dots: one handover each)")
     ax.set_ylabel("handover duration (s)")
     all_v = per_handover["duration_s"].to_numpy(dtype=np.float64)
     spread = f" ± {all_v.std(ddof=1):.3f}" if all_v.size > 1 else ""
@@ -222,8 +264,7 @@ def duration_figure(per_handover: pd.DataFrame, activities: Sequence[str] = ()) 
                  + (f", {all_v.mean():.3f}{spread} s" if all_v.size else ""))
     ax.legend(loc="upper right")
     ax.grid(True, axis="y", lw=0.3)
-    return _png(fig, "durations", "Handover durations per activity",
-                {"activity_id": np.array(known, dtype=object), "durations_s": values})
+    return fig, {"activity_id": np.array(known, dtype=object), "durations_s": values}
 
 
 def sync_residual_figure(sync: pd.DataFrame) -> FigureData:
@@ -234,6 +275,12 @@ def sync_residual_figure(sync: pd.DataFrame) -> FigureData:
     ``sync``: :func:`~hands_data.stats.sync_quality`. ``data``: ``take_id`` (order drawn),
     ``residuals_ms`` (one array per take) and ``unsynced`` (take ids without a sync).
     """
+    fig, data = draw_sync_residuals(sync)
+    return _png(fig, "sync_residuals", "Sync residuals per take", data)
+
+
+def draw_sync_residuals(sync: pd.DataFrame) -> tuple[Figure, dict[str, object]]:
+    """:func:`sync_residual_figure`'s figure and data, not rendered."""
     fig = _figure()
     ax = fig.subplots()
     ids = sync["take_id"].to_list()
@@ -265,5 +312,4 @@ def sync_residual_figure(sync: pd.DataFrame) -> FigureData:
     ax.set_title(f"Audio-motion sync residuals of {len(ids)} takes"
                  + (f"; {len(unsynced)} without a sync (red x)" if unsynced else ""))
     ax.grid(True, axis="y", lw=0.3)
-    return _png(fig, "sync_residuals", "Sync residuals per take",
-                {"take_id": np.array(ids, dtype=object), "residuals_ms": res, "unsynced": unsynced})
+    return fig, {"take_id": np.array(ids, dtype=object), "residuals_ms": res, "unsynced": unsynced}

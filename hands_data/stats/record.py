@@ -13,9 +13,12 @@ __all__ = ["STATS_VERSION", "StatsReport", "SCHEMA_MODELS"]
 
 #: Version of the ``stats.json`` layout. 1.1: ``dataset.manifest_sha256``, the ``no-frames`` and
 #: ``non-finite`` checks, ``take_quality.max_speed_m_s`` null without two neighbouring finite frames.
-STATS_VERSION = "1.1"
+#: 1.2: ``absent`` (the sections a dataset without handovers, or without a primary, lacks, and why).
+STATS_VERSION = "1.2"
 
 Num = float | None
+#: A section of the report that can be absent (its key in ``stats.json``).
+SectionKey = Literal["comparison", "repetitions", "durations", "transfer_points", "transfer_regions", "palm_coverage"]
 
 
 class _Row(BaseModel):
@@ -210,6 +213,12 @@ class StatsReport(_Row):
     findings: list[FindingRow]
     figures: list[FigureRow]
     notes: list[str] = Field(default_factory=list)
+    absent: dict[SectionKey, str] = Field(
+        default_factory=dict,
+        description="the sections that could not be computed (their lists are empty), each with the reason: "
+                    "a dataset without handover annotations lacks comparison, repetitions, durations, "
+                    "transfer_points and transfer_regions; one without a primary lacks palm_coverage. "
+                    "Empty when every section is there")
 
 
 #: (file stem, record) of the JSON Schemas in schemas/ (written by hands_data.schema_files)

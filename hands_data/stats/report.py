@@ -29,7 +29,7 @@ from hands_data.domain.records import ACTIVITIES
 from hands_data.errors import DatasetError, ExportError
 from hands_data.store.outputs import check_output_folder, write_marker
 
-from .analysis import StatsResult
+from .analysis import Section, StatsResult
 from .paper import PAPER_SOURCE, paper_figures
 from .quality import findings_by_take
 from .record import StatsReport
@@ -37,8 +37,8 @@ from .record import StatsReport
 if TYPE_CHECKING:
     from .figures import FigureData
 
-__all__ = ["REPORT_FILES", "ReportFiles", "build_stats_json", "check_report_folder", "render_html", "render_markdown",
-           "render_report", "write_report"]
+__all__ = ["REPORT_FILES", "SECTION_TITLES", "ReportFiles", "absent_text", "build_stats_json", "check_report_folder",
+           "render_html", "render_markdown", "render_report", "write_report"]
 
 #: The files a report writes (figures go to ``figures/<name>.png``).
 REPORT_FILES = ("report.md", "report.html", "stats.json")
@@ -125,6 +125,23 @@ def _label(level: str, key: str) -> str:
     return _NAMES.get(key, key) if level == "activity" else key
 
 
+#: What each absent section is called in the report's text.
+SECTION_TITLES: dict[Section, str] = {
+    "comparison": "the comparison with the paper", "repetitions": "repetitions per take",
+    "durations": "handover durations", "transfer_points": "the handovers' regions of transfer",
+    "transfer_regions": "extents of the regions of transfer", "palm_coverage": "palm coverage",
+}
+
+
+def _and(names: Sequence[str]) -> str:
+    return ", ".join(names[:-1]) + " and " + names[-1] if len(names) > 1 else names[0]
+
+
+def absent_text(r: StatsResult, section: Section) -> str:
+    """The marker of an absent section (one paragraph; the same words in report.md and report.html)."""
+    return f"**Absent**: {SECTION_TITLES[section]}: {r.absent[section]}."
+
+
 def _sections(r: StatsResult, figures: Sequence[str]) -> list[_Section]:
     q = r.quality
     secs = []
@@ -133,59 +150,87 @@ def _sections(r: StatsResult, figures: Sequence[str]) -> list[_Section]:
         f"Dataset `{r.root}`: {r.n_takes} takes ({r.n_failed} failed in conversion), "
         f"{int(counts_all['handovers'])} handovers; converted by hands-data {r.tool_version} "
         f"(schema {r.schema_version}); dataset.json sha256 `{r.manifest_sha256}`.",
-        f"Columns marked **paper** are the {PAPER_SOURCE}: they are quoted, not computed from "
-        "this dataset.",
-        _table(_comparison_cells(r.comparison), {"quantity": "quantity", "ours": "this dataset",
-                                                 "paper": "paper", "unit": "unit"}),
     ])
+    if r.absent:
+        by_reason: dict[str, list[str]] = {}
+        for k, why in r.absent.items():
+            by_reason.setdefault(why, []).append(SECTION_TITLES[k])
+        intro.blocks.append(
+            "**Absent sections** (each marked below, and under `absent` in `stats.json`): "
+            + "; ".join(f"{_and(names)}: {why}" for why, names in by_reason.items()) + "."
+            + (" The counts, the sync and the mocap quality check need no handovers and are complete."
+               if not r.has_handovers else ""))
+    if "comparison" in r.absent:
+        intro.blocks.append(absent_text(r, "comparison"))
+    else:
+        intro.blocks += [
+            f"Columns marked **paper** are the {PAPER_SOURCE}: they are quoted, not computed from "
+            "this dataset.",
+            _table(_comparison_cells(r.comparison), {"quantity": "quantity", "ours": "this dataset",
+                                                     "paper": "paper", "unit": "unit"}),
+        ]
     secs.append(intro)
 
     c = r.counts.assign(key=[_label(lv, k) for lv, k in zip(r.counts["level"], r.counts["key"], strict=True)])
     reps = r.repetitions["repetitions"].value_counts().sort_index()
     rep_df = pd.DataFrame({"repetitions": reps.index.astype(int), "takes": reps.to_numpy()})
-    secs.append(_Section("Counts", [
+    blocks: list[object] = [
         "Takes and handovers per activity, pairing (primary-robot) and couple (both role orders).",
         _table(c, {"level": "level", "key": "group", "takes": "takes", "handovers": "handovers",
                    "hand_over": "hand-over", "take_back": "take-back"}),
-        "Repetitions (annotated cycles) per take:",
-        _table(rep_df, {"repetitions": "repetitions", "takes": "takes"}),
-    ]))
-
-    d = r.durations.assign(key=[_label(lv, k) for lv, k in zip(r.durations["level"], r.durations["key"], strict=True)])
-    blocks: list[object] = [
-        "Handover duration: from the robot participant's hand starting to move to its being back "
-        "at rest (annotated frames). Empty cells: no handovers (or one, for the sd).",
-        _table(d, {"level": "level", "key": "group", "n": "n", "mean_s": "mean (s)", "sd_s": "sd (s)",
-                   "min_s": "min (s)", "median_s": "median (s)", "max_s": "max (s)"}),
     ]
+    if "repetitions" in r.absent:
+        blocks.append(absent_text(r, "repetitions"))
+    else:
+        blocks += ["Repetitions (annotated cycles) per take:",
+                   _table(rep_df, {"repetitions": "repetitions", "takes": "takes"})]
+    secs.append(_Section("Counts", blocks))
+
+    if "durations" in r.absent:
+        blocks = [absent_text(r, "durations")]
+    else:
+        d = r.durations.assign(key=[_label(lv, k) for lv, k in
+                                    zip(r.durations["level"], r.durations["key"], strict=True)])
+        blocks = [
+            "Handover duration: from the robot participant's hand starting to move to its being back "
+            "at rest (annotated frames). Empty cells: no handovers (or one, for the sd).",
+            _table(d, {"level": "level", "key": "group", "n": "n", "mean_s": "mean (s)", "sd_s": "sd (s)",
+                       "min_s": "min (s)", "median_s": "median (s)", "max_s": "max (s)"}),
+        ]
     if "durations" in figures:
         blocks.append(("figure", "durations"))
     secs.append(_Section("Handover durations", blocks))
 
-    g = r.transfer_regions.assign(key=[_label(lv, k) for lv, k in
-                                       zip(r.transfer_regions["level"], r.transfer_regions["key"], strict=True)])
-    blocks = [
-        "Region of transfer: the midpoint of the two right palms at the transfer frame, in the "
-        "primary's hip frame (origin at the pelvis, Y up, turned with the pelvis' heading; metres). "
-        "`right` is the primary's right, where the robot participant sits; *right share* is the "
-        "share of transfers right of the primary's midline (the skew).",
-        _table(g, {"level": "level", "key": "group", "n": "n", "front_min": "front min",
-                   "front_max": "front max", "right_min": "right min", "right_max": "right max",
-                   "up_min": "up min", "up_max": "up max", "right_share": "right share"},
-               {"right_share": 2}),
-    ]
+    if "transfer_regions" in r.absent:
+        blocks = [absent_text(r, "transfer_regions")]
+    else:
+        g = r.transfer_regions.assign(key=[_label(lv, k) for lv, k in
+                                           zip(r.transfer_regions["level"], r.transfer_regions["key"], strict=True)])
+        blocks = [
+            "Region of transfer: the midpoint of the two right palms at the transfer frame, in the "
+            "primary's hip frame (origin at the pelvis, Y up, turned with the pelvis' heading; metres). "
+            "`right` is the primary's right, where the robot participant sits; *right share* is the "
+            "share of transfers right of the primary's midline (the skew).",
+            _table(g, {"level": "level", "key": "group", "n": "n", "front_min": "front min",
+                       "front_max": "front max", "right_min": "right min", "right_max": "right max",
+                       "up_min": "up min", "up_max": "up max", "right_share": "right share"},
+                   {"right_share": 2}),
+        ]
     if "transfer_locations" in figures:
         blocks.append(("figure", "transfer_locations"))
-    pc = r.palm_coverage[r.palm_coverage["level"] != "activity"]
-    pc = pc.assign(key=[_label(lv, k) for lv, k in zip(pc["level"], pc["key"], strict=True)])
-    blocks += [
-        "Palm coverage of the primary (both hands, every frame; 1 %, 50 % and 99 % quantiles, m; "
-        "per activity in `stats.json`):",
-        _table(pc, {"level": "level", "key": "group", "hand": "hand", "frames": "frames",
-                    "front_q01": "front 1%", "front_q99": "front 99%", "right_q01": "right 1%",
-                    "right_q99": "right 99%", "up_q01": "up 1%", "up_q50": "up 50%", "up_q99": "up 99%",
-                    "right_share": "right share"}, {"right_share": 2}),
-    ]
+    if "palm_coverage" in r.absent:
+        blocks.append(absent_text(r, "palm_coverage"))
+    else:
+        pc = r.palm_coverage[r.palm_coverage["level"] != "activity"]
+        pc = pc.assign(key=[_label(lv, k) for lv, k in zip(pc["level"], pc["key"], strict=True)])
+        blocks += [
+            "Palm coverage of the primary (both hands, every frame; 1 %, 50 % and 99 % quantiles, m; "
+            "per activity in `stats.json`):",
+            _table(pc, {"level": "level", "key": "group", "hand": "hand", "frames": "frames",
+                        "front_q01": "front 1%", "front_q99": "front 99%", "right_q01": "right 1%",
+                        "right_q99": "right 99%", "up_q01": "up 1%", "up_q50": "up 50%", "up_q99": "up 99%",
+                        "right_share": "right share"}, {"right_share": 2}),
+        ]
     if "palm_coverage" in figures:
         blocks.append(("figure", "palm_coverage"))
     secs.append(_Section("Regions of transfer and palm coverage", blocks))
@@ -358,6 +403,7 @@ def _stats_report(r: StatsResult, figures: Sequence[FigureData], notes: Sequence
         "figures": [{"name": f.name, "file": f"figures/{f.name}.png", "title": f.title,
                      "width_px": f.width_px, "height_px": f.height_px} for f in figures],
         "notes": list(notes),
+        "absent": dict(r.absent),
     })
 
 
@@ -385,10 +431,14 @@ def render_report(r: StatsResult, *, figures: bool | None = None
     want = fg.matplotlib_available() if figures is None else figures
     if figures is None and not want:
         notes.append(f"No figures: matplotlib is not installed; {fg.PLOTS_HINT}.")
-    if want:
-        drawn = [fg.transfer_figure(r.transfer_points), fg.palm_figure(r.palm_points),
-                 fg.duration_figure(r.handover_durations, _keys(r.counts, "activity")),
-                 fg.sync_residual_figure(r.sync)]
+    if want:  # a figure of an absent section is not drawn
+        if "transfer_points" not in r.absent:
+            drawn.append(fg.transfer_figure(r.transfer_points))
+        if "palm_coverage" not in r.absent:
+            drawn.append(fg.palm_figure(r.palm_points))
+        if "durations" not in r.absent:
+            drawn.append(fg.duration_figure(r.handover_durations, _keys(r.counts, "activity")))
+        drawn.append(fg.sync_residual_figure(r.sync))
     names = tuple(f.name for f in drawn)
     secs = _sections(r, names)
     record = build_stats_json(r, drawn, notes)
