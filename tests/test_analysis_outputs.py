@@ -198,7 +198,7 @@ def test_stats_report_records_the_dataset_version(dataset, tmp_path, pristine) -
     assert res.exit_code == 0, res.output
     sha = _sha(dataset / "dataset.json")
     doc = json.loads((rep / "stats.json").read_text())
-    assert doc["stats_version"] == "1.1" and doc["dataset"]["manifest_sha256"] == sha
+    assert doc["stats_version"] == "1.2" and doc["dataset"]["manifest_sha256"] == sha
     assert sha in (rep / "report.md").read_text()
     marker = read_marker(rep)
     assert marker is not None and marker.kind == "stats-report" and marker.manifest_sha256 == sha

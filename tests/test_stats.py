@@ -271,7 +271,7 @@ def test_bad_input_is_a_clear_error(tmp_path, tmp_path_factory):
     with pytest.raises(DatasetError, match="not a converted dataset"):
         analyse(open_dataset(tmp_path / "empty"))
     no_ho = open_dataset(sparse_dataset(tmp_path_factory, with_handovers=False))
-    for fn in (analyse, stats.counts, stats.durations, stats.transfer_points):
+    for fn in (stats.counts, stats.durations, stats.transfer_points):  # analyse runs without them
         with pytest.raises(NoHandoversError, match=r"handovers\.parquet.*no handovers in 1 take"):
             fn(no_ho)
     newer = tmp_path / "newer"

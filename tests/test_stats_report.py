@@ -270,8 +270,8 @@ def test_cli_stats_bad_input(tmp_path, tmp_path_factory):
     res = runner.invoke(app, ["stats", str(tmp_path)])
     assert res.exit_code == 2 and "not a converted dataset" in res.output
     no_ho = sparse_dataset(tmp_path_factory, with_handovers=False)
-    res = runner.invoke(app, ["stats", str(no_ho)])
-    assert res.exit_code == 2 and "no handovers" in res.output
+    res = runner.invoke(app, ["stats", str(no_ho)])  # what needs no handovers runs; the rest is absent
+    assert res.exit_code == 0 and "0 handovers" in res.output and "absent:" in res.output
 
 
 def _rewrite(path: Path, change) -> None:
