@@ -23,10 +23,11 @@ def _num(v: object, fmt: str) -> str:
 def stats_command(
     dataset: Path = typer.Argument(..., metavar="DATASET", help="A converted dataset folder."),
     report: Path | None = typer.Option(
-        None, "--report", metavar="FOLDER", help="Write report.md, report.html, stats.json and figures/ here."),
+        None, "--out", "-o", "--report", metavar="FOLDER",
+        help="Write report.md, report.html, stats.json and figures/ here (--report: the same option)."),
     no_figures: bool = typer.Option(False, "--no-figures", help="Draw no figures (drawn with the plots extra)."),
     force: bool = typer.Option(
-        False, "--force", help="Replace a report that stats wrote in --report (never another folder)."),
+        False, "--force", help="Replace a report that stats wrote in --out (never another folder)."),
 ) -> None:
     """Counts, durations, regions of transfer, palm coverage, sync and mocap quality, beside
     the paper's published figures. The dataset is read under its shared lock (a running

@@ -454,7 +454,7 @@ def check_report_folder(folder: str | Path, *, force: bool = False) -> None:
     ``OutputPlaceError`` for a symbolic link, a file, a folder inside a dataset, a split or
     another output, or a non-empty folder that is not a stats report; ``OutputExistsError``
     (remedy ``force``) for a report unless ``force``."""
-    check_output_folder(folder, "stats-report", force=force, flag="--report")
+    check_output_folder(folder, "stats-report", force=force)
 
 
 def write_report(r: StatsResult, folder: str | Path, *, figures: bool | None = None, force: bool = False,
