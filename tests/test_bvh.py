@@ -226,11 +226,12 @@ def test_end_site_name_kept(tmp_path: Path) -> None:
     assert m.end_sites[0].name == "Nose" and m.end_sites[1].name == ""
 
 
-def test_joint_major_views_and_fk(tmp_path: Path) -> None:
+def test_component_major_views_and_fk(tmp_path: Path) -> None:
     from hands_data.kinematics.fk import fk_naive
 
     m = read_bvh(write(tmp_path, SMALL))
-    assert m.local_rotations.transpose(1, 0, 2, 3).flags.c_contiguous
+    assert m.local_rotations.transpose(1, 2, 3, 0).flags.c_contiguous
+    assert m.local_translations.transpose(1, 2, 0).flags.c_contiguous
     rw, pw = fk_naive(m.parents, m.local_rotations, m.local_translations)
     np.testing.assert_allclose(m.world_positions(), pw, atol=1e-12)
     np.testing.assert_allclose(m.world_rotations(), rw, atol=1e-12)

@@ -1,10 +1,11 @@
-"""``fk``'s batched products give the per-frame products' results to the bit.
+"""``fk``'s shortcuts give the general products' results to the bit.
 
-Where a joint's local rotation or translation is the same on every frame, ``fk`` composes all
-frames in one BLAS call on the stacked parent rotations. The oracle here is the per-frame
-composition written out in the test (one ``np.matmul`` per joint over its frames, what ``fk``
-did before): the two must agree exactly, since converted datasets are kept byte-identical;
-and both agree with ``fk_naive`` to rounding.
+``fk`` composes each joint from elementwise products summed as ``(a0 b0 + a1 b1) + a2 b2``;
+where a joint's local rotation is the identity on every frame it copies its parent's, and
+where its translation is the same on every frame it multiplies by three numbers. The oracle
+here is that sum written out per entry in the test, over every frame with no shortcut: the
+two must agree exactly (the outputs do not depend on which joints happen to be still), and
+both agree with ``fk_naive`` to rounding.
 """
 
 from __future__ import annotations
@@ -17,7 +18,8 @@ from hands_data.kinematics.rotations import euler_to_rotmat
 
 
 def _per_frame_fk(parents: np.ndarray, rot: np.ndarray, trans: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Joints in index order (parents first), each composed frame by frame."""
+    """Joints in index order (parents first), every entry the sum of three products over all
+    frames, in the order ``fk`` documents."""
     n_frames, n_joints = rot.shape[:2]
     w_rot = np.empty_like(rot)
     w_pos = np.empty_like(trans)
@@ -27,18 +29,23 @@ def _per_frame_fk(parents: np.ndarray, rot: np.ndarray, trans: np.ndarray) -> tu
             w_rot[:, j] = rot[:, j]
             w_pos[:, j] = trans[:, j]
             continue
-        w_rot[:, j] = np.matmul(w_rot[:, p], rot[:, j])
-        w_pos[:, j] = np.matmul(w_rot[:, p], trans[:, j][:, :, None])[:, :, 0] + w_pos[:, p]
+        a, b, t = w_rot[:, p], rot[:, j], trans[:, j]
+        for r in range(3):
+            for c in range(3):
+                w_rot[:, j, r, c] = (a[:, r, 0] * b[:, 0, c] + a[:, r, 1] * b[:, 1, c]) + a[:, r, 2] * b[:, 2, c]
+            w_pos[:, j, r] = ((a[:, r, 0] * t[:, 0] + a[:, r, 1] * t[:, 1]) + a[:, r, 2] * t[:, 2]) + w_pos[:, p, r]
     return w_rot, w_pos
 
 
 def _motion(n_frames: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """A 12-joint tree: some joints rotate, some keep one rotation, the root and one joint move."""
+    """A 12-joint tree: some joints rotate, some keep one rotation (two the identity), the root
+    and one joint move."""
     rng = np.random.default_rng(seed)
     parents = np.array([-1, 0, 1, 2, 3, 0, 5, 6, 0, 8, 9, 10])
     angles = rng.uniform(-170, 170, (n_frames, 12, 3))
     still = [2, 6, 7, 11]
     angles[:, still] = angles[:1, still]  # the same rotation on every frame
+    angles[:, [3, 10]] = 0.0  # the identity on every frame
     rot = euler_to_rotmat(angles, "ZXY", extrinsic=False)
     trans = np.broadcast_to(rng.normal(0, 0.2, (12, 3)), (n_frames, 12, 3)).copy()
     trans[:, 0] += rng.normal(0, 1.0, (n_frames, 3))  # a moving root

@@ -65,28 +65,28 @@ def fk(
     ``local_translations``: ``(F, J, 3)`` or ``(J, 3)`` (the same for every frame), in the
     parent's frame. Returns ``(world_rotations (F, J, 3, 3), world_positions (F, J, 3))``.
 
-    One pass over joints in topological order, each step batched over all frames. The work
-    is done joint-major (each joint's frames contiguous, so every step streams through
-    memory); inputs that are already views of joint-major buffers (as ``read_bvh`` returns)
-    are used without a copy, and the results are ``(F, J, ...)`` views of joint-major
-    buffers (``np.ascontiguousarray`` gives frame-major memory where that matters).
+    Component-major: each matrix entry and each coordinate of a joint is one vector over the
+    frames, and a joint (joints in depth order, parents first) is composed by a few
+    elementwise products and sums over those vectors. Every entry is the plain sum
+    ``(a0 b0 + a1 b1) + a2 b2`` of correctly rounded products, no fused multiply-adds, so the
+    results are the same on every machine; they agree with a float64 reference to rounding
+    (``tests/test_fk_tolerance.py``), but not to the bit with the BLAS ``matmul`` products of
+    hands-data before 0.2.0 (``CHANGELOG.md``).
 
-    Each 3x3 product is numpy's ``matmul`` (BLAS, fused multiply-adds). Where a joint's local
-    rotation or translation is the same on every frame (a translation without position
-    channels, a joint that does not move), its products for all frames are one BLAS call on
-    the ``(3F, 3)`` stack of the parent's rotations: the same sums, bit for bit, in far fewer
-    calls. A component-major formulation (each matrix entry a vector over frames, a depth
-    level at a time) measured 1.6x faster than per-frame products, but its sums round
-    differently in the last bit, which changes the bytes of converted datasets
-    (``docs/bvh.md``, "Speed"), so it is not used.
+    Inputs that are views of component-major buffers (``(J, 3, 3, F)`` and ``(J, 3, F)`` in
+    memory, as ``read_bvh`` and ``read_fbx`` return them) are used without a copy; others
+    are copied into that layout once. The results are ``(F, J, ...)`` views of
+    component-major buffers (``np.ascontiguousarray`` gives frame-major memory where that
+    matters). A joint whose local rotation is the identity on every frame takes its parent's
+    world rotation (a copy); a translation that is the same on every frame is multiplied as
+    three numbers.
     """
     rot = np.asarray(local_rotations)
     dtype = np.result_type(rot.dtype, np.float32)
-    rot = rot.astype(dtype, copy=False)
     if rot.ndim != 4 or rot.shape[-2:] != (3, 3):
         raise ValueError(f"local_rotations must be (F, J, 3, 3), got {rot.shape}")
     n_frames, n_joints = rot.shape[:2]
-    trans = np.asarray(local_translations).astype(dtype, copy=False)
+    trans = np.asarray(local_translations)
     constant = trans.shape == (n_joints, 3)
     if not constant and trans.shape != (n_frames, n_joints, 3):
         raise ValueError(f"local_translations must be (F, J, 3) or (J, 3), got {trans.shape}")
@@ -94,37 +94,67 @@ def fk(
     if p.shape != (n_joints,):
         raise ValueError(f"parents must be ({n_joints},), got {p.shape}")
     order = topological_order(p)
-    rot_jm = np.ascontiguousarray(rot.transpose(1, 0, 2, 3))  # no copy when already joint-major
-    trans_jm = trans if constant else np.ascontiguousarray(trans.transpose(1, 0, 2))
-    w_rot = np.empty((n_joints, n_frames, 3, 3), dtype=dtype)
-    w_pos = np.empty((n_joints, n_frames, 3), dtype=dtype)
+    # (J, 3, 3, F) and (J, 3, F): no copy when the frames already run contiguously
+    rot_cm = _frames_last(rot.transpose(1, 2, 3, 0), dtype)
+    trans_cm = np.ascontiguousarray(trans, dtype=dtype) if constant else _frames_last(trans.transpose(1, 2, 0), dtype)
+    w_rot = np.empty((n_joints, 3, 3, n_frames), dtype=dtype)
+    w_pos = np.empty((n_joints, 3, n_frames), dtype=dtype)
+    tmp = np.empty((3, 3, n_frames), dtype=dtype)
+    tp = tmp[0]
     for j in order.tolist():
         pj = int(p[j])
+        out_r, out_p = w_rot[j], w_pos[j]
+        # (3,) for a translation that is the same on every frame, else (3, F)
+        t_j = trans_cm[j] if constant else _constant_or_frames(trans_cm[j])
         if pj < 0:
-            w_rot[j] = rot_jm[j]
-            w_pos[j] = trans_jm[j]
+            out_r[...] = rot_cm[j]
+            out_p[...] = t_j[:, None] if t_j.ndim == 1 else t_j
             continue
         pr = w_rot[pj]
-        r_j = rot_jm[j]
-        if n_frames > 1 and _same_every_frame(r_j):
-            # one (3F, 3) @ (3, 3) product instead of F small ones: the same sums, in the same
-            # order, to the bit (K = 3 either way), at a fraction of the calls
-            np.matmul(pr.reshape(-1, 3), r_j[0], out=w_rot[j].reshape(-1, 3))
-        else:
-            np.matmul(pr, r_j, out=w_rot[j])
-        t_j = trans_jm[j]
-        if constant or (n_frames > 1 and _same_every_frame(t_j)):
-            # likewise one (3F, 3) @ (3,) product for a translation that does not move
-            np.matmul(pr.reshape(-1, 3), t_j if constant else t_j[0], out=w_pos[j].reshape(-1))
-        else:
-            np.matmul(pr, t_j[:, :, None], out=w_pos[j][:, :, None])
-        w_pos[j] += w_pos[pj]
-    return w_rot.transpose(1, 0, 2, 3), w_pos.transpose(1, 0, 2)
+        r_j = rot_cm[j]
+        if _is_identity(r_j):
+            out_r[...] = pr
+        else:  # out[a, c] = (pr[a, 0] r[0, c] + pr[a, 1] r[1, c]) + pr[a, 2] r[2, c]
+            np.multiply(pr[:, 0:1], r_j[0], out=out_r)
+            np.multiply(pr[:, 1:2], r_j[1], out=tmp)
+            out_r += tmp
+            np.multiply(pr[:, 2:3], r_j[2], out=tmp)
+            out_r += tmp
+        # out_p[a] = ((pr[a, 0] t[0] + pr[a, 1] t[1]) + pr[a, 2] t[2]) + parent's position[a]
+        np.multiply(pr[:, 0], t_j[0], out=out_p)
+        np.multiply(pr[:, 1], t_j[1], out=tp)
+        out_p += tp
+        np.multiply(pr[:, 2], t_j[2], out=tp)
+        out_p += tp
+        out_p += w_pos[pj]
+    return w_rot.transpose(3, 0, 1, 2), w_pos.transpose(2, 0, 1)
 
 
-def _same_every_frame(a: NDArray[np.floating]) -> bool:
-    """Whether every frame of ``a`` ``(F, ...)`` equals the first, exactly (NaN never does)."""
-    return bool((a == a[:1]).all())
+def _frames_last(a: NDArray, dtype: np.dtype) -> NDArray[np.floating]:
+    """``a`` (frames on the last axis) as is when it has ``dtype`` and its frames run
+    contiguously (each matrix entry a run over the frames), else a C-contiguous copy."""
+    if a.dtype == dtype and (a.shape[-1] <= 1 or a.strides[-1] == a.itemsize):
+        return a
+    return np.ascontiguousarray(a, dtype=dtype)
+
+
+def _is_identity(r: NDArray[np.floating]) -> bool:
+    """Whether ``r`` ``(3, 3, F)`` is the identity on every frame (first, then all frames)."""
+    if r.shape[-1] == 0:
+        return False
+    eye = np.eye(3, dtype=r.dtype)
+    if not np.array_equal(r[:, :, 0], eye):
+        return False
+    return bool((r == eye[:, :, None]).all())
+
+
+def _constant_or_frames(t: NDArray[np.floating]) -> NDArray[np.floating]:
+    """``t`` ``(3, F)``: its first frame ``(3,)`` when every frame equals it exactly (NaN never
+    does), else ``t``. The products are the same either way, to the bit."""
+    n = t.shape[-1]
+    if n < 2 or not np.array_equal(t[:, 0], t[:, n - 1]) or not np.array_equal(t[:, 0], t[:, n // 2]):
+        return t
+    return t[:, 0] if bool((t == t[:, :1]).all()) else t
 
 
 def fk_naive(

@@ -16,7 +16,8 @@ Names say source and target: ``euler_to_rotmat``, ``rotmat_to_unitquat`` and so 
 
 from __future__ import annotations
 
-from typing import overload
+from collections.abc import Sequence
+from typing import Any, overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -25,6 +26,7 @@ __all__ = [
     "EULER_ORDERS",
     "axis_angle_rotmat",
     "euler_to_rotmat",
+    "euler_channels_to_rotmat",
     "rotmat_to_euler",
     "rotmat_to_unitquat",
     "unitquat_to_rotmat",
@@ -101,36 +103,51 @@ def _cos_sin_half_tan(a: NDArray[np.floating], scale: float) -> tuple[NDArray, N
     return (1 - t2) * inv, 2 * t * inv
 
 
-def _fill_tait_bryan(out: NDArray, c: NDArray, s: NDArray, x: int, y: int, z: int) -> None:
-    # R = Rx(a0) Ry(a1) Rz(a2) written out, with (x, y, z) the axes of the order.
-    c0, c1, c2 = c[:, 0], c[:, 1], c[:, 2]
-    s0, s1, s2 = s[:, 0], s[:, 1], s[:, 2]
+def _fill_tait_bryan(out: NDArray, c: Sequence[Any] | NDArray, s: Sequence[Any] | NDArray, x: int, y: int,
+                     z: int) -> None:
+    # R = Rx(a0) Ry(a1) Rz(a2) written out, with (x, y, z) the axes of the order. ``out`` is
+    # (3, 3, n); ``c``, ``s`` the cosines and sines of the three angles, each (n,) or a number.
+    # Products go straight into ``out`` (``-(c1 s2)`` is ``(-c1) s2`` to the bit).
+    c0, c1, c2 = c[0], c[1], c[2]
+    s0, s1, s2 = s[0], s[1], s[2]
     s0s1, c0s1 = s0 * s1, c0 * s1
-    out[:, x, x] = c1 * c2
-    out[:, x, y] = -c1 * s2
-    out[:, x, z] = s1
-    out[:, y, x] = s0s1 * c2 + c0 * s2
-    out[:, y, y] = c0 * c2 - s0s1 * s2
-    out[:, y, z] = -s0 * c1
-    out[:, z, x] = s0 * s2 - c0s1 * c2
-    out[:, z, y] = c0s1 * s2 + s0 * c2
-    out[:, z, z] = c0 * c1
+    np.multiply(c1, c2, out=out[x, x])
+    np.negative(np.multiply(c1, s2, out=out[x, y]), out=out[x, y])
+    out[x, z] = s1
+    np.add(np.multiply(s0s1, c2, out=out[y, x]), c0 * s2, out=out[y, x])
+    np.subtract(np.multiply(c0, c2, out=out[y, y]), s0s1 * s2, out=out[y, y])
+    np.negative(np.multiply(s0, c1, out=out[y, z]), out=out[y, z])
+    np.subtract(np.multiply(s0, s2, out=out[z, x]), c0s1 * c2, out=out[z, x])
+    np.add(np.multiply(c0s1, s2, out=out[z, y]), s0 * c2, out=out[z, y])
+    np.multiply(c0, c1, out=out[z, z])
 
 
-def _fill_proper(out: NDArray, c: NDArray, s: NDArray, x: int, y: int, z: int) -> None:
+def _fill_proper(out: NDArray, c: Sequence[Any] | NDArray, s: Sequence[Any] | NDArray, x: int, y: int,
+                 z: int) -> None:
     # R = Rx(a0) Ry(a1) Rx(a2) written out, with (x, y, x) the axes of the order, z the third.
-    c0, c1, c2 = c[:, 0], c[:, 1], c[:, 2]
-    s0, s1, s2 = s[:, 0], s[:, 1], s[:, 2]
+    c0, c1, c2 = c[0], c[1], c[2]
+    s0, s1, s2 = s[0], s[1], s[2]
     s0c1, c0c1 = s0 * c1, c0 * c1
-    out[:, x, x] = c1
-    out[:, x, y] = s1 * s2
-    out[:, x, z] = s1 * c2
-    out[:, y, x] = s0 * s1
-    out[:, y, y] = c0 * c2 - s0c1 * s2
-    out[:, y, z] = -c0 * s2 - s0c1 * c2
-    out[:, z, x] = -c0 * s1
-    out[:, z, y] = s0 * c2 + c0c1 * s2
-    out[:, z, z] = c0c1 * c2 - s0 * s2
+    out[x, x] = c1
+    np.multiply(s1, s2, out=out[x, y])
+    np.multiply(s1, c2, out=out[x, z])
+    np.multiply(s0, s1, out=out[y, x])
+    np.subtract(np.multiply(c0, c2, out=out[y, y]), s0c1 * s2, out=out[y, y])
+    np.subtract(np.negative(np.multiply(c0, s2, out=out[y, z]), out=out[y, z]), s0c1 * c2, out=out[y, z])
+    np.negative(np.multiply(c0, s1, out=out[z, x]), out=out[z, x])
+    np.add(np.multiply(s0, c2, out=out[z, y]), c0c1 * s2, out=out[z, y])
+    np.subtract(np.multiply(c0c1, c2, out=out[z, z]), s0 * s2, out=out[z, z])
+
+
+def _euler_plan(order: str, extrinsic: bool) -> tuple[str, bool, tuple[int, int, int], float]:
+    """``(intrinsic order, reversed, (i, j, k), sign)``: extrinsic (a0, a1, a2) about "ijk" is
+    intrinsic (a2, a1, a0) about "kji"; ``sign`` is -1 for an odd permutation of the axes."""
+    seq = order[::-1] if extrinsic else order
+    i, j = _AXIS[seq[0]], _AXIS[seq[1]]
+    # Relabelling the axes (i, j, k) -> (x, y, z) is a reflection for an odd permutation, and a
+    # reflection turns every rotation angle round: the XYZ (XYX) formula with negated angles.
+    sign = -1.0 if (j - i) % 3 == 2 else 1.0
+    return seq, extrinsic, (i, j, 3 - i - j), sign
 
 
 def euler_to_rotmat(
@@ -144,21 +161,52 @@ def euler_to_rotmat(
     a = _float(angles)
     if a.shape[-1:] != (3,):
         raise ValueError(f"angles must have shape (..., 3), got {a.shape}")
-    if extrinsic:  # extrinsic (a0, a1, a2) about "ijk" is intrinsic (a2, a1, a0) about "kji"
-        order, a = order[::-1], a[..., ::-1]
-    i, j = _AXIS[order[0]], _AXIS[order[1]]
-    k = 3 - i - j
-    # Relabelling the axes (i, j, k) -> (x, y, z) is a reflection for an odd permutation, and a
-    # reflection turns every rotation angle round: the XYZ (XYX) formula with negated angles.
-    sign = -1.0 if (j - i) % 3 == 2 else 1.0
+    seq, rev, (i, j, k), sign = _euler_plan(order, extrinsic)
+    if rev:
+        a = a[..., ::-1]
     half = sign * (np.pi / 360 if degrees else 0.5)
-    fill = _fill_proper if order[2] == order[0] else _fill_tait_bryan
+    fill = _fill_proper if seq[2] == seq[0] else _fill_tait_bryan
     flat = a.reshape(-1, 3)
     out = np.empty((flat.shape[0], 3, 3), dtype=a.dtype)
     for b in range(0, flat.shape[0], _BLOCK):
         c, s = _cos_sin_half_tan(flat[b : b + _BLOCK], half)
-        fill(out[b : b + _BLOCK], c, s, i, j, k)
+        fill(out[b : b + _BLOCK].transpose(1, 2, 0), c.T, s.T, i, j, k)
     return out.reshape(*a.shape[:-1], 3, 3)
+
+
+def euler_channels_to_rotmat(
+    angles: Sequence[NDArray[np.floating] | float], order: str, out: NDArray[np.floating], *,
+    extrinsic: bool, degrees: bool = True,
+) -> NDArray[np.floating]:
+    """Euler angles given as three channels to component-major rotation matrices.
+
+    ``angles[k]``: the angle about ``order[k]`` on every frame, an ``(F,)`` array or one number
+    for all frames (a channel that never changes, or none: ``0.0``); ``out``: ``(3, 3, F)``,
+    written (``out[r, c]`` is entry ``(r, c)`` over the frames) and returned. The sine and
+    cosine of each channel are computed once: for an array channel over its frames, for a
+    number once. The values are :func:`euler_to_rotmat`'s (the same operations, in the same
+    order).
+    """
+    order = _check_order(order)
+    if len(angles) != 3:
+        raise ValueError(f"angles must be three channels, got {len(angles)}")
+    seq, rev, (i, j, k), sign = _euler_plan(order, extrinsic)
+    chans = list(angles)[::-1] if rev else list(angles)
+    half = sign * (np.pi / 360 if degrees else 0.5)
+    dtype = out.dtype.type
+    cs: list = [None, None, None]
+    sn: list = [None, None, None]
+    consts = [m for m, ch in enumerate(chans) if np.ndim(ch) == 0]
+    if consts:  # one tan for the channels that are one number, each an exact float
+        c, s = _cos_sin_half_tan(np.array([chans[m] for m in consts], dtype=dtype), half)
+        for n, m in enumerate(consts):
+            cs[m], sn[m] = dtype(c[n]), dtype(s[n])
+    for m, ch in enumerate(chans):
+        if cs[m] is None:
+            cs[m], sn[m] = _cos_sin_half_tan(np.asarray(ch, dtype=dtype), half)
+    fill = _fill_proper if seq[2] == seq[0] else _fill_tait_bryan
+    fill(out, cs, sn, i, j, k)
+    return out
 
 
 def _rotmat_to_euler_block(
@@ -282,9 +330,10 @@ def unitquat_to_rotmat(quat: ArrayLike) -> NDArray[np.floating]:
 
 
 def _rotmat_to_unitquat_block(m: NDArray, q: NDArray) -> None:
-    r00, r01, r02 = m[:, 0, 0], m[:, 0, 1], m[:, 0, 2]
-    r10, r11, r12 = m[:, 1, 0], m[:, 1, 1], m[:, 1, 2]
-    r20, r21, r22 = m[:, 2, 0], m[:, 2, 1], m[:, 2, 2]
+    # m: (3, 3, n) entries over a block of rotations; q: (4, n), written.
+    r00, r01, r02 = m[0, 0], m[0, 1], m[0, 2]
+    r10, r11, r12 = m[1, 0], m[1, 1], m[1, 2]
+    r20, r21, r22 = m[2, 0], m[2, 1], m[2, 2]
     # 4 q q^T: diagonal 4x^2, 4y^2, 4z^2, 4w^2; off-diagonal sums and differences of r.
     d = r00 - r11
     tx = 1 + d - r22
@@ -303,10 +352,41 @@ def _rotmat_to_unitquat_block(m: NDArray, q: NDArray) -> None:
     qw = np.where(cw, tw, np.where(cx, wx, np.where(cy, wy, wz)))
     inv = 1 / np.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
     np.negative(inv, out=inv, where=qw < 0)
-    q[:, 0] = qx * inv
-    q[:, 1] = qy * inv
-    q[:, 2] = qz * inv
-    q[:, 3] = qw * inv
+    np.multiply(qx, inv, out=q[0])
+    np.multiply(qy, inv, out=q[1])
+    np.multiply(qz, inv, out=q[2])
+    np.multiply(qw, inv, out=q[3])
+
+
+def _component_major(m: NDArray, k: int) -> tuple[NDArray, list[int], list[int]] | None:
+    """``m`` ``(..., *comp)`` (``k`` component axes, e.g. ``3, 3``) as an ``(A, *comp, B)`` view
+    when its memory holds each component as runs over ``B`` items (the readers' ``(J, 3, 3,
+    F)`` buffers behind ``(F, J, 3, 3)`` arrays), with the item axes before and after the
+    components in memory; ``None`` for any other layout."""
+    nd = m.ndim
+    if nd <= k or m.flags.c_contiguous or m.size == 0:
+        return None
+    perm = sorted(range(nd), key=lambda ax: -m.strides[ax])
+    v = m.transpose(perm)
+    at = perm.index(nd - k)
+    if perm[at : at + k] != list(range(nd - k, nd)) or at + k == nd:
+        return None
+    lead, tail = perm[:at], perm[at + k :]
+    if len(lead) <= 1 and len(tail) == 1 and m.strides[tail[0]] == m.itemsize:
+        return (v if lead else v[None]), lead, tail  # runs over the items, rows maybe padded
+    if not v.flags.c_contiguous:
+        return None
+    n_a = int(np.prod([m.shape[ax] for ax in lead], dtype=np.int64))
+    n_b = int(np.prod([m.shape[ax] for ax in tail], dtype=np.int64))
+    return v.reshape(n_a, *m.shape[nd - k :], n_b), lead, tail
+
+
+def _from_component_major(qc: NDArray, shape: tuple[int, ...], lead: list[int], tail: list[int]) -> NDArray:
+    """``qc`` ``(A, c, B)`` as a ``(*shape, c)`` view: the inverse of :func:`_component_major`'s
+    arrangement of the item axes ``lead`` and ``tail``."""
+    v = qc.reshape([shape[ax] for ax in lead] + [qc.shape[1]] + [shape[ax] for ax in tail])
+    pos = {ax: i for i, ax in enumerate(lead)} | {ax: len(lead) + 1 + i for i, ax in enumerate(tail)}
+    return v.transpose([pos[ax] for ax in range(len(shape))] + [len(lead)])
 
 
 @overload
@@ -317,14 +397,26 @@ def rotmat_to_unitquat(rotmat: ArrayLike) -> NDArray[np.floating]:
     """Rotation matrices ``(..., 3, 3)`` to unit quaternions ``(..., 4)`` xyzw with ``w >= 0``.
 
     Shepperd's method: the largest of the four squared components picks the stable branch.
+    A view of a component-major buffer (each entry a run over the rotations, as the readers'
+    ``(F, J, 3, 3)`` arrays are) is read in place, and the result is then a view of a buffer
+    laid out alike (each component a run): the same values, without a transposing copy.
     """
     m = _float(rotmat)
     if m.shape[-2:] != (3, 3):
         raise ValueError(f"rotmat must have shape (..., 3, 3), got {m.shape}")
+    cm = _component_major(m, 2)
+    if cm is not None:
+        v, lead, tail = cm
+        n_a, n_b = v.shape[0], v.shape[-1]
+        qc = np.empty((n_a, 4, n_b), dtype=m.dtype)
+        for a in range(n_a):
+            for b in range(0, n_b, _BLOCK):
+                _rotmat_to_unitquat_block(v[a, :, :, b : b + _BLOCK], qc[a, :, b : b + _BLOCK])
+        return _from_component_major(qc, m.shape[:-2], lead, tail)
     flat = m.reshape(-1, 3, 3)
     q = np.empty((flat.shape[0], 4), dtype=m.dtype)
     for b in range(0, flat.shape[0], _BLOCK):
-        _rotmat_to_unitquat_block(flat[b : b + _BLOCK], q[b : b + _BLOCK])
+        _rotmat_to_unitquat_block(flat[b : b + _BLOCK].transpose(1, 2, 0), q[b : b + _BLOCK].T)
     return q.reshape(*m.shape[:-2], 4)
 
 
@@ -397,11 +489,62 @@ def rot6d_to_rotmat(rot6d: ArrayLike, *, eps: float = 1e-12) -> NDArray[np.float
     return np.stack([b1, b2, b3], axis=-1)
 
 
+def _euler_unitquat_block(c: NDArray, s: NDArray, q: NDArray, ijk: tuple[int, int, int], e: float,
+                          proper: bool) -> None:
+    """The product ``q_i(a0) q_j(a1) q_k(a2)`` of the three axis quaternions written out, from
+    the half-angle cosines and sines ``c``, ``s`` ``(3, n)``; ``q`` ``(4, n)`` xyzw, written with
+    ``w >= 0``. ``e``: ``e_i e_j = e * e_k`` (+1 for an even order, -1 for an odd one)."""
+    i, j, k = ijk
+    c0, c1, c2 = c[0], c[1], c[2]
+    s0, s1, s2 = s[0], s[1], s[2]
+    c0c1, s0c1, c0s1, s0s1 = c0 * c1, s0 * c1, c0 * s1, s0 * s1
+    if proper:  # (c0c1 + s0c1 e_i + c0s1 e_j + s0s1 e_i e_j)(c2 + s2 e_i)
+        w = c0c1 * c2 - s0c1 * s2
+        vi = c0c1 * s2 + s0c1 * c2
+        vj = c0s1 * c2 + s0s1 * s2
+        vk = s0s1 * c2 - c0s1 * s2
+        if e < 0:
+            np.negative(vk, out=vk)
+    else:  # (c0c1 + s0c1 e_i + c0s1 e_j + s0s1 e_i e_j)(c2 + s2 e_k)
+        if e < 0:
+            w = c0c1 * c2 + s0s1 * s2
+            vi = s0c1 * c2 - c0s1 * s2
+            vj = c0s1 * c2 + s0c1 * s2
+            vk = c0c1 * s2 - s0s1 * c2
+        else:
+            w = c0c1 * c2 - s0s1 * s2
+            vi = s0c1 * c2 + c0s1 * s2
+            vj = c0s1 * c2 - s0c1 * s2
+            vk = c0c1 * s2 + s0s1 * c2
+    flip = w < 0
+    for n, v in ((i, vi), (j, vj), (k, vk), (3, w)):
+        np.negative(v, out=q[n], where=flip)
+        np.copyto(q[n], v, where=~flip)
+
+
 def euler_to_unitquat(
     angles: ArrayLike, order: str, *, extrinsic: bool, degrees: bool = True
 ) -> NDArray[np.floating]:
-    """Euler angles ``(..., 3)`` to unit quaternions ``(..., 4)`` xyzw (``w >= 0``)."""
-    return rotmat_to_unitquat(euler_to_rotmat(angles, order, extrinsic=extrinsic, degrees=degrees))
+    """Euler angles ``(..., 3)`` to unit quaternions ``(..., 4)`` xyzw (``w >= 0``).
+
+    The product of the three axis quaternions, written out from the half-angle sines and
+    cosines (computed once per angle, from one ``tan`` of the quarter angle); no matrix.
+    Keeps float32/float64.
+    """
+    order = _check_order(order)
+    a = _float(angles)
+    if a.shape[-1:] != (3,):
+        raise ValueError(f"angles must have shape (..., 3), got {a.shape}")
+    seq, rev, ijk, sign = _euler_plan(order, extrinsic)
+    if rev:
+        a = a[..., ::-1]
+    quarter = np.pi / 720 if degrees else 0.25
+    flat = a.reshape(-1, 3)
+    q = np.empty((flat.shape[0], 4), dtype=a.dtype)
+    for b in range(0, flat.shape[0], _BLOCK):
+        c, s = _cos_sin_half_tan(flat[b : b + _BLOCK], quarter)
+        _euler_unitquat_block(c.T, s.T, q[b : b + _BLOCK].T, ijk, sign, seq[2] == seq[0])
+    return q.reshape(*a.shape[:-1], 4)
 
 
 def unitquat_to_euler(

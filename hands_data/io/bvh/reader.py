@@ -34,61 +34,60 @@ from hands_data.io.bvh.parser import (
     _read_motion_header,
     _site_arrays,
 )
-from hands_data.kinematics.rotations import euler_to_rotmat
+from hands_data.kinematics.rotations import euler_channels_to_rotmat
 
 __all__ = ["read_bvh"]
 
 
-def _euler_channels_to_rotmat(
-    vt: NDArray[np.float64], cols: NDArray[np.intp], order: str
-) -> NDArray[np.float64]:
-    """``(Jg, F, 3, 3)`` joint-major rotations from degree channels.
-
-    ``vt``: ``(C, F)`` channel values; ``cols``: ``(Jg, 3)`` channel of the angle about
-    ``order[k]`` (``-1``: no channel, angle 0); intrinsic, as BVH lists them.
-    """
-    ang = np.zeros((cols.shape[0], vt.shape[1], 3))  # joint-major in, joint-major out
-    for k in range(3):
-        have = cols[:, k] >= 0
-        if have.all():
-            ang[:, :, k] = vt[cols[:, k]]
-        elif have.any():
-            ang[have, :, k] = vt[cols[have, k]]
-    # float64 in, float64 out (euler_to_rotmat keeps the dtype): asarray is a no-op, for the type
-    return np.asarray(euler_to_rotmat(ang, order, extrinsic=False), dtype=np.float64)
+def _still_channels(vt: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """``(C,)``: whether each channel ``vt`` ``(C, F)`` holds one value on every frame (the
+    first, middle and last frames are compared first, so a moving channel costs nothing); none
+    without frames."""
+    n = vt.shape[1]
+    if n == 0:
+        return np.zeros(vt.shape[0], dtype=bool)
+    first = vt[:, 0]
+    cand = np.flatnonzero((first == vt[:, n - 1]) & (first == vt[:, n // 2]))
+    still = np.zeros(vt.shape[0], dtype=bool)
+    if cand.size:
+        still[cand] = (vt[cand] == vt[cand, :1]).all(axis=1)
+    return still
 
 
 def _local_transforms(
     vals: NDArray[np.float64], layout: _ChannelLayout, offsets: NDArray[np.float64],
     parents: NDArray[np.intp], scale: float, root_convention: RootConvention,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Joint-major local rotations ``(J, F, 3, 3)`` and translations ``(J, F, 3)`` (metres)."""
+    """Component-major local rotations ``(J, 3, 3, F)`` and translations ``(J, 3, F)`` (metres).
+
+    Each joint's rotation comes from its three angle channels (intrinsic, as BVH lists them),
+    whose sines and cosines are computed once per channel: over the frames, or once for a
+    channel that holds one value throughout (an end effector, an axis that does not move).
+    """
     n_joints, n_frames = offsets.shape[0], vals.shape[0]
     rot_cols, pos_cols = layout.rot_cols, layout.pos_cols
-    vt = vals.T  # (C, F)
-    groups: dict[str, list[int]] = {}
+    vt = np.ascontiguousarray(vals.T)  # (C, F): no copy for the parser's channel-major values
+    still = _still_channels(vt)
+    rot = np.empty((n_joints, 3, 3, n_frames))
     for j in range(n_joints):
-        groups.setdefault(layout.orders[j] if rot_cols[j, 0] >= 0 else "", []).append(j)
-    if len(groups) == 1 and "" not in groups:  # one order on every joint: no copy
-        rot_jm = _euler_channels_to_rotmat(vt, rot_cols, next(iter(groups)))
-    else:
-        rot_jm = np.empty((n_joints, n_frames, 3, 3))
-        for order, js_list in groups.items():
-            js = np.asarray(js_list, dtype=np.intp)
-            rot_jm[js] = np.eye(3) if order == "" else _euler_channels_to_rotmat(vt, rot_cols[js], order)
+        if rot_cols[j, 0] < 0:
+            rot[j] = np.eye(3)[:, :, None]
+            continue
+        angles = [0.0 if c < 0 else float(vt[c, 0]) if still[c] else vt[c] for c in rot_cols[j].tolist()]
+        euler_channels_to_rotmat(angles, layout.orders[j], rot[j], extrinsic=False)
 
-    trans_jm = np.empty((n_joints, n_frames, 3))
-    trans_jm[:] = (offsets * scale)[:, None, :]
+    trans = np.empty((n_joints, 3, n_frames))
+    trans[:] = (offsets * scale)[:, :, None]
     root_add = root_convention == "channels+offset"
     for a in range(3):
         js = np.flatnonzero(pos_cols[:, a] >= 0)
         if js.size == 0:
             continue
-        trans_jm[js, :, a] = vt[pos_cols[js, a]] * scale
+        trans[js, a] = vt[pos_cols[js, a]] * scale
         if root_add:
             roots = js[parents[js] < 0]
-            trans_jm[roots, :, a] += offsets[roots, a][:, None] * scale
-    return rot_jm, trans_jm
+            trans[roots, a] += offsets[roots, a][:, None] * scale
+    return rot, trans
 
 
 def read_bvh(
@@ -110,7 +109,8 @@ def read_bvh(
     (default: the CPUs available, at most 8).
 
     The result's ``local_rotations`` ``(F, J, 3, 3)`` and ``local_translations`` ``(F, J, 3)``
-    are views of joint-major buffers (what ``fk`` walks fastest).
+    are views of component-major buffers (``(J, 3, 3, F)`` and ``(J, 3, F)`` in memory: what
+    ``fk`` and ``rotmat_to_unitquat`` read in place).
 
     Raises ``MissingSourceError`` when the file does not exist, ``BvhParseError`` naming the
     line (or frame) and what was expected for every malformed input, and ``UnitError`` when
@@ -142,7 +142,8 @@ def read_bvh(
     extent = float(np.max(np.ptp(rest, axis=0))) if rest.size else 0.0
     src_unit = _source_unit(unit, p, extent, parents, offsets, h, layout, vals, notes)
     scale = UNIT_TO_METRES[src_unit]
-    rot_jm, trans_jm = _local_transforms(vals, layout, offsets, parents, scale, root_convention)
+    rot_cm, trans_cm = _local_transforms(vals, layout, offsets, parents, scale, root_convention)
+    rot_jm, trans_jm = rot_cm.transpose(0, 3, 1, 2), trans_cm.transpose(0, 2, 1)  # (J, F, ...) views
     up = _up_axis(parents, rot_jm, trans_jm, rest, offsets, layout, extent, scale, notes)
     end_sites = tuple(
         EndSite(parent=s.parent, offset=(s.offset[0] * scale, s.offset[1] * scale, s.offset[2] * scale), name=s.name)

@@ -6,7 +6,8 @@ Layout (Kaydara FBX Binary, versions 6100..7700): a 27-byte header (magic, ``0x1
 name, the values, then child records closed by an all-zero record. Scalars are ``Y`` i16,
 ``C`` bool or char (kept as a 1-character ``str``), ``I`` i32, ``F`` f32, ``D`` f64, ``L`` i64; ``S`` string and
 ``R`` raw bytes are length-prefixed; arrays ``f d l i b`` are ``length, encoding (0 raw, 1 zlib), byte_length``
-then the data, decoded with ``np.frombuffer`` (and ``zlib``).
+then the data, decoded with ``np.frombuffer`` (and ``zlib``: the compressed arrays are inflated
+once the records are parsed, in a thread pool for a large file, since zlib releases the GIL).
 
 Every length read from the file is checked against the bytes that are left before it is used,
 and decompressed arrays are bounded by zlib's maximum ratio, so a corrupt or hostile file
@@ -16,8 +17,11 @@ crash, a hang or a huge allocation.
 
 from __future__ import annotations
 
+import os
 import struct
 import zlib
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -55,6 +59,61 @@ _HEAD64 = struct.Struct("<QQQ")
 _ZLIB_MAX_RATIO = 1100
 #: Compressed arrays up to this size are decoded once per distinct payload.
 _SHARE_MAX_BYTES = 1 << 20
+#: Compressed bytes from which the arrays are inflated in a thread pool (zlib releases the GIL).
+_POOL_MIN_BYTES = 1 << 20
+_MAX_THREADS = 8
+#: Stands for a zlib array in its node's values until the parse is done.
+_PLACEHOLDER = np.empty(0, dtype=np.uint8)
+
+
+@dataclass(eq=False)
+class _Inflate:
+    """A zlib array found while parsing, inflated after the parse (in a pool when large)."""
+
+    node: FbxNode
+    code: int
+    at: int  # byte offset of the value
+    length: int
+    payload: memoryview
+    limit: int  # bytes inflated at most: one more than the array needs
+    slots: list[tuple[list, int]]  # (values list, index) that this array fills
+    raw: bytes | None = None
+    problem: str | None = None
+
+    def run(self) -> None:
+        try:
+            self.raw = zlib.decompressobj().decompress(self.payload, self.limit)
+        except zlib.error as exc:
+            self.problem = f"corrupt zlib array data ({exc})"
+
+
+def _inflate_all(jobs: list[_Inflate]) -> None:
+    """Run every job: in a thread pool (chunks in file order) when there is enough to inflate."""
+    total = sum(len(j.payload) for j in jobs)
+    try:
+        n_cpu = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        n_cpu = os.cpu_count() or 1
+    threads = max(1, min(n_cpu, _MAX_THREADS, len(jobs)))
+    if threads == 1 or total < _POOL_MIN_BYTES:
+        for j in jobs:
+            j.run()
+        return
+    # contiguous runs of about equal compressed size, one per task, a few per thread
+    n_tasks = threads * 4
+    cuts, acc = [0], 0
+    for i, j in enumerate(jobs):
+        acc += len(j.payload)
+        if acc * n_tasks >= total * len(cuts) and i + 1 < len(jobs):
+            cuts.append(i + 1)
+    cuts.append(len(jobs))
+
+    def run_range(ab: tuple[int, int]) -> None:
+        for j in jobs[ab[0]:ab[1]]:
+            j.run()
+
+    with ThreadPoolExecutor(threads) as ex:
+        list(ex.map(run_range, [(a, b) for a, b in zip(cuts, cuts[1:], strict=False) if b > a]))
 
 
 class _Parser:
@@ -68,7 +127,8 @@ class _Parser:
         self.null_len = self.head.size + 1
         # total bytes that decompression may produce: bounded by the file's size
         self.inflate_budget = max(self.size, 1) * _ZLIB_MAX_RATIO
-        self.shared: dict[tuple[int, int, bytes], np.ndarray] = {}
+        self.shared: dict[tuple[int, int, int, bytes, bytes], list[tuple[bytes, _Inflate]]] = {}
+        self.pending: list[_Inflate] = []
 
     def fail(self, problem: str, offset: int, node: FbxNode | None = None) -> FbxParseError:
         return FbxParseError(
@@ -165,7 +225,12 @@ class _Parser:
                 out.append(raw.decode("utf-8", "replace") if code == ord("S") else raw)
                 pos += n
             elif code in _ARRAY_DTYPES:
-                out.append(self.parse_array(node, code, pos - 1, end))
+                arr = self.parse_array(node, code, pos - 1, end)
+                if isinstance(arr, _Inflate):  # filled in when the parse is done
+                    arr.slots.append((out, len(out)))
+                    out.append(_PLACEHOLDER)
+                else:
+                    out.append(arr)
                 pos += _ARRAY_HEADER.size + _ARRAY_HEADER.unpack_from(self.view, pos)[2]
             else:
                 raise self.fail(
@@ -176,7 +241,8 @@ class _Parser:
                 f"{node.name!r}: value list ends at byte {pos}, record says {end}", pos, node
             )
 
-    def parse_array(self, node: FbxNode, code: int, at: int, end: int) -> np.ndarray:
+    def parse_array(self, node: FbxNode, code: int, at: int, end: int) -> np.ndarray | _Inflate:
+        """A raw array now; a zlib one checked now and inflated by :meth:`inflate` later."""
         pos = at + 1
         if pos + _ARRAY_HEADER.size > end:
             raise self.fail(f"{node.name!r}: truncated array header", at, node)
@@ -204,11 +270,16 @@ class _Parser:
                 f"{node.name!r}: array length {length} is impossible for {nbytes} compressed "
                 f"bytes in a {self.size}-byte file", at, node,
             )
-        key = (code, length, bytes(payload)) if nbytes <= _SHARE_MAX_BYTES else None
+        # identical arrays (e.g. the KeyTime of every curve) are inflated once: looked up by
+        # their ends, then compared whole (hashing every payload would cost more)
+        key = (code, length, nbytes, bytes(payload[:16]), bytes(payload[-16:])) if nbytes <= _SHARE_MAX_BYTES else None
         if key is not None:
-            hit = self.shared.get(key)
-            if hit is not None:  # identical arrays (e.g. the KeyTime of every curve): inflate once
-                return hit
+            cands = self.shared.get(key)
+            if cands:
+                whole = bytes(payload)
+                for hit_bytes, hit in cands:
+                    if hit_bytes == whole:
+                        return hit
         # Inflate at most one byte more than the array needs: ``max_length`` 0 would mean
         # "unlimited", so an empty array (want == 0) must still be capped, and the extra byte
         # tells a stream that holds more than the header says. Every inflation is charged.
@@ -219,21 +290,33 @@ class _Parser:
                 "can hold", at, node,
             )
         self.inflate_budget -= limit
-        try:
-            dec = zlib.decompressobj()
-            raw = dec.decompress(payload, limit)
-        except zlib.error as exc:
-            raise self.fail(f"{node.name!r}: corrupt zlib array data ({exc})", at, node) from None
-        if len(raw) != want:
-            held = "more than that" if len(raw) > want else f"{len(raw)}"
-            raise self.fail(
-                f"{node.name!r}: zlib array should inflate to {want} bytes ({length} x "
-                f"{chr(code)}), its data holds {held}", at, node,
-            )
-        arr = np.frombuffer(raw, dtype=dtype)  # read-only, so sharing it is safe
+        job = _Inflate(node, code, at, length, payload, limit, [])
+        self.pending.append(job)
         if key is not None:
-            self.shared[key] = arr
-        return arr
+            self.shared.setdefault(key, []).append((bytes(payload), job))
+        return job
+
+    def inflate(self) -> FbxParseError | None:
+        """Inflate the zlib arrays found so far and put them in their nodes' values; the error
+        of the first (in file order) that does not inflate to what its header says, if any."""
+        jobs, self.pending = self.pending, []
+        _inflate_all(jobs)
+        for job in jobs:
+            node, code = job.node, job.code
+            want = job.length * _ARRAY_DTYPES[code].itemsize
+            if job.problem is not None:
+                return self.fail(f"{node.name!r}: {job.problem}", job.at, node)
+            raw = job.raw if job.raw is not None else b""
+            if len(raw) != want:
+                held = "more than that" if len(raw) > want else f"{len(raw)}"
+                return self.fail(
+                    f"{node.name!r}: zlib array should inflate to {want} bytes ({job.length} x "
+                    f"{chr(code)}), its data holds {held}", job.at, node,
+                )
+            arr = np.frombuffer(raw, dtype=_ARRAY_DTYPES[code])  # read-only, so sharing it is safe
+            for values, i in job.slots:
+                values[i] = arr
+        return None
 
 
 def binary_version(data: bytes, path: Path | None) -> int:
@@ -263,5 +346,12 @@ def parse_binary(data: bytes, path: Path | None = None) -> FbxDocument:
         raise FbxParseError(path, f"unknown FBX version {version}", offset=23)
     parser = _Parser(data, path, version)
     root = FbxNode("", [], [], 0, None)
-    parser.parse_children(27, len(data), root, 0)
+    try:
+        parser.parse_children(27, len(data), root, 0)
+    except FbxParseError as later:
+        # a zlib array before the record that failed is reported first, as it comes first
+        raise (parser.inflate() or later) from None
+    bad = parser.inflate()
+    if bad is not None:
+        raise bad
     return FbxDocument(path=path, root=root, version=version, binary=True, size=len(data))

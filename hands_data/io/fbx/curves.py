@@ -358,9 +358,15 @@ def _keys_7x(node: FbxNode, doc: FbxDocument) -> tuple[np.ndarray, np.ndarray]:
     n = kt.shape[0]
     _require_finite(kt, "KeyTime", doc, node, int_range=True)
     _require_finite(kv, "KeyValueFloat", doc, node)
-    times = cast(np.ndarray, ktime_to_seconds(kt.astype(np.int64)))
+    hit = doc.derived.get(("KeyTime", id(kt)))
+    if hit is not None and hit[0] is kt:  # the same array as an earlier curve's: its times
+        times, in_order = cast(tuple[np.ndarray, bool], hit[1])
+    else:
+        times = cast(np.ndarray, ktime_to_seconds(kt.astype(np.int64)))
+        in_order = not (n >= 2 and bool(np.any(np.diff(times) < 0)))
+        doc.derived[("KeyTime", id(kt))] = (kt, (times, in_order))
     values = kv.astype(np.float64)
-    if n >= 2 and np.any(np.diff(times) < 0):
+    if not in_order:
         raise doc.error("KeyTime is not sorted", node.first("KeyTime"))
     return times, values
 
@@ -368,11 +374,19 @@ def _keys_7x(node: FbxNode, doc: FbxDocument) -> tuple[np.ndarray, np.ndarray]:
 def _attrs_7x(node: FbxNode, doc: FbxDocument, n: int) -> tuple[np.ndarray, np.ndarray]:
     """Each key's attribute flags (int64) and its four data floats (float32 ``(n, 4)``),
     expanded from the runs of ``KeyAttrRefCount``; linear keys without them."""
+    flags, data, refs = _attr_runs_7x(node, doc, n)
+    return np.repeat(flags, refs), np.repeat(data, refs, axis=0)
+
+
+def _attr_runs_7x(node: FbxNode, doc: FbxDocument, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The runs of key attributes: flags (int64), four data floats (float32 ``(R, 4)``) and
+    the number of keys of each run (summing to ``n``); one linear run without them."""
     flags_a = _numeric(node, "KeyAttrFlags", doc, False)
     data_a = _numeric(node, "KeyAttrDataFloat", doc, False)
     refs_a = _numeric(node, "KeyAttrRefCount", doc, False)
     if flags_a is None or refs_a is None:
-        return np.full(n, _LINEAR, dtype=np.int64), np.zeros((n, 4), dtype=_F32)
+        return (np.full(1, _LINEAR, dtype=np.int64), np.zeros((1, 4), dtype=_F32),
+                np.full(1, n, dtype=np.int64))
     _require_finite(flags_a, "KeyAttrFlags", doc, node, int_range=True)
     refs = _check_run_counts(refs_a, flags_a.shape[0], n, doc, node)
     if data_a is None:
@@ -384,7 +398,7 @@ def _attrs_7x(node: FbxNode, doc: FbxDocument, n: int) -> tuple[np.ndarray, np.n
             raise doc.error(
                 f"KeyAttrDataFloat has {d.shape[0]} values, expected {refs.shape[0] * 4}", node)
         raw = d.reshape(-1, 4)
-    return np.repeat(flags_a.astype(np.int64) & 0xFFFFFFFF, refs), np.repeat(raw, refs, axis=0)
+    return flags_a.astype(np.int64) & 0xFFFFFFFF, raw, refs
 
 
 @dataclass(frozen=True)
@@ -470,7 +484,18 @@ def curve_from_7x(node: FbxNode, doc: FbxDocument) -> AnimCurve:
     """An FBX 7.x ``AnimationCurve`` object; raises :class:`FbxParseError` on bad arrays."""
     times, values = _keys_7x(node, doc)
     n = times.shape[0]
-    flags, data = _attrs_7x(node, doc, n)
+    run_flags, run_data, refs = _attr_runs_7x(node, doc, n)
+    pre = _extrapolation(node, "Pre-Extrapolation", doc)
+    post = _extrapolation(node, "Post-Extrapolation", doc)
+    run_cubic = ((run_flags & _CONSTANT) == 0) & ((run_flags & _CUBIC) != 0)
+    if not np.any(run_cubic & (refs > 0)) and pre[0] != EXTRAP_SLOPE and post[0] != EXTRAP_SLOPE:
+        # no Bezier segment and no slope extrapolation: the tangents are never used
+        run_interp = np.where((run_flags & _CONSTANT) == 0, LINEAR,
+                              np.where((run_flags & _CONSTANT_NEXT) != 0, CONST_NEXT, CONST_PREV))
+        zero = np.zeros(n)
+        return AnimCurve(times, values, np.repeat(run_interp.astype(np.int8), refs), zero, zero, zero,
+                         zero, pre, post, node)
+    flags, data = np.repeat(run_flags, refs), np.repeat(run_data, refs, axis=0)
     attr0 = data[:, 0].astype(_F32)
     attr1 = data[:, 1].astype(_F32)
     packed = np.ascontiguousarray(data[:, 2]).view(np.uint32)
@@ -489,8 +514,6 @@ def curve_from_7x(node: FbxNode, doc: FbxDocument) -> AnimCurve:
     interp = np.full(n, LINEAR, dtype=np.int8)
     interp[const] = np.where((flags[const] & _CONSTANT_NEXT) != 0, CONST_NEXT, CONST_PREV)
     interp[cubic] = CUBIC
-    pre = _extrapolation(node, "Pre-Extrapolation", doc)
-    post = _extrapolation(node, "Post-Extrapolation", doc)
     if not np.any(cubic):
         # no Bezier segment: tangents are never used, except by slope extrapolation
         if pre[0] != EXTRAP_SLOPE and post[0] != EXTRAP_SLOPE:
@@ -749,8 +772,16 @@ def _evaluate_inside(curve: AnimCurve, t: np.ndarray, seg: np.ndarray) -> np.nda
     nxt = seg[mid]
     prv = nxt - 1
     t0 = curve.times[prv]
-    t1 = curve.times[nxt]
     tm = t[mid]
+    exact = tm == t0
+    if exact.all():  # every sample on a key (a curve keyed on every frame): its values
+        out[mid] = curve.values[prv]
+        return out
+    if exact.any():  # the samples on a key take its value; interpolate the others
+        out[mid[exact]] = curve.values[prv[exact]]
+        keep = ~exact
+        mid, nxt, prv, t0, tm = mid[keep], nxt[keep], prv[keep], t0[keep], tm[keep]
+    t1 = curve.times[nxt]
     rcp = 1.0 / (t1 - t0)
     frac = (tm - t0) * rcp
     v0 = curve.values[prv]
@@ -777,9 +808,6 @@ def _evaluate_inside(curve: AnimCurve, t: np.ndarray, seg: np.ndarray) -> np.nda
         y1 = y0 + curve.right_dy[p]
         y2 = y3 - curve.left_dy[q]
         res[cu] = w * w * w * y0 + 3.0 * (w * w * u * y1 + w * u * u * y2) + u * u * u * y3
-    exact = tm == t0
-    if np.any(exact):
-        res[exact] = v0[exact]
     out[mid] = res
     return out
 

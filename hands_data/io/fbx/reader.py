@@ -27,7 +27,7 @@ from hands_data.domain.motion import EndSite, Motion
 from hands_data.errors import FbxParseError, MissingSourceError
 from hands_data.io.fbx.ascii import looks_like_ascii_fbx, parse_ascii
 from hands_data.io.fbx.binary import BINARY_MAGIC, MIN_VERSION, parse_binary
-from hands_data.io.fbx.evaluate import WorldTransforms, evaluate_hierarchy
+from hands_data.io.fbx.evaluate import WorldTransforms, evaluate_hierarchy, mat_mul, mat_vec, transposed
 from hands_data.io.fbx.scene import (
     ARMATURE_CLASSES,
     SKELETON_CLASSES,
@@ -438,9 +438,11 @@ def _actor_motion(
     return Motion(
         joint_names=tuple(names),
         parents=parents,
-        offsets=np.ascontiguousarray(trans[0]),
-        local_rotations=np.ascontiguousarray(rots[1:]),
-        local_translations=np.ascontiguousarray(trans[1:]),
+        offsets=np.ascontiguousarray(trans[:, :, 0]),
+        # (F, J, ...) views of the component-major buffers past the rest frame (frames run
+        # contiguously: what fk and rotmat_to_unitquat read in place)
+        local_rotations=rots[..., 1:].transpose(3, 0, 1, 2),
+        local_translations=trans[..., 1:].transpose(2, 0, 1),
         frame_period_ns=period,
         end_sites=tuple(end_sites),
         actor=actor,
@@ -479,13 +481,15 @@ def _local_transforms(
     world: WorldTransforms, ordered: list[FbxModel], parent_of: dict[int, int],
     direct: dict[int, bool], index: dict[int, int], conv: np.ndarray, mirrored: bool,
 ) -> tuple[np.ndarray, np.ndarray, bool, bool]:
-    """Each joint's rotation and translation in its parent joint's frame ``(F, J, 3, 3)``,
-    ``(F, J, 3)`` (a root's in the converted world), unscaled; and whether any node is
-    scaled, non-uniformly."""
+    """Each joint's rotation and translation in its parent joint's frame, component-major
+    ``(J, 3, 3, F)``, ``(J, 3, F)`` (a root's in the converted world), unscaled; and whether
+    any node is scaled, non-uniformly."""
     n_j = len(ordered)
-    f_all = next(iter(world.rot.values())).shape[0]
-    rots = np.empty((f_all, n_j, 3, 3))
-    trans = np.empty((f_all, n_j, 3))
+    f_all = world.n_frames
+    rots = np.empty((n_j, 3, 3, f_all))
+    trans = np.empty((n_j, 3, f_all))
+    conv_m = conv[:, :, None]
+    conv_t = transposed(conv_m)
     any_scale = False
     any_nonuniform = False
     for i, m in enumerate(ordered):
@@ -494,28 +498,24 @@ def _local_transforms(
         any_scale |= world.scaled[o]
         any_nonuniform |= world.nonuniform[o]
         if po < 0:
-            r = world.rot[o]
-            x = world.pos[o]
+            r = mat_mul(conv_m, world.rot(o))
             if mirrored:
-                r = conv @ r @ conv.T
+                mat_mul(r, conv_t, out=rots[i])
             else:
-                r = conv @ r
-            rots[:, i] = r
-            trans[:, i] = x @ conv.T
+                rots[i] = r
+            mat_vec(conv_m, world.pos(o), out=trans[i])
             continue
-        prot = world.rot[po]
         if direct[o]:
-            rots[:, i] = world.local_rot[o]
+            rots[i] = world.local_rot[o]
         else:
-            rots[:, i] = np.swapaxes(prot, -1, -2) @ world.rot[o]
+            mat_mul(transposed(world.rot(po)), world.rot(o), out=rots[i])
         if direct[o] and not world.scaled[po]:
-            trans[:, i] = world.local_pos[o]
+            trans[i] = world.local_pos[o]
         else:
-            d = world.pos[o] - world.pos[po]
-            trans[:, i] = np.einsum("fji,fj->fi", prot, d)
+            mat_vec(transposed(world.rot(po)), world.pos(o) - world.pos(po), out=trans[i])
         if mirrored:
-            rots[:, i] = conv @ rots[:, i] @ conv.T
-            trans[:, i] = trans[:, i] @ conv.T
+            mat_mul(mat_mul(conv_m, rots[i]), conv_t, out=rots[i])
+            trans[i] = mat_vec(conv_m, trans[i])
     return rots, trans, any_scale, any_nonuniform
 
 
@@ -527,8 +527,8 @@ def _end_sites(world: WorldTransforms, ends: list[FbxModel], index: dict[int, in
         po = e.parent.order if e.parent is not None else -1
         if po not in index:
             continue
-        prot = world.rot[po][0]
-        d = (world.pos[e.order][0] - world.pos[po][0])
+        prot = world.rot(po)[:, :, 0]
+        d = (world.pos(e.order)[:, 0] - world.pos(po)[:, 0])
         off = prot.T @ d * scale
         if mirrored:
             off = conv @ off

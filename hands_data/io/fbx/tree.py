@@ -83,6 +83,9 @@ class FbxDocument:
     binary: bool
     size: int
     text: str | None = None
+    #: What readers derive from one array shared by many nodes (the binary parser shares an
+    #: identical payload, e.g. the KeyTime of every curve), by ``id`` of the array (kept).
+    derived: dict[tuple[str, int], tuple[object, object]] = field(default_factory=dict, repr=False)
 
     def where(self, node: FbxNode | None) -> Where:
         """``offset=``/``line=``/``node_path=`` keywords for an :class:`FbxParseError` at ``node``."""
