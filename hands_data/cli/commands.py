@@ -5,6 +5,7 @@ from . import (  # noqa: F401
     convert_cmd,
     export_cmd,
     lerobot_cmd,
+    render_cmd,
     report_cmd,
     schemas_cmd,
     split_cmd,
