@@ -614,6 +614,23 @@ class _Sprites:
         region[...] = (rgb + region * inv + 0.5).astype(np.uint8)
 
 
+def _bone_groups(a: _Actor) -> list[tuple[NDArray[np.intp], float, bool]]:
+    """An actor's bones as a few lines, each ``(chain, width in points, is the arm)``: the body,
+    the hands (thin), and the robot participant's right arm apart (it takes the phase's colour).
+    A bone ``parent -> j`` is a hand's when its parent is a hand joint (the wrist and below:
+    the forearm ends at the wrist), the arm's from the shoulder on."""
+    up = np.maximum(a.parents, 0)
+    hand = a.hand[up]
+    arm = a.right_arm[up] if a.role == "robot" else np.zeros_like(a.right_arm)
+    groups = []
+    for mask, width, is_arm in ((~hand & ~arm, 2.4, False), (hand & ~arm, 0.8, False),
+                                (~hand & arm, 2.8, True), (hand & arm, 0.9, True)):
+        chain = _polylines(a.parents, mask)
+        if len(chain):
+            groups.append((chain, width, is_arm))
+    return groups
+
+
 class _Scene:
     """The figure and its still background (floor, grid, timeline bar, title), drawn once;
     :meth:`frame` copies it back, draws the moving lines and markers straight with the canvas's
@@ -621,9 +638,7 @@ class _Scene:
 
     def __init__(self, take: _Take, plan: RenderPlan, current: list[_Handover | None]) -> None:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.collections import LineCollection
         from matplotlib.figure import Figure
-        from matplotlib.patches import Polygon, Rectangle
         from matplotlib.transforms import Bbox
 
         self.take, self.plan, self.current = take, plan, current
@@ -631,47 +646,10 @@ class _Scene:
         self.dpi = dpi = 100.0 * w / 640.0  # text and lines scale with the width
         self.fig = fig = Figure(figsize=(w / dpi, h / dpi), dpi=dpi, facecolor=_BG)
         self.canvas = FigureCanvasAgg(fig)
-        frames = plan.frames
-        cam = self.cam = _camera(take, frames)
-        ax = self.ax = fig.add_axes((0.0, 0.0, 1.0, 1.0))
-        ax.set_axis_off()
-        pts = []
-        for a in take.actors:
-            pos = a.positions[frames].reshape(-1, 3).astype(np.float64)
-            flat = pos.copy()
-            flat[:, 1] = cam.floor_y
-            for q in (pos, flat):
-                q2, _ = cam.project(q)
-                pts.append(q2[np.isfinite(q2).all(axis=1)])
-        allp = np.concatenate(pts) if pts else np.zeros((0, 2))
-        if not len(allp):
-            allp = np.zeros((1, 2))
-        xlim, ylim = _fit(allp.min(axis=0), allp.max(axis=0), _SCENE_BOX, plan.size)
-        ax.set_xlim(*xlim)
-        ax.set_ylim(*ylim)
-        corners, grid = _floor(cam)
-        ax.add_patch(Polygon(cam.project(corners)[0], closed=True, facecolor=_FLOOR, edgecolor=_GRID, lw=1.0,
-                             zorder=0))
-        ax.add_collection(LineCollection(list(cam.project(grid)[0]), colors=_GRID, linewidths=0.6, zorder=1))
-        fig.patches.append(Rectangle((0, 0), 1, _BAND_TOP, transform=fig.transFigure, facecolor=_BG, lw=0,
-                                     zorder=10))
-
-        # each actor's bones as a few lines (body, hands; the robot participant's right arm
-        # apart), drawn from the farthest actor to the nearest, after the shadows (one line)
-        self._groups: list[list[tuple[NDArray[np.intp], float, bool]]] = []  # per actor: (chain, width, arm)
-        for a in take.actors:
-            # a bone parent -> j is a hand's (thin) when its parent is a hand joint (the wrist
-            # and below: the forearm ends at the wrist), the arm's from the shoulder on
-            up = np.maximum(a.parents, 0)
-            hand = a.hand[up]
-            arm = a.right_arm[up] if a.role == "robot" else np.zeros_like(a.right_arm)
-            groups = []
-            for mask, width, is_arm in ((~hand & ~arm, 2.4, False), (hand & ~arm, 0.8, False),
-                                        (~hand & arm, 2.8, True), (hand & arm, 0.9, True)):
-                chain = _polylines(a.parents, mask)
-                if len(chain):
-                    groups.append((chain, width, is_arm))
-            self._groups.append(groups)
+        self.cam = _camera(take, plan.frames)
+        self.ax = self._floor_axes()
+        timeline = self._timeline_axes()
+        self._groups = [_bone_groups(a) for a in take.actors]
         self._colour = [_PRIMARY if a.role == "primary" else _ROBOT for a in take.actors]
 
         # the still texts, and the pieces of the moving ones
@@ -683,16 +661,59 @@ class _Scene:
         self._clock_props = dict(ha="left", va="top", fontsize=fs, color=_TEXT, family="DejaVu Sans Mono")
         self._advance = self._char_advance()
 
-        # the timeline of the span: handovers by phase, transfers (the cursor moves)
+        self.canvas.draw()
+        self._background = self.canvas.copy_from_bbox(fig.bbox)
+        self._renderer = self.canvas.get_renderer()
+        self._to_px = self.ax.transData.get_matrix()  # picture metres -> pixels (an affine map)
+        m = timeline.transData.get_matrix()
+        self._cursor_px = (m[0, 0], m[0, 2], _TIMELINE_BOX[1] * h, _TIMELINE_BOX[3] * h)  # x scale, offset; y
+        self._gc = self._graphics_context(Bbox.from_extents(0, _BAND_TOP * h, w, h))
+        self._cursor_gc = self._graphics_context(None, colour=_CURSOR, width=1.5)
+        self._precompute()
+
+    def _floor_axes(self) -> Any:
+        """Axes over the whole picture, at one scale such that the actors and their shadows fill
+        :data:`_SCENE_BOX`, holding the floor and its grid; the timeline's band below."""
+        from matplotlib.collections import LineCollection
+        from matplotlib.patches import Polygon, Rectangle
+
+        fig, cam, frames = self.fig, self.cam, self.plan.frames
+        ax = fig.add_axes((0.0, 0.0, 1.0, 1.0))
+        ax.set_axis_off()
+        pts = []
+        for a in self.take.actors:
+            pos = a.positions[frames].reshape(-1, 3).astype(np.float64)
+            flat = pos.copy()
+            flat[:, 1] = cam.floor_y
+            for q in (pos, flat):
+                q2, _ = cam.project(q)
+                pts.append(q2[np.isfinite(q2).all(axis=1)])
+        allp = np.concatenate(pts) if pts else np.zeros((0, 2))
+        if not len(allp):
+            allp = np.zeros((1, 2))
+        xlim, ylim = _fit(allp.min(axis=0), allp.max(axis=0), _SCENE_BOX, self.plan.size)
+        ax.set_xlim(*xlim)
+        ax.set_ylim(*ylim)
+        corners, grid = _floor(cam)
+        ax.add_patch(Polygon(cam.project(corners)[0], closed=True, facecolor=_FLOOR, edgecolor=_GRID, lw=1.0,
+                             zorder=0))
+        ax.add_collection(LineCollection(list(cam.project(grid)[0]), colors=_GRID, linewidths=0.6, zorder=1))
+        fig.patches.append(Rectangle((0, 0), 1, _BAND_TOP, transform=fig.transFigure, facecolor=_BG, lw=0,
+                                     zorder=10))
+        return ax
+
+    def _timeline_axes(self) -> Any:
+        """The timeline of the span: its bar, each handover by phase, each transfer (the cursor
+        moves: drawn per frame)."""
         tx0, ty0, tx1, ty1 = _TIMELINE_BOX
-        tl = fig.add_axes((tx0, ty0, tx1 - tx0, ty1 - ty0))
+        tl = self.fig.add_axes((tx0, ty0, tx1 - tx0, ty1 - ty0))
         tl.set_axis_off()
         tl.set_zorder(11)
-        first, last = int(frames[0]), int(frames[-1])
+        first, last = int(self.plan.frames[0]), int(self.plan.frames[-1])
         tl.set_xlim(first - 0.5, max(last, first + 1) + 0.5)
         tl.set_ylim(0, 1)
         tl.axhspan(0.3, 0.7, color=_TRACK, lw=0)
-        for hd in take.handovers:
+        for hd in self.take.handovers:
             if hd.end < first or hd.start > last:
                 continue
             if hd.transfer is None:
@@ -701,16 +722,7 @@ class _Scene:
             tl.axvspan(hd.start - 0.5, hd.transfer - 0.5, 0.15, 0.85, color=_PHASE_COLOURS["approach"], lw=0)
             tl.axvspan(hd.transfer - 0.5, hd.end + 0.5, 0.15, 0.85, color=_PHASE_COLOURS["return"], lw=0)
             tl.axvline(hd.transfer, 0, 1, color=_TRANSFER, lw=2.0)
-
-        self.canvas.draw()
-        self._background = self.canvas.copy_from_bbox(fig.bbox)
-        self._renderer = self.canvas.get_renderer()
-        self._to_px = ax.transData.get_matrix()  # picture metres -> pixels (an affine map)
-        m = tl.transData.get_matrix()
-        self._cursor_px = (m[0, 0], m[0, 2], ty0 * h, ty1 * h)  # x scale and offset, bottom, top
-        self._gc = self._graphics_context(Bbox.from_extents(0, _BAND_TOP * h, w, h))
-        self._cursor_gc = self._graphics_context(None, colour=_CURSOR, width=1.5)
-        self._precompute()
+        return tl
 
     def _graphics_context(self, clip: Any, colour: str = _TEXT, width: float = 1.0) -> Any:
         gc = self._renderer.new_gc()
