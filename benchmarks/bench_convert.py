@@ -9,7 +9,8 @@
   spent reading + FK; the peak memory of the process.
 * ``takes``: CPU seconds per take of what a worker does for each take, ``assemble_take`` and the
   Parquet writes of its frames files, in one process, over ``--takes`` takes spread over the
-  session (``--rounds`` rounds; minimum and median).
+  session (``--rounds`` rounds; minimum and median). With ``--peer`` the two sides take turns,
+  one round each, in separate processes, and each round's ratio is printed.
 * ``dataset``: ``convert`` of the whole session with ``--workers`` processes: wall time and the
   CPU seconds of the main process and the workers together (``getrusage``), per take.
 
@@ -115,16 +116,27 @@ def _run_child(args: list[str], peer: Path | None) -> dict[str, Any]:
 
 
 def bench_takes(session: Path, n_takes: int, rounds: int, peer: Path | None) -> None:
-    args = ["--child-takes", str(session), "--takes", str(n_takes), "--rounds", str(rounds)]
-    ours = _run_child(args, None)["cpu_per_take_s"]
+    """Today's and the peer's children take turns, one timed round each per round (a burst of
+    load on a shared machine slows both), and each round's ratio is printed."""
+    args = ["--child-takes", str(session), "--takes", str(n_takes), "--rounds", "1"]
+    ours: list[float] = []
+    theirs: list[float] = []
+    for r in range(rounds):
+        ours += _run_child(args, None)["cpu_per_take_s"]
+        line = f"round {r + 1}: today's {ours[-1]:.3f} CPU-s per take"
+        if peer is not None:
+            theirs += _run_child(args, peer)["cpu_per_take_s"]
+            line += f", peer {theirs[-1]:.3f}: peer / today's {theirs[-1] / ours[-1]:.2f}x"
+        print(f"{line} (load {os.getloadavg()[0]:.1f})")
     print(f"CPU per take (assemble_take + Parquet frames writes, one process, {n_takes} takes, "
           f"{rounds} rounds): min {min(ours):.3f} s, median {statistics.median(ours):.3f} s "
           f"(goal 0.2 s: {statistics.median(ours) / 0.2:.2f}x of it)")
     if peer is not None:
-        theirs = _run_child(args, peer)["cpu_per_take_s"]
+        ratios = [b / a for a, b in zip(ours, theirs, strict=True)]
         print(f"  peer ({peer}): min {min(theirs):.3f} s, median {statistics.median(theirs):.3f} s; "
               f"peer / today's: {min(theirs) / min(ours):.2f}x on the minimum, "
-              f"{statistics.median(theirs) / statistics.median(ours):.2f}x on the median")
+              f"{statistics.median(theirs) / statistics.median(ours):.2f}x on the median "
+              f"(per round: min {min(ratios):.2f}x, median {statistics.median(ratios):.2f}x)")
 
 
 def bench_dataset(session: Path, workers: int, mcap: bool, peer: Path | None) -> None:

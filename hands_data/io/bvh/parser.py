@@ -1,7 +1,7 @@
 """BVH syntax: the HIERARCHY and the MOTION block of a file, parsed and checked.
 
 The HIERARCHY is tokenised in Python (it is small); the MOTION block is parsed in bulk by
-pandas' C parser (in a few threads for large files) and converted with numpy. Problems are
+pandas' C parser (in a few threads for large files, where CPUs are idle) and converted with numpy. Problems are
 then located by a slower line scan, so that every :class:`~hands_data.errors.BvhParseError`
 names the file, the line (and frame) and what was expected. The result is the joints, End
 Sites and channel layout as written, and the ``(F, C)`` channel values in file units: what
@@ -274,23 +274,25 @@ def _display(b: bytes, limit: int = 40) -> str:
     return repr(s + ("…" if len(b) > limit else ""))
 
 
-def _first_row_fields(chunk: bytes) -> int:
-    """How many whitespace-separated fields the chunk's first non-blank line holds."""
-    m = _NON_BLANK_RE.search(chunk)
+def _first_row_fields(buf: bytes, start: int = 0) -> int:
+    """How many whitespace-separated fields the first non-blank line of ``buf[start:]`` holds."""
+    m = _NON_BLANK_RE.search(buf, start)
     if m is None:
         return 0
-    end = chunk.find(b"\n", m.start())
-    return len(chunk[m.start():end if end >= 0 else len(chunk)].split())
+    end = buf.find(b"\n", m.start())
+    return len(buf[m.start():end if end >= 0 else len(buf)].split())
 
 
-def _read_csv(chunk: bytes, n_cols: int, sep: str) -> NDArray[np.float64] | None:
+def _read_csv(buf: bytes, start: int, n_cols: int, sep: str) -> NDArray[np.float64] | None:
     # pandas takes its field count from the first row: with more fields there than names, it
     # drops the extra ones of every row (with a ParserWarning) instead of failing
-    if _first_row_fields(chunk) != n_cols:
+    if _first_row_fields(buf, start) != n_cols:
         return None
+    handle = io.BytesIO(buf)  # shares ``buf`` (no copy); the parse starts at ``start``
+    handle.seek(start)
     try:
         df = pd.read_csv(
-            io.BytesIO(chunk), sep=sep, header=None, names=range(n_cols), index_col=False,
+            handle, sep=sep, header=None, names=range(n_cols), index_col=False,
             engine="c", dtype=np.float64, na_filter=False, quoting=csv.QUOTE_NONE,
             skip_blank_lines=True,
         )
@@ -302,34 +304,37 @@ def _read_csv(chunk: bytes, n_cols: int, sep: str) -> NDArray[np.float64] | None
     return vals
 
 
-def _parse_chunk(chunk: bytes, n_cols: int) -> NDArray[np.float64] | None:
-    """Bulk-parse whitespace-separated rows of exactly ``n_cols`` numbers; ``None`` on any problem.
+def _parse_chunk(buf: bytes, n_cols: int, start: int = 0) -> NDArray[np.float64] | None:
+    """Bulk-parse ``buf[start:]``, whitespace-separated rows of exactly ``n_cols`` finite
+    numbers; ``None`` on any problem.
 
     First with single spaces as separators (what writers write; pandas' C parser takes a
     one-character separator about 1.4x faster than a whitespace pattern), then, for tabs,
     doubled or leading spaces (a failure or a missing value there), with any whitespace.
     Both use the same number conversion, so they give the same values where both parse.
     """
-    if not chunk or chunk.isspace():
+    if _NON_BLANK_RE.search(buf, start) is None:
         return np.empty((0, n_cols))
-    vals = _read_csv(chunk, n_cols, " ")
-    if vals is not None and np.isfinite(vals).all():
-        return vals
-    return _read_csv(chunk, n_cols, r"\s+")
+    for sep in (" ", r"\s+"):
+        vals = _read_csv(buf, start, n_cols, sep)
+        if vals is not None and np.isfinite(vals).all():
+            return vals
+    return None
 
 
-def _parse_block(block: bytes, n_cols: int, threads: int) -> NDArray[np.float64] | None:
-    """Parse the MOTION data, split at line breaks into ``threads`` chunks parsed in parallel."""
-    n = len(block)
+def _parse_block(buf: bytes, n_cols: int, threads: int, start: int = 0) -> NDArray[np.float64] | None:
+    """Parse the MOTION data ``buf[start:]``: in one call, or split at line breaks into
+    ``threads`` chunks parsed in parallel. The values are finite, or ``None``."""
+    n = len(buf) - start
     k = max(1, min(threads, n // _PARSE_CHUNK_BYTES))
     if k == 1:
-        return _parse_chunk(block, n_cols)
-    cuts = [0]
+        return _parse_chunk(buf, n_cols, start)
+    cuts = [start]
     for q in range(1, k):
-        c = block.find(b"\n", max(n * q // k, cuts[-1]))
-        cuts.append(n if c < 0 else c + 1)
-    cuts.append(n)
-    chunks = [block[a:b] for a, b in zip(cuts, cuts[1:], strict=False) if b > a]
+        c = buf.find(b"\n", max(start + n * q // k, cuts[-1]))
+        cuts.append(len(buf) if c < 0 else c + 1)
+    cuts.append(len(buf))
+    chunks = [buf[a:b] for a, b in zip(cuts, cuts[1:], strict=False) if b > a]
     with ThreadPoolExecutor(len(chunks)) as ex:  # pandas' C parser releases the GIL
         parts = list(ex.map(_parse_chunk, chunks, [n_cols] * len(chunks)))
     done = [p for p in parts if p is not None]
@@ -381,11 +386,18 @@ def _scan_block(block: bytes, n_cols: int, first_line: int) -> _BadLine | None:
 # reading a file: bytes, hierarchy, MOTION header, frames
 # ---------------------------------------------------------------------------------------------
 def _default_threads() -> int:
+    """The CPUs this process may use that the 1-minute load average leaves idle (at least 1,
+    at most ``_MAX_THREADS``): on a busy machine a split parse costs more CPU (the chunks, the
+    joins) and gains no time (``docs/bvh.md``, "Speed")."""
     try:
         n = len(os.sched_getaffinity(0))
     except AttributeError:  # not on Linux
         n = os.cpu_count() or 1
-    return max(1, min(n, _MAX_THREADS))
+    try:
+        idle = n - os.getloadavg()[0]
+    except (AttributeError, OSError):  # no load average (Windows)
+        idle = float(n)
+    return max(1, min(n, _MAX_THREADS, round(idle)))
 
 
 @dataclass
@@ -395,8 +407,14 @@ class _MotionHeader:
     frames_declared: int
     frames_line: int
     frame_time_s: float
-    block: bytes  # the frame lines
+    raw: bytes  # the file
+    start: int  # where the frame lines start in ``raw``
     first_data_line: int
+
+    @property
+    def block(self) -> bytes:
+        """The frame lines (a copy: the bulk parse reads ``raw`` from ``start`` in place)."""
+        return self.raw[self.start:]
 
 
 @dataclass
@@ -493,7 +511,7 @@ def _read_motion_header(raw: bytes, m: re.Match[bytes], motion_line: int, p: Pat
                                       f"{_MAX_FRAME_TIME_S:g} s", repr(ft_text[:40]))
     return _MotionHeader(
         frames_declared=int(count), frames_line=fline, frame_time_s=frame_time,
-        block=raw[pos:] if pos < len(raw) else b"", first_data_line=line_no,
+        raw=raw, start=min(pos, len(raw)), first_data_line=line_no,
     )
 
 
@@ -521,8 +539,9 @@ def _read_frames(
     threads: int | None,
 ) -> NDArray[np.float64]:
     """The ``(F, C)`` channel values of the frame lines (checked against ``Frames:``)."""
-    block, first = hd.block, hd.first_data_line
+    first = hd.first_data_line
     if n_cols == 0:
+        block = hd.block
         extra = None if not block or block.isspace() else _scan_block(block, 0, first)
         if extra is not None:
             raise BvhParseError(p, extra.line, "no values (the skeleton has no channels)", extra.found,
@@ -538,10 +557,9 @@ def _read_frames(
             note(f"Frames: said {hd.frames_declared}, the file has room for {bound}")
             n_frames = bound
         return np.empty((n_frames, 0))
-    vals = _parse_block(block, n_cols, threads or _default_threads())
-    if vals is not None and not np.isfinite(vals).all():
-        vals = None
+    vals = _parse_block(hd.raw, n_cols, threads or _default_threads(), hd.start)
     if vals is None:
+        block = hd.block
         bad = _scan_block(block, n_cols, first)
         if bad is None:  # the bulk parser refused something the scan accepts
             raise BvhParseError(p, first, f"{n_cols} numbers per frame line", "unparseable data")

@@ -106,7 +106,7 @@ def read_bvh(
     ``lenient``: accept a first joint written as ``JOINT``, a ``Frames:`` count that disagrees
     with the data, a truncated last frame line and non-UTF-8 (latin-1) names, each with a
     warning and a line in ``motion.notes``. ``threads``: parser threads for large files
-    (default: the CPUs available, at most 8).
+    (default: the CPUs available that the load average leaves idle, 1 to 8).
 
     The result's ``local_rotations`` ``(F, J, 3, 3)`` and ``local_translations`` ``(F, J, 3)``
     are views of component-major buffers (``(J, 3, 3, F)`` and ``(J, 3, F)`` in memory: what
