@@ -2,13 +2,25 @@
 
 from __future__ import annotations
 
+import atexit
 import os
 import shutil
+import tempfile
 from pathlib import Path
 
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
+
+# The caches that libraries keep under the home folder (matplotlib's config and font cache, Hugging
+# Face's, pip's and the other XDG_CACHE_HOME ones) go to a temporary folder of this test session,
+# removed at its end, its subprocesses included: the tests write nothing under ~ (README, Tests).
+# Set here, at import, as some test modules import matplotlib while they are collected.
+_CACHES = Path(tempfile.mkdtemp(prefix="hands-data-test-caches-"))
+atexit.register(shutil.rmtree, _CACHES, ignore_errors=True)
+os.environ.update(XDG_CACHE_HOME=str(_CACHES / "xdg"), MPLCONFIGDIR=str(_CACHES / "matplotlib"),
+                  HF_HOME=str(_CACHES / "huggingface"))
+
 _DEFAULT_CORPUS = REPO.parent / "shared" / "corpus"
 
 

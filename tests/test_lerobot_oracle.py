@@ -1,27 +1,45 @@
-"""The oracle: LeRobot's own loader reads the export.
+"""The oracle: LeRobot's own loader reads the export, installed and run as ``docs/lerobot.md`` says.
 
-``lerobot-dataset`` (the standalone copy of LeRobot's ``datasets`` code) is installed with the
-CPU torch into a virtual environment of its own, in a cache folder outside the repository
-(``$HANDS_DATA_CACHE``, else ``$XDG_CACHE_HOME/hands-data``, else ``~/.cache/hands-data``),
-built once and reused. ``tests/lerobot_oracle_script.py`` runs there in a subprocess with the
-Hugging Face hub offline, loads an export with ``LeRobotDataset``, indexes frames, asks for
-``delta_timestamps`` action chunks (padded at episode ends), batches them with a DataLoader
-and loads a subset of episodes; this test compares what it returns with the export and with
-the converted dataset. LeRobot's data utilities import ``torchvision`` at import time; where the
-environment has none (the CPU torch wheel comes without it), a stub package on the
-subprocess's path stands in: a state-only dataset never touches images. When the environment
-cannot be built (no network to the package registry, say) the test is skipped with pip's
-reason.
+Opt-in, as it costs a virtual environment of its own (about 1.8 GB, a few minutes to build once):
+it runs only when ``HANDS_DATA_CACHE`` names a folder to keep that environment in (``.ci/run``
+sets ``.cache/`` in the checkout, which git ignores), and is skipped with that reason otherwise.
+Nothing is written under the home folder: pip runs without a cache, and the loader's Hugging
+Face cache is a temporary folder.
+
+The environment is built from the doc's blocks marked ``<!-- lerobot-recipe: install-cpu -->``
+(a ``python -m venv`` and then each line, run by bash with the environment's ``bin`` first on
+``PATH``, as after ``activate``). ``pip install lerobot-dataset==...`` runs as written. The
+torch line names PyTorch's CPU index, ``download.pytorch.org``; where that host cannot be
+reached (the machine this suite is run on reaches PyPI only, whose torchvision is the CUDA build
+that fails beside a CPU torch with ``operator torchvision::nms does not exist``), that line, and
+only that one, becomes ``pip install torch==<the doc's version>`` (the CPU wheel such a machine
+keeps on disk, found through pip's configuration), without torchvision. A stub ``torchvision``
+(two modules, :data:`_STUB`) is then put on the path of the loader's process: LeRobot's data
+utilities ``import torchvision`` and ``from torchvision import transforms`` at import time (for
+image transforms and video decoding), and a state-only dataset (no image or video features)
+never calls them; the stub's one class raises if it is ever used. A user installs the real
+torchvision, as the doc says; where the CPU index answers, this test does too and uses no stub.
+
+Two tests. ``test_the_docs_recipe_runs`` runs the doc's ``<!-- lerobot-recipe: load -->``
+script unchanged in a folder holding a fresh export named ``ds-lerobot`` and checks what it
+prints. ``test_lerobot_loads_the_export`` runs ``tests/lerobot_oracle_script.py``, which loads
+the export with ``LeRobotDataset``, indexes frames, asks for ``delta_timestamps`` action chunks
+(padded at episode ends), batches them with a DataLoader and loads a subset of episodes, and
+compares what it returns with the export and with the converted dataset. When the environment
+cannot be built (no network to the package registry, say) both are skipped with pip's reason.
 """
 
 from __future__ import annotations
 
 import fcntl
+import hashlib
 import json
 import os
 import shutil
 import subprocess
 import sys
+import urllib.request
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -33,13 +51,18 @@ from hands_data.split import make_split
 from hands_data.store.dataset import open_dataset
 
 from .conftest import SMALL_SESSION
+from .test_lerobot_recipe import CACHE_VAR, CPU_INDEX, doc_block, install_steps, pins
 
 pytestmark = pytest.mark.slow
 
-LEROBOT_SPEC = os.environ.get("HANDS_DATA_ORACLE_LEROBOT", "lerobot-dataset==0.4.4")
-TORCH_SPEC = os.environ.get("HANDS_DATA_ORACLE_TORCH", "torch==2.13.0")
 SCRIPT = Path(__file__).with_name("lerobot_oracle_script.py")
 HORIZON = 10
+_PINS = pins(doc_block("install-cpu"))
+#: Measured with ``du -sh`` and the build's wall time (README, "Tests"; docs/lerobot.md).
+COST = "about 1.8 GB, built once in about 3 minutes, then reused"
+SKIP_REASON = (f"the LeRobot oracle is opt-in: set {CACHE_VAR} to a folder for its virtual environment "
+               f"(torch {_PINS['torch']} CPU and lerobot-dataset {_PINS['lerobot-dataset']}, {COST}); "
+               f".ci/run sets it to .cache/ in the checkout")
 _STUB = {
     "torchvision/__init__.py": '"""Stub for LeRobot\'s import-time use: a state-only dataset decodes no images."""\n'
                                "from . import transforms  # noqa: F401\n\n__version__ = '0.0.0+stub'\n",
@@ -48,16 +71,22 @@ _STUB = {
 }
 
 
-def _cache() -> Path:
-    if os.environ.get("HANDS_DATA_CACHE"):
-        return Path(os.environ["HANDS_DATA_CACHE"])
-    base = Path(os.environ["XDG_CACHE_HOME"]) if os.environ.get("XDG_CACHE_HOME") else Path.home() / ".cache"
-    return base / "hands-data"
+@dataclass(frozen=True)
+class Oracle:
+    """The oracle's environment: its python, the lines it was built with, and the stub's folder
+    (None where a real torchvision is installed)."""
+
+    python: Path
+    steps: tuple[str, ...]
+    stub: Path | None
 
 
-def _run(cmd: list[str], timeout: float) -> subprocess.CompletedProcess[str]:
-    env = {k: v for k, v in os.environ.items() if k not in ("VIRTUAL_ENV", "PYTHONPATH", "PYTHONHOME")}
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env, check=False)
+def _env() -> dict[str, str]:
+    return {k: v for k, v in os.environ.items() if k not in ("VIRTUAL_ENV", "PYTHONPATH", "PYTHONHOME")}
+
+
+def _run(cmd: list[str], timeout: float, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env or _env(), check=False)
 
 
 def _tail(text: str, lines: int = 6) -> str:
@@ -65,38 +94,69 @@ def _tail(text: str, lines: int = 6) -> str:
     return " | ".join(keep[-lines:])
 
 
+def _cpu_index_reachable() -> bool:
+    try:
+        with urllib.request.urlopen(CPU_INDEX + "/", timeout=10):
+            return True
+    except OSError:
+        return False
+
+
 @pytest.fixture(scope="session")
-def oracle_python() -> Path:
-    """The oracle environment's python, built on first use."""
-    tag = f"py{sys.version_info[0]}{sys.version_info[1]}-{LEROBOT_SPEC}-{TORCH_SPEC}".replace("==", "-")
-    venv = _cache() / f"lerobot-oracle-{tag}"
+def oracle(tmp_path_factory) -> Oracle:
+    """The oracle environment, built on first use from the doc's CPU block (module docstring)."""
+    if not os.environ.get(CACHE_VAR):
+        pytest.skip(SKIP_REASON)
+    steps = install_steps(_cpu_index_reachable())
+    key = hashlib.sha256("\n".join([sys.version, *steps]).encode()).hexdigest()[:12]
+    venv = Path(os.environ[CACHE_VAR]).absolute() / f"lerobot-oracle-py{sys.version_info[0]}{sys.version_info[1]}-{key}"
     python = venv / "bin" / "python"
     try:
         venv.parent.mkdir(parents=True, exist_ok=True)
     except OSError as e:
-        pytest.skip(f"no cache folder for the LeRobot oracle environment ({e})")
+        pytest.skip(f"no folder {venv.parent} for the LeRobot oracle environment ({CACHE_VAR}): {e}")
     with open(venv.parent / f".{venv.name}.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)  # one build at a time, whoever runs the tests
-        if (venv / "ready").is_file():
-            return python
-        shutil.rmtree(venv, ignore_errors=True)
-        steps = [
-            ([sys.executable, "-m", "venv", str(venv)], 300),
-            ([str(python), "-m", "pip", "install", "--quiet", TORCH_SPEC], 1200),
-            ([str(python), "-m", "pip", "install", "--quiet", LEROBOT_SPEC], 1800),
-        ]
-        for cmd, timeout in steps:
-            try:
-                r = _run(cmd, timeout)
-            except subprocess.TimeoutExpired:
-                shutil.rmtree(venv, ignore_errors=True)
-                pytest.skip(f"the LeRobot oracle environment was not built in {timeout} s: {' '.join(cmd[2:])}")
-            if r.returncode != 0:
-                shutil.rmtree(venv, ignore_errors=True)
-                pytest.skip(f"the LeRobot oracle environment cannot be built ({' '.join(cmd[2:])}): "
-                            f"{_tail(r.stderr + r.stdout)}")
-        (venv / "ready").write_text(f"{LEROBOT_SPEC}\n{TORCH_SPEC}\n")
-    return python
+        if not (venv / "ready").is_file():
+            shutil.rmtree(venv, ignore_errors=True)
+            r = _run([sys.executable, "-m", "venv", str(venv)], 300)
+            assert r.returncode == 0, r.stderr
+            # as after `source venv/bin/activate`; pip keeps no cache (it would be under ~/.cache)
+            env = {**_env(), "VIRTUAL_ENV": str(venv), "PATH": f"{venv / 'bin'}{os.pathsep}{os.environ['PATH']}",
+                   "PIP_NO_CACHE_DIR": "1"}
+            for step in steps:
+                try:
+                    r = _run(["bash", "-c", step], 1800, env)
+                except subprocess.TimeoutExpired:
+                    shutil.rmtree(venv, ignore_errors=True)
+                    pytest.skip(f"the LeRobot oracle environment was not built in 1800 s: {step}")
+                if r.returncode != 0:
+                    shutil.rmtree(venv, ignore_errors=True)
+                    pytest.skip(f"the LeRobot oracle environment cannot be built ({step}): "
+                                f"{_tail(r.stderr + r.stdout)}")
+            (venv / "ready").write_text("\n".join(steps) + "\n")
+    find = "import importlib.util; print(importlib.util.find_spec('torchvision') is not None)"
+    probe = _run([str(python), "-c", find], 120)
+    if probe.stdout.strip() == "True":  # installed: it must import (docs/lerobot.md, the nms failure)
+        r = _run([str(python), "-c", "import torch, torchvision"], 300)
+        assert r.returncode == 0, f"torchvision is installed in {venv} but does not import: {_tail(r.stderr)}"
+        return Oracle(python, tuple(steps), None)
+    assert CPU_INDEX not in " ".join(steps), f"the doc's CPU line ran as written, yet no torchvision in {venv}"
+    stub = tmp_path_factory.mktemp("torchvision-stub")
+    for rel, text in _STUB.items():
+        (stub / rel).parent.mkdir(parents=True, exist_ok=True)
+        (stub / rel).write_text(text)
+    return Oracle(python, tuple(steps), stub)
+
+
+def _loader_env(oracle: Oracle, tmp: Path) -> dict[str, str]:
+    """The loader's environment: the hub offline, Hugging Face's cache in ``tmp``, the stub (if any)."""
+    env = _env()
+    env.update(HF_HUB_OFFLINE="1", HF_DATASETS_OFFLINE="1", HF_HOME=str(tmp / "hf"),
+               HF_LEROBOT_HOME=str(tmp / "hf" / "lerobot"), HF_HUB_DISABLE_PROGRESS_BARS="1")
+    if oracle.stub is not None:
+        env["PYTHONPATH"] = str(oracle.stub)
+    return env
 
 
 @pytest.fixture(scope="module")
@@ -106,31 +166,39 @@ def export(synthetic, tmp_path_factory) -> tuple[Path, Path]:
     root = tmp_path_factory.mktemp("oracle")
     synthetic.dataset_copy(root / "ds", SMALL_SESSION, activities=1)
     make_split(root / "ds", "s", window=6, rollout=3, tasks=["timing"], test_couples=1)
-    out = root / "lr"
+    out = root / "ds-lerobot"  # the doc's name for it: its recipe script opens ds-lerobot/
     export_lerobot(root / "ds", out, split="s", state="positions,rot6d,robot-arm")
     return root / "ds", out
 
 
-def _load(oracle_python: Path, out: Path, request: dict, tmp: Path) -> dict:
-    stub = tmp / "stub"
-    probe = _run([str(oracle_python), "-c", "import torchvision"], 120)
-    path = []
-    if probe.returncode != 0:  # the CPU torch wheel has no torchvision: stand in for it
-        for rel, text in _STUB.items():
-            (stub / rel).parent.mkdir(parents=True, exist_ok=True)
-            (stub / rel).write_text(text)
-        path = [str(stub)]
-    env = {k: v for k, v in os.environ.items() if k not in ("VIRTUAL_ENV", "PYTHONHOME")}
-    env.update(HF_HUB_OFFLINE="1", HF_DATASETS_OFFLINE="1", HF_HOME=str(tmp / "hf"),
-               HF_LEROBOT_HOME=str(tmp / "hf" / "lerobot"), HF_HUB_DISABLE_PROGRESS_BARS="1",
-               PYTHONPATH=os.pathsep.join(path))
-    r = subprocess.run([str(oracle_python), str(SCRIPT), str(out), json.dumps(request)], capture_output=True,
-                       text=True, timeout=600, env=env, check=False)
+def _load(oracle: Oracle, out: Path, request: dict, tmp: Path) -> dict:
+    r = subprocess.run([str(oracle.python), str(SCRIPT), str(out), json.dumps(request)], capture_output=True,
+                       text=True, timeout=600, env=_loader_env(oracle, tmp), check=False)
     assert r.returncode == 0, f"LeRobotDataset failed on the export:\n{r.stderr[-4000:]}"
     return json.loads(r.stdout.strip().splitlines()[-1])
 
 
-def test_lerobot_loads_the_export(oracle_python, export, tmp_path) -> None:
+def test_the_docs_recipe_runs(oracle, export, tmp_path) -> None:
+    """docs/lerobot.md's loader script, unchanged, beside a fresh export named ``ds-lerobot``."""
+    _, out = export
+    script = tmp_path / "recipe.py"
+    script.write_text(doc_block("load") + "\n")
+    r = subprocess.run([str(oracle.python), str(script)], cwd=out.parent, capture_output=True, text=True,
+                       timeout=600, env=_loader_env(oracle, tmp_path), check=False)
+    assert r.returncode == 0, f"the doc's recipe failed:\n{r.stderr[-4000:]}"
+    info = json.loads((out / "meta/info.json").read_text())
+    n = pq.read_table(out / "meta/episodes/chunk-000/file-000.parquet").column("length").to_pylist()
+    start, end = (int(i) for i in info["splits"]["train"].split(":"))
+    frames = sum(n[start:end])
+    padded = sum(min(k, m) for m in n[start:end] for k in range(HORIZON))  # frames t with t + k past the end
+    d = info["features"]["observation.state"]["shape"][0]
+    assert 0 == start < end < len(n)
+    line = r.stdout.strip().splitlines()[-1].replace(" on cuda,", " on cpu,")  # cuda where torch has a GPU
+    assert line == (f"train episodes {start}:{end}: {frames} frames of {frames} on cpu, state ({d},), "
+                    f"action ({HORIZON}, 3), {padded} padded action steps")
+
+
+def test_lerobot_loads_the_export(oracle, export, tmp_path) -> None:
     dspath, out = export
     ds = open_dataset(dspath)
     info = json.loads((out / "meta/info.json").read_text())
@@ -142,7 +210,7 @@ def test_lerobot_loads_the_export(oracle_python, export, tmp_path) -> None:
     test_eps = list(range(n_train, len(eps)))
     frames = [0, 7, int(lo[0] + n[0] - 1), int(lo[1]), info["total_frames"] - 1]
     chunk_frames = [3, int(lo[0] + n[0] - 1), int(lo[0] + n[0] - HORIZON // 2), int(lo[1])]
-    got = _load(oracle_python, out, {"frames": frames, "chunk_frames": chunk_frames, "horizon": HORIZON,
+    got = _load(oracle, out, {"frames": frames, "chunk_frames": chunk_frames, "horizon": HORIZON,
                                      "episodes": test_eps}, tmp_path)
 
     assert got["len"] == info["total_frames"] and got["num_episodes"] == info["total_episodes"] == len(eps)
