@@ -208,8 +208,9 @@ def test_stats_report_records_the_dataset_version(dataset, tmp_path, pristine) -
 
 def test_stats_report_inside_the_dataset_is_refused(copy) -> None:
     before = _tree(copy)
-    line = _failed(_cli("stats", copy, "--report", copy / "frames"))
-    assert "inside a dataset" in line and "--report" in line
+    line = _failed(_cli("stats", copy, "--out", copy / "frames"))
+    assert "inside a dataset" in line and "--out" in line
+    assert "inside a dataset" in _failed(_cli("stats", copy, "--report", copy / "frames"))  # its other name
     line = _failed(_cli("stats", copy, "--report", copy, "--force"))
     assert "is a dataset" in line
     assert _tree(copy) == before
