@@ -43,8 +43,10 @@ def split_command(
                                     "the reversed one unused) or explicit (--test)."),
     test: str | None = typer.Option(None, "--test", metavar="IDS",
                                     help="Test participants, e.g. P03,P04 (explicit scheme)."),
-    test_couples: int = typer.Option(2, "--test-couples", metavar="N",
-                                     help="Couples held out for test (couple and paper schemes)."),
+    test_couples: int | None = typer.Option(
+        None, "--test-couples", metavar="N",
+        help="Couples held out for test (couple and paper schemes); default: about a sixth of the couples, "
+             "at least 1, fewer than train keeps."),
     folds: int | None = typer.Option(None, "--folds", metavar="K",
                                      help="Leave-k-couples-out folds, written to NAME/fold-<i>/."),
     seed: int = typer.Option(0, "--seed", metavar="N",
@@ -92,4 +94,8 @@ def split_command(
             f"{escape(str(path))}{fold}: test {escape(', '.join(m.test.participants))}; windows train "
             f"{_counts(m.train.windows)}; test {_counts(m.test.windows)}", highlight=False, soft_wrap=True,
         )
+        for note in m.notes:  # also in split.json's notes
+            if note.startswith("warning: "):
+                console.print(f"[yellow]warning:[/] {escape(note.removeprefix('warning: '))}", highlight=False,
+                              soft_wrap=True)
     console.print(f"done in {dt:.1f} s, {_size(made.path) / 1e6:.1f} MB")

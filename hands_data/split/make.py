@@ -23,7 +23,7 @@ import re
 import shutil
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -66,6 +66,7 @@ from hands_data.split.schemes import (
     SideAssignment,
     assign_sides,
     couples_of,
+    default_test_couples,
     fold_assignments,
 )
 from hands_data.split.windows import (
@@ -138,7 +139,7 @@ class _Request:
 
 def _request(
     scheme: str, seed: int, folds: int | None, tasks: Sequence[str], joints: str | Path | Sequence[str],
-    window: int, stride: int, rollout: int, test_couples: int, test_participants: Sequence[str] | None,
+    window: int, stride: int, rollout: int, test_couples: int | None, test_participants: Sequence[str] | None,
     materialize: bool, std_floor: float,
 ) -> _Request:
     if test_participants and scheme == Scheme.couple.value:
@@ -547,6 +548,25 @@ def _side_record(takes_df, ids: Sequence[str]) -> tuple[SplitSide, list[SplitTak
     return side, takes
 
 
+def balance_warnings(sides: dict[str, SplitSide], takes_df, assign: SideAssignment) -> list[str]:
+    """Warnings for a split a study would not want: a task with more test windows than
+    training ones, and an activity on one side only (a model then never trains on it, or is
+    never tested on it)."""
+    out = []
+    train, test = sides["train"].windows, sides["test"].windows
+    for t in train:
+        if test.get(t, 0) > train[t]:
+            out.append(f"warning: more {t} windows in test than in train ({test[t]} against {train[t]}); "
+                       "hold out fewer couples")
+    acts = {side: set(takes_df.loc[takes_df["take_id"].isin(list(ids)), "activity_id"].dropna().astype(str))
+            for side, ids in (("train", assign.train), ("test", assign.test))}
+    for side, other in (("train", "test"), ("test", "train")):
+        missing = sorted(acts[other] - acts[side])
+        if missing:
+            out.append(f"warning: {side} has no take of {', '.join(missing)}, which {other} has")
+    return out
+
+
 def _build_one(
     ds: Dataset, takes_df, handovers, assign: SideAssignment, req: _Request, name: str,
     fold: int | None, out: Path, sha: str, progress: Progress | None, done: list[int], total: int,
@@ -582,6 +602,7 @@ def _build_one(
         for t in opts.tasks:
             if sides[side].windows[t] == 0:
                 notes.append(f"{side}: no {t} windows (no take is long enough, or no event has an approach)")
+    notes += balance_warnings(sides, takes_df, assign)
     if opts.materialize:
         atomic_write_text(out / SPLIT_ARRAYS_DIR / COLUMNS_JSON, _json(_column_map(opts)))
     files = []
@@ -650,7 +671,7 @@ def make_split(
     *,
     scheme: str = "couple",
     seed: int = 0,
-    test_couples: int = 2,
+    test_couples: int | None = None,
     test_participants: Sequence[str] | None = None,
     folds: int | None = None,
     tasks: Sequence[str] = TASKS,
@@ -699,10 +720,13 @@ def make_split(
     target = splits_root / name
     with _dataset_held(dataset_root, splits_root) as ds:
         takes_df = _checked_takes(ds, req)
+        if req.options.test_couples is None and req.scheme is not Scheme.explicit:  # the default: by size
+            k = default_test_couples(len(couples_of(takes_df)))
+            req = replace(req, options=req.options.model_copy(update={"test_couples": k}))
         if req.folds is not None:
             assigns = fold_assignments(takes_df, req.scheme, folds=req.folds, seed=req.seed)
         else:
-            assigns = [assign_sides(takes_df, req.scheme, seed=req.seed, test_couples=test_couples,
+            assigns = [assign_sides(takes_df, req.scheme, seed=req.seed, test_couples=req.options.test_couples,
                                     test_participants=test_participants)]
         return _make(ds, name, req, assigns, takes_df, splits_root, target, force, progress)
 

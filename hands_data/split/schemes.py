@@ -22,6 +22,7 @@ __all__ = [
     "Scheme",
     "SideAssignment",
     "couples_of",
+    "default_test_couples",
     "assign_sides",
     "fold_assignments",
 ]
@@ -130,17 +131,26 @@ def _check_scheme(scheme: str | Scheme) -> Scheme:
         raise SplitError(f"unknown scheme {scheme!r}; schemes: {', '.join(s.value for s in Scheme)}") from None
 
 
+def default_test_couples(n_couples: int) -> int:
+    """The test couples of a split that names none: about a sixth of the couples (rounded half
+    up), at least one, and fewer than the training side keeps (``(n - 1) // 2`` at most), so a
+    small study never tests on more couples than it trains on: 1 of 2-8 couples, 2 of 9-14,
+    3 of 15-20."""
+    return max(1, min(int(n_couples / 6 + 0.5), (n_couples - 1) // 2))
+
+
 def assign_sides(
     takes: pd.DataFrame,
     scheme: str | Scheme = Scheme.couple,
     *,
     seed: int = 0,
-    test_couples: int = 2,
+    test_couples: int | None = None,
     test_participants: Sequence[str] | None = None,
 ) -> SideAssignment:
     """Assign every take to train, test or nowhere.
 
-    ``couple``: ``test_couples`` couples drawn with ``seed`` are the test side, all their takes.
+    ``couple``: ``test_couples`` couples drawn with ``seed`` are the test side, all their takes
+    (``None``: :func:`default_test_couples` of the couples the takes hold).
     ``paper``: the same couples, but only one pairing (role order, drawn with ``seed``) of each
     is in test and the others are excluded. ``explicit``: ``test_participants`` are the test
     side; a take of a test and a non-test participant raises ``SplitLeakageError`` (such a
@@ -172,6 +182,8 @@ def assign_sides(
         return _couple_split(t, chosen, Scheme.couple, rng)
     if test_participants:
         raise SplitError(f"test participants are given only with the explicit scheme, not {scheme.value}")
+    if test_couples is None:
+        test_couples = default_test_couples(len(couples))
     if test_couples < 1:
         raise SplitError(f"the {scheme.value} scheme needs at least 1 test couple, got {test_couples}")
     if test_couples >= len(couples):
