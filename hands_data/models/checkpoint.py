@@ -77,16 +77,23 @@ def optimizer_tensors(name: str, opt: torch.optim.Optimizer) -> tuple[dict[str, 
 
 
 def optimizer_from_tensors(ckpt: Checkpoint, name: str, opt: torch.optim.Optimizer) -> None:
-    """Restore ``opt`` from a checkpoint written by ``optimizer_tensors``."""
+    """Restore ``opt`` from a checkpoint written by ``optimizer_tensors``, on whatever device it
+    was written: each parameter's state tensors go to that parameter's device (its ``step``
+    where the optimiser keeps it: ``load_state_dict`` decides)."""
     groups = ckpt.meta.get("optim", {}).get(name)
     if groups is None:
         raise CheckpointError(ckpt.path, f"no state for optimiser {name!r}")
     prefix = f"optim/{name}/"
+    # saved parameter ids, group by group, name the current parameters in the same order
+    saved = [int(i) for g in groups for i in g.get("params", [])] if isinstance(groups, list) else []
+    params = [p for g in opt.param_groups for p in g["params"]]
+    device = {pid: p.device for pid, p in zip(saved, params, strict=False)}
     state: dict[int, dict[str, Tensor]] = {}
     for k, v in ckpt.tensors.items():
         if k.startswith(prefix):
             pid, key = k[len(prefix):].split("/", 1)
-            state.setdefault(int(pid), {})[key] = v
+            at = device.get(int(pid))
+            state.setdefault(int(pid), {})[key] = v if key == "step" or at is None else v.to(at)
     opt.load_state_dict({"state": state, "param_groups": groups})
 
 

@@ -53,10 +53,13 @@ def kl_normal_normal(mu_q: Tensor, logvar_q: Tensor, mu_p: Tensor, logvar_p: Ten
 
 
 def reparameterise(mu: Tensor, logvar: Tensor, generator: torch.Generator | None) -> Tensor:
-    """``mu + exp(logvar / 2) * eps``, ``eps ~ N(0, I)`` drawn from ``generator``."""
+    """``mu + exp(logvar / 2) * eps``, ``eps ~ N(0, I)`` drawn from ``generator`` on its device
+    (no generator: the default CPU one); ``eps`` is copied only when that is not ``mu``'s."""
     gen_device = generator.device if generator is not None else torch.device("cpu")
     eps = torch.randn(mu.shape, generator=generator, dtype=mu.dtype, device=gen_device)
-    return mu + (0.5 * logvar).exp() * eps.to(mu.device)
+    if eps.device != mu.device:
+        eps = eps.to(mu.device)
+    return mu + (0.5 * logvar).exp() * eps
 
 
 class MixedLinear(nn.Module):

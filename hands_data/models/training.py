@@ -1,11 +1,19 @@
 """Training steps and resumable epoch loops for the SVAE + LC, the ROT CVAE and the timing model.
 
 The loops read batches from the protocols in ``sources`` and know nothing of files. Every
-random draw (data order, scheduled-sampling Bernoulli, reparameterisation noise) comes from
-the run's ``torch.Generator``, seeded once, so a run is deterministic on the CPU. After each
-epoch the whole state (weights, optimiser, generator, progress, log) is written to one
-safetensors checkpoint; a resumed run continues from it and ends with the same weights as an
-uninterrupted run.
+random draw comes from the run's two generators, seeded once from the run seed: the data order
+from a CPU ``torch.Generator`` (one permutation an epoch, sent to the source's
+``index_device`` at once), the scheduled-sampling Bernoulli and the reparameterisation noise
+from a generator on the training device (``draw_seed``), so a run is deterministic on a device.
+Within an epoch nothing is copied between host and device and nothing waits for the device:
+with the sources of ``device_data`` the batches, predictions and robot histories stay on it,
+and the step losses stay device tensors until the epoch's log reads them, once (the numpy
+sources of ``data`` still work, copying as they must). After each epoch the whole state
+(weights, optimiser, generators, progress, log) is written to one safetensors checkpoint; a
+resumed run continues from it and ends with the same weights as an uninterrupted run on the
+same kind of device. A checkpoint resumes on another device too: the optimiser state follows
+the parameters, and the draw generator, whose state does not carry over between device kinds,
+restarts from ``draw_seed(seed, stage, epoch)``.
 
 SVAE stage 1 (spec §2.6): per batch of start indices, ``l`` rollout steps with an optimiser step
 at each; after a step, one Bernoulli(p) per batch (``sampling: per_sample``: per sample) picks
@@ -62,6 +70,7 @@ __all__ = [
     "build_trajectory",
     "check_model_size",
     "check_resumable",
+    "draw_seed",
     "epoch_batches",
     "training_state",
     "freeze",
@@ -154,11 +163,28 @@ def check_resumable(path: Path, layout: FeatureLayout, *, kind: str, split_hash:
 
 @dataclass
 class StepLosses:
-    """Losses of one optimiser step (floats)."""
+    """Losses of one optimiser step: detached 0-d tensors on the training device (read only
+    once an epoch, :func:`epoch_means`), or floats."""
 
-    loss: float
-    rec: float | None = None
-    kl: float | None = None
+    loss: Tensor | float
+    rec: Tensor | float | None = None
+    kl: Tensor | float | None = None
+
+
+def epoch_means(losses: Sequence[StepLosses]) -> tuple[float, float | None, float | None]:
+    """Mean ``(loss, rec, kl)`` over steps (``None`` where no step has one, loss 0.0 without
+    steps), in float64, read from the device with one ``tolist()``."""
+    cols: list[Tensor] = []
+    names = []
+    for name in ("loss", "rec", "kl"):
+        vals = [getattr(s, name) for s in losses if getattr(s, name) is not None]
+        if vals:
+            ts = [v if isinstance(v, Tensor) else torch.tensor(float(v)) for v in vals]
+            dev = ts[0].device
+            cols.append(torch.stack([t.reshape(()).to(dev) for t in ts]).to(torch.float64).mean())
+            names.append(name)
+    got = dict(zip(names, torch.stack([c.to(cols[0].device) for c in cols]).tolist(), strict=True)) if cols else {}
+    return got.get("loss", 0.0), got.get("rec"), got.get("kl")
 
 
 @dataclass
@@ -232,10 +258,29 @@ def freeze(module: nn.Module) -> None:
     module.eval()
 
 
-def epoch_batches(n: int, batch: int, generator: torch.Generator) -> list[Tensor]:
-    """A random permutation of ``0..n-1`` cut into batches of ``batch``, the rest dropped."""
+def epoch_batches(n: int, batch: int, generator: torch.Generator,
+                  device: torch.device | str | None = None) -> list[Tensor]:
+    """A random permutation of ``0..n-1`` drawn from ``generator`` (a CPU generator), sent to
+    ``device`` (default: where it was drawn) with one copy, cut into batches of ``batch``, the
+    rest dropped."""
     perm = torch.randperm(n, generator=generator)
+    if device is not None:
+        perm = perm.to(device)
     return [perm[i : i + batch] for i in range(0, n - batch + 1, batch)]
+
+
+def draw_seed(seed: int, stage: int = 0, epoch: int = 0) -> int:
+    """The seed of a run's draw generator (scheduled sampling, reparameterisation noise): bit 32
+    set above the 32-bit run ``seed`` (so the run's two generators never share a stream), and
+    ``stage`` and ``epoch`` above it for a resume that cannot restore the generator's state (a
+    checkpoint of another kind of device)."""
+    return (seed | 1 << 32 | stage << 33 | epoch << 35) % (1 << 63)
+
+
+def _index_device(source: object) -> torch.device | None:
+    """Where a source wants its indices (the device sources say so; numpy sources: the CPU)."""
+    dev = getattr(source, "index_device", None)
+    return dev if isinstance(dev, torch.device) else None
 
 
 def _to(batch: Batch, device: str) -> Batch:
@@ -266,7 +311,7 @@ def svae_step(
     loss = rec + beta * kl
     if opt is not None:
         _optimise(opt, loss)
-    return out.detach(), StepLosses(loss.item(), rec.item(), kl.item())
+    return out.detach(), StepLosses(loss.detach(), rec.detach(), kl.detach())
 
 
 def lc_step(
@@ -290,7 +335,7 @@ def lc_step(
     if opt is not None:
         _optimise(opt, loss)
     return (None if out is None else out.detach()), StepLosses(
-        loss.item(), None if rec is None else rec.item(), align.item()
+        loss.detach(), None if rec is None else rec.detach(), align.detach()
     )
 
 
@@ -308,22 +353,23 @@ def rollout_train(
     """``steps`` rollout steps from the ground-truth seed history, ``step`` (which optimises)
     at each; returns the step losses and the final robot history ``(B, T, 3)``, world metres.
 
-    After each step one ``torch.rand(1)`` (``per_sample``: ``torch.rand(B)``) from ``generator``
-    is drawn; where it is below ``p`` the next history frame is the detached prediction,
-    otherwise the ground truth ``r_t``.
+    After each step one ``torch.rand(1)`` (``per_sample``: ``torch.rand(B)``) is drawn from
+    ``generator`` on its device; where it is below ``p`` the next history frame is the detached
+    prediction, otherwise the ground truth ``r_t``, mapped to the world by the source. With a
+    device source and ``generator`` on the training device nothing leaves the device.
     """
     hist = source.seed_history(idx)
     losses = []
+    n = len(idx)
     for k in range(steps):
         b = source.batch(idx, k, hist)
         out, sl = step(_to(b, device))
         losses.append(sl)
-        draw = torch.rand(len(idx) if per_sample else 1, generator=generator)
-        student = (draw < p).expand(len(idx))
-        pred = source.to_world(idx, k, out.detach().cpu())
-        true = source.to_world(idx, k, b["target"])
-        nxt = torch.where(student[:, None], pred, true)
-        hist = torch.cat([hist[:, 1:], nxt[:, None, :]], dim=1)
+        draw = torch.rand(n if per_sample else 1, generator=generator, device=generator.device)
+        student = (draw < p).expand(n)
+        out = out.detach()
+        nxt = source.to_world(idx, k, torch.where(student[:, None].to(out.device), out, b["target"].to(out.device)))
+        hist = torch.cat([hist[:, 1:], nxt[:, None, :].to(hist.device)], dim=1)
     return losses, hist
 
 
@@ -335,7 +381,7 @@ def rot_step(
     loss, rec, kl = rot_loss(y_hat, b["target"], mu, logvar, beta)
     if opt is not None:
         _optimise(opt, loss)
-    return StepLosses(loss.item(), rec.item(), kl.item())
+    return StepLosses(loss.detach(), rec.detach(), kl.detach())
 
 
 def timing_step(model: TimingClassifier, opt: torch.optim.Optimizer | None, b: Batch) -> StepLosses:
@@ -343,12 +389,7 @@ def timing_step(model: TimingClassifier, opt: torch.optim.Optimizer | None, b: B
     loss = timing_loss(model(flat_window(b["human"])), b["label"], model.config.pos_weight)
     if opt is not None:
         _optimise(opt, loss)
-    return StepLosses(loss.item())
-
-
-def _mean(values: Sequence[float | None]) -> float | None:
-    vals = [v for v in values if v is not None]
-    return sum(vals) / len(vals) if vals else None
+    return StepLosses(loss.detach())
 
 
 def _set_lr(opt: torch.optim.Optimizer, lr: float) -> None:
@@ -363,7 +404,9 @@ class _Run:
         self.kind = kind
         self.spec = spec
         self.modules = modules
-        self.generator = torch.Generator().manual_seed(spec.seed)
+        self.generator = torch.Generator().manual_seed(spec.seed)  # data order, on the CPU
+        self.device = torch.device(spec.device)
+        self.draws = torch.Generator(device=self.device).manual_seed(draw_seed(spec.seed))
         self.stage, self.epoch, self.steps = 1, 0, 0
         self.log: list[EpochLog] = []
         batch = spec.config.common.batch
@@ -388,6 +431,7 @@ class _Run:
             "seed": self.spec.seed,
             "progress": {"stage": self.stage, "epoch": self.epoch, "steps": self.steps},
             "optim": optim,
+            "draw_device": self.device.type,
             "log": [asdict(r) for r in self.log],
         }
 
@@ -401,6 +445,7 @@ class _Run:
             tensors.update(t)
             groups[name] = g
         tensors["rng/run"] = self.generator.get_state()
+        tensors["rng/draw"] = self.draws.get_state()  # a CPU ByteTensor for every kind of device
         tensors["rng/torch"] = torch.get_rng_state()
         write_checkpoint(self.spec.checkpoint, self.modules, self.meta(groups), tensors=tensors)
 
@@ -424,6 +469,10 @@ class _Run:
             for name, opt in opts.items():
                 optimizer_from_tensors(ckpt, name, opt)
             self.generator.set_state(ckpt.tensors["rng/run"])
+            if "rng/draw" in ckpt.tensors and ckpt.meta.get("draw_device") == self.device.type:
+                self.draws.set_state(ckpt.tensors["rng/draw"])
+            else:  # written on another kind of device (or before there was a draw generator)
+                self.draws.manual_seed(draw_seed(self.spec.seed, self.stage, self.epoch))
             torch.set_rng_state(ckpt.tensors["rng/torch"])
         except CheckpointError:
             raise
@@ -438,10 +487,10 @@ class _Run:
         t0: float, optimizers: dict[str, torch.optim.Optimizer], on_epoch: Callable[[EpochLog], None] | None,
     ) -> None:
         self.steps += len(losses)
+        loss, rec_loss, kl = epoch_means(losses)  # the epoch's one read from the device
         rec = EpochLog(
-            model=model, stage=self.stage, epoch=self.epoch, lr=lr, beta=beta, p=p,
-            loss=_mean([s.loss for s in losses]) or 0.0, rec=_mean([s.rec for s in losses]),
-            kl=_mean([s.kl for s in losses]), steps=len(losses), seconds=time.perf_counter() - t0,
+            model=model, stage=self.stage, epoch=self.epoch, lr=lr, beta=beta, p=p, loss=loss, rec=rec_loss,
+            kl=kl, steps=len(losses), seconds=time.perf_counter() - t0,
         )
         self.log.append(rec)
         self.save(optimizers)
@@ -491,10 +540,10 @@ def train_trajectory(
             p = sampling_p_at(run.epoch, s1.ramp)
             _set_lr(opt, lr)
             losses: list[StepLosses] = []
-            for idx in epoch_batches(len(source), B, run.generator):
+            for idx in epoch_batches(len(source), B, run.generator, _index_device(source)):
                 step_losses, _ = rollout_train(
-                    source, idx, cfg.l, p, run.generator,
-                    lambda b: svae_step(svae, opt, b, beta, run.generator),  # noqa: B023
+                    source, idx, cfg.l, p, run.draws,
+                    lambda b: svae_step(svae, opt, b, beta, run.draws),  # noqa: B023
                     per_sample=cfg.sampling == "per_sample", device=spec.device,
                 )
                 losses += step_losses
@@ -506,7 +555,7 @@ def train_trajectory(
     lc.train()
 
     def decode_step(b: Batch) -> tuple[Tensor, StepLosses]:
-        out, sl = lc_step(svae, lc, opt, b, with_rec=True, generator=run.generator)
+        out, sl = lc_step(svae, lc, opt, b, with_rec=True, generator=run.draws)
         assert out is not None
         return out, sl
 
@@ -517,13 +566,13 @@ def train_trajectory(
         _set_lr(opt, lr)
         kl_only = run.epoch <= s2.kl_only
         losses = []
-        for idx in epoch_batches(len(source), B, run.generator):
+        for idx in epoch_batches(len(source), B, run.generator, _index_device(source)):
             if kl_only:
                 b = _to(source.batch(idx, 0, None), spec.device)
-                losses.append(lc_step(svae, lc, opt, b, with_rec=False, generator=run.generator)[1])
+                losses.append(lc_step(svae, lc, opt, b, with_rec=False, generator=run.draws)[1])
             else:
                 step_losses, _ = rollout_train(
-                    source, idx, cfg.l, s2.sampling_p, run.generator, decode_step,
+                    source, idx, cfg.l, s2.sampling_p, run.draws, decode_step,
                     per_sample=cfg.sampling == "per_sample", device=spec.device,
                 )
                 losses += step_losses
@@ -547,8 +596,8 @@ def _train_windows(
         run.epoch += 1
         t0 = time.perf_counter()
         losses = [
-            step(_to(source.batch(idx), spec.device), opts[kind], run.generator)
-            for idx in epoch_batches(len(source), spec.config.common.batch, run.generator)
+            step(_to(source.batch(idx), spec.device), opts[kind], run.draws)
+            for idx in epoch_batches(len(source), spec.config.common.batch, run.generator, _index_device(source))
         ]
         run.finish_epoch(kind, lr, beta, None, losses, t0, opts, on_epoch)
     return run.log

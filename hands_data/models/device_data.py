@@ -1,0 +1,498 @@
+"""Batch sources that build every batch on the training device, from arrays uploaded once.
+
+``SplitTrajectorySource`` and ``SplitWindowSource`` (``data``) rebuild each batch in numpy on
+the host (gather, canonicalise, z-score in float64); the loop then copies it to the device and
+each prediction back. The sources here serve the same protocols (``sources.TrajectorySource``,
+``sources.WindowSource``) from tensors on ``device``. On construction they upload, once, a
+side's per-frame arrays (``Split.arrays``: human, robot, the canonical frame as ``[o, cos yaw,
+sin yaw]`` float64, the state), the task's window rows, its normalisation statistics and, for
+ROT and timing, each window's target or label. A batch is then a few gathers and elementwise
+kernels on the device; ``robot_history``, ``to_world`` and the batches are device tensors, and
+``idx`` may live on the device: nothing comes back to the host.
+
+When the arrays do not fit the device (:func:`fits_device` leaves headroom for the model), they
+stay in host memory, pinned for CUDA: a batch gathers its rows there into one buffer, sent with
+one ``non_blocking`` copy, and ``idx`` is a CPU tensor (``index_device``). :func:`frame_bytes`
+and :func:`split_device_bytes` say what a split needs.
+
+Precision. Robot features, ROT targets and the map back to the world are computed in float64,
+as numpy computes them. The human windows, nearly all of the data, are computed in
+``compute`` precision, by default float64 on CUDA (memory-bound kernels: on a GPU they cost
+microseconds either way) and float32 on the CPU. Either way a window is first centred on a
+float32 reference near its values (:class:`_HumanKernel`), which keeps float32 exact on the
+near-constant features whose z-score divides by a std as small as the split's floor (1e-5):
+float32 without it is off by 1e-2 there. Measured against the numpy batches
+(``tests/test_models_device_data.py``, ``benchmarks/bench_train.py``): float64 is equal to the
+last float32 bit but for rounding ties (within 1e-7); float32 is within about 1.5e-6, at under
+half of float64's time on the CPU. A float32 error of 1e-6 needs a feature whose x std is ~20x
+smaller than its z std (the rotation about the up axis mixes the two): float32 cannot promise
+1e-6 there, which is why the GPU default is float64.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+from torch import Tensor
+
+from hands_data.errors import SplitError
+from hands_data.models.layout import HUMAN_CHANNELS, ROBOT_CHANNELS, FeatureLayout
+from hands_data.models.sources import Batch
+from hands_data.split import Split
+from hands_data.split.features import to_canonical_points, to_canonical_vectors
+
+__all__ = [
+    "DeviceTrajectorySource",
+    "DeviceWindowSource",
+    "FRAME_FIXED_BYTES",
+    "HEADROOM_FRACTION",
+    "MIN_HEADROOM",
+    "WINDOW_BYTES",
+    "default_compute",
+    "fits_device",
+    "frame_bytes",
+    "split_device_bytes",
+]
+
+Side = Literal["train", "test"]
+
+#: Device bytes per frame besides the human features: robot (3 float32), canonical frame
+#: ``[o_x, o_y, o_z, cos yaw, sin yaw]`` (5 float64), state (int8).
+FRAME_FIXED_BYTES = 3 * 4 + 5 * 8 + 1
+#: Device bytes per window of a task: its row (int64) and a ROT target (6 float32) or a timing
+#: label (float32).
+WINDOW_BYTES = {"trajectory": 8, "rot": 8 + 6 * 4, "timing": 8 + 4}
+#: What a split may not take of a CUDA device: a quarter of it, at least 1 GiB, stays free for
+#: the model, its optimiser state and the activations.
+HEADROOM_FRACTION = 0.25
+MIN_HEADROOM = 1 << 30
+
+
+def frame_bytes(joints: int) -> int:
+    """Device bytes of one frame of a side's arrays at ``joints`` joints: ``36 J + 53`` (human
+    ``(J, 9)`` float32 and :data:`FRAME_FIXED_BYTES`): 1,097 at J = 29, 2,537 at J = 69."""
+    return HUMAN_CHANNELS * 4 * joints + FRAME_FIXED_BYTES
+
+
+def split_device_bytes(split: Split, side: Side, task: str) -> int:
+    """Device bytes a source of ``task`` on ``side`` of ``split`` uploads: every frame of the
+    side's arrays (:func:`frame_bytes`) and the task's windows (:data:`WINDOW_BYTES`)."""
+    s = split.manifest.side(side)
+    joints = len(split.manifest.options.joints)
+    return s.n_frames * frame_bytes(joints) + s.windows.get(task, 0) * WINDOW_BYTES[task]
+
+
+def fits_device(nbytes: int, device: torch.device | str) -> bool:
+    """Whether ``nbytes`` of arrays may live on ``device``: always on the CPU (host memory);
+    on CUDA when its free memory (``torch.cuda.mem_get_info``) holds them and leaves
+    :data:`HEADROOM_FRACTION` of the device (at least :data:`MIN_HEADROOM`) free."""
+    dev = torch.device(device)
+    if dev.type != "cuda":
+        return True
+    free, total = torch.cuda.mem_get_info(dev)
+    return nbytes + max(MIN_HEADROOM, int(HEADROOM_FRACTION * total)) <= free
+
+
+def default_compute(device: torch.device | str) -> torch.dtype:
+    """The human windows' arithmetic on ``device``: float32 on the CPU, float64 elsewhere."""
+    return torch.float32 if torch.device(device).type == "cpu" else torch.float64
+
+
+def _frames64(canon: NDArray) -> NDArray[np.float64]:
+    """``(N, 5)`` float64 ``[o_x, o_y, o_z, cos yaw, sin yaw]`` of ``(N, 4)`` canonical frames
+    (numpy's ``cos`` and ``sin`` of the float64 yaw, as ``split.features`` takes them)."""
+    c = np.asarray(canon, dtype=np.float64)
+    return np.concatenate([c[:, :3], np.cos(c[:, 3:4]), np.sin(c[:, 3:4])], axis=1)
+
+
+def _swap_xz(v: Tensor, out: Tensor | None = None) -> Tensor:
+    """``(..., 3k)``: ``x`` and ``z`` of every 3-vector swapped, ``y`` zeroed (into ``out``)."""
+    out = torch.empty_like(v) if out is None else out
+    out[..., 0::3] = v[..., 2::3]
+    out[..., 1::3] = 0.0
+    out[..., 2::3] = v[..., 0::3]
+    return out
+
+
+def _rotations(fr: Tensor) -> Tensor:
+    """``(..., 3, 3)`` float64 ``M`` with ``v @ M = R_yaw^T v`` for row vectors, from frames
+    ``fr (..., 5)`` (``M.mT`` maps back: ``R_yaw v``)."""
+    c, s = fr[..., 3], fr[..., 4]
+    zero, one = torch.zeros_like(c), torch.ones_like(c)
+    return torch.stack([c, zero, s, zero, one, zero, -s, zero, c], dim=-1).unflatten(-1, (3, 3))
+
+
+@dataclass(frozen=True)
+class _Affine:
+    """``z = p @ m + bias`` per sample: ``m (..., 3, 3)``, ``bias (..., 1, 3)`` float64."""
+
+    m: Tensor
+    bias: Tensor
+
+    def __call__(self, p: Tensor) -> Tensor:
+        """``p (..., F, 3)`` -> float32 ``(..., F, 3)``."""
+        lead = self.m.shape[:-2]
+        flat = p.to(torch.float64).reshape(-1, p.shape[-2], 3)
+        out = torch.baddbmm(self.bias.reshape(-1, 1, 3), flat, self.m.reshape(-1, 3, 3))
+        return out.view(*lead, p.shape[-2], 3).to(torch.float32)
+
+
+class _RobotNorm:
+    """A 3-vector normalisation group (float64 on the device) and the per-frame affine maps of
+    world points to z-scored canonical ones (``to_canonical_points`` then ``Split.normalize``)
+    and back (``Split.denormalize`` then ``to_world_points``)."""
+
+    def __init__(self, mean: NDArray, std: NDArray, device: torch.device) -> None:
+        self.mean = torch.as_tensor(np.asarray(mean, dtype=np.float64).reshape(3), device=device)
+        self.std = torch.as_tensor(np.asarray(std, dtype=np.float64).reshape(3), device=device)
+
+    def canonical(self, fr: Tensor, rot: Tensor | None = None) -> _Affine:
+        """World -> z-scored canonical in frames ``fr (..., 5)`` (``rot``: their ``_rotations``)."""
+        m = (_rotations(fr) if rot is None else rot) / self.std
+        return _Affine(m, (-(fr[..., None, :3] @ m) - self.mean / self.std))
+
+    def world(self, fr: Tensor, rot: Tensor | None = None) -> _Affine:
+        """Z-scored canonical in frames ``fr`` -> world."""
+        r = (_rotations(fr) if rot is None else rot).mT
+        return _Affine(self.std[:, None] * r, (self.mean @ r)[..., None, :] + fr[..., None, :3])
+
+
+class _HumanNorm:
+    """A human normalisation group (float64 ``(C,)``, ``C = 9 J`` channels: 3 3-vectors a
+    joint) with the rotation about the up axis written elementwise: ``R_yaw^T v = a * v + b *
+    swap_xz(v)``, ``a = [c, 1, c]`` and ``b = [-s, 0, s]`` per 3-vector."""
+
+    def __init__(self, mean: NDArray, std: NDArray, device: torch.device) -> None:
+        self.mean = torch.as_tensor(np.asarray(mean, dtype=np.float64).reshape(-1), device=device)
+        self.std = torch.as_tensor(np.asarray(std, dtype=np.float64).reshape(-1), device=device)
+        self.inv = 1.0 / self.std
+        k = self.mean.numel() // 3
+        self.xz = torch.tensor([1.0, 0.0, 1.0], dtype=torch.float64, device=device).repeat(k)
+        self.y = 1.0 - self.xz
+        self.sign = torch.tensor([-1.0, 0.0, 1.0], dtype=torch.float64, device=device).repeat(k)
+        pos = torch.zeros(k // 3, HUMAN_CHANNELS, dtype=torch.float64, device=device)
+        pos[:, :3] = 1.0
+        self.pos = pos.reshape(-1)  # 1 at the position channels
+
+    def rotation(self, fr: Tensor) -> tuple[Tensor, Tensor]:
+        """``(a, b)``, each ``fr.shape[:-1] + (C,)`` float64, of ``R_yaw^T``."""
+        return torch.addcmul(self.y, fr[..., 3:4], self.xz), fr[..., 4:5] * self.sign
+
+    def origin(self, fr: Tensor) -> Tensor:
+        """``fr``'s origin at the position channels, 0 elsewhere: ``fr.shape[:-1] + (C,)``."""
+        return fr[..., :3].repeat(*([1] * (fr.dim() - 1)), self.mean.numel() // 3) * self.pos
+
+
+@dataclass
+class _Centred:
+    """Human frames ``(B, F, C)`` centred on a float32 world reference ``H`` (``d = h - H``, ``sd
+    = swap_xz(d)``, in the compute precision) and, per canonical frame ``j`` of ``n``, the
+    coefficients ``(B, n, C)`` with ``z_j = shift_j + a_j * d + b_j * sd``."""
+
+    d: Tensor
+    sd: Tensor
+    a: Tensor
+    b: Tensor
+    shift: Tensor
+
+
+class _HumanKernel:
+    """Human windows: float32 world ``(B, F, J, 9)`` -> canonical, z-scored float32.
+
+    ``z = (R^T (h - o) - m) / std`` is computed as ``shift + a * (h - H) + b * swap_xz(h - H)``
+    where ``H = R_0 m + o_0`` (the feature means put in the world by the first frame served,
+    rounded to float32) and ``shift`` is the float64 z-score of ``H``. ``h - H`` is exact in
+    float32 for the near-constant features, and every float32 term is of the size of a z-score
+    there, so float32 loses only its own rounding of them. Work buffers are kept between calls.
+    """
+
+    def __init__(self, norm: _HumanNorm, joints: int, compute: torch.dtype) -> None:
+        if compute not in (torch.float32, torch.float64):
+            raise ValueError(f"compute must be torch.float32 or torch.float64, not {compute}")
+        self.norm = norm
+        self.J = joints
+        self.compute = compute
+        self._buffers: dict[str, Tensor] = {}
+
+    def buffer(self, name: str, shape: tuple[int, ...], dtype: torch.dtype) -> Tensor:
+        """A work buffer of ``shape``, reused between calls (only this kernel writes it)."""
+        n = int(np.prod(shape))
+        b = self._buffers.get(name)
+        if b is None or b.numel() < n or b.dtype != dtype:
+            b = self._buffers[name] = torch.empty(n, dtype=dtype, device=self.norm.mean.device)
+        return b[:n].view(shape)
+
+    def centre(self, h: Tensor, fr: Tensor) -> _Centred:
+        """Centre ``h (B, F, C)`` (float32 world frames, a work buffer of this kernel or any
+        tensor) for the canonical frames ``fr (B, n, 5)``."""
+        n, dt = self.norm, self.compute
+        a0, b0 = n.rotation(fr[:, 0])
+        mean = n.mean.expand_as(a0)
+        ref = (torch.addcmul(mean * a0, _swap_xz(mean), b0, value=-1.0) + n.origin(fr[:, 0])).to(torch.float32)
+        v = ref.to(torch.float64)[:, None] - n.origin(fr)  # (B, n, C): H less each frame's origin
+        a, b = n.rotation(fr)
+        shift = (torch.addcmul(v * a, _swap_xz(v), b) - n.mean) / n.std
+        d = self.buffer("d", tuple(h.shape), dt)
+        if dt == h.dtype:
+            torch.sub(h, ref[:, None], out=d)
+        else:
+            d.copy_(h).sub_(ref.to(dt)[:, None])
+        sd = _swap_xz(d, self.buffer("sd", tuple(h.shape), dt))
+        return _Centred(d, sd, (a * n.inv).to(dt), (b * n.inv).to(dt), shift.to(dt))
+
+    def window(self, c: _Centred, j: int, first: int, frames: int) -> Tensor:
+        """The z-scored window ``(B, frames, J, 9)`` float32 (a new tensor) of centred frames
+        ``first .. first + frames - 1`` in canonical frame ``j``."""
+        z = torch.addcmul(c.shift[:, j, None], c.d[:, first:first + frames], c.a[:, j, None])
+        z.addcmul_(c.sd[:, first:first + frames], c.b[:, j, None])
+        return z.to(torch.float32).view(z.shape[0], frames, self.J, HUMAN_CHANNELS)
+
+
+class _Store:
+    """Named arrays indexed along their first axis: on ``device`` (resident) or in host memory
+    (pinned for CUDA), where a batch's rows are gathered into one buffer that goes to the
+    device with one ``non_blocking`` copy."""
+
+    def __init__(self, arrays: dict[str, NDArray], device: torch.device, resident: bool) -> None:
+        self.device = device
+        self.resident = resident
+        self.index_device = device if resident else torch.device("cpu")
+        self._pin = not resident and device.type == "cuda"
+        self.arrays: dict[str, Tensor] = {}
+        for name, a in arrays.items():
+            t = torch.from_numpy(np.array(a, copy=True))  # in memory: rows of a memory map gather slowly
+            self.arrays[name] = t.to(device) if resident else (t.pin_memory() if self._pin else t)
+
+    def take(self, wanted: Sequence[tuple[str, Tensor]], out: dict[str, Tensor] | None = None) -> list[Tensor]:
+        """``arrays[name][index]`` on the device for each ``(name, index)``, ``index`` a 1-D
+        int64 tensor on :attr:`index_device`; ``out`` names device tensors to gather into."""
+        if self.resident:
+            got = []
+            for name, index in wanted:
+                o = (out or {}).get(name)
+                got.append(self.arrays[name].index_select(0, index) if o is None
+                           else torch.index_select(self.arrays[name], 0, index, out=o))
+            return got
+        # one host buffer, the widest elements first (every part stays aligned), one copy
+        place: dict[int, tuple[int, int, tuple[int, ...]]] = {}
+        size = 0
+        for i in sorted(range(len(wanted)), key=lambda i: -self.arrays[wanted[i][0]].element_size()):
+            a = self.arrays[wanted[i][0]]
+            shape = (len(wanted[i][1]), *a.shape[1:])
+            place[i] = (size, int(np.prod(shape)) * a.element_size(), shape)
+            size += place[i][1]
+        buf = torch.empty(size, dtype=torch.uint8, pin_memory=self._pin)
+        for i, (name, index) in enumerate(wanted):
+            at, nbytes, shape = place[i]
+            a = self.arrays[name]
+            torch.index_select(a, 0, index, out=buf[at:at + nbytes].view(a.dtype).view(shape))
+        dev = buf.to(self.device, non_blocking=True)
+        return [dev[place[i][0]:place[i][0] + place[i][1]].view(self.arrays[name].dtype).view(place[i][2])
+                for i, (name, _) in enumerate(wanted)]
+
+
+def _side_store(split: Split, side: Side, task: str, device: torch.device, resident: bool | None,
+                extra: dict[str, NDArray]) -> _Store:
+    arr = split.arrays(side)
+    n = len(arr.human)
+    arrays: dict[str, NDArray] = {"human": np.asarray(arr.human, dtype=np.float32).reshape(n, -1),
+              "robot": np.asarray(arr.robot, dtype=np.float32), "frames": _frames64(arr.canon),
+              "state": np.asarray(arr.state, dtype=np.int8), **extra}
+    if resident is None:
+        resident = fits_device(split_device_bytes(split, side, task), device)
+    return _Store(arrays, device, resident)
+
+
+def _layout(split: Split) -> FeatureLayout:
+    o = split.manifest.options
+    return FeatureLayout(tuple(o.joints), o.window)
+
+
+@dataclass
+class _Rollout:
+    """What steps ``k0 .. k0 + n - 1`` of one batch of starts share, gathered at once: the
+    union of their windows (human centred; robot in the world, and z-scored in each step's
+    frame), the steps' frames ``(B, n, 5)``, rotations and next states ``(B, n)``."""
+
+    idx: Tensor
+    version: int
+    k0: int
+    n: int
+    human: _Centred
+    robot_world: Tensor  # (B, 2T + n - 1, 3)
+    robot: Tensor  # (B, n, 2T, 3)
+    frames: Tensor
+    rotations: Tensor  # (B, n, 3, 3)
+    state: Tensor
+
+    def holds(self, idx: Tensor, step_k: int) -> bool:
+        return self.idx is idx and self.version == idx._version and self.k0 <= step_k < self.k0 + self.n
+
+
+class DeviceTrajectorySource:
+    """``TrajectorySource`` over the trajectory windows of one side of a split, built on
+    ``device``: start ``i`` is trajectory window ``i`` and the batches are those of
+    ``SplitTrajectorySource`` (see the module docstring for the precision).
+
+    The steps of a rollout share most of their frames: ``seed_history`` gathers the frames of
+    ``steps`` steps (default: the split's ``l``) of its starts at once, and the batches of the
+    same ``idx`` (the same tensor, unchanged) are cut from them; any other batch gathers its own
+    step's frames. ``resident``: keep the arrays on the device (``None``: when :func:`fits_device`);
+    ``compute``: the human windows' arithmetic (``None``: :func:`default_compute`).
+    """
+
+    def __init__(self, split: Split, side: Side = "train", device: torch.device | str = "cpu", *,
+                 steps: int | None = None, resident: bool | None = None,
+                 compute: torch.dtype | None = None) -> None:
+        self.split, self.side = split, side
+        self.device = torch.device(device)
+        self.layout = _layout(split)
+        self.rollout = split.manifest.options.rollout
+        self.steps = self.rollout if steps is None else steps
+        if not 1 <= self.steps <= self.rollout:
+            raise ValueError(f"steps {self.steps} outside 1..{self.rollout} (the split's l)")
+        self._store = _side_store(split, side, "trajectory", self.device, resident, {})
+        self.index_device = self._store.index_device
+        self.resident = self._store.resident
+        rows = np.asarray(split.task_rows("trajectory", side), dtype=np.int64)
+        self._rows0 = torch.from_numpy(rows).to(self.index_device)
+        self._rnorm = _RobotNorm(*split.stats("trajectory.robot"), self.device)
+        self._human = _HumanKernel(_HumanNorm(*split.stats("trajectory.human"), self.device), self.layout.J,
+                                   default_compute(self.device) if compute is None else compute)
+        self._cache: _Rollout | None = None
+
+    def __len__(self) -> int:
+        return len(self._rows0)
+
+    def _check_step(self, step_k: int) -> None:
+        if not 0 <= step_k < self.rollout:
+            raise ValueError(f"rollout step {step_k} outside 0..{self.rollout - 1} (the split's l)")
+
+    def _gather(self, idx: Tensor, k0: int, n: int) -> _Rollout:
+        T, dev = self.layout.T, self.index_device
+        rows = self._rows0[idx.to(dev)] + k0  # (B,) the last observed row of step k0
+        B, F = len(rows), 2 * T + n - 1
+        union = (rows[:, None] + torch.arange(1 - T, T + n, device=dev)).reshape(-1)
+        steps = (rows[:, None] + torch.arange(n, device=dev)).reshape(-1)
+        into = {"human": self._human.buffer("h", (B * F, self.layout.D_h), torch.float32)} if self.resident else None
+        h, r, fr, st = self._store.take([("human", union), ("robot", union), ("frames", steps),
+                                         ("state", steps + 1)], into)
+        fr = fr.view(B, n, 5)
+        rot = _rotations(fr)
+        r = r.view(B, F, ROBOT_CHANNELS)
+        windows = r.unfold(1, 2 * T, 1).transpose(-1, -2)  # (B, n, 2T, 3)
+        return _Rollout(idx, idx._version, k0, n, self._human.centre(h.view(B, F, -1), fr), r,
+                        self._rnorm.canonical(fr, rot)(windows), fr, rot, st.view(B, n).to(torch.int64))
+
+    def _rollout(self, idx: Tensor, step_k: int, *, whole: bool = False) -> _Rollout:
+        """The frames of step ``step_k`` of ``idx``: the cached ones, else gathered for this step
+        (``whole``: for steps ``step_k .. steps - 1``, a rollout about to run)."""
+        self._check_step(step_k)
+        c = self._cache
+        if c is None or not c.holds(idx, step_k):
+            n = self.steps - step_k if whole and step_k < self.steps else 1
+            c = self._cache = self._gather(idx, step_k, n)
+        return c
+
+    def seed_history(self, idx: Tensor) -> Tensor:
+        return self._rollout(idx, 0, whole=True).robot_world[:, : self.layout.T].clone()
+
+    def batch(self, idx: Tensor, step_k: int, robot_history: Tensor | None) -> Batch:
+        T = self.layout.T
+        c = self._rollout(idx, step_k)
+        j = step_k - c.k0
+        human = self._human.window(c.human, j, j, 2 * T)
+        robot = c.robot[:, j]
+        if robot_history is None:
+            past_robot = robot[:, :T]
+        else:
+            want = (len(robot), T, ROBOT_CHANNELS)
+            if tuple(robot_history.shape) != want:
+                raise ValueError(f"robot_history has shape {tuple(robot_history.shape)}, expected {want}")
+            past_robot = self._rnorm.canonical(c.frames[:, j], c.rotations[:, j])(robot_history.to(self.device))
+        return {
+            "past_human": human[:, :T], "past_robot": past_robot, "future_human": human[:, T:],
+            "future_robot": robot[:, T:], "state": c.state[:, j], "target": robot[:, T],
+        }
+
+    def to_world(self, idx: Tensor, step_k: int, robot: Tensor) -> Tensor:
+        self._check_step(step_k)
+        c = self._cache
+        if c is not None and c.holds(idx, step_k):
+            m = self._rnorm.world(c.frames[:, step_k - c.k0], c.rotations[:, step_k - c.k0])
+        else:
+            (fr,) = self._store.take([("frames", self._rows0[idx.to(self.index_device)] + step_k)])
+            m = self._rnorm.world(fr)
+        return m(robot.to(self.device)[:, None])[:, 0]
+
+
+def _window_targets(split: Split, side: Side, task: str, rows: NDArray[np.int64]) -> dict[str, NDArray]:
+    """Per window: ROT ``target (W, 6)`` float32 ``[z-scored p, q]`` in the window's canonical
+    frame, timing ``label (W,)`` float32 (as ``Split.batch``; from the window and event tables)."""
+    w = split.windows(side, task)
+    if task == "timing":
+        return {"label": w["timing_label"].to_numpy(dtype=np.float32)}
+    k = w["event"].to_numpy(dtype=np.int64)
+    if (k < 0).any():
+        raise SplitError(f"row {int(rows[k < 0][0])} is in no handover event; rot windows end inside one",
+                         path=split.path)
+    ev = split.events(side).iloc[k]
+    pw = ev[[f"p_world_{a}" for a in "xyz"]].to_numpy(dtype=np.float64)
+    qw = ev[[f"q_world_{a}" for a in "xyz"]].to_numpy(dtype=np.float64)
+    canon = np.asarray(split.arrays(side).canon[rows], dtype=np.float64)
+    p = split.normalize("rot.p", to_canonical_points(pw, canon[:, :3], canon[:, 3]))
+    q = to_canonical_vectors(qw, canon[:, 3]).astype(np.float32)
+    return {"target": np.concatenate([p, q], axis=1).astype(np.float32)}
+
+
+class DeviceWindowSource:
+    """``WindowSource`` over the ROT or timing windows of one side of a split, built on
+    ``device``: the batches of ``SplitWindowSource`` (ROT ``human``, ``robot``, ``target (B, 6)``;
+    timing ``human``, ``label (B,)``). ``resident`` and ``compute`` as for
+    :class:`DeviceTrajectorySource`."""
+
+    def __init__(self, split: Split, side: Side, task: Literal["rot", "timing"],
+                 device: torch.device | str = "cpu", *, resident: bool | None = None,
+                 compute: torch.dtype | None = None) -> None:
+        if task not in ("rot", "timing"):
+            raise ValueError(f"a window source serves rot or timing, not {task!r}")
+        self.split, self.side, self.task = split, side, task
+        self.device = torch.device(device)
+        self.layout = _layout(split)
+        rows = np.asarray(split.task_rows(task, side), dtype=np.int64)
+        self._n = len(rows)
+        self._store = _side_store(split, side, task, self.device, resident, _window_targets(split, side, task, rows))
+        self.index_device = self._store.index_device
+        self.resident = self._store.resident
+        self._rows0 = torch.from_numpy(rows).to(self.index_device)
+        self._span = torch.arange(1 - self.layout.T, 1, device=self.index_device)
+        self._rnorm = _RobotNorm(*split.stats("rot.robot"), self.device) if task == "rot" else None
+        self._human = _HumanKernel(_HumanNorm(*split.stats(f"{task}.human"), self.device), self.layout.J,
+                                   default_compute(self.device) if compute is None else compute)
+
+    def __len__(self) -> int:
+        return self._n
+
+    def batch(self, idx: Tensor) -> Batch:
+        T = self.layout.T
+        i = idx.to(self.index_device)
+        rows = self._rows0[i]
+        B = len(rows)
+        frames = (rows[:, None] + self._span).reshape(-1)
+        into = {"human": self._human.buffer("h", (B * T, self.layout.D_h), torch.float32)} if self.resident else None
+        if self._rnorm is None:
+            h, fr, label = self._store.take([("human", frames), ("frames", rows), ("label", i)], into)
+            return {"human": self._windows(h, fr), "label": label}
+        h, r, fr, target = self._store.take([("human", frames), ("robot", frames), ("frames", rows), ("target", i)],
+                                            into)
+        return {"human": self._windows(h, fr), "robot": self._rnorm.canonical(fr)(r.view(B, T, ROBOT_CHANNELS)),
+                "target": target}
+
+    def _windows(self, h: Tensor, fr: Tensor) -> Tensor:
+        T = self.layout.T
+        return self._human.window(self._human.centre(h.view(len(fr), T, -1), fr[:, None]), 0, 0, T)
