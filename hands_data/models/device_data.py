@@ -16,17 +16,16 @@ one ``non_blocking`` copy, and ``idx`` is a CPU tensor (``index_device``). :func
 and :func:`split_device_bytes` say what a split needs.
 
 Precision. Robot features, ROT targets and the map back to the world are computed in float64,
-as numpy computes them. The human windows, nearly all of the data, are computed in
-``compute`` precision, by default float64 on CUDA (memory-bound kernels: on a GPU they cost
-microseconds either way) and float32 on the CPU. Either way a window is first centred on a
-float32 reference near its values (:class:`_HumanKernel`), which keeps float32 exact on the
-near-constant features whose z-score divides by a std as small as the split's floor (1e-5):
-float32 without it is off by 1e-2 there. Measured against the numpy batches
-(``tests/test_models_device_data.py``, ``benchmarks/bench_train.py``): float64 is equal to the
-last float32 bit but for rounding ties (within 1e-7); float32 is within about 1.5e-6, at under
-half of float64's time on the CPU. A float32 error of 1e-6 needs a feature whose x std is ~20x
-smaller than its z std (the rotation about the up axis mixes the two): float32 cannot promise
-1e-6 there, which is why the GPU default is float64.
+as numpy computes them. The human windows, nearly all of the data, are computed in ``compute``
+precision, float64 by default: the batches then equal the numpy batches to the last float32
+bit but for rounding ties (the tests hold them to 1e-6). Either way a window is first centred
+on a float32 reference near its values (:class:`_HumanKernel`), which keeps float32 exact on
+the features that hardly vary, whose z-score divides by a std as small as the split's floor
+(1e-5): uncentred float32 is off by 1e-2 there. ``compute=torch.float32`` is two to three times
+faster on the CPU but cannot be exact where the rotation about the up axis mixes a component
+of small std with one of large std (the pelvis' own rotation columns: measured 4e-6 off on the
+test split, 1.4e-6 on a T = 25 split), nor where a z-score is large (above 8 one float32 step is
+1e-6); ``benchmarks/bench_train.py`` prints both.
 """
 
 from __future__ import annotations
@@ -53,7 +52,7 @@ __all__ = [
     "HEADROOM_FRACTION",
     "MIN_HEADROOM",
     "WINDOW_BYTES",
-    "default_compute",
+    "DEFAULT_COMPUTE",
     "fits_device",
     "frame_bytes",
     "split_device_bytes",
@@ -98,9 +97,8 @@ def fits_device(nbytes: int, device: torch.device | str) -> bool:
     return nbytes + max(MIN_HEADROOM, int(HEADROOM_FRACTION * total)) <= free
 
 
-def default_compute(device: torch.device | str) -> torch.dtype:
-    """The human windows' arithmetic on ``device``: float32 on the CPU, float64 elsewhere."""
-    return torch.float32 if torch.device(device).type == "cpu" else torch.float64
+#: The human windows' arithmetic unless a source is told otherwise (see the module docstring).
+DEFAULT_COMPUTE = torch.float64
 
 
 def _frames64(canon: NDArray) -> NDArray[np.float64]:
@@ -241,15 +239,19 @@ class _HumanKernel:
         if dt == h.dtype:
             torch.sub(h, ref[:, None], out=d)
         else:
-            d.copy_(h).sub_(ref.to(dt)[:, None])
+            d.copy_(h).sub_(ref.to(dt)[:, None])  # exact: a float32 difference fits in float64
         sd = _swap_xz(d, self.buffer("sd", tuple(h.shape), dt))
         return _Centred(d, sd, (a * n.inv).to(dt), (b * n.inv).to(dt), shift.to(dt))
 
     def window(self, c: _Centred, j: int, first: int, frames: int) -> Tensor:
         """The z-scored window ``(B, frames, J, 9)`` float32 (a new tensor) of centred frames
         ``first .. first + frames - 1`` in canonical frame ``j``."""
-        z = torch.addcmul(c.shift[:, j, None], c.d[:, first:first + frames], c.a[:, j, None])
-        z.addcmul_(c.sd[:, first:first + frames], c.b[:, j, None])
+        d, sd = c.d[:, first:first + frames], c.sd[:, first:first + frames]
+        if self.compute == torch.float32:
+            z = torch.addcmul(c.shift[:, j, None], d, c.a[:, j, None])
+        else:  # in a work buffer, then rounded once into the new float32 window
+            z = torch.addcmul(c.shift[:, j, None], d, c.a[:, j, None], out=self.buffer("z", tuple(d.shape), d.dtype))
+        z.addcmul_(sd, c.b[:, j, None])
         return z.to(torch.float32).view(z.shape[0], frames, self.J, HUMAN_CHANNELS)
 
 
@@ -343,7 +345,7 @@ class DeviceTrajectorySource:
     ``steps`` steps (default: the split's ``l``) of its starts at once, and the batches of the
     same ``idx`` (the same tensor, unchanged) are cut from them; any other batch gathers its own
     step's frames. ``resident``: keep the arrays on the device (``None``: when :func:`fits_device`);
-    ``compute``: the human windows' arithmetic (``None``: :func:`default_compute`).
+    ``compute``: the human windows' arithmetic (``None``: :data:`DEFAULT_COMPUTE`).
     """
 
     def __init__(self, split: Split, side: Side = "train", device: torch.device | str = "cpu", *,
@@ -363,7 +365,7 @@ class DeviceTrajectorySource:
         self._rows0 = torch.from_numpy(rows).to(self.index_device)
         self._rnorm = _RobotNorm(*split.stats("trajectory.robot"), self.device)
         self._human = _HumanKernel(_HumanNorm(*split.stats("trajectory.human"), self.device), self.layout.J,
-                                   default_compute(self.device) if compute is None else compute)
+                                   DEFAULT_COMPUTE if compute is None else compute)
         self._cache: _Rollout | None = None
 
     def __len__(self) -> int:
@@ -473,7 +475,7 @@ class DeviceWindowSource:
         self._span = torch.arange(1 - self.layout.T, 1, device=self.index_device)
         self._rnorm = _RobotNorm(*split.stats("rot.robot"), self.device) if task == "rot" else None
         self._human = _HumanKernel(_HumanNorm(*split.stats(f"{task}.human"), self.device), self.layout.J,
-                                   default_compute(self.device) if compute is None else compute)
+                                   DEFAULT_COMPUTE if compute is None else compute)
 
     def __len__(self) -> int:
         return self._n
