@@ -44,13 +44,12 @@ from hands_data.models.config import (
     resolve_config,
 )
 from hands_data.models.data import (
-    SplitTrajectorySource,
-    SplitWindowSource,
     Task,
     check_split_for,
     split_hash,
     split_layout,
 )
+from hands_data.models.device_data import DeviceTrajectorySource, DeviceWindowSource
 from hands_data.models.layout import FeatureLayout
 from hands_data.models.training import (
     EpochLog,
@@ -128,14 +127,22 @@ def task_epochs(task: str, config: ModelsConfig) -> int:
 
 
 def check_device(device: str) -> str:
-    """``cpu`` or ``cuda[:N]``, refused (``RunError``) when this torch has no such device."""
+    """``cpu`` or ``cuda[:N]``, refused (``RunError``, one line) when this torch has no such
+    device: no CUDA at all, or no device ``N`` (``0 .. torch.cuda.device_count() - 1``)."""
     if device == "cpu":
         return device
     if device == "cuda" or device.startswith("cuda:"):
+        index = device[5:]
+        if index and not (index.isascii() and index.isdigit()):
+            raise RunError(f"unknown device {shorten(device)}; expected cpu or cuda[:N], N a device number")
         if not torch.cuda.is_available():
             raise RunError(f"device {device!r}: this torch build ({torch.__version__}) sees no CUDA device")
+        count = torch.cuda.device_count()
+        if index and int(index) >= count:
+            raise RunError(f"device {device!r}: this machine has {count} CUDA device{'s' if count != 1 else ''} "
+                           f"(cuda:0 .. cuda:{count - 1})")
         return device
-    raise RunError(f"unknown device {device!r}; expected cpu or cuda[:N]")
+    raise RunError(f"unknown device {shorten(device)}; expected cpu or cuda[:N]")
 
 
 def _norm_tensors(split: Split, task: str) -> dict[str, torch.Tensor]:
@@ -341,11 +348,13 @@ def _train_locked(
             on_task(t, len(rows.get(t, [])), task_epochs(t, cfg))
         if t == "trajectory":
             svae, lc = build_trajectory(layout, cfg, seed)
-            train_trajectory(svae, lc, SplitTrajectorySource(sp, "train"), spec, record(t))
+            batches = DeviceTrajectorySource(sp, "train", device, steps=cfg.svae.l)  # built on the device
+            train_trajectory(svae, lc, batches, spec, record(t))
         elif t == "rot":
-            train_rot(build_rot(layout, cfg, seed), SplitWindowSource(sp, "train", "rot"), spec, record(t))
+            train_rot(build_rot(layout, cfg, seed), DeviceWindowSource(sp, "train", "rot", device), spec, record(t))
         else:
-            train_timing(build_timing(layout, cfg, seed), SplitWindowSource(sp, "train", "timing"), spec, record(t))
+            train_timing(build_timing(layout, cfg, seed), DeviceWindowSource(sp, "train", "timing", device), spec,
+                         record(t))
     log = [r for k in TASKS for r in rows.get(k, [])]
     if log:
         write_log(out / LOG_CSV, log)
