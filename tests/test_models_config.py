@@ -16,12 +16,15 @@ pytest.importorskip("safetensors", reason="the models extra (safetensors) is not
 from hands_data.errors import ModelConfigError  # noqa: E402
 from hands_data.models.config import (  # noqa: E402
     LATENTS,
+    PRESETS,
     ModelsConfig,
     config_json,
     load_config,
     preset,
     resolve_config,
     saved_config,
+    set_split_keys,
+    with_split_keys,
 )
 
 # The spec's §10 default config, verbatim.
@@ -77,16 +80,60 @@ def test_paper_preset_is_the_spec_default_config(tmp_path: Path) -> None:
     assert (p.rot.Z, p.timing.threshold, p.timing.tol_frames) == (16, 0.6, 12)
 
 
-def test_smoke_preset_values_of_spec_8_2() -> None:
+def test_smoke_preset_values() -> None:
+    """Small widths and one epoch of each phase (both SVAE stages, the LC's KL-only and rollout
+    phases), batches of 32; no window or rollout: those are the split's."""
     s = preset("smoke")
-    assert (s.common.T, s.common.batch, s.common.threads) == (5, 16, 1)
+    assert (s.common.batch, s.common.threads) == (32, 1)
     sv = s.svae
-    assert (sv.Z, sv.hidden, sv.experts, sv.gate_hidden, sv.l) == (4, 32, 3, 8, 3)
-    assert (sv.stage1.epochs, sv.stage1.recon_only, sv.stage1.ramp, sv.stage1.lr_decay_start) == (6, 1, (1, 3), 3)
-    assert (sv.stage2.epochs, sv.stage2.kl_only, sv.stage2.sampling_p) == (4, 2, 1.0)
+    assert (sv.Z, sv.hidden, sv.experts, sv.gate_hidden) == (4, 16, 3, 8)
+    assert (sv.stage1.epochs, sv.stage1.recon_only, sv.stage1.ramp, sv.stage1.lr_decay_start) == (1, 0, (1, 1), 0)
+    assert (sv.stage2.epochs, sv.stage2.kl_only, sv.stage2.sampling_p) == (2, 1, 0.5)
     assert (sv.lc.d_model, sv.lc.heads) == (16, 2)
     assert (s.rot.Z, s.rot.hidden, s.rot.epochs) == (4, (32, 32), 3)
-    assert (s.timing.hidden, s.timing.epochs, s.timing.tol_frames) == ((128, 128), 5, 3)
+    assert (s.timing.hidden, s.timing.epochs, s.timing.tol_frames) == ((32, 32), 5, 3)
+
+
+@pytest.mark.parametrize("name", sorted(PRESETS))
+def test_presets_leave_the_window_and_rollout_to_the_split(name: str) -> None:
+    assert set_split_keys(preset(name)) == {}
+    assert "T" not in PRESETS[name].get("common", {}) and "l" not in PRESETS[name].get("svae", {})
+    # until resolved, the unset keys read the paper's values (hands-data split's defaults)
+    assert (preset(name).common.T, preset(name).svae.l) == (25, 10)
+    fitted = with_split_keys(preset(name), window=7, rollout=4)
+    assert (fitted.common.T, fitted.svae.l) == (7, 4)
+    assert set_split_keys(fitted) == {"common.T": 7, "svae.l": 4}  # resolved: both set, kept when resolved again
+    assert with_split_keys(fitted, window=9, rollout=9) == fitted
+    # nothing else changes
+    assert fitted.model_dump(exclude={"common": {"T"}, "svae": {"l"}}) == \
+        preset(name).model_dump(exclude={"common": {"T"}, "svae": {"l"}})
+
+
+@pytest.mark.parametrize(("data", "given"), [
+    ({"common": {"T": 25}}, {"common.T": 25}),  # set, even to the default value
+    ({"preset": "smoke", "svae": {"l": 3}}, {"svae.l": 3}),
+    ({"preset": "smoke", "common": {"T": 5}, "svae": {"l": 3}}, {"common.T": 5, "svae.l": 3}),
+    ({"preset": "paper", "common": {"batch": 8}}, {}),
+])
+def test_a_file_that_names_T_or_l_sets_it(tmp_path: Path, data: dict, given: dict) -> None:
+    f = tmp_path / "c.json"
+    f.write_text(json.dumps(data))
+    c = load_config(f)
+    assert set_split_keys(c) == given
+    fitted = with_split_keys(c, window=6, rollout=2)
+    assert (fitted.common.T, fitted.svae.l) == (given.get("common.T", 6), given.get("svae.l", 2))
+
+
+def test_a_saved_config_sets_every_key() -> None:
+    """config.json and a checkpoint hold the resolved config: read back, T and l are set."""
+    fitted = with_split_keys(preset("smoke"), window=6, rollout=2)
+    back = saved_config(json.loads(config_json(fitted)))
+    assert back == fitted and set_split_keys(back) == {"common.T": 6, "svae.l": 2}
+
+
+def test_a_window_no_model_takes_is_refused() -> None:
+    with pytest.raises(ModelConfigError, match="common.T"):
+        with_split_keys(preset("smoke"), window=1, rollout=3)
 
 
 def test_json_file_with_preset_overrides(tmp_path: Path) -> None:
@@ -94,7 +141,8 @@ def test_json_file_with_preset_overrides(tmp_path: Path) -> None:
     f.write_text(json.dumps({"preset": "smoke", "svae": {"Z": 8, "stage1": {"epochs": 7}}}))
     c = load_config(f)
     assert c.svae.Z == 8 and c.svae.stage1.epochs == 7
-    assert c.svae.stage1.recon_only == 1 and c.common.T == 5  # the rest is the smoke preset
+    assert c.svae.stage1.recon_only == 0 and c.common.batch == 32  # the rest is the smoke preset
+    assert set_split_keys(c) == {}  # T and l: the split's
     assert resolve_config(f) == c
     assert resolve_config("smoke") == preset("smoke")
     # canonical JSON round-trips

@@ -11,7 +11,7 @@ pytest.importorskip("safetensors", reason="the models extra (safetensors) is not
 import numpy as np  # noqa: E402
 
 from hands_data.models import baseline  # noqa: E402
-from hands_data.models.config import preset  # noqa: E402
+from hands_data.models.config import preset, with_split_keys  # noqa: E402
 from hands_data.models.importance import joint_importance, svae_output, timing_output  # noqa: E402
 from hands_data.models.inference import predict_events, predict_timing  # noqa: E402
 from hands_data.models.metrics import Event, TimingTrace, timing_metrics, trajectory_metrics  # noqa: E402
@@ -27,7 +27,8 @@ from hands_data.models.training import (  # noqa: E402
 from .models_toy import JOINTS, fitted_stats, layout, toy_take  # noqa: E402
 
 torch.set_num_threads(1)
-SMOKE = preset("smoke")
+#: The smoke preset at the toy takes' window and rollout, as a split of them would resolve it.
+SMOKE = with_split_keys(preset("smoke"), window=5, rollout=3)
 N = 60
 EVENTS = [Event(10, 18, 25), Event(36, 44, 51)]  # toy_take's two events at n = 60
 

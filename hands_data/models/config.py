@@ -27,6 +27,14 @@ A config file is untrusted input, read before anything is allocated or written:
 
 Errors are one line naming the file and the dotted key; values from the file are shortened
 before they are quoted.
+
+``common.T`` (the window) and ``svae.l`` (the rollout) come from the split a run trains on
+unless a config sets them (:data:`SPLIT_KEYS`): the presets do not, so ``smoke`` and ``paper``
+train on any split, at its window and rollout. A key is set when the file (or the ``preset``
+it starts from, or the Python caller) names it, whatever its value; pydantic's
+``model_fields_set`` records which. Unset, the model's value is the paper's (``T`` 25, ``l``
+10, the defaults of ``hands-data split``) until :func:`with_split_keys` puts the split's in;
+a run records the resolved configuration (``config.json``, checkpoints), where both are set.
 """
 
 from __future__ import annotations
@@ -76,12 +84,15 @@ __all__ = [
     "Stage2Config",
     "SvaeConfig",
     "SvaeEvalConfig",
+    "SPLIT_KEYS",
     "TimingConfig",
     "config_json",
+    "set_split_keys",
     "load_config",
     "preset",
     "resolve_config",
     "saved_config",
+    "with_split_keys",
 ]
 
 #: The largest config file read (bytes); the paper's config is about 1.5 kB.
@@ -148,7 +159,9 @@ class _Strict(BaseModel):
 
 
 class CommonConfig(_Strict):
-    """Settings shared by every model: frame rate, window, joints, frame, batch, threads."""
+    """Settings shared by every model: frame rate, window, joints, frame, batch, threads.
+
+    ``T``: the split's window unless set (:data:`SPLIT_KEYS`); 25 is the paper's."""
 
     fps: PosFloat = 25.0
     T: Annotated[int, Strict(), Field(ge=2, le=MAX_FRAMES)] = 25
@@ -262,7 +275,7 @@ class SvaeConfig(_Strict):
     blend: Literal["output", "weight"] = "output"
     init: Literal["linear_per_expert", "mvae_literal"] = "linear_per_expert"
     predict_delta: StrictBool = False
-    l: PosInt = 10  # noqa: E741 - the paper's symbol for the rollout length
+    l: PosInt = 10  # noqa: E741 - the paper's symbol for the rollout length; the split's unless set
     sampling: Literal["per_batch", "per_sample"] = "per_batch"
     stage1: Stage1Config = Stage1Config()
     stage2: Stage2Config = Stage2Config()
@@ -336,20 +349,33 @@ class ModelsConfig(_Strict):
     baseline: BaselineConfig = BaselineConfig()
 
 
+#: The smoke preset: every code path (both SVAE stages with KL, scheduled sampling and the LC's
+#: KL-only and rollout phases, ROT, timing) in well under a minute of CPU on a split of the
+#: README's example made with ``hands-data split``'s defaults (T 25, l 10, stride 1): small
+#: widths and one epoch per phase (an SVAE or LC rollout epoch reads every window ``l`` times,
+#: most of it canonicalising windows, whatever the widths), batches of 32 (a small split has a
+#: hundred-odd ROT windows, and a batch is at most those). No window or rollout: the split's.
 _SMOKE: dict[str, Any] = {
-    "common": {"T": 5, "batch": 16, "threads": 1},
+    "common": {"batch": 32, "threads": 1},
     "svae": {
-        "Z": 4, "hidden": 32, "experts": 3, "gate_hidden": 8, "l": 3,
-        "stage1": {"epochs": 6, "recon_only": 1, "ramp": [1, 3], "lr_decay_start": 3, "beta": 0.1},
-        "stage2": {"epochs": 4, "kl_only": 2, "sampling_p": 1.0, "lr_decay_start": 2},
+        "Z": 4, "hidden": 16, "experts": 3, "gate_hidden": 8,
+        "stage1": {"epochs": 1, "recon_only": 0, "ramp": [1, 1], "lr_decay_start": 0, "beta": 0.1},
+        "stage2": {"epochs": 2, "kl_only": 1, "sampling_p": 0.5, "lr_decay_start": 1},
         "lc": {"d_model": 16, "heads": 2, "mlp": [32, 32]},
     },
     "rot": {"Z": 4, "hidden": [32, 32], "epochs": 3, "beta": 0.1},
-    "timing": {"hidden": [128, 128], "epochs": 5, "threshold": 0.6, "tol_frames": 3},
+    "timing": {"hidden": [32, 32], "epochs": 5, "threshold": 0.6, "tol_frames": 3},
     "baseline": {"k_pred": 5, "stop_distance": 0.12, "v_max": 0.6},
 }
 
+#: The presets by name. Neither sets a key of :data:`SPLIT_KEYS`: both train at the split's
+#: window and rollout.
 PRESETS: dict[str, dict[str, Any]] = {"paper": {}, "smoke": _SMOKE}
+
+#: The keys a config may leave to the split, each with the split option it then takes
+#: (``SplitOptions.window``, ``SplitOptions.rollout``): a run's ``common.T`` is the split's
+#: window and its ``svae.l`` the split's rollout unless the config sets them.
+SPLIT_KEYS: dict[str, str] = {"common.T": "window", "svae.l": "rollout"}
 
 
 def preset(name: str) -> ModelsConfig:
@@ -537,6 +563,29 @@ def load_config(path: str | Path) -> ModelsConfig:
             )
         data = _merge(PRESETS[base_name], data)
     return _validate(data, path)
+
+
+def set_split_keys(config: ModelsConfig) -> dict[str, int]:
+    """The keys of :data:`SPLIT_KEYS` that ``config`` sets (a file, a preset or a caller named
+    them), with their values; the others come from the split."""
+    out = {}
+    if "T" in config.common.model_fields_set:
+        out["common.T"] = config.common.T
+    if "l" in config.svae.model_fields_set:
+        out["svae.l"] = config.svae.l
+    return out
+
+
+def with_split_keys(config: ModelsConfig, *, window: int, rollout: int) -> ModelsConfig:
+    """``config`` with the split's ``window`` as ``common.T`` and its ``rollout`` as ``svae.l``
+    where ``config`` does not set them (:func:`set_split_keys`); both are set in the result, so
+    resolving it again keeps them. Whether set values fit the split is
+    ``hands_data.models.data.config_for_split``'s question, not this one's."""
+    given = set_split_keys(config)
+    data = config.model_dump()
+    data["common"]["T"] = given.get("common.T", window)
+    data["svae"]["l"] = given.get("svae.l", rollout)
+    return _validate(data, None)
 
 
 def resolve_config(spec: str | Path) -> ModelsConfig:

@@ -14,8 +14,10 @@ is asked for (``docs/split.md``, "The batch function").
   would run past the take's end repeat its last frame (only the posterior latent reads them).
 - ``SplitWindowSource``: ROT (``target = [z-scored p, q]``) and timing windows.
 
-``split_layout``, ``split_hash`` and ``check_split_for`` tie a split to a run configuration and
-refuse a split or config that cannot train a task, before any training starts: that includes
+``split_layout``, ``split_hash``, ``config_for_split`` (the config with the split's window and
+rollout where it leaves them to the split) and ``check_split_for`` tie a split to a run
+configuration and refuse a split or config that cannot train a task, before any training
+starts: that includes
 the takes its windows and events lie in (``check_split_spans``; ``open_split`` checks that
 their rows lie in the arrays), so a split whose files were changed is a ``SplitError`` naming
 the file, never an ``IndexError`` halfway through.
@@ -34,7 +36,7 @@ from torch import Tensor
 from hands_data.atomic import sha256_file
 from hands_data.domain.conventions import Task  # re-exported
 from hands_data.errors import ModelConfigError, SplitError
-from hands_data.models.config import ModelsConfig
+from hands_data.models.config import ModelsConfig, set_split_keys, with_split_keys
 from hands_data.models.layout import FeatureLayout
 from hands_data.models.sources import Batch
 from hands_data.split import Split
@@ -48,6 +50,7 @@ __all__ = [
     "Task",
     "check_split_for",
     "check_split_spans",
+    "config_for_split",
     "split_hash",
     "split_layout",
 ]
@@ -69,44 +72,100 @@ def split_hash(split: Split) -> str:
 _JOINT_SETS = {"body29": "body", "all": "all"}
 
 
+class _Source:
+    """Where a config came from, for the messages that say how to make it fit a split: a file
+    (its keys are fixed there), a preset (fixed by a file that starts from it) or a Python
+    object (fixed by the caller). ``where`` is the path an error names: the file, else the split."""
+
+    def __init__(self, split: Split, config_path: str | Path | None, preset: str | None) -> None:
+        self.path = Path(config_path) if config_path is not None else None
+        self.preset = preset if self.path is None else None
+        self.where: Path = self.path if self.path is not None else split.path
+        self.who = f"the {self.preset} preset (--config {self.preset})" if self.preset is not None else "the config"
+
+    def fix(self, key: str, value: object) -> str:
+        """How to give ``key`` the ``value`` that fits: in the file, or a file over the preset."""
+        if self.path is not None:
+            return f"set {key}: {value} in {self.path}"
+        if self.preset is not None:
+            return f"pass --config a file with `preset: {self.preset}` and `{key}: {value}`"
+        return f"give the config {key} = {value}"
+
+
+def config_for_split(split: Split, config: ModelsConfig, *, config_path: str | Path | None = None,
+                     preset: str | None = None) -> ModelsConfig:
+    """``config`` as a run on ``split`` uses it: ``common.T`` the split's window and ``svae.l``
+    its rollout where the config does not set them (``hands_data.models.config.SPLIT_KEYS``).
+
+    Raises ``ModelConfigError`` when the config sets ``common.T`` to another window than the
+    split's (``svae.l`` above the split's rollout is refused by :func:`check_split_for`, for
+    the trajectory task only). ``config_path`` (the file) or ``preset`` (its name) says where
+    the config came from: the message names that file, or the preset and ``--config``, and the
+    key or ``hands-data split`` flag that fixes it."""
+    o = split.manifest.options
+    src = _Source(split, config_path, preset)
+    given = set_split_keys(config)
+    T = given.get("common.T")
+    if T is not None and T != o.window:
+        raise ModelConfigError(src.where, "common.T", (
+            f"{src.who} sets T = {T}, but the windows of the split {split.path} are T = {o.window}; "
+            f"{src.fix('common.T', o.window)} (or leave common.T out: T then comes from the split), "
+            f"or make the split with --window {T}"))
+    try:
+        return with_split_keys(config, window=o.window, rollout=o.rollout)
+    except ModelConfigError as e:  # a window or rollout no model takes (T = 1)
+        raise ModelConfigError(split.path, e.key, f"the split's value does not fit the models: {e.problem}; make "
+                                                  "the split with --window 2 or more") from None
+
+
 def check_split_for(split: Split, task: Task, config: ModelsConfig, *, side: Side = "train",
-                    config_path: str | Path | None = None) -> None:
+                    config_path: str | Path | None = None, preset: str | None = None) -> None:
     """Refuse, before training or evaluating ``task``, a split without its windows or a config
-    that does not fit the split (window ``T``, rollout ``l``, joint set, up axis, batch).
+    that does not fit the split (window ``T``, rollout ``l``, joint set, up axis, batch); a
+    config that leaves ``T`` and ``l`` to the split fits any (:func:`config_for_split`).
 
     Raises ``SplitError`` (the split lacks the task or its windows, a window or event is not
     inside one take: :func:`check_split_spans`) or ``ModelConfigError``
-    (the config asks for something the split was not made with; ``config_path`` names the file).
+    (the config asks for something the split was not made with; ``config_path`` names the
+    file, ``preset`` the preset, and the message the key or split flag that fixes it).
     """
-    where = config_path
     o = split.manifest.options
+    src = _Source(split, config_path, preset)
     if task not in o.tasks:
         raise SplitError(f"has no {task} windows (its tasks: {', '.join(o.tasks)}); make a split with "
                          f"the {task} task", path=split.path)
+    config = config_for_split(split, config, config_path=config_path, preset=preset)
     s = split.manifest.side(side)
     n = s.windows.get(task, 0)
     if side == "train" and n < config.common.batch:
-        raise SplitError(f"has {n} {task} training windows, fewer than one batch of {config.common.batch}",
-                         path=split.path)
+        raise SplitError(f"has {n} {task} training windows, fewer than one batch of {config.common.batch} "
+                         f"({src.who}); {src.fix('common.batch', n)} or less", path=split.path)
     if side == "test" and (n == 0 or s.events == 0):
         raise SplitError(f"has no {task} test windows or events to evaluate on", path=split.path)
     c = config.common
-    if c.T != o.window:
-        raise ModelConfigError(where, "common.T", f"the config has T = {c.T}, the split's windows T = {o.window} "
-                                                 f"({split.path}); make the split with that window or set common.T")
     if task == "trajectory" and config.svae.l > o.rollout:
-        raise ModelConfigError(where, "svae.l", f"rollout l = {config.svae.l}, but the split's trajectory windows "
-                                               f"support {o.rollout} steps ({split.path})")
+        raise ModelConfigError(src.where, "svae.l", (
+            f"{src.who} sets the rollout l = {config.svae.l}, but the trajectory windows of the split {split.path} "
+            f"support {o.rollout} steps; {src.fix('svae.l', o.rollout)} or less (or leave svae.l out: l then "
+            f"comes from the split), or make the split with --rollout {config.svae.l}"))
     if c.up_axis.upper() != o.up_axis:
-        raise ModelConfigError(where, "common.up_axis", f"{c.up_axis!r}, but the split is {o.up_axis} up")
+        raise ModelConfigError(src.where, "common.up_axis", (
+            f"{src.who} has {c.up_axis!r}, but the split {split.path} is {o.up_axis} up; "
+            f"{src.fix('common.up_axis', o.up_axis.lower())}"))
     joints = c.joints
     if isinstance(joints, str):
         if _JOINT_SETS[joints] != o.joint_set:
-            raise ModelConfigError(where, "common.joints", f"{joints!r}, but the split was made with the joint set "
-                                                          f"{o.joint_set!r} ({len(o.joints)} joints)")
+            fits = next((k for k, v in _JOINT_SETS.items() if v == o.joint_set), None)
+            fix = (f"{src.fix('common.joints', fits)}, or " if fits is not None else "list the split's joints in "
+                   "common.joints, or ")
+            raise ModelConfigError(src.where, "common.joints", (
+                f"{src.who} has {joints!r}, but the split {split.path} was made with the joint set "
+                f"{o.joint_set!r} ({len(o.joints)} joints); {fix}make the split with --joints {_JOINT_SETS[joints]}"))
     elif list(joints) != list(o.joints):
-        raise ModelConfigError(where, "common.joints", f"the config lists {len(joints)} joints, the split "
-                                                      f"{len(o.joints)} (or another order)")
+        raise ModelConfigError(src.where, "common.joints", (
+            f"{src.who} lists {len(joints)} joints, the split {split.path} {len(o.joints)} (or another order); "
+            "list the split's joints (split.json options.joints) in common.joints, or make the split with "
+            "--joints FILE of the config's"))
     check_split_spans(split, task, side)
 
 

@@ -65,7 +65,7 @@ from hands_data.models.metrics import (
     timing_metrics,
     trajectory_metrics,
 )
-from hands_data.models.paper import PAPER, paper_column
+from hands_data.models.paper import PAPER, paper_column, versus_paper
 from hands_data.models.rot import RotCVAE
 from hands_data.models.run import check_device, check_seed, run_lock, task_epochs
 from hands_data.models.svae import SVAE, LatentController
@@ -86,15 +86,18 @@ from hands_data.store.layout import SPLIT_JSON, events_file
 from hands_data.store.outputs import output_status
 from hands_data.store.run_folder import (
     CHECKPOINTS,
+    FOLDS_JSON,
     METRICS_JSON,
     REPORT_MD,
     RUN_JSON,
     TASKS,
+    FoldRef,
     JointImportance,
     Metrics,
     MetricsRun,
     RunManifest,
     Task,
+    is_folds_run,
     read_run_manifest,
     render_report,
 )
@@ -396,6 +399,9 @@ def evaluate_run(
     """
     say = progress or (lambda _msg: None)
     run = Path(run)
+    if is_folds_run(run):
+        raise RunError(f"holds the runs of a split's folds ({FOLDS_JSON}); evaluate them with "
+                       "hands_data.models.folds.evaluate_folds (the CLI's evaluate does)", path=run)
     read_run_manifest(run)  # not a run: refused before its lock makes anything there
     device = check_device(device)
     with run_lock(run, "evaluate"):
@@ -462,12 +468,20 @@ def _evaluate_locked(run: Path, man: RunManifest, sp: Split, ds: Dataset | None,
         body["importance"][t] = _importance(t, sp, cfg, modules)
     if sp.path.resolve() != Path(man.split.path):
         body["notes"].append(f"evaluated on {sp.path} (the same split.json as the training split {man.split.path})")
+    # what the run is beside the paper's: its config (run.json) and epochs per model (the checkpoints' logs)
+    trained: dict[str, int] = {}
+    for t in tasks:
+        for rec in training_state(run / CHECKPOINTS[t], loaded[t][2])[1]:
+            trained[rec.model] = trained.get(rec.model, 0) + 1
+    fold = sp.manifest.fold
     metrics = Metrics(
         tool_version=__version__,
         run=MetricsRun(seed=man.seed, split_name=sp.manifest.name, split_sha256=shash,
                        dataset_manifest_sha256=sp.manifest.dataset.manifest_sha256,
-                       test_participants=list(sp.manifest.test.participants), tasks=tasks, device=device),
+                       test_participants=list(sp.manifest.test.participants), tasks=tasks, device=device,
+                       fold=FoldRef(index=fold.index, count=fold.count) if fold is not None else None),
         paper={k: paper_column(k) for k in PAPER.__dataclass_fields__ if k != "per_activity"},
+        versus_paper=versus_paper(loaded[tasks[0]][0], man.config_source, tasks, trained),
         **body,
     )
     atomic_write_text(run / METRICS_JSON, metrics.model_dump_json(indent=2) + "\n")

@@ -46,11 +46,13 @@ from hands_data.models.config import (
 from hands_data.models.data import (
     Task,
     check_split_for,
+    config_for_split,
     split_hash,
     split_layout,
 )
 from hands_data.models.device_data import DeviceTrajectorySource, DeviceWindowSource
 from hands_data.models.layout import FeatureLayout
+from hands_data.models.paper import versus_paper
 from hands_data.models.training import (
     EpochLog,
     RunSpec,
@@ -77,15 +79,19 @@ from hands_data.store.run_folder import (
     REPORT_MD,
     RUN_JSON,
     TASKS,
+    ConfigSource,
     RunManifest,
     SplitRef,
+    VersusPaper,
+    check_fold_folder,
     plot_losses,
     read_run_manifest,
     write_log,
 )
 
-__all__ = ["NORM_GROUPS", "TrainedRun", "check_device", "check_seed", "resolve_tasks", "run_lock",
-           "task_epochs", "train_reference"]
+__all__ = ["NORM_GROUPS", "RunInputs", "TrainedRun", "check_device", "check_run_inputs", "check_run_place",
+           "check_seed", "epochs_by_model", "resolve_tasks", "run_checked", "run_lock", "task_epochs",
+           "train_reference"]
 
 #: The split's normalisation groups each task's checkpoint stores (``extra/norm/<group>/mean|std``).
 NORM_GROUPS: dict[str, tuple[str, ...]] = {
@@ -101,13 +107,41 @@ _RUN_FILES = (RUN_JSON, CONFIG_JSON, LOG_CSV, LOSS_PNG, METRICS_JSON, REPORT_MD,
 @dataclass
 class TrainedRun:
     """What ``train_reference`` did: the run folder, the tasks, the whole log (one dict per
-    epoch, ``log.csv``'s columns), which tasks were resumed, whether ``loss.png`` was drawn."""
+    epoch, ``log.csv``'s columns), which tasks were resumed, whether ``loss.png`` was drawn,
+    the config it was given and what the run is beside the paper's (its epochs per model
+    against the paper's schedule)."""
 
     path: Path
     tasks: tuple[str, ...]
     log: list[dict[str, Any]]
     resumed: dict[str, bool] = field(default_factory=dict)
     plotted: bool = False
+    config: ConfigSource | None = None
+    versus_paper: VersusPaper | None = None
+
+
+@dataclass(frozen=True)
+class RunInputs:
+    """What a run trains, checked (:func:`check_run_inputs`): the tasks, the split and its
+    ``split.json`` sha256 and layout, the config resolved for the split (its ``T`` and ``l``
+    in it), where the config came from, the seed and the device."""
+
+    tasks: tuple[Task, ...]
+    split: Split
+    split_hash: str
+    layout: FeatureLayout
+    config: ModelsConfig
+    source: ConfigSource
+    seed: int
+    device: str
+
+
+def epochs_by_model(log: Sequence[dict[str, Any]]) -> dict[str, int]:
+    """Epochs in a run's log (``log.csv``'s rows) per model: svae, lc, rot, timing."""
+    out: dict[str, int] = {}
+    for r in log:
+        out[str(r["model"])] = out.get(str(r["model"]), 0) + 1
+    return out
 
 
 def resolve_tasks(task: str) -> tuple[Task, ...]:
@@ -191,14 +225,18 @@ def _legacy_run(out: Path) -> bool:
     return True
 
 
-def _check_place(out: Path, *, replace: bool) -> None:
+def _check_place(out: Path, *, replace: bool, shash: str) -> None:
     """Refuse an ``out`` where a run may not be written (``hands_data.store.outputs``' rules), or that
-    holds one already when ``replace`` (force or resume) was not asked for."""
+    holds one already when ``replace`` (force or resume) was not asked for. ``RUN/fold-<i>`` of a
+    run of folds is fold ``i``'s place, for the split whose ``split.json`` has the sha256 ``shash``
+    (``hands_data.store.run_folder.check_fold_folder``)."""
     for parent in out.parents:  # below a file: say so, rather than that it cannot be examined
         if os.path.lexists(parent):
             if not parent.is_dir():
                 raise RunError(f"cannot be made or written ({parent} is a file, not a folder)", path=out)
             break
+    if check_fold_folder(out, shash, replace=replace) is not None:
+        return
     if not _legacy_run(out):
         check_output_folder(out, "run", force=replace)
         return
@@ -243,6 +281,62 @@ def _check_existing(out: Path, split: Split, shash: str, config: ModelsConfig, s
     return m
 
 
+def _config_source(config: str | Path | ModelsConfig) -> tuple[ModelsConfig, ConfigSource, Path | None, str | None]:
+    """The config ``--config`` names, where it came from, its file and its preset's name."""
+    if isinstance(config, ModelsConfig):
+        return config, ConfigSource(kind="python", name="python"), None, None
+    if isinstance(config, str) and config in PRESETS:
+        return resolve_config(config), ConfigSource(kind="preset", name=config), None, config
+    return resolve_config(config), ConfigSource(kind="file", name=str(config)), Path(config), None
+
+
+def check_run_inputs(task: str, split: str | Path | Split, config: str | Path | ModelsConfig, *,
+                     device: str = "cpu", seed: int | None = None) -> RunInputs:
+    """Every check of :func:`train_reference` that does not look at the run folder: the task,
+    seed, device, split (its task windows and rows) and config (read, resolved for the split:
+    :func:`~hands_data.models.data.config_for_split`, fitting it, each model in bounds)."""
+    tasks = resolve_tasks(task)
+    if seed is not None:
+        seed = check_seed(seed)
+    cfg, source, cfg_path, preset_name = _config_source(config)
+    seed = cfg.common.seed if seed is None else seed
+    device = check_device(device)
+    sp = split if isinstance(split, Split) else open_split(split)
+    layout = split_layout(sp)
+    cfg = config_for_split(sp, cfg, config_path=cfg_path, preset=preset_name)
+    for t in tasks:
+        check_split_for(sp, t, cfg, side="train", config_path=cfg_path, preset=preset_name)
+        check_model_size(t, layout, cfg, config_path=cfg_path)
+    return RunInputs(tasks, sp, split_hash(sp), layout, cfg, source, seed, device)
+
+
+def check_run_place(inputs: RunInputs, out: str | Path, *, resume: bool = False, force: bool = False) -> Path:
+    """The checks of :func:`train_reference` on the run folder ``out``: where it is, and that a
+    run there may be continued (``resume``) or replaced (``force``) as asked."""
+    if resume and force:
+        raise RunError("resume continues a run and force replaces it; ask for one of them")
+    out = Path(out)
+    _check_place(out, replace=force or resume, shash=inputs.split_hash)
+    _check_existing(out, inputs.split, inputs.split_hash, inputs.config, inputs.seed, inputs.tasks, resume, force)
+    return out
+
+
+def run_checked(
+    inputs: RunInputs, out: Path, *, resume: bool = False, force: bool = False,
+    on_epoch: Callable[[str, EpochLog, int, int], None] | None = None,
+    on_task: Callable[[str, int, int], None] | None = None,
+) -> TrainedRun:
+    """Train what :func:`check_run_inputs` and :func:`check_run_place` checked, under the run's lock."""
+    i = inputs
+    with run_lock(out, "train-reference"):
+        result = _train_locked(i.tasks, i.split, i.split_hash, i.layout, i.config, i.seed, out, device=i.device,
+                               resume=resume, force=force, on_epoch=on_epoch, on_task=on_task, source=i.source)
+    result.config = i.source
+    man = read_run_manifest(out)
+    result.versus_paper = versus_paper(i.config, i.source, man.tasks, epochs_by_model(result.log))
+    return result
+
+
 def train_reference(
     task: str,
     split: str | Path | Split,
@@ -259,45 +353,33 @@ def train_reference(
     """Train ``task`` (``trajectory``, ``rot``, ``timing`` or ``all``) on the training side of
     ``split`` with ``config`` (a preset name, a file or a ``ModelsConfig``) into ``out``.
 
-    ``seed`` defaults to ``common.seed``. ``on_task(task, done, total)`` is called when a task
-    starts (epochs already done, e.g. after a resume) and ``on_epoch(task, record, done, total)``
-    after each epoch. Raises, before anything is written: ``SplitError`` (the split lacks a
-    task's windows, or its rows leave its arrays), ``ModelConfigError`` (the config does not fit
-    the split, unknown keys, a model over ``training.MAX_PARAMETERS``), ``CheckpointError`` /
-    ``CheckpointLayoutError`` (a checkpoint that is not one, or of another layout or split),
-    ``OutputPlaceError`` (``out`` is a link, inside a dataset, split or output, or a folder that
-    is not a run), ``OutputExistsError`` / ``RunError`` (an existing run without ``resume`` or
-    ``force``, a run of another split, config or seed, a seed outside ``0..MAX_SEED``, a missing
-    device, another process writing the run).
+    ``common.T`` and ``svae.l`` are the split's window and rollout unless the config sets them
+    (``hands_data.models.config.SPLIT_KEYS``); ``config.json`` and the checkpoints hold the
+    resolved values, and a resume compares resolved configs. ``seed`` defaults to
+    ``common.seed``. ``on_task(task, done, total)`` is called when a task starts (epochs
+    already done, e.g. after a resume) and ``on_epoch(task, record, done, total)`` after each
+    epoch. Raises, before anything is written: ``SplitError`` (the split lacks a task's
+    windows, or its rows leave its arrays), ``ModelConfigError`` (the config does not fit the
+    split, naming the file or preset and the key or ``split`` flag that fixes it; unknown keys;
+    a model over ``training.MAX_PARAMETERS``), ``CheckpointError`` / ``CheckpointLayoutError``
+    (a checkpoint that is not one, or of another layout or split), ``OutputPlaceError``
+    (``out`` is a link, inside a dataset, split or output, or a folder that is not a run),
+    ``OutputExistsError`` / ``RunError`` (an existing run without ``resume`` or ``force``, a
+    run of another split, config or seed, a seed outside ``0..MAX_SEED``, a missing device,
+    another process writing the run). A split of folds is trained by
+    ``hands_data.models.folds.train_folds``.
     """
-    tasks = resolve_tasks(task)
     if resume and force:
         raise RunError("resume continues a run and force replaces it; ask for one of them")
-    if seed is not None:
-        seed = check_seed(seed)
-    cfg = config if isinstance(config, ModelsConfig) else resolve_config(config)
-    cfg_path = (None if isinstance(config, ModelsConfig) or (isinstance(config, str) and config in PRESETS)
-                else Path(config))
-    seed = cfg.common.seed if seed is None else seed
-    device = check_device(device)
-    sp = split if isinstance(split, Split) else open_split(split)
-    layout = split_layout(sp)
-    for t in tasks:
-        check_split_for(sp, t, cfg, side="train", config_path=cfg_path)
-        check_model_size(t, layout, cfg, config_path=cfg_path)
-    shash = split_hash(sp)
-    out = Path(out)
-    _check_place(out, replace=force or resume)
-    _check_existing(out, sp, shash, cfg, seed, tasks, resume, force)
-    with run_lock(out, "train-reference"):
-        return _train_locked(tasks, sp, shash, layout, cfg, seed, out, device=device, resume=resume, force=force,
-                             on_epoch=on_epoch, on_task=on_task)
+    inputs = check_run_inputs(task, split, config, device=device, seed=seed)
+    out = check_run_place(inputs, out, resume=resume, force=force)
+    return run_checked(inputs, out, resume=resume, force=force, on_epoch=on_epoch, on_task=on_task)
 
 
 def _train_locked(
     tasks: tuple[Task, ...], sp: Split, shash: str, layout: FeatureLayout, cfg: ModelsConfig, seed: int, out: Path, *,
     device: str, resume: bool, force: bool, on_epoch: Callable[[str, EpochLog, int, int], None] | None,
-    on_task: Callable[[str, int, int], None] | None,
+    on_task: Callable[[str, int, int], None] | None, source: ConfigSource | None = None,
 ) -> TrainedRun:
     previous = _check_existing(out, sp, shash, cfg, seed, tasks, resume, force)  # again: the folder is ours now
     try:
@@ -314,7 +396,7 @@ def _train_locked(
         split=SplitRef(path=str(sp.path.resolve()), name=sp.manifest.name, sha256=shash,
                        test_participants=list(sp.manifest.test.participants),
                        dataset_manifest_sha256=sp.manifest.dataset.manifest_sha256),
-        seed=seed, device=device, joints=list(layout.joint_names), T=layout.T,
+        seed=seed, device=device, joints=list(layout.joint_names), T=layout.T, config_source=source,
         checkpoints={t: CHECKPOINTS[t] for t in TASKS if t in all_tasks},
     )
     atomic_write_text(out / CONFIG_JSON, config_json(cfg) + "\n")
