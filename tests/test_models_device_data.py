@@ -201,10 +201,10 @@ def test_device_batches_equal_the_naive_oracle(ds, sp, task, compute) -> None:
 
 # --- memory ----------------------------------------------------------------------------------
 def test_memory_a_split_needs_and_the_fit_decision(sp, monkeypatch) -> None:
-    assert frame_bytes(29) == 1097 and frame_bytes(69) == 2537
+    assert frame_bytes(29) == 1321 and frame_bytes(69) == 2761 and frame_bytes(29, "timing") == 1116
     s = sp.manifest.train
     for task in ("trajectory", "rot", "timing"):
-        want = s.n_frames * frame_bytes(29) + s.windows[task] * device_data.WINDOW_BYTES[task]
+        want = s.n_frames * frame_bytes(29, task) + s.windows[task] * device_data.WINDOW_BYTES[task]
         assert split_device_bytes(sp, "train", task) == want
     assert fits_device(1 << 50, "cpu")  # the host holds them (as the memory maps' pages would)
     gib = 1 << 30

@@ -60,9 +60,10 @@ __all__ = [
 
 Side = Literal["train", "test"]
 
-#: Device bytes per frame besides the human features: robot (3 float32), canonical frame
-#: ``[o_x, o_y, o_z, cos yaw, sin yaw]`` (5 float64), state (int8).
-FRAME_FIXED_BYTES = 3 * 4 + 5 * 8 + 1
+#: Device bytes per frame besides the human features ``(J, 9)`` float32, per task: the robot
+#: (3 float32, not for timing), the frame table (float64: 9 for the frame, 12 + 12 for the robot's
+#: maps into and out of it, not for timing) and the state (int8, trajectory only).
+FRAME_FIXED_BYTES = {"trajectory": 3 * 4 + 33 * 8 + 1, "rot": 3 * 4 + 33 * 8, "timing": 9 * 8}
 #: Device bytes per window of a task: its row (int64) and a ROT target (6 float32) or a timing
 #: label (float32).
 WINDOW_BYTES = {"trajectory": 8, "rot": 8 + 6 * 4, "timing": 8 + 4}
@@ -72,10 +73,11 @@ HEADROOM_FRACTION = 0.25
 MIN_HEADROOM = 1 << 30
 
 
-def frame_bytes(joints: int) -> int:
-    """Device bytes of one frame of a side's arrays at ``joints`` joints: ``36 J + 53`` (human
-    ``(J, 9)`` float32 and :data:`FRAME_FIXED_BYTES`): 1,097 at J = 29, 2,537 at J = 69."""
-    return HUMAN_CHANNELS * 4 * joints + FRAME_FIXED_BYTES
+def frame_bytes(joints: int, task: str = "trajectory") -> int:
+    """Device bytes one frame of a side's arrays takes for ``task`` at ``joints`` joints: ``36 J``
+    for the human features and :data:`FRAME_FIXED_BYTES`; for the trajectory task 1,321 at
+    J = 29 and 2,761 at J = 69."""
+    return HUMAN_CHANNELS * 4 * joints + FRAME_FIXED_BYTES[task]
 
 
 def split_device_bytes(split: Split, side: Side, task: str) -> int:
@@ -83,7 +85,7 @@ def split_device_bytes(split: Split, side: Side, task: str) -> int:
     side's arrays (:func:`frame_bytes`) and the task's windows (:data:`WINDOW_BYTES`)."""
     s = split.manifest.side(side)
     joints = len(split.manifest.options.joints)
-    return s.n_frames * frame_bytes(joints) + s.windows.get(task, 0) * WINDOW_BYTES[task]
+    return s.n_frames * frame_bytes(joints, task) + s.windows.get(task, 0) * WINDOW_BYTES[task]
 
 
 def fits_device(nbytes: int, device: torch.device | str) -> bool:
@@ -100,12 +102,28 @@ def fits_device(nbytes: int, device: torch.device | str) -> bool:
 #: The human windows' arithmetic unless a source is told otherwise (see the module docstring).
 DEFAULT_COMPUTE = torch.float64
 
+#: Columns of the frame table: ``[cos yaw, sin yaw, 1, o (3), R^T o (3)]``, then (with a robot
+#: group) the robot's map into the frame, ``M / std`` row-major (9) and its bias (3), and out of
+#: it, ``std M^T`` (9) and its bias (3); ``v @ M = R_yaw^T v`` for row vectors.
+_FRAME, _ROBOT_IN, _ROBOT_OUT = slice(0, 9), slice(9, 21), slice(21, 33)
 
-def _frames64(canon: NDArray) -> NDArray[np.float64]:
-    """``(N, 5)`` float64 ``[o_x, o_y, o_z, cos yaw, sin yaw]`` of ``(N, 4)`` canonical frames
-    (numpy's ``cos`` and ``sin`` of the float64 yaw, as ``split.features`` takes them)."""
-    c = np.asarray(canon, dtype=np.float64)
-    return np.concatenate([c[:, :3], np.cos(c[:, 3:4]), np.sin(c[:, 3:4])], axis=1)
+
+def _frame_table(canon: NDArray, robot: tuple[NDArray, NDArray] | None) -> NDArray[np.float64]:
+    """``(N, 9)`` or ``(N, 33)`` float64 frame table (:data:`_FRAME` ...) of ``(N, 4)``
+    canonical frames and a robot group's ``(mean, std)``; numpy's float64 ``cos`` and ``sin`` of
+    the yaw, as ``split.features`` takes them."""
+    c64 = np.asarray(canon, dtype=np.float64)
+    n = len(c64)
+    o, c, s = c64[:, :3], np.cos(c64[:, 3]), np.sin(c64[:, 3])
+    m = np.zeros((n, 3, 3))
+    m[:, 0, 0], m[:, 0, 2], m[:, 1, 1], m[:, 2, 0], m[:, 2, 2] = c, s, 1.0, -s, c
+    t = np.einsum("ni,nij->nj", o, m)  # R^T o
+    parts = [c[:, None], s[:, None], np.ones((n, 1)), o, t]
+    if robot is not None:
+        mean, std = (np.asarray(a, dtype=np.float64).reshape(3) for a in robot)
+        w = m.transpose(0, 2, 1)
+        parts += [(m / std).reshape(n, 9), -(t + mean) / std, (std[:, None] * w).reshape(n, 9), mean @ w + o]
+    return np.concatenate(parts, axis=1)
 
 
 def _swap_xz(v: Tensor, out: Tensor | None = None) -> Tensor:
@@ -117,73 +135,47 @@ def _swap_xz(v: Tensor, out: Tensor | None = None) -> Tensor:
     return out
 
 
-def _rotations(fr: Tensor) -> Tensor:
-    """``(..., 3, 3)`` float64 ``M`` with ``v @ M = R_yaw^T v`` for row vectors, from frames
-    ``fr (..., 5)`` (``M.mT`` maps back: ``R_yaw v``)."""
-    c, s = fr[..., 3], fr[..., 4]
-    zero, one = torch.zeros_like(c), torch.ones_like(c)
-    return torch.stack([c, zero, s, zero, one, zero, -s, zero, c], dim=-1).unflatten(-1, (3, 3))
-
-
-@dataclass(frozen=True)
-class _Affine:
-    """``z = p @ m + bias`` per sample: ``m (..., 3, 3)``, ``bias (..., 1, 3)`` float64."""
-
-    m: Tensor
-    bias: Tensor
-
-    def __call__(self, p: Tensor) -> Tensor:
-        """``p (..., F, 3)`` -> float32 ``(..., F, 3)``."""
-        lead = self.m.shape[:-2]
-        flat = p.to(torch.float64).reshape(-1, p.shape[-2], 3)
-        out = torch.baddbmm(self.bias.reshape(-1, 1, 3), flat, self.m.reshape(-1, 3, 3))
-        return out.view(*lead, p.shape[-2], 3).to(torch.float32)
-
-
-class _RobotNorm:
-    """A 3-vector normalisation group (float64 on the device) and the per-frame affine maps of
-    world points to z-scored canonical ones (``to_canonical_points`` then ``Split.normalize``)
-    and back (``Split.denormalize`` then ``to_world_points``)."""
-
-    def __init__(self, mean: NDArray, std: NDArray, device: torch.device) -> None:
-        self.mean = torch.as_tensor(np.asarray(mean, dtype=np.float64).reshape(3), device=device)
-        self.std = torch.as_tensor(np.asarray(std, dtype=np.float64).reshape(3), device=device)
-
-    def canonical(self, fr: Tensor, rot: Tensor | None = None) -> _Affine:
-        """World -> z-scored canonical in frames ``fr (..., 5)`` (``rot``: their ``_rotations``)."""
-        m = (_rotations(fr) if rot is None else rot) / self.std
-        return _Affine(m, (-(fr[..., None, :3] @ m) - self.mean / self.std))
-
-    def world(self, fr: Tensor, rot: Tensor | None = None) -> _Affine:
-        """Z-scored canonical in frames ``fr`` -> world."""
-        r = (_rotations(fr) if rot is None else rot).mT
-        return _Affine(self.std[:, None] * r, (self.mean @ r)[..., None, :] + fr[..., None, :3])
+def _affine(table: Tensor, p: Tensor) -> Tensor:
+    """``p @ m + bias`` float32 for ``p (..., F, 3)`` and maps ``table (..., 12)`` (``m``
+    row-major, then ``bias``), in float64."""
+    lead = table.shape[:-1]
+    t = table.reshape(-1, 12)
+    out = torch.baddbmm(t[:, None, 9:], p.to(torch.float64).reshape(-1, p.shape[-2], 3), t[:, :9].view(-1, 3, 3))
+    return out.view(*lead, p.shape[-2], 3).to(torch.float32)
 
 
 class _HumanNorm:
-    """A human normalisation group (float64 ``(C,)``, ``C = 9 J`` channels: 3 3-vectors a
-    joint) with the rotation about the up axis written elementwise: ``R_yaw^T v = a * v + b *
-    swap_xz(v)``, ``a = [c, 1, c]`` and ``b = [-s, 0, s]`` per 3-vector."""
+    """A human normalisation group on the device as the constants of the kernel, float64 over
+    ``C = 9 J`` channels (3 3-vectors a joint): ``R_yaw^T v = a * v + b * swap_xz(v)`` with ``a =
+    [c, 1, c]``, ``b = [-s, 0, s]`` per 3-vector, so the z-score of ``R^T v - o`` is ``A * v + B *
+    swap_xz(v) - ...`` for ``A = a / std``, ``B = b / std``; every per-frame vector is a product of
+    the frame table's first columns with a constant matrix."""
 
     def __init__(self, mean: NDArray, std: NDArray, device: torch.device) -> None:
-        self.mean = torch.as_tensor(np.asarray(mean, dtype=np.float64).reshape(-1), device=device)
-        self.std = torch.as_tensor(np.asarray(std, dtype=np.float64).reshape(-1), device=device)
-        self.inv = 1.0 / self.std
-        k = self.mean.numel() // 3
-        self.xz = torch.tensor([1.0, 0.0, 1.0], dtype=torch.float64, device=device).repeat(k)
-        self.y = 1.0 - self.xz
-        self.sign = torch.tensor([-1.0, 0.0, 1.0], dtype=torch.float64, device=device).repeat(k)
-        pos = torch.zeros(k // 3, HUMAN_CHANNELS, dtype=torch.float64, device=device)
-        pos[:, :3] = 1.0
-        self.pos = pos.reshape(-1)  # 1 at the position channels
+        m = np.asarray(mean, dtype=np.float64).reshape(-1)
+        inv = 1.0 / np.asarray(std, dtype=np.float64).reshape(-1)
+        C = len(m)
+        xz, sign = np.tile([1.0, 0.0, 1.0], C // 3), np.tile([-1.0, 0.0, 1.0], C // 3)
+        y = 1.0 - xz
+        pos = [np.tile(np.eye(HUMAN_CHANNELS)[i], C // HUMAN_CHANNELS) for i in range(3)]  # o_x, o_y, o_z
 
-    def rotation(self, fr: Tensor) -> tuple[Tensor, Tensor]:
-        """``(a, b)``, each ``fr.shape[:-1] + (C,)`` float64, of ``R_yaw^T``."""
-        return torch.addcmul(self.y, fr[..., 3:4], self.xz), fr[..., 4:5] * self.sign
+        def swap(v: NDArray) -> NDArray:
+            out = np.zeros_like(v)
+            out[..., 0::3], out[..., 2::3] = v[..., 2::3], v[..., 0::3]
+            return out
 
-    def origin(self, fr: Tensor) -> Tensor:
-        """``fr``'s origin at the position channels, 0 elsewhere: ``fr.shape[:-1] + (C,)``."""
-        return fr[..., :3].repeat(*([1] * (fr.dim() - 1)), self.mean.numel() // 3) * self.pos
+        zero = np.zeros(C)
+        # the world reference H = R m + o: rows for [c, s, 1, o, R^T o]
+        ref = np.stack([m * xz, -sign * swap(m), m * y, *pos, zero, zero, zero])
+        # [A | B] = c [inv_xz | 0] + s [0 | inv_sign] + [inv_y | 0]
+        ab = np.zeros((9, 2 * C))
+        ab[0, :C], ab[1, C:], ab[2, :C] = inv * xz, inv * sign, inv * y
+        t = lambda a: torch.as_tensor(a, dtype=torch.float64, device=device)  # noqa: E731
+        self.C = C
+        self.ref, self.ab = t(ref), t(ab)
+        self.origin = t(np.stack([inv * p for p in pos]))  # (3, C): R^T o at the position channels, z-scaled
+        self.inv_xz, self.inv_y, self.inv_sign = t(inv * xz), t(inv * y), t(inv * sign)
+        self.shift0 = t(-m * inv)
 
 
 @dataclass
@@ -205,8 +197,8 @@ class _HumanKernel:
     ``z = (R^T (h - o) - m) / std`` is computed as ``shift + a * (h - H) + b * swap_xz(h - H)``
     where ``H = R_0 m + o_0`` (the feature means put in the world by the first frame served,
     rounded to float32) and ``shift`` is the float64 z-score of ``H``. ``h - H`` is exact in
-    float32 for the near-constant features, and every float32 term is of the size of a z-score
-    there, so float32 loses only its own rounding of them. Work buffers are kept between calls.
+    float32 for the features that hardly vary, the ones a tiny std magnifies. Work buffers are
+    kept between calls.
     """
 
     def __init__(self, norm: _HumanNorm, joints: int, compute: torch.dtype) -> None:
@@ -222,26 +214,26 @@ class _HumanKernel:
         n = int(np.prod(shape))
         b = self._buffers.get(name)
         if b is None or b.numel() < n or b.dtype != dtype:
-            b = self._buffers[name] = torch.empty(n, dtype=dtype, device=self.norm.mean.device)
+            b = self._buffers[name] = torch.empty(n, dtype=dtype, device=self.norm.ref.device)
         return b[:n].view(shape)
 
     def centre(self, h: Tensor, fr: Tensor) -> _Centred:
-        """Centre ``h (B, F, C)`` (float32 world frames, a work buffer of this kernel or any
-        tensor) for the canonical frames ``fr (B, n, 5)``."""
-        n, dt = self.norm, self.compute
-        a0, b0 = n.rotation(fr[:, 0])
-        mean = n.mean.expand_as(a0)
-        ref = (torch.addcmul(mean * a0, _swap_xz(mean), b0, value=-1.0) + n.origin(fr[:, 0])).to(torch.float32)
-        v = ref.to(torch.float64)[:, None] - n.origin(fr)  # (B, n, C): H less each frame's origin
-        a, b = n.rotation(fr)
-        shift = (torch.addcmul(v * a, _swap_xz(v), b) - n.mean) / n.std
+        """Centre ``h (B, F, C)`` (float32 world frames) for the canonical frames ``fr (B, n, 9)``
+        (the frame table's first columns)."""
+        n, dt, C = self.norm, self.compute, self.norm.C
+        ref = (fr[:, 0] @ n.ref).to(torch.float32)  # (B, C): the reference h is centred on
+        r64 = ref.to(torch.float64)
+        pqy = torch.stack([r64 * n.inv_xz, _swap_xz(r64) * n.inv_sign, torch.addcmul(n.shift0, r64, n.inv_y)], 1)
+        # shift_j = c_j P + s_j Q + Y - z-scaled R_j^T o_j at the position channels
+        shift = torch.baddbmm(fr[..., 6:9] @ n.origin, fr[..., :3], pqy, beta=-1.0)
+        ab = (fr @ n.ab).to(dt)
         d = self.buffer("d", tuple(h.shape), dt)
         if dt == h.dtype:
             torch.sub(h, ref[:, None], out=d)
         else:
-            d.copy_(h).sub_(ref.to(dt)[:, None])  # exact: a float32 difference fits in float64
+            d.copy_(h).sub_(ref.to(dt)[:, None])  # exact: the difference of two float32 fits a float64
         sd = _swap_xz(d, self.buffer("sd", tuple(h.shape), dt))
-        return _Centred(d, sd, (a * n.inv).to(dt), (b * n.inv).to(dt), shift.to(dt))
+        return _Centred(d, sd, ab[..., :C], ab[..., C:], shift.to(dt))
 
     def window(self, c: _Centred, j: int, first: int, frames: int) -> Tensor:
         """The z-scored window ``(B, frames, J, 9)`` float32 (a new tensor) of centred frames
@@ -299,12 +291,19 @@ class _Store:
 
 
 def _side_store(split: Split, side: Side, task: str, device: torch.device, resident: bool | None,
-                extra: dict[str, NDArray]) -> _Store:
+                robot: str | None, extra: dict[str, NDArray]) -> _Store:
+    """The side's arrays for ``task``: human, the frame table (with the ``robot`` group's maps),
+    robot and state where the task reads them, and ``extra`` per-window arrays."""
     arr = split.arrays(side)
     n = len(arr.human)
-    arrays: dict[str, NDArray] = {"human": np.asarray(arr.human, dtype=np.float32).reshape(n, -1),
-              "robot": np.asarray(arr.robot, dtype=np.float32), "frames": _frames64(arr.canon),
-              "state": np.asarray(arr.state, dtype=np.int8), **extra}
+    arrays: dict[str, NDArray] = {
+        "human": np.asarray(arr.human, dtype=np.float32).reshape(n, -1),
+        "frame": _frame_table(arr.canon, None if robot is None else split.stats(robot)), **extra,
+    }
+    if robot is not None:
+        arrays["robot"] = np.asarray(arr.robot, dtype=np.float32)
+    if task == "trajectory":
+        arrays["state"] = np.asarray(arr.state, dtype=np.int8)
     if resident is None:
         resident = fits_device(split_device_bytes(split, side, task), device)
     return _Store(arrays, device, resident)
@@ -319,7 +318,7 @@ def _layout(split: Split) -> FeatureLayout:
 class _Rollout:
     """What steps ``k0 .. k0 + n - 1`` of one batch of starts share, gathered at once: the
     union of their windows (human centred; robot in the world, and z-scored in each step's
-    frame), the steps' frames ``(B, n, 5)``, rotations and next states ``(B, n)``."""
+    frame), the steps' frame tables ``(B, n, 33)`` and next states ``(B, n)``."""
 
     idx: Tensor
     version: int
@@ -329,7 +328,6 @@ class _Rollout:
     robot_world: Tensor  # (B, 2T + n - 1, 3)
     robot: Tensor  # (B, n, 2T, 3)
     frames: Tensor
-    rotations: Tensor  # (B, n, 3, 3)
     state: Tensor
 
     def holds(self, idx: Tensor, step_k: int) -> bool:
@@ -344,8 +342,9 @@ class DeviceTrajectorySource:
     The steps of a rollout share most of their frames: ``seed_history`` gathers the frames of
     ``steps`` steps (default: the split's ``l``) of its starts at once, and the batches of the
     same ``idx`` (the same tensor, unchanged) are cut from them; any other batch gathers its own
-    step's frames. ``resident``: keep the arrays on the device (``None``: when :func:`fits_device`);
-    ``compute``: the human windows' arithmetic (``None``: :data:`DEFAULT_COMPUTE`).
+    step's frames. ``resident``: keep the arrays on the device (``None``: when
+    :func:`fits_device`); ``compute``: the human windows' arithmetic (``None``:
+    :data:`DEFAULT_COMPUTE`).
     """
 
     def __init__(self, split: Split, side: Side = "train", device: torch.device | str = "cpu", *,
@@ -358,12 +357,11 @@ class DeviceTrajectorySource:
         self.steps = self.rollout if steps is None else steps
         if not 1 <= self.steps <= self.rollout:
             raise ValueError(f"steps {self.steps} outside 1..{self.rollout} (the split's l)")
-        self._store = _side_store(split, side, "trajectory", self.device, resident, {})
+        self._store = _side_store(split, side, "trajectory", self.device, resident, "trajectory.robot", {})
         self.index_device = self._store.index_device
         self.resident = self._store.resident
         rows = np.asarray(split.task_rows("trajectory", side), dtype=np.int64)
-        self._rows0 = torch.from_numpy(rows).to(self.index_device)
-        self._rnorm = _RobotNorm(*split.stats("trajectory.robot"), self.device)
+        self._rows0 = torch.from_numpy(rows.copy()).to(self.index_device)
         self._human = _HumanKernel(_HumanNorm(*split.stats("trajectory.human"), self.device), self.layout.J,
                                    DEFAULT_COMPUTE if compute is None else compute)
         self._cache: _Rollout | None = None
@@ -382,14 +380,13 @@ class DeviceTrajectorySource:
         union = (rows[:, None] + torch.arange(1 - T, T + n, device=dev)).reshape(-1)
         steps = (rows[:, None] + torch.arange(n, device=dev)).reshape(-1)
         into = {"human": self._human.buffer("h", (B * F, self.layout.D_h), torch.float32)} if self.resident else None
-        h, r, fr, st = self._store.take([("human", union), ("robot", union), ("frames", steps),
-                                         ("state", steps + 1)], into)
-        fr = fr.view(B, n, 5)
-        rot = _rotations(fr)
+        h, r, fr, st = self._store.take([("human", union), ("robot", union), ("frame", steps), ("state", steps + 1)],
+                                        into)
+        fr = fr.view(B, n, -1)
         r = r.view(B, F, ROBOT_CHANNELS)
         windows = r.unfold(1, 2 * T, 1).transpose(-1, -2)  # (B, n, 2T, 3)
-        return _Rollout(idx, idx._version, k0, n, self._human.centre(h.view(B, F, -1), fr), r,
-                        self._rnorm.canonical(fr, rot)(windows), fr, rot, st.view(B, n).to(torch.int64))
+        return _Rollout(idx, idx._version, k0, n, self._human.centre(h.view(B, F, -1), fr[..., _FRAME]), r,
+                        _affine(fr[..., _ROBOT_IN], windows), fr, st.view(B, n).to(torch.int64))
 
     def _rollout(self, idx: Tensor, step_k: int, *, whole: bool = False) -> _Rollout:
         """The frames of step ``step_k`` of ``idx``: the cached ones, else gathered for this step
@@ -416,7 +413,7 @@ class DeviceTrajectorySource:
             want = (len(robot), T, ROBOT_CHANNELS)
             if tuple(robot_history.shape) != want:
                 raise ValueError(f"robot_history has shape {tuple(robot_history.shape)}, expected {want}")
-            past_robot = self._rnorm.canonical(c.frames[:, j], c.rotations[:, j])(robot_history.to(self.device))
+            past_robot = _affine(c.frames[:, j, _ROBOT_IN], robot_history.to(self.device))
         return {
             "past_human": human[:, :T], "past_robot": past_robot, "future_human": human[:, T:],
             "future_robot": robot[:, T:], "state": c.state[:, j], "target": robot[:, T],
@@ -426,11 +423,10 @@ class DeviceTrajectorySource:
         self._check_step(step_k)
         c = self._cache
         if c is not None and c.holds(idx, step_k):
-            m = self._rnorm.world(c.frames[:, step_k - c.k0], c.rotations[:, step_k - c.k0])
+            fr = c.frames[:, step_k - c.k0]
         else:
-            (fr,) = self._store.take([("frames", self._rows0[idx.to(self.index_device)] + step_k)])
-            m = self._rnorm.world(fr)
-        return m(robot.to(self.device)[:, None])[:, 0]
+            (fr,) = self._store.take([("frame", self._rows0[idx.to(self.index_device)] + step_k)])
+        return _affine(fr[:, _ROBOT_OUT], robot.to(self.device)[:, None])[:, 0]
 
 
 def _window_targets(split: Split, side: Side, task: str, rows: NDArray[np.int64]) -> dict[str, NDArray]:
@@ -468,12 +464,12 @@ class DeviceWindowSource:
         self.layout = _layout(split)
         rows = np.asarray(split.task_rows(task, side), dtype=np.int64)
         self._n = len(rows)
-        self._store = _side_store(split, side, task, self.device, resident, _window_targets(split, side, task, rows))
+        self._store = _side_store(split, side, task, self.device, resident, "rot.robot" if task == "rot" else None,
+                                  _window_targets(split, side, task, rows))
         self.index_device = self._store.index_device
         self.resident = self._store.resident
-        self._rows0 = torch.from_numpy(rows).to(self.index_device)
+        self._rows0 = torch.from_numpy(rows.copy()).to(self.index_device)
         self._span = torch.arange(1 - self.layout.T, 1, device=self.index_device)
-        self._rnorm = _RobotNorm(*split.stats("rot.robot"), self.device) if task == "rot" else None
         self._human = _HumanKernel(_HumanNorm(*split.stats(f"{task}.human"), self.device), self.layout.J,
                                    DEFAULT_COMPUTE if compute is None else compute)
 
@@ -487,14 +483,14 @@ class DeviceWindowSource:
         B = len(rows)
         frames = (rows[:, None] + self._span).reshape(-1)
         into = {"human": self._human.buffer("h", (B * T, self.layout.D_h), torch.float32)} if self.resident else None
-        if self._rnorm is None:
-            h, fr, label = self._store.take([("human", frames), ("frames", rows), ("label", i)], into)
+        if self.task == "timing":
+            h, fr, label = self._store.take([("human", frames), ("frame", rows), ("label", i)], into)
             return {"human": self._windows(h, fr), "label": label}
-        h, r, fr, target = self._store.take([("human", frames), ("robot", frames), ("frames", rows), ("target", i)],
+        h, r, fr, target = self._store.take([("human", frames), ("robot", frames), ("frame", rows), ("target", i)],
                                             into)
-        return {"human": self._windows(h, fr), "robot": self._rnorm.canonical(fr)(r.view(B, T, ROBOT_CHANNELS)),
+        return {"human": self._windows(h, fr), "robot": _affine(fr[:, _ROBOT_IN], r.view(B, T, ROBOT_CHANNELS)),
                 "target": target}
 
     def _windows(self, h: Tensor, fr: Tensor) -> Tensor:
         T = self.layout.T
-        return self._human.window(self._human.centre(h.view(len(fr), T, -1), fr[:, None]), 0, 0, T)
+        return self._human.window(self._human.centre(h.view(len(fr), T, -1), fr[:, None, _FRAME]), 0, 0, T)
