@@ -47,8 +47,9 @@ def ds(synthetic, tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def default_split(ds) -> Path:
-    """A split with ``hands-data split``'s defaults (T 25, l 10, stride 1), made by the CLI."""
-    r = _cli("split", ds, "--name", "main")
+    """A split with ``hands-data split``'s window, rollout and stride (T 25, l 10, stride 1), made
+    by the CLI (one test couple: the dataset has two)."""
+    r = _cli("split", ds, "--name", "main", "--test-couples", "1")
     assert r.exit_code == 0, r.output
     return ds / "splits" / "main"
 

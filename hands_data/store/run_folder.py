@@ -667,6 +667,10 @@ def loss_figure(log: pd.DataFrame) -> Figure | None:
         ax.set_xlabel("epoch")
         ax.set_ylabel(ylabel, fontsize=8)
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        if d["epoch"].nunique() == 1:  # one epoch: one tick, not a float axis around it
+            e = int(d["epoch"].iloc[0])
+            ax.set_xticks([e])
+            ax.set_xlim(e - 0.5, e + 0.5)
         ax.set_yscale("log" if (d["loss"] > 0).all() else "linear")
         ax.grid(alpha=0.3)
         ax.legend()
