@@ -228,16 +228,17 @@ def _models(m: _Models, sp: Split, traj: DeviceTrajectorySource, starts: list[to
                        "timing-only": tim_only, "timing-full": tim_full}, args.repeat)
     counted: dict[str, tuple[float, int]] = {}
 
-    def count(name: str, fn: Callable[[], object]) -> None:
+    def count(name: str, fn: Callable[[], object], updates: int = 1) -> None:
         with FlopCounterMode(display=False) as fc:
             fn()
         with _CountOps() as ops:
             fn()
-        counted[name] = (float(fc.get_total_flops()), ops.n)
+        counted[name] = (float(fc.get_total_flops()) / updates, round(ops.n / updates))
 
-    # an update as the epoch loop runs it: the step's batch and the update (the model's forward,
-    # backward and Adam step); the rollout's history bookkeeping is in the data path above
-    count("svae", lambda: svae_step(m.svae, opt_s, traj.batch(starts[1], 1, None), 0.1, gen))
+    # updates as the epoch loop runs them: the batches, the model's forward, backward and Adam
+    # step and, for the SVAE and the LC, a whole rollout's bookkeeping, divided by its l updates
+    count("svae", lambda: rollout_train(traj, starts[1], L, 0.5, gen,
+                                        lambda b: svae_step(m.svae, opt_s, b, 0.1, gen)), L)
     count("rot", lambda: rot_step(m.rot, opt_r, rot_src.batch(rot_idx[0]), 0.1, gen))
     count("timing", lambda: timing_step(m.timing, opt_t, tim_src.batch(tim_idx[0])))
     freeze(m.svae)
@@ -260,7 +261,9 @@ def _models(m: _Models, sp: Split, traj: DeviceTrajectorySource, starts: list[to
               f"{statistics.median(f) / statistics.median(a):.3f}")
     print(f"  lc, KL only (model-only)       {_ms(times['lc-kl-only'])}")
 
-    count("lc", lambda: lc_step(m.svae, m.lc, opt_l, traj.batch(starts[1], 1, None), with_rec=True, generator=gen))
+    count("lc", lambda: rollout_train(traj, starts[1], L, 1.0, gen,
+                                      lambda b: lc_step(m.svae, m.lc, opt_l, b, with_rec=True,  # type: ignore[arg-type, return-value]
+                                                        generator=gen)), L)
     count("lc-kl", lambda: lc_step(m.svae, m.lc, opt_l, traj.batch(starts[1], 0, None), with_rec=False,
                                    generator=gen))
     print("per update (counted)     GFLOP (fwd + bwd)   aten ops")

@@ -194,11 +194,11 @@ class _Centred:
 class _HumanKernel:
     """Human windows: float32 world ``(B, F, J, 9)`` -> canonical, z-scored float32.
 
-    ``z = (R^T (h - o) - m) / std`` is computed as ``shift + a * (h - H) + b * swap_xz(h - H)``
-    where ``H = R_0 m + o_0`` (the feature means put in the world by the first frame served,
-    rounded to float32) and ``shift`` is the float64 z-score of ``H``. ``h - H`` is exact in
-    float32 for the features that hardly vary, the ones a tiny std magnifies. Work buffers are
-    kept between calls.
+    ``z = (R^T (h - o) - m) / std`` is computed as ``shift + a * (h - H) + b * swap_xz(h - H)``.
+    In float64, ``H = 0``. In float32, ``H = R_0 m + o_0`` (the feature means put in the world
+    by the first frame served, rounded to float32) and ``shift`` is the float64 z-score of
+    ``H``: ``h - H`` is then exact for the features that hardly vary, the ones a tiny std
+    magnifies. Work buffers are kept between calls.
     """
 
     def __init__(self, norm: _HumanNorm, joints: int, compute: torch.dtype) -> None:
@@ -221,19 +221,20 @@ class _HumanKernel:
         """Centre ``h (B, F, C)`` (float32 world frames) for the canonical frames ``fr (B, n, 9)``
         (the frame table's first columns)."""
         n, dt, C = self.norm, self.compute, self.norm.C
-        ref = (fr[:, 0] @ n.ref).to(torch.float32)  # (B, C): the reference h is centred on
-        r64 = ref.to(torch.float64)
-        pqy = torch.stack([r64 * n.inv_xz, _swap_xz(r64) * n.inv_sign, torch.addcmul(n.shift0, r64, n.inv_y)], 1)
-        # shift_j = c_j P + s_j Q + Y - z-scaled R_j^T o_j at the position channels
-        shift = torch.baddbmm(fr[..., 6:9] @ n.origin, fr[..., :3], pqy, beta=-1.0)
-        ab = (fr @ n.ab).to(dt)
         d = self.buffer("d", tuple(h.shape), dt)
-        if dt == h.dtype:
-            torch.sub(h, ref[:, None], out=d)
+        ab = (fr @ n.ab).to(dt)
+        if dt == torch.float64:  # float64 needs no centring: H = 0, shift_j = -(R_j^T o_j + m) / std
+            d.copy_(h)
+            shift = torch.addmm(n.shift0, fr[..., 6:9].reshape(-1, 3), n.origin, alpha=-1.0).view(fr.shape[0], -1, C)
         else:
-            d.copy_(h).sub_(ref.to(dt)[:, None])  # exact: the difference of two float32 fits a float64
+            ref = (fr[:, 0] @ n.ref).to(torch.float32)  # (B, C): the reference h is centred on
+            r64 = ref.to(torch.float64)
+            pqy = torch.stack([r64 * n.inv_xz, _swap_xz(r64) * n.inv_sign, torch.addcmul(n.shift0, r64, n.inv_y)], 1)
+            # shift_j = c_j P + s_j Q + Y - z-scaled R_j^T o_j at the position channels
+            shift = torch.baddbmm(fr[..., 6:9] @ n.origin, fr[..., :3], pqy, beta=-1.0).to(dt)
+            torch.sub(h, ref[:, None], out=d)
         sd = _swap_xz(d, self.buffer("sd", tuple(h.shape), dt))
-        return _Centred(d, sd, ab[..., :C], ab[..., C:], shift.to(dt))
+        return _Centred(d, sd, ab[..., :C], ab[..., C:], shift)
 
     def window(self, c: _Centred, j: int, first: int, frames: int) -> Tensor:
         """The z-scored window ``(B, frames, J, 9)`` float32 (a new tensor) of centred frames

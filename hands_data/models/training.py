@@ -179,11 +179,10 @@ def epoch_means(losses: Sequence[StepLosses]) -> tuple[float, float | None, floa
     for name in ("loss", "rec", "kl"):
         vals = [getattr(s, name) for s in losses if getattr(s, name) is not None]
         if vals:
-            ts = [v if isinstance(v, Tensor) else torch.tensor(float(v)) for v in vals]
-            dev = ts[0].device
-            cols.append(torch.stack([t.reshape(()).to(dev) for t in ts]).to(torch.float64).mean())
+            ts = [v.detach() if isinstance(v, Tensor) else torch.tensor(float(v)) for v in vals]
+            cols.append(torch.stack(ts).to(torch.float64).mean())  # one kernel a column
             names.append(name)
-    got = dict(zip(names, torch.stack([c.to(cols[0].device) for c in cols]).tolist(), strict=True)) if cols else {}
+    got = dict(zip(names, torch.stack(cols).tolist(), strict=True)) if cols else {}
     return got.get("loss", 0.0), got.get("rec"), got.get("kl")
 
 
