@@ -18,11 +18,11 @@ and :func:`split_device_bytes` say what a split needs.
 Precision. Robot features, ROT targets and the map back to the world are computed in float64,
 as numpy computes them. The human windows, nearly all of the data, are computed in ``compute``
 precision, float64 by default: the batches then equal the numpy batches to the last float32
-bit but for rounding ties (the tests hold them to 1e-6). Either way a window is first centred
+bit but for rounding ties (the tests hold them to 1e-6). In float32 a window is first centred
 on a float32 reference near its values (:class:`_HumanKernel`), which keeps float32 exact on
 the features that hardly vary, whose z-score divides by a std as small as the split's floor
-(1e-5): uncentred float32 is off by 1e-2 there. ``compute=torch.float32`` is two to three times
-faster on the CPU but cannot be exact where the rotation about the up axis mixes a component
+(1e-5): uncentred float32 is off by 1e-2 there. ``compute=torch.float32`` is about twice as
+fast on the CPU but cannot be exact where the rotation about the up axis mixes a component
 of small std with one of large std (the pelvis' own rotation columns: measured 4e-6 off on the
 test split, 1.4e-6 on a T = 25 split), nor where a z-score is large (above 8 one float32 step is
 1e-6); ``benchmarks/bench_train.py`` prints both.
@@ -240,11 +240,15 @@ class _HumanKernel:
         """The z-scored window ``(B, frames, J, 9)`` float32 (a new tensor) of centred frames
         ``first .. first + frames - 1`` in canonical frame ``j``."""
         d, sd = c.d[:, first:first + frames], c.sd[:, first:first + frames]
+        shift, a, b = c.shift[:, j, None], c.a[:, j, None], c.b[:, j, None]
         if self.compute == torch.float32:
-            z = torch.addcmul(c.shift[:, j, None], d, c.a[:, j, None])
-        else:  # in a work buffer, then rounded once into the new float32 window
-            z = torch.addcmul(c.shift[:, j, None], d, c.a[:, j, None], out=self.buffer("z", tuple(d.shape), d.dtype))
-        z.addcmul_(sd, c.b[:, j, None])
+            z = torch.addcmul(shift, d, a)
+            z.addcmul_(sd, b)
+            return z.view(z.shape[0], frames, self.J, HUMAN_CHANNELS)
+        # float64 in a work buffer, rounded once into the new float32 window (on the CPU, doing
+        # this a few samples at a time to keep the buffer in the cache measured no faster)
+        z = torch.addcmul(shift, d, a, out=self.buffer("z", tuple(d.shape), d.dtype))
+        z.addcmul_(sd, b)
         return z.to(torch.float32).view(z.shape[0], frames, self.J, HUMAN_CHANNELS)
 
 
