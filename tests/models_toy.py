@@ -6,10 +6,31 @@ from __future__ import annotations
 import numpy as np
 
 from hands_data.kinematics.rotations import axis_angle_rotmat, rotmat_to_rot6d
+from hands_data.models.config import ModelsConfig
 from hands_data.models.layout import FeatureLayout
 from hands_data.models.sources import NormStats, TakeArrays, TakeTrajectorySource, heading_frames
 
 JOINTS = ("Hips", "Spine", "Head", "RightHand")
+
+#: The training-loop tests' config: every stage and schedule phase in a few epochs on toy takes
+#: (T 5, l 3, batch 16; the smoke preset is sized for the default split's T 25 instead).
+TOY_CONFIG: dict[str, object] = {
+    "common": {"T": 5, "batch": 16, "threads": 1},
+    "svae": {
+        "Z": 4, "hidden": 32, "experts": 3, "gate_hidden": 8, "l": 3,
+        "stage1": {"epochs": 6, "recon_only": 1, "ramp": [1, 3], "lr_decay_start": 3, "beta": 0.1},
+        "stage2": {"epochs": 4, "kl_only": 2, "sampling_p": 1.0, "lr_decay_start": 2},
+        "lc": {"d_model": 16, "heads": 2, "mlp": [32, 32]},
+    },
+    "rot": {"Z": 4, "hidden": [32, 32], "epochs": 3, "beta": 0.1},
+    "timing": {"hidden": [128, 128], "epochs": 5, "threshold": 0.6, "tol_frames": 3},
+    "baseline": {"k_pred": 5, "stop_distance": 0.12, "v_max": 0.6},
+}
+
+
+def toy_config() -> ModelsConfig:
+    """:data:`TOY_CONFIG` as a validated config."""
+    return ModelsConfig.model_validate(TOY_CONFIG)
 
 
 def layout(T: int = 5) -> FeatureLayout:

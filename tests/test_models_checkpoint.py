@@ -23,7 +23,6 @@ from hands_data.models.checkpoint import (  # noqa: E402
     read_checkpoint_meta,
     write_checkpoint,
 )
-from hands_data.models.config import preset  # noqa: E402
 from hands_data.models.layout import FeatureLayout  # noqa: E402
 from hands_data.models.sources import ArrayWindowSource  # noqa: E402
 from hands_data.models.training import (  # noqa: E402
@@ -35,10 +34,10 @@ from hands_data.models.training import (  # noqa: E402
     train_trajectory,
 )
 
-from .models_toy import JOINTS, layout, toy_source  # noqa: E402
+from .models_toy import JOINTS, layout, toy_config, toy_source  # noqa: E402
 
 torch.set_num_threads(1)
-SMOKE = preset("smoke")
+SMOKE = toy_config()  # the old smoke sizes: a few epochs of every phase on toy takes
 
 
 @pytest.fixture(scope="module")

@@ -123,11 +123,13 @@ def test_svae_shapes_and_predict_delta() -> None:
 
 def test_encoder_reconcatenates_the_target_at_every_layer() -> None:
     lay = _layout(4, 5)
-    m = SVAE(lay, preset("smoke").svae)
+    cfg = preset("smoke").svae
+    m = SVAE(lay, cfg)
     C = 5 * lay.D_f
+    H, Z = cfg.hidden, cfg.Z
     assert m.encoder.fc1.in_features == 2 * C
-    assert m.encoder.fc2.in_features == C + 32 and m.encoder.mu.in_features == C + 32
-    assert [layer.weight.shape[1] for layer in m.decoder.layers] == [4 + C, 4 + 32, 4 + 32]
+    assert m.encoder.fc2.in_features == C + H and m.encoder.mu.in_features == C + H
+    assert [layer.weight.shape[1] for layer in m.decoder.layers] == [Z + C, Z + H, Z + H]
 
 
 def test_latent_controller_shapes_and_state_dependence() -> None:

@@ -13,7 +13,6 @@ pytest.importorskip("safetensors", reason="the models extra (safetensors) is not
 import numpy as np  # noqa: E402
 
 from hands_data.errors import CheckpointError, ModelConfigError, OutputExistsError  # noqa: E402
-from hands_data.models.config import preset  # noqa: E402
 from hands_data.models.inference import predict_rot, predict_timing, predict_trajectory  # noqa: E402
 from hands_data.models.layout import FeatureLayout  # noqa: E402
 from hands_data.models.sources import ArrayWindowSource, TakeTrajectorySource  # noqa: E402
@@ -32,11 +31,11 @@ from hands_data.models.training import (  # noqa: E402
     train_trajectory,
 )
 
-from .models_toy import layout, toy_source  # noqa: E402
+from .models_toy import layout, toy_config, toy_source  # noqa: E402
 
 torch.set_num_threads(1)
 
-SMOKE = preset("smoke")
+SMOKE = toy_config()  # the old smoke sizes: a few epochs of every phase on toy takes
 
 
 def _small_source() -> TakeTrajectorySource:

@@ -25,7 +25,7 @@ from typer.testing import CliRunner  # noqa: E402
 from hands_data.cli import commands  # noqa: E402,F401
 from hands_data.cli.app import app  # noqa: E402
 from hands_data.models.checkpoint import read_checkpoint, read_checkpoint_meta  # noqa: E402
-from hands_data.models.config import config_json, preset  # noqa: E402
+from hands_data.models.config import config_json, preset, with_split_keys  # noqa: E402
 from hands_data.split import make_split  # noqa: E402
 from hands_data.store.run_folder import Metrics, RunManifest, json_schemas  # noqa: E402
 
@@ -35,7 +35,7 @@ from .train_data import ROLLOUT, WINDOW  # noqa: E402
 torch.set_num_threads(1)
 pytestmark = pytest.mark.slow
 runner = CliRunner()
-SMOKE_EPOCHS = {"trajectory": 10, "rot": 3, "timing": 5}
+SMOKE_EPOCHS = {"trajectory": 3, "rot": 3, "timing": 5}  # SVAE 1 + LC 2 epochs; ROT; timing
 
 
 @pytest.fixture(scope="module")
@@ -76,7 +76,8 @@ def _weights(run: Path) -> dict[str, dict[str, torch.Tensor]]:
 def test_smoke_run_writes_every_file(data, reference) -> None:
     _, split = data
     run = reference
-    assert (run / "config.json").read_text().strip() == config_json(preset("smoke"))
+    assert (run / "config.json").read_text().strip() == config_json(
+        with_split_keys(preset("smoke"), window=WINDOW, rollout=ROLLOUT))  # T and l resolved from the split
     man = RunManifest.model_validate_json((run / "run.json").read_text())
     assert man.tasks == ["trajectory", "rot", "timing"] and man.T == WINDOW and len(man.joints) == 29
     assert man.split.sha256 and Path(man.split.path) == split.resolve()
@@ -171,7 +172,7 @@ def test_resume_after_sigkill_equals_an_uninterrupted_run(data, reference, tmp_p
     deadline = time.monotonic() + 300
     try:
         while time.monotonic() < deadline and proc.poll() is None:
-            if log.exists() and len(log.read_text().splitlines()) >= 3:  # header + 2 epochs
+            if log.exists() and len(log.read_text().splitlines()) >= 2:  # header + 1 epoch
                 break
             time.sleep(0.02)
         assert proc.poll() is None, "training ended before it could be killed"
@@ -182,7 +183,7 @@ def test_resume_after_sigkill_equals_an_uninterrupted_run(data, reference, tmp_p
             proc.kill()
     meta = read_checkpoint_meta(out / "trajectory.safetensors")
     killed_at = len(meta["log"])
-    assert 2 <= killed_at < SMOKE_EPOCHS["trajectory"]  # killed mid-training
+    assert 1 <= killed_at < SMOKE_EPOCHS["trajectory"]  # killed mid-training
     assert not (out / "rot.safetensors").exists()
 
     r = _cli("train-reference", "all", "--split", split, "--config", "smoke", "--out", out)
@@ -217,8 +218,10 @@ def test_bad_input_is_refused_before_training(data, reference, tmp_path) -> None
     r = _cli("train-reference", "rot", "--split", split, "--config", cfg, "--out", out)
     assert r.exit_code == 2 and "svae.epochz" in r.output and "unknown key" in r.output
     assert not out.exists()
-    r = _cli("train-reference", "rot", "--split", split, "--config", "paper", "--out", out)
-    assert r.exit_code == 2 and "common.T" in r.output
+    t25 = tmp_path / "t25.json"  # a config that sets T, against a split of another window
+    t25.write_text(json.dumps({"preset": "smoke", "common": {"T": 25}}))
+    r = _cli("train-reference", "rot", "--split", split, "--config", t25, "--out", out)
+    assert r.exit_code == 2 and "common.T" in r.output and "t25.json" in r.output.replace("\n", "")
     r = _cli("train-reference", "rot", "--split", split, "--out", out, "--device", "cuda:7")
     if not torch.cuda.is_available():
         assert r.exit_code == 2 and "CUDA" in r.output

@@ -166,9 +166,12 @@ def test_split_and_config_that_cannot_train_are_refused(ds, sp, tmp_path) -> Non
     with pytest.raises(SplitError, match="no trajectory windows") as e:
         check_split_for(only, "trajectory", smoke)
     assert e.value.path == only.path
+    check_split_for(sp, "timing", preset("paper"))  # T and l follow the split: the paper preset sets neither
+    set_t = tmp_path / "t25.json"
+    set_t.write_text(json.dumps({"preset": "paper", "common": {"T": 25}}))
     with pytest.raises(ModelConfigError, match="T = 25") as e2:
-        check_split_for(sp, "timing", preset("paper"))
-    assert e2.value.key == "common.T"
+        check_split_for(sp, "timing", load_config(set_t), config_path=set_t)
+    assert e2.value.key == "common.T" and e2.value.path == set_t
 
     def cfg(over: dict):
         p = tmp_path / "c.json"
