@@ -158,6 +158,19 @@ def test_windows_near_take_edges(made) -> None:
 
 
 # --- batches against a plain computation from the dataset ------------------------------------
+def _pelvis_frame(ds, take: str, f: int) -> tuple[np.ndarray, float]:
+    """The canonical frame of frame ``f``, recomputed: the primary's Hips on the ground plane and
+    the heading of its forward (+Z) axis, with fk_naive."""
+    sk = ds.skeleton(take, "primary")
+    names = sk.joint_names
+    rot = unitquat_to_rotmat(ds.rotations(take, "primary")[f:f + 1].astype(np.float64))
+    w_rot, _ = fk_naive([j.parent for j in sk.joints], rot, np.zeros((len(names), 3)))
+    hips = names.index("Hips")
+    r_h = w_rot[0, hips]
+    o = ds.positions(take, "primary")[f, hips].astype(np.float64) * [1, 0, 1]
+    return o, float(np.arctan2(r_h[0, 2], r_h[2, 2]))
+
+
 def _naive_window(ds, take: str, frames: np.ndarray, t_o: int, joints: list[str]) -> tuple:
     """Human (len(frames), J, 9) and EE (len(frames), 3) in the canonical frame of t_o, with
     fk_naive and explicit matrices."""
@@ -169,12 +182,9 @@ def _naive_window(ds, take: str, frames: np.ndarray, t_o: int, joints: list[str]
     used = sorted(set(frames) | {t_o})
     w_rot, _ = fk_naive(parents, rot[used], np.zeros((len(names), 3)))
     at = {f: k for k, f in enumerate(used)}
-    hips = names.index("Hips")
-    r_h = w_rot[at[t_o], hips]
-    yaw = np.arctan2(r_h[0, 2], r_h[2, 2])
+    o, yaw = _pelvis_frame(ds, take, t_o)
     c, s = np.cos(yaw), np.sin(yaw)
     ry = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
-    o = pos[t_o, hips] * [1, 0, 1]
     idx = [names.index(j) for j in joints]
     out = np.empty((len(frames), len(joints), 9))
     for i, f in enumerate(frames):
@@ -202,7 +212,13 @@ def test_batch_equals_naive_canonical_windows(data, made, task) -> None:
         take, t_o = w.loc[i, "take_id"], int(w.loc[i, "frame"])
         span = np.arange(t_o - T + 1, t_o + (T + 1 if task == "trajectory" else 1))
         human, ee, o, yaw = _naive_window(ds, take, span, t_o, joints)
+        # the data tell the frame of t_o from its neighbours' (the pelvis sways and turns), so a
+        # window canonicalised at the predicted frame instead of the last observed one fails here
+        n = len(ds.positions(take, "primary"))
+        o_next, yaw_next = _pelvis_frame(ds, take, t_o + 1 if t_o + 1 < n else t_o - 1)
+        assert max(np.abs(o_next - o).max(), abs(np.angle(np.exp(1j * (yaw_next - yaw))))) > 1e-4
         np.testing.assert_allclose(raw["origin"][b], o, atol=1e-6)
+        assert abs(np.angle(np.exp(1j * (raw["yaw"][b] - yaw)))) < 1e-6
         if task == "trajectory":
             np.testing.assert_allclose(raw["past_human"][b], human[:T], atol=2e-5)
             np.testing.assert_allclose(raw["future_human"][b], human[T:], atol=2e-5)

@@ -110,7 +110,8 @@ def test_thresholds_are_parameters(data):
 
 def test_dof_table_covers_the_profile_and_agrees_with_scipy(scan, data):
     """107 DoF per role; the range of each rotation DoF is recomputed here with scipy's
-    intrinsic Euler angles in the profile's axis order, from the Parquet file."""
+    intrinsic Euler angles in the profile's axis order, and of each position DoF (the root's)
+    from the positions, from the Parquet file."""
     dof = scan.dof_motion
     for role in ("primary", "robot"):
         assert len(dof[dof["role"] == role]) == CAPTURY69.dof == 107
@@ -119,8 +120,11 @@ def test_dof_table_covers_the_profile_and_agrees_with_scipy(scan, data):
     t = pq.read_table(path)
     names = json.loads(t.schema.metadata[b"hands_data.joint_names"])
     quat = np.array(t.column("rotations").to_pylist(), dtype=np.float64).reshape(t.num_rows, -1, 4)
+    pos = np.array(t.column("positions").to_pylist(), dtype=np.float64).reshape(t.num_rows, -1, 3)
     moving = 0
     for jp in CAPTURY69.joints:
+        # the root's position moves along the floor (it follows the primary's pelvis), 1 cm counts
+        moving += int((np.ptp(pos[:, names.index(jp.name)], axis=0)[: jp.translation_dof] > 0.01).sum())
         if not jp.rotation_axes:
             continue
         order = "".join(jp.rotation_axes) + "".join(a for a in "XYZ" if a not in jp.rotation_axes)
@@ -133,11 +137,14 @@ def test_dof_table_covers_the_profile_and_agrees_with_scipy(scan, data):
             assert rng[k] <= row["max_range"] + 1e-3
     tq = scan.take_quality.set_index(["take_id", "actor"])
     assert tq.loc[(take, "robot"), "moving_dof"] == moving
-    # the robot participant's root never moves (docs/synth.md: same seat, every take), except
-    # in the take where it was pushed into the primary, along the floor
-    root = dof[(dof["role"] == "robot") & (dof["joint"] == "Hips")].set_index("dof")["moving_takes"]
-    assert root.to_dict() == {"Xposition": 1, "Yposition": 0, "Zposition": 1,
-                              "Xrotation": 0, "Yrotation": 0, "Zrotation": 0}
+    # the primary's pelvis sways a few cm and turns up to 15 degrees on the floor, and the robot
+    # participant's root follows it, keeping its seat at the primary's right hip (docs/synth.md):
+    # both roots move along the floor and turn in every take, and never rise, sink or tilt
+    n_takes = int(dof[dof["role"] == "robot"]["takes"].max())
+    for role in ("primary", "robot"):
+        root = dof[(dof["role"] == role) & (dof["joint"] == "Hips")].set_index("dof")["moving_takes"]
+        assert root.to_dict() == {"Xposition": n_takes, "Yposition": 0, "Zposition": n_takes,
+                                  "Xrotation": 0, "Yrotation": n_takes, "Zrotation": 0}, role
 
 
 def test_findings_by_take(scan):

@@ -295,6 +295,47 @@ def test_robot_sits_at_the_primarys_right_hip(session):
     assert np.all(np.abs(wp[:, p.joint_index("LeftToeBase"), 1]) < 0.01)
 
 
+def _heading_deg(rot: np.ndarray) -> np.ndarray:
+    """Heading (degrees about +Y) of the forward (+Z) axis of world rotations ``(F, 3, 3)``."""
+    return np.degrees(np.unwrap(np.arctan2(rot[:, 0, 2], rot[:, 2, 2])))
+
+
+def test_the_pelvis_sways_and_turns_smoothly_on_the_floor(session):
+    """A few cm of sway and up to about 15 degrees of turn (on top of the take's placement of up
+    to 5 cm and 5 degrees), smooth, upright, on the floor; read from the written BVH."""
+    for info in session.takes:
+        p = _read_bvh(info.folder / "primary.bvh")
+        hips = p.world_positions()[:, p.joint_index("Hips")]
+        rot = p.world_rotations()[:, p.joint_index("Hips")]
+        sway = np.ptp(hips, axis=0)
+        assert np.all((sway[[0, 2]] > 0.01) & (sway[[0, 2]] < 0.10)), sway  # metres, x and z
+        assert sway[1] < 1e-6  # no bob: the feet stay on the floor
+        assert np.linalg.norm(hips[:, [0, 2]], axis=1).max() < 0.05 + 0.05 * np.sqrt(2)
+        yaw = _heading_deg(rot)
+        assert 3.0 < np.ptp(yaw) < 30.0 and np.abs(yaw).max() < 15.0 + 5.0
+        np.testing.assert_allclose(rot[:, :, 1], np.broadcast_to([0.0, 1.0, 0.0], (p.n_frames, 3)), atol=1e-6)
+        # smooth: slow turns and shifts, no jerks (per frame and per frame squared, 25 Hz)
+        assert np.abs(np.diff(yaw)).max() < 1.0 and np.abs(np.diff(yaw, 2)).max() < 0.1
+        step = np.diff(hips, axis=0)
+        assert np.linalg.norm(step, axis=1).max() < 0.005
+        assert np.linalg.norm(np.diff(step, axis=0), axis=1).max() < 5e-4
+
+
+def test_the_robot_participant_keeps_its_seat_at_the_moving_hip(session):
+    """The robot participant's root follows the primary's pelvis: in the pelvis frame its place
+    and heading stay put while both move in the world."""
+    for info in session.takes:
+        p, r = _read_bvh(info.folder / "primary.bvh"), _read_bvh(info.folder / "robot.bvh")
+        hp, hr = p.world_positions()[:, 0], r.world_positions()[:, 0]
+        rp, rr = p.world_rotations()[:, 0], r.world_rotations()[:, 0]
+        place = np.einsum("fba,fb->fa", rp, hr - hp)  # the robot's root in the primary's pelvis frame
+        turn = np.einsum("fba,fbc->fac", rp, rr)
+        np.testing.assert_allclose(place, np.broadcast_to(place[0], place.shape), atol=1e-6)
+        np.testing.assert_allclose(turn, np.broadcast_to(turn[0], turn.shape), atol=1e-6)
+        assert np.linalg.norm(np.ptp(hr, axis=0)) > 0.02  # while the seat moves in the world
+        assert np.ptp(_heading_deg(rr)) > 3.0
+
+
 # ---- joint limits ---------------------------------------------------------------------------------
 _BY_NAME = {j.name: j for j in CAPTURY69.joints}
 

@@ -1,6 +1,7 @@
 """Both actors' motions for a timeline: the standing primary (placements, the activity's
 oscillation, the claps, arm IK, gaze, fingers) and the seated robot participant who reaches
-for each handover."""
+for each handover; both built in the primary's body frame, which then sways and turns on the
+floor with the primary's pelvis (``_PelvisPath``), taking the robot participant along."""
 
 from __future__ import annotations
 
@@ -51,6 +52,11 @@ _STROKES: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]
 }
 _DEFAULT_STROKE_HZ = {"small": 1.2, "medium": 0.9, "large": 0.5}
 
+# the pelvis path on the floor: peak heading (degrees) and peak shift along the body's x (left)
+# and z (forward) axes (metres), each the sum of a slow and a less slow sinusoid (Hz)
+_PATH_PEAK = ((10.0, 15.0), (0.02, 0.04), (0.015, 0.03))
+_PATH_HZ = ((0.03, 0.08), (0.10, 0.25))
+
 
 def _identity(n_frames: int, n_joints: int) -> NDArray[np.float64]:
     return np.broadcast_to(np.eye(3), (n_frames, n_joints, 3, 3)).copy()
@@ -63,6 +69,36 @@ class Motions:
     primary: Motion
     robot: Motion
     transfer_points: list[tuple[float, float, float]]
+
+
+@dataclass(frozen=True)
+class _PelvisPath:
+    """How the primary's pelvis sways and turns on the floor over a take: a heading (degrees
+    about +Y) and a shift in the floor plane (metres, along the body frame's x and z), each
+    a sum of two sinusoids. Rows of ``amp``/``hz``/``phase`` ``(3, 2)``: heading, x, z; the
+    peak of a row is at most the sum of its amplitudes. The turn is about the vertical through
+    the pelvis (the body frame's origin); there is no vertical shift, so the feet stay on the
+    floor."""
+
+    amp: NDArray[np.float64]
+    hz: NDArray[np.float64]
+    phase: NDArray[np.float64]
+
+    @classmethod
+    def draw(cls, rng: np.random.Generator) -> _PelvisPath:
+        """A seeded path: peaks of 10-15 degrees of heading, 2-4 cm to the side and 1.5-3 cm
+        forward and back (at most 5 cm in all), frequencies 0.03-0.08 and 0.10-0.25 Hz."""
+        peak = np.array([rng.uniform(lo, hi) for lo, hi in _PATH_PEAK])
+        share = rng.uniform(0.4, 1.0, size=(3, 2))
+        hz = np.stack([rng.uniform(lo, hi, size=3) for lo, hi in _PATH_HZ], axis=1)
+        phase = rng.uniform(0.0, 2 * np.pi, size=(3, 2))
+        return cls(amp=peak[:, None] * share / share.sum(axis=1, keepdims=True), hz=hz, phase=phase)
+
+    def at(self, t: np.ndarray) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The turn ``(F, 3, 3)`` and the shift ``(F, 3)`` (body frame) at times ``t`` ``(F,)`` (s)."""
+        s = (np.sin(2 * np.pi * self.hz[None] * t[:, None, None] + self.phase[None]) * self.amp[None]).sum(axis=-1)
+        shift = np.stack([s[:, 1], np.zeros(t.shape[0]), s[:, 2]], axis=-1)
+        return rot_deg("Y", s[:, 0]), shift
 
 
 @dataclass
@@ -124,12 +160,13 @@ _SPINE = ("Spine", "Spine1", "Spine2", "Spine3", "Spine4")
 def make_motions(plan: Timeline, act: Activity, primary: ParticipantSpec, robot: ParticipantSpec,
                  rng: np.random.Generator) -> Motions:
     """Both actors' motions for a timeline; everything is built in the primary's body frame
-    (x left, y up, z forward, floor at y = 0) and placed in the world at the end."""
+    (x left, y up, z forward, floor at y = 0), which at the end follows the primary's pelvis
+    path (a sway and turn on the floor) and the take's placement in the world."""
     period = plan.frame_period_ns / NS_PER_S
     t = np.arange(plan.n_frames) * period
     sp, sr = scaled_skeleton(primary.scale), scaled_skeleton(robot.scale)
 
-    # ---- placement in the world (applied to both roots at the end)
+    # ---- placement in the world (applied to both roots at the end, after the pelvis path)
     yaw0 = rng.uniform(-5.0, 5.0)
     place_rot = rot_deg("Y", yaw0)
     place_pos = np.array([rng.uniform(-0.05, 0.05), 0.0, rng.uniform(-0.05, 0.05)])
@@ -138,19 +175,25 @@ def make_motions(plan: Timeline, act: Activity, primary: ParticipantSpec, robot:
     places = _primary_places(p, act, primary.scale, rng)
     r = _seated_robot(sr, plan, t, places, rng)
     centres, meets_p, meets_r = _meeting_points(plan, act, p, r, places, primary.scale)
-    transfer_points: list[tuple[float, float, float]] = []
-    for m in centres:
-        x, y, z = (float(v) for v in place_rot @ m + place_pos)
-        transfer_points.append((x, y, z))
     palms = _primary_palm_targets(plan, act, t, places, meets_p, primary.scale, rng)
     _primary_arms_gaze_fingers(plan, act, t, p, places, palms, rng)
     _robot_arms_gaze_fingers(plan, t, r, meets_r, palms[0], rng)
 
-    # ---- into the world
-    p.rot[:, 0] = place_rot @ p.rot[:, 0]
-    r.rot[:, 0] = place_rot @ r.rot[:, 0]
-    p_root = p.root @ place_rot.T + place_pos
-    r_root = r.root @ place_rot.T + place_pos
+    # ---- into the world: the body frame follows the pelvis path, then the placement; both
+    # actors move with it, so the robot participant keeps its place at the primary's right hip
+    # (drawn last: the motion in the body frame is the one of the same seed without the path)
+    path = _PelvisPath.draw(rng)
+    turn, shift = path.at(t)
+    to_world = place_rot @ turn  # (F, 3, 3)
+    p.rot[:, 0] = to_world @ p.rot[:, 0]
+    r.rot[:, 0] = to_world @ r.rot[:, 0]
+    p_root = np.einsum("fab,fb->fa", to_world, p.root) + shift @ place_rot.T + place_pos
+    r_root = np.einsum("fab,fb->fa", to_world, r.root) + shift @ place_rot.T + place_pos
+    transfer_points: list[tuple[float, float, float]] = []
+    for h, m in zip(plan.handovers, centres, strict=True):
+        turn_h, shift_h = path.at(np.array([h.transfer]))  # at the transfer instant, between frames
+        x, y, z = (float(v) for v in place_rot @ (turn_h[0] @ m + shift_h[0]) + place_pos)
+        transfer_points.append((x, y, z))
     return Motions(
         primary=make_motion(sp, p.rot, p_root, plan.frame_period_ns, "primary"),
         robot=make_motion(sr, r.rot, r_root, plan.frame_period_ns, "robot"),

@@ -36,7 +36,7 @@ __all__ = [
 
 #: Version of the generator; recorded in ``session.json`` and ``truth.json``. Bump it whenever
 #: the same seed would give different files.
-SYNTH_VERSION = "1.0.0"
+SYNTH_VERSION = "1.1.0"
 GENERATOR_NAME = "hands-data synth"
 
 #: What :func:`~hands_data.synth.write_take` writes for the motion: BVH, FBX or both.
