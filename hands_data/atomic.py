@@ -63,6 +63,8 @@ def atomic_path(final: str | os.PathLike[str], *, fsync: bool = False) -> Iterat
     os.chmod(tmp_path, 0o666 & ~_UMASK)  # mkstemp makes 0600; outputs are shared data
     try:
         yield tmp_path
+        # again: a writer that replaced the temporary (safetensors writes its own, 0600) keeps it shared
+        os.chmod(tmp_path, 0o666 & ~_UMASK)
         if fsync:
             fd = os.open(tmp_path, os.O_RDONLY)
             try:

@@ -87,3 +87,17 @@ def test_snapshot_and_export_mcap_list_the_takes_alike(synthetic) -> None:
         export_dataset_mcap(ds.root, ["nosuch"])
     tail = "no take 'nosuch'; takes: " + ", ".join(ds.take_ids)
     assert str(a.value).endswith(tail) and str(b.value).endswith(tail)
+
+
+def test_a_checkpoint_follows_the_umask_like_every_output(tmp_path) -> None:
+    import os
+
+    torch = pytest.importorskip("torch")
+    from hands_data.models.checkpoint import write_checkpoint
+
+    mask = os.umask(0)
+    os.umask(mask)
+    write_checkpoint(tmp_path / "a.safetensors", {"m": torch.nn.Linear(2, 2)}, {"kind": "x"})
+    (tmp_path / "b.txt").write_text("x")  # what open() gives a file under this umask
+    assert (tmp_path / "a.safetensors").stat().st_mode & 0o777 == (tmp_path / "b.txt").stat().st_mode & 0o777
+    assert (tmp_path / "a.safetensors").stat().st_mode & 0o777 == 0o666 & ~mask
