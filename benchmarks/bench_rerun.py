@@ -9,7 +9,10 @@ processes (wall time, imports included, as a user sees it):
 * ``hands-data convert SRC --out SCRATCH --verify``: every source and output hashed;
 
 * with ``--peer PYTHON``: the same re-run by the ``hands-data`` installed beside another
-  interpreter (say, a checkout of an earlier version), on its own scratch dataset.
+  interpreter (say, a checkout of an earlier version), on its own scratch dataset; with
+  ``--peer CHECKOUT`` (a folder holding ``hands_data/``, e.g. ``git worktree add /tmp/old
+  REV``), by that checkout's package on ``PYTHONPATH`` under this interpreter (both sides then
+  start the CLI the same way, ``python -P -c``, so that the folder it starts in is not on its path).
 
 ``--runs`` times each, alternating, and prints min and median and the ratios against the plain
 re-run. The first re-run after the conversion records the stat cache; it is run once before
@@ -29,14 +32,26 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
-CLI = [str(Path(sys.executable).with_name("hands-data"))]
+
+@dataclass(frozen=True)
+class Cli:
+    """How to start a ``hands-data``: its command words and environment (``None``: this one)."""
+
+    argv: tuple[str, ...]
+    env: dict[str, str] | None = None
 
 
-def run(args: list[str], cli: list[str] = CLI) -> float:
+CLI = Cli((str(Path(sys.executable).with_name("hands-data")),))
+#: The CLI started by this interpreter (the same way for both sides of a checkout peer).
+_CLI_C = (sys.executable, "-P", "-c", "import sys; from hands_data.cli.main import main; sys.exit(main())")
+
+
+def run(args: list[str], cli: Cli = CLI) -> float:
     t0 = time.perf_counter()
-    r = subprocess.run(cli + args, capture_output=True, text=True)
+    r = subprocess.run([*cli.argv, *args], capture_output=True, text=True, env=cli.env)
     dt = time.perf_counter() - t0
     if r.returncode != 0:
         raise SystemExit(f"{' '.join(args)} failed ({r.returncode}):\n{r.stderr[-2000:]}")
@@ -53,34 +68,41 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--keep", action="store_true", help="keep the scratch dataset")
     ap.add_argument("--peer", type=Path, default=None,
-                    help="the python of another install: its hands-data re-runs beside this one")
+                    help="the python of another install, or a checkout (a folder holding hands_data/): "
+                         "its hands-data re-runs beside this one")
     args = ap.parse_args()
     base = Path(tempfile.mkdtemp(prefix="bench-rerun-"))
     scratch = args.scratch or base / "ds"
-    peer_cli = [str(args.peer.with_name("hands-data"))] if args.peer else None
-    print(f"sources {args.src}; dataset {scratch}; {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.1f}")
+    ours, peer_cli = CLI, None
+    if args.peer is not None and (args.peer / "hands_data" / "__init__.py").is_file():
+        path = os.pathsep.join([str(args.peer.resolve()), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+        ours, peer_cli = Cli(_CLI_C), Cli(_CLI_C, dict(os.environ, PYTHONPATH=path))
+    elif args.peer is not None:
+        peer_cli = Cli((str(args.peer.with_name("hands-data")),))
+    print(f"sources {args.src}; dataset {scratch}; {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.1f}"
+          + (f"; peer {args.peer}" if args.peer else ""))
 
-    def converted(cli: list[str], out: Path) -> list[str]:
+    def converted(cli: Cli, out: Path) -> list[str]:
         """The convert arguments for ``out``, converted first when it holds no dataset."""
         conv = ["convert", str(args.src), "--out", str(out), "-j", str(args.workers)]
         if not (out / "dataset.json").is_file():
             t0 = time.perf_counter()
-            r = subprocess.run(cli + conv, capture_output=True, text=True)
+            r = subprocess.run([*cli.argv, *conv], capture_output=True, text=True, env=cli.env)
             if r.returncode != 0:
                 raise SystemExit(r.stderr[-2000:])
-            print(f"first conversion ({cli[0]}): {time.perf_counter() - t0:.1f} s")
+            print(f"first conversion ({'peer' if cli.env else 'today'}): {time.perf_counter() - t0:.1f} s")
         run(conv, cli)  # records the stat cache if not there yet
         return conv
 
     try:
-        plain_args = converted(CLI, scratch)
+        plain_args = converted(ours, scratch)
         peer_args = converted(peer_cli, base / "peer") if peer_cli else None
         times: dict[str, list[float]] = {"re-run (size + mtime)": [], "re-run --verify (sha256)": []}
         if peer_args:
             times["peer re-run"] = []
         for _ in range(args.runs):
-            times["re-run (size + mtime)"].append(run(plain_args))
-            times["re-run --verify (sha256)"].append(run([*plain_args, "--verify"]))
+            times["re-run (size + mtime)"].append(run(plain_args, ours))
+            times["re-run --verify (sha256)"].append(run([*plain_args, "--verify"], ours))
             if peer_args and peer_cli:
                 times["peer re-run"].append(run(peer_args, peer_cli))
         for name, ts in times.items():

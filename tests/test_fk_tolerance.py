@@ -458,7 +458,12 @@ def test_a_dataset_the_previous_checkout_wrote(synthetic, tmp_path: Path, caplog
     env = dict(os.environ, PYTHONPATH=str(prev))
     code = ("import sys; from hands_data.pipeline.conversion import convert; "
             "r = convert(sys.argv[1], sys.argv[2], workers=1); sys.exit(0 if r.ok else 1)")
-    subprocess.run([sys.executable, "-c", code, str(src), str(out)], check=True, env=env, cwd=tmp_path)
+    subprocess.run([sys.executable, "-P", "-c", code, str(src), str(out)], check=True, env=env, cwd=tmp_path)
+    from hands_data._version import __version__
+    from hands_data.store.integrity import read_manifest
+
+    written = read_manifest(out)
+    assert written is not None and written.tool_version != __version__  # the checkout's code wrote it
     old = _frames_values(out)
     assert old and verify_dataset(out) == []
     again = _convert_quietly(src, out, caplog)

@@ -7,7 +7,8 @@ name, the values, then child records closed by an all-zero record. Scalars are `
 ``C`` bool or char (kept as a 1-character ``str``), ``I`` i32, ``F`` f32, ``D`` f64, ``L`` i64; ``S`` string and
 ``R`` raw bytes are length-prefixed; arrays ``f d l i b`` are ``length, encoding (0 raw, 1 zlib), byte_length``
 then the data, decoded with ``np.frombuffer`` (and ``zlib``: the compressed arrays are inflated
-once the records are parsed, in a thread pool for a large file, since zlib releases the GIL).
+once the records are parsed, in a thread pool for a large file where CPUs are idle, since zlib
+releases the GIL).
 
 Every length read from the file is checked against the bytes that are left before it is used,
 and decompressed arrays are bounded by zlib's maximum ratio, so a corrupt or hostile file
@@ -87,14 +88,24 @@ class _Inflate:
             self.problem = f"corrupt zlib array data ({exc})"
 
 
+def _idle_cpus() -> int:
+    """The CPUs this process may use that the 1-minute load average leaves idle (at least 1):
+    on a busy machine the pool costs more CPU (the hand-offs) and gains no time."""
+    try:
+        n = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        n = os.cpu_count() or 1
+    try:
+        idle = n - os.getloadavg()[0]
+    except (AttributeError, OSError):  # no load average (Windows)
+        idle = float(n)
+    return max(1, min(n, round(idle)))
+
+
 def _inflate_all(jobs: list[_Inflate]) -> None:
     """Run every job: in a thread pool (chunks in file order) when there is enough to inflate."""
     total = sum(len(j.payload) for j in jobs)
-    try:
-        n_cpu = len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        n_cpu = os.cpu_count() or 1
-    threads = max(1, min(n_cpu, _MAX_THREADS, len(jobs)))
+    threads = max(1, min(_idle_cpus(), _MAX_THREADS, len(jobs)))
     if threads == 1 or total < _POOL_MIN_BYTES:
         for j in jobs:
             j.run()
