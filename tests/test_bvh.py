@@ -784,7 +784,7 @@ def test_write_is_atomic(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Non
     def boom(*args: object, **kwargs: object) -> None:
         raise OSError("disk full")
 
-    monkeypatch.setattr(bvh_mod.os, "replace", boom)
+    monkeypatch.setattr(os, "replace", boom)
     with pytest.raises(ExportError, match=r"out.bvh: cannot be written \(disk full\)"):
         write_bvh(m, p)
     assert p.read_text() == "old"

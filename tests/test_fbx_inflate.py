@@ -34,7 +34,7 @@ def _values(node: FbxNode) -> list:
 
 def _pooled(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(fbx_binary, "_POOL_MIN_BYTES", 0)
-    monkeypatch.setattr(fbx_binary, "_idle_cpus", lambda: 4)
+    monkeypatch.setattr(fbx_binary, "idle_cpus", lambda limit=None: 4)
 
 
 def test_pool_gives_the_same_document_as_inflating_in_order(good: Path, monkeypatch: pytest.MonkeyPatch) -> None:

@@ -8,13 +8,14 @@ derived handovers and the transcript on the motion clock.
 from __future__ import annotations
 
 import warnings
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Literal, TypeVar
 
 import numpy as np
 
+from hands_data.cpus import idle_cpus
 from hands_data.domain.conventions import Role, SourceUnit
 from hands_data.domain.motion import Motion
 from hands_data.domain.records import ACTOR_NAME_RE, Actor, Take, Utterance
@@ -44,6 +45,7 @@ from hands_data.sync import (
 __all__ = ["assemble_take", "read_motion_file", "read_take_motions"]
 
 T = TypeVar("T")
+R = TypeVar("R")
 
 
 # --- reading -------------------------------------------------------------------------------
@@ -75,14 +77,24 @@ def _pick(motions: Mapping[str, Motion], actor: str | None, path: Path, role: Ro
     return motions[actor]
 
 
+def _each(fn: Callable[[T], R], items: Sequence[T]) -> list[R]:
+    """``fn`` of every item, in order: in a thread per item (the readers and FK spend much of
+    their time in numpy and pandas, outside the GIL) where the load average leaves CPUs idle,
+    else in this thread (``convert``'s workers already fill the CPUs: threads there cost CPU
+    and gain no time; ``hands_data.cpus``)."""
+    threads = min(idle_cpus(), len(items))
+    if threads <= 1:
+        return [fn(x) for x in items]
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        return list(pool.map(fn, items))
+
+
 def read_take_motions(
     source: TakeSource, *, unit: SourceUnit = "auto", lenient: bool = False,
 ) -> dict[str, tuple[str, Motion, MotionSource]]:
     """Read a take's motion files: ``actor -> (role, Motion, MotionSource)`` in role order."""
     out: dict[str, tuple[str, Motion, MotionSource]] = {}
-    # one thread per file: the parsers spend their time in numpy and pandas, outside the GIL
-    with ThreadPoolExecutor(max_workers=max(1, len(source.motions))) as pool:
-        read = list(pool.map(lambda ms: read_motion_file(ms.path, unit=unit, lenient=lenient), source.motions))
+    read = _each(lambda ms: read_motion_file(ms.path, unit=unit, lenient=lenient), source.motions)
     for ms, motions in zip(source.motions, read, strict=True):
         if not ms.roles:  # a single file of unknown roles: every actor as it is named
             for name, m in motions.items():
@@ -295,8 +307,7 @@ def _actor_frames(
             rotations=motion.local_unitquats().astype(np.float32),
         )
 
-    with ThreadPoolExecutor(max_workers=max(1, len(actors))) as pool:
-        computed = list(pool.map(kinematics, actors.items()))
+    computed = _each(kinematics, list(actors.items()))
     for (name, (role, _, ms)), (motion, af) in zip(actors.items(), computed, strict=True):
         skel = af.skeleton
         frames.append(af)

@@ -14,7 +14,6 @@ from __future__ import annotations
 import csv
 import io
 import math
-import os
 import re
 import warnings
 from collections.abc import Callable, Sequence
@@ -26,6 +25,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from hands_data.cpus import idle_cpus
 from hands_data.errors import BvhParseError, HandsDataWarning, MissingSourceError
 from hands_data.kinematics.rotations import EULER_ORDERS
 
@@ -385,21 +385,6 @@ def _scan_block(block: bytes, n_cols: int, first_line: int) -> _BadLine | None:
 # ---------------------------------------------------------------------------------------------
 # reading a file: bytes, hierarchy, MOTION header, frames
 # ---------------------------------------------------------------------------------------------
-def _default_threads() -> int:
-    """The CPUs this process may use that the 1-minute load average leaves idle (at least 1,
-    at most ``_MAX_THREADS``): on a busy machine a split parse costs more CPU (the chunks, the
-    joins) and gains no time (``docs/bvh.md``, "Speed")."""
-    try:
-        n = len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        n = os.cpu_count() or 1
-    try:
-        idle = n - os.getloadavg()[0]
-    except (AttributeError, OSError):  # no load average (Windows)
-        idle = float(n)
-    return max(1, min(n, _MAX_THREADS, round(idle)))
-
-
 @dataclass
 class _MotionHeader:
     """The ``MOTION`` section's header and where its frame lines start."""
@@ -557,7 +542,7 @@ def _read_frames(
             note(f"Frames: said {hd.frames_declared}, the file has room for {bound}")
             n_frames = bound
         return np.empty((n_frames, 0))
-    vals = _parse_block(hd.raw, n_cols, threads or _default_threads(), hd.start)
+    vals = _parse_block(hd.raw, n_cols, threads or idle_cpus(_MAX_THREADS), hd.start)
     if vals is None:
         block = hd.block
         bad = _scan_block(block, n_cols, first)

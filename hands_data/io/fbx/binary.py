@@ -18,7 +18,6 @@ crash, a hang or a huge allocation.
 
 from __future__ import annotations
 
-import os
 import struct
 import zlib
 from concurrent.futures import ThreadPoolExecutor
@@ -28,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from hands_data.cpus import idle_cpus
 from hands_data.errors import FbxParseError
 from hands_data.io.fbx.tree import MAX_NODE_DEPTH, FbxDocument, FbxNode
 
@@ -88,24 +88,10 @@ class _Inflate:
             self.problem = f"corrupt zlib array data ({exc})"
 
 
-def _idle_cpus() -> int:
-    """The CPUs this process may use that the 1-minute load average leaves idle (at least 1):
-    on a busy machine the pool costs more CPU (the hand-offs) and gains no time."""
-    try:
-        n = len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        n = os.cpu_count() or 1
-    try:
-        idle = n - os.getloadavg()[0]
-    except (AttributeError, OSError):  # no load average (Windows)
-        idle = float(n)
-    return max(1, min(n, round(idle)))
-
-
 def _inflate_all(jobs: list[_Inflate]) -> None:
     """Run every job: in a thread pool (chunks in file order) when there is enough to inflate."""
     total = sum(len(j.payload) for j in jobs)
-    threads = max(1, min(_idle_cpus(), _MAX_THREADS, len(jobs)))
+    threads = max(1, min(idle_cpus(_MAX_THREADS), len(jobs)))
     if threads == 1 or total < _POOL_MIN_BYTES:
         for j in jobs:
             j.run()
