@@ -426,7 +426,7 @@ def _previous_checkout() -> Path:
     p = os.environ.get("HANDS_DATA_PREVIOUS_CHECKOUT")
     if not p or not (Path(p) / "hands_data" / "__init__.py").is_file():
         pytest.skip("no previous checkout: set HANDS_DATA_PREVIOUS_CHECKOUT to a checkout of 0.1.0 "
-                    "(git worktree add /tmp/base24 6ac0143)")
+                    "(e.g. git worktree add ../hands-data-0.1.0 71807bc)")
     return Path(p)
 
 
