@@ -29,6 +29,7 @@ from hands_data.store.layout import MANIFEST_NAME, NORM_JSON, SPLIT_JSON, STATE_
 __all__ = [
     "MARKER_NAME", "OutputKind", "OutputMarker", "OUTPUT_KINDS", "check_output_folder", "container_of",
     "marker_json", "write_marker", "read_marker", "output_status", "OutputStatus", "manifest_sha256",
+    "place_stat",
 ]
 
 #: The marker file of every folder hands-data writes outside a dataset.
@@ -152,6 +153,17 @@ def _listing(folder: Path, limit: int = 6) -> str:
     return shown + (", …" if len(names) > limit else "")
 
 
+def place_stat(out: Path) -> os.stat_result | None:
+    """``lstat`` of an output's place (``None``: nothing there); a place that cannot be
+    examined is an ``OutputPlaceError``."""
+    try:
+        return os.lstat(out)
+    except FileNotFoundError:
+        return None
+    except OSError as e:
+        raise OutputPlaceError(f"{out}: cannot be examined ({e.strerror or e})", path=out) from None
+
+
 def check_output_folder(out: str | Path, kind: OutputKind, *, force: bool, flag: str = "--out") -> None:
     """Refuse an output folder that hands-data must not write (``OutputPlaceError``) or must not
     replace without ``force`` (``OutputExistsError`` with the ``force`` remedy).
@@ -165,12 +177,7 @@ def check_output_folder(out: str | Path, kind: OutputKind, *, force: bool, flag:
     """
     out = Path(out)
     what = OUTPUT_KINDS[kind]
-    try:
-        st = os.lstat(out)
-    except FileNotFoundError:
-        st = None
-    except OSError as e:
-        raise OutputPlaceError(f"{out}: cannot be examined ({e.strerror or e})", path=out) from None
+    st = place_stat(out)
     if st is not None and stat.S_ISLNK(st.st_mode):
         raise OutputPlaceError(
             f"{out}: is a symbolic link (to {printable(os.readlink(out), 200)}); an output is written "

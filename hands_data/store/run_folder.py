@@ -52,7 +52,7 @@ from hands_data.domain.records import validate_versioned
 from hands_data.errors import OutputExistsError, OutputPlaceError, RunError, printable
 from hands_data.io.jsonfile import read_json_object
 from hands_data.store.layout import STATE_DIR, split_fold_dir, split_fold_index
-from hands_data.store.outputs import MARKER_NAME, check_output_folder, container_of, read_marker
+from hands_data.store.outputs import MARKER_NAME, check_output_folder, container_of, place_stat, read_marker
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -547,12 +547,7 @@ def check_folds_folder(out: str | Path, *, force: bool) -> None:
     fold's job is making (only the files of a run of folds); an ordinary run is refused
     (``OutputExistsError``) unless ``force``, which replaces it."""
     out = Path(out)
-    try:
-        st = os.lstat(out)
-    except FileNotFoundError:
-        st = None
-    except OSError as e:
-        raise OutputPlaceError(f"{out}: cannot be examined ({e.strerror or e})", path=out) from None
+    st = place_stat(out)
     if st is not None and stat.S_ISDIR(st.st_mode) and _folds_root_only(out):
         here = container_of(out.parent)
         if here is not None:
@@ -587,9 +582,8 @@ def check_fold_folder(out: str | Path, split_sha256: str, *, replace: bool,
         raise RunError(f"{out.parent} holds the folds of {man.split.path}; fold {index} is its "
                        f"{split_fold_dir(index)}/split.json (sha256 {entry.split_sha256[:12]}), not this split "
                        f"(sha256 {split_sha256[:12]}): train it with --split {man.split.path} --fold {index}", path=out)
-    try:
-        st = os.lstat(out)
-    except FileNotFoundError:
+    st = place_stat(out)
+    if st is None:
         return index
     if stat.S_ISLNK(st.st_mode):
         raise OutputPlaceError(f"{out}: is a symbolic link; an output is written only to a real folder", path=out)
