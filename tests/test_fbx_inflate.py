@@ -86,3 +86,26 @@ def test_a_broken_record_alone_is_reported(good: Path, tmp_path: Path) -> None:
     with pytest.raises(FbxParseError) as ei:
         read_fbx(p)
     assert "zlib" not in str(ei.value)
+
+
+def test_look_alike_payloads_are_compared_with_a_bounded_number_of_others() -> None:
+    """Payloads that share the look-up key (type, length, size, first and last 16 bytes) but
+    differ inside are each compared whole with at most ``_SHARE_MAX_CANDIDATES`` others, so a
+    file made of many look-alikes costs time linear in its size; identical payloads still give
+    one array."""
+    n_bytes, length = 64, 4
+    head, tail = bytes(range(16)), bytes(range(100, 116))
+    payloads = [head + bytes([i]) * (n_bytes - 32) + tail for i in range(40)]
+    records = [b"d" + struct.pack("<III", length, 1, n_bytes) + p for p in payloads + payloads[:3]]
+    data = b"".join(records)
+    parser = fbx_binary._Parser(data, None, 7500)
+    node = FbxNode("Look", [])
+    jobs, at = [], 0
+    for r in records:
+        jobs.append(parser.parse_array(node, ord("d"), at, len(data)))
+        at += len(r)
+    (cands,) = parser.shared.values()
+    assert len(cands) == fbx_binary._SHARE_MAX_CANDIDATES
+    assert len({id(j) for j in jobs[:40]}) == 40  # every distinct payload its own array
+    assert [jobs[40 + i] is jobs[i] for i in range(3)] == [True, True, True]  # kept ones are shared
+    assert len(parser.pending) == 40

@@ -60,6 +60,10 @@ _HEAD64 = struct.Struct("<QQQ")
 _ZLIB_MAX_RATIO = 1100
 #: Compressed arrays up to this size are decoded once per distinct payload.
 _SHARE_MAX_BYTES = 1 << 20
+#: Distinct payloads kept per look-up key (type, length, size, first and last 16 bytes): each
+#: array is compared whole with at most this many, so the look-up stays linear in the file's
+#: size however many arrays a file makes look alike.
+_SHARE_MAX_CANDIDATES = 4
 #: Compressed bytes from which the arrays are inflated in a thread pool (zlib releases the GIL).
 _POOL_MIN_BYTES = 1 << 20
 _MAX_THREADS = 8
@@ -290,7 +294,9 @@ class _Parser:
         job = _Inflate(node, code, at, length, payload, limit, [])
         self.pending.append(job)
         if key is not None:
-            self.shared.setdefault(key, []).append((bytes(payload), job))
+            cands = self.shared.setdefault(key, [])
+            if len(cands) < _SHARE_MAX_CANDIDATES:
+                cands.append((bytes(payload), job))
         return job
 
     def inflate(self) -> FbxParseError | None:
