@@ -142,9 +142,19 @@ def absent_text(r: StatsResult, section: Section) -> str:
     return f"**Absent**: {SECTION_TITLES[section]}: {r.absent[section]}."
 
 
+def _labelled(df: pd.DataFrame) -> pd.DataFrame:
+    """``df`` with its ``key`` column as the report names each group (``_label`` of level and key)."""
+    return df.assign(key=[_label(lv, k) for lv, k in zip(df["level"], df["key"], strict=True)])
+
+
 def _sections(r: StatsResult, figures: Sequence[str]) -> list[_Section]:
-    q = r.quality
-    secs = []
+    """The report's sections, in order (the same for report.md and report.html)."""
+    return [_dataset_section(r), _counts_section(r), _durations_section(r, figures),
+            _regions_section(r, figures), _sync_section(r, figures), _quality_section(r)]
+
+
+def _dataset_section(r: StatsResult) -> _Section:
+    """What was read, the absent sections and why, and the comparison with the paper."""
     counts_all = r.counts[r.counts["level"] == "all"].iloc[0]
     intro = _Section("Dataset", [
         f"Dataset `{r.root}`: {r.n_takes} takes ({r.n_failed} failed in conversion), "
@@ -169,9 +179,11 @@ def _sections(r: StatsResult, figures: Sequence[str]) -> list[_Section]:
             _table(_comparison_cells(r.comparison), {"quantity": "quantity", "ours": "this dataset",
                                                      "paper": "paper", "unit": "unit"}),
         ]
-    secs.append(intro)
+    return intro
 
-    c = r.counts.assign(key=[_label(lv, k) for lv, k in zip(r.counts["level"], r.counts["key"], strict=True)])
+
+def _counts_section(r: StatsResult) -> _Section:
+    c = _labelled(r.counts)
     reps = r.repetitions["repetitions"].value_counts().sort_index()
     rep_df = pd.DataFrame({"repetitions": reps.index.astype(int), "takes": reps.to_numpy()})
     blocks: list[object] = [
@@ -184,13 +196,15 @@ def _sections(r: StatsResult, figures: Sequence[str]) -> list[_Section]:
     else:
         blocks += ["Repetitions (annotated cycles) per take:",
                    _table(rep_df, {"repetitions": "repetitions", "takes": "takes"})]
-    secs.append(_Section("Counts", blocks))
+    return _Section("Counts", blocks)
 
+
+def _durations_section(r: StatsResult, figures: Sequence[str]) -> _Section:
+    blocks: list[object]
     if "durations" in r.absent:
         blocks = [absent_text(r, "durations")]
     else:
-        d = r.durations.assign(key=[_label(lv, k) for lv, k in
-                                    zip(r.durations["level"], r.durations["key"], strict=True)])
+        d = _labelled(r.durations)
         blocks = [
             "Handover duration: from the robot participant's hand starting to move to its being back "
             "at rest (annotated frames). Empty cells: no handovers (or one, for the sd).",
@@ -199,13 +213,15 @@ def _sections(r: StatsResult, figures: Sequence[str]) -> list[_Section]:
         ]
     if "durations" in figures:
         blocks.append(("figure", "durations"))
-    secs.append(_Section("Handover durations", blocks))
+    return _Section("Handover durations", blocks)
 
+
+def _regions_section(r: StatsResult, figures: Sequence[str]) -> _Section:
+    blocks: list[object]
     if "transfer_regions" in r.absent:
         blocks = [absent_text(r, "transfer_regions")]
     else:
-        g = r.transfer_regions.assign(key=[_label(lv, k) for lv, k in
-                                           zip(r.transfer_regions["level"], r.transfer_regions["key"], strict=True)])
+        g = _labelled(r.transfer_regions)
         blocks = [
             "Region of transfer: the midpoint of the two right palms at the transfer frame, in the "
             "primary's hip frame (origin at the pelvis, Y up, turned with the pelvis' heading; metres). "
@@ -221,8 +237,7 @@ def _sections(r: StatsResult, figures: Sequence[str]) -> list[_Section]:
     if "palm_coverage" in r.absent:
         blocks.append(absent_text(r, "palm_coverage"))
     else:
-        pc = r.palm_coverage[r.palm_coverage["level"] != "activity"]
-        pc = pc.assign(key=[_label(lv, k) for lv, k in zip(pc["level"], pc["key"], strict=True)])
+        pc = _labelled(r.palm_coverage[r.palm_coverage["level"] != "activity"])
         blocks += [
             "Palm coverage of the primary (both hands, every frame; 1 %, 50 % and 99 % quantiles, m; "
             "per activity in `stats.json`):",
@@ -233,13 +248,15 @@ def _sections(r: StatsResult, figures: Sequence[str]) -> list[_Section]:
         ]
     if "palm_coverage" in figures:
         blocks.append(("figure", "palm_coverage"))
-    secs.append(_Section("Regions of transfer and palm coverage", blocks))
+    return _Section("Regions of transfer and palm coverage", blocks)
 
+
+def _sync_section(r: StatsResult, figures: Sequence[str]) -> _Section:
     s = r.sync
     verdicts = (s["verdict"].fillna(s["status"]).value_counts() if len(s) else pd.Series(dtype=int))
     vdf = pd.DataFrame({"verdict": verdicts.index.astype(str), "takes": verdicts.to_numpy()})
     worst = s.head(10)
-    blocks = [
+    blocks: list[object] = [
         "Audio-motion sync per take (from the claps; `sync-report` lists every take).",
         _table(vdf, {"verdict": "verdict or status", "takes": "takes"}),
         "The ten worst takes:",
@@ -249,11 +266,14 @@ def _sections(r: StatsResult, figures: Sequence[str]) -> list[_Section]:
     ]
     if "sync_residuals" in figures:
         blocks.append(("figure", "sync_residuals"))
-    secs.append(_Section("Sync quality", blocks))
+    return _Section("Sync quality", blocks)
 
+
+def _quality_section(r: StatsResult) -> _Section:
+    q = r.quality
     by_take = findings_by_take(q.findings)
     th = q.thresholds
-    blocks = [
+    blocks: list[object] = [
         "Checks: takes without frames, non-finite positions and rotations (the other checks "
         "skip those frames), "
         f"frozen joints (one rotation for a whole take while the joint varies in at least "
@@ -288,8 +308,7 @@ def _sections(r: StatsResult, figures: Sequence[str]) -> list[_Section]:
                          "max_speed_m_s": "speed (m/s)", "bone_range_m": "worst bone range (m)",
                          "min_core_distance_m": "closest trunks (m)"}, {"max_speed_m_s": 2, "bone_range_m": 4}),
         ]
-    secs.append(_Section("Mocap quality", blocks))
-    return secs
+    return _Section("Mocap quality", blocks)
 
 
 def _md_table(t: _Table) -> str:
