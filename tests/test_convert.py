@@ -581,3 +581,30 @@ def test_skeleton_ids_of_schema_1_1_are_read_as_they_are(export, tmp_path, monke
         for a in ds.actors(t):
             sk = ds.skeleton(t, a)
             assert sk.skeleton_id == sk.content_id()
+
+
+@pytest.mark.parametrize("idle", [1, 4])
+def test_a_take_assembled_in_threads_or_in_one_equals_the_other(export, monkeypatch, idle):
+    """``assemble_take`` reads and poses the actors in threads only where the load average
+    leaves CPUs idle (``hands_data.cpus``); either way the take is the same."""
+    from hands_data.pipeline import assembly
+    from hands_data.pipeline.discovery import discover
+
+    src, _ = export
+    source = next(s for s in discover(src) if len(s.motions) > 1)
+    monkeypatch.setattr(assembly, "idle_cpus", lambda limit=None: 1)
+    one = assembly.assemble_take(source)
+    calls = []
+
+    def counted(limit=None):
+        calls.append(limit)
+        return idle
+
+    monkeypatch.setattr(assembly, "idle_cpus", counted)
+    other = assembly.assemble_take(source)
+    assert calls  # the choice was asked for
+    assert one.take == other.take and one.handovers == other.handovers
+    assert [a.actor for a in one.actors] == [a.actor for a in other.actors]
+    for a, b in zip(one.actors, other.actors, strict=True):
+        assert a.skeleton == b.skeleton
+        assert a.positions.tobytes() == b.positions.tobytes() and a.rotations.tobytes() == b.rotations.tobytes()
