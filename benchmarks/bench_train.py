@@ -11,16 +11,18 @@ models and batch. On this machine's CPU, ``--threads`` threads (default 1):
   the batch, the map of the step's output back to the world and the history update.
   ``numpy`` is the path before (``SplitTrajectorySource``: numpy on the host, the prediction
   copied back, both frames mapped); ``device`` the path now (``DeviceTrajectorySource``, float64
-  arithmetic, the default), ``device-f32`` its float32 option. The two run interleaved in the
-  same process, ``--repeat`` times over ``--rollouts`` batches of starts; min / median and the
-  ratio of the medians. ROT and timing: one batch of windows, ``SplitWindowSource`` vs
-  ``DeviceWindowSource``.
+  arithmetic, the default: the fused kernel where ``torch.compile`` builds it, the line says
+  which), ``device-eager`` the same without the fused kernel (``fuse=False``), ``device-f32``
+  the float32 option. They run interleaved in the same process, ``--repeat`` times over
+  ``--rollouts`` batches of starts; min / median and the ratio of the medians. ROT and timing:
+  one batch of windows, ``SplitWindowSource`` vs ``DeviceWindowSource`` (its default kernel).
 * **model-only, ms per update (measured)**: the optimiser step on one pre-built batch (SVAE
   stage 1, LC stage 2 with reconstruction, ROT, timing); **full update (measured)**: the same
   updates reading their batches from the device sources (SVAE and LC in rollouts).
 * **FLOPs per update (counted)**: ``torch.utils.flop_counter.FlopCounterMode`` over one update's
-  forward and backward (matrix products; the elementwise work is not counted), and the aten
-  operations one update dispatches (views excluded: each would be a kernel launch on a GPU).
+  batches (the eager kernel's, as a GPU builds them), forward and backward (matrix products;
+  the elementwise work is not counted), and the aten operations one update dispatches (views
+  excluded: each would be a kernel launch on a GPU).
 * **paper schedule on one H100 (estimated)**: per model, updates of the whole schedule on the
   full split's training windows x max(FLOPs / the assumed sustained FLOP/s, operations x the
   assumed launch cost): the GPU computes while the host launches, so the slower of the two
@@ -45,6 +47,7 @@ import torch
 from torch.utils._python_dispatch import TorchDispatchMode
 from torch.utils.flop_counter import FlopCounterMode
 
+from hands_data.models import device_data
 from hands_data.models.config import ModelsConfig, preset
 from hands_data.models.data import SplitTrajectorySource, SplitWindowSource, split_layout
 from hands_data.models.device_data import DeviceTrajectorySource, DeviceWindowSource
@@ -153,7 +156,9 @@ def _bench_config(name: str, sp: Split, args: argparse.Namespace) -> dict[str, d
     gen = torch.Generator().manual_seed(0)
     old = SplitTrajectorySource(sp, "train")
     new = DeviceTrajectorySource(sp, "train", "cpu", steps=L)
+    eager = DeviceTrajectorySource(sp, "train", "cpu", steps=L, fuse=False)
     new32 = DeviceTrajectorySource(sp, "train", "cpu", steps=L, compute=torch.float32)
+    kernel = "fused" if new._human.fused is not None else f"eager ({device_data.fused_kernel()})"
     starts = epoch_batches(len(old), B, gen)[: args.rollouts]
     print(f"\n== {name}: B {B}, T {lay.T}, l {L}, J {lay.J}; train windows {dict(sp.manifest.train.windows)}; "
           f"{args.threads} thread(s); min / median of {args.repeat} interleaved timings")
@@ -167,12 +172,13 @@ def _bench_config(name: str, sp: Split, args: argparse.Namespace) -> dict[str, d
         return run
 
     data = _interleaved({"numpy": rollouts(_old_rollout, old), "device": rollouts(_new_rollout, new),
-                         "device-f32": rollouts(_new_rollout, new32)}, args.repeat)
+                         "device-eager": rollouts(_new_rollout, eager), "device-f32": rollouts(_new_rollout, new32)},
+                        args.repeat)
     med = {k: statistics.median(v) for k, v in data.items()}
-    print("data path, ms per update (measured)    min / median")
+    print(f"data path, ms per update (measured)    min / median   (device: the default, {kernel} kernel)")
     for k, v in data.items():
         ratio = "" if k == "numpy" else f"   numpy / {k} = {med['numpy'] / med[k]:.1f}x"
-        print(f"  trajectory {k:11s}         {_ms(v)}{ratio}")
+        print(f"  trajectory {k:12s}        {_ms(v)}{ratio}")
     win: dict[str, dict[str, Callable[[], int]]] = {}
     for task in ("rot", "timing"):
         o, d = SplitWindowSource(sp, "train", task), DeviceWindowSource(sp, "train", task, "cpu")  # type: ignore[arg-type]
@@ -193,17 +199,21 @@ def _bench_config(name: str, sp: Split, args: argparse.Namespace) -> dict[str, d
 
     svae, lc = build_trajectory(lay, cfg, 0)
     m = _Models(cfg, svae, lc, build_rot(lay, cfg, 0), build_timing(lay, cfg, 0))
-    res = _models(m, sp, new, starts, args)
+    res = _models(m, sp, new, eager, starts, args)
     res["data"] = {k: statistics.median(v) for k, v in data.items()}
     return res
 
 
-def _models(m: _Models, sp: Split, traj: DeviceTrajectorySource, starts: list[torch.Tensor],
-            args: argparse.Namespace) -> dict[str, dict[str, float]]:
+def _models(m: _Models, sp: Split, traj: DeviceTrajectorySource, traj_eager: DeviceTrajectorySource,
+            starts: list[torch.Tensor], args: argparse.Namespace) -> dict[str, dict[str, float]]:
+    """Updates timed with the default sources (``traj``); FLOPs and operations counted with the
+    eager kernel's (``traj_eager``), the one a GPU runs."""
     L, B = m.cfg.svae.l, m.cfg.common.batch
     gen = torch.Generator().manual_seed(2)
     rot_src = DeviceWindowSource(sp, "train", "rot", "cpu")
     tim_src = DeviceWindowSource(sp, "train", "timing", "cpu")
+    rot_eager = DeviceWindowSource(sp, "train", "rot", "cpu", fuse=False)
+    tim_eager = DeviceWindowSource(sp, "train", "timing", "cpu", fuse=False)
     opt_s, opt_r, opt_t = adam(m.svae, 1e-4), adam(m.rot, 1e-4), adam(m.timing, 1e-4)
     b_traj = traj.batch(starts[0], 0, None)
     b_rot = rot_src.batch(epoch_batches(len(rot_src), B, gen)[0])
@@ -237,10 +247,10 @@ def _models(m: _Models, sp: Split, traj: DeviceTrajectorySource, starts: list[to
 
     # updates as the epoch loop runs them: the batches, the model's forward, backward and Adam
     # step and, for the SVAE and the LC, a whole rollout's bookkeeping, divided by its l updates
-    count("svae", lambda: rollout_train(traj, starts[1], L, 0.5, gen,
+    count("svae", lambda: rollout_train(traj_eager, starts[1], L, 0.5, gen,
                                         lambda b: svae_step(m.svae, opt_s, b, 0.1, gen)), L)
-    count("rot", lambda: rot_step(m.rot, opt_r, rot_src.batch(rot_idx[0]), 0.1, gen))
-    count("timing", lambda: timing_step(m.timing, opt_t, tim_src.batch(tim_idx[0])))
+    count("rot", lambda: rot_step(m.rot, opt_r, rot_eager.batch(rot_idx[0]), 0.1, gen))
+    count("timing", lambda: timing_step(m.timing, opt_t, tim_eager.batch(tim_idx[0])))
     freeze(m.svae)
     opt_l = adam(m.lc, 1e-4)
     lc_only = _times(lambda: lc_step(m.svae, m.lc, opt_l, b_traj, with_rec=True, generator=gen), n)
@@ -261,10 +271,10 @@ def _models(m: _Models, sp: Split, traj: DeviceTrajectorySource, starts: list[to
               f"{statistics.median(f) / statistics.median(a):.3f}")
     print(f"  lc, KL only (model-only)       {_ms(times['lc-kl-only'])}")
 
-    count("lc", lambda: rollout_train(traj, starts[1], L, 1.0, gen,
+    count("lc", lambda: rollout_train(traj_eager, starts[1], L, 1.0, gen,
                                       lambda b: lc_step(m.svae, m.lc, opt_l, b, with_rec=True,  # type: ignore[arg-type, return-value]
                                                         generator=gen)), L)
-    count("lc-kl", lambda: lc_step(m.svae, m.lc, opt_l, traj.batch(starts[1], 0, None), with_rec=False,
+    count("lc-kl", lambda: lc_step(m.svae, m.lc, opt_l, traj_eager.batch(starts[1], 0, None), with_rec=False,
                                    generator=gen))
     print("per update (counted)     GFLOP (fwd + bwd)   aten ops")
     for k, (fl, ops_n) in counted.items():

@@ -60,7 +60,9 @@ ATOL = 1e-6  # on z-scored features (and metres, for the map back to the world)
 #: mixes a small-std component with a large-std one (measured 4.3e-6 here: the pelvis' columns)
 ATOL_FLOAT32_HUMAN = 1e-5
 HUMAN_KEYS = ("past_human", "future_human", "human")
-COMPUTE = [pytest.param(None, id="default-float64"), pytest.param(torch.float32, id="float32")]
+#: the human windows' kernels: the default (float64, fused on the CPU), float64 eager, float32
+KERNELS = [pytest.param({}, id="default-fused"), pytest.param({"fuse": False}, id="float64-eager"),
+           pytest.param({"compute": torch.float32}, id="float32")]
 
 
 @pytest.fixture(scope="module")
@@ -96,21 +98,21 @@ def _idx(n: int, k: int = 12, seed: int = 0) -> torch.Tensor:
     return torch.randperm(n, generator=torch.Generator().manual_seed(seed))[:k]
 
 
-def _assert_batches_equal(got: dict, want: dict, compute: torch.dtype | None = None) -> None:
+def _assert_batches_equal(got: dict, want: dict, kernel: dict | None = None) -> None:
     assert set(got) == set(want)
     for key, w in want.items():
         g = got[key]
         assert g.dtype == w.dtype and tuple(g.shape) == tuple(w.shape), key
-        atol = ATOL_FLOAT32_HUMAN if compute == torch.float32 and key in HUMAN_KEYS else ATOL
+        atol = ATOL_FLOAT32_HUMAN if (kernel or {}).get("compute") == torch.float32 and key in HUMAN_KEYS else ATOL
         np.testing.assert_allclose(g.numpy(), w.numpy(), rtol=0, atol=atol, err_msg=key)
 
 
 # --- the same batches as today's numpy sources -----------------------------------------------
-@pytest.mark.parametrize("compute", COMPUTE)
+@pytest.mark.parametrize("kernel", KERNELS)
 @pytest.mark.parametrize("resident", [True, False], ids=["resident", "host-gathered"])
-def test_trajectory_batches_equal_the_numpy_source(sp, compute, resident) -> None:
+def test_trajectory_batches_equal_the_numpy_source(sp, kernel, resident) -> None:
     ref = SplitTrajectorySource(sp, "train")
-    dev = DeviceTrajectorySource(sp, "train", "cpu", resident=resident, compute=compute)
+    dev = DeviceTrajectorySource(sp, "train", "cpu", resident=resident, **kernel)
     assert isinstance(dev, TrajectorySource) and len(dev) == len(ref) and dev.layout == ref.layout
     assert dev.resident is resident and dev.index_device == torch.device("cpu")
     rows = np.asarray(sp.task_rows("trajectory", "train"))
@@ -120,10 +122,10 @@ def test_trajectory_batches_equal_the_numpy_source(sp, compute, resident) -> Non
         hist = dev.seed_history(idx)  # a rollout: its frames gathered once, the steps cut from them
         torch.testing.assert_close(hist, ref.seed_history(idx), rtol=0, atol=0)
         for k in range(ROLLOUT):
-            _assert_batches_equal(dev.batch(idx, k, hist), ref.batch(idx, k, hist), compute)
-            _assert_batches_equal(dev.batch(idx, k, None), ref.batch(idx, k, None), compute)
+            _assert_batches_equal(dev.batch(idx, k, hist), ref.batch(idx, k, hist), kernel)
+            _assert_batches_equal(dev.batch(idx, k, None), ref.batch(idx, k, None), kernel)
             fresh = idx.clone()  # not the rollout's tensor: a batch of its own
-            _assert_batches_equal(dev.batch(fresh, k, None), ref.batch(fresh, k, None), compute)
+            _assert_batches_equal(dev.batch(fresh, k, None), ref.batch(fresh, k, None), kernel)
             out = torch.randn(len(idx), 3, generator=torch.Generator().manual_seed(k))
             np.testing.assert_allclose(dev.to_world(idx, k, out).numpy(), ref.to_world(idx, k, out).numpy(),
                                        rtol=0, atol=ATOL)
@@ -149,21 +151,84 @@ def test_a_changed_index_tensor_is_not_served_from_the_rollout(sp) -> None:
         dev.batch(torch.tensor([len(ref)]), 0, None)
 
 
-@pytest.mark.parametrize("compute", COMPUTE)
+@pytest.mark.parametrize("kernel", KERNELS)
 @pytest.mark.parametrize("resident", [True, False], ids=["resident", "host-gathered"])
 @pytest.mark.parametrize("task", ["rot", "timing"])
-def test_window_batches_equal_the_numpy_source(sp, task, compute, resident) -> None:
+def test_window_batches_equal_the_numpy_source(sp, task, kernel, resident) -> None:
     ref = SplitWindowSource(sp, "train", task)
-    dev = DeviceWindowSource(sp, "train", task, "cpu", resident=resident, compute=compute)
+    dev = DeviceWindowSource(sp, "train", task, "cpu", resident=resident, **kernel)
     assert isinstance(dev, WindowSource) and len(dev) == len(ref)
     for seed in range(3):
         idx = _idx(len(ref), 16, seed)
-        _assert_batches_equal(dev.batch(idx), ref.batch(idx), compute)
+        _assert_batches_equal(dev.batch(idx), ref.batch(idx), kernel)
 
 
-@pytest.mark.parametrize("compute", COMPUTE)
+# --- the fused kernel --------------------------------------------------------------------------
+def _human_windows(src: DeviceTrajectorySource, idx: torch.Tensor) -> list[torch.Tensor]:
+    """A rollout's human windows (past and future, every step) and a batch of its own."""
+    src.seed_history(idx)
+    out = [src.batch(idx, k, None)[key] for k in range(ROLLOUT) for key in ("past_human", "future_human")]
+    return out + [src.batch(idx.clone(), 1, None)["past_human"]]
+
+
+def test_the_default_cpu_kernel_is_the_fused_one_and_builds_the_eager_ones_windows(sp) -> None:
+    fused, eager = DeviceTrajectorySource(sp, "train", "cpu"), DeviceTrajectorySource(sp, "train", "cpu", fuse=False)
+    assert fused._human.fused is not None, f"torch.compile could not build the kernel: {device_data.fused_kernel()}"
+    assert eager._human.fused is None
+    assert DeviceTrajectorySource(sp, "train", "cpu", compute=torch.float32)._human.fused is None
+    for seed, k in ((0, 12), (1, 1), (2, 5)):  # batch sizes as the last batch of an epoch may have
+        idx = _idx(len(fused), k, seed)
+        for got, want in zip(_human_windows(fused, idx), _human_windows(eager, idx), strict=True):
+            assert got.dtype == want.dtype == torch.float32 and got.shape == want.shape
+            torch.testing.assert_close(got, want, rtol=0, atol=ATOL)
+    for task in ("rot", "timing"):
+        idx = _idx(len(sp.windows("train", task)), 9, 3)
+        f, e = DeviceWindowSource(sp, "train", task, "cpu"), DeviceWindowSource(sp, "train", task, "cpu", fuse=False)
+        assert f._human.fused is not None
+        torch.testing.assert_close(f.batch(idx)["human"], e.batch(idx)["human"], rtol=0, atol=ATOL)
+
+
+def test_under_a_dispatch_mode_the_fused_kernel_runs_eagerly_with_the_same_windows(sp) -> None:
+    from torch.utils.flop_counter import FlopCounterMode
+
+    src = DeviceTrajectorySource(sp, "train", "cpu")
+    idx = _idx(len(src), 8, 4)
+    want = _human_windows(src, idx)
+    with FlopCounterMode(display=False):  # compiled code cannot run under one
+        got = _human_windows(src, idx)
+    for g, w in zip(got, want, strict=True):
+        torch.testing.assert_close(g, w, rtol=0, atol=ATOL)
+
+
+def test_a_kernel_that_does_not_compile_warns_once_and_leaves_the_eager_one(sp, monkeypatch) -> None:
+    from hands_data.errors import HandsDataWarning
+
+    def no_compiler(*args, **kwargs):  # noqa: ANN202 - stands in for torch.compile
+        raise RuntimeError("InductorError: CppCompileError: no C++ compiler found\nmore lines")
+
+    monkeypatch.setattr(device_data, "_FUSED", {})
+    monkeypatch.setattr(torch, "compile", no_compiler)
+    with pytest.warns(HandsDataWarning, match=r"eager kernel.*same batches.*no C\+\+ compiler found"):
+        src = DeviceTrajectorySource(sp, "train", "cpu")
+    assert src._human.fused is None
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # once per process
+        DeviceWindowSource(sp, "train", "rot", "cpu")
+    ref = SplitTrajectorySource(sp, "train")
+    idx = _idx(len(ref))
+    _assert_batches_equal(src.batch(idx, 0, None), ref.batch(idx, 0, None))
+    with pytest.raises(RunError, match=r"fuse=True: torch.compile could not build the fused kernel \(RuntimeError: "
+                                       r"InductorError: CppCompileError: no C\+\+ compiler found\)"):
+        DeviceTrajectorySource(sp, "train", "cpu", fuse=True)
+    with pytest.raises(RunError, match="the fused kernel computes float64 on the CPU, not torch.float32"):
+        DeviceWindowSource(sp, "train", "timing", "cpu", compute=torch.float32, fuse=True)
+
+
+@pytest.mark.parametrize("kernel", KERNELS)
 @pytest.mark.parametrize("task", ["trajectory", "rot", "timing"])
-def test_device_batches_equal_the_naive_oracle(ds, sp, task, compute) -> None:
+def test_device_batches_equal_the_naive_oracle(ds, sp, task, kernel) -> None:
     """The windows recomputed from the dataset with ``fk_naive`` and explicit matrices
     (``test_split``'s oracle), de-normalised: as ``Split.batch`` is checked."""
     dataset = open_dataset(ds)
@@ -171,11 +236,11 @@ def test_device_batches_equal_the_naive_oracle(ds, sp, task, compute) -> None:
     joints = sp.manifest.options.joints
     idx = _idx(len(w), 6, 5)
     if task == "trajectory":
-        src = DeviceTrajectorySource(sp, "train", "cpu", compute=compute)
+        src = DeviceTrajectorySource(sp, "train", "cpu", **kernel)
         src.seed_history(idx)
         steps = range(ROLLOUT)
     else:
-        wsrc = DeviceWindowSource(sp, "train", task, "cpu", compute=compute)
+        wsrc = DeviceWindowSource(sp, "train", task, "cpu", **kernel)
         steps = range(1)
     hm, hs = sp.stats(f"{task}.human")
     for k in steps:

@@ -21,16 +21,29 @@ precision, float64 by default: the batches then equal the numpy batches to the l
 bit but for rounding ties (the tests hold them to 1e-6). In float32 a window is first centred
 on a float32 reference near its values (:class:`_HumanKernel`), which keeps float32 exact on
 the features that hardly vary, whose z-score divides by a std as small as the split's floor
-(1e-5): uncentred float32 is off by 1e-2 there. ``compute=torch.float32`` is about twice as
-fast on the CPU but cannot be exact where the rotation about the up axis mixes a component
-of small std with one of large std (the pelvis' own rotation columns: measured 4e-6 off on the
-test split, 1.4e-6 on a T = 25 split), nor where a z-score is large (above 8 one float32 step is
-1e-6); ``benchmarks/bench_train.py`` prints both.
+(1e-5): uncentred float32 is off by 1e-2 there. ``compute=torch.float32`` cannot be exact
+where the rotation about the up axis mixes a component of small std with one of large std (the
+pelvis' own rotation columns: measured 4e-6 off on the test split, 1.4e-6 on a T = 25 split),
+nor where a z-score is large (above 8 one float32 step is 1e-6); ``benchmarks/bench_train.py``
+prints both.
+
+The fused kernel. On the CPU, the float64 window is one pass: a function compiled once per
+process with ``torch.compile`` (TorchInductor, which needs a C++ compiler) reads the float32
+frames and their x/z-swapped copy, does the float64 multiply-adds in registers and writes the
+float32 window, where the eager kernel makes four passes over float64 work buffers; the data
+path takes about two thirds of the eager kernel's time (``bench_train.py``). Its batches equal
+the eager kernel's to 1e-6 (the tests hold both to the numpy batches). ``fuse``: ``None``
+(default) fuses on the CPU where the compiler works, and otherwise warns once
+(:class:`HandsDataWarning`, with the reason) and runs the eager kernel; ``True`` raises
+:class:`~hands_data.errors.RunError` where it cannot fuse; ``False`` never fuses. Compiling
+takes 3-8 s, once per process (a new kind of window, about 0.5 s). On CUDA the kernel is the
+eager one.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import warnings
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -38,8 +51,9 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 from torch import Tensor
+from torch.utils._python_dispatch import _get_current_dispatch_mode
 
-from hands_data.errors import SplitError
+from hands_data.errors import HandsDataWarning, RunError, SplitError
 from hands_data.models.layout import HUMAN_CHANNELS, ROBOT_CHANNELS, FeatureLayout
 from hands_data.models.sources import Batch
 from hands_data.split import Split
@@ -55,6 +69,7 @@ __all__ = [
     "DEFAULT_COMPUTE",
     "fits_device",
     "frame_bytes",
+    "fused_kernel",
     "split_device_bytes",
 ]
 
@@ -144,6 +159,54 @@ def _affine(table: Tensor, p: Tensor) -> Tensor:
     return out.view(*lead, p.shape[-2], 3).to(torch.float32)
 
 
+def _z_scored(h: Tensor, s: Tensor, shift: Tensor, a: Tensor, b: Tensor) -> Tensor:
+    """``shift + a * h + b * s`` in float64 (``h``, ``s`` float32 frames; the rest float64),
+    rounded to float32: the window's expression, which the fused kernel compiles."""
+    return (shift + a * h.to(torch.float64) + b * s.to(torch.float64)).to(torch.float32)
+
+
+_FusedFn = Callable[[Tensor, Tensor, Tensor, Tensor, Tensor], Tensor]
+#: The compiled :func:`_z_scored` once :func:`fused_kernel` has tried, or the reason it failed.
+_FUSED: dict[str, _FusedFn | str] = {}
+
+
+def fused_kernel() -> _FusedFn | str:
+    """:func:`_z_scored` compiled for the CPU (dynamic shapes, one graph), or why it could not
+    be: the first call compiles it and checks it on a small window against the eager
+    expression; the answer is kept for the process."""
+    if "fn" not in _FUSED:
+        try:
+            fn = torch.compile(_z_scored, dynamic=True, fullgraph=True)
+            g = torch.Generator().manual_seed(0)  # a window as a rollout's: in a work buffer, strided
+            h, s = (torch.randn(3 * 7 * 6, generator=g).view(3, 7, 6)[:, 2:6] for _ in range(2))
+            shift, a, b = (torch.randn(3, 1, 6, generator=g, dtype=torch.float64) for _ in range(3))
+            if not torch.equal(fn(h, s, shift, a, b), _z_scored(h, s, shift, a, b)):
+                raise RuntimeError("the compiled kernel's window differs from the eager expression's")
+            _FUSED["fn"] = fn
+        except Exception as e:  # any failure to compile or check it leaves the eager kernel
+            _FUSED["fn"] = f"{type(e).__name__}: {str(e).strip().splitlines()[0] if str(e).strip() else ''}"
+    return _FUSED["fn"]
+
+
+def _resolve_fuse(fuse: bool | None, device: torch.device, compute: torch.dtype) -> _FusedFn | None:
+    """The fused kernel a source uses (see the module docstring), or ``None`` for the eager one."""
+    if fuse is False or (fuse is None and (device.type != "cpu" or compute != torch.float64)):
+        return None
+    if device.type != "cpu" or compute != torch.float64:
+        raise RunError(f"fuse=True: the fused kernel computes float64 on the CPU, not {compute} on {device}")
+    fn = fused_kernel()
+    if isinstance(fn, str):
+        if fuse:
+            raise RunError(f"fuse=True: torch.compile could not build the fused kernel ({fn})")
+        if not _FUSED.get("warned"):
+            _FUSED["warned"] = "yes"
+            warnings.warn(f"the training data path runs its eager kernel, about 1.5 times as slow, with the same batches: "
+                          f"torch.compile could not build the fused one ({fn}); it needs a C++ compiler",
+                          HandsDataWarning, stacklevel=3)
+        return None
+    return fn
+
+
 class _HumanNorm:
     """A human normalisation group on the device as the constants of the kernel, float64 over
     ``C = 9 J`` channels (3 3-vectors a joint): ``R_yaw^T v = a * v + b * swap_xz(v)`` with ``a =
@@ -198,15 +261,18 @@ class _HumanKernel:
     In float64, ``H = 0``. In float32, ``H = R_0 m + o_0`` (the feature means put in the world
     by the first frame served, rounded to float32) and ``shift`` is the float64 z-score of
     ``H``: ``h - H`` is then exact for the features that hardly vary, the ones a tiny std
-    magnifies. Work buffers are kept between calls.
+    magnifies. Work buffers are kept between calls. ``fused``: the compiled float64 window
+    (:func:`fused_kernel`), which reads the float32 frames themselves (``d = h``, ``sd`` their
+    float32 swap) instead of float64 copies.
     """
 
-    def __init__(self, norm: _HumanNorm, joints: int, compute: torch.dtype) -> None:
+    def __init__(self, norm: _HumanNorm, joints: int, compute: torch.dtype, fused: _FusedFn | None = None) -> None:
         if compute not in (torch.float32, torch.float64):
             raise ValueError(f"compute must be torch.float32 or torch.float64, not {compute}")
         self.norm = norm
         self.J = joints
         self.compute = compute
+        self.fused = fused
         self._buffers: dict[str, Tensor] = {}
 
     def buffer(self, name: str, shape: tuple[int, ...], dtype: torch.dtype) -> Tensor:
@@ -221,12 +287,16 @@ class _HumanKernel:
         """Centre ``h (B, F, C)`` (float32 world frames) for the canonical frames ``fr (B, n, 9)``
         (the frame table's first columns)."""
         n, dt, C = self.norm, self.compute, self.norm.C
-        d = self.buffer("d", tuple(h.shape), dt)
         ab = (fr @ n.ab).to(dt)
         if dt == torch.float64:  # float64 needs no centring: H = 0, shift_j = -(R_j^T o_j + m) / std
-            d.copy_(h)
             shift = torch.addmm(n.shift0, fr[..., 6:9].reshape(-1, 3), n.origin, alpha=-1.0).view(fr.shape[0], -1, C)
+            if self.fused is not None:  # the kernel reads the float32 frames: d = h exactly
+                return _Centred(h, _swap_xz(h, self.buffer("sd32", tuple(h.shape), h.dtype)), ab[..., :C],
+                                ab[..., C:], shift)
+            d = self.buffer("d", tuple(h.shape), dt)
+            d.copy_(h)
         else:
+            d = self.buffer("d", tuple(h.shape), dt)
             ref = (fr[:, 0] @ n.ref).to(torch.float32)  # (B, C): the reference h is centred on
             r64 = ref.to(torch.float64)
             pqy = torch.stack([r64 * n.inv_xz, _swap_xz(r64) * n.inv_sign, torch.addcmul(n.shift0, r64, n.inv_y)], 1)
@@ -241,6 +311,14 @@ class _HumanKernel:
         ``first .. first + frames - 1`` in canonical frame ``j``."""
         d, sd = c.d[:, first:first + frames], c.sd[:, first:first + frames]
         shift, a, b = c.shift[:, j, None], c.a[:, j, None], c.b[:, j, None]
+        if self.fused is not None:
+            # under a dispatch mode (a FLOP counter, a profiler's) compiled code cannot run: the
+            # same expression runs eagerly, op by op, where the mode sees it
+            fn = _z_scored if _get_current_dispatch_mode() is not None else self.fused
+            # the step's coefficients as fresh tensors: views of the rollout's would differ in
+            # offset and strides from step to step, and each difference compiles a graph
+            z = fn(d, sd, shift.clone(), a.clone(), b.clone())
+            return z.view(z.shape[0], frames, self.J, HUMAN_CHANNELS)
         if self.compute == torch.float32:
             z = torch.addcmul(shift, d, a)
             z.addcmul_(sd, b)
@@ -314,6 +392,15 @@ def _side_store(split: Split, side: Side, task: str, device: torch.device, resid
     return _Store(arrays, device, resident)
 
 
+def _human_kernel(split: Split, task: str, device: torch.device, compute: torch.dtype | None,
+                  fuse: bool | None) -> _HumanKernel:
+    """The kernel of ``task``'s human windows: its normalisation group on ``device``, in
+    ``compute`` precision (``None``: :data:`DEFAULT_COMPUTE`), fused as ``fuse`` says."""
+    dt = DEFAULT_COMPUTE if compute is None else compute
+    return _HumanKernel(_HumanNorm(*split.stats(f"{task}.human"), device), len(split.manifest.options.joints), dt,
+                        _resolve_fuse(fuse, device, dt))
+
+
 def _layout(split: Split) -> FeatureLayout:
     o = split.manifest.options
     return FeatureLayout(tuple(o.joints), o.window)
@@ -349,12 +436,12 @@ class DeviceTrajectorySource:
     same ``idx`` (the same tensor, unchanged) are cut from them; any other batch gathers its own
     step's frames. ``resident``: keep the arrays on the device (``None``: when
     :func:`fits_device`); ``compute``: the human windows' arithmetic (``None``:
-    :data:`DEFAULT_COMPUTE`).
+    :data:`DEFAULT_COMPUTE`); ``fuse``: the fused kernel (see the module docstring).
     """
 
     def __init__(self, split: Split, side: Side = "train", device: torch.device | str = "cpu", *,
                  steps: int | None = None, resident: bool | None = None,
-                 compute: torch.dtype | None = None) -> None:
+                 compute: torch.dtype | None = None, fuse: bool | None = None) -> None:
         self.split, self.side = split, side
         self.device = torch.device(device)
         self.layout = _layout(split)
@@ -367,8 +454,7 @@ class DeviceTrajectorySource:
         self.resident = self._store.resident
         rows = np.asarray(split.task_rows("trajectory", side), dtype=np.int64)
         self._rows0 = torch.from_numpy(rows.copy()).to(self.index_device)
-        self._human = _HumanKernel(_HumanNorm(*split.stats("trajectory.human"), self.device), self.layout.J,
-                                   DEFAULT_COMPUTE if compute is None else compute)
+        self._human = _human_kernel(split, "trajectory", self.device, compute, fuse)
         self._cache: _Rollout | None = None
 
     def __len__(self) -> int:
@@ -456,12 +542,12 @@ def _window_targets(split: Split, side: Side, task: str, rows: NDArray[np.int64]
 class DeviceWindowSource:
     """``WindowSource`` over the ROT or timing windows of one side of a split, built on
     ``device``: the batches of ``SplitWindowSource`` (ROT ``human``, ``robot``, ``target (B, 6)``;
-    timing ``human``, ``label (B,)``). ``resident`` and ``compute`` as for
+    timing ``human``, ``label (B,)``). ``resident``, ``compute`` and ``fuse`` as for
     :class:`DeviceTrajectorySource`."""
 
     def __init__(self, split: Split, side: Side, task: Literal["rot", "timing"],
                  device: torch.device | str = "cpu", *, resident: bool | None = None,
-                 compute: torch.dtype | None = None) -> None:
+                 compute: torch.dtype | None = None, fuse: bool | None = None) -> None:
         if task not in ("rot", "timing"):
             raise ValueError(f"a window source serves rot or timing, not {task!r}")
         self.split, self.side, self.task = split, side, task
@@ -475,8 +561,7 @@ class DeviceWindowSource:
         self.resident = self._store.resident
         self._rows0 = torch.from_numpy(rows.copy()).to(self.index_device)
         self._span = torch.arange(1 - self.layout.T, 1, device=self.index_device)
-        self._human = _HumanKernel(_HumanNorm(*split.stats(f"{task}.human"), self.device), self.layout.J,
-                                   DEFAULT_COMPUTE if compute is None else compute)
+        self._human = _human_kernel(split, task, self.device, compute, fuse)
 
     def __len__(self) -> int:
         return self._n
