@@ -13,13 +13,14 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 
 # The caches that libraries keep under the home folder (matplotlib's config and font cache, Hugging
-# Face's, pip's and the other XDG_CACHE_HOME ones) go to a temporary folder of this test session,
-# removed at its end, its subprocesses included: the tests write nothing under ~ (README, Tests).
+# Face's, pip's and the other XDG_CACHE_HOME ones), and TorchInductor's compiled kernels (in /tmp
+# otherwise), go to a temporary folder of this test session, removed at its end, its
+# subprocesses included: the tests write nothing under ~ (README, Tests) and leave no cache.
 # Set here, at import, as some test modules import matplotlib while they are collected.
 _CACHES = Path(tempfile.mkdtemp(prefix="hands-data-test-caches-"))
 atexit.register(shutil.rmtree, _CACHES, ignore_errors=True)
 os.environ.update(XDG_CACHE_HOME=str(_CACHES / "xdg"), MPLCONFIGDIR=str(_CACHES / "matplotlib"),
-                  HF_HOME=str(_CACHES / "huggingface"))
+                  HF_HOME=str(_CACHES / "huggingface"), TORCHINDUCTOR_CACHE_DIR=str(_CACHES / "torchinductor"))
 
 _DEFAULT_CORPUS = REPO.parent / "shared" / "corpus"
 

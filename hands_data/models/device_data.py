@@ -200,8 +200,8 @@ def _resolve_fuse(fuse: bool | None, device: torch.device, compute: torch.dtype)
             raise RunError(f"fuse=True: torch.compile could not build the fused kernel ({fn})")
         if not _FUSED.get("warned"):
             _FUSED["warned"] = "yes"
-            warnings.warn(f"the training data path runs its eager kernel, about 1.5 times as slow, with the same batches: "
-                          f"torch.compile could not build the fused one ({fn}); it needs a C++ compiler",
+            warnings.warn(f"the training data path runs its eager kernel, about 1.5 times as slow, with the same "
+                          f"batches: torch.compile could not build the fused one ({fn}); it needs a C++ compiler",
                           HandsDataWarning, stacklevel=3)
         return None
     return fn
