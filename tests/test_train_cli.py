@@ -356,3 +356,23 @@ def test_eval_latent_chooses_the_latents_evaluated(data, reference, tmp_path) ->
     assert t.ar["kalman"] == ref.ar["kalman"]
     rows = [line for line in (run / "report.md").read_text().splitlines() if line.startswith("| **overall (micro)**")]
     assert len(rows) == 2 and all(row.split("|")[3].strip() == "n/a" for row in rows)  # no LC-mean column values
+
+
+def test_without_a_compiler_training_says_so_in_one_warning_line_and_trains(data, tmp_path, monkeypatch) -> None:
+    """Where ``torch.compile`` cannot build the data path's fused kernel (no C++ compiler), the
+    run trains with the eager kernel and says why, once, as a ``warning:`` line."""
+    from hands_data.models import device_data
+
+    def no_compiler(*args, **kwargs):  # noqa: ANN202 - stands in for torch.compile
+        raise RuntimeError("InvalidCxxCompiler: No working C++ compiler found")
+
+    monkeypatch.setattr(device_data, "_FUSED", {})
+    monkeypatch.setattr(torch, "compile", no_compiler)
+    _, split = data
+    r = _cli("train-reference", "timing", "--split", split, "--config", "smoke", "--out", tmp_path / "run")
+    assert r.exit_code == 0, r.output
+    lines = [x for x in r.output.splitlines() if x.startswith("warning:")]
+    assert lines == ["warning: the training data path runs its eager kernel, about 1.5 times as slow, with the same "
+                     "batches: torch.compile could not build the fused one (RuntimeError: InvalidCxxCompiler: No "
+                     "working C++ compiler found); it needs a C++ compiler"], r.output
+    assert (tmp_path / "run" / "timing.safetensors").is_file()

@@ -3,14 +3,18 @@
 from __future__ import annotations
 
 import time
+import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import typer
 from rich.markup import escape
 from rich.progress import TaskID
 
 from hands_data.domain.conventions import TASKS
+from hands_data.errors import HandsDataWarning
 
 from .app import app, console, handle_errors, progress_bar
 
@@ -53,6 +57,23 @@ class _Bars:
                               description=escape(description) if description is not None else None)
 
 
+@contextmanager
+def _warning_lines() -> Iterator[None]:
+    """A :class:`HandsDataWarning` raised inside (the data path's eager-kernel notice) printed as
+    one ``warning:`` line; any other warning as Python shows it."""
+    with warnings.catch_warnings():
+        shown = warnings.showwarning
+
+        def show(message: Warning | str, category: type[Warning], *args: Any, **kwargs: Any) -> None:
+            if issubclass(category, HandsDataWarning):
+                console.print(f"[yellow]warning:[/] {escape(str(message))}", highlight=False, soft_wrap=True)
+            else:
+                shown(message, category, *args, **kwargs)
+
+        warnings.showwarning = show
+        yield
+
+
 @app.command("train-reference")
 @handle_errors(hints=_HINTS)
 def train_reference_command(
@@ -82,7 +103,7 @@ def train_reference_command(
 
     folds = fold is not None or is_folds_split(split)
     t0 = time.perf_counter()
-    with _Bars("train") as bars:
+    with _warning_lines(), _Bars("train") as bars:
         ids: dict[str, TaskID] = {}
 
         def on_task(name: str, done: int, total: int) -> None:

@@ -202,7 +202,7 @@ def _resolve_fuse(fuse: bool | None, device: torch.device, compute: torch.dtype)
             _FUSED["warned"] = "yes"
             warnings.warn(f"the training data path runs its eager kernel, about 1.5 times as slow, with the same "
                           f"batches: torch.compile could not build the fused one ({fn}); it needs a C++ compiler",
-                          HandsDataWarning, stacklevel=3)
+                          HandsDataWarning, stacklevel=4)
         return None
     return fn
 
