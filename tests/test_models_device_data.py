@@ -226,6 +226,21 @@ def test_a_kernel_that_does_not_compile_warns_once_and_leaves_the_eager_one(sp, 
         DeviceWindowSource(sp, "train", "timing", "cpu", compute=torch.float32, fuse=True)
 
 
+def test_with_torch_compile_disabled_the_eager_kernel_runs_and_says_why(sp, monkeypatch) -> None:
+    """``torch.compile`` of a disabled dynamo returns the function itself: taking that for the
+    fused kernel would run the slow eager expression instead of the eager kernel."""
+    import torch._dynamo
+
+    from hands_data.errors import HandsDataWarning
+
+    monkeypatch.setattr(device_data, "_FUSED", {})
+    monkeypatch.setattr(torch._dynamo.config, "disable", True)
+    with pytest.warns(HandsDataWarning, match=r"torch.compile is disabled \(torch._dynamo.config.disable, "
+                                              r"TORCH_COMPILE_DISABLE=1\)"):
+        src = DeviceWindowSource(sp, "train", "timing", "cpu")
+    assert src._human.fused is None
+
+
 @pytest.mark.parametrize("kernel", KERNELS)
 @pytest.mark.parametrize("task", ["trajectory", "rot", "timing"])
 def test_device_batches_equal_the_naive_oracle(ds, sp, task, kernel) -> None:

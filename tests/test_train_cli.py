@@ -374,5 +374,6 @@ def test_without_a_compiler_training_says_so_in_one_warning_line_and_trains(data
     lines = [x for x in r.output.splitlines() if x.startswith("warning:")]
     assert lines == ["warning: the training data path runs its eager kernel, about 1.5 times as slow, with the same "
                      "batches: torch.compile could not build the fused one (RuntimeError: InvalidCxxCompiler: No "
-                     "working C++ compiler found); it needs a C++ compiler"], r.output
+                     "working C++ compiler found); it needs a C++ compiler and torch.compile "
+                     "enabled"], r.output
     assert (tmp_path / "run" / "timing.safetensors").is_file()
