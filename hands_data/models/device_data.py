@@ -319,13 +319,7 @@ class _HumanKernel:
         d, sd = c.d[:, first:first + frames], c.sd[:, first:first + frames]
         shift, a, b = c.shift[:, j, None], c.a[:, j, None], c.b[:, j, None]
         if self.fused is not None:
-            # under a dispatch mode (a FLOP counter, a profiler's) compiled code cannot run: the
-            # same expression runs eagerly, op by op, where the mode sees it
-            fn = _z_scored if _get_current_dispatch_mode() is not None else self.fused
-            # the step's coefficients as fresh tensors: views of the rollout's would differ in
-            # offset and strides from step to step, and each difference compiles a graph
-            z = fn(d, sd, shift.clone(), a.clone(), b.clone())
-            return z.view(z.shape[0], frames, self.J, HUMAN_CHANNELS)
+            return self.steps(c, frames, first=first, only=j)[:, 0]
         if self.compute == torch.float32:
             z = torch.addcmul(shift, d, a)
             z.addcmul_(sd, b)
@@ -335,6 +329,24 @@ class _HumanKernel:
         z = torch.addcmul(shift, d, a, out=self.buffer("z", tuple(d.shape), d.dtype))
         z.addcmul_(sd, b)
         return z.to(torch.float32).view(z.shape[0], frames, self.J, HUMAN_CHANNELS)
+
+
+    def steps(self, c: _Centred, frames: int, *, first: int = 0, only: int | None = None) -> Tensor:
+        """The fused kernel's windows ``(B, n, frames, J, 9)`` float32 (a new tensor): for each
+        canonical frame ``j`` of ``c``, centred frames ``first + j ..`` (``only``: that step
+        alone, ``n = 1``), in one call (one pass, one dispatch, for a whole rollout)."""
+        assert self.fused is not None
+        d, sd, shift, a, b = c.d, c.sd, c.shift, c.a, c.b
+        if only is not None:
+            shift, a, b = shift[:, only:only + 1], a[:, only:only + 1], b[:, only:only + 1]
+        n = shift.shape[1]
+        # step j's frames first + j .. first + j + frames - 1: a sliding view of the frames
+        dw, sw = (x[:, first:first + frames + n - 1].unfold(1, frames, 1).transpose(-1, -2) for x in (d, sd))
+        # under a dispatch mode (a FLOP counter, a profiler's) compiled code cannot run: the
+        # same expression runs eagerly, op by op, where the mode sees it
+        fn = _z_scored if _get_current_dispatch_mode() is not None else self.fused
+        z = fn(dw, sw, shift[:, :, None], a[:, :, None], b[:, :, None])
+        return z.view(z.shape[0], n, frames, self.J, HUMAN_CHANNELS)
 
 
 class _Store:
@@ -424,6 +436,7 @@ class _Rollout:
     k0: int
     n: int
     human: _Centred
+    windows: Tensor | None  # (B, n, 2T, J, 9): every step's human window, with the fused kernel
     robot_world: Tensor  # (B, 2T + n - 1, 3)
     robot: Tensor  # (B, n, 2T, 3)
     frames: Tensor
@@ -482,9 +495,11 @@ class DeviceTrajectorySource:
                                         into)
         fr = fr.view(B, n, -1)
         r = r.view(B, F, ROBOT_CHANNELS)
-        windows = r.unfold(1, 2 * T, 1).transpose(-1, -2)  # (B, n, 2T, 3)
-        return _Rollout(idx, idx._version, k0, n, self._human.centre(h.view(B, F, -1), fr[..., _FRAME]), r,
-                        _affine(fr[..., _ROBOT_IN], windows), fr, st.view(B, n).to(torch.int64))
+        robot_w = r.unfold(1, 2 * T, 1).transpose(-1, -2)  # (B, n, 2T, 3)
+        human = self._human.centre(h.view(B, F, -1), fr[..., _FRAME])
+        windows = self._human.steps(human, 2 * T) if self._human.fused is not None else None
+        return _Rollout(idx, idx._version, k0, n, human, windows, r,
+                        _affine(fr[..., _ROBOT_IN], robot_w), fr, st.view(B, n).to(torch.int64))
 
     def _rollout(self, idx: Tensor, step_k: int, *, whole: bool = False) -> _Rollout:
         """The frames of step ``step_k`` of ``idx``: the cached ones, else gathered for this step
@@ -503,7 +518,7 @@ class DeviceTrajectorySource:
         T = self.layout.T
         c = self._rollout(idx, step_k)
         j = step_k - c.k0
-        human = self._human.window(c.human, j, j, 2 * T)
+        human = c.windows[:, j] if c.windows is not None else self._human.window(c.human, j, j, 2 * T)
         robot = c.robot[:, j]
         if robot_history is None:
             past_robot = robot[:, :T]
