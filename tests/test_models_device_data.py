@@ -234,11 +234,11 @@ def test_with_torch_compile_disabled_the_eager_kernel_runs_and_says_why(sp, monk
     from hands_data.errors import HandsDataWarning
 
     monkeypatch.setattr(device_data, "_FUSED", {})
-    monkeypatch.setattr(torch._dynamo.config, "disable", True)
-    with pytest.warns(HandsDataWarning, match=r"torch.compile is disabled \(torch._dynamo.config.disable, "
-                                              r"TORCH_COMPILE_DISABLE=1\)"):
+    why = r"torch.compile is disabled \(torch._dynamo.config.disable, TORCH_COMPILE_DISABLE=1\)"
+    with torch._dynamo.config.patch(disable=True), pytest.warns(HandsDataWarning, match=why):
         src = DeviceWindowSource(sp, "train", "timing", "cpu")
     assert src._human.fused is None
+    assert torch._dynamo.config.disable is False
 
 
 @pytest.mark.parametrize("kernel", KERNELS)

@@ -42,6 +42,7 @@ eager one.
 
 from __future__ import annotations
 
+import inspect
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -116,6 +117,11 @@ def fits_device(nbytes: int, device: torch.device | str) -> bool:
 
 #: The human windows' arithmetic unless a source is told otherwise (see the module docstring).
 DEFAULT_COMPUTE = torch.float64
+#: The most bytes of windows the fused kernel writes in one call: a rollout's steps are computed
+#: a block at a time. A block stays under glibc's largest dynamic mmap threshold (32 MiB), so
+#: its memory comes from the heap, reused, instead of fresh pages mapped (and faulted in) for
+#: every rollout: a whole paper-config rollout's 33 MB measured slower, and far noisier.
+BLOCK_BYTES = 16 << 20
 
 #: Columns of the frame table: ``[cos yaw, sin yaw, 1, o (3), R^T o (3)]``, then (with a robot
 #: group) the robot's map into the frame, ``M / std`` row-major (9) and its bias (3), and out of
@@ -168,7 +174,21 @@ def _z_scored(h: Tensor, s: Tensor, shift: Tensor, a: Tensor, b: Tensor) -> Tens
     return z.addcmul_(b, s.to(torch.float64)).to(torch.float32)
 
 
+def _fused_inputs(d: Tensor, sd: Tensor, shift: Tensor, a: Tensor, b: Tensor, j0: int, count: int,
+                  frames: int) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
+    """:func:`_z_scored`'s inputs for steps ``j0 .. j0 + count - 1`` of centred frames ``d``,
+    ``sd (B, F, C)`` and coefficients ``(B, n, C)``: step ``j``'s frames ``j .. j + frames - 1`` as
+    a sliding view ``(B, count, frames, C)``, the coefficients ``(B, count, 1, C)`` as fresh
+    tensors (views of them would differ in offset from block to block, and each difference
+    compiles another graph)."""
+    dw, sw = (x[:, j0:j0 + frames + count - 1].unfold(1, frames, 1).transpose(-1, -2) for x in (d, sd))
+    sl = slice(j0, j0 + count)
+    return dw, sw, shift[:, sl, None].clone(), a[:, sl, None].clone(), b[:, sl, None].clone()
+
+
 _FusedFn = Callable[[Tensor, Tensor, Tensor, Tensor, Tensor], Tensor]
+#: Elements a work buffer's view starts into its memory (256 bytes in float32: alignment kept).
+_PAD = 64
 #: The compiled :func:`_z_scored` once :func:`fused_kernel` has tried, or the reason it failed.
 _FUSED: dict[str, _FusedFn | str] = {}
 
@@ -183,11 +203,20 @@ def fused_kernel() -> _FusedFn | str:
 
             if torch._dynamo.config.disable:  # torch.compile would return the eager function
                 raise RuntimeError("torch.compile is disabled (torch._dynamo.config.disable, TORCH_COMPILE_DISABLE=1)")
-            fn = torch.compile(_z_scored, dynamic=True, fullgraph=True)
-            g = torch.Generator().manual_seed(0)  # a window as a rollout's: in a work buffer, strided
-            h, s = (torch.randn(3 * 7 * 6, generator=g).view(3, 7, 6)[:, 2:6] for _ in range(2))
-            shift, a, b = (torch.randn(3, 1, 6, generator=g, dtype=torch.float64) for _ in range(3))
-            if not torch.allclose(fn(h, s, shift, a, b), _z_scored(h, s, shift, a, b), rtol=0.0, atol=1e-6):
+            # a graph per kind of window (batch or block of size 1, offset, contiguity), a few
+            # a process; where torch.compile takes it, a limit above the default 8 of them
+            if "recompile_limit" in inspect.signature(torch.compile).parameters:
+                # the function takes it, its typed overloads do not name it
+                fn = torch.compile(_z_scored, dynamic=True, fullgraph=True, recompile_limit=64)  # type: ignore[call-overload]
+            else:
+                fn = torch.compile(_z_scored, dynamic=True, fullgraph=True)
+            # a block of a rollout (5 samples, 3 steps of 4 frames, 9 channels; no two sizes equal,
+            # or the graph would specialise on it), in work buffers
+            g = torch.Generator().manual_seed(0)
+            d, sd = (torch.randn(_PAD + 5 * 8 * 9, generator=g)[_PAD:].view(5, 8, 9) for _ in range(2))
+            shift, a, b = (torch.randn(5, 6, 9, generator=g, dtype=torch.float64) for _ in range(3))
+            x = _fused_inputs(d, sd, shift, a, b, 1, 3, 4)
+            if not torch.allclose(fn(*x), _z_scored(*x), rtol=0.0, atol=1e-6):
                 raise RuntimeError("the compiled kernel's window differs from the eager expression's")
             _FUSED["fn"] = fn
         except Exception as e:  # any failure to compile or check it leaves the eager kernel
@@ -283,12 +312,14 @@ class _HumanKernel:
         self._buffers: dict[str, Tensor] = {}
 
     def buffer(self, name: str, shape: tuple[int, ...], dtype: torch.dtype) -> Tensor:
-        """A work buffer of ``shape``, reused between calls (only this kernel writes it)."""
+        """A work buffer of ``shape``, reused between calls (only this kernel writes it). It
+        starts :data:`_PAD` elements into its memory, so that no window of it starts at offset 0:
+        the fused kernel's compiled graph would specialise on that."""
         n = int(np.prod(shape))
         b = self._buffers.get(name)
-        if b is None or b.numel() < n or b.dtype != dtype:
-            b = self._buffers[name] = torch.empty(n, dtype=dtype, device=self.norm.ref.device)
-        return b[:n].view(shape)
+        if b is None or b.numel() < n + _PAD or b.dtype != dtype:
+            b = self._buffers[name] = torch.empty(n + _PAD, dtype=dtype, device=self.norm.ref.device)
+        return b[_PAD:_PAD + n].view(shape)
 
     def centre(self, h: Tensor, fr: Tensor) -> _Centred:
         """Centre ``h (B, F, C)`` (float32 world frames) for the canonical frames ``fr (B, n, 9)``
@@ -319,7 +350,9 @@ class _HumanKernel:
         d, sd = c.d[:, first:first + frames], c.sd[:, first:first + frames]
         shift, a, b = c.shift[:, j, None], c.a[:, j, None], c.b[:, j, None]
         if self.fused is not None:
-            return self.steps(c, frames, first=first, only=j)[:, 0]
+            if first != j:
+                raise ValueError(f"the fused kernel's step {j} starts at frame {j}, not {first}")
+            return self.steps(c, frames, j, 1)[:, 0]
         if self.compute == torch.float32:
             z = torch.addcmul(shift, d, a)
             z.addcmul_(sd, b)
@@ -331,22 +364,22 @@ class _HumanKernel:
         return z.to(torch.float32).view(z.shape[0], frames, self.J, HUMAN_CHANNELS)
 
 
-    def steps(self, c: _Centred, frames: int, *, first: int = 0, only: int | None = None) -> Tensor:
-        """The fused kernel's windows ``(B, n, frames, J, 9)`` float32 (a new tensor): for each
-        canonical frame ``j`` of ``c``, centred frames ``first + j ..`` (``only``: that step
-        alone, ``n = 1``), in one call (one pass, one dispatch, for a whole rollout)."""
+    def steps(self, c: _Centred, frames: int, j0: int, count: int) -> Tensor:
+        """The fused kernel's windows ``(B, count, frames, J, 9)`` float32 (a new tensor) of
+        canonical frames ``j0 .. j0 + count - 1`` of ``c``, step ``j``'s of centred frames ``j ..
+        j + frames - 1`` (as :meth:`window` with ``first = j``), in one call: one pass, one
+        dispatch."""
         assert self.fused is not None
-        d, sd, shift, a, b = c.d, c.sd, c.shift, c.a, c.b
-        if only is not None:
-            shift, a, b = shift[:, only:only + 1], a[:, only:only + 1], b[:, only:only + 1]
-        n = shift.shape[1]
-        # step j's frames first + j .. first + j + frames - 1: a sliding view of the frames
-        dw, sw = (x[:, first:first + frames + n - 1].unfold(1, frames, 1).transpose(-1, -2) for x in (d, sd))
         # under a dispatch mode (a FLOP counter, a profiler's) compiled code cannot run: the
         # same expression runs eagerly, op by op, where the mode sees it
         fn = _z_scored if _get_current_dispatch_mode() is not None else self.fused
-        z = fn(dw, sw, shift[:, :, None], a[:, :, None], b[:, :, None])
-        return z.view(z.shape[0], n, frames, self.J, HUMAN_CHANNELS)
+        z = fn(*_fused_inputs(c.d, c.sd, c.shift, c.a, c.b, j0, count, frames))
+        return z.view(z.shape[0], count, frames, self.J, HUMAN_CHANNELS)
+
+    def block(self, frames: int, batch: int) -> int:
+        """Steps a :meth:`steps` call computes at once: as many as fit in :data:`BLOCK_BYTES`
+        (at least one)."""
+        return max(1, BLOCK_BYTES // (batch * frames * self.norm.C * 4))
 
 
 class _Store:
@@ -436,7 +469,7 @@ class _Rollout:
     k0: int
     n: int
     human: _Centred
-    windows: Tensor | None  # (B, n, 2T, J, 9): every step's human window, with the fused kernel
+    windows: dict[int, Tensor]  # with the fused kernel: block k's windows (B, size, 2T, J, 9)
     robot_world: Tensor  # (B, 2T + n - 1, 3)
     robot: Tensor  # (B, n, 2T, 3)
     frames: Tensor
@@ -497,8 +530,7 @@ class DeviceTrajectorySource:
         r = r.view(B, F, ROBOT_CHANNELS)
         robot_w = r.unfold(1, 2 * T, 1).transpose(-1, -2)  # (B, n, 2T, 3)
         human = self._human.centre(h.view(B, F, -1), fr[..., _FRAME])
-        windows = self._human.steps(human, 2 * T) if self._human.fused is not None else None
-        return _Rollout(idx, idx._version, k0, n, human, windows, r,
+        return _Rollout(idx, idx._version, k0, n, human, {}, r,
                         _affine(fr[..., _ROBOT_IN], robot_w), fr, st.view(B, n).to(torch.int64))
 
     def _rollout(self, idx: Tensor, step_k: int, *, whole: bool = False) -> _Rollout:
@@ -518,7 +550,7 @@ class DeviceTrajectorySource:
         T = self.layout.T
         c = self._rollout(idx, step_k)
         j = step_k - c.k0
-        human = c.windows[:, j] if c.windows is not None else self._human.window(c.human, j, j, 2 * T)
+        human = self._human_window(c, j)
         robot = c.robot[:, j]
         if robot_history is None:
             past_robot = robot[:, :T]
@@ -531,6 +563,20 @@ class DeviceTrajectorySource:
             "past_human": human[:, :T], "past_robot": past_robot, "future_human": human[:, T:],
             "future_robot": robot[:, T:], "state": c.state[:, j], "target": robot[:, T],
         }
+
+    def _human_window(self, c: _Rollout, j: int) -> Tensor:
+        """Step ``j`` (of ``c``'s) human window ``(B, 2T, J, 9)``: with the fused kernel, cut from
+        its block of steps, computed at the block's first request (the block before it dropped:
+        batches keep their own views)."""
+        T = self.layout.T
+        if self._human.fused is None:
+            return self._human.window(c.human, j, j, 2 * T)
+        size = self._human.block(2 * T, len(c.idx))
+        k = j // size
+        if k not in c.windows:
+            c.windows.clear()
+            c.windows[k] = self._human.steps(c.human, 2 * T, k * size, min(size, c.n - k * size))
+        return c.windows[k][:, j - k * size]
 
     def to_world(self, idx: Tensor, step_k: int, robot: Tensor) -> Tensor:
         self._check_step(step_k)
