@@ -117,11 +117,6 @@ def fits_device(nbytes: int, device: torch.device | str) -> bool:
 
 #: The human windows' arithmetic unless a source is told otherwise (see the module docstring).
 DEFAULT_COMPUTE = torch.float64
-#: The most bytes of windows the fused kernel writes in one call: a rollout's steps are computed
-#: a block at a time. A block stays under glibc's largest dynamic mmap threshold (32 MiB), so
-#: its memory comes from the heap, reused, instead of fresh pages mapped (and faulted in) for
-#: every rollout: a whole paper-config rollout's 33 MB measured slower, and far noisier.
-BLOCK_BYTES = 16 << 20
 
 #: Columns of the frame table: ``[cos yaw, sin yaw, 1, o (3), R^T o (3)]``, then (with a robot
 #: group) the robot's map into the frame, ``M / std`` row-major (9) and its bias (3), and out of
@@ -179,7 +174,7 @@ def _fused_inputs(d: Tensor, sd: Tensor, shift: Tensor, a: Tensor, b: Tensor, j0
     """:func:`_z_scored`'s inputs for steps ``j0 .. j0 + count - 1`` of centred frames ``d``,
     ``sd (B, F, C)`` and coefficients ``(B, n, C)``: step ``j``'s frames ``j .. j + frames - 1`` as
     a sliding view ``(B, count, frames, C)``, the coefficients ``(B, count, 1, C)`` as fresh
-    tensors (views of them would differ in offset from block to block, and each difference
+    tensors (views of them would differ in offset from step to step, and each difference
     compiles another graph)."""
     dw, sw = (x[:, j0:j0 + frames + count - 1].unfold(1, frames, 1).transpose(-1, -2) for x in (d, sd))
     sl = slice(j0, j0 + count)
@@ -203,19 +198,19 @@ def fused_kernel() -> _FusedFn | str:
 
             if torch._dynamo.config.disable:  # torch.compile would return the eager function
                 raise RuntimeError("torch.compile is disabled (torch._dynamo.config.disable, TORCH_COMPILE_DISABLE=1)")
-            # a graph per kind of window (batch or block of size 1, offset, contiguity), a few
-            # a process; where torch.compile takes it, a limit above the default 8 of them
+            # a graph per kind of window (a batch of 1, a contiguous one), a few a process;
+            # where torch.compile takes it, a limit above the default 8 of them
             if "recompile_limit" in inspect.signature(torch.compile).parameters:
                 # the function takes it, its typed overloads do not name it
                 fn = torch.compile(_z_scored, dynamic=True, fullgraph=True, recompile_limit=64)  # type: ignore[call-overload]
             else:
                 fn = torch.compile(_z_scored, dynamic=True, fullgraph=True)
-            # a block of a rollout (5 samples, 3 steps of 4 frames, 9 channels; no two sizes equal,
-            # or the graph would specialise on it), in work buffers
+            # a step of a rollout (5 samples, 4 of 7 frames, 9 channels; no two sizes equal, or
+            # the graph would specialise on it), in work buffers
             g = torch.Generator().manual_seed(0)
-            d, sd = (torch.randn(_PAD + 5 * 8 * 9, generator=g)[_PAD:].view(5, 8, 9) for _ in range(2))
-            shift, a, b = (torch.randn(5, 6, 9, generator=g, dtype=torch.float64) for _ in range(3))
-            x = _fused_inputs(d, sd, shift, a, b, 1, 3, 4)
+            d, sd = (torch.randn(_PAD + 5 * 7 * 9, generator=g)[_PAD:].view(5, 7, 9) for _ in range(2))
+            shift, a, b = (torch.randn(5, 4, 9, generator=g, dtype=torch.float64) for _ in range(3))
+            x = _fused_inputs(d, sd, shift, a, b, 2, 1, 4)
             if not torch.allclose(fn(*x), _z_scored(*x), rtol=0.0, atol=1e-6):
                 raise RuntimeError("the compiled kernel's window differs from the eager expression's")
             _FUSED["fn"] = fn
@@ -367,19 +362,16 @@ class _HumanKernel:
     def steps(self, c: _Centred, frames: int, j0: int, count: int) -> Tensor:
         """The fused kernel's windows ``(B, count, frames, J, 9)`` float32 (a new tensor) of
         canonical frames ``j0 .. j0 + count - 1`` of ``c``, step ``j``'s of centred frames ``j ..
-        j + frames - 1`` (as :meth:`window` with ``first = j``), in one call: one pass, one
-        dispatch."""
+        j + frames - 1`` (as :meth:`window` with ``first = j``), in one call. The sources ask for
+        one step at a time: a window of a paper-config batch is 3.3 MB, which the allocator
+        serves from its heap, where a block of steps (13-33 MB) measured slower and far noisier
+        in some processes (mapped afresh, its pages faulted in, each time)."""
         assert self.fused is not None
         # under a dispatch mode (a FLOP counter, a profiler's) compiled code cannot run: the
         # same expression runs eagerly, op by op, where the mode sees it
         fn = _z_scored if _get_current_dispatch_mode() is not None else self.fused
         z = fn(*_fused_inputs(c.d, c.sd, c.shift, c.a, c.b, j0, count, frames))
         return z.view(z.shape[0], count, frames, self.J, HUMAN_CHANNELS)
-
-    def block(self, frames: int, batch: int) -> int:
-        """Steps a :meth:`steps` call computes at once: as many as fit in :data:`BLOCK_BYTES`
-        (at least one)."""
-        return max(1, BLOCK_BYTES // (batch * frames * self.norm.C * 4))
 
 
 class _Store:
@@ -469,7 +461,6 @@ class _Rollout:
     k0: int
     n: int
     human: _Centred
-    windows: dict[int, Tensor]  # with the fused kernel: block k's windows (B, size, 2T, J, 9)
     robot_world: Tensor  # (B, 2T + n - 1, 3)
     robot: Tensor  # (B, n, 2T, 3)
     frames: Tensor
@@ -530,7 +521,7 @@ class DeviceTrajectorySource:
         r = r.view(B, F, ROBOT_CHANNELS)
         robot_w = r.unfold(1, 2 * T, 1).transpose(-1, -2)  # (B, n, 2T, 3)
         human = self._human.centre(h.view(B, F, -1), fr[..., _FRAME])
-        return _Rollout(idx, idx._version, k0, n, human, {}, r,
+        return _Rollout(idx, idx._version, k0, n, human, r,
                         _affine(fr[..., _ROBOT_IN], robot_w), fr, st.view(B, n).to(torch.int64))
 
     def _rollout(self, idx: Tensor, step_k: int, *, whole: bool = False) -> _Rollout:
@@ -550,7 +541,7 @@ class DeviceTrajectorySource:
         T = self.layout.T
         c = self._rollout(idx, step_k)
         j = step_k - c.k0
-        human = self._human_window(c, j)
+        human = self._human.window(c.human, j, j, 2 * T)
         robot = c.robot[:, j]
         if robot_history is None:
             past_robot = robot[:, :T]
@@ -563,20 +554,6 @@ class DeviceTrajectorySource:
             "past_human": human[:, :T], "past_robot": past_robot, "future_human": human[:, T:],
             "future_robot": robot[:, T:], "state": c.state[:, j], "target": robot[:, T],
         }
-
-    def _human_window(self, c: _Rollout, j: int) -> Tensor:
-        """Step ``j`` (of ``c``'s) human window ``(B, 2T, J, 9)``: with the fused kernel, cut from
-        its block of steps, computed at the block's first request (the block before it dropped:
-        batches keep their own views)."""
-        T = self.layout.T
-        if self._human.fused is None:
-            return self._human.window(c.human, j, j, 2 * T)
-        size = self._human.block(2 * T, len(c.idx))
-        k = j // size
-        if k not in c.windows:
-            c.windows.clear()
-            c.windows[k] = self._human.steps(c.human, 2 * T, k * size, min(size, c.n - k * size))
-        return c.windows[k][:, j - k * size]
 
     def to_world(self, idx: Tensor, step_k: int, robot: Tensor) -> Tensor:
         self._check_step(step_k)
