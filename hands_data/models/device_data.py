@@ -342,12 +342,12 @@ class _HumanKernel:
     def window(self, c: _Centred, j: int, first: int, frames: int) -> Tensor:
         """The z-scored window ``(B, frames, J, 9)`` float32 (a new tensor) of centred frames
         ``first .. first + frames - 1`` in canonical frame ``j``."""
-        d, sd = c.d[:, first:first + frames], c.sd[:, first:first + frames]
-        shift, a, b = c.shift[:, j, None], c.a[:, j, None], c.b[:, j, None]
         if self.fused is not None:
             if first != j:
                 raise ValueError(f"the fused kernel's step {j} starts at frame {j}, not {first}")
             return self.steps(c, frames, j, 1)[:, 0]
+        d, sd = c.d[:, first:first + frames], c.sd[:, first:first + frames]
+        shift, a, b = c.shift[:, j, None], c.a[:, j, None], c.b[:, j, None]
         if self.compute == torch.float32:
             z = torch.addcmul(shift, d, a)
             z.addcmul_(sd, b)
@@ -357,7 +357,6 @@ class _HumanKernel:
         z = torch.addcmul(shift, d, a, out=self.buffer("z", tuple(d.shape), d.dtype))
         z.addcmul_(sd, b)
         return z.to(torch.float32).view(z.shape[0], frames, self.J, HUMAN_CHANNELS)
-
 
     def steps(self, c: _Centred, frames: int, j0: int, count: int) -> Tensor:
         """The fused kernel's windows ``(B, count, frames, J, 9)`` float32 (a new tensor) of
