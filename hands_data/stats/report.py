@@ -182,63 +182,61 @@ def _dataset_section(r: StatsResult) -> _Section:
     return intro
 
 
+def _part(r: StatsResult, key: str, build: Callable[[], list[object]], figure: str | None = None,
+          figures: Sequence[str] = ()) -> list[object]:
+    """One analysis's blocks: its text and table (``build``), or why it is absent; then its
+    ``figure``, where it is drawn."""
+    blocks: list[object] = [absent_text(r, key)] if key in r.absent else build()
+    if figure is not None and figure in figures:
+        blocks.append(("figure", figure))
+    return blocks
+
+
 def _counts_section(r: StatsResult) -> _Section:
-    c = _labelled(r.counts)
-    reps = r.repetitions["repetitions"].value_counts().sort_index()
-    rep_df = pd.DataFrame({"repetitions": reps.index.astype(int), "takes": reps.to_numpy()})
+    def repetitions() -> list[object]:
+        reps = r.repetitions["repetitions"].value_counts().sort_index()
+        rep_df = pd.DataFrame({"repetitions": reps.index.astype(int), "takes": reps.to_numpy()})
+        return ["Repetitions (annotated cycles) per take:",
+                _table(rep_df, {"repetitions": "repetitions", "takes": "takes"})]
+
     blocks: list[object] = [
         "Takes and handovers per activity, pairing (primary-robot) and couple (both role orders).",
-        _table(c, {"level": "level", "key": "group", "takes": "takes", "handovers": "handovers",
-                   "hand_over": "hand-over", "take_back": "take-back"}),
+        _table(_labelled(r.counts), {"level": "level", "key": "group", "takes": "takes", "handovers": "handovers",
+                                     "hand_over": "hand-over", "take_back": "take-back"}),
     ]
-    if "repetitions" in r.absent:
-        blocks.append(absent_text(r, "repetitions"))
-    else:
-        blocks += ["Repetitions (annotated cycles) per take:",
-                   _table(rep_df, {"repetitions": "repetitions", "takes": "takes"})]
-    return _Section("Counts", blocks)
+    return _Section("Counts", blocks + _part(r, "repetitions", repetitions))
 
 
 def _durations_section(r: StatsResult, figures: Sequence[str]) -> _Section:
-    blocks: list[object]
-    if "durations" in r.absent:
-        blocks = [absent_text(r, "durations")]
-    else:
-        d = _labelled(r.durations)
-        blocks = [
+    def durations() -> list[object]:
+        return [
             "Handover duration: from the robot participant's hand starting to move to its being back "
             "at rest (annotated frames). Empty cells: no handovers (or one, for the sd).",
-            _table(d, {"level": "level", "key": "group", "n": "n", "mean_s": "mean (s)", "sd_s": "sd (s)",
-                       "min_s": "min (s)", "median_s": "median (s)", "max_s": "max (s)"}),
+            _table(_labelled(r.durations), {"level": "level", "key": "group", "n": "n", "mean_s": "mean (s)",
+                                            "sd_s": "sd (s)", "min_s": "min (s)", "median_s": "median (s)",
+                                            "max_s": "max (s)"}),
         ]
-    if "durations" in figures:
-        blocks.append(("figure", "durations"))
-    return _Section("Handover durations", blocks)
+
+    return _Section("Handover durations", _part(r, "durations", durations, "durations", figures))
 
 
 def _regions_section(r: StatsResult, figures: Sequence[str]) -> _Section:
-    blocks: list[object]
-    if "transfer_regions" in r.absent:
-        blocks = [absent_text(r, "transfer_regions")]
-    else:
-        g = _labelled(r.transfer_regions)
-        blocks = [
+    def regions() -> list[object]:
+        return [
             "Region of transfer: the midpoint of the two right palms at the transfer frame, in the "
             "primary's hip frame (origin at the pelvis, Y up, turned with the pelvis' heading; metres). "
             "`right` is the primary's right, where the robot participant sits; *right share* is the "
             "share of transfers right of the primary's midline (the skew).",
-            _table(g, {"level": "level", "key": "group", "n": "n", "front_min": "front min",
-                       "front_max": "front max", "right_min": "right min", "right_max": "right max",
-                       "up_min": "up min", "up_max": "up max", "right_share": "right share"},
-                   {"right_share": 2}),
+            _table(_labelled(r.transfer_regions), {"level": "level", "key": "group", "n": "n",
+                                                   "front_min": "front min", "front_max": "front max",
+                                                   "right_min": "right min", "right_max": "right max",
+                                                   "up_min": "up min", "up_max": "up max",
+                                                   "right_share": "right share"}, {"right_share": 2}),
         ]
-    if "transfer_locations" in figures:
-        blocks.append(("figure", "transfer_locations"))
-    if "palm_coverage" in r.absent:
-        blocks.append(absent_text(r, "palm_coverage"))
-    else:
+
+    def coverage() -> list[object]:
         pc = _labelled(r.palm_coverage[r.palm_coverage["level"] != "activity"])
-        blocks += [
+        return [
             "Palm coverage of the primary (both hands, every frame; 1 %, 50 % and 99 % quantiles, m; "
             "per activity in `stats.json`):",
             _table(pc, {"level": "level", "key": "group", "hand": "hand", "frames": "frames",
@@ -246,9 +244,10 @@ def _regions_section(r: StatsResult, figures: Sequence[str]) -> _Section:
                         "right_q99": "right 99%", "up_q01": "up 1%", "up_q50": "up 50%", "up_q99": "up 99%",
                         "right_share": "right share"}, {"right_share": 2}),
         ]
-    if "palm_coverage" in figures:
-        blocks.append(("figure", "palm_coverage"))
-    return _Section("Regions of transfer and palm coverage", blocks)
+
+    return _Section("Regions of transfer and palm coverage",
+                    _part(r, "transfer_regions", regions, "transfer_locations", figures)
+                    + _part(r, "palm_coverage", coverage, "palm_coverage", figures))
 
 
 def _sync_section(r: StatsResult, figures: Sequence[str]) -> _Section:
