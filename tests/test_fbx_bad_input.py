@@ -120,14 +120,19 @@ def _array_payload(data: bytes, name: bytes, nth: int = 0) -> tuple[int, int, in
     return code_at, code_at + 1, code_at + 13
 
 
-def test_corrupt_zlib_array(good: bytes, tmp_path: Path) -> None:
-    code_at, _, payload = _array_payload(good, b"KeyValueFloat")
-    length, enc, nbytes = struct.unpack_from("<III", good, code_at + 1)
+def _corrupt_zlib(data: bytes, name: bytes = b"KeyValueFloat") -> bytes:
+    """``data`` with the first zlib-encoded array named ``name`` scrambled past its zlib header."""
+    code_at, _, payload = _array_payload(data, name)
+    _, enc, nbytes = struct.unpack_from("<III", data, code_at + 1)
     assert enc == 1
-    bad = bytearray(good)
+    bad = bytearray(data)
     for k in range(2, min(nbytes, 40)):
         bad[payload + k] ^= 0x5A
-    p = _write(tmp_path, bytes(bad))
+    return bytes(bad)
+
+
+def test_corrupt_zlib_array(good: bytes, tmp_path: Path) -> None:
+    p = _write(tmp_path, _corrupt_zlib(good))
     with pytest.raises(FbxParseError, match="zlib") as ei:
         read_fbx(p)
     _check(ei.value, p, node="KeyValueFloat")

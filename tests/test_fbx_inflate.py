@@ -15,7 +15,7 @@ from hands_data.io.fbx import binary as fbx_binary
 from hands_data.io.fbx import parse_fbx, read_fbx, write_fbx
 from hands_data.io.fbx.tree import FbxNode
 
-from .test_fbx_bad_input import _array_payload, small_motion
+from .test_fbx_bad_input import _corrupt_zlib, small_motion
 
 
 @pytest.fixture(scope="module")
@@ -61,15 +61,9 @@ def test_a_corrupt_array_before_a_broken_record_is_reported_first(
 ) -> None:
     if pool:
         _pooled(monkeypatch)
-    data = good.read_bytes()
-    code_at, _, payload = _array_payload(data, b"KeyValueFloat")
-    length, enc, nbytes = struct.unpack_from("<III", data, code_at + 1)
-    assert enc == 1
-    bad = bytearray(data)
-    for k in range(2, min(nbytes, 40)):
-        bad[payload + k] ^= 0x5A
+    bad = _corrupt_zlib(good.read_bytes())
     p = tmp_path / "bad.fbx"
-    p.write_bytes(bytes(bad))
+    p.write_bytes(bad)
     with pytest.raises(FbxParseError, match="zlib") as only_zlib:
         read_fbx(p)
     # and a truncation after it: the corrupt array, earlier in the file, is still what is named
