@@ -222,8 +222,14 @@ def test_a_kernel_that_does_not_compile_warns_once_and_leaves_the_eager_one(sp, 
     with pytest.raises(RunError, match=r"fuse=True: torch.compile could not build the fused kernel \(RuntimeError: "
                                        r"InductorError: CppCompileError: no C\+\+ compiler found\)"):
         DeviceTrajectorySource(sp, "train", "cpu", fuse=True)
+    def no_upload(*args, **kwargs):  # noqa: ANN202 - a fuse= refused is refused before the upload
+        raise AssertionError("the arrays were uploaded before fuse= was checked")
+
+    monkeypatch.setattr(device_data, "_side_store", no_upload)
     with pytest.raises(RunError, match="the fused kernel computes float64 on the CPU, not torch.float32"):
         DeviceWindowSource(sp, "train", "timing", "cpu", compute=torch.float32, fuse=True)
+    with pytest.raises(RunError, match="fuse=True: torch.compile could not build"):
+        DeviceTrajectorySource(sp, "train", "cpu", fuse=True)
 
 
 def test_with_torch_compile_disabled_the_eager_kernel_runs_and_says_why(sp, monkeypatch) -> None:

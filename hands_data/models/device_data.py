@@ -492,12 +492,13 @@ class DeviceTrajectorySource:
         self.steps = self.rollout if steps is None else steps
         if not 1 <= self.steps <= self.rollout:
             raise ValueError(f"steps {self.steps} outside 1..{self.rollout} (the split's l)")
+        # the kernel first: a fuse= it cannot honour is refused before the arrays are uploaded
+        self._human = _human_kernel(split, "trajectory", self.device, compute, fuse)
         self._store = _side_store(split, side, "trajectory", self.device, resident, "trajectory.robot", {})
         self.index_device = self._store.index_device
         self.resident = self._store.resident
         rows = np.asarray(split.task_rows("trajectory", side), dtype=np.int64)
         self._rows0 = torch.from_numpy(rows.copy()).to(self.index_device)
-        self._human = _human_kernel(split, "trajectory", self.device, compute, fuse)
         self._cache: _Rollout | None = None
 
     def __len__(self) -> int:
@@ -599,13 +600,13 @@ class DeviceWindowSource:
         self.layout = _layout(split)
         rows = np.asarray(split.task_rows(task, side), dtype=np.int64)
         self._n = len(rows)
+        self._human = _human_kernel(split, task, self.device, compute, fuse)  # first, as above
         self._store = _side_store(split, side, task, self.device, resident, "rot.robot" if task == "rot" else None,
                                   _window_targets(split, side, task, rows))
         self.index_device = self._store.index_device
         self.resident = self._store.resident
         self._rows0 = torch.from_numpy(rows.copy()).to(self.index_device)
         self._span = torch.arange(1 - self.layout.T, 1, device=self.index_device)
-        self._human = _human_kernel(split, task, self.device, compute, fuse)
 
     def __len__(self) -> int:
         return self._n
